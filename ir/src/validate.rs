@@ -1,0 +1,129 @@
+//! Graph validation: every tensor defined once, acyclic, constants sound, shapes consistent.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use crate::error::{IrError, Result};
+use crate::graph::Graph;
+use crate::shape::infer_node;
+
+/// Checks the whole graph; the first problem found is returned, naming the node or tensor.
+pub fn validate(graph: &Graph) -> Result<()> {
+    check_tensors(graph)?;
+    check_definitions(graph)?;
+    let order = graph.topological_order()?;
+    for idx in order {
+        let node = &graph.nodes[idx];
+        let inferred = infer_node(graph, node)?;
+        for (name, (dtype, shape)) in node.outputs.iter().zip(inferred) {
+            let t = graph.tensor(name)?;
+            if t.shape != shape || t.dtype != dtype {
+                return Err(IrError::node(
+                    &node.name,
+                    format!(
+                        "output '{name}' is declared {} {:?} but the {} computes {dtype} {shape:?}",
+                        t.dtype,
+                        t.shape,
+                        node.op.name()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_tensors(graph: &Graph) -> Result<()> {
+    for (key, t) in &graph.tensors {
+        if key != &t.name {
+            return Err(IrError::tensor(
+                key,
+                format!("is stored under a different name '{}'", t.name),
+            ));
+        }
+        if key.is_empty() {
+            return Err(IrError::Graph("a tensor has an empty name".into()));
+        }
+        t.check_data()?;
+    }
+    Ok(())
+}
+
+fn check_definitions(graph: &Graph) -> Result<()> {
+    if graph.inputs.is_empty() {
+        return Err(IrError::Graph("the graph has no inputs".into()));
+    }
+    if graph.outputs.is_empty() {
+        return Err(IrError::Graph("the graph has no outputs".into()));
+    }
+    let mut node_names = BTreeSet::new();
+    let mut defined: BTreeMap<&str, String> = BTreeMap::new();
+    for name in &graph.inputs {
+        let t = graph.tensor(name)?;
+        if t.is_constant() {
+            return Err(IrError::tensor(
+                name,
+                "is a graph input but carries constant data",
+            ));
+        }
+        if defined.insert(name, "the graph input".into()).is_some() {
+            return Err(IrError::tensor(name, "is listed twice as a graph input"));
+        }
+    }
+    for node in &graph.nodes {
+        if node.name.is_empty() {
+            return Err(IrError::Graph(format!(
+                "a {} node has an empty name",
+                node.op.name()
+            )));
+        }
+        if !node_names.insert(node.name.as_str()) {
+            return Err(IrError::node(&node.name, "node name is used twice"));
+        }
+        for out in &node.outputs {
+            let t = graph.tensor(out).map_err(|_| {
+                IrError::node(
+                    &node.name,
+                    format!("output '{out}' is not declared in tensors"),
+                )
+            })?;
+            if t.is_constant() {
+                return Err(IrError::node(
+                    &node.name,
+                    format!("output '{out}' is a constant"),
+                ));
+            }
+            if let Some(prev) = defined.insert(out, format!("node '{}'", node.name)) {
+                return Err(IrError::node(
+                    &node.name,
+                    format!("output '{out}' is already defined by {prev}"),
+                ));
+            }
+        }
+    }
+    for node in &graph.nodes {
+        for inp in node.inputs.iter().filter(|n| !n.is_empty()) {
+            let t = graph.tensor(inp).map_err(|_| {
+                IrError::node(
+                    &node.name,
+                    format!("input '{inp}' is not declared (missing initializer?)"),
+                )
+            })?;
+            if !t.is_constant() && !defined.contains_key(inp.as_str()) {
+                return Err(IrError::node(
+                    &node.name,
+                    format!("input '{inp}' is neither a graph input, a constant nor a node output"),
+                ));
+            }
+        }
+    }
+    for out in &graph.outputs {
+        graph.tensor(out)?;
+        if !defined.contains_key(out.as_str()) {
+            return Err(IrError::tensor(
+                out,
+                "is a graph output but nothing computes it",
+            ));
+        }
+    }
+    Ok(())
+}
