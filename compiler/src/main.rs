@@ -1,1 +1,148 @@
-fn main() {}
+//! The `frontnet-compile` command line.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use frontnet_compiler::load::{ImportOptions, load_model};
+use frontnet_compiler::{CompileError, report, run};
+
+/// Compile a trained CNN (ONNX, NEMO integer ONNX, DORY bundle or model.json) for the GAP8.
+///
+/// Without a subcommand, prints the per-layer report of MODEL for the target:
+///
+///   frontnet-compile examples/frontnet-160x32/model.json --target gap8
+#[derive(Parser)]
+#[command(name = "frontnet-compile", version, args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    report: ReportArgs,
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    /// Model: .onnx (float or NEMO integer-deployable), model.json, or a DORY bundle manifest.json.
+    #[arg(required = true)]
+    model: Option<PathBuf>,
+    /// Target chip.
+    #[arg(long, default_value = "gap8", value_parser = ["gap8"])]
+    target: String,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Text)]
+    format: Format,
+    #[command(flatten)]
+    import: ImportArgs,
+}
+
+#[derive(Args, Clone)]
+struct ImportArgs {
+    /// QExport's output_dequant.txt: scale and float bias of each output (NEMO ONNX only).
+    #[arg(long, value_name = "FILE")]
+    dequant: Option<PathBuf>,
+    /// Model NEMO's intent for the final Gemm bias: drop the rounded integer bias from the
+    /// accumulator (output_int = NEMO's pure accumulator) and add the float bias after
+    /// dequantization. Default: run the ONNX as written. Needs --dequant.
+    #[arg(long)]
+    nemo_fc_bias: bool,
+}
+
+impl ImportArgs {
+    fn options(&self) -> ImportOptions {
+        ImportOptions { dequant_file: self.dequant.clone(), nemo_fc_bias: self.nemo_fc_bias }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum Format {
+    Text,
+    Json,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Convert a model to model.json (the IR, validated).
+    ///
+    ///   frontnet-compile import frontnet-160x32.nemo-id.onnx -o model.json
+    Import {
+        /// .onnx, model.json or DORY bundle manifest.json
+        input: PathBuf,
+        /// Where to write model.json.
+        #[arg(short, long)]
+        output: PathBuf,
+        #[command(flatten)]
+        import: ImportArgs,
+    },
+    /// Run one inference on the golden host interpreter.
+    ///
+    ///   frontnet-compile run model.json --input image.pgm --dump-dir out/
+    Run {
+        /// .onnx, model.json or DORY bundle manifest.json
+        model: PathBuf,
+        /// Input: .pgm (P5), DORY input.txt, raw .bin (uint8, HWC) or .npy.
+        #[arg(long)]
+        input: PathBuf,
+        /// Write every layer's activation here in DORY's golden format (out_layerN.txt).
+        #[arg(long, value_name = "DIR")]
+        dump_dir: Option<PathBuf>,
+        #[arg(long, value_enum, default_value_t = Format::Text)]
+        format: Format,
+        #[command(flatten)]
+        import: ImportArgs,
+    },
+}
+
+fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CompileError> {
+    serde_json::to_string_pretty(v).map_err(|e| CompileError::Onnx(format!("cannot serialise output: {e}")))
+}
+
+fn main_inner(cli: Cli) -> Result<(), CompileError> {
+    match cli.command {
+        Some(Command::Import { input, output, import }) => {
+            let graph = load_model(&input, &import.options())?;
+            let text = frontnet_ir::json::to_json(&graph)?;
+            // Write to a temporary file first: a failure never leaves a half-written model.
+            let tmp = output.with_extension("json.partial");
+            std::fs::write(&tmp, text).map_err(|e| CompileError::file(tmp.display(), format!("cannot write: {e}")))?;
+            std::fs::rename(&tmp, &output).map_err(|e| CompileError::file(output.display(), format!("cannot write: {e}")))?;
+            eprintln!("wrote {} ({} nodes, {} tensors)", output.display(), graph.nodes.len(), graph.tensors.len());
+        }
+        Some(Command::Run { model, input, dump_dir, format, import }) => {
+            let graph = load_model(&model, &import.options())?;
+            let trace = run::run_file(&graph, &input)?;
+            let summary = run::summarize(&graph, &trace);
+            if let Some(dir) = dump_dir {
+                let input_value = frontnet_runtime_host::input::load_input(&input, graph.tensor(&graph.inputs[0])?)?;
+                let files = run::dump(&graph, &trace, Some(&input_value), &dir)?;
+                eprintln!("wrote {} files to {}", files.len(), dir.display());
+            }
+            match format {
+                Format::Json => println!("{}", to_json(&summary)?),
+                Format::Text => print!("{}", run::render_text(&summary)),
+            }
+        }
+        None => {
+            let args = cli.report;
+            let model = args.model.ok_or_else(|| CompileError::Onnx("no model given".into()))?;
+            let graph = load_model(&model, &args.import.options())?;
+            let r = report::build(&graph, &args.target)?;
+            match args.format {
+                Format::Json => println!("{}", to_json(&r)?),
+                Format::Text => print!("{}", report::render_text(&r)),
+            }
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match main_inner(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

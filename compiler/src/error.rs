@@ -1,0 +1,27 @@
+//! Errors of the compiler library. Each names the file, node or field at fault.
+
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum CompileError {
+    #[error("{path}: {message}")]
+    File { path: String, message: String },
+    #[error("ONNX: {0}")]
+    Onnx(String),
+    #[error("ONNX node {node} ({op}): {message}")]
+    OnnxNode { node: String, op: String, message: String },
+    #[error("DORY bundle {path}: {message}")]
+    Bundle { path: String, message: String },
+    #[error(transparent)]
+    Ir(#[from] frontnet_ir::IrError),
+    #[error(transparent)]
+    Runtime(#[from] frontnet_runtime_host::RuntimeError),
+}
+
+impl CompileError {
+    pub fn file(path: impl std::fmt::Display, message: impl Into<String>) -> Self {
+        CompileError::File { path: path.to_string(), message: message.into() }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, CompileError>;

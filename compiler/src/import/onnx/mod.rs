@@ -1,0 +1,928 @@
+//! ONNX importer: float models as PyTorch exports them, and NEMO's integer-deployable models
+//! (the format DORY consumes). Both become one IR graph in HWC layout.
+//!
+//! Integer graphs are recognised by dataflow, not node order: after each integer layer
+//! (Conv, Gemm, pooling, Add) the importer follows the chain of element-wise ops with constant
+//! operands (`Mul`, `Add`, `Cast`, `Div`, `Floor`, `Clip`, in any order NEMO writes them) and
+//! folds it into one requantization, see [`chain`].
+
+mod attrs;
+mod chain;
+pub mod layout;
+pub mod proto;
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use frontnet_ir::{ConvAttrs, DType, Graph, Node, Op, PoolAttrs, Requant, Tensor};
+
+use crate::error::{CompileError, Result};
+use proto::{NodeProto, Numbers};
+
+/// How the integer output is turned into float values (`y = int · scale + offset`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Dequant {
+    pub scale: Vec<f32>,
+    pub offset: Vec<f32>,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct OnnxOptions {
+    /// Dequantization of an integer graph's output (e.g. from QExport's `output_dequant.txt`).
+    pub dequant: Option<Dequant>,
+    /// Drop the integer bias of the final Gemm of an integer graph. NEMO 0.0.7 writes the float
+    /// bias rounded to an integer there while QExport adds the float bias after dequantization;
+    /// with this option `output_int` is NEMO's pure accumulator.
+    pub drop_final_gemm_bias: bool,
+}
+
+/// A constant known at import time: initializers, Constant nodes and folded shape arithmetic.
+#[derive(Clone, Debug)]
+struct Const {
+    dims: Vec<usize>,
+    nums: Numbers,
+}
+
+/// How an ONNX activation maps onto its IR tensor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Layout {
+    /// ONNX `[1, C, H, W]` ↔ IR `[H, W, C]`.
+    Spatial,
+    /// ONNX `[1, N]` ↔ IR `[N]`.
+    Vector,
+    /// ONNX `[1, C·H·W]` in CHW order ↔ IR `[H·W·C]` in HWC order.
+    FlatChw { c: usize, h: usize, w: usize },
+}
+
+#[derive(Clone, Debug)]
+struct Value {
+    ir: String,
+    layout: Layout,
+}
+
+struct Importer<'m> {
+    nodes: &'m [NodeProto],
+    opset: i64,
+    integer: bool,
+    opts: &'m OnnxOptions,
+    consts: BTreeMap<String, Const>,
+    values: BTreeMap<String, Value>,
+    consumers: BTreeMap<String, Vec<usize>>,
+    absorbed: BTreeSet<usize>,
+    /// `Gather(activation, i)` outputs: (source, index). Only legal to split the final output.
+    picks: BTreeMap<String, (String, usize)>,
+    graph: Graph,
+    layer_index: usize,
+    dequantized: bool,
+    notes: Vec<String>,
+    /// ONNX graph outputs: a chain never folds past one.
+    output_names: BTreeSet<String>,
+}
+
+/// Imports an ONNX model from its bytes.
+pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph> {
+    let model = proto::parse_model(bytes).map_err(|e| CompileError::Onnx(format!("{e} (is this an ONNX file?)")))?;
+    let opset = model.opsets.iter().find(|(d, _)| d.is_empty() || d == "ai.onnx").map_or(1, |(_, v)| *v);
+    let g = &model.graph;
+    if g.nodes.is_empty() {
+        return Err(CompileError::Onnx("the graph has no nodes".into()));
+    }
+    let mut imp = Importer {
+        nodes: &g.nodes,
+        opset,
+        integer: false,
+        opts,
+        consts: BTreeMap::new(),
+        values: BTreeMap::new(),
+        consumers: BTreeMap::new(),
+        absorbed: BTreeSet::new(),
+        picks: BTreeMap::new(),
+        graph: Graph { name: name.to_string(), ..Default::default() },
+        layer_index: 0,
+        dequantized: false,
+        notes: Vec::new(),
+        output_names: g.outputs.iter().map(|o| o.name.clone()).collect(),
+    };
+    for init in &g.initializers {
+        let nums = init.numbers().map_err(|e| CompileError::Onnx(e.to_string()))?;
+        imp.consts.insert(init.name.clone(), Const { dims: init.dims.iter().map(|&d| d as usize).collect(), nums });
+    }
+    for (i, node) in g.nodes.iter().enumerate() {
+        for inp in &node.inputs {
+            imp.consumers.entry(inp.clone()).or_default().push(i);
+        }
+        if node.op_type == "Constant" {
+            imp.constant_node(i)?;
+        }
+    }
+    imp.integer = imp.detect_integer();
+    let inputs: Vec<_> = g.inputs.iter().filter(|v| !imp.consts.contains_key(&v.name)).collect();
+    if inputs.len() != 1 {
+        return Err(CompileError::Onnx(format!("expected exactly one graph input (the image), found {}", inputs.len())));
+    }
+    imp.graph_input(inputs[0])?;
+    for i in 0..g.nodes.len() {
+        if !imp.absorbed.contains(&i) {
+            imp.node(i)?;
+        }
+    }
+    let outputs: Vec<String> = g.outputs.iter().map(|o| o.name.clone()).collect();
+    imp.graph_outputs(&outputs)?;
+    imp.finish(&model.producer_name)
+}
+
+impl<'m> Importer<'m> {
+    // ---- helpers ---------------------------------------------------------------------------
+
+    fn label(&self, i: usize) -> String {
+        let n = &self.nodes[i];
+        if n.name.is_empty() {
+            format!("#{i} (output '{}')", n.outputs.first().map_or("", String::as_str))
+        } else {
+            format!("'{}'", n.name)
+        }
+    }
+
+    fn err(&self, i: usize, message: impl Into<String>) -> CompileError {
+        CompileError::OnnxNode { node: self.label(i), op: self.nodes[i].op_type.clone(), message: message.into() }
+    }
+
+    fn attr<T>(&self, i: usize, r: std::result::Result<T, String>) -> Result<T> {
+        r.map_err(|m| self.err(i, m))
+    }
+
+    fn value(&self, i: usize, name: &str) -> Result<Value> {
+        if let Some(v) = self.values.get(name) {
+            return Ok(v.clone());
+        }
+        if self.consts.contains_key(name) {
+            return Err(self.err(i, format!("input '{name}' is a constant where an activation is expected")));
+        }
+        Err(self.err(i, format!("input '{name}' is not defined before this node (missing initializer, unsorted graph or a cycle)")))
+    }
+
+    fn constant(&self, i: usize, name: &str) -> Result<&Const> {
+        self.consts.get(name).ok_or_else(|| {
+            if self.values.contains_key(name) {
+                self.err(i, format!("input '{name}' must be a constant (initializer), it is an activation"))
+            } else {
+                self.err(i, format!("input '{name}' is missing: no initializer or Constant defines it"))
+            }
+        })
+    }
+
+    fn input_name(&self, i: usize, k: usize) -> Option<&'m str> {
+        self.nodes[i].inputs.get(k).map(String::as_str).filter(|s| !s.is_empty())
+    }
+
+    fn ir_shape(&self, v: &Value) -> Vec<usize> {
+        self.graph.tensors.get(&v.ir).map(|t| t.shape.clone()).unwrap_or_default()
+    }
+
+    /// The ONNX (NCHW) dims of an activation.
+    fn onnx_dims(&self, v: &Value) -> Vec<usize> {
+        let s = self.ir_shape(v);
+        match (v.layout, s.as_slice()) {
+            (Layout::Spatial, &[h, w, c]) => vec![1, c, h, w],
+            _ => vec![1, s.iter().product()],
+        }
+    }
+
+    fn single_output(&self, i: usize) -> Result<&'m str> {
+        match self.nodes[i].outputs.as_slice() {
+            [o] => Ok(o),
+            [o, ..] if matches!(self.nodes[i].op_type.as_str(), "Dropout" | "MaxPool" | "BatchNormalization") => Ok(o),
+            _ => Err(self.err(i, "expected exactly one output")),
+        }
+    }
+
+    /// A fresh IR node name: the ONNX name when it has one, else `layer{N}_{Op}`.
+    fn node_name(&mut self, i: usize, op: &Op) -> String {
+        let onnx = &self.nodes[i].name;
+        let name = if !onnx.is_empty() && !self.graph.nodes.iter().any(|n| &n.name == onnx) {
+            onnx.clone()
+        } else {
+            format!("layer{}_{}", self.layer_index, op.name())
+        };
+        if !op.is_view() {
+            self.layer_index += 1;
+        }
+        name
+    }
+
+    /// Adds an IR node and its output activation (shape filled in by inference right away).
+    fn emit(&mut self, i: usize, op: Op, inputs: Vec<String>, onnx_out: &str, layout: Layout) -> Result<Value> {
+        let name = self.node_name(i, &op);
+        let out = self.graph.fresh_name(onnx_out);
+        let node = Node { name, op, inputs, outputs: vec![out.clone()] };
+        let inferred = frontnet_ir::shape::infer_node(&self.graph, &node).map_err(|e| self.err(i, e.to_string()))?;
+        let (dtype, shape) = inferred.into_iter().next().ok_or_else(|| self.err(i, "no output inferred"))?;
+        self.graph.add_tensor(Tensor::activation(&out, dtype, shape));
+        self.graph.nodes.push(node);
+        let v = Value { ir: out, layout };
+        self.values.insert(onnx_out.to_string(), v.clone());
+        Ok(v)
+    }
+
+    /// Adds a constant tensor to the IR (once per name).
+    fn add_const(&mut self, name: &str, tensor: Tensor) -> String {
+        if !self.graph.tensors.contains_key(name) {
+            self.graph.add_tensor(Tensor { name: name.to_string(), ..tensor });
+        }
+        name.to_string()
+    }
+
+    // ---- set-up ----------------------------------------------------------------------------
+
+    fn constant_node(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let out = self.single_output(i)?.to_string();
+        let c = match attrs::find(node, "value") {
+            Some(proto::AttrValue::Tensor(t)) => {
+                Const { dims: t.dims.iter().map(|&d| d as usize).collect(), nums: t.numbers().map_err(|e| self.err(i, e.to_string()))? }
+            }
+            Some(proto::AttrValue::Float(f)) => Const { dims: vec![], nums: Numbers::Float(vec![*f as f64]) },
+            Some(proto::AttrValue::Int(v)) => Const { dims: vec![], nums: Numbers::Int(vec![*v]) },
+            Some(proto::AttrValue::Ints(v)) => Const { dims: vec![v.len()], nums: Numbers::Int(v.clone()) },
+            Some(proto::AttrValue::Floats(v)) => {
+                Const { dims: vec![v.len()], nums: Numbers::Float(v.iter().map(|&x| x as f64).collect()) }
+            }
+            _ => return Err(self.err(i, "Constant without a supported 'value' attribute")),
+        };
+        self.consts.insert(out, c);
+        self.absorbed.insert(i);
+        Ok(())
+    }
+
+    /// Integer-deployable (NEMO) when no BatchNormalization is left and every conv/linear weight
+    /// holds integers.
+    fn detect_integer(&self) -> bool {
+        let mut weights = 0;
+        for node in self.nodes {
+            match node.op_type.as_str() {
+                "BatchNormalization" => return false,
+                "Conv" | "Gemm" | "MatMul" => {
+                    let Some(c) = node.inputs.get(1).and_then(|w| self.consts.get(w)) else { continue };
+                    weights += 1;
+                    if c.nums.to_f64().iter().any(|v| v.fract() != 0.0) {
+                        return false;
+                    }
+                }
+                _ => {}
+            }
+        }
+        weights > 0
+    }
+
+    fn graph_input(&mut self, v: &proto::ValueInfoProto) -> Result<()> {
+        let dims: Vec<usize> = v.dims.iter().map(|d| d.unwrap_or(1).max(1) as usize).collect();
+        let (shape, layout) = match dims.as_slice() {
+            &[1, c, h, w] => (vec![h, w, c], Layout::Spatial),
+            &[1, n] => (vec![n], Layout::Vector),
+            other => {
+                return Err(CompileError::Onnx(format!(
+                    "graph input '{}' has dims {other:?}: expected [1, C, H, W] or [1, N] (batch 1)",
+                    v.name
+                )));
+            }
+        };
+        let dtype = if self.integer { DType::U8 } else { DType::F32 };
+        self.graph.add_tensor(Tensor::activation(&v.name, dtype, shape));
+        self.graph.inputs.push(v.name.clone());
+        self.values.insert(v.name.clone(), Value { ir: v.name.clone(), layout });
+        Ok(())
+    }
+
+    // ---- per node --------------------------------------------------------------------------
+
+    fn node(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let op = node.op_type.as_str();
+        if !node.domain.is_empty() && node.domain != "ai.onnx" {
+            return Err(self.err(i, format!("operator domain '{}' is not supported (only the default ONNX domain)", node.domain)));
+        }
+        // Shape arithmetic on constants folds away (old PyTorch flatten: Shape→Gather→Unsqueeze→Concat→Reshape).
+        let all_const = !node.inputs.is_empty() && node.inputs.iter().filter(|n| !n.is_empty()).all(|n| self.consts.contains_key(n));
+        if op == "Shape" || (all_const && matches!(op, "Gather" | "Unsqueeze" | "Squeeze" | "Concat" | "Cast" | "Identity" | "Floor")) {
+            return self.fold_constant(i);
+        }
+        match op {
+            "Conv" => self.conv(i),
+            "Gemm" | "MatMul" => self.linear(i),
+            "MaxPool" | "AveragePool" | "GlobalAveragePool" => self.pool(i),
+            "Add" => self.add(i),
+            "Mul" if self.integer => self.integer_mul(i),
+            "BatchNormalization" => self.batch_norm(i),
+            "Relu" | "Sigmoid" | "Softmax" | "LogSoftmax" | "Clip" => self.elementwise(i),
+            "Flatten" | "Reshape" => self.flatten(i),
+            "Pad" => self.pad(i),
+            "Dropout" | "Identity" => {
+                let x = self.value(i, &node.inputs[0])?;
+                let out = self.single_output(i)?;
+                if op == "Dropout" {
+                    let layout = x.layout;
+                    self.emit(i, Op::Dropout, vec![x.ir], out, layout)?;
+                } else {
+                    self.values.insert(out.to_string(), x);
+                }
+                Ok(())
+            }
+            "Gather" => self.gather_activation(i),
+            "Unsqueeze" | "Squeeze" => {
+                let src = &node.inputs[0];
+                match self.picks.get(src).cloned() {
+                    Some(pick) => {
+                        self.picks.insert(self.single_output(i)?.to_string(), pick);
+                        Ok(())
+                    }
+                    None => Err(self.err(i, "Unsqueeze/Squeeze of an activation is only supported on the final output split")),
+                }
+            }
+            "Cast" | "Floor" | "Div" | "Mul" if self.integer => Err(self.err(
+                i,
+                "is not part of a requantization chain this importer recognises: expected it after an integer Conv/Gemm/pool/Add \
+                 (Conv → Mul(κ) → Add(λ) → Cast → Mul(M) → Div(2^d) → Cast → Clip)",
+            )),
+            other => Err(self.err(
+                i,
+                format!(
+                    "operator '{other}' is not supported{} (supported: Conv, BatchNormalization, Relu, Clip, MaxPool, AveragePool, \
+                     GlobalAveragePool, Add, Gemm, MatMul, Flatten, Reshape, Pad, Dropout, Sigmoid, Softmax, LogSoftmax, and NEMO's \
+                     integer chains)",
+                    if self.integer { " in an integer-deployable graph" } else { " in a float graph" }
+                ),
+            )),
+        }
+    }
+
+    fn fold_constant(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let out = self.single_output(i)?.to_string();
+        let c = match node.op_type.as_str() {
+            "Shape" => {
+                let x = self.value(i, &node.inputs[0])?;
+                let dims = self.onnx_dims(&x);
+                Const { dims: vec![dims.len()], nums: Numbers::Int(dims.iter().map(|&d| d as i64).collect()) }
+            }
+            "Identity" | "Cast" | "Floor" => {
+                let mut c = self.constant(i, &node.inputs[0])?.clone();
+                let to_int = node.op_type == "Floor"
+                    || (node.op_type == "Cast" && !matches!(self.attr(i, attrs::int(node, "to"))?, Some(1) | Some(10) | Some(11)));
+                if to_int {
+                    c.nums = Numbers::Int(c.nums.to_f64().iter().map(|&v| if node.op_type == "Floor" { v.floor() } else { v.trunc() } as i64).collect());
+                }
+                c
+            }
+            "Gather" => {
+                let data = self.constant(i, &node.inputs[0])?.clone();
+                let idx = self.constant(i, &node.inputs[1])?.clone();
+                if data.dims.len() != 1 {
+                    return Err(self.err(i, format!("Gather on a constant of rank {} is not supported (rank 1 only)", data.dims.len())));
+                }
+                let vals = data.nums.to_f64();
+                let picked = idx
+                    .nums
+                    .to_f64()
+                    .iter()
+                    .map(|&k| {
+                        let k = if k < 0.0 { k + vals.len() as f64 } else { k } as usize;
+                        vals.get(k).copied().ok_or_else(|| self.err(i, format!("index {k} out of range {}", vals.len())))
+                    })
+                    .collect::<Result<Vec<f64>>>()?;
+                Const { dims: idx.dims.clone(), nums: numbers_like(&data.nums, picked) }
+            }
+            "Unsqueeze" | "Squeeze" => {
+                let c = self.constant(i, &node.inputs[0])?.clone();
+                let n = c.nums.len();
+                let dims = if node.op_type == "Unsqueeze" { if c.dims.is_empty() { vec![1] } else { c.dims.clone() } } else { vec![n] };
+                let dims = if node.op_type == "Unsqueeze" && c.dims.is_empty() { dims } else if n == 1 { vec![1] } else { dims };
+                Const { dims, nums: c.nums }
+            }
+            "Concat" => {
+                let mut all = Vec::new();
+                let mut int = true;
+                for name in node.inputs.iter().filter(|n| !n.is_empty()) {
+                    let c = self.constant(i, name)?;
+                    if c.dims.len() > 1 {
+                        return Err(self.err(i, "Concat of constants is only supported for 1-D shape vectors"));
+                    }
+                    int &= matches!(c.nums, Numbers::Int(_));
+                    all.extend(c.nums.to_f64());
+                }
+                let nums = if int { Numbers::Int(all.iter().map(|&v| v as i64).collect()) } else { Numbers::Float(all) };
+                Const { dims: vec![nums.len()], nums }
+            }
+            other => return Err(self.err(i, format!("cannot fold constant '{other}'"))),
+        };
+        self.consts.insert(out, c);
+        Ok(())
+    }
+
+    fn conv_attrs(&self, i: usize, w_dims: &[usize]) -> Result<ConvAttrs> {
+        let node = &self.nodes[i];
+        let kernel = match self.attr(i, attrs::ints(node, "kernel_shape"))? {
+            Some(_) => self.attr(i, attrs::pair(node, "kernel_shape", 1))?,
+            None => [w_dims[2], w_dims[3]],
+        };
+        let group = self.attr(i, attrs::int(node, "group"))?.unwrap_or(1);
+        if group < 1 {
+            return Err(self.err(i, format!("group {group} must be positive")));
+        }
+        Ok(ConvAttrs {
+            kernel,
+            stride: self.attr(i, attrs::pair(node, "strides", 1))?,
+            pads: self.attr(i, attrs::pads(node))?,
+            dilation: self.attr(i, attrs::pair(node, "dilations", 1))?,
+            group: group as usize,
+        })
+    }
+
+    fn conv(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let x = self.value(i, &node.inputs[0])?;
+        if x.layout != Layout::Spatial {
+            return Err(self.err(i, "Conv input must be a [1, C, H, W] activation"));
+        }
+        let w_name = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing weight input"))?;
+        let w = self.constant(i, w_name)?.clone();
+        let &[o, ci, kh, kw] = w.dims.as_slice() else {
+            return Err(self.err(i, format!("weight '{w_name}' has dims {:?}: only 2-D convolutions ([O, I, Kh, Kw]) are supported", w.dims)));
+        };
+        let attrs = self.conv_attrs(i, &w.dims)?;
+        let bias = self.input_name(i, 2).map(|b| self.constant(i, b).cloned()).transpose()?;
+        let out = self.single_output(i)?;
+        if !self.integer {
+            let wt = self.add_const(w_name, Tensor::constant_f32(w_name, vec![o, kh, kw, ci], layout::oihw_to_ohwi(&to_f32(&w.nums), [o, ci, kh, kw])));
+            let mut inputs = vec![x.ir, wt];
+            if let (Some(b), Some(bn)) = (bias, self.input_name(i, 2)) {
+                inputs.push(self.add_const(bn, Tensor::constant_f32(bn, vec![o], to_f32(&b.nums))));
+            }
+            self.emit(i, Op::Conv(attrs), inputs, out, Layout::Spatial)?;
+            return Ok(());
+        }
+        let w_int = integers(&w.nums).map_err(|m| self.err(i, format!("weight '{w_name}': {m}")))?;
+        let wt = self.add_const(
+            w_name,
+            Tensor::constant_int(w_name, DType::smallest_signed_for(&w_int), vec![o, kh, kw, ci], layout::oihw_to_ohwi(&w_int, [o, ci, kh, kw])),
+        );
+        let chain = self.fold_chain(out, o)?;
+        if !chain.is_requant() {
+            return Err(self.err(i, "integer Conv must be followed by a requantization chain (Mul/Add → Div → Clip), found none"));
+        }
+        let bias_int = bias.map(|b| integers(&b.nums)).transpose().map_err(|m| self.err(i, format!("bias: {m}")))?;
+        let (kappa, lambda) = chain.per_channel_affine(o, bias_int.as_deref()).map_err(|m| self.err(i, m))?;
+        let base = self.nodes[i].name.clone();
+        let base = if base.is_empty() { format!("layer{}", self.layer_index) } else { base };
+        let k = self.add_const(&format!("{base}.kappa"), Tensor::constant_int("", DType::smallest_signed_for(&kappa).max(DType::I32), vec![o], kappa));
+        let l = self.add_const(&format!("{base}.lambda"), Tensor::constant_int("", DType::smallest_signed_for(&lambda).max(DType::I32), vec![o], lambda));
+        let requant = chain.requant();
+        self.absorb(&chain);
+        let end = chain.end.clone();
+        self.emit(i, Op::QConv { conv: attrs, requant }, vec![x.ir, wt, k, l], &end, Layout::Spatial)?;
+        Ok(())
+    }
+
+    fn linear(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let x = self.value(i, &node.inputs[0])?;
+        let w_name = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing weight input"))?;
+        let w = self.constant(i, w_name)?.clone();
+        let &[r, c] = w.dims.as_slice() else {
+            return Err(self.err(i, format!("weight '{w_name}' has dims {:?}, expected a matrix", w.dims)));
+        };
+        let (outs, ins, wv) = if node.op_type == "Gemm" {
+            if self.attr(i, attrs::int(node, "transA"))?.unwrap_or(0) != 0 {
+                return Err(self.err(i, "transA = 1 is not supported"));
+            }
+            for (a, default) in [("alpha", 1.0), ("beta", 1.0)] {
+                let v = self.attr(i, attrs::float(node, a))?.unwrap_or(default);
+                if v != 1.0 {
+                    return Err(self.err(i, format!("{a} = {v} is not supported (only 1.0)")));
+                }
+            }
+            if self.attr(i, attrs::int(node, "transB"))?.unwrap_or(0) != 0 {
+                (r, c, w.nums.to_f64())
+            } else {
+                (c, r, layout::transpose(&w.nums.to_f64(), r, c))
+            }
+        } else {
+            (c, r, layout::transpose(&w.nums.to_f64(), r, c))
+        };
+        let x_elems: usize = self.ir_shape(&x).iter().product();
+        if ins != x_elems {
+            return Err(self.err(i, format!("weight '{w_name}' takes {ins} inputs, the input has {x_elems} elements")));
+        }
+        let wv = match x.layout {
+            Layout::FlatChw { c, h, w } => layout::chw_columns_to_hwc(&wv, outs, [c, h, w]),
+            Layout::Spatial if self.ir_shape(&x)[..2] != [1, 1] => {
+                return Err(self.err(i, "Gemm/MatMul on a spatial activation needs a Flatten before it"));
+            }
+            _ => wv,
+        };
+        let bias_name = self.input_name(i, 2);
+        let bias = bias_name.map(|b| self.constant(i, b).cloned()).transpose()?;
+        if let Some(b) = &bias {
+            if b.nums.len() != outs {
+                return Err(self.err(i, format!("bias has {} values, expected {outs} (per-output bias only)", b.nums.len())));
+            }
+        }
+        let out = self.single_output(i)?;
+        let w_ir = format!("{w_name}");
+        if !self.integer {
+            let wt = self.add_const(&w_ir, Tensor::constant_f32("", vec![outs, ins], wv.iter().map(|&v| v as f32).collect()));
+            let mut inputs = vec![x.ir, wt];
+            if let (Some(b), Some(bn)) = (bias, bias_name) {
+                inputs.push(self.add_const(bn, Tensor::constant_f32("", vec![outs], to_f32(&b.nums))));
+            }
+            self.emit(i, Op::Linear, inputs, out, Layout::Vector)?;
+            return Ok(());
+        }
+        let w_int = integers(&Numbers::Float(wv)).map_err(|m| self.err(i, format!("weight '{w_name}': {m}")))?;
+        let wt = self.add_const(&w_ir, Tensor::constant_int("", DType::smallest_signed_for(&w_int), vec![outs, ins], w_int));
+        let mut inputs = vec![x.ir, wt];
+        if let (Some(b), Some(bn)) = (bias, bias_name) {
+            let b_int = integers(&b.nums).map_err(|m| self.err(i, format!("bias '{bn}': {m}")))?;
+            let is_final = self.is_final_integer_layer(out);
+            if self.opts.drop_final_gemm_bias && is_final {
+                self.notes.push(format!("dropped the rounded integer bias {b_int:?} of the final Gemm (NEMO's float bias goes to dequantization)"));
+            } else {
+                inputs.push(self.add_const(bn, Tensor::constant_int("", DType::smallest_signed_for(&b_int).max(DType::I32), vec![outs], b_int)));
+            }
+        }
+        let acc = self.emit(i, Op::QLinear { requant: None }, inputs, out, Layout::Vector)?;
+        self.requant_after(i, out, acc, outs)
+    }
+
+    /// Whether nothing but float post-processing and the output split follow this tensor.
+    fn is_final_integer_layer(&self, onnx_out: &str) -> bool {
+        let mut frontier = vec![onnx_out.to_string()];
+        while let Some(t) = frontier.pop() {
+            for &c in self.consumers.get(&t).map(Vec::as_slice).unwrap_or(&[]) {
+                let n = &self.nodes[c];
+                if !matches!(n.op_type.as_str(), "Gather" | "Unsqueeze" | "Squeeze" | "Sigmoid" | "Softmax" | "LogSoftmax" | "Identity" | "Dropout" | "Flatten" | "Reshape" | "Concat") {
+                    return false;
+                }
+                frontier.extend(n.outputs.iter().cloned());
+            }
+        }
+        true
+    }
+
+    /// After an integer layer without its own requantization (Gemm, pooling): fold a following
+    /// chain into a `QRequant` node, if there is one.
+    fn requant_after(&mut self, i: usize, onnx_out: &str, v: Value, channels: usize) -> Result<()> {
+        let chain = self.fold_chain(onnx_out, channels)?;
+        if !chain.is_requant() {
+            return Ok(());
+        }
+        let (mul, add) = chain.scalar_affine().map_err(|m| self.err(i, m))?;
+        let requant = chain.requant();
+        self.absorb(&chain);
+        let end = chain.end.clone();
+        let layout = v.layout;
+        self.emit(i, Op::QRequant { mul, add, requant }, vec![v.ir], &end, layout)?;
+        Ok(())
+    }
+
+    fn pool(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let x = self.value(i, &node.inputs[0])?;
+        if x.layout != Layout::Spatial {
+            return Err(self.err(i, "pooling input must be a [1, C, H, W] activation"));
+        }
+        let out = self.single_output(i)?;
+        let op = if node.op_type == "GlobalAveragePool" {
+            Op::GlobalAveragePool
+        } else {
+            if self.attr(i, attrs::int(node, "ceil_mode"))?.unwrap_or(0) != 0 {
+                return Err(self.err(i, "ceil_mode = 1 is not supported"));
+            }
+            if self.attr(i, attrs::pair(node, "dilations", 1))? != [1, 1] {
+                return Err(self.err(i, "dilated pooling is not supported"));
+            }
+            let pool = PoolAttrs {
+                kernel: self.attr(i, attrs::pair(node, "kernel_shape", 0))?,
+                stride: self.attr(i, attrs::pair(node, "strides", 1))?,
+                pads: self.attr(i, attrs::pads(node))?,
+            };
+            if pool.kernel.contains(&0) {
+                return Err(self.err(i, "missing kernel_shape"));
+            }
+            if node.op_type == "MaxPool" {
+                Op::MaxPool(pool)
+            } else {
+                Op::AveragePool { pool, count_include_pad: self.attr(i, attrs::int(node, "count_include_pad"))?.unwrap_or(0) != 0 }
+            }
+        };
+        let v = self.emit(i, op, vec![x.ir], out, Layout::Spatial)?;
+        if self.integer {
+            let c = self.ir_shape(&v)[2];
+            self.requant_after(i, out, v, c)?;
+        }
+        Ok(())
+    }
+
+    /// In integer graphs a `Mul` by a constant is either part of a chain (absorbed earlier) or
+    /// scales one input of an integer Add (absorbed by [`Self::add`]).
+    fn integer_mul(&mut self, i: usize) -> Result<()> {
+        if self.add_input_scale(i).is_some() {
+            return Ok(()); // the Add that reads it folds it
+        }
+        Err(self.err(i, "Mul is neither part of a requantization chain nor the input scaling of an integer Add"))
+    }
+
+    /// If node `i` is `Mul(activation, scalar constant)` feeding only an Add of two activations:
+    /// the activation and the scale.
+    fn add_input_scale(&self, i: usize) -> Option<(String, i64)> {
+        let node = &self.nodes[i];
+        if node.op_type != "Mul" || node.inputs.len() != 2 {
+            return None;
+        }
+        let (act, k) = if self.consts.contains_key(&node.inputs[1]) { (&node.inputs[0], &node.inputs[1]) } else { (&node.inputs[1], &node.inputs[0]) };
+        let c = self.consts.get(k)?;
+        let vals = c.nums.to_f64();
+        if vals.len() != 1 || vals[0].fract() != 0.0 || self.consts.contains_key(act) {
+            return None;
+        }
+        let users = self.consumers.get(node.outputs.first()?)?;
+        let [user] = users.as_slice() else { return None };
+        let add = &self.nodes[*user];
+        let both_activations = add.op_type == "Add" && add.inputs.iter().all(|n| !self.consts.contains_key(n));
+        both_activations.then(|| (act.clone(), vals[0] as i64))
+    }
+
+    fn add(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        if node.inputs.len() != 2 || node.inputs.iter().any(|n| self.consts.contains_key(n)) {
+            return Err(self.err(i, "Add with a constant operand is only supported inside a requantization chain (after an integer layer) or as a conv/linear bias"));
+        }
+        let out = self.single_output(i)?;
+        if !self.integer {
+            let a = self.value(i, &node.inputs[0])?;
+            let b = self.value(i, &node.inputs[1])?;
+            let layout = a.layout;
+            self.emit(i, Op::Add, vec![a.ir, b.ir], out, layout)?;
+            return Ok(());
+        }
+        // Resolve each operand through an optional Mul(activation, scalar).
+        let mut operands = Vec::new();
+        for name in &node.inputs {
+            let producer = self.nodes.iter().position(|n| n.outputs.iter().any(|o| o == name));
+            let (act, mul) = match producer.and_then(|p| self.add_input_scale(p)) {
+                Some((act, k)) => (act, k),
+                None => (name.clone(), 1),
+            };
+            operands.push((self.value(i, &act)?, mul));
+        }
+        let channels = self.ir_shape(&operands[0].0).last().copied().unwrap_or(1);
+        let chain = self.fold_chain(out, channels)?;
+        let (cmul, cadd) = if chain.is_requant() { chain.scalar_affine().map_err(|m| self.err(i, m))? } else { (1, 0) };
+        if cadd != 0 {
+            return Err(self.err(i, "an offset after an integer Add is not supported"));
+        }
+        let requant = if chain.is_requant() { chain.requant() } else { Requant { shift: 0, min: i32::MIN as i64, max: i32::MAX as i64 } };
+        self.absorb(&chain);
+        let end = if chain.is_requant() { chain.end.clone() } else { out.to_string() };
+        let (a, b) = (operands[0].clone(), operands[1].clone());
+        let layout = a.0.layout;
+        self.emit(i, Op::QAdd { mul_a: a.1 * cmul, mul_b: b.1 * cmul, requant }, vec![a.0.ir, b.0.ir], &end, layout)?;
+        Ok(())
+    }
+
+    fn batch_norm(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let x = self.value(i, &node.inputs[0])?;
+        let c = *self.ir_shape(&x).last().unwrap_or(&0);
+        let mut inputs = vec![x.ir.clone()];
+        for k in 1..=4 {
+            let n = self.input_name(i, k).ok_or_else(|| self.err(i, format!("missing input #{k}")))?;
+            let cst = self.constant(i, n)?.clone();
+            if cst.nums.len() != c {
+                return Err(self.err(i, format!("parameter '{n}' has {} values, the input has {c} channels", cst.nums.len())));
+            }
+            inputs.push(self.add_const(n, Tensor::constant_f32("", vec![c], to_f32(&cst.nums))));
+        }
+        let epsilon = self.attr(i, attrs::float(node, "epsilon"))?.unwrap_or(1e-5);
+        let out = self.single_output(i)?;
+        self.emit(i, Op::BatchNormalization { epsilon }, inputs, out, x.layout)?;
+        Ok(())
+    }
+
+    fn elementwise(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let mut x = self.value(i, &node.inputs[0])?;
+        let out = self.single_output(i)?;
+        let is_int = self.graph.tensors.get(&x.ir).is_some_and(|t| !t.dtype.is_float());
+        let op = match node.op_type.as_str() {
+            "Relu" => Op::Relu,
+            "Sigmoid" => Op::Sigmoid,
+            "Softmax" | "LogSoftmax" => {
+                let rank = self.onnx_dims(&x).len() as i64;
+                let default = if self.opset >= 13 { -1 } else { 1 };
+                let axis = self.attr(i, attrs::int(node, "axis"))?.unwrap_or(default);
+                if axis != -1 && axis != rank - 1 {
+                    return Err(self.err(i, format!("axis {axis} is not supported (only the last axis)")));
+                }
+                if node.op_type == "Softmax" { Op::Softmax } else { Op::LogSoftmax }
+            }
+            _ => {
+                let (min, max) = self.clip_bounds(i)?;
+                Op::Clip { min: min as f32, max: max as f32 }
+            }
+        };
+        if is_int {
+            if !matches!(op, Op::Sigmoid | Op::Softmax | Op::LogSoftmax) {
+                return Err(self.err(i, "on an integer tensor this op must be part of a requantization chain (Mul/Add → Div → Clip)"));
+            }
+            x = self.dequantize(i, x)?;
+        }
+        self.emit(i, op, vec![x.ir], out, x.layout)?;
+        Ok(())
+    }
+
+    /// Clip bounds from attributes (opset < 11) or inputs.
+    fn clip_bounds(&self, i: usize) -> Result<(f64, f64)> {
+        let node = &self.nodes[i];
+        if self.opset < 11 {
+            let min = self.attr(i, attrs::float(node, "min"))?.map_or(f64::NEG_INFINITY, |v| v as f64);
+            let max = self.attr(i, attrs::float(node, "max"))?.map_or(f64::INFINITY, |v| v as f64);
+            return Ok((min, max));
+        }
+        let bound = |k: usize, default: f64| -> Result<f64> {
+            match self.input_name(i, k) {
+                None => Ok(default),
+                Some(n) => self.constant(i, n)?.nums.to_f64().first().copied().ok_or_else(|| self.err(i, format!("clip bound '{n}' is empty"))),
+            }
+        };
+        Ok((bound(1, f64::NEG_INFINITY)?, bound(2, f64::INFINITY)?))
+    }
+
+    /// Inserts the Dequantize node between the integer network and float post-processing.
+    fn dequantize(&mut self, i: usize, x: Value) -> Result<Value> {
+        if self.dequantized {
+            return Err(self.err(i, "a second switch from integer to float values is not supported"));
+        }
+        self.dequantized = true;
+        let d = self.opts.dequant.clone().unwrap_or(Dequant { scale: vec![1.0], offset: vec![0.0] });
+        let name = self.graph.fresh_name(&format!("{}_dequantized", x.ir));
+        let layout = x.layout;
+        let node = Node { name: format!("dequantize_{}", x.ir), op: Op::Dequantize { scale: d.scale, offset: d.offset }, inputs: vec![x.ir], outputs: vec![name.clone()] };
+        let inferred = frontnet_ir::shape::infer_node(&self.graph, &node).map_err(|e| self.err(i, e.to_string()))?;
+        let (dtype, shape) = inferred.into_iter().next().ok_or_else(|| self.err(i, "no output inferred"))?;
+        self.graph.add_tensor(Tensor::activation(&name, dtype, shape));
+        self.graph.nodes.push(node);
+        Ok(Value { ir: name, layout })
+    }
+
+    fn flatten(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let x = self.value(i, &node.inputs[0])?;
+        let out = self.single_output(i)?;
+        let dims = self.onnx_dims(&x);
+        if node.op_type == "Flatten" {
+            let axis = self.attr(i, attrs::int(node, "axis"))?.unwrap_or(1);
+            if axis != 1 {
+                return Err(self.err(i, format!("axis {axis} is not supported (only 1: keep the batch)")));
+            }
+        } else {
+            let shape_name = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing shape input"))?;
+            let target = self.constant(i, shape_name)?.nums.to_f64();
+            let n: usize = dims.iter().product();
+            let ok = matches!(target.as_slice(), [b, r] if (*b == 1.0 || *b == 0.0) && (*r == -1.0 || *r == n as f64))
+                || matches!(target.as_slice(), [r] if *r == -1.0 || *r == n as f64);
+            if !ok {
+                return Err(self.err(i, format!("Reshape to {target:?} is not supported: only flattening to [1, -1] / [1, {n}]")));
+            }
+        }
+        let layout = match (x.layout, dims.as_slice()) {
+            (Layout::Spatial, &[_, c, h, w]) if h * w > 1 && c > 1 => Layout::FlatChw { c, h, w },
+            _ => Layout::Vector,
+        };
+        self.emit(i, Op::Flatten, vec![x.ir], out, layout)?;
+        Ok(())
+    }
+
+    fn pad(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let x = self.value(i, &node.inputs[0])?;
+        let mode = self.attr(i, attrs::string(node, "mode"))?.unwrap_or_else(|| "constant".into());
+        if mode != "constant" {
+            return Err(self.err(i, format!("pad mode '{mode}' is not supported (constant only)")));
+        }
+        let (pads, value) = if self.opset < 11 {
+            let pads = self.attr(i, attrs::ints(node, "pads"))?.ok_or_else(|| self.err(i, "missing pads"))?;
+            (pads, self.attr(i, attrs::float(node, "value"))?.unwrap_or(0.0) as f64)
+        } else {
+            let p = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing pads input"))?;
+            let pads: Vec<i64> = self.constant(i, p)?.nums.to_f64().iter().map(|&v| v as i64).collect();
+            let value = match self.input_name(i, 2) {
+                Some(v) => self.constant(i, v)?.nums.to_f64().first().copied().unwrap_or(0.0),
+                None => 0.0,
+            };
+            (pads, value)
+        };
+        // 4-D pads: [n_b, c_b, h_b, w_b, n_e, c_e, h_e, w_e].
+        let &[nb, cb, hb, wb, ne, ce, he, we] = pads.as_slice() else {
+            return Err(self.err(i, format!("pads {pads:?}: expected 8 values for a [1, C, H, W] tensor")));
+        };
+        if nb != 0 || cb != 0 || ne != 0 || ce != 0 || [hb, wb, he, we].iter().any(|&p| p < 0) {
+            return Err(self.err(i, format!("pads {pads:?}: only non-negative spatial padding is supported")));
+        }
+        let out = self.single_output(i)?;
+        let op = Op::Pad { pads: [hb as usize, wb as usize, he as usize, we as usize], value: value as f32 };
+        self.emit(i, op, vec![x.ir], out, Layout::Spatial)?;
+        Ok(())
+    }
+
+    fn gather_activation(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let x = self.value(i, &node.inputs[0])?;
+        let idx = self.constant(i, node.inputs.get(1).map_or("", String::as_str))?.nums.to_f64();
+        let axis = self.attr(i, attrs::int(node, "axis"))?.unwrap_or(0);
+        if x.layout != Layout::Vector || axis != 1 || idx.len() != 1 {
+            return Err(self.err(i, "Gather on an activation is only supported to split a [1, N] output into its elements"));
+        }
+        self.picks.insert(self.single_output(i)?.to_string(), (node.inputs[0].clone(), idx[0] as usize));
+        Ok(())
+    }
+
+    fn graph_outputs(&mut self, outputs: &[String]) -> Result<()> {
+        let mut result = Vec::new();
+        let mut split: Option<(String, Vec<usize>)> = None;
+        for o in outputs {
+            if let Some(v) = self.values.get(o) {
+                result.push(v.clone());
+            } else if let Some((src, k)) = self.picks.get(o) {
+                let entry = split.get_or_insert_with(|| (src.clone(), Vec::new()));
+                if &entry.0 != src {
+                    return Err(CompileError::Onnx(format!("outputs split different tensors ('{}' and '{src}'): not supported", entry.0)));
+                }
+                entry.1.push(*k);
+            } else {
+                return Err(CompileError::Onnx(format!("graph output '{o}' is not computed by any supported node")));
+            }
+        }
+        if let Some((src, idx)) = split {
+            let v = self.values.get(&src).cloned().ok_or_else(|| CompileError::Onnx(format!("split source '{src}' is not an activation")))?;
+            let n: usize = self.ir_shape(&v).iter().product();
+            if !result.is_empty() || idx != (0..n).collect::<Vec<_>>() {
+                return Err(CompileError::Onnx(format!("outputs pick elements {idx:?} of '{src}': only a full split in order is supported")));
+            }
+            result.push(v);
+        }
+        for mut v in result {
+            let is_int = self.graph.tensors.get(&v.ir).is_some_and(|t| !t.dtype.is_float());
+            if is_int && !self.dequantized {
+                let last = self.nodes.len() - 1;
+                v = self.dequantize(last, v)?;
+            }
+            self.graph.outputs.push(v.ir);
+        }
+        Ok(())
+    }
+
+    fn finish(mut self, producer: &str) -> Result<Graph> {
+        let g = &mut self.graph;
+        g.metadata.insert("importer".into(), if self.integer { "onnx (NEMO integer-deployable)" } else { "onnx (float)" }.into());
+        g.metadata.insert("onnx_producer".into(), producer.into());
+        g.metadata.insert("onnx_opset".into(), self.opset.to_string());
+        if self.integer && self.opts.dequant.is_none() {
+            self.notes.push("no dequantization given (--dequant): the float output equals the integer output".into());
+        }
+        if !self.notes.is_empty() {
+            g.metadata.insert("import_notes".into(), self.notes.join("; "));
+        }
+        crate::passes::fold_pad::run(g)?;
+        g.remove_unused_tensors();
+        frontnet_ir::validate::validate(g)?;
+        Ok(self.graph)
+    }
+}
+
+fn to_f32(n: &Numbers) -> Vec<f32> {
+    n.to_f64().iter().map(|&v| v as f32).collect()
+}
+
+fn numbers_like(template: &Numbers, values: Vec<f64>) -> Numbers {
+    match template {
+        Numbers::Int(_) => Numbers::Int(values.iter().map(|&v| v as i64).collect()),
+        Numbers::Float(_) => Numbers::Float(values),
+    }
+}
+
+/// Integer values of a tensor that holds integers (as NEMO's float tensors do).
+fn integers(n: &Numbers) -> std::result::Result<Vec<i64>, String> {
+    match n {
+        Numbers::Int(v) => Ok(v.clone()),
+        Numbers::Float(v) => v
+            .iter()
+            .enumerate()
+            .map(|(k, &x)| {
+                if x.fract() == 0.0 && x.abs() < 9.0e15 {
+                    Ok(x as i64)
+                } else {
+                    Err(format!("element {k} = {x} is not an integer (expected integer values in an integer-deployable graph)"))
+                }
+            })
+            .collect(),
+    }
+}

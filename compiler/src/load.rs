@@ -1,0 +1,72 @@
+//! Loading a model from any supported file: model.json, ONNX, or a DORY weight bundle manifest.
+
+use std::path::Path;
+
+use frontnet_ir::Graph;
+
+use crate::error::{CompileError, Result};
+use crate::import::dequant::parse_output_dequant;
+use crate::import::dory_bundle::import_dory_bundle;
+use crate::import::onnx::{OnnxOptions, import_onnx};
+
+/// Import settings that the CLI exposes as flags.
+#[derive(Clone, Debug, Default)]
+pub struct ImportOptions {
+    /// QExport `output_dequant.txt` giving the output's scale and offset.
+    pub dequant_file: Option<std::path::PathBuf>,
+    /// NEMO's intent for the final Gemm bias (see `OnnxOptions::drop_final_gemm_bias`).
+    pub nemo_fc_bias: bool,
+}
+
+fn read(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| CompileError::file(path.display(), format!("cannot read: {e}")))
+}
+
+/// The model's name: the file name without its extensions.
+pub fn model_name(path: &Path) -> String {
+    let file = path.file_name().and_then(|f| f.to_str()).unwrap_or("model");
+    let stem = file.split('.').next().unwrap_or(file);
+    if stem == "model" || stem == "manifest" {
+        // examples/frontnet-160x32/model.json → frontnet-160x32
+        if let Some(dir) = path.parent().and_then(|p| p.file_name()).and_then(|f| f.to_str()) {
+            return dir.to_string();
+        }
+    }
+    stem.to_string()
+}
+
+pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
+    let bytes = read(path)?;
+    let name = model_name(path);
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    match ext.as_str() {
+        "onnx" => {
+            let dequant = match &opts.dequant_file {
+                Some(f) => {
+                    let text = String::from_utf8_lossy(&read(f)?).into_owned();
+                    Some(parse_output_dequant(&text, &f.display().to_string())?)
+                }
+                None => None,
+            };
+            if opts.nemo_fc_bias && dequant.is_none() {
+                return Err(CompileError::file(path.display(), "--nemo-fc-bias needs --dequant FILE (the float bias lives there)"));
+            }
+            let onnx_opts = OnnxOptions { dequant, drop_final_gemm_bias: opts.nemo_fc_bias };
+            import_onnx(&bytes, &name, &onnx_opts).map_err(|e| CompileError::file(path.display(), e.to_string()))
+        }
+        "json" => {
+            let text = String::from_utf8(bytes).map_err(|_| CompileError::file(path.display(), "is not UTF-8 text"))?;
+            if frontnet_ir::json::looks_like_model_json(&text) {
+                return frontnet_ir::json::from_json(&text).map_err(|e| CompileError::file(path.display(), e.to_string()));
+            }
+            if text.contains("\"layers\"") && text.contains("\"layouts\"") {
+                return import_dory_bundle(path, &text);
+            }
+            Err(CompileError::file(
+                path.display(),
+                format!("is neither a model.json (no \"format\": \"{}\") nor a DORY bundle manifest", frontnet_ir::json::FORMAT_ID),
+            ))
+        }
+        _ => Err(CompileError::file(path.display(), format!("unknown model format '.{ext}': expected .onnx, model.json or a DORY manifest.json"))),
+    }
+}

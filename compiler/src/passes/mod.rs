@@ -1,0 +1,3 @@
+//! Graph-to-graph passes, one per file.
+
+pub mod fold_pad;
