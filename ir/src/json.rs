@@ -139,9 +139,41 @@ pub fn to_json(graph: &Graph) -> Result<String> {
             })
             .collect(),
     };
-    let mut text = serde_json::to_string_pretty(&file).map_err(|e| IrError::Json(e.to_string()))?;
-    text.push('\n');
-    Ok(text)
+    render(&file)
+}
+
+/// Pretty layout with one tensor or node per line: readable, diff-friendly, and far smaller
+/// than serde_json's one-number-per-line pretty printing.
+fn render(file: &ModelFile) -> Result<String> {
+    let compact = |v: &dyn erased::Ser| v.to_compact();
+    let mut out = String::from("{\n");
+    out.push_str(&format!("  \"format\": {},\n", compact(&file.format)?));
+    out.push_str(&format!("  \"version\": {},\n", file.version));
+    out.push_str(&format!("  \"name\": {},\n", compact(&file.name)?));
+    out.push_str(&format!("  \"metadata\": {},\n", compact(&file.metadata)?));
+    out.push_str(&format!("  \"inputs\": {},\n", compact(&file.inputs)?));
+    out.push_str(&format!("  \"outputs\": {},\n", compact(&file.outputs)?));
+    let list = |items: Vec<String>| format!("[\n    {}\n  ]", items.join(",\n    "));
+    let tensors = file.tensors.iter().map(|t| compact(t)).collect::<Result<Vec<_>>>()?;
+    let nodes = file.nodes.iter().map(|n| compact(n)).collect::<Result<Vec<_>>>()?;
+    out.push_str(&format!("  \"tensors\": {},\n", list(tensors)));
+    out.push_str(&format!("  \"nodes\": {}\n}}\n", list(nodes)));
+    Ok(out)
+}
+
+mod erased {
+    use crate::error::{IrError, Result};
+
+    /// Object-safe "serialise compactly".
+    pub trait Ser {
+        fn to_compact(&self) -> Result<String>;
+    }
+
+    impl<T: serde::Serialize> Ser for T {
+        fn to_compact(&self) -> Result<String> {
+            serde_json::to_string(self).map_err(|e| IrError::Json(e.to_string()))
+        }
+    }
 }
 
 /// True when `text` looks like a model.json (has the format key), without parsing all of it.

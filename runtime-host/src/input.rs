@@ -30,13 +30,13 @@ pub fn load_input(path: &Path, tensor: &Tensor) -> Result<Activation> {
             )));
         }
     };
-    if let Some(dims) = hwc {
-        if dims != tensor.shape {
-            return Err(err(format!(
-                "is {dims:?} (H, W, C), the model's input '{}' expects {:?}",
-                tensor.name, tensor.shape
-            )));
-        }
+    if let Some(dims) = hwc
+        && dims != tensor.shape
+    {
+        return Err(err(format!(
+            "is {dims:?} (H, W, C), the model's input '{}' expects {:?}",
+            tensor.name, tensor.shape
+        )));
     }
     if values.len() != tensor.elements() {
         return Err(err(format!(

@@ -10,7 +10,15 @@ pub fn parse_output_dequant(text: &str, path: &str) -> Result<Dequant> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let bad = || CompileError::file(path, format!("line {}: expected 'NAME = INT_NAME * SCALE + OFFSET', found '{line}'", no + 1));
+        let bad = || {
+            CompileError::file(
+                path,
+                format!(
+                    "line {}: expected 'NAME = INT_NAME * SCALE + OFFSET', found '{line}'",
+                    no + 1
+                ),
+            )
+        };
         let rhs = line.split_once('=').ok_or_else(bad)?.1;
         let (_, rest) = rhs.split_once('*').ok_or_else(bad)?;
         let (scale, offset) = match rest.split_once('+') {
@@ -20,7 +28,13 @@ pub fn parse_output_dequant(text: &str, path: &str) -> Result<Dequant> {
                 None => (rest, "0".to_string()),
             },
         };
-        let num = |s: &str| s.trim().parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(bad);
+        let num = |s: &str| {
+            s.trim()
+                .parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(bad)
+        };
         d.scale.push(num(scale)?);
         d.offset.push(num(&offset)?);
     }
@@ -36,7 +50,11 @@ mod tests {
 
     #[test]
     fn parses_qexport_lines() {
-        let d = parse_output_dequant("FLOAT_X   = INT_X   * 2.46902e-05 + 1.02329e+00\nFLOAT_Y = INT_Y * 2e-05 + -3e-01\n", "f").unwrap();
+        let d = parse_output_dequant(
+            "FLOAT_X   = INT_X   * 2.46902e-05 + 1.02329e+00\nFLOAT_Y = INT_Y * 2e-05 + -3e-01\n",
+            "f",
+        )
+        .unwrap();
         assert_eq!(d.scale, vec![2.46902e-05, 2e-05]);
         assert_eq!(d.offset, vec![1.02329, -0.3]);
     }

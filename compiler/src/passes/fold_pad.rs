@@ -14,12 +14,16 @@ pub fn run(graph: &mut Graph) -> Result<()> {
         let consumers = graph.consumers();
         let mut fold = None;
         for (pi, pad) in graph.nodes.iter().enumerate() {
-            let Op::Pad { pads, value } = &pad.op else { continue };
+            let Op::Pad { pads, value } = &pad.op else {
+                continue;
+            };
             let out = &pad.outputs[0];
             if graph.outputs.contains(out) || *value != 0.0 {
                 continue;
             }
-            let Some(&[ri]) = consumers.get(out.as_str()).map(Vec::as_slice) else { continue };
+            let Some(&[ri]) = consumers.get(out.as_str()).map(Vec::as_slice) else {
+                continue;
+            };
             let reader = &graph.nodes[ri];
             if reader.inputs.first() != Some(out) {
                 continue;
@@ -36,14 +40,19 @@ pub fn run(graph: &mut Graph) -> Result<()> {
                 break;
             }
         }
-        let Some((pi, ri, pads)) = fold else { return Ok(()) };
+        let Some((pi, ri, pads)) = fold else {
+            return Ok(());
+        };
         let source = graph.nodes[pi].inputs[0].clone();
         let reader = &mut graph.nodes[ri];
         let add = |p: &mut [usize; 4]| p.iter_mut().zip(pads).for_each(|(a, b)| *a += b);
         match &mut reader.op {
             Op::Conv(a) | Op::QConv { conv: a, .. } => add(&mut a.pads),
             Op::MaxPool(p) => add(&mut p.pads),
-            Op::AveragePool { pool, count_include_pad } => {
+            Op::AveragePool {
+                pool,
+                count_include_pad,
+            } => {
                 add(&mut pool.pads);
                 *count_include_pad = true;
             }
