@@ -5,7 +5,7 @@
 //! `Mul` and `Add` before the `Div` compose into one affine map `v·mul + add` (exact in
 //! integers), the `Div` becomes an arithmetic shift by `round(log2 D)` (DORY's rule), `Cast`
 //! and `Floor` are the integer semantics of that shift, and `Clip` (or `Relu`) closes the chain.
-//! A chain only counts if it reaches a `Div` or a `Clip`; anything after its last closing op is
+//! A chain ends at its last `Div`, `Cast`, `Floor` or `Clip`; anything after its last closing op is
 //! left for the next layer (e.g. the `Mul` that scales an input of an integer `Add`).
 
 use frontnet_ir::Requant;
@@ -29,6 +29,11 @@ pub(super) struct Chain {
 impl Chain {
     pub fn is_requant(&self) -> bool {
         !self.nodes.is_empty()
+    }
+
+    /// Only Cast/Floor: the integer values pass unchanged.
+    pub fn is_identity(&self) -> bool {
+        self.mul == [1] && self.add == [0] && self.shift.is_none() && self.clip.is_none()
     }
 
     pub fn requant(&self) -> Requant {
@@ -189,7 +194,8 @@ impl Importer<'_> {
                         }
                     }
                 }
-                "Cast" | "Floor" => closes = chain.shift.is_some(),
+                // Idempotent on integers: a chain may end here.
+                "Cast" | "Floor" => closes = true,
                 "Clip" | "Relu" => {
                     let (lo, hi) = if op == "Relu" {
                         (0.0, i32::MAX as f64)

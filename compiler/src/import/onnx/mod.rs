@@ -843,6 +843,11 @@ impl<'m> Importer<'m> {
         if !chain.is_requant() {
             return Ok(());
         }
+        if chain.is_identity() {
+            self.absorb(&chain);
+            self.values.insert(chain.end.clone(), v);
+            return Ok(());
+        }
         let (mul, add) = chain.scalar_affine().map_err(|m| self.err(i, m))?;
         let requant = chain.requant();
         self.absorb(&chain);

@@ -1,0 +1,161 @@
+#!/usr/bin/env python3
+"""Builds the synthetic ONNX fixtures of tests/fixtures/synthetic and their expected outputs.
+
+DORY's op set beyond what Frontnet uses (depthwise and pointwise conv, Pad, average pooling,
+global average pooling, residual Add, Gemm without transB, MatMul, old-PyTorch flatten
+subgraphs, trailing Softmax/LogSoftmax/Sigmoid) in float graphs and in NEMO-style integer
+graphs. The expected outputs come from onnxruntime, an oracle independent of this project.
+
+Run once by a developer (needs `pip install onnx onnxruntime numpy`); the outputs are committed,
+so the tests need no Python:  python3 scripts/make_synthetic_fixtures.py
+"""
+import json
+import os
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+from onnx import TensorProto, helper, numpy_helper
+
+OUT = os.path.join(os.path.dirname(__file__), "..", "tests", "fixtures", "synthetic")
+rng = np.random.default_rng(20261212)
+
+
+class G:
+    def __init__(self):
+        self.nodes, self.inits, self.n = [], [], 0
+
+    def name(self, base):
+        self.n += 1
+        return f"{base}_{self.n}"
+
+    def const(self, arr, base="c"):
+        n = self.name(base)
+        self.inits.append(numpy_helper.from_array(np.asarray(arr), n))
+        return n
+
+    def op(self, op_type, inputs, **attrs):
+        out = self.name(op_type.lower())
+        self.nodes.append(helper.make_node(op_type, inputs, [out], name=f"/{out}", **attrs))
+        return out
+
+    def save(self, fname, x_shape, out, out_shape, opset, x):
+        graph = helper.make_graph(
+            self.nodes, fname, [helper.make_tensor_value_info("x", TensorProto.FLOAT, x_shape)],
+            [helper.make_tensor_value_info(out, TensorProto.FLOAT, out_shape)], self.inits)
+        model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)], producer_name="fixtures")
+        model.ir_version = 7 if opset >= 13 else 4
+        onnx.checker.check_model(model)
+        path = os.path.join(OUT, fname + ".onnx")
+        onnx.save(model, path)
+        y = ort.InferenceSession(path, providers=["CPUExecutionProvider"]).run(None, {"x": x})[0]
+        np.save(os.path.join(OUT, fname + ".input.npy"), x)
+        with open(os.path.join(OUT, fname + ".expected.json"), "w") as f:
+            json.dump({"source": "onnxruntime " + ort.__version__, "output": [float(v) for v in y.flatten()]}, f, indent=1)
+        print(fname, y.flatten()[:6])
+
+
+def float_ops(opset):
+    g = G()
+    x = rng.uniform(0, 1, (1, 4, 9, 9)).astype(np.float32)
+    if opset >= 11:
+        p = g.op("Pad", ["x", g.const(np.array([0, 0, 1, 1, 0, 0, 1, 1], np.int64))], mode="constant")
+    else:
+        p = g.op("Pad", ["x"], pads=[0, 0, 1, 1, 0, 0, 1, 1], mode="constant", value=0.0)
+    dw = g.op("Conv", [p, g.const(rng.normal(0, 0.5, (4, 1, 3, 3)).astype(np.float32)), g.const(rng.normal(0, 0.1, 4).astype(np.float32))],
+              kernel_shape=[3, 3], group=4, strides=[1, 1], pads=[0, 0, 0, 0])
+    r = g.op("Relu", [dw])
+    pw = g.op("Conv", [r, g.const(rng.normal(0, 0.5, (8, 4, 1, 1)).astype(np.float32))], kernel_shape=[1, 1])
+    bn = g.op("BatchNormalization", [pw] + [g.const(v.astype(np.float32)) for v in
+              (rng.uniform(0.5, 1.5, 8), rng.normal(0, 0.1, 8), rng.normal(0, 0.1, 8), rng.uniform(0.5, 2, 8))], epsilon=1e-5)
+    if opset >= 11:
+        c = g.op("Clip", [bn, g.const(np.array(0, np.float32)), g.const(np.array(6, np.float32))])
+    else:
+        c = g.op("Clip", [bn], min=0.0, max=6.0)
+    ap = g.op("AveragePool", [c], kernel_shape=[3, 3], strides=[2, 2], pads=[1, 1, 1, 1], count_include_pad=0)
+    br = g.op("Conv", [ap, g.const(rng.normal(0, 0.3, (8, 8, 3, 3)).astype(np.float32))], kernel_shape=[3, 3], pads=[1, 1, 1, 1])
+    s = g.op("Add", [ap, br])
+    mp = g.op("MaxPool", [s], kernel_shape=[2, 2], strides=[1, 1])
+    gap = g.op("GlobalAveragePool", [mp])
+    d = g.op("Dropout", [gap]) if opset >= 13 else gap
+    f = g.op("Flatten", [d], axis=1)
+    fc = g.op("Gemm", [f, g.const(rng.normal(0, 0.5, (8, 5)).astype(np.float32)), g.const(rng.normal(0, 0.1, 5).astype(np.float32))], transB=0)
+    mm = g.op("MatMul", [fc, g.const(rng.normal(0, 0.5, (5, 3)).astype(np.float32))])
+    out = g.op("Softmax", [mm], axis=1)
+    g.save(f"float_ops_opset{opset}", [1, 4, 9, 9], out, [1, 3], opset, x)
+
+
+def requant(g, x, kappa, lamda, m, d):
+    """NEMO's chain: Mul(κ) → Add(λ) → Cast → Mul(M) → Div(D) → Cast → Clip(0, 255)."""
+    a = g.op("Mul", [g.const(kappa), x])
+    b = g.op("Add", [a, g.const(lamda)])
+    c = g.op("Cast", [b], to=TensorProto.INT64)
+    e = g.op("Mul", [c, g.const(np.array([m], np.int64))])
+    f = g.op("Div", [e, g.const(np.array([d], np.int64))])
+    h = g.op("Cast", [f], to=TensorProto.FLOAT)
+    return g.op("Clip", [h], min=0.0, max=255.0)
+
+
+def ints(lo, hi, shape):
+    return rng.integers(lo, hi + 1, shape).astype(np.float32)
+
+
+def integer_ops():
+    """Integer-deployable graph as NEMO writes it (opset 9), kept small enough that
+    onnxruntime's float32 arithmetic stays exact (|values| < 2^24)."""
+    g = G()
+    x = ints(0, 255, (1, 3, 8, 8))
+    p = g.op("Pad", ["x"], pads=[0, 0, 1, 1, 0, 0, 1, 1], mode="constant", value=0.0)
+    c0 = g.op("Conv", [p, g.const(ints(-8, 8, (8, 3, 3, 3)))], kernel_shape=[3, 3], strides=[1, 1], pads=[0, 0, 0, 0])
+    y0 = requant(g, c0, ints(1, 6, (1, 8, 1, 1)), ints(-500, 500, (1, 8, 1, 1)), 3, 256)
+    # depthwise 3x3 stride 2, then pointwise; λ added before κ's Mul here (dataflow, not order)
+    c1 = g.op("Conv", [y0, g.const(ints(-8, 8, (8, 1, 3, 3)))], kernel_shape=[3, 3], group=8, strides=[2, 2], pads=[1, 1, 1, 1])
+    y1 = requant(g, c1, ints(1, 4, (1, 8, 1, 1)), ints(-300, 300, (1, 8, 1, 1)), 5, 512)
+    c2 = g.op("Conv", [y1, g.const(ints(-8, 8, (8, 8, 1, 1)))], kernel_shape=[1, 1])
+    y2 = requant(g, c2, ints(1, 4, (1, 8, 1, 1)), ints(-300, 300, (1, 8, 1, 1)), 7, 1024)
+    # residual: y = clip(floor((y1·M1 + y2·M2) / D))
+    m1 = g.op("Mul", [y1, g.const(np.array([3], np.float32))])
+    m2 = g.op("Mul", [y2, g.const(np.array([5], np.float32))])
+    s = g.op("Add", [m1, m2])
+    dv = g.op("Div", [s, g.const(np.array([8], np.float32))])
+    fl = g.op("Floor", [dv])
+    y3 = g.op("Clip", [fl], min=0.0, max=255.0)
+    # average pooling, floored, then requantized
+    ap = g.op("AveragePool", [y3], kernel_shape=[2, 2], strides=[2, 2])
+    apf = g.op("Floor", [ap])
+    am = g.op("Mul", [apf, g.const(np.array([7], np.float32))])
+    ad = g.op("Div", [am, g.const(np.array([4], np.float32))])
+    af = g.op("Floor", [ad])
+    y4 = g.op("Clip", [af], min=0.0, max=255.0)
+    mp = g.op("MaxPool", [y4], kernel_shape=[2, 2], strides=[1, 1], pads=[0, 0, 0, 0])
+    # old PyTorch flatten: Shape → Gather → Unsqueeze → Concat → Reshape
+    sh = g.op("Shape", [mp])
+    g0 = g.op("Gather", [sh, g.const(np.array(0, np.int64))], axis=0)
+    u0 = g.op("Unsqueeze", [g0], axes=[0])
+    cat = g.op("Concat", [u0, g.const(np.array([-1], np.int64))], axis=0)
+    fl2 = g.op("Reshape", [mp, cat])
+    fc = g.op("Gemm", [fl2, g.const(ints(-20, 20, (6, 8))), g.const(ints(-50, 50, (6,)))], transB=1)
+    out = g.op("LogSoftmax", [fc], axis=1)
+    g.save("integer_ops", [1, 3, 8, 8], out, [1, 6], 9, x)
+
+
+def integer_gap():
+    """Integer GlobalAveragePool (floored), an integer MatMul and a trailing Sigmoid."""
+    g = G()
+    x = ints(0, 255, (1, 2, 5, 7))
+    c0 = g.op("Conv", ["x", g.const(ints(-8, 8, (4, 2, 3, 3)))], kernel_shape=[3, 3], pads=[1, 1, 1, 1])
+    y0 = requant(g, c0, ints(1, 5, (1, 4, 1, 1)), ints(-900, 900, (1, 4, 1, 1)), 9, 2048)
+    gp = g.op("GlobalAveragePool", [y0])
+    gf = g.op("Floor", [gp])
+    fl = g.op("Flatten", [gf], axis=1)
+    fc = g.op("MatMul", [fl, g.const(ints(-3, 3, (4, 2)))])
+    out = g.op("Sigmoid", [fc])
+    g.save("integer_gap", [1, 2, 5, 7], out, [1, 2], 9, x)
+
+
+if __name__ == "__main__":
+    os.makedirs(OUT, exist_ok=True)
+    float_ops(13)
+    float_ops(9)
+    integer_ops()
+    integer_gap()
