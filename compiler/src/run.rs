@@ -40,7 +40,7 @@ pub fn run_file(graph: &Graph, input: &Path) -> Result<Trace> {
 
 /// Layers as DORY numbers them: compute nodes up to the integer output (views and host-side
 /// float post-processing excluded for integer graphs).
-fn numbered_layers(
+pub fn numbered_layers(
     graph: &Graph,
     trace: &Trace,
 ) -> Vec<(String, frontnet_runtime_host::Activation)> {
