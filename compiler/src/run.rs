@@ -128,7 +128,10 @@ pub fn render_text(s: &RunSummary) -> String {
     }
     let floats: Vec<String> = s.output.iter().map(|v| format!("{v:.6}")).collect();
     let _ = writeln!(out, "output      [{}]", floats.join(", "));
-    let dequantized = s.output_int.as_ref().is_none_or(|ints| ints.iter().zip(&s.output).any(|(&i, &f)| i as f64 != f));
+    let dequantized = s
+        .output_int
+        .as_ref()
+        .is_none_or(|ints| ints.iter().zip(&s.output).any(|(&i, &f)| i as f64 != f));
     if s.output.len() == 4 && dequantized {
         let p = &s.output;
         let _ = writeln!(

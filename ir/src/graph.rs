@@ -122,12 +122,26 @@ impl Graph {
             }
         }
         if order.len() != self.nodes.len() {
-            let stuck: Vec<&str> = (0..self.nodes.len())
-                .filter(|&i| indegree[i] > 0)
-                .map(|i| self.nodes[i].name.as_str())
-                .collect();
+            // Nodes left are on a cycle or downstream of one; peel off the downstream ones
+            // (those no other left-over node depends on) so the message names the cycle.
+            let mut left: BTreeSet<usize> =
+                (0..self.nodes.len()).filter(|&i| indegree[i] > 0).collect();
+            loop {
+                let downstream: Vec<usize> = left
+                    .iter()
+                    .copied()
+                    .filter(|&i| !dependents[i].iter().any(|d| left.contains(d)))
+                    .collect();
+                if downstream.is_empty() {
+                    break;
+                }
+                for i in downstream {
+                    left.remove(&i);
+                }
+            }
+            let cycle: Vec<&str> = left.iter().map(|&i| self.nodes[i].name.as_str()).collect();
             return Err(IrError::Graph(format!(
-                "the graph has a cycle through nodes {stuck:?}"
+                "the graph has a cycle through nodes {cycle:?}"
             )));
         }
         Ok(order)

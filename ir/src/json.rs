@@ -35,6 +35,21 @@ struct ModelFile {
     nodes: Vec<NodeEntry>,
 }
 
+/// The same file with nodes left unparsed, so a bad node can be named in the error.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFileRaw {
+    format: String,
+    version: u32,
+    name: String,
+    #[serde(default)]
+    metadata: BTreeMap<String, String>,
+    inputs: Vec<String>,
+    outputs: Vec<String>,
+    tensors: Vec<TensorEntry>,
+    nodes: Vec<serde_json::Value>,
+}
+
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct TensorEntry {
@@ -154,8 +169,16 @@ fn render(file: &ModelFile) -> Result<String> {
     out.push_str(&format!("  \"inputs\": {},\n", compact(&file.inputs)?));
     out.push_str(&format!("  \"outputs\": {},\n", compact(&file.outputs)?));
     let list = |items: Vec<String>| format!("[\n    {}\n  ]", items.join(",\n    "));
-    let tensors = file.tensors.iter().map(|t| compact(t)).collect::<Result<Vec<_>>>()?;
-    let nodes = file.nodes.iter().map(|n| compact(n)).collect::<Result<Vec<_>>>()?;
+    let tensors = file
+        .tensors
+        .iter()
+        .map(|t| compact(t))
+        .collect::<Result<Vec<_>>>()?;
+    let nodes = file
+        .nodes
+        .iter()
+        .map(|n| compact(n))
+        .collect::<Result<Vec<_>>>()?;
     out.push_str(&format!("  \"tensors\": {},\n", list(tensors)));
     out.push_str(&format!("  \"nodes\": {}\n}}\n", list(nodes)));
     Ok(out)
@@ -183,7 +206,28 @@ pub fn looks_like_model_json(text: &str) -> bool {
 
 /// Parses and validates model.json text.
 pub fn from_json(text: &str) -> Result<Graph> {
-    let file: ModelFile = serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
+    let raw: ModelFileRaw =
+        serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
+    let mut nodes = Vec::with_capacity(raw.nodes.len());
+    for (i, value) in raw.nodes.into_iter().enumerate() {
+        let label = value
+            .get("name")
+            .and_then(|n| n.as_str())
+            .map_or(format!("node #{i}"), |n| format!("node #{i} '{n}'"));
+        let entry: NodeEntry =
+            serde_json::from_value(value).map_err(|e| IrError::Json(format!("{label}: {e}")))?;
+        nodes.push(entry);
+    }
+    let file = ModelFile {
+        format: raw.format,
+        version: raw.version,
+        name: raw.name,
+        metadata: raw.metadata,
+        inputs: raw.inputs,
+        outputs: raw.outputs,
+        tensors: raw.tensors,
+        nodes,
+    };
     if file.format != FORMAT_ID {
         return Err(IrError::Json(format!(
             "key 'format' is '{}', expected '{FORMAT_ID}'",

@@ -1,0 +1,352 @@
+//! The `frontnet-compile` binary: every bad input gives a clear error naming the place, a
+//! non-zero exit code, and never a panic.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_frontnet-compile"))
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn reference(rel: &str) -> PathBuf {
+    let p = root().join("../shared/reference").join(rel);
+    assert!(
+        p.exists(),
+        "missing reference file {} (needed from ../shared/reference)",
+        p.display()
+    );
+    p
+}
+
+fn fixture(rel: &str) -> PathBuf {
+    let p = root().join("tests/fixtures").join(rel);
+    assert!(p.exists(), "missing fixture {}", p.display());
+    p
+}
+
+/// A scratch directory of this test.
+fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("frontnet-cli-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Runs the report on `model` and expects a failure whose message contains every `needle`.
+fn expect_failure(args: &[&str], needles: &[&str]) {
+    let o = bin().args(args).output().unwrap();
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{args:?} succeeded: {err}");
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{args:?}: exit code {:?} (a panic gives 101): {err}",
+        o.status.code()
+    );
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    for n in needles {
+        assert!(
+            err.contains(n),
+            "{args:?}: error does not mention '{n}': {err}"
+        );
+    }
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).unwrap();
+    p.display().to_string()
+}
+
+fn replace(hay: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
+    assert_eq!(from.len(), to.len());
+    let mut out = hay.to_vec();
+    let mut i = 0;
+    let mut hits = 0;
+    while i + from.len() <= out.len() {
+        if &out[i..i + from.len()] == from {
+            out[i..i + from.len()].copy_from_slice(to);
+            hits += 1;
+            i += from.len();
+        } else {
+            i += 1;
+        }
+    }
+    assert!(hits > 0, "pattern not found");
+    out
+}
+
+#[test]
+fn truncated_and_garbage_onnx() {
+    let dir = scratch("onnx");
+    let good = std::fs::read(reference("pulp-frontnet/frontnet-160x16.float.onnx")).unwrap();
+    for cut in [7, 100, good.len() / 2, good.len() - 3] {
+        let f = write(&dir, &format!("cut{cut}.onnx"), &good[..cut]);
+        expect_failure(&[&f], &[&f]);
+    }
+    let f = write(
+        &dir,
+        "garbage.onnx",
+        b"\xff\xff\xff\xff this is not protobuf",
+    );
+    expect_failure(&[&f], &["garbage.onnx", "ONNX"]);
+    let f = write(&dir, "empty.onnx", b"");
+    expect_failure(&[&f], &["empty.onnx", "no graph"]);
+}
+
+#[test]
+fn unknown_onnx_op_is_named() {
+    let dir = scratch("unknown-op");
+    let good = std::fs::read(reference("pulp-frontnet/frontnet-160x16.float.onnx")).unwrap();
+    let f = write(&dir, "relx.onnx", &replace(&good, b"Relu", b"Relx"));
+    expect_failure(&[&f], &["Relx", "not supported", "/relu1/Relx"]);
+}
+
+#[test]
+fn missing_initializer_is_named() {
+    let dir = scratch("missing-init");
+    let good = std::fs::read(reference("pulp-frontnet/frontnet-160x16.float.onnx")).unwrap();
+    // Rename the initializer (TensorProto.name, field 8) but not the Gemm's input.
+    let f = write(
+        &dir,
+        "nobias.onnx",
+        &replace(&good, b"\x42\x07fc.bias", b"\x42\x07fc.bix_"),
+    );
+    expect_failure(&[&f], &["/fc/Gemm", "fc.bias", "missing"]);
+}
+
+#[test]
+fn nemo_chain_that_is_not_understood_names_the_node() {
+    let dir = scratch("bad-chain");
+    let good = std::fs::read(reference("pulp-frontnet/frontnet-80x32.nemo-id.onnx")).unwrap();
+    // Turn every Clip into a Sqrt (same length as "Clip" needs 4 bytes: use "Ceil").
+    let f = write(&dir, "ceil.onnx", &replace(&good, b"Clip", b"Ceil"));
+    expect_failure(&[&f], &["Ceil", "not supported"]);
+}
+
+fn model_json(dir: &Path) -> (String, serde_json::Value) {
+    let out = dir.join("model.json");
+    let o = bin()
+        .args([
+            "import",
+            fixture("synthetic/float_ops_opset13.onnx")
+                .to_str()
+                .unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    (text, v)
+}
+
+#[test]
+fn truncated_and_garbage_json() {
+    let dir = scratch("json");
+    let (text, _) = model_json(&dir);
+    let f = write(&dir, "cut.json", &text.as_bytes()[..text.len() / 2]);
+    expect_failure(&[&f], &["cut.json", "model.json"]);
+    let f = write(&dir, "garbage.json", b"{ not json");
+    expect_failure(&[&f], &["garbage.json"]);
+    let f = write(&dir, "other.json", b"{\"hello\": 1}");
+    expect_failure(&[&f], &["other.json", "neither a model.json"]);
+}
+
+fn mutate(dir: &Path, name: &str, f: impl FnOnce(&mut serde_json::Value)) -> String {
+    let (_, mut v) = model_json(dir);
+    f(&mut v);
+    write(dir, name, serde_json::to_string(&v).unwrap().as_bytes())
+}
+
+#[test]
+fn unknown_op_in_model_json_is_named() {
+    let dir = scratch("json-op");
+    let f = mutate(&dir, "op.json", |v| {
+        v["nodes"][2]["op"] = "Frobnicate".into()
+    });
+    expect_failure(&[&f], &["node #2", "Frobnicate"]);
+}
+
+#[test]
+fn inconsistent_shape_is_named() {
+    let dir = scratch("json-shape");
+    let f = mutate(&dir, "shape.json", |v| {
+        let out = v["nodes"][1]["outputs"][0].clone();
+        for t in v["tensors"].as_array_mut().unwrap() {
+            if t["name"] == out {
+                t["shape"] = serde_json::json!([3, 3, 3]);
+            }
+        }
+    });
+    expect_failure(&[&f], &["declared", "[3, 3, 3]"]);
+}
+
+#[test]
+fn cycle_is_reported() {
+    let dir = scratch("json-cycle");
+    let f = mutate(&dir, "cycle.json", |v| {
+        // Feed the second node from the third node's output: 1 → 2 → 1.
+        let later = v["nodes"][2]["outputs"][0].clone();
+        v["nodes"][1]["inputs"][0] = later;
+    });
+    expect_failure(&[&f], &["cycle"]);
+}
+
+#[test]
+fn nan_weights_are_named() {
+    let dir = scratch("json-nan");
+    let f = mutate(&dir, "nan.json", |v| {
+        for t in v["tensors"].as_array_mut().unwrap() {
+            if t["dtype"] == "f32"
+                && t["shape"] == serde_json::json!([4])
+                && t.get("data").is_some()
+            {
+                t["data"] = "AADAfwAAgD8AAIA/AACAPw==".into(); // NaN, 1, 1, 1
+                break;
+            }
+        }
+    });
+    expect_failure(&[&f], &["element 0 is NaN"]);
+}
+
+#[test]
+fn bad_inputs_to_run() {
+    let model = reference("pulp-frontnet/frontnet-80x32.nemo-id.onnx");
+    let m = model.to_str().unwrap();
+    let wrong_size = reference("pulp-frontnet/images/sample-87.160x96.pgm");
+    expect_failure(
+        &["run", m, "--input", wrong_size.to_str().unwrap()],
+        &["sample-87.160x96.pgm", "[96, 160, 1]", "[48, 80, 1]"],
+    );
+    let dir = scratch("run-input");
+    let f = write(&dir, "short.bin", &[0u8; 100]);
+    expect_failure(&["run", m, "--input", &f], &["short.bin", "100 values"]);
+    let f = write(&dir, "bad.pgm", b"P2\n1 1\n255\n0\n");
+    expect_failure(&["run", m, "--input", &f], &["bad.pgm", "P5"]);
+    let f = write(&dir, "x.png", b"");
+    expect_failure(
+        &["run", m, "--input", &f],
+        &["x.png", "unknown input format"],
+    );
+    expect_failure(
+        &["run", m, "--input", "/nonexistent/in.pgm"],
+        &["/nonexistent/in.pgm", "cannot read"],
+    );
+}
+
+#[test]
+fn report_and_run_succeed_with_the_public_json_contract() {
+    let model = reference("pulp-frontnet/frontnet-160x32.nemo-id.onnx");
+    let dequant = reference("pulp-frontnet/nemo-id/160x32/output_dequant.txt");
+    let o = bin()
+        .args([
+            model.to_str().unwrap(),
+            "--target",
+            "gap8",
+            "--format",
+            "json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["totals"]["macs"], 14_138_880);
+    assert_eq!(r["target"], "gap8");
+    let dir = scratch("run-ok");
+    let img = reference("pulp-frontnet/images/sample-87.160x96.pgm");
+    let o = bin()
+        .args([
+            "run",
+            model.to_str().unwrap(),
+            "--input",
+            img.to_str().unwrap(),
+            "--format",
+            "json",
+            "--dequant",
+        ])
+        .arg(&dequant)
+        .arg("--nemo-fc-bias")
+        .arg("--dump-dir")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["model"], "frontnet-160x32");
+    assert_eq!(
+        j["output_int"],
+        serde_json::json!([-2092, -4684, 2240, -1935])
+    );
+    assert!((j["output"][0].as_f64().unwrap() - 0.9716342).abs() < 1e-5);
+    assert_eq!(j["layers"].as_array().unwrap().len(), 9);
+    assert_eq!(j["layers"][0]["shape"], serde_json::json!([48, 80, 32]));
+    assert_eq!(j["layers"][0]["byte_sum"], 135151);
+    let dumped = std::fs::read_to_string(dir.join("out_layer0.txt")).unwrap();
+    let golden = std::fs::read_to_string(reference(
+        "pulp-frontnet/nemo-id/160x32/golden-sample-87/out_layer0.txt",
+    ))
+    .unwrap();
+    let body = |s: &str| s.lines().skip(1).map(str::to_string).collect::<Vec<_>>();
+    assert_eq!(
+        body(&dumped),
+        body(&golden),
+        "dump values differ from NEMO's golden file"
+    );
+    assert!(dumped.starts_with("# layer0_QConv (shape [48, 80, 32]),"));
+    let o = bin()
+        .args([
+            "run",
+            model.to_str().unwrap(),
+            "--input",
+            img.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("output_int  [-2091, -4684, 2240, -1935]"),
+        "{text}"
+    );
+}
+
+#[test]
+fn import_writes_nothing_on_failure() {
+    let dir = scratch("import-fail");
+    let bad = write(&dir, "bad.onnx", b"\x00\x01garbage");
+    let out = dir.join("out.json");
+    let o = bin()
+        .args(["import", &bad, "-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(!out.exists());
+}
+
+#[test]
+fn help_teaches() {
+    let o = bin().arg("--help").output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "import",
+        "run",
+        "--target",
+        "--format",
+        "frontnet-compile examples/frontnet-160x32/model.json --target gap8",
+    ] {
+        assert!(text.contains(needle), "--help lacks '{needle}': {text}");
+    }
+}
