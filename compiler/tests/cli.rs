@@ -1,5 +1,6 @@
 //! The `frontnet-compile` binary: every bad input gives a clear error naming the place, a
 //! non-zero exit code, and never a panic.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

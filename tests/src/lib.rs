@@ -1,5 +1,6 @@
 //! Helpers for the end-to-end tests: locating the external references (and failing loudly
 //! when they are missing), reading DORY golden files, loading and running models.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
 use std::path::{Path, PathBuf};
 

@@ -1,5 +1,6 @@
 //! DORY's own references: the PenguiNet_32 example (NEMO ONNX + DORY golden outputs) and the
 //! nanocockpit weight bundle (DORY's byte-sum checksums and the expected int32 output).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
 use frontnet_compiler::load::ImportOptions;
 use frontnet_tests::*;

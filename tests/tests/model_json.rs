@@ -1,4 +1,5 @@
 //! model.json: lossless round trip and byte-identical output, for every importer.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
 use frontnet_compiler::load::ImportOptions;
 use frontnet_ir::json::{from_json, to_json};

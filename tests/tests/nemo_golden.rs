@@ -1,5 +1,6 @@
 //! NEMO integer-deployable ONNX of the three Frontnet variants against NEMO's own golden
 //! activations, bit for bit.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
 use frontnet_compiler::load::ImportOptions;
 use frontnet_tests::*;

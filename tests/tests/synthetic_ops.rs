@@ -2,6 +2,7 @@
 //! average pooling, residual Add, Gemm without transB, MatMul, old-PyTorch flatten, trailing
 //! Softmax/LogSoftmax/Sigmoid), float and NEMO-integer, against onnxruntime's outputs
 //! (fixtures made by scripts/make_synthetic_fixtures.py).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
 use frontnet_compiler::load::ImportOptions;
 use frontnet_ir::Op;
