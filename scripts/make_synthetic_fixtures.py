@@ -153,9 +153,31 @@ def integer_gap():
     g.save("integer_gap", [1, 2, 5, 7], out, [1, 2], 9, x)
 
 
+def integer_pool_requant():
+    """Average pooling requantized as NEMO/DORY do it (no Floor in between):
+    AveragePool → Mul(M) → Div(D) → Floor → Clip, a 3x3 window with padding (n = 9 or fewer
+    taps), then a global average pool with its own requantization."""
+    g = G()
+    x = ints(0, 255, (1, 4, 7, 9))
+    c0 = g.op("Conv", ["x", g.const(ints(-8, 8, (6, 4, 3, 3)))], kernel_shape=[3, 3], pads=[1, 1, 1, 1])
+    y0 = requant(g, c0, ints(1, 5, (1, 6, 1, 1)), ints(-900, 900, (1, 6, 1, 1)), 11, 4096)
+    ap = g.op("AveragePool", [y0], kernel_shape=[3, 3], strides=[2, 2], pads=[1, 1, 1, 1], count_include_pad=0)
+    am = g.op("Mul", [ap, g.const(np.array([37], np.float32))])
+    ad = g.op("Div", [am, g.const(np.array([16], np.float32))])
+    y1 = g.op("Clip", [g.op("Floor", [ad])], min=0.0, max=255.0)
+    gp = g.op("GlobalAveragePool", [y1])
+    gm = g.op("Mul", [gp, g.const(np.array([45], np.float32))])
+    gd = g.op("Div", [gm, g.const(np.array([32], np.float32))])
+    y2 = g.op("Clip", [g.op("Floor", [gd])], min=0.0, max=255.0)
+    fl = g.op("Flatten", [y2], axis=1)
+    out = g.op("Gemm", [fl, g.const(ints(-9, 9, (3, 6))), g.const(ints(-9, 9, (3,)))], transB=1)
+    g.save("integer_pool_requant", [1, 4, 7, 9], out, [1, 3], 9, x)
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
     float_ops(13)
     float_ops(9)
     integer_ops()
     integer_gap()
+    integer_pool_requant()

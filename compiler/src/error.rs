@@ -9,11 +9,7 @@ pub enum CompileError {
     #[error("ONNX: {0}")]
     Onnx(String),
     #[error("ONNX node {node} ({op}): {message}")]
-    OnnxNode {
-        node: String,
-        op: String,
-        message: String,
-    },
+    OnnxNode { node: String, op: String, message: String },
     #[error("DORY bundle {path}: {message}")]
     Bundle { path: String, message: String },
     #[error(transparent)]
@@ -24,10 +20,7 @@ pub enum CompileError {
 
 impl CompileError {
     pub fn file(path: impl std::fmt::Display, message: impl Into<String>) -> Self {
-        CompileError::File {
-            path: path.to_string(),
-            message: message.into(),
-        }
+        CompileError::File { path: path.to_string(), message: message.into() }
     }
 }
 

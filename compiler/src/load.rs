@@ -28,11 +28,7 @@ pub fn model_name(path: &Path) -> String {
     let stem = file.split('.').next().unwrap_or(file);
     if stem == "model" || stem == "manifest" {
         // examples/frontnet-160x32/model.json → frontnet-160x32
-        if let Some(dir) = path
-            .parent()
-            .and_then(|p| p.file_name())
-            .and_then(|f| f.to_str())
-        {
+        if let Some(dir) = path.parent().and_then(|p| p.file_name()).and_then(|f| f.to_str()) {
             return dir.to_string();
         }
     }
@@ -42,11 +38,7 @@ pub fn model_name(path: &Path) -> String {
 pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
     let bytes = read(path)?;
     let name = model_name(path);
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     match ext.as_str() {
         "onnx" => {
             let dequant = match &opts.dequant_file {
@@ -62,16 +54,11 @@ pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
                     "--nemo-fc-bias needs --dequant FILE (the float bias lives there)",
                 ));
             }
-            let onnx_opts = OnnxOptions {
-                dequant,
-                drop_final_gemm_bias: opts.nemo_fc_bias,
-            };
-            import_onnx(&bytes, &name, &onnx_opts)
-                .map_err(|e| CompileError::file(path.display(), e.to_string()))
+            let onnx_opts = OnnxOptions { dequant, drop_final_gemm_bias: opts.nemo_fc_bias };
+            import_onnx(&bytes, &name, &onnx_opts).map_err(|e| CompileError::file(path.display(), e.to_string()))
         }
         "json" => {
-            let text = String::from_utf8(bytes)
-                .map_err(|_| CompileError::file(path.display(), "is not UTF-8 text"))?;
+            let text = String::from_utf8(bytes).map_err(|_| CompileError::file(path.display(), "is not UTF-8 text"))?;
             if frontnet_ir::json::looks_like_model_json(&text) {
                 return frontnet_ir::json::from_json(&text)
                     .map_err(|e| CompileError::file(path.display(), e.to_string()));
@@ -89,9 +76,7 @@ pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
         }
         _ => Err(CompileError::file(
             path.display(),
-            format!(
-                "unknown model format '.{ext}': expected .onnx, model.json or a DORY manifest.json"
-            ),
+            format!("unknown model format '.{ext}': expected .onnx, model.json or a DORY manifest.json"),
         )),
     }
 }

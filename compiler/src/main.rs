@@ -13,12 +13,7 @@ use frontnet_compiler::{CompileError, report, run};
 ///
 ///   frontnet-compile examples/frontnet-160x32/model.json --target gap8
 #[derive(Parser)]
-#[command(
-    name = "frontnet-compile",
-    version,
-    args_conflicts_with_subcommands = true,
-    subcommand_negates_reqs = true
-)]
+#[command(name = "frontnet-compile", version, args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -55,10 +50,7 @@ struct ImportArgs {
 
 impl ImportArgs {
     fn options(&self) -> ImportOptions {
-        ImportOptions {
-            dequant_file: self.dequant.clone(),
-            nemo_fc_bias: self.nemo_fc_bias,
-        }
+        ImportOptions { dequant_file: self.dequant.clone(), nemo_fc_bias: self.nemo_fc_bias }
     }
 }
 
@@ -102,47 +94,27 @@ enum Command {
 }
 
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CompileError> {
-    serde_json::to_string_pretty(v)
-        .map_err(|e| CompileError::Onnx(format!("cannot serialise output: {e}")))
+    serde_json::to_string_pretty(v).map_err(|e| CompileError::Onnx(format!("cannot serialise output: {e}")))
 }
 
 fn main_inner(cli: Cli) -> Result<(), CompileError> {
     match cli.command {
-        Some(Command::Import {
-            input,
-            output,
-            import,
-        }) => {
+        Some(Command::Import { input, output, import }) => {
             let graph = load_model(&input, &import.options())?;
             let text = frontnet_ir::json::to_json(&graph)?;
             // Write to a temporary file first: a failure never leaves a half-written model.
             let tmp = output.with_extension("json.partial");
-            std::fs::write(&tmp, text)
-                .map_err(|e| CompileError::file(tmp.display(), format!("cannot write: {e}")))?;
+            std::fs::write(&tmp, text).map_err(|e| CompileError::file(tmp.display(), format!("cannot write: {e}")))?;
             std::fs::rename(&tmp, &output)
                 .map_err(|e| CompileError::file(output.display(), format!("cannot write: {e}")))?;
-            eprintln!(
-                "wrote {} ({} nodes, {} tensors)",
-                output.display(),
-                graph.nodes.len(),
-                graph.tensors.len()
-            );
+            eprintln!("wrote {} ({} nodes, {} tensors)", output.display(), graph.nodes.len(), graph.tensors.len());
         }
-        Some(Command::Run {
-            model,
-            input,
-            dump_dir,
-            format,
-            import,
-        }) => {
+        Some(Command::Run { model, input, dump_dir, format, import }) => {
             let graph = load_model(&model, &import.options())?;
             let trace = run::run_file(&graph, &input)?;
             let summary = run::summarize(&graph, &trace);
             if let Some(dir) = dump_dir {
-                let input_value = frontnet_runtime_host::input::load_input(
-                    &input,
-                    graph.tensor(&graph.inputs[0])?,
-                )?;
+                let input_value = frontnet_runtime_host::input::load_input(&input, graph.tensor(&graph.inputs[0])?)?;
                 let files = run::dump(&graph, &trace, Some(&input_value), &dir)?;
                 eprintln!("wrote {} files to {}", files.len(), dir.display());
             }
@@ -153,9 +125,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
         }
         None => {
             let args = cli.report;
-            let model = args
-                .model
-                .ok_or_else(|| CompileError::Onnx("no model given".into()))?;
+            let model = args.model.ok_or_else(|| CompileError::Onnx("no model given".into()))?;
             let graph = load_model(&model, &args.import.options())?;
             let r = report::build(&graph, &args.target)?;
             match args.format {

@@ -53,17 +53,14 @@ fn unbuffered(graph: &Graph) -> BTreeSet<usize> {
     let mut skip = BTreeSet::new();
     let mut host_side: BTreeSet<&str> = BTreeSet::new();
     for (i, node) in graph.nodes.iter().enumerate() {
-        let after_dequant = matches!(node.op, Op::Dequantize { .. })
-            || node.inputs.iter().any(|t| host_side.contains(t.as_str()));
+        let after_dequant =
+            matches!(node.op, Op::Dequantize { .. }) || node.inputs.iter().any(|t| host_side.contains(t.as_str()));
         if after_dequant {
             host_side.extend(node.outputs.iter().map(String::as_str));
             skip.insert(i);
             continue;
         }
-        let users = consumers
-            .get(node.outputs[0].as_str())
-            .map(Vec::as_slice)
-            .unwrap_or(&[]);
+        let users = consumers.get(node.outputs[0].as_str()).map(Vec::as_slice).unwrap_or(&[]);
         let fused = matches!(users, [u] if matches!(graph.nodes[*u].op, Op::BatchNormalization { .. } | Op::Relu | Op::Clip { .. }))
             && !graph.outputs.contains(&node.outputs[0]);
         if fused || node.op.is_view() {
@@ -76,14 +73,8 @@ fn unbuffered(graph: &Graph) -> BTreeSet<usize> {
 pub fn build(graph: &Graph, target: &str) -> Result<Report> {
     let skip = unbuffered(graph);
     let mut layers = Vec::new();
-    let mut totals = Totals {
-        macs: 0,
-        params: 0,
-        memory_bytes: 0,
-        requant_bytes: 0,
-        input_bytes: 0,
-        activation_bytes: 0,
-    };
+    let mut totals =
+        Totals { macs: 0, params: 0, memory_bytes: 0, requant_bytes: 0, input_bytes: 0, activation_bytes: 0 };
     for name in &graph.inputs {
         let t = graph.tensor(name)?;
         totals.input_bytes += t.elements() as u64;
@@ -94,11 +85,7 @@ pub fn build(graph: &Graph, target: &str) -> Result<Report> {
             continue;
         }
         let counts = node_counts(graph, node)?;
-        let x = graph
-            .activation_inputs(node)
-            .next()
-            .map(|n| graph.tensor(n))
-            .transpose()?;
+        let x = graph.activation_inputs(node).next().map(|n| graph.tensor(n)).transpose()?;
         let out = graph.tensor(&node.outputs[0])?;
         let buffered = !skip.contains(&idx);
         let row = LayerRow {
@@ -121,12 +108,7 @@ pub fn build(graph: &Graph, target: &str) -> Result<Report> {
         layers.push(row);
     }
     totals.memory_bytes += totals.input_bytes + totals.params;
-    Ok(Report {
-        model: graph.name.clone(),
-        target: target.to_string(),
-        totals,
-        layers,
-    })
+    Ok(Report { model: graph.name.clone(), target: target.to_string(), totals, layers })
 }
 
 fn shape(s: &[usize]) -> String {
@@ -147,16 +129,7 @@ pub fn thousands(n: u64) -> String {
 }
 
 pub fn render_text(r: &Report) -> String {
-    let headers = [
-        "layer",
-        "op",
-        "input (HxWxC)",
-        "output (HxWxC)",
-        "MACs",
-        "params",
-        "act bytes",
-        "requant B",
-    ];
+    let headers = ["layer", "op", "input (HxWxC)", "output (HxWxC)", "MACs", "params", "act bytes", "requant B"];
     let rows: Vec<[String; 8]> = r
         .layers
         .iter()
@@ -186,38 +159,19 @@ pub fn render_text(r: &Report) -> String {
             .iter()
             .zip(&widths)
             .enumerate()
-            .map(|(i, (c, w))| {
-                if i < 4 {
-                    format!("{c:<w$}")
-                } else {
-                    format!("{c:>w$}")
-                }
-            })
+            .map(|(i, (c, w))| if i < 4 { format!("{c:<w$}") } else { format!("{c:>w$}") })
             .collect();
         let _ = writeln!(out, "{}", parts.join("  ").trim_end());
     };
     line(&headers.map(String::from), &mut out);
-    line(
-        &widths.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>(),
-        &mut out,
-    );
+    line(&widths.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>(), &mut out);
     for row in &rows {
         line(row, &mut out);
     }
     let t = &r.totals;
     let _ = writeln!(out);
-    let _ = writeln!(
-        out,
-        "operations   {:>12} MAC  ({:.1} MMAC)",
-        thousands(t.macs),
-        t.macs as f64 / 1e6
-    );
-    let _ = writeln!(
-        out,
-        "parameters   {:>12}      ({:.2}e5)",
-        thousands(t.params),
-        t.params as f64 / 1e5
-    );
+    let _ = writeln!(out, "operations   {:>12} MAC  ({:.1} MMAC)", thousands(t.macs), t.macs as f64 / 1e6);
+    let _ = writeln!(out, "parameters   {:>12}      ({:.2}e5)", thousands(t.params), t.params as f64 / 1e5);
     let _ = writeln!(
         out,
         "memory       {:>12} B    ({:.0} kB: input + weights + every activation buffer, 1 byte per element)",

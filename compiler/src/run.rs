@@ -30,25 +30,18 @@ pub struct RunSummary {
 
 /// Runs the graph on the input file.
 pub fn run_file(graph: &Graph, input: &Path) -> Result<Trace> {
-    let name = graph
-        .inputs
-        .first()
-        .ok_or_else(|| CompileError::file(input.display(), "the model has no input"))?;
+    let name = graph.inputs.first().ok_or_else(|| CompileError::file(input.display(), "the model has no input"))?;
     let value = load_input(input, graph.tensor(name)?)?;
     Ok(run(graph, &[value])?)
 }
 
 /// Layers as DORY numbers them: compute nodes up to the integer output (views and host-side
 /// float post-processing excluded for integer graphs).
-pub fn numbered_layers(
-    graph: &Graph,
-    trace: &Trace,
-) -> Vec<(String, frontnet_runtime_host::Activation)> {
+pub fn numbered_layers(graph: &Graph, trace: &Trace) -> Vec<(String, frontnet_runtime_host::Activation)> {
     let int_out = graph.integer_output().map(str::to_string);
     let mut out = Vec::new();
     for l in trace.compute_layers() {
-        if graph.is_integer() && matches!(l.op, "Dequantize" | "Sigmoid" | "Softmax" | "LogSoftmax")
-        {
+        if graph.is_integer() && matches!(l.op, "Dequantize" | "Sigmoid" | "Softmax" | "LogSoftmax") {
             continue;
         }
         out.push((l.node.clone(), l.value.clone()));
@@ -62,18 +55,11 @@ pub fn numbered_layers(
 pub fn summarize(graph: &Graph, trace: &Trace) -> RunSummary {
     RunSummary {
         model: graph.name.clone(),
-        output_int: trace
-            .output_int
-            .as_ref()
-            .and_then(|a| a.as_int().map(<[i64]>::to_vec)),
+        output_int: trace.output_int.as_ref().and_then(|a| a.as_int().map(<[i64]>::to_vec)),
         output: trace.outputs.iter().flat_map(|a| a.to_f64()).collect(),
         layers: numbered_layers(graph, trace)
             .into_iter()
-            .map(|(name, v)| LayerSummary {
-                byte_sum: v.byte_sum(),
-                shape: v.shape.clone(),
-                name,
-            })
+            .map(|(name, v)| LayerSummary { byte_sum: v.byte_sum(), shape: v.shape.clone(), name })
             .collect(),
     }
 }
@@ -85,13 +71,11 @@ pub fn dump(
     input_value: Option<&frontnet_runtime_host::Activation>,
     dir: &Path,
 ) -> Result<Vec<String>> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
+    std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
     let mut written = Vec::new();
     let mut write = |file: String, text: String| -> Result<()> {
         let path = dir.join(&file);
-        std::fs::write(&path, text)
-            .map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
+        std::fs::write(&path, text).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
         written.push(file);
         Ok(())
     };
@@ -107,38 +91,21 @@ pub fn dump(
 pub fn render_text(s: &RunSummary) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "model {}", s.model);
-    let _ = writeln!(
-        out,
-        "{:<4} {:<32} {:<14} {:>10}",
-        "#", "layer", "shape", "byte_sum"
-    );
+    let _ = writeln!(out, "{:<4} {:<32} {:<14} {:>10}", "#", "layer", "shape", "byte_sum");
     for (i, l) in s.layers.iter().enumerate() {
         let shape: Vec<String> = l.shape.iter().map(usize::to_string).collect();
-        let _ = writeln!(
-            out,
-            "{:<4} {:<32} {:<14} {:>10}",
-            i,
-            l.name,
-            shape.join("x"),
-            l.byte_sum
-        );
+        let _ = writeln!(out, "{:<4} {:<32} {:<14} {:>10}", i, l.name, shape.join("x"), l.byte_sum);
     }
     if let Some(ints) = &s.output_int {
         let _ = writeln!(out, "output_int  {ints:?}");
     }
     let floats: Vec<String> = s.output.iter().map(|v| format!("{v:.6}")).collect();
     let _ = writeln!(out, "output      [{}]", floats.join(", "));
-    let dequantized = s
-        .output_int
-        .as_ref()
-        .is_none_or(|ints| ints.iter().zip(&s.output).any(|(&i, &f)| i as f64 != f));
+    let dequantized = s.output_int.as_ref().is_none_or(|ints| ints.iter().zip(&s.output).any(|(&i, &f)| i as f64 != f));
     if s.output.len() == 4 && dequantized {
         let p = &s.output;
-        let _ = writeln!(
-            out,
-            "pose        x = {:.4} m, y = {:.4} m, z = {:.4} m, phi = {:.4} rad",
-            p[0], p[1], p[2], p[3]
-        );
+        let _ =
+            writeln!(out, "pose        x = {:.4} m, y = {:.4} m, z = {:.4} m, phi = {:.4} rad", p[0], p[1], p[2], p[3]);
     }
     out
 }

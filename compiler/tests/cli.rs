@@ -10,19 +10,12 @@ fn bin() -> Command {
 }
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
 }
 
 fn reference(rel: &str) -> PathBuf {
     let p = root().join("../shared/reference").join(rel);
-    assert!(
-        p.exists(),
-        "missing reference file {} (needed from ../shared/reference)",
-        p.display()
-    );
+    assert!(p.exists(), "missing reference file {} (needed from ../shared/reference)", p.display());
     p
 }
 
@@ -49,18 +42,10 @@ fn expect_failure(args: &[&str], needles: &[&str]) {
     let o = bin().args(args).output().unwrap();
     let err = stderr(&o);
     assert!(!o.status.success(), "{args:?} succeeded: {err}");
-    assert_eq!(
-        o.status.code(),
-        Some(1),
-        "{args:?}: exit code {:?} (a panic gives 101): {err}",
-        o.status.code()
-    );
+    assert_eq!(o.status.code(), Some(1), "{args:?}: exit code {:?} (a panic gives 101): {err}", o.status.code());
     assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
     for n in needles {
-        assert!(
-            err.contains(n),
-            "{args:?}: error does not mention '{n}': {err}"
-        );
+        assert!(err.contains(n), "{args:?}: error does not mention '{n}': {err}");
     }
 }
 
@@ -96,11 +81,7 @@ fn truncated_and_garbage_onnx() {
         let f = write(&dir, &format!("cut{cut}.onnx"), &good[..cut]);
         expect_failure(&[&f], &[&f]);
     }
-    let f = write(
-        &dir,
-        "garbage.onnx",
-        b"\xff\xff\xff\xff this is not protobuf",
-    );
+    let f = write(&dir, "garbage.onnx", b"\xff\xff\xff\xff this is not protobuf");
     expect_failure(&[&f], &["garbage.onnx", "ONNX"]);
     let f = write(&dir, "empty.onnx", b"");
     expect_failure(&[&f], &["empty.onnx", "no graph"]);
@@ -119,11 +100,7 @@ fn missing_initializer_is_named() {
     let dir = scratch("missing-init");
     let good = std::fs::read(reference("pulp-frontnet/frontnet-160x16.float.onnx")).unwrap();
     // Rename the initializer (TensorProto.name, field 8) but not the Gemm's input.
-    let f = write(
-        &dir,
-        "nobias.onnx",
-        &replace(&good, b"\x42\x07fc.bias", b"\x42\x07fc.bix_"),
-    );
+    let f = write(&dir, "nobias.onnx", &replace(&good, b"\x42\x07fc.bias", b"\x42\x07fc.bix_"));
     expect_failure(&[&f], &["/fc/Gemm", "fc.bias", "missing"]);
 }
 
@@ -139,14 +116,7 @@ fn nemo_chain_that_is_not_understood_names_the_node() {
 fn model_json(dir: &Path) -> (String, serde_json::Value) {
     let out = dir.join("model.json");
     let o = bin()
-        .args([
-            "import",
-            fixture("synthetic/float_ops_opset13.onnx")
-                .to_str()
-                .unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-        ])
+        .args(["import", fixture("synthetic/float_ops_opset13.onnx").to_str().unwrap(), "-o", out.to_str().unwrap()])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
@@ -176,9 +146,7 @@ fn mutate(dir: &Path, name: &str, f: impl FnOnce(&mut serde_json::Value)) -> Str
 #[test]
 fn unknown_op_in_model_json_is_named() {
     let dir = scratch("json-op");
-    let f = mutate(&dir, "op.json", |v| {
-        v["nodes"][2]["op"] = "Frobnicate".into()
-    });
+    let f = mutate(&dir, "op.json", |v| v["nodes"][2]["op"] = "Frobnicate".into());
     expect_failure(&[&f], &["node #2", "Frobnicate"]);
 }
 
@@ -212,10 +180,7 @@ fn nan_weights_are_named() {
     let dir = scratch("json-nan");
     let f = mutate(&dir, "nan.json", |v| {
         for t in v["tensors"].as_array_mut().unwrap() {
-            if t["dtype"] == "f32"
-                && t["shape"] == serde_json::json!([4])
-                && t.get("data").is_some()
-            {
+            if t["dtype"] == "f32" && t["shape"] == serde_json::json!([4]) && t.get("data").is_some() {
                 t["data"] = "AADAfwAAgD8AAIA/AACAPw==".into(); // NaN, 1, 1, 1
                 break;
             }
@@ -239,30 +204,15 @@ fn bad_inputs_to_run() {
     let f = write(&dir, "bad.pgm", b"P2\n1 1\n255\n0\n");
     expect_failure(&["run", m, "--input", &f], &["bad.pgm", "P5"]);
     let f = write(&dir, "x.png", b"");
-    expect_failure(
-        &["run", m, "--input", &f],
-        &["x.png", "unknown input format"],
-    );
-    expect_failure(
-        &["run", m, "--input", "/nonexistent/in.pgm"],
-        &["/nonexistent/in.pgm", "cannot read"],
-    );
+    expect_failure(&["run", m, "--input", &f], &["x.png", "unknown input format"]);
+    expect_failure(&["run", m, "--input", "/nonexistent/in.pgm"], &["/nonexistent/in.pgm", "cannot read"]);
 }
 
 #[test]
 fn report_and_run_succeed_with_the_public_json_contract() {
     let model = reference("pulp-frontnet/frontnet-160x32.nemo-id.onnx");
     let dequant = reference("pulp-frontnet/nemo-id/160x32/output_dequant.txt");
-    let o = bin()
-        .args([
-            model.to_str().unwrap(),
-            "--target",
-            "gap8",
-            "--format",
-            "json",
-        ])
-        .output()
-        .unwrap();
+    let o = bin().args([model.to_str().unwrap(), "--target", "gap8", "--format", "json"]).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["totals"]["macs"], 14_138_880);
@@ -270,15 +220,7 @@ fn report_and_run_succeed_with_the_public_json_contract() {
     let dir = scratch("run-ok");
     let img = reference("pulp-frontnet/images/sample-87.160x96.pgm");
     let o = bin()
-        .args([
-            "run",
-            model.to_str().unwrap(),
-            "--input",
-            img.to_str().unwrap(),
-            "--format",
-            "json",
-            "--dequant",
-        ])
+        .args(["run", model.to_str().unwrap(), "--input", img.to_str().unwrap(), "--format", "json", "--dequant"])
         .arg(&dequant)
         .arg("--nemo-fc-bias")
         .arg("--dump-dir")
@@ -288,40 +230,20 @@ fn report_and_run_succeed_with_the_public_json_contract() {
     assert!(o.status.success(), "{}", stderr(&o));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(j["model"], "frontnet-160x32");
-    assert_eq!(
-        j["output_int"],
-        serde_json::json!([-2092, -4684, 2240, -1935])
-    );
+    assert_eq!(j["output_int"], serde_json::json!([-2092, -4684, 2240, -1935]));
     assert!((j["output"][0].as_f64().unwrap() - 0.9716342).abs() < 1e-5);
     assert_eq!(j["layers"].as_array().unwrap().len(), 9);
     assert_eq!(j["layers"][0]["shape"], serde_json::json!([48, 80, 32]));
     assert_eq!(j["layers"][0]["byte_sum"], 135151);
     let dumped = std::fs::read_to_string(dir.join("out_layer0.txt")).unwrap();
-    let golden = std::fs::read_to_string(reference(
-        "pulp-frontnet/nemo-id/160x32/golden-sample-87/out_layer0.txt",
-    ))
-    .unwrap();
+    let golden =
+        std::fs::read_to_string(reference("pulp-frontnet/nemo-id/160x32/golden-sample-87/out_layer0.txt")).unwrap();
     let body = |s: &str| s.lines().skip(1).map(str::to_string).collect::<Vec<_>>();
-    assert_eq!(
-        body(&dumped),
-        body(&golden),
-        "dump values differ from NEMO's golden file"
-    );
+    assert_eq!(body(&dumped), body(&golden), "dump values differ from NEMO's golden file");
     assert!(dumped.starts_with("# layer0_QConv (shape [48, 80, 32]),"));
-    let o = bin()
-        .args([
-            "run",
-            model.to_str().unwrap(),
-            "--input",
-            img.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = bin().args(["run", model.to_str().unwrap(), "--input", img.to_str().unwrap()]).output().unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        text.contains("output_int  [-2091, -4684, 2240, -1935]"),
-        "{text}"
-    );
+    assert!(text.contains("output_int  [-2091, -4684, 2240, -1935]"), "{text}");
 }
 
 #[test]
@@ -329,10 +251,7 @@ fn import_writes_nothing_on_failure() {
     let dir = scratch("import-fail");
     let bad = write(&dir, "bad.onnx", b"\x00\x01garbage");
     let out = dir.join("out.json");
-    let o = bin()
-        .args(["import", &bad, "-o", out.to_str().unwrap()])
-        .output()
-        .unwrap();
+    let o = bin().args(["import", &bad, "-o", out.to_str().unwrap()]).output().unwrap();
     assert!(!o.status.success());
     assert!(!out.exists());
 }
@@ -341,13 +260,9 @@ fn import_writes_nothing_on_failure() {
 fn help_teaches() {
     let o = bin().arg("--help").output().unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
-    for needle in [
-        "import",
-        "run",
-        "--target",
-        "--format",
-        "frontnet-compile examples/frontnet-160x32/model.json --target gap8",
-    ] {
+    for needle in
+        ["import", "run", "--target", "--format", "frontnet-compile examples/frontnet-160x32/model.json --target gap8"]
+    {
         assert!(text.contains(needle), "--help lacks '{needle}': {text}");
     }
 }

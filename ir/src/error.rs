@@ -16,16 +16,10 @@ pub enum IrError {
 
 impl IrError {
     pub fn node(node: impl Into<String>, message: impl Into<String>) -> Self {
-        IrError::Node {
-            node: node.into(),
-            message: message.into(),
-        }
+        IrError::Node { node: node.into(), message: message.into() }
     }
     pub fn tensor(tensor: impl Into<String>, message: impl Into<String>) -> Self {
-        IrError::Tensor {
-            tensor: tensor.into(),
-            message: message.into(),
-        }
+        IrError::Tensor { tensor: tensor.into(), message: message.into() }
     }
 }
 

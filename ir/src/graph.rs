@@ -31,9 +31,7 @@ pub struct Graph {
 
 impl Graph {
     pub fn tensor(&self, name: &str) -> Result<&Tensor> {
-        self.tensors
-            .get(name)
-            .ok_or_else(|| IrError::tensor(name, "is used but not declared in the graph's tensors"))
+        self.tensors.get(name).ok_or_else(|| IrError::tensor(name, "is used but not declared in the graph's tensors"))
     }
 
     pub fn tensor_mut(&mut self, name: &str) -> Result<&mut Tensor> {
@@ -51,10 +49,7 @@ impl Graph {
         if !self.tensors.contains_key(base) {
             return base.to_string();
         }
-        (1..)
-            .map(|i| format!("{base}_{i}"))
-            .find(|n| !self.tensors.contains_key(n))
-            .unwrap_or_default()
+        (1..).map(|i| format!("{base}_{i}")).find(|n| !self.tensors.contains_key(n)).unwrap_or_default()
     }
 
     /// Which node produces each tensor.
@@ -80,15 +75,8 @@ impl Graph {
     }
 
     /// The activation inputs of a node (inputs that are not constants).
-    pub fn activation_inputs<'a>(
-        &'a self,
-        node: &'a Node,
-    ) -> impl Iterator<Item = &'a String> + 'a {
-        node.inputs.iter().filter(|n| {
-            self.tensors
-                .get(n.as_str())
-                .is_some_and(|t| !t.is_constant())
-        })
+    pub fn activation_inputs<'a>(&'a self, node: &'a Node) -> impl Iterator<Item = &'a String> + 'a {
+        node.inputs.iter().filter(|n| self.tensors.get(n.as_str()).is_some_and(|t| !t.is_constant()))
     }
 
     /// Node indices in a topological order; an error naming the nodes on a cycle otherwise.
@@ -97,20 +85,14 @@ impl Graph {
         let mut indegree = vec![0usize; self.nodes.len()];
         let mut dependents: Vec<Vec<usize>> = vec![Vec::new(); self.nodes.len()];
         for (i, node) in self.nodes.iter().enumerate() {
-            let deps: BTreeSet<usize> = node
-                .inputs
-                .iter()
-                .filter_map(|t| producers.get(t.as_str()).copied())
-                .collect();
+            let deps: BTreeSet<usize> = node.inputs.iter().filter_map(|t| producers.get(t.as_str()).copied()).collect();
             indegree[i] = deps.len();
             for d in deps {
                 dependents[d].push(i);
             }
         }
         // Kahn's algorithm, always taking the lowest ready index: keeps the stored order when it is valid.
-        let mut ready: BTreeSet<usize> = (0..self.nodes.len())
-            .filter(|&i| indegree[i] == 0)
-            .collect();
+        let mut ready: BTreeSet<usize> = (0..self.nodes.len()).filter(|&i| indegree[i] == 0).collect();
         let mut order = Vec::with_capacity(self.nodes.len());
         while let Some(i) = ready.pop_first() {
             order.push(i);
@@ -124,14 +106,10 @@ impl Graph {
         if order.len() != self.nodes.len() {
             // Nodes left are on a cycle or downstream of one; peel off the downstream ones
             // (those no other left-over node depends on) so the message names the cycle.
-            let mut left: BTreeSet<usize> =
-                (0..self.nodes.len()).filter(|&i| indegree[i] > 0).collect();
+            let mut left: BTreeSet<usize> = (0..self.nodes.len()).filter(|&i| indegree[i] > 0).collect();
             loop {
-                let downstream: Vec<usize> = left
-                    .iter()
-                    .copied()
-                    .filter(|&i| !dependents[i].iter().any(|d| left.contains(d)))
-                    .collect();
+                let downstream: Vec<usize> =
+                    left.iter().copied().filter(|&i| !dependents[i].iter().any(|d| left.contains(d))).collect();
                 if downstream.is_empty() {
                     break;
                 }
@@ -140,9 +118,7 @@ impl Graph {
                 }
             }
             let cycle: Vec<&str> = left.iter().map(|&i| self.nodes[i].name.as_str()).collect();
-            return Err(IrError::Graph(format!(
-                "the graph has a cycle through nodes {cycle:?}"
-            )));
+            return Err(IrError::Graph(format!("the graph has a cycle through nodes {cycle:?}")));
         }
         Ok(order)
     }
@@ -150,22 +126,14 @@ impl Graph {
     /// Reorders `nodes` topologically.
     pub fn sort_topologically(&mut self) -> Result<()> {
         let order = self.topological_order()?;
-        let mut old: Vec<Option<Node>> = std::mem::take(&mut self.nodes)
-            .into_iter()
-            .map(Some)
-            .collect();
+        let mut old: Vec<Option<Node>> = std::mem::take(&mut self.nodes).into_iter().map(Some).collect();
         self.nodes = order.into_iter().filter_map(|i| old[i].take()).collect();
         Ok(())
     }
 
     /// Drops tensors that no node, input or output mentions.
     pub fn remove_unused_tensors(&mut self) {
-        let mut used: BTreeSet<String> = self
-            .inputs
-            .iter()
-            .chain(self.outputs.iter())
-            .cloned()
-            .collect();
+        let mut used: BTreeSet<String> = self.inputs.iter().chain(self.outputs.iter()).cloned().collect();
         for node in &self.nodes {
             used.extend(node.inputs.iter().cloned());
             used.extend(node.outputs.iter().cloned());
@@ -181,11 +149,7 @@ impl Graph {
     /// The last integer tensor before float post-processing: the input of the first
     /// `Dequantize` node, or the graph output when it is an integer tensor.
     pub fn integer_output(&self) -> Option<&str> {
-        if let Some(node) = self
-            .nodes
-            .iter()
-            .find(|n| matches!(n.op, Op::Dequantize { .. }))
-        {
+        if let Some(node) = self.nodes.iter().find(|n| matches!(n.op, Op::Dequantize { .. })) {
             return node.inputs.first().map(String::as_str);
         }
         let out = self.outputs.first()?;

@@ -72,9 +72,7 @@ struct NodeEntry {
 fn encode(dtype: DType, data: &TensorData) -> String {
     let mut bytes = Vec::with_capacity(data.len() * dtype.size_bytes());
     match data {
-        TensorData::Float(v) => v
-            .iter()
-            .for_each(|x| bytes.extend_from_slice(&x.to_le_bytes())),
+        TensorData::Float(v) => v.iter().for_each(|x| bytes.extend_from_slice(&x.to_le_bytes())),
         TensorData::Int(v) => v.iter().for_each(|&x| match dtype {
             DType::U8 => bytes.push(x as u8),
             DType::I8 => bytes.push(x as i8 as u8),
@@ -86,40 +84,23 @@ fn encode(dtype: DType, data: &TensorData) -> String {
 }
 
 fn decode(t: &TensorEntry, text: &str) -> Result<TensorData> {
-    let bytes = BASE64
-        .decode(text)
-        .map_err(|e| IrError::tensor(&t.name, format!("data is not valid base64: {e}")))?;
+    let bytes = BASE64.decode(text).map_err(|e| IrError::tensor(&t.name, format!("data is not valid base64: {e}")))?;
     let width = t.dtype.size_bytes();
     let expected = t.shape.iter().product::<usize>() * width;
     if bytes.len() != expected {
         return Err(IrError::tensor(
             &t.name,
-            format!(
-                "data has {} bytes, shape {:?} of {} needs {expected}",
-                bytes.len(),
-                t.shape,
-                t.dtype
-            ),
+            format!("data has {} bytes, shape {:?} of {} needs {expected}", bytes.len(), t.shape, t.dtype),
         ));
     }
     let chunks = bytes.chunks_exact(width);
     Ok(match t.dtype {
-        DType::F32 => TensorData::Float(
-            chunks
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect(),
-        ),
+        DType::F32 => TensorData::Float(chunks.map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()),
         DType::U8 => TensorData::Int(bytes.iter().map(|&b| b as i64).collect()),
         DType::I8 => TensorData::Int(bytes.iter().map(|&b| b as i8 as i64).collect()),
-        DType::I32 => TensorData::Int(
-            chunks
-                .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as i64)
-                .collect(),
-        ),
+        DType::I32 => TensorData::Int(chunks.map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as i64).collect()),
         DType::I64 => TensorData::Int(
-            chunks
-                .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-                .collect(),
+            chunks.map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])).collect(),
         ),
     })
 }
@@ -169,16 +150,8 @@ fn render(file: &ModelFile) -> Result<String> {
     out.push_str(&format!("  \"inputs\": {},\n", compact(&file.inputs)?));
     out.push_str(&format!("  \"outputs\": {},\n", compact(&file.outputs)?));
     let list = |items: Vec<String>| format!("[\n    {}\n  ]", items.join(",\n    "));
-    let tensors = file
-        .tensors
-        .iter()
-        .map(|t| compact(t))
-        .collect::<Result<Vec<_>>>()?;
-    let nodes = file
-        .nodes
-        .iter()
-        .map(|n| compact(n))
-        .collect::<Result<Vec<_>>>()?;
+    let tensors = file.tensors.iter().map(|t| compact(t)).collect::<Result<Vec<_>>>()?;
+    let nodes = file.nodes.iter().map(|n| compact(n)).collect::<Result<Vec<_>>>()?;
     out.push_str(&format!("  \"tensors\": {},\n", list(tensors)));
     out.push_str(&format!("  \"nodes\": {}\n}}\n", list(nodes)));
     Ok(out)
@@ -206,16 +179,12 @@ pub fn looks_like_model_json(text: &str) -> bool {
 
 /// Parses and validates model.json text.
 pub fn from_json(text: &str) -> Result<Graph> {
-    let raw: ModelFileRaw =
-        serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
+    let raw: ModelFileRaw = serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
     let mut nodes = Vec::with_capacity(raw.nodes.len());
     for (i, value) in raw.nodes.into_iter().enumerate() {
-        let label = value
-            .get("name")
-            .and_then(|n| n.as_str())
-            .map_or(format!("node #{i}"), |n| format!("node #{i} '{n}'"));
-        let entry: NodeEntry =
-            serde_json::from_value(value).map_err(|e| IrError::Json(format!("{label}: {e}")))?;
+        let label =
+            value.get("name").and_then(|n| n.as_str()).map_or(format!("node #{i}"), |n| format!("node #{i} '{n}'"));
+        let entry: NodeEntry = serde_json::from_value(value).map_err(|e| IrError::Json(format!("{label}: {e}")))?;
         nodes.push(entry);
     }
     let file = ModelFile {
@@ -229,10 +198,7 @@ pub fn from_json(text: &str) -> Result<Graph> {
         nodes,
     };
     if file.format != FORMAT_ID {
-        return Err(IrError::Json(format!(
-            "key 'format' is '{}', expected '{FORMAT_ID}'",
-            file.format
-        )));
+        return Err(IrError::Json(format!("key 'format' is '{}', expected '{FORMAT_ID}'", file.format)));
     }
     if file.version != FORMAT_VERSION {
         return Err(IrError::Json(format!(
@@ -242,17 +208,8 @@ pub fn from_json(text: &str) -> Result<Graph> {
     }
     let mut tensors = BTreeMap::new();
     for entry in &file.tensors {
-        let data = entry
-            .data
-            .as_deref()
-            .map(|d| decode(entry, d))
-            .transpose()?;
-        let t = Tensor {
-            name: entry.name.clone(),
-            dtype: entry.dtype,
-            shape: entry.shape.clone(),
-            data,
-        };
+        let data = entry.data.as_deref().map(|d| decode(entry, d)).transpose()?;
+        let t = Tensor { name: entry.name.clone(), dtype: entry.dtype, shape: entry.shape.clone(), data };
         if tensors.insert(entry.name.clone(), t).is_some() {
             return Err(IrError::tensor(&entry.name, "is listed twice in 'tensors'"));
         }
@@ -265,12 +222,7 @@ pub fn from_json(text: &str) -> Result<Graph> {
         nodes: file
             .nodes
             .into_iter()
-            .map(|n| Node {
-                name: n.name,
-                op: n.op,
-                inputs: n.inputs,
-                outputs: n.outputs,
-            })
+            .map(|n| Node { name: n.name, op: n.op, inputs: n.inputs, outputs: n.outputs })
             .collect(),
         metadata: file.metadata,
     };

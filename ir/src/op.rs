@@ -59,14 +59,14 @@ pub enum Op {
         max: f32,
     },
     MaxPool(PoolAttrs),
-    /// On integer tensors the mean is floored (`floor(sum / count)`).
+    /// Float tensors only (integer average pooling is `QAvgPool`).
     AveragePool {
         #[serde(flatten)]
         pool: PoolAttrs,
         #[serde(default)]
         count_include_pad: bool,
     },
-    /// `[H,W,C]` → `[1,1,C]`; on integer tensors the mean is floored.
+    /// `[H,W,C]` → `[1,1,C]`, float tensors only.
     GlobalAveragePool,
     /// Element-wise sum of two tensors of the same shape (float graphs).
     Add,
@@ -107,6 +107,20 @@ pub enum Op {
     QLinear {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         requant: Option<Requant>,
+    },
+    /// Integer average pooling with its requantization, as PULP-NN computes it:
+    /// `y = clamp(((Σx · mul) div n + add) >> shift, min, max)`, `div` flooring, `n` the
+    /// window size (`count_include_pad`) or the number of in-bounds taps. With `mul = 1`,
+    /// `add = 0`, `shift = 0` this is `floor(mean)`. A global average pool is a window of the
+    /// whole input.
+    QAvgPool {
+        #[serde(flatten)]
+        pool: PoolAttrs,
+        #[serde(default)]
+        count_include_pad: bool,
+        mul: i64,
+        add: i64,
+        requant: Requant,
     },
     /// Element-wise integer requantization: `y = clamp((x·mul + add) >> shift, min, max)`.
     QRequant {
@@ -150,6 +164,7 @@ impl Op {
             Op::LogSoftmax => "LogSoftmax",
             Op::QConv { .. } => "QConv",
             Op::QLinear { .. } => "QLinear",
+            Op::QAvgPool { .. } => "QAvgPool",
             Op::QRequant { .. } => "QRequant",
             Op::QAdd { .. } => "QAdd",
             Op::Dequantize { .. } => "Dequantize",
@@ -165,7 +180,7 @@ impl Op {
     pub fn is_integer(&self) -> bool {
         matches!(
             self,
-            Op::QConv { .. } | Op::QLinear { .. } | Op::QRequant { .. } | Op::QAdd { .. }
+            Op::QConv { .. } | Op::QLinear { .. } | Op::QAvgPool { .. } | Op::QRequant { .. } | Op::QAdd { .. }
         )
     }
 

@@ -43,21 +43,12 @@ struct Ctx<'a> {
 
 impl<'a> Ctx<'a> {
     fn err(&self, message: impl Into<String>) -> IrError {
-        IrError::node(
-            &self.node.name,
-            format!("({}) {}", self.node.op.name(), message.into()),
-        )
+        IrError::node(&self.node.name, format!("({}) {}", self.node.op.name(), message.into()))
     }
 
     fn input(&self, i: usize) -> Result<&'a Tensor> {
-        let name = self
-            .node
-            .inputs
-            .get(i)
-            .ok_or_else(|| self.err(format!("missing input #{i}")))?;
-        self.graph
-            .tensor(name)
-            .map_err(|_| self.err(format!("input #{i} '{name}' is not a tensor of the graph")))
+        let name = self.node.inputs.get(i).ok_or_else(|| self.err(format!("missing input #{i}")))?;
+        self.graph.tensor(name).map_err(|_| self.err(format!("input #{i} '{name}' is not a tensor of the graph")))
     }
 
     fn optional_input(&self, i: usize) -> Result<Option<&'a Tensor>> {
@@ -78,10 +69,7 @@ impl<'a> Ctx<'a> {
 
     fn expect_shape(&self, t: &Tensor, what: &str, expected: &[usize]) -> Result<()> {
         if t.shape != expected {
-            return Err(self.err(format!(
-                "{what} '{}' must have shape {expected:?}, found {:?}",
-                t.name, t.shape
-            )));
+            return Err(self.err(format!("{what} '{}' must have shape {expected:?}, found {:?}", t.name, t.shape)));
         }
         Ok(())
     }
@@ -95,20 +83,14 @@ impl<'a> Ctx<'a> {
 
     fn expect_int(&self, t: &Tensor) -> Result<()> {
         if t.dtype.is_float() {
-            return Err(self.err(format!(
-                "input '{}' must be an integer tensor, found f32",
-                t.name
-            )));
+            return Err(self.err(format!("input '{}' must be an integer tensor, found f32", t.name)));
         }
         Ok(())
     }
 
     fn expect_constant(&self, t: &Tensor, what: &str) -> Result<()> {
         if !t.is_constant() {
-            return Err(self.err(format!(
-                "{what} '{}' must be a constant (initializer)",
-                t.name
-            )));
+            return Err(self.err(format!("{what} '{}' must be a constant (initializer)", t.name)));
         }
         Ok(())
     }
@@ -119,16 +101,12 @@ impl<'a> Ctx<'a> {
         self.expect_constant(wt, "weight")?;
         check_geometry(self, &a.kernel, &a.stride, &a.dilation)?;
         if a.group == 0 || cin % a.group != 0 {
-            return Err(self.err(format!(
-                "group {} must divide the {cin} input channels",
-                a.group
-            )));
+            return Err(self.err(format!("group {} must divide the {cin} input channels", a.group)));
         }
         let &[cout, kh, kw, cin_g] = wt.shape.as_slice() else {
-            return Err(self.err(format!(
-                "weight '{}' must be [Cout, Kh, Kw, Cin/group], found {:?}",
-                wt.name, wt.shape
-            )));
+            return Err(
+                self.err(format!("weight '{}' must be [Cout, Kh, Kw, Cin/group], found {:?}", wt.name, wt.shape))
+            );
         };
         if [kh, kw] != a.kernel || cin_g != cin / a.group {
             return Err(self.err(format!(
@@ -137,43 +115,28 @@ impl<'a> Ctx<'a> {
             )));
         }
         if cout % a.group != 0 {
-            return Err(self.err(format!(
-                "group {} must divide the {cout} output channels",
-                a.group
-            )));
+            return Err(self.err(format!("group {} must divide the {cout} output channels", a.group)));
         }
         let ho = window_out(h, a.pads[0], a.pads[2], kh, a.stride[0], a.dilation[0]);
         let wo = window_out(w, a.pads[1], a.pads[3], kw, a.stride[1], a.dilation[1]);
         match (ho, wo) {
             (Some(ho), Some(wo)) => Ok([ho, wo, cout, cin]),
-            _ => Err(self.err(format!(
-                "kernel {:?} does not fit the {h}x{w} input with pads {:?}",
-                a.kernel, a.pads
-            ))),
+            _ => Err(self.err(format!("kernel {:?} does not fit the {h}x{w} input with pads {:?}", a.kernel, a.pads))),
         }
     }
 
     fn pool(&self, p: &PoolAttrs) -> Result<Vec<usize>> {
         let (_, [h, w, c]) = self.spatial(0)?;
         check_geometry(self, &p.kernel, &p.stride, &[1, 1])?;
-        if p.pads[0] >= p.kernel[0]
-            || p.pads[2] >= p.kernel[0]
-            || p.pads[1] >= p.kernel[1]
-            || p.pads[3] >= p.kernel[1]
+        if p.pads[0] >= p.kernel[0] || p.pads[2] >= p.kernel[0] || p.pads[1] >= p.kernel[1] || p.pads[3] >= p.kernel[1]
         {
-            return Err(self.err(format!(
-                "pads {:?} must be smaller than the kernel {:?}",
-                p.pads, p.kernel
-            )));
+            return Err(self.err(format!("pads {:?} must be smaller than the kernel {:?}", p.pads, p.kernel)));
         }
         let ho = window_out(h, p.pads[0], p.pads[2], p.kernel[0], p.stride[0], 1);
         let wo = window_out(w, p.pads[1], p.pads[3], p.kernel[1], p.stride[1], 1);
         match (ho, wo) {
             (Some(ho), Some(wo)) => Ok(vec![ho, wo, c]),
-            _ => Err(self.err(format!(
-                "kernel {:?} does not fit the {h}x{w} input",
-                p.kernel
-            ))),
+            _ => Err(self.err(format!("kernel {:?} does not fit the {h}x{w} input", p.kernel))),
         }
     }
 
@@ -185,10 +148,7 @@ impl<'a> Ctx<'a> {
 
     fn requant(&self, r: &Requant) -> Result<DType> {
         if r.min > r.max {
-            return Err(self.err(format!(
-                "requant min {} is greater than max {}",
-                r.min, r.max
-            )));
+            return Err(self.err(format!("requant min {} is greater than max {}", r.min, r.max)));
         }
         if r.shift > 62 {
             return Err(self.err(format!("requant shift {} exceeds 62", r.shift)));
@@ -197,16 +157,9 @@ impl<'a> Ctx<'a> {
     }
 }
 
-fn check_geometry(
-    cx: &Ctx,
-    kernel: &[usize; 2],
-    stride: &[usize; 2],
-    dilation: &[usize; 2],
-) -> Result<()> {
+fn check_geometry(cx: &Ctx, kernel: &[usize; 2], stride: &[usize; 2], dilation: &[usize; 2]) -> Result<()> {
     if kernel.contains(&0) || stride.contains(&0) || dilation.contains(&0) {
-        return Err(cx.err(format!(
-            "kernel {kernel:?}, stride {stride:?} and dilation {dilation:?} must be positive"
-        )));
+        return Err(cx.err(format!("kernel {kernel:?}, stride {stride:?} and dilation {dilation:?} must be positive")));
     }
     Ok(())
 }
@@ -216,16 +169,10 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
     let cx = Ctx { graph, node };
     let (min_in, max_in) = node.op.arity();
     if node.inputs.len() < min_in || node.inputs.len() > max_in {
-        return Err(cx.err(format!(
-            "takes {min_in}..={max_in} inputs, has {}",
-            node.inputs.len()
-        )));
+        return Err(cx.err(format!("takes {min_in}..={max_in} inputs, has {}", node.inputs.len())));
     }
     if node.outputs.len() != 1 {
-        return Err(cx.err(format!(
-            "must have exactly one output, has {}",
-            node.outputs.len()
-        )));
+        return Err(cx.err(format!("must have exactly one output, has {}", node.outputs.len())));
     }
     let out = match &node.op {
         Op::Conv(a) => {
@@ -246,10 +193,7 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
         Op::BatchNormalization { epsilon } => {
             let x = cx.input(0)?;
             cx.expect_float(x)?;
-            let c = *x
-                .shape
-                .last()
-                .ok_or_else(|| cx.err("input must have a channel axis"))?;
+            let c = *x.shape.last().ok_or_else(|| cx.err("input must have a channel axis"))?;
             for (i, what) in [(1, "scale"), (2, "bias"), (3, "mean"), (4, "var")] {
                 cx.per_channel(i, what, c)?;
             }
@@ -276,10 +220,18 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
             (x.dtype, x.shape.clone())
         }
         Op::MaxPool(p) => (cx.input(0)?.dtype, cx.pool(p)?),
-        Op::AveragePool { pool, .. } => (cx.input(0)?.dtype, cx.pool(pool)?),
+        Op::AveragePool { pool, .. } => {
+            cx.expect_float(cx.input(0)?)?;
+            (DType::F32, cx.pool(pool)?)
+        }
         Op::GlobalAveragePool => {
             let (x, [_, _, c]) = cx.spatial(0)?;
-            (x.dtype, vec![1, 1, c])
+            cx.expect_float(x)?;
+            (DType::F32, vec![1, 1, c])
+        }
+        Op::QAvgPool { pool, requant, .. } => {
+            cx.expect_int(cx.input(0)?)?;
+            (cx.requant(requant)?, cx.pool(pool)?)
         }
         Op::Add => {
             let (a, b) = (cx.input(0)?, cx.input(1)?);
@@ -300,10 +252,7 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
             let w = cx.input(1)?;
             cx.expect_constant(w, "weight")?;
             let &[outs, ins] = w.shape.as_slice() else {
-                return Err(cx.err(format!(
-                    "weight '{}' must be [Out, In], found {:?}",
-                    w.name, w.shape
-                )));
+                return Err(cx.err(format!("weight '{}' must be [Out, In], found {:?}", w.name, w.shape)));
             };
             if ins != x.elements() {
                 return Err(cx.err(format!(
@@ -351,15 +300,9 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
         Op::Pad { pads, value } => {
             let (x, [h, w, c]) = cx.spatial(0)?;
             if !x.dtype.is_float() && value.fract() != 0.0 {
-                return Err(cx.err(format!(
-                    "pad value {value} must be an integer on a {} tensor",
-                    x.dtype
-                )));
+                return Err(cx.err(format!("pad value {value} must be an integer on a {} tensor", x.dtype)));
             }
-            (
-                x.dtype,
-                vec![h + pads[0] + pads[2], w + pads[1] + pads[3], c],
-            )
+            (x.dtype, vec![h + pads[0] + pads[2], w + pads[1] + pads[3], c])
         }
         Op::QRequant { requant, .. } => {
             let x = cx.input(0)?;
@@ -372,10 +315,7 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
             let last = x.shape.last().copied().unwrap_or(1);
             for (what, v) in [("scale", scale), ("offset", offset)] {
                 if v.len() != 1 && v.len() != last {
-                    return Err(cx.err(format!(
-                        "{what} has {} values, expected 1 or {last}",
-                        v.len()
-                    )));
+                    return Err(cx.err(format!("{what} has {} values, expected 1 or {last}", v.len())));
                 }
                 if v.iter().any(|x| !x.is_finite()) {
                     return Err(cx.err(format!("{what} values must be finite")));

@@ -49,35 +49,15 @@ pub struct Tensor {
 impl Tensor {
     /// An activation (no data) whose shape shape inference may fill in.
     pub fn activation(name: impl Into<String>, dtype: DType, shape: Vec<usize>) -> Self {
-        Tensor {
-            name: name.into(),
-            dtype,
-            shape,
-            data: None,
-        }
+        Tensor { name: name.into(), dtype, shape, data: None }
     }
 
     pub fn constant_f32(name: impl Into<String>, shape: Vec<usize>, data: Vec<f32>) -> Self {
-        Tensor {
-            name: name.into(),
-            dtype: DType::F32,
-            shape,
-            data: Some(TensorData::Float(data)),
-        }
+        Tensor { name: name.into(), dtype: DType::F32, shape, data: Some(TensorData::Float(data)) }
     }
 
-    pub fn constant_int(
-        name: impl Into<String>,
-        dtype: DType,
-        shape: Vec<usize>,
-        data: Vec<i64>,
-    ) -> Self {
-        Tensor {
-            name: name.into(),
-            dtype,
-            shape,
-            data: Some(TensorData::Int(data)),
-        }
+    pub fn constant_int(name: impl Into<String>, dtype: DType, shape: Vec<usize>, data: Vec<i64>) -> Self {
+        Tensor { name: name.into(), dtype, shape, data: Some(TensorData::Int(data)) }
     }
 
     pub fn elements(&self) -> usize {
@@ -98,10 +78,7 @@ impl Tensor {
             Some(TensorData::Int(v)) => Ok(v),
             _ => Err(IrError::tensor(
                 &self.name,
-                format!(
-                    "expected integer constant data, found {}",
-                    self.describe_data()
-                ),
+                format!("expected integer constant data, found {}", self.describe_data()),
             )),
         }
     }
@@ -112,10 +89,7 @@ impl Tensor {
             Some(TensorData::Float(v)) => Ok(v),
             _ => Err(IrError::tensor(
                 &self.name,
-                format!(
-                    "expected float constant data, found {}",
-                    self.describe_data()
-                ),
+                format!("expected float constant data, found {}", self.describe_data()),
             )),
         }
     }
@@ -137,21 +111,13 @@ impl Tensor {
         if data.len() != self.elements() {
             return Err(IrError::tensor(
                 &self.name,
-                format!(
-                    "shape {:?} needs {} elements, data has {}",
-                    self.shape,
-                    self.elements(),
-                    data.len()
-                ),
+                format!("shape {:?} needs {} elements, data has {}", self.shape, self.elements(), data.len()),
             ));
         }
         match data {
             TensorData::Float(v) => {
                 if !self.dtype.is_float() {
-                    return Err(IrError::tensor(
-                        &self.name,
-                        format!("dtype {} but float data", self.dtype),
-                    ));
+                    return Err(IrError::tensor(&self.name, format!("dtype {} but float data", self.dtype)));
                 }
                 if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                     return Err(IrError::tensor(
@@ -167,10 +133,7 @@ impl Tensor {
                 if let Some(i) = v.iter().position(|&x| x < lo || x > hi) {
                     return Err(IrError::tensor(
                         &self.name,
-                        format!(
-                            "element {i} = {} is outside {} range {lo}..={hi}",
-                            v[i], self.dtype
-                        ),
+                        format!("element {i} = {} is outside {} range {lo}..={hi}", v[i], self.dtype),
                     ));
                 }
             }

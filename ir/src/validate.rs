@@ -35,10 +35,7 @@ pub fn validate(graph: &Graph) -> Result<()> {
 fn check_tensors(graph: &Graph) -> Result<()> {
     for (key, t) in &graph.tensors {
         if key != &t.name {
-            return Err(IrError::tensor(
-                key,
-                format!("is stored under a different name '{}'", t.name),
-            ));
+            return Err(IrError::tensor(key, format!("is stored under a different name '{}'", t.name)));
         }
         if key.is_empty() {
             return Err(IrError::Graph("a tensor has an empty name".into()));
@@ -60,10 +57,7 @@ fn check_definitions(graph: &Graph) -> Result<()> {
     for name in &graph.inputs {
         let t = graph.tensor(name)?;
         if t.is_constant() {
-            return Err(IrError::tensor(
-                name,
-                "is a graph input but carries constant data",
-            ));
+            return Err(IrError::tensor(name, "is a graph input but carries constant data"));
         }
         if defined.insert(name, "the graph input".into()).is_some() {
             return Err(IrError::tensor(name, "is listed twice as a graph input"));
@@ -71,42 +65,27 @@ fn check_definitions(graph: &Graph) -> Result<()> {
     }
     for node in &graph.nodes {
         if node.name.is_empty() {
-            return Err(IrError::Graph(format!(
-                "a {} node has an empty name",
-                node.op.name()
-            )));
+            return Err(IrError::Graph(format!("a {} node has an empty name", node.op.name())));
         }
         if !node_names.insert(node.name.as_str()) {
             return Err(IrError::node(&node.name, "node name is used twice"));
         }
         for out in &node.outputs {
-            let t = graph.tensor(out).map_err(|_| {
-                IrError::node(
-                    &node.name,
-                    format!("output '{out}' is not declared in tensors"),
-                )
-            })?;
+            let t = graph
+                .tensor(out)
+                .map_err(|_| IrError::node(&node.name, format!("output '{out}' is not declared in tensors")))?;
             if t.is_constant() {
-                return Err(IrError::node(
-                    &node.name,
-                    format!("output '{out}' is a constant"),
-                ));
+                return Err(IrError::node(&node.name, format!("output '{out}' is a constant")));
             }
             if let Some(prev) = defined.insert(out, format!("node '{}'", node.name)) {
-                return Err(IrError::node(
-                    &node.name,
-                    format!("output '{out}' is already defined by {prev}"),
-                ));
+                return Err(IrError::node(&node.name, format!("output '{out}' is already defined by {prev}")));
             }
         }
     }
     for node in &graph.nodes {
         for inp in node.inputs.iter().filter(|n| !n.is_empty()) {
             let t = graph.tensor(inp).map_err(|_| {
-                IrError::node(
-                    &node.name,
-                    format!("input '{inp}' is not declared (missing initializer?)"),
-                )
+                IrError::node(&node.name, format!("input '{inp}' is not declared (missing initializer?)"))
             })?;
             if !t.is_constant() && !defined.contains_key(inp.as_str()) {
                 return Err(IrError::node(
@@ -119,10 +98,7 @@ fn check_definitions(graph: &Graph) -> Result<()> {
     for out in &graph.outputs {
         graph.tensor(out)?;
         if !defined.contains_key(out.as_str()) {
-            return Err(IrError::tensor(
-                out,
-                "is a graph output but nothing computes it",
-            ));
+            return Err(IrError::tensor(out, "is a graph output but nothing computes it"));
         }
     }
     Ok(())

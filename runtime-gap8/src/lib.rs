@@ -18,9 +18,7 @@ pub fn requantize(v: i64, shift: u32, min: i64, max: i64) -> i64 {
 /// DORY's checksum of a buffer: the wrapping 32-bit sum of its bytes, each read as unsigned.
 #[inline]
 pub fn byte_sum(bytes: &[u8]) -> u32 {
-    bytes
-        .iter()
-        .fold(0u32, |acc, &b| acc.wrapping_add(b as u32))
+    bytes.iter().fold(0u32, |acc, &b| acc.wrapping_add(b as u32))
 }
 
 #[cfg(test)]
@@ -39,9 +37,6 @@ mod tests {
     #[test]
     fn byte_sum_is_unsigned_and_wraps() {
         assert_eq!(byte_sum(&[0xff, 0x01]), 256);
-        assert_eq!(
-            byte_sum(&(-78690i32).to_le_bytes()),
-            0x9e + 0xcc + 0xfe + 0xff
-        );
+        assert_eq!(byte_sum(&(-78690i32).to_le_bytes()), 0x9e + 0xcc + 0xfe + 0xff);
     }
 }

@@ -47,9 +47,7 @@ impl Activation {
     pub fn to_le_bytes(&self) -> Vec<u8> {
         let mut out = Vec::with_capacity(self.len() * self.dtype.size_bytes());
         match &self.values {
-            Values::Float(v) => v
-                .iter()
-                .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
+            Values::Float(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
             Values::Int(v) => v.iter().for_each(|&x| match self.dtype.size_bytes() {
                 1 => out.push(x as u8),
                 4 => out.extend_from_slice(&(x as i32).to_le_bytes()),

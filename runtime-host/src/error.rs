@@ -12,16 +12,10 @@ pub enum RuntimeError {
 
 impl RuntimeError {
     pub fn node(node: impl Into<String>, message: impl Into<String>) -> Self {
-        RuntimeError::Node {
-            node: node.into(),
-            message: message.into(),
-        }
+        RuntimeError::Node { node: node.into(), message: message.into() }
     }
     pub fn input(path: impl Into<String>, message: impl Into<String>) -> Self {
-        RuntimeError::Input {
-            path: path.into(),
-            message: message.into(),
-        }
+        RuntimeError::Input { path: path.into(), message: message.into() }
     }
 }
 

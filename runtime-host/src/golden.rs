@@ -31,9 +31,7 @@ impl Trace {
     /// Layers as DORY numbers them: every node that computes (views such as Flatten skipped),
     /// up to and including the last integer layer for integer graphs.
     pub fn compute_layers(&self) -> impl Iterator<Item = &LayerResult> {
-        self.layers
-            .iter()
-            .filter(|l| !matches!(l.op, "Flatten" | "Reshape" | "Dropout"))
+        self.layers.iter().filter(|l| !matches!(l.op, "Flatten" | "Reshape" | "Dropout"))
     }
 }
 
@@ -43,11 +41,7 @@ fn constant(graph: &Graph, name: &str) -> Option<Activation> {
         TensorData::Float(v) => Values::Float(v.clone()),
         TensorData::Int(v) => Values::Int(v.clone()),
     };
-    Some(Activation {
-        dtype: t.dtype,
-        shape: t.shape.clone(),
-        values,
-    })
+    Some(Activation { dtype: t.dtype, shape: t.shape.clone(), values })
 }
 
 /// Runs `graph` on `inputs` (one per graph input, in order).
@@ -55,33 +49,19 @@ pub fn run(graph: &Graph, inputs: &[Activation]) -> Result<Trace> {
     if inputs.len() != graph.inputs.len() {
         return Err(RuntimeError::input(
             "<inputs>",
-            format!(
-                "the graph takes {} inputs, {} given",
-                graph.inputs.len(),
-                inputs.len()
-            ),
+            format!("the graph takes {} inputs, {} given", graph.inputs.len(), inputs.len()),
         ));
     }
     let mut values: BTreeMap<String, Activation> = BTreeMap::new();
     for (name, value) in graph.inputs.iter().zip(inputs) {
         let t = graph.tensor(name)?;
-        if t.shape != value.shape || t.dtype.is_float() != matches!(value.values, Values::Float(_))
-        {
+        if t.shape != value.shape || t.dtype.is_float() != matches!(value.values, Values::Float(_)) {
             return Err(RuntimeError::input(
                 name,
-                format!(
-                    "expected {} {:?}, given {} {:?}",
-                    t.dtype, t.shape, value.dtype, value.shape
-                ),
+                format!("expected {} {:?}, given {} {:?}", t.dtype, t.shape, value.dtype, value.shape),
             ));
         }
-        values.insert(
-            name.clone(),
-            Activation {
-                dtype: t.dtype,
-                ..value.clone()
-            },
-        );
+        values.insert(name.clone(), Activation { dtype: t.dtype, ..value.clone() });
     }
     let mut layers = Vec::with_capacity(graph.nodes.len());
     for idx in graph.topological_order()? {
@@ -93,39 +73,19 @@ pub fn run(graph: &Graph, inputs: &[Activation]) -> Result<Trace> {
                 if n.is_empty() {
                     return Ok(None);
                 }
-                values
-                    .get(n)
-                    .cloned()
-                    .or_else(|| constant(graph, n))
-                    .map(Some)
-                    .ok_or_else(|| {
-                        RuntimeError::node(
-                            &node.name,
-                            format!("input '{n}' has no value (not computed before this node)"),
-                        )
-                    })
+                values.get(n).cloned().or_else(|| constant(graph, n)).map(Some).ok_or_else(|| {
+                    RuntimeError::node(&node.name, format!("input '{n}' has no value (not computed before this node)"))
+                })
             })
             .collect::<Result<Vec<Option<Activation>>>>()?;
-        let out_name = node
-            .outputs
-            .first()
-            .ok_or_else(|| RuntimeError::node(&node.name, "has no output"))?;
+        let out_name = node.outputs.first().ok_or_else(|| RuntimeError::node(&node.name, "has no output"))?;
         let out_t = graph.tensor(out_name)?;
         let values_out = eval(node, &ins)?;
-        let value = Activation {
-            dtype: out_t.dtype,
-            shape: out_t.shape.clone(),
-            values: values_out,
-        };
+        let value = Activation { dtype: out_t.dtype, shape: out_t.shape.clone(), values: values_out };
         if value.len() != out_t.elements() {
             return Err(RuntimeError::node(
                 &node.name,
-                format!(
-                    "computed {} values, output shape {:?} holds {}",
-                    value.len(),
-                    out_t.shape,
-                    out_t.elements()
-                ),
+                format!("computed {} values, output shape {:?} holds {}", value.len(), out_t.shape, out_t.elements()),
             ));
         }
         layers.push(LayerResult {
@@ -139,60 +99,31 @@ pub fn run(graph: &Graph, inputs: &[Activation]) -> Result<Trace> {
     let outputs = graph
         .outputs
         .iter()
-        .map(|o| {
-            values
-                .get(o)
-                .cloned()
-                .ok_or_else(|| RuntimeError::node(o, "graph output was never computed"))
-        })
+        .map(|o| values.get(o).cloned().ok_or_else(|| RuntimeError::node(o, "graph output was never computed")))
         .collect::<Result<Vec<_>>>()?;
     let output_int = graph.integer_output().and_then(|n| values.get(n).cloned());
-    Ok(Trace {
-        layers,
-        outputs,
-        output_int,
-    })
+    Ok(Trace { layers, outputs, output_int })
 }
 
 fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
-    let x = ins
-        .first()
-        .and_then(Option::as_ref)
-        .ok_or_else(|| RuntimeError::node(&node.name, "has no first input"))?;
+    let x = ins.first().and_then(Option::as_ref).ok_or_else(|| RuntimeError::node(&node.name, "has no first input"))?;
     let is_int = matches!(x.values, Values::Int(_));
     match &node.op {
-        Op::QConv { .. }
-        | Op::QLinear { .. }
-        | Op::QRequant { .. }
-        | Op::QAdd { .. }
-        | Op::Dequantize { .. } => kernels_int::eval(node, ins),
-        Op::MaxPool(_) | Op::AveragePool { .. } | Op::GlobalAveragePool | Op::Pad { .. }
-            if is_int =>
-        {
-            kernels_int::eval(node, ins)
-        }
+        op if op.is_integer() || matches!(op, Op::Dequantize { .. }) => kernels_int::eval(node, ins),
+        Op::MaxPool(_) | Op::Pad { .. } if is_int => kernels_int::eval(node, ins),
         Op::Flatten | Op::Reshape { .. } | Op::Dropout => Ok(x.values.clone()),
         _ => kernels_float::eval(node, ins),
     }
 }
 
 /// The `i`-th input, which validation guarantees exists.
-pub(crate) fn input<'a>(
-    node: &Node,
-    ins: &'a [Option<Activation>],
-    i: usize,
-) -> Result<&'a Activation> {
-    ins.get(i)
-        .and_then(Option::as_ref)
-        .ok_or_else(|| RuntimeError::node(&node.name, format!("missing input #{i}")))
+pub(crate) fn input<'a>(node: &Node, ins: &'a [Option<Activation>], i: usize) -> Result<&'a Activation> {
+    ins.get(i).and_then(Option::as_ref).ok_or_else(|| RuntimeError::node(&node.name, format!("missing input #{i}")))
 }
 
 pub(crate) fn spatial(node: &Node, a: &Activation) -> Result<[usize; 3]> {
     match a.shape.as_slice() {
         &[h, w, c] => Ok([h, w, c]),
-        s => Err(RuntimeError::node(
-            &node.name,
-            format!("expected an [H, W, C] input, found {s:?}"),
-        )),
+        s => Err(RuntimeError::node(&node.name, format!("expected an [H, W, C] input, found {s:?}"))),
     }
 }

@@ -12,16 +12,10 @@ pub fn load_input(path: &Path, tensor: &Tensor) -> Result<Activation> {
     let shown = path.display().to_string();
     let err = |m: String| RuntimeError::input(&shown, m);
     let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     let (hwc, values) = match ext.as_str() {
         "pgm" => read_pgm(&bytes).map_err(err)?,
-        "txt" => read_dory_txt(&String::from_utf8_lossy(&bytes))
-            .map(|v| (None, v))
-            .map_err(err)?,
+        "txt" => read_dory_txt(&String::from_utf8_lossy(&bytes)).map(|v| (None, v)).map_err(err)?,
         "npy" => read_npy(&bytes, &tensor.shape).map_err(err)?,
         "bin" | "raw" => (None, bytes.iter().map(|&b| b as f64).collect()),
         _ => {
@@ -54,20 +48,14 @@ pub fn load_input(path: &Path, tensor: &Tensor) -> Result<Activation> {
             let mut ints = Vec::with_capacity(values.len());
             for (i, &v) in values.iter().enumerate() {
                 if v.fract() != 0.0 || v < lo as f64 || v > hi as f64 {
-                    return Err(err(format!(
-                        "value #{i} = {v} is not a {dt} (the model's input is {dt})"
-                    )));
+                    return Err(err(format!("value #{i} = {v} is not a {dt} (the model's input is {dt})")));
                 }
                 ints.push(v as i64);
             }
             Values::Int(ints)
         }
     };
-    Ok(Activation {
-        dtype: tensor.dtype,
-        shape: tensor.shape.clone(),
-        values,
-    })
+    Ok(Activation { dtype: tensor.dtype, shape: tensor.shape.clone(), values })
 }
 
 /// Binary PGM (P5), 8-bit, with `#` comment lines anywhere in the header.
@@ -97,34 +85,20 @@ fn read_pgm(bytes: &[u8]) -> std::result::Result<(Option<Vec<usize>>, Vec<f64>),
     };
     let magic = token()?;
     if magic != "P5" {
-        return Err(format!(
-            "is not a binary PGM: magic '{magic}', expected 'P5'"
-        ));
+        return Err(format!("is not a binary PGM: magic '{magic}', expected 'P5'"));
     }
-    let num = |t: String, what: &str| {
-        t.parse::<usize>()
-            .map_err(|_| format!("PGM {what} '{t}' is not a number"))
-    };
+    let num = |t: String, what: &str| t.parse::<usize>().map_err(|_| format!("PGM {what} '{t}' is not a number"));
     let width = num(token()?, "width")?;
     let height = num(token()?, "height")?;
     let maxval = num(token()?, "maxval")?;
     if maxval == 0 || maxval > 255 {
-        return Err(format!(
-            "PGM maxval {maxval}: only 8-bit images (maxval 1..=255) are supported"
-        ));
+        return Err(format!("PGM maxval {maxval}: only 8-bit images (maxval 1..=255) are supported"));
     }
     let data = &bytes[(pos + 1).min(bytes.len())..];
     if data.len() < width * height {
-        return Err(format!(
-            "PGM {width}x{height} needs {} pixel bytes, file has {}",
-            width * height,
-            data.len()
-        ));
+        return Err(format!("PGM {width}x{height} needs {} pixel bytes, file has {}", width * height, data.len()));
     }
-    Ok((
-        Some(vec![height, width, 1]),
-        data[..width * height].iter().map(|&b| b as f64).collect(),
-    ))
+    Ok((Some(vec![height, width, 1]), data[..width * height].iter().map(|&b| b as f64).collect()))
 }
 
 /// DORY golden text: an optional `# name (shape [...]),` line, then one value per line, each
@@ -137,9 +111,7 @@ pub fn read_dory_txt(text: &str) -> std::result::Result<Vec<f64>, String> {
             continue;
         }
         for field in line.split(',').map(str::trim).filter(|f| !f.is_empty()) {
-            let v: f64 = field
-                .parse()
-                .map_err(|_| format!("line {}: '{field}' is not a number", lineno + 1))?;
+            let v: f64 = field.parse().map_err(|_| format!("line {}: '{field}' is not a number", lineno + 1))?;
             values.push(v);
         }
     }
@@ -148,74 +120,43 @@ pub fn read_dory_txt(text: &str) -> std::result::Result<Vec<f64>, String> {
 
 /// NumPy `.npy` (version 1–3, little endian, C order). `[C, H, W]` / `[1, C, H, W]` arrays are
 /// transposed to HWC when the model's input is `[H, W, C]`.
-fn read_npy(
-    bytes: &[u8],
-    want: &[usize],
-) -> std::result::Result<(Option<Vec<usize>>, Vec<f64>), String> {
+fn read_npy(bytes: &[u8], want: &[usize]) -> std::result::Result<(Option<Vec<usize>>, Vec<f64>), String> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err("is not a .npy file (bad magic)".into());
     }
     let (header_len, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (
-            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
-            12,
-        ),
+        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
         v => return Err(format!("unsupported .npy version {v}")),
     };
-    let header = bytes
-        .get(start..start + header_len)
-        .ok_or("truncated .npy header")?;
+    let header = bytes.get(start..start + header_len).ok_or("truncated .npy header")?;
     let header = String::from_utf8_lossy(header);
     let field = |key: &str| -> std::result::Result<String, String> {
-        let at = header
-            .find(&format!("'{key}'"))
-            .ok_or(format!(".npy header has no '{key}'"))?;
-        Ok(header[at + key.len() + 2..]
-            .trim_start_matches([' ', ':'])
-            .to_string())
+        let at = header.find(&format!("'{key}'")).ok_or(format!(".npy header has no '{key}'"))?;
+        Ok(header[at + key.len() + 2..].trim_start_matches([' ', ':']).to_string())
     };
     let descr = field("descr")?;
-    let descr = descr
-        .trim_start_matches('\'')
-        .split('\'')
-        .next()
-        .unwrap_or("")
-        .to_string();
+    let descr = descr.trim_start_matches('\'').split('\'').next().unwrap_or("").to_string();
     if field("fortran_order")?.starts_with("True") {
         return Err(".npy arrays in Fortran order are not supported".into());
     }
     let shape_text = field("shape")?;
-    let inner = shape_text
-        .trim_start_matches('(')
-        .split(')')
-        .next()
-        .unwrap_or("");
+    let inner = shape_text.trim_start_matches('(').split(')').next().unwrap_or("");
     let shape: Vec<usize> = inner
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| {
-            s.parse()
-                .map_err(|_| format!(".npy shape entry '{s}' is not a number"))
-        })
+        .map(|s| s.parse().map_err(|_| format!(".npy shape entry '{s}' is not a number")))
         .collect::<std::result::Result<_, _>>()?;
     let data = &bytes[start + header_len..];
     let values: Vec<f64> = match descr.as_str() {
         "|u1" | "<u1" => data.iter().map(|&b| b as f64).collect(),
         "|i1" | "<i1" => data.iter().map(|&b| b as i8 as f64).collect(),
-        "<f4" => data
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64)
-            .collect(),
-        "<f8" => data
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-            .collect(),
-        "<i4" => data
-            .chunks_exact(4)
-            .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64)
-            .collect(),
+        "<f4" => data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64).collect(),
+        "<f8" => {
+            data.chunks_exact(8).map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])).collect()
+        }
+        "<i4" => data.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64).collect(),
         "<i8" => data
             .chunks_exact(8)
             .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f64)
@@ -228,17 +169,12 @@ fn read_npy(
     };
     let count: usize = shape.iter().product();
     if values.len() < count {
-        return Err(format!(
-            ".npy shape {shape:?} needs {count} values, the file holds {}",
-            values.len()
-        ));
+        return Err(format!(".npy shape {shape:?} needs {count} values, the file holds {}", values.len()));
     }
     let values = values[..count].to_vec();
     // Channel-first arrays whose dims match the model's [H, W, C] input reversed: transpose.
     let chw = match (shape.as_slice(), want) {
-        (&[1, c, h, w], &[wh, ww, wc]) | (&[c, h, w], &[wh, ww, wc])
-            if (h, w, c) == (wh, ww, wc) && c > 1 =>
-        {
+        (&[1, c, h, w], &[wh, ww, wc]) | (&[c, h, w], &[wh, ww, wc]) if (h, w, c) == (wh, ww, wc) && c > 1 => {
             Some((c, h, w))
         }
         _ => None,

@@ -28,16 +28,13 @@ pub fn conv_accumulate<T: Copy, A: Copy + Default + AddAssign>(
                 let g = co / cout_g;
                 let mut acc = A::default();
                 for ky in 0..kh {
-                    let Some(ih) = (oh * a.stride[0] + ky * a.dilation[0])
-                        .checked_sub(a.pads[0])
-                        .filter(|&i| i < h)
+                    let Some(ih) = (oh * a.stride[0] + ky * a.dilation[0]).checked_sub(a.pads[0]).filter(|&i| i < h)
                     else {
                         continue;
                     };
                     for kx in 0..kw {
-                        let Some(iw) = (ow * a.stride[1] + kx * a.dilation[1])
-                            .checked_sub(a.pads[1])
-                            .filter(|&i| i < w)
+                        let Some(iw) =
+                            (ow * a.stride[1] + kx * a.dilation[1]).checked_sub(a.pads[1]).filter(|&i| i < w)
                         else {
                             continue;
                         };
@@ -57,12 +54,7 @@ pub fn conv_accumulate<T: Copy, A: Copy + Default + AddAssign>(
 
 /// Applies `reduce(values in the window, window size including padding)` to every pooling
 /// window of an HWC tensor. Padded positions are not passed to `reduce`.
-pub fn pool<T: Copy, R>(
-    x: &[T],
-    [h, w, c]: [usize; 3],
-    p: &PoolAttrs,
-    reduce: impl Fn(&[T], usize) -> R,
-) -> Vec<R> {
+pub fn pool<T: Copy, R>(x: &[T], [h, w, c]: [usize; 3], p: &PoolAttrs, reduce: impl Fn(&[T], usize) -> R) -> Vec<R> {
     let [kh, kw] = p.kernel;
     let ho = window_out(h, p.pads[0], p.pads[2], kh, p.stride[0], 1).unwrap_or(0);
     let wo = window_out(w, p.pads[1], p.pads[3], kw, p.stride[1], 1).unwrap_or(0);
@@ -73,17 +65,11 @@ pub fn pool<T: Copy, R>(
             for ch in 0..c {
                 window.clear();
                 for ky in 0..kh {
-                    let Some(ih) = (oh * p.stride[0] + ky)
-                        .checked_sub(p.pads[0])
-                        .filter(|&i| i < h)
-                    else {
+                    let Some(ih) = (oh * p.stride[0] + ky).checked_sub(p.pads[0]).filter(|&i| i < h) else {
                         continue;
                     };
                     for kx in 0..kw {
-                        let Some(iw) = (ow * p.stride[1] + kx)
-                            .checked_sub(p.pads[1])
-                            .filter(|&i| i < w)
-                        else {
+                        let Some(iw) = (ow * p.stride[1] + kx).checked_sub(p.pads[1]).filter(|&i| i < w) else {
                             continue;
                         };
                         window.push(x[(ih * w + iw) * c + ch]);

@@ -10,10 +10,9 @@ use crate::kernels_common::{conv_accumulate, global_pool, pad, pool};
 fn floats<'a>(node: &Node, a: &'a Activation) -> Result<&'a [f32]> {
     match &a.values {
         Values::Float(v) => Ok(v),
-        Values::Int(_) => Err(RuntimeError::node(
-            &node.name,
-            format!("{} expects float values, got integers", node.op.name()),
-        )),
+        Values::Int(_) => {
+            Err(RuntimeError::node(&node.name, format!("{} expects float values, got integers", node.op.name())))
+        }
     }
 }
 
@@ -24,30 +23,16 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
     Ok(match &node.op {
         Op::Conv(a) => {
             let w = input(node, ins, 1)?;
-            let (acc, [_, _, cout]) = conv_accumulate(
-                xv,
-                spatial(node, x)?,
-                floats(node, w)?,
-                w.shape[0],
-                a,
-                |p, q| p as f64 * q as f64,
-            );
-            let bias = ins
-                .get(2)
-                .and_then(Option::as_ref)
-                .map(|b| floats(node, b))
-                .transpose()?;
+            let (acc, [_, _, cout]) =
+                conv_accumulate(xv, spatial(node, x)?, floats(node, w)?, w.shape[0], a, |p, q| p as f64 * q as f64);
+            let bias = ins.get(2).and_then(Option::as_ref).map(|b| floats(node, b)).transpose()?;
             Values::Float(
-                acc.iter()
-                    .enumerate()
-                    .map(|(i, &s)| (s + bias.map_or(0.0, |b| b[i % cout] as f64)) as f32)
-                    .collect(),
+                acc.iter().enumerate().map(|(i, &s)| (s + bias.map_or(0.0, |b| b[i % cout] as f64)) as f32).collect(),
             )
         }
         Op::BatchNormalization { epsilon } => {
-            let p: Vec<&[f32]> = (1..=4)
-                .map(|i| input(node, ins, i).and_then(|a| floats(node, a)))
-                .collect::<Result<_>>()?;
+            let p: Vec<&[f32]> =
+                (1..=4).map(|i| input(node, ins, i).and_then(|a| floats(node, a))).collect::<Result<_>>()?;
             let (scale, bias, mean, var) = (p[0], p[1], p[2], p[3]);
             let c = scale.len();
             Values::Float(
@@ -56,8 +41,7 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
                     .map(|(i, &v)| {
                         let ch = i % c;
                         let inv_std = 1.0 / (var[ch] as f64 + *epsilon as f64).sqrt();
-                        ((v as f64 - mean[ch] as f64) * inv_std * scale[ch] as f64
-                            + bias[ch] as f64) as f32
+                        ((v as f64 - mean[ch] as f64) * inv_std * scale[ch] as f64 + bias[ch] as f64) as f32
                     })
                     .collect(),
             )
@@ -73,11 +57,7 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
                 let sum: f64 = row.iter().map(|&v| (v as f64 - max).exp()).sum();
                 out.extend(row.iter().map(|&v| {
                     let z = v as f64 - max;
-                    (if matches!(node.op, Op::Softmax) {
-                        z.exp() / sum
-                    } else {
-                        z - sum.ln()
-                    }) as f32
+                    (if matches!(node.op, Op::Softmax) { z.exp() / sum } else { z - sum.ln() }) as f32
                 }));
             }
             Values::Float(out)
@@ -85,19 +65,13 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
         Op::MaxPool(p) => Values::Float(pool(xv, spatial(node, x)?, p, |win, _| {
             win.iter().copied().fold(f32::NEG_INFINITY, f32::max)
         })),
-        Op::AveragePool {
-            pool: p,
-            count_include_pad,
-        } => Values::Float(pool(xv, spatial(node, x)?, p, |win, full| {
+        Op::AveragePool { pool: p, count_include_pad } => Values::Float(pool(xv, spatial(node, x)?, p, |win, full| {
             let n = if *count_include_pad { full } else { win.len() };
             (win.iter().map(|&v| v as f64).sum::<f64>() / n as f64) as f32
         })),
-        Op::GlobalAveragePool => Values::Float(global_pool(
-            xv,
-            spatial(node, x)?,
-            |v| v as f64,
-            |s, n| (s / n as f64) as f32,
-        )),
+        Op::GlobalAveragePool => {
+            Values::Float(global_pool(xv, spatial(node, x)?, |v| v as f64, |s, n| (s / n as f64) as f32))
+        }
         Op::Pad { pads, value } => Values::Float(pad(xv, spatial(node, x)?, *pads, *value)),
         Op::Add => {
             let b = floats(node, input(node, ins, 1)?)?;
@@ -106,30 +80,20 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
         Op::Linear => {
             let w = input(node, ins, 1)?;
             let wv = floats(node, w)?;
-            let bias = ins
-                .get(2)
-                .and_then(Option::as_ref)
-                .map(|b| floats(node, b))
-                .transpose()?;
+            let bias = ins.get(2).and_then(Option::as_ref).map(|b| floats(node, b)).transpose()?;
             let n_in = xv.len();
             Values::Float(
                 (0..w.shape[0])
                     .map(|o| {
-                        let dot: f64 = wv[o * n_in..(o + 1) * n_in]
-                            .iter()
-                            .zip(xv)
-                            .map(|(&p, &q)| p as f64 * q as f64)
-                            .sum();
+                        let dot: f64 =
+                            wv[o * n_in..(o + 1) * n_in].iter().zip(xv).map(|(&p, &q)| p as f64 * q as f64).sum();
                         (dot + bias.map_or(0.0, |b| b[o] as f64)) as f32
                     })
                     .collect(),
             )
         }
         other => {
-            return Err(RuntimeError::node(
-                &node.name,
-                format!("{} has no float implementation", other.name()),
-            ));
+            return Err(RuntimeError::node(&node.name, format!("{} has no float implementation", other.name())));
         }
     })
 }

@@ -7,15 +7,14 @@ use frontnet_ir::{Node, Op, Requant};
 use crate::activation::{Activation, Values};
 use crate::error::{Result, RuntimeError};
 use crate::golden::{input, spatial};
-use crate::kernels_common::{conv_accumulate, global_pool, pad, pool};
+use crate::kernels_common::{conv_accumulate, pad, pool};
 
 fn ints<'a>(node: &Node, a: &'a Activation) -> Result<&'a [i64]> {
     match &a.values {
         Values::Int(v) => Ok(v),
-        Values::Float(_) => Err(RuntimeError::node(
-            &node.name,
-            format!("{} expects integer values, got floats", node.op.name()),
-        )),
+        Values::Float(_) => {
+            Err(RuntimeError::node(&node.name, format!("{} expects integer values, got floats", node.op.name())))
+        }
     }
 }
 
@@ -32,110 +31,63 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
             let w = input(node, ins, 1)?;
             let kappa = ints(node, input(node, ins, 2)?)?;
             let lambda = ints(node, input(node, ins, 3)?)?;
-            let (acc, [_, _, cout]) = conv_accumulate(
-                xv,
-                spatial(node, x)?,
-                ints(node, w)?,
-                w.shape[0],
-                conv,
-                |p, q| p as i128 * q as i128,
-            );
+            let (acc, [_, _, cout]) =
+                conv_accumulate(xv, spatial(node, x)?, ints(node, w)?, w.shape[0], conv, |p, q| p as i128 * q as i128);
             Values::Int(
                 acc.iter()
                     .enumerate()
-                    .map(|(i, &a)| {
-                        requantize(
-                            kappa[i % cout] as i128 * a + lambda[i % cout] as i128,
-                            requant,
-                        )
-                    })
+                    .map(|(i, &a)| requantize(kappa[i % cout] as i128 * a + lambda[i % cout] as i128, requant))
                     .collect(),
             )
         }
         Op::QLinear { requant } => {
             let w = input(node, ins, 1)?;
             let wv = ints(node, w)?;
-            let bias = ins
-                .get(2)
-                .and_then(Option::as_ref)
-                .map(|b| ints(node, b))
-                .transpose()?;
+            let bias = ins.get(2).and_then(Option::as_ref).map(|b| ints(node, b)).transpose()?;
             let n_in = xv.len();
             let mut out = Vec::with_capacity(w.shape[0]);
             for o in 0..w.shape[0] {
-                let dot: i128 = wv[o * n_in..(o + 1) * n_in]
-                    .iter()
-                    .zip(xv)
-                    .map(|(&p, &q)| p as i128 * q as i128)
-                    .sum();
+                let dot: i128 = wv[o * n_in..(o + 1) * n_in].iter().zip(xv).map(|(&p, &q)| p as i128 * q as i128).sum();
                 let acc = dot + bias.map_or(0, |b| b[o] as i128);
                 out.push(match requant {
                     Some(r) => requantize(acc, r),
                     None => i32::try_from(acc).map_err(|_| {
-                        RuntimeError::node(
-                            &node.name,
-                            format!("output {o}: accumulator {acc} overflows int32"),
-                        )
+                        RuntimeError::node(&node.name, format!("output {o}: accumulator {acc} overflows int32"))
                     })? as i64,
                 });
             }
             Values::Int(out)
         }
-        Op::QRequant { mul, add, requant } => Values::Int(
-            xv.iter()
-                .map(|&v| requantize(v as i128 * *mul as i128 + *add as i128, requant))
-                .collect(),
-        ),
-        Op::QAdd {
-            mul_a,
-            mul_b,
-            requant,
-        } => {
+        Op::QRequant { mul, add, requant } => {
+            Values::Int(xv.iter().map(|&v| requantize(v as i128 * *mul as i128 + *add as i128, requant)).collect())
+        }
+        Op::QAdd { mul_a, mul_b, requant } => {
             let b = ints(node, input(node, ins, 1)?)?;
             Values::Int(
                 xv.iter()
                     .zip(b)
-                    .map(|(&p, &q)| {
-                        requantize(
-                            p as i128 * *mul_a as i128 + q as i128 * *mul_b as i128,
-                            requant,
-                        )
-                    })
+                    .map(|(&p, &q)| requantize(p as i128 * *mul_a as i128 + q as i128 * *mul_b as i128, requant))
                     .collect(),
             )
         }
-        Op::MaxPool(p) => Values::Int(pool(xv, spatial(node, x)?, p, |win, _| {
-            win.iter().copied().max().unwrap_or(0)
-        })),
-        Op::AveragePool {
-            pool: p,
-            count_include_pad,
-        } => Values::Int(pool(xv, spatial(node, x)?, p, |win, full| {
-            let n = if *count_include_pad { full } else { win.len() }.max(1) as i128;
-            win.iter().map(|&v| v as i128).sum::<i128>().div_euclid(n) as i64
-        })),
-        Op::GlobalAveragePool => Values::Int(global_pool(
-            xv,
-            spatial(node, x)?,
-            |v| v as i128,
-            |s, n| s.div_euclid(n.max(1) as i128) as i64,
-        )),
+        Op::MaxPool(p) => Values::Int(pool(xv, spatial(node, x)?, p, |win, _| win.iter().copied().max().unwrap_or(0))),
+        Op::QAvgPool { pool: p, count_include_pad, mul, add, requant } => {
+            Values::Int(pool(xv, spatial(node, x)?, p, |win, full| {
+                let n = if *count_include_pad { full } else { win.len() }.max(1) as i128;
+                let sum: i128 = win.iter().map(|&v| v as i128).sum();
+                requantize((sum * *mul as i128).div_euclid(n) + *add as i128, requant)
+            }))
+        }
         Op::Pad { pads, value } => Values::Int(pad(xv, spatial(node, x)?, *pads, *value as i64)),
         Op::Dequantize { scale, offset } => {
             let last = x.shape.last().copied().unwrap_or(1).max(1);
             let pick = |v: &[f32], i: usize| if v.len() == 1 { v[0] } else { v[i % last] } as f64;
             Values::Float(
-                xv.iter()
-                    .enumerate()
-                    .map(|(i, &v)| (v as f64 * pick(scale, i) + pick(offset, i)) as f32)
-                    .collect(),
+                xv.iter().enumerate().map(|(i, &v)| (v as f64 * pick(scale, i) + pick(offset, i)) as f32).collect(),
             )
         }
         other => {
-            return Err(RuntimeError::node(
-                &node.name,
-                format!("{} has no integer implementation", other.name()),
-            ));
+            return Err(RuntimeError::node(&node.name, format!("{} has no integer implementation", other.name())));
         }
     })
 }

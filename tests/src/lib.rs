@@ -10,10 +10,7 @@ use frontnet_runtime_host::Trace;
 
 /// The project root (the workspace).
 pub fn project_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_default()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
 }
 
 /// A file of `../shared/reference`, which must exist: a missing reference fails the test with
@@ -37,16 +34,13 @@ pub fn fixture(rel: &str) -> PathBuf {
 
 /// Values of a DORY golden text file (`# name (shape ...),` then `123.000,` lines).
 pub fn read_golden(path: &Path) -> Vec<f64> {
-    let text = std::fs::read_to_string(path)
-        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
-    frontnet_runtime_host::input::read_dory_txt(&text)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    frontnet_runtime_host::input::read_dory_txt(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 pub fn reference_outputs() -> serde_json::Value {
     let path = reference("pulp-frontnet/reference-outputs.json");
-    serde_json::from_str(&std::fs::read_to_string(&path).expect("readable reference-outputs.json"))
-        .expect("valid JSON")
+    serde_json::from_str(&std::fs::read_to_string(&path).expect("readable reference-outputs.json")).expect("valid JSON")
 }
 
 pub fn load(path: &Path, opts: &ImportOptions) -> Graph {
@@ -63,18 +57,11 @@ pub const IMAGES: [&str; 4] = ["sample-87", "himax-test0", "himax-test13", "hima
 
 /// The sample image of `image` at the input size of `variant`.
 pub fn image(variant: &str, image: &str) -> PathBuf {
-    let size = if variant == "80x32" {
-        "80x48"
-    } else {
-        "160x96"
-    };
+    let size = if variant == "80x32" { "80x48" } else { "160x96" };
     reference(&format!("pulp-frontnet/images/{image}.{size}.pgm"))
 }
 
 /// The numbered layers' values as f64, the way `--dump-dir` numbers them.
 pub fn numbered_layers(graph: &Graph, trace: &Trace) -> Vec<(String, Vec<f64>)> {
-    frontnet_compiler::run::numbered_layers(graph, trace)
-        .into_iter()
-        .map(|(name, v)| (name, v.to_f64()))
-        .collect()
+    frontnet_compiler::run::numbered_layers(graph, trace).into_iter().map(|(name, v)| (name, v.to_f64())).collect()
 }

@@ -9,28 +9,17 @@ fn float_models_match_onnxruntime_within_1e_4() {
     let refs = reference_outputs();
     for variant in VARIANTS {
         for kind in ["float", "qat-float"] {
-            let graph = load(
-                &reference(&format!("pulp-frontnet/frontnet-{variant}.{kind}.onnx")),
-                &ImportOptions::default(),
-            );
+            let graph =
+                load(&reference(&format!("pulp-frontnet/frontnet-{variant}.{kind}.onnx")), &ImportOptions::default());
             assert!(!graph.is_integer());
-            let key = if kind == "float" {
-                "float_onnxruntime"
-            } else {
-                "qat_float_onnxruntime"
-            };
+            let key = if kind == "float" { "float_onnxruntime" } else { "qat_float_onnxruntime" };
             for img in IMAGES {
                 let out = run(&graph, &image(variant, img)).outputs[0].to_f64();
-                let expected = refs["outputs"][variant]["images"][img][key]
-                    .as_array()
-                    .unwrap();
+                let expected = refs["outputs"][variant]["images"][img][key].as_array().unwrap();
                 assert_eq!(out.len(), 4);
                 for (k, (o, e)) in out.iter().zip(expected).enumerate() {
                     let e = e.as_f64().unwrap();
-                    assert!(
-                        (o - e).abs() < 1e-4,
-                        "{variant} {kind} {img} output {k}: {o} vs onnxruntime {e}"
-                    );
+                    assert!((o - e).abs() < 1e-4, "{variant} {kind} {img} output {k}: {o} vs onnxruntime {e}");
                 }
             }
         }

@@ -9,18 +9,11 @@ fn models() -> Vec<std::path::PathBuf> {
     let mut m = Vec::new();
     for v in VARIANTS {
         m.push(reference(&format!("pulp-frontnet/frontnet-{v}.float.onnx")));
-        m.push(reference(&format!(
-            "pulp-frontnet/frontnet-{v}.nemo-id.onnx"
-        )));
+        m.push(reference(&format!("pulp-frontnet/frontnet-{v}.nemo-id.onnx")));
     }
     m.push(reference("dory-penguinet32/model_int.onnx"));
     m.push(reference("nanocockpit-frontnet-160x32-bgaug/manifest.json"));
-    for f in [
-        "float_ops_opset13",
-        "float_ops_opset9",
-        "integer_ops",
-        "integer_gap",
-    ] {
+    for f in ["float_ops_opset13", "float_ops_opset9", "integer_ops", "integer_gap"] {
         m.push(fixture(&format!("synthetic/{f}.onnx")));
     }
     m
@@ -32,33 +25,17 @@ fn load_save_load_is_identical() {
         let graph = load(&path, &ImportOptions::default());
         let text = to_json(&graph).unwrap();
         let back = from_json(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        assert_eq!(
-            back,
-            graph,
-            "{}: round trip changed the graph",
-            path.display()
-        );
-        assert_eq!(
-            to_json(&back).unwrap(),
-            text,
-            "{}: second save differs",
-            path.display()
-        );
+        assert_eq!(back, graph, "{}: round trip changed the graph", path.display());
+        assert_eq!(to_json(&back).unwrap(), text, "{}: second save differs", path.display());
     }
 }
 
 #[test]
 fn frontnet_160x32_model_json_stays_small() {
     for kind in ["float", "nemo-id"] {
-        let graph = load(
-            &reference(&format!("pulp-frontnet/frontnet-160x32.{kind}.onnx")),
-            &ImportOptions::default(),
-        );
+        let graph = load(&reference(&format!("pulp-frontnet/frontnet-160x32.{kind}.onnx")), &ImportOptions::default());
         let bytes = to_json(&graph).unwrap().len();
-        assert!(
-            bytes < 3_000_000,
-            "160x32 {kind} model.json is {bytes} bytes"
-        );
+        assert!(bytes < 3_000_000, "160x32 {kind} model.json is {bytes} bytes");
     }
 }
 

@@ -14,34 +14,22 @@ const MEMORY_KB: [u64; 3] = [499, 184, 348];
 fn totals_match_the_paper_for_float_and_integer_imports() {
     for (v, variant) in VARIANTS.iter().enumerate() {
         for kind in ["float", "nemo-id"] {
-            let graph = load(
-                &reference(&format!("pulp-frontnet/frontnet-{variant}.{kind}.onnx")),
-                &ImportOptions::default(),
-            );
+            let graph =
+                load(&reference(&format!("pulp-frontnet/frontnet-{variant}.{kind}.onnx")), &ImportOptions::default());
             let r = report::build(&graph, "gap8").unwrap();
             assert_eq!(r.totals.macs, MACS[v], "{variant} {kind} MACs");
             assert_eq!(r.totals.params, PARAMS[v], "{variant} {kind} parameters");
-            assert_eq!(
-                (r.totals.memory_bytes as f64 / 1000.0).round() as u64,
-                MEMORY_KB[v],
-                "{variant} {kind} memory"
-            );
+            assert_eq!((r.totals.memory_bytes as f64 / 1000.0).round() as u64, MEMORY_KB[v], "{variant} {kind} memory");
             assert!(r.totals.requant_bytes > 0);
             let json = serde_json::to_value(&r).unwrap();
             for key in ["model", "target", "totals", "layers"] {
                 assert!(json.get(key).is_some(), "report JSON lacks '{key}'");
             }
             for key in ["macs", "params", "memory_bytes", "requant_bytes"] {
-                assert!(
-                    json["totals"].get(key).is_some(),
-                    "report totals lack '{key}'"
-                );
+                assert!(json["totals"].get(key).is_some(), "report totals lack '{key}'");
             }
             let text = report::render_text(&r);
-            assert!(
-                text.contains(&format!("({:.1} MMAC)", MACS[v] as f64 / 1e6)),
-                "{text}"
-            );
+            assert!(text.contains(&format!("({:.1} MMAC)", MACS[v] as f64 / 1e6)), "{text}");
         }
     }
 }
@@ -49,11 +37,7 @@ fn totals_match_the_paper_for_float_and_integer_imports() {
 #[test]
 fn report_is_deterministic() {
     let path = reference("pulp-frontnet/frontnet-160x16.nemo-id.onnx");
-    let a = report::render_text(
-        &report::build(&load(&path, &ImportOptions::default()), "gap8").unwrap(),
-    );
-    let b = report::render_text(
-        &report::build(&load(&path, &ImportOptions::default()), "gap8").unwrap(),
-    );
+    let a = report::render_text(&report::build(&load(&path, &ImportOptions::default()), "gap8").unwrap());
+    let b = report::render_text(&report::build(&load(&path, &ImportOptions::default()), "gap8").unwrap());
     assert_eq!(a, b);
 }

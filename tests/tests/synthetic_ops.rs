@@ -9,28 +9,16 @@ use frontnet_ir::Op;
 use frontnet_tests::*;
 
 fn check(name: &str, tolerance: f64) -> frontnet_ir::Graph {
-    let graph = load(
-        &fixture(&format!("synthetic/{name}.onnx")),
-        &ImportOptions::default(),
-    );
+    let graph = load(&fixture(&format!("synthetic/{name}.onnx")), &ImportOptions::default());
     let trace = run(&graph, &fixture(&format!("synthetic/{name}.input.npy")));
-    let expected: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(fixture(&format!("synthetic/{name}.expected.json"))).unwrap(),
-    )
-    .unwrap();
-    let expected: Vec<f64> = expected["output"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture(&format!("synthetic/{name}.expected.json"))).unwrap())
+            .unwrap();
+    let expected: Vec<f64> = expected["output"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     let out = trace.outputs[0].to_f64();
     assert_eq!(out.len(), expected.len(), "{name}");
     for (k, (o, e)) in out.iter().zip(&expected).enumerate() {
-        assert!(
-            (o - e).abs() <= tolerance,
-            "{name} output {k}: {o} vs onnxruntime {e}"
-        );
+        assert!((o - e).abs() <= tolerance, "{name} output {k}: {o} vs onnxruntime {e}");
     }
     graph
 }
@@ -44,27 +32,13 @@ fn float_ops_opset13_and_opset9() {
     for name in ["float_ops_opset13", "float_ops_opset9"] {
         let g = check(name, 1e-5);
         let ops = op_names(&g);
-        assert!(
-            !ops.contains(&"Pad"),
-            "{name}: Pad should fold into the depthwise conv: {ops:?}"
-        );
+        assert!(!ops.contains(&"Pad"), "{name}: Pad should fold into the depthwise conv: {ops:?}");
         let depthwise = g.nodes.iter().find_map(|n| match &n.op {
             Op::Conv(a) if a.group > 1 => Some(a.clone()),
             _ => None,
         });
-        assert_eq!(
-            depthwise.map(|a| (a.group, a.pads)),
-            Some((4, [1, 1, 1, 1])),
-            "{name}"
-        );
-        for op in [
-            "BatchNormalization",
-            "AveragePool",
-            "Add",
-            "GlobalAveragePool",
-            "Linear",
-            "Softmax",
-        ] {
+        assert_eq!(depthwise.map(|a| (a.group, a.pads)), Some((4, [1, 1, 1, 1])), "{name}");
+        for op in ["BatchNormalization", "AveragePool", "Add", "GlobalAveragePool", "Linear", "Softmax"] {
             assert!(ops.contains(&op), "{name} lacks {op}: {ops:?}");
         }
     }
@@ -74,32 +48,28 @@ fn float_ops_opset13_and_opset9() {
 fn integer_ops_match_onnxruntime_exactly() {
     let g = check("integer_ops", 1e-3);
     let ops = op_names(&g);
-    assert_eq!(
-        ops,
-        [
-            "QConv",
-            "QConv",
-            "QConv",
-            "QAdd",
-            "AveragePool",
-            "QRequant",
-            "MaxPool",
-            "Flatten",
-            "QLinear",
-            "Dequantize",
-            "LogSoftmax"
-        ],
-    );
+    // The mean is floored before its requantization here, so pool and requant stay apart.
+    let expected = [
+        "QConv",
+        "QConv",
+        "QConv",
+        "QAdd",
+        "QAvgPool",
+        "QRequant",
+        "MaxPool",
+        "Flatten",
+        "QLinear",
+        "Dequantize",
+        "LogSoftmax",
+    ];
+    assert_eq!(ops, expected);
     let g = check("integer_gap", 0.0);
-    assert_eq!(
-        op_names(&g),
-        [
-            "QConv",
-            "GlobalAveragePool",
-            "Flatten",
-            "QLinear",
-            "Dequantize",
-            "Sigmoid"
-        ]
-    );
+    assert_eq!(op_names(&g), ["QConv", "QAvgPool", "Flatten", "QLinear", "Dequantize", "Sigmoid"]);
+}
+
+#[test]
+fn integer_average_pooling_requantizes_like_pulp_nn() {
+    // AveragePool → Mul → Div → Floor → Clip folds into one QAvgPool: floor(Σx·M / n) >> d.
+    let g = check("integer_pool_requant", 0.0);
+    assert_eq!(op_names(&g), ["QConv", "QAvgPool", "QAvgPool", "Flatten", "QLinear", "Dequantize"]);
 }

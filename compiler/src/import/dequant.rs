@@ -13,10 +13,7 @@ pub fn parse_output_dequant(text: &str, path: &str) -> Result<Dequant> {
         let bad = || {
             CompileError::file(
                 path,
-                format!(
-                    "line {}: expected 'NAME = INT_NAME * SCALE + OFFSET', found '{line}'",
-                    no + 1
-                ),
+                format!("line {}: expected 'NAME = INT_NAME * SCALE + OFFSET', found '{line}'", no + 1),
             )
         };
         let rhs = line.split_once('=').ok_or_else(bad)?.1;
@@ -28,13 +25,7 @@ pub fn parse_output_dequant(text: &str, path: &str) -> Result<Dequant> {
                 None => (rest, "0".to_string()),
             },
         };
-        let num = |s: &str| {
-            s.trim()
-                .parse::<f32>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(bad)
-        };
+        let num = |s: &str| s.trim().parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(bad);
         d.scale.push(num(scale)?);
         d.offset.push(num(&offset)?);
     }

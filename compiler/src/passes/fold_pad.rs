@@ -31,8 +31,8 @@ pub fn run(graph: &mut Graph) -> Result<()> {
             let unsigned = graph.tensors.get(out).is_some_and(|t| t.dtype == DType::U8);
             let ok = match &reader.op {
                 Op::Conv(_) | Op::QConv { .. } => true,
-                Op::MaxPool(_) => unsigned,
-                Op::AveragePool { pool, .. } => pool.pads == [0; 4],
+                Op::MaxPool(p) => unsigned && fits(p, pads),
+                Op::AveragePool { pool, .. } | Op::QAvgPool { pool, .. } => pool.pads == [0; 4] && fits(pool, pads),
                 _ => false,
             };
             if ok {
@@ -49,10 +49,7 @@ pub fn run(graph: &mut Graph) -> Result<()> {
         match &mut reader.op {
             Op::Conv(a) | Op::QConv { conv: a, .. } => add(&mut a.pads),
             Op::MaxPool(p) => add(&mut p.pads),
-            Op::AveragePool {
-                pool,
-                count_include_pad,
-            } => {
+            Op::AveragePool { pool, count_include_pad } | Op::QAvgPool { pool, count_include_pad, .. } => {
                 add(&mut pool.pads);
                 *count_include_pad = true;
             }
@@ -62,4 +59,10 @@ pub fn run(graph: &mut Graph) -> Result<()> {
         graph.nodes.remove(pi);
         graph.remove_unused_tensors();
     }
+}
+
+/// A pool's padding must stay smaller than its window.
+fn fits(p: &frontnet_ir::PoolAttrs, extra: &[usize; 4]) -> bool {
+    let k = [p.kernel[0], p.kernel[1], p.kernel[0], p.kernel[1]];
+    (0..4).all(|i| p.pads[i] + extra[i] < k[i])
 }

@@ -3,10 +3,7 @@
 use super::proto::{AttrValue, NodeProto};
 
 pub fn find<'a>(node: &'a NodeProto, name: &str) -> Option<&'a AttrValue> {
-    node.attributes
-        .iter()
-        .find(|a| a.name == name)
-        .map(|a| &a.value)
+    node.attributes.iter().find(|a| a.name == name).map(|a| &a.value)
 }
 
 pub fn int(node: &NodeProto, name: &str) -> Result<Option<i64>, String> {
@@ -48,9 +45,7 @@ pub fn pair(node: &NodeProto, name: &str, default: usize) -> Result<[usize; 2], 
     match ints(node, name)? {
         None => Ok([default, default]),
         Some(v) if v.len() == 2 && v.iter().all(|&x| x > 0) => Ok([v[0] as usize, v[1] as usize]),
-        Some(v) => Err(format!(
-            "attribute '{name}' = {v:?}: expected two positive values (2-D only)"
-        )),
+        Some(v) => Err(format!("attribute '{name}' = {v:?}: expected two positive values (2-D only)")),
     }
 }
 
@@ -59,9 +54,7 @@ pub fn pads(node: &NodeProto) -> Result<[usize; 4], String> {
     match string(node, "auto_pad")?.as_deref() {
         None | Some("NOTSET") | Some("VALID") | Some("") => {}
         Some(other) => {
-            return Err(format!(
-                "auto_pad '{other}' is not supported: export with explicit pads"
-            ));
+            return Err(format!("auto_pad '{other}' is not supported: export with explicit pads"));
         }
     }
     match ints(node, "pads")? {
@@ -69,8 +62,6 @@ pub fn pads(node: &NodeProto) -> Result<[usize; 4], String> {
         Some(v) if v.len() == 4 && v.iter().all(|&x| x >= 0) => {
             Ok([v[0] as usize, v[1] as usize, v[2] as usize, v[3] as usize])
         }
-        Some(v) => Err(format!(
-            "attribute 'pads' = {v:?}: expected four non-negative values (2-D only)"
-        )),
+        Some(v) => Err(format!("attribute 'pads' = {v:?}: expected four non-negative values (2-D only)")),
     }
 }

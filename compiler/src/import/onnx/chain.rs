@@ -38,11 +38,7 @@ impl Chain {
 
     pub fn requant(&self) -> Requant {
         let (min, max) = self.clip.unwrap_or((i32::MIN as i64, i32::MAX as i64));
-        Requant {
-            shift: self.shift.unwrap_or(0),
-            min,
-            max,
-        }
+        Requant { shift: self.shift.unwrap_or(0), min, max }
     }
 
     /// κ and λ per channel for a layer whose accumulator gets `bias` first:
@@ -58,12 +54,13 @@ impl Chain {
         for c in 0..channels {
             let k = pick(&self.mul, c);
             let l = pick(&self.add, c) + k * bias.map_or(0, |b| b[c] as i128);
-            kappa.push(i64::try_from(k).map_err(|_| {
-                format!("requantization multiplier {k} of channel {c} overflows 64 bits")
-            })?);
-            lambda.push(i64::try_from(l).map_err(|_| {
-                format!("requantization offset {l} of channel {c} overflows 64 bits")
-            })?);
+            kappa.push(
+                i64::try_from(k)
+                    .map_err(|_| format!("requantization multiplier {k} of channel {c} overflows 64 bits"))?,
+            );
+            lambda.push(
+                i64::try_from(l).map_err(|_| format!("requantization offset {l} of channel {c} overflows 64 bits"))?,
+            );
         }
         Ok((kappa, lambda))
     }
@@ -72,37 +69,24 @@ impl Chain {
     pub fn scalar_affine(&self) -> std::result::Result<(i64, i64), String> {
         let single = |v: &[i128], what: &str| -> std::result::Result<i64, String> {
             if v.iter().any(|&x| x != v[0]) {
-                return Err(format!(
-                    "per-channel {what} after this layer is not supported (only a single value)"
-                ));
+                return Err(format!("per-channel {what} after this layer is not supported (only a single value)"));
             }
             i64::try_from(v[0]).map_err(|_| format!("{what} {} overflows 64 bits", v[0]))
         };
-        Ok((
-            single(&self.mul, "multiplier")?,
-            single(&self.add, "offset")?,
-        ))
+        Ok((single(&self.mul, "multiplier")?, single(&self.add, "offset")?))
     }
 }
 
 /// Element-wise `a ∘ b` with a length-1 side broadcast.
 fn combine(a: &[i128], b: &[i128], f: impl Fn(i128, i128) -> Option<i128>) -> Option<Vec<i128>> {
     let n = a.len().max(b.len());
-    (0..n)
-        .map(|i| {
-            f(
-                a[if a.len() == 1 { 0 } else { i }],
-                b[if b.len() == 1 { 0 } else { i }],
-            )
-        })
-        .collect()
+    (0..n).map(|i| f(a[if a.len() == 1 { 0 } else { i }], b[if b.len() == 1 { 0 } else { i }])).collect()
 }
 
 /// A constant as one value or one value per channel, all integers.
 fn channel_values(c: &Const, channels: usize) -> std::result::Result<Vec<i128>, String> {
     let vals = c.nums.to_f64();
-    let per_channel_dims =
-        matches!(c.dims.as_slice(), [n] | [1, n] | [n, 1, 1] | [1, n, 1, 1] if *n == channels);
+    let per_channel_dims = matches!(c.dims.as_slice(), [n] | [1, n] | [n, 1, 1] | [1, n, 1, 1] if *n == channels);
     if vals.len() != 1 && !(vals.len() == channels && per_channel_dims) {
         return Err(format!(
             "constant of dims {:?} is neither a scalar nor one value per channel ({channels})",
@@ -127,24 +111,14 @@ impl Importer<'_> {
         if node.inputs.len() != 2 {
             return None;
         }
-        let other = if node.inputs[0] == cur {
-            &node.inputs[1]
-        } else {
-            &node.inputs[0]
-        };
+        let other = if node.inputs[0] == cur { &node.inputs[1] } else { &node.inputs[0] };
         self.consts.get(other)
     }
 
     /// Follows the requantization chain that starts at ONNX value `start`.
     pub(super) fn fold_chain(&mut self, start: &str, channels: usize) -> Result<Chain> {
-        let mut chain = Chain {
-            nodes: vec![],
-            mul: vec![1],
-            add: vec![0],
-            shift: None,
-            clip: None,
-            end: start.to_string(),
-        };
+        let mut chain =
+            Chain { nodes: vec![], mul: vec![1], add: vec![0], shift: None, clip: None, end: start.to_string() };
         let mut committed = chain.clone();
         let mut cur = start.to_string();
         let mut inexact_div = None;
@@ -169,20 +143,13 @@ impl Importer<'_> {
                     let overflow = || self.err(n, "requantization constants overflow 128 bits");
                     match op {
                         "Mul" => {
-                            chain.mul =
-                                combine(&chain.mul, &v, i128::checked_mul).ok_or_else(overflow)?;
-                            chain.add =
-                                combine(&chain.add, &v, i128::checked_mul).ok_or_else(overflow)?;
+                            chain.mul = combine(&chain.mul, &v, i128::checked_mul).ok_or_else(overflow)?;
+                            chain.add = combine(&chain.add, &v, i128::checked_mul).ok_or_else(overflow)?;
                         }
-                        "Add" => {
-                            chain.add =
-                                combine(&chain.add, &v, i128::checked_add).ok_or_else(overflow)?
-                        }
+                        "Add" => chain.add = combine(&chain.add, &v, i128::checked_add).ok_or_else(overflow)?,
                         _ => {
                             if self.nodes[n].inputs[0] != cur || v.len() != 1 || v[0] <= 0 {
-                                return Err(
-                                    self.err(n, "Div must divide by one positive integer constant")
-                                );
+                                return Err(self.err(n, "Div must divide by one positive integer constant"));
                             }
                             let d = v[0] as f64;
                             let shift = d.log2().round() as u32;
@@ -197,21 +164,9 @@ impl Importer<'_> {
                 // Idempotent on integers: a chain may end here.
                 "Cast" | "Floor" => closes = true,
                 "Clip" | "Relu" => {
-                    let (lo, hi) = if op == "Relu" {
-                        (0.0, i32::MAX as f64)
-                    } else {
-                        self.clip_bounds(n)?
-                    };
-                    let lo = if lo.is_finite() {
-                        lo.ceil() as i64
-                    } else {
-                        i32::MIN as i64
-                    };
-                    let hi = if hi.is_finite() {
-                        hi.floor() as i64
-                    } else {
-                        i32::MAX as i64
-                    };
+                    let (lo, hi) = if op == "Relu" { (0.0, i32::MAX as f64) } else { self.clip_bounds(n)? };
+                    let lo = if lo.is_finite() { lo.ceil() as i64 } else { i32::MIN as i64 };
+                    let hi = if hi.is_finite() { hi.floor() as i64 } else { i32::MAX as i64 };
                     chain.clip = Some((lo, hi));
                     chain.nodes.push(n);
                     chain.end = self.nodes[n].outputs.first().cloned().unwrap_or_default();
@@ -228,7 +183,8 @@ impl Importer<'_> {
             }
         }
         if let Some((d, shift)) = inexact_div.filter(|_| committed.shift.is_some()) {
-            self.notes.push(format!("Div by {d} (not a power of two) is taken as >> {shift}, as DORY does (round(log2 D))"));
+            self.notes
+                .push(format!("Div by {d} (not a power of two) is taken as >> {shift}, as DORY does (round(log2 D))"));
         }
         Ok(committed)
     }

@@ -80,13 +80,8 @@ struct Importer<'m> {
 
 /// Imports an ONNX model from its bytes.
 pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph> {
-    let model = proto::parse_model(bytes)
-        .map_err(|e| CompileError::Onnx(format!("{e} (is this an ONNX file?)")))?;
-    let opset = model
-        .opsets
-        .iter()
-        .find(|(d, _)| d.is_empty() || d == "ai.onnx")
-        .map_or(1, |(_, v)| *v);
+    let model = proto::parse_model(bytes).map_err(|e| CompileError::Onnx(format!("{e} (is this an ONNX file?)")))?;
+    let opset = model.opsets.iter().find(|(d, _)| d.is_empty() || d == "ai.onnx").map_or(1, |(_, v)| *v);
     let g = &model.graph;
     if g.nodes.is_empty() {
         return Err(CompileError::Onnx("the graph has no nodes".into()));
@@ -101,26 +96,15 @@ pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph
         consumers: BTreeMap::new(),
         absorbed: BTreeSet::new(),
         picks: BTreeMap::new(),
-        graph: Graph {
-            name: name.to_string(),
-            ..Default::default()
-        },
+        graph: Graph { name: name.to_string(), ..Default::default() },
         layer_index: 0,
         dequantized: false,
         notes: Vec::new(),
         output_names: g.outputs.iter().map(|o| o.name.clone()).collect(),
     };
     for init in &g.initializers {
-        let nums = init
-            .numbers()
-            .map_err(|e| CompileError::Onnx(e.to_string()))?;
-        imp.consts.insert(
-            init.name.clone(),
-            Const {
-                dims: init.dims.iter().map(|&d| d as usize).collect(),
-                nums,
-            },
-        );
+        let nums = init.numbers().map_err(|e| CompileError::Onnx(e.to_string()))?;
+        imp.consts.insert(init.name.clone(), Const { dims: init.dims.iter().map(|&d| d as usize).collect(), nums });
     }
     for (i, node) in g.nodes.iter().enumerate() {
         for inp in &node.inputs {
@@ -131,11 +115,7 @@ pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph
         }
     }
     imp.integer = imp.detect_integer();
-    let inputs: Vec<_> = g
-        .inputs
-        .iter()
-        .filter(|v| !imp.consts.contains_key(&v.name))
-        .collect();
+    let inputs: Vec<_> = g.inputs.iter().filter(|v| !imp.consts.contains_key(&v.name)).collect();
     if inputs.len() != 1 {
         return Err(CompileError::Onnx(format!(
             "expected exactly one graph input (the image), found {}",
@@ -159,21 +139,14 @@ impl<'m> Importer<'m> {
     fn label(&self, i: usize) -> String {
         let n = &self.nodes[i];
         if n.name.is_empty() {
-            format!(
-                "#{i} (output '{}')",
-                n.outputs.first().map_or("", String::as_str)
-            )
+            format!("#{i} (output '{}')", n.outputs.first().map_or("", String::as_str))
         } else {
             format!("'{}'", n.name)
         }
     }
 
     fn err(&self, i: usize, message: impl Into<String>) -> CompileError {
-        CompileError::OnnxNode {
-            node: self.label(i),
-            op: self.nodes[i].op_type.clone(),
-            message: message.into(),
-        }
+        CompileError::OnnxNode { node: self.label(i), op: self.nodes[i].op_type.clone(), message: message.into() }
     }
 
     fn attr<T>(&self, i: usize, r: std::result::Result<T, String>) -> Result<T> {
@@ -185,44 +158,30 @@ impl<'m> Importer<'m> {
             return Ok(v.clone());
         }
         if self.consts.contains_key(name) {
-            return Err(self.err(
-                i,
-                format!("input '{name}' is a constant where an activation is expected"),
-            ));
+            return Err(self.err(i, format!("input '{name}' is a constant where an activation is expected")));
         }
-        Err(self.err(i, format!("input '{name}' is not defined before this node (missing initializer, unsorted graph or a cycle)")))
+        Err(self.err(
+            i,
+            format!("input '{name}' is not defined before this node (missing initializer, unsorted graph or a cycle)"),
+        ))
     }
 
     fn constant(&self, i: usize, name: &str) -> Result<&Const> {
         self.consts.get(name).ok_or_else(|| {
             if self.values.contains_key(name) {
-                self.err(
-                    i,
-                    format!("input '{name}' must be a constant (initializer), it is an activation"),
-                )
+                self.err(i, format!("input '{name}' must be a constant (initializer), it is an activation"))
             } else {
-                self.err(
-                    i,
-                    format!("input '{name}' is missing: no initializer or Constant defines it"),
-                )
+                self.err(i, format!("input '{name}' is missing: no initializer or Constant defines it"))
             }
         })
     }
 
     fn input_name(&self, i: usize, k: usize) -> Option<&'m str> {
-        self.nodes[i]
-            .inputs
-            .get(k)
-            .map(String::as_str)
-            .filter(|s| !s.is_empty())
+        self.nodes[i].inputs.get(k).map(String::as_str).filter(|s| !s.is_empty())
     }
 
     fn ir_shape(&self, v: &Value) -> Vec<usize> {
-        self.graph
-            .tensors
-            .get(&v.ir)
-            .map(|t| t.shape.clone())
-            .unwrap_or_default()
+        self.graph.tensors.get(&v.ir).map(|t| t.shape.clone()).unwrap_or_default()
     }
 
     /// The ONNX (NCHW) dims of an activation.
@@ -237,14 +196,7 @@ impl<'m> Importer<'m> {
     fn single_output(&self, i: usize) -> Result<&'m str> {
         match self.nodes[i].outputs.as_slice() {
             [o] => Ok(o),
-            [o, ..]
-                if matches!(
-                    self.nodes[i].op_type.as_str(),
-                    "Dropout" | "MaxPool" | "BatchNormalization"
-                ) =>
-            {
-                Ok(o)
-            }
+            [o, ..] if matches!(self.nodes[i].op_type.as_str(), "Dropout" | "MaxPool" | "BatchNormalization") => Ok(o),
             _ => Err(self.err(i, "expected exactly one output")),
         }
     }
@@ -264,30 +216,13 @@ impl<'m> Importer<'m> {
     }
 
     /// Adds an IR node and its output activation (shape filled in by inference right away).
-    fn emit(
-        &mut self,
-        i: usize,
-        op: Op,
-        inputs: Vec<String>,
-        onnx_out: &str,
-        layout: Layout,
-    ) -> Result<Value> {
+    fn emit(&mut self, i: usize, op: Op, inputs: Vec<String>, onnx_out: &str, layout: Layout) -> Result<Value> {
         let name = self.node_name(i, &op);
         let out = self.graph.fresh_name(onnx_out);
-        let node = Node {
-            name,
-            op,
-            inputs,
-            outputs: vec![out.clone()],
-        };
-        let inferred = frontnet_ir::shape::infer_node(&self.graph, &node)
-            .map_err(|e| self.err(i, e.to_string()))?;
-        let (dtype, shape) = inferred
-            .into_iter()
-            .next()
-            .ok_or_else(|| self.err(i, "no output inferred"))?;
-        self.graph
-            .add_tensor(Tensor::activation(&out, dtype, shape));
+        let node = Node { name, op, inputs, outputs: vec![out.clone()] };
+        let inferred = frontnet_ir::shape::infer_node(&self.graph, &node).map_err(|e| self.err(i, e.to_string()))?;
+        let (dtype, shape) = inferred.into_iter().next().ok_or_else(|| self.err(i, "no output inferred"))?;
+        self.graph.add_tensor(Tensor::activation(&out, dtype, shape));
         self.graph.nodes.push(node);
         let v = Value { ir: out, layout };
         self.values.insert(onnx_out.to_string(), v.clone());
@@ -297,10 +232,7 @@ impl<'m> Importer<'m> {
     /// Adds a constant tensor to the IR (once per name).
     fn add_const(&mut self, name: &str, tensor: Tensor) -> String {
         if !self.graph.tensors.contains_key(name) {
-            self.graph.add_tensor(Tensor {
-                name: name.to_string(),
-                ..tensor
-            });
+            self.graph.add_tensor(Tensor { name: name.to_string(), ..tensor });
         }
         name.to_string()
     }
@@ -315,22 +247,12 @@ impl<'m> Importer<'m> {
                 dims: t.dims.iter().map(|&d| d as usize).collect(),
                 nums: t.numbers().map_err(|e| self.err(i, e.to_string()))?,
             },
-            Some(proto::AttrValue::Float(f)) => Const {
-                dims: vec![],
-                nums: Numbers::Float(vec![*f as f64]),
-            },
-            Some(proto::AttrValue::Int(v)) => Const {
-                dims: vec![],
-                nums: Numbers::Int(vec![*v]),
-            },
-            Some(proto::AttrValue::Ints(v)) => Const {
-                dims: vec![v.len()],
-                nums: Numbers::Int(v.clone()),
-            },
-            Some(proto::AttrValue::Floats(v)) => Const {
-                dims: vec![v.len()],
-                nums: Numbers::Float(v.iter().map(|&x| x as f64).collect()),
-            },
+            Some(proto::AttrValue::Float(f)) => Const { dims: vec![], nums: Numbers::Float(vec![*f as f64]) },
+            Some(proto::AttrValue::Int(v)) => Const { dims: vec![], nums: Numbers::Int(vec![*v]) },
+            Some(proto::AttrValue::Ints(v)) => Const { dims: vec![v.len()], nums: Numbers::Int(v.clone()) },
+            Some(proto::AttrValue::Floats(v)) => {
+                Const { dims: vec![v.len()], nums: Numbers::Float(v.iter().map(|&x| x as f64).collect()) }
+            }
             _ => return Err(self.err(i, "Constant without a supported 'value' attribute")),
         };
         self.consts.insert(out, c);
@@ -361,11 +283,7 @@ impl<'m> Importer<'m> {
     }
 
     fn graph_input(&mut self, v: &proto::ValueInfoProto) -> Result<()> {
-        let dims: Vec<usize> = v
-            .dims
-            .iter()
-            .map(|d| d.unwrap_or(1).max(1) as usize)
-            .collect();
+        let dims: Vec<usize> = v.dims.iter().map(|d| d.unwrap_or(1).max(1) as usize).collect();
         let (shape, layout) = match dims.as_slice() {
             &[1, c, h, w] => (vec![h, w, c], Layout::Spatial),
             &[1, n] => (vec![n], Layout::Vector),
@@ -377,16 +295,9 @@ impl<'m> Importer<'m> {
             }
         };
         let dtype = if self.integer { DType::U8 } else { DType::F32 };
-        self.graph
-            .add_tensor(Tensor::activation(&v.name, dtype, shape));
+        self.graph.add_tensor(Tensor::activation(&v.name, dtype, shape));
         self.graph.inputs.push(v.name.clone());
-        self.values.insert(
-            v.name.clone(),
-            Value {
-                ir: v.name.clone(),
-                layout,
-            },
-        );
+        self.values.insert(v.name.clone(), Value { ir: v.name.clone(), layout });
         Ok(())
     }
 
@@ -396,27 +307,15 @@ impl<'m> Importer<'m> {
         let node = &self.nodes[i];
         let op = node.op_type.as_str();
         if !node.domain.is_empty() && node.domain != "ai.onnx" {
-            return Err(self.err(
-                i,
-                format!(
-                    "operator domain '{}' is not supported (only the default ONNX domain)",
-                    node.domain
-                ),
-            ));
+            return Err(self
+                .err(i, format!("operator domain '{}' is not supported (only the default ONNX domain)", node.domain)));
         }
         // Shape arithmetic on constants folds away (old PyTorch flatten: Shape→Gather→Unsqueeze→Concat→Reshape).
         let all_const = !node.inputs.is_empty()
-            && node
-                .inputs
-                .iter()
-                .filter(|n| !n.is_empty())
-                .all(|n| self.consts.contains_key(n));
+            && node.inputs.iter().filter(|n| !n.is_empty()).all(|n| self.consts.contains_key(n));
         if op == "Shape"
             || (all_const
-                && matches!(
-                    op,
-                    "Gather" | "Unsqueeze" | "Squeeze" | "Concat" | "Cast" | "Identity" | "Floor"
-                ))
+                && matches!(op, "Gather" | "Unsqueeze" | "Squeeze" | "Concat" | "Cast" | "Identity" | "Floor"))
         {
             return self.fold_constant(i);
         }
@@ -476,21 +375,21 @@ impl<'m> Importer<'m> {
             "Shape" => {
                 let x = self.value(i, &node.inputs[0])?;
                 let dims = self.onnx_dims(&x);
-                Const {
-                    dims: vec![dims.len()],
-                    nums: Numbers::Int(dims.iter().map(|&d| d as i64).collect()),
-                }
+                Const { dims: vec![dims.len()], nums: Numbers::Int(dims.iter().map(|&d| d as i64).collect()) }
             }
             "Identity" | "Cast" | "Floor" => {
                 let mut c = self.constant(i, &node.inputs[0])?.clone();
                 let to_int = node.op_type == "Floor"
                     || (node.op_type == "Cast"
-                        && !matches!(
-                            self.attr(i, attrs::int(node, "to"))?,
-                            Some(1) | Some(10) | Some(11)
-                        ));
+                        && !matches!(self.attr(i, attrs::int(node, "to"))?, Some(1) | Some(10) | Some(11)));
                 if to_int {
-                    c.nums = Numbers::Int(c.nums.to_f64().iter().map(|&v| if node.op_type == "Floor" { v.floor() } else { v.trunc() } as i64).collect());
+                    c.nums = Numbers::Int(
+                        c.nums
+                            .to_f64()
+                            .iter()
+                            .map(|&v| if node.op_type == "Floor" { v.floor() } else { v.trunc() } as i64)
+                            .collect(),
+                    );
                 }
                 c
             }
@@ -500,10 +399,7 @@ impl<'m> Importer<'m> {
                 if data.dims.len() != 1 {
                     return Err(self.err(
                         i,
-                        format!(
-                            "Gather on a constant of rank {} is not supported (rank 1 only)",
-                            data.dims.len()
-                        ),
+                        format!("Gather on a constant of rank {} is not supported (rank 1 only)", data.dims.len()),
                     ));
                 }
                 let vals = data.nums.to_f64();
@@ -513,25 +409,18 @@ impl<'m> Importer<'m> {
                     .iter()
                     .map(|&k| {
                         let k = if k < 0.0 { k + vals.len() as f64 } else { k } as usize;
-                        vals.get(k).copied().ok_or_else(|| {
-                            self.err(i, format!("index {k} out of range {}", vals.len()))
-                        })
+                        vals.get(k)
+                            .copied()
+                            .ok_or_else(|| self.err(i, format!("index {k} out of range {}", vals.len())))
                     })
                     .collect::<Result<Vec<f64>>>()?;
-                Const {
-                    dims: idx.dims.clone(),
-                    nums: numbers_like(&data.nums, picked),
-                }
+                Const { dims: idx.dims.clone(), nums: numbers_like(&data.nums, picked) }
             }
             "Unsqueeze" | "Squeeze" => {
                 let c = self.constant(i, &node.inputs[0])?.clone();
                 let n = c.nums.len();
                 let dims = if node.op_type == "Unsqueeze" {
-                    if c.dims.is_empty() {
-                        vec![1]
-                    } else {
-                        c.dims.clone()
-                    }
+                    if c.dims.is_empty() { vec![1] } else { c.dims.clone() }
                 } else {
                     vec![n]
                 };
@@ -550,23 +439,14 @@ impl<'m> Importer<'m> {
                 for name in node.inputs.iter().filter(|n| !n.is_empty()) {
                     let c = self.constant(i, name)?;
                     if c.dims.len() > 1 {
-                        return Err(self.err(
-                            i,
-                            "Concat of constants is only supported for 1-D shape vectors",
-                        ));
+                        return Err(self.err(i, "Concat of constants is only supported for 1-D shape vectors"));
                     }
                     int &= matches!(c.nums, Numbers::Int(_));
                     all.extend(c.nums.to_f64());
                 }
-                let nums = if int {
-                    Numbers::Int(all.iter().map(|&v| v as i64).collect())
-                } else {
-                    Numbers::Float(all)
-                };
-                Const {
-                    dims: vec![nums.len()],
-                    nums,
-                }
+                let nums =
+                    if int { Numbers::Int(all.iter().map(|&v| v as i64).collect()) } else { Numbers::Float(all) };
+                Const { dims: vec![nums.len()], nums }
             }
             other => return Err(self.err(i, format!("cannot fold constant '{other}'"))),
         };
@@ -599,18 +479,19 @@ impl<'m> Importer<'m> {
         if x.layout != Layout::Spatial {
             return Err(self.err(i, "Conv input must be a [1, C, H, W] activation"));
         }
-        let w_name = self
-            .input_name(i, 1)
-            .ok_or_else(|| self.err(i, "missing weight input"))?;
+        let w_name = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing weight input"))?;
         let w = self.constant(i, w_name)?.clone();
         let &[o, ci, kh, kw] = w.dims.as_slice() else {
-            return Err(self.err(i, format!("weight '{w_name}' has dims {:?}: only 2-D convolutions ([O, I, Kh, Kw]) are supported", w.dims)));
+            return Err(self.err(
+                i,
+                format!(
+                    "weight '{w_name}' has dims {:?}: only 2-D convolutions ([O, I, Kh, Kw]) are supported",
+                    w.dims
+                ),
+            ));
         };
         let attrs = self.conv_attrs(i, &w.dims)?;
-        let bias = self
-            .input_name(i, 2)
-            .map(|b| self.constant(i, b).cloned())
-            .transpose()?;
+        let bias = self.input_name(i, 2).map(|b| self.constant(i, b).cloned()).transpose()?;
         let out = self.single_output(i)?;
         if !self.integer {
             let wt = self.add_const(
@@ -628,8 +509,7 @@ impl<'m> Importer<'m> {
             self.emit(i, Op::Conv(attrs), inputs, out, Layout::Spatial)?;
             return Ok(());
         }
-        let w_int =
-            integers(&w.nums).map_err(|m| self.err(i, format!("weight '{w_name}': {m}")))?;
+        let w_int = integers(&w.nums).map_err(|m| self.err(i, format!("weight '{w_name}': {m}")))?;
         let wt = self.add_const(
             w_name,
             Tensor::constant_int(
@@ -641,67 +521,35 @@ impl<'m> Importer<'m> {
         );
         let chain = self.fold_chain(out, o)?;
         if !chain.is_requant() {
-            return Err(self.err(i, "integer Conv must be followed by a requantization chain (Mul/Add → Div → Clip), found none"));
+            return Err(self
+                .err(i, "integer Conv must be followed by a requantization chain (Mul/Add → Div → Clip), found none"));
         }
-        let bias_int = bias
-            .map(|b| integers(&b.nums))
-            .transpose()
-            .map_err(|m| self.err(i, format!("bias: {m}")))?;
-        let (kappa, lambda) = chain
-            .per_channel_affine(o, bias_int.as_deref())
-            .map_err(|m| self.err(i, m))?;
+        let bias_int = bias.map(|b| integers(&b.nums)).transpose().map_err(|m| self.err(i, format!("bias: {m}")))?;
+        let (kappa, lambda) = chain.per_channel_affine(o, bias_int.as_deref()).map_err(|m| self.err(i, m))?;
         let base = self.nodes[i].name.clone();
-        let base = if base.is_empty() {
-            format!("layer{}_QConv", self.layer_index)
-        } else {
-            base
-        };
+        let base = if base.is_empty() { format!("layer{}_QConv", self.layer_index) } else { base };
         let k = self.add_const(
             &format!("{base}.kappa"),
-            Tensor::constant_int(
-                "",
-                DType::smallest_signed_for(&kappa).max(DType::I32),
-                vec![o],
-                kappa,
-            ),
+            Tensor::constant_int("", DType::smallest_signed_for(&kappa).max(DType::I32), vec![o], kappa),
         );
         let l = self.add_const(
             &format!("{base}.lambda"),
-            Tensor::constant_int(
-                "",
-                DType::smallest_signed_for(&lambda).max(DType::I32),
-                vec![o],
-                lambda,
-            ),
+            Tensor::constant_int("", DType::smallest_signed_for(&lambda).max(DType::I32), vec![o], lambda),
         );
         let requant = chain.requant();
         self.absorb(&chain);
         let end = chain.end.clone();
-        self.emit(
-            i,
-            Op::QConv {
-                conv: attrs,
-                requant,
-            },
-            vec![x.ir, wt, k, l],
-            &end,
-            Layout::Spatial,
-        )?;
+        self.emit(i, Op::QConv { conv: attrs, requant }, vec![x.ir, wt, k, l], &end, Layout::Spatial)?;
         Ok(())
     }
 
     fn linear(&mut self, i: usize) -> Result<()> {
         let node = &self.nodes[i];
         let x = self.value(i, &node.inputs[0])?;
-        let w_name = self
-            .input_name(i, 1)
-            .ok_or_else(|| self.err(i, "missing weight input"))?;
+        let w_name = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing weight input"))?;
         let w = self.constant(i, w_name)?.clone();
         let &[r, c] = w.dims.as_slice() else {
-            return Err(self.err(
-                i,
-                format!("weight '{w_name}' has dims {:?}, expected a matrix", w.dims),
-            ));
+            return Err(self.err(i, format!("weight '{w_name}' has dims {:?}, expected a matrix", w.dims)));
         };
         let (outs, ins, wv) = if node.op_type == "Gemm" {
             if self.attr(i, attrs::int(node, "transA"))?.unwrap_or(0) != 0 {
@@ -723,63 +571,39 @@ impl<'m> Importer<'m> {
         };
         let x_elems: usize = self.ir_shape(&x).iter().product();
         if ins != x_elems {
-            return Err(self.err(
-                i,
-                format!("weight '{w_name}' takes {ins} inputs, the input has {x_elems} elements"),
-            ));
+            return Err(self.err(i, format!("weight '{w_name}' takes {ins} inputs, the input has {x_elems} elements")));
         }
         let wv = match x.layout {
             Layout::FlatChw { c, h, w } => layout::chw_columns_to_hwc(&wv, outs, [c, h, w]),
             Layout::Spatial if self.ir_shape(&x)[..2] != [1, 1] => {
-                return Err(self.err(
-                    i,
-                    "Gemm/MatMul on a spatial activation needs a Flatten before it",
-                ));
+                return Err(self.err(i, "Gemm/MatMul on a spatial activation needs a Flatten before it"));
             }
             _ => wv,
         };
         let bias_name = self.input_name(i, 2);
-        let bias = bias_name
-            .map(|b| self.constant(i, b).cloned())
-            .transpose()?;
+        let bias = bias_name.map(|b| self.constant(i, b).cloned()).transpose()?;
         if let Some(b) = &bias
             && b.nums.len() != outs
         {
-            return Err(self.err(
-                i,
-                format!(
-                    "bias has {} values, expected {outs} (per-output bias only)",
-                    b.nums.len()
-                ),
-            ));
+            return Err(
+                self.err(i, format!("bias has {} values, expected {outs} (per-output bias only)", b.nums.len()))
+            );
         }
         let out = self.single_output(i)?;
         let w_ir = w_name.to_string();
         if !self.integer {
-            let wt = self.add_const(
-                &w_ir,
-                Tensor::constant_f32("", vec![outs, ins], wv.iter().map(|&v| v as f32).collect()),
-            );
+            let wt = self
+                .add_const(&w_ir, Tensor::constant_f32("", vec![outs, ins], wv.iter().map(|&v| v as f32).collect()));
             let mut inputs = vec![x.ir, wt];
             if let (Some(b), Some(bn)) = (bias, bias_name) {
-                inputs.push(
-                    self.add_const(bn, Tensor::constant_f32("", vec![outs], to_f32(&b.nums))),
-                );
+                inputs.push(self.add_const(bn, Tensor::constant_f32("", vec![outs], to_f32(&b.nums))));
             }
             self.emit(i, Op::Linear, inputs, out, Layout::Vector)?;
             return Ok(());
         }
-        let w_int = integers(&Numbers::Float(wv))
-            .map_err(|m| self.err(i, format!("weight '{w_name}': {m}")))?;
-        let wt = self.add_const(
-            &w_ir,
-            Tensor::constant_int(
-                "",
-                DType::smallest_signed_for(&w_int),
-                vec![outs, ins],
-                w_int,
-            ),
-        );
+        let w_int = integers(&Numbers::Float(wv)).map_err(|m| self.err(i, format!("weight '{w_name}': {m}")))?;
+        let wt =
+            self.add_const(&w_ir, Tensor::constant_int("", DType::smallest_signed_for(&w_int), vec![outs, ins], w_int));
         let mut inputs = vec![x.ir, wt];
         if let (Some(b), Some(bn)) = (bias, bias_name) {
             let b_int = integers(&b.nums).map_err(|m| self.err(i, format!("bias '{bn}': {m}")))?;
@@ -789,22 +613,11 @@ impl<'m> Importer<'m> {
             } else {
                 inputs.push(self.add_const(
                     bn,
-                    Tensor::constant_int(
-                        "",
-                        DType::smallest_signed_for(&b_int).max(DType::I32),
-                        vec![outs],
-                        b_int,
-                    ),
+                    Tensor::constant_int("", DType::smallest_signed_for(&b_int).max(DType::I32), vec![outs], b_int),
                 ));
             }
         }
-        let acc = self.emit(
-            i,
-            Op::QLinear { requant: None },
-            inputs,
-            out,
-            Layout::Vector,
-        )?;
+        let acc = self.emit(i, Op::QLinear { requant: None }, inputs, out, Layout::Vector)?;
         self.requant_after(i, out, acc, outs)
     }
 
@@ -853,13 +666,7 @@ impl<'m> Importer<'m> {
         self.absorb(&chain);
         let end = chain.end.clone();
         let layout = v.layout;
-        self.emit(
-            i,
-            Op::QRequant { mul, add, requant },
-            vec![v.ir],
-            &end,
-            layout,
-        )?;
+        self.emit(i, Op::QRequant { mul, add, requant }, vec![v.ir], &end, layout)?;
         Ok(())
     }
 
@@ -869,9 +676,11 @@ impl<'m> Importer<'m> {
         if x.layout != Layout::Spatial {
             return Err(self.err(i, "pooling input must be a [1, C, H, W] activation"));
         }
+        let [h, w, c] =
+            <[usize; 3]>::try_from(self.ir_shape(&x)).map_err(|_| self.err(i, "input must be [1, C, H, W]"))?;
         let out = self.single_output(i)?;
-        let op = if node.op_type == "GlobalAveragePool" {
-            Op::GlobalAveragePool
+        let (pool, count_include_pad) = if node.op_type == "GlobalAveragePool" {
+            (PoolAttrs { kernel: [h, w], stride: [1, 1], pads: [0; 4] }, false)
         } else {
             if self.attr(i, attrs::int(node, "ceil_mode"))?.unwrap_or(0) != 0 {
                 return Err(self.err(i, "ceil_mode = 1 is not supported"));
@@ -887,23 +696,51 @@ impl<'m> Importer<'m> {
             if pool.kernel.contains(&0) {
                 return Err(self.err(i, "missing kernel_shape"));
             }
-            if node.op_type == "MaxPool" {
-                Op::MaxPool(pool)
-            } else {
-                Op::AveragePool {
-                    pool,
-                    count_include_pad: self
-                        .attr(i, attrs::int(node, "count_include_pad"))?
-                        .unwrap_or(0)
-                        != 0,
-                }
-            }
+            (pool, self.attr(i, attrs::int(node, "count_include_pad"))?.unwrap_or(0) != 0)
+        };
+        let op = match node.op_type.as_str() {
+            "MaxPool" => Op::MaxPool(pool),
+            "GlobalAveragePool" if !self.integer => Op::GlobalAveragePool,
+            _ if !self.integer => Op::AveragePool { pool, count_include_pad },
+            _ => return self.integer_avg_pool(i, x, pool, count_include_pad, c),
         };
         let v = self.emit(i, op, vec![x.ir], out, Layout::Spatial)?;
         if self.integer {
-            let c = self.ir_shape(&v)[2];
             self.requant_after(i, out, v, c)?;
         }
+        Ok(())
+    }
+
+    /// Integer average pooling. `AveragePool → Mul(M) → Div(D) → Clip` folds into one
+    /// `QAvgPool` computing `floor(Σx·M / n) >> log2 D`, which equals ONNX's
+    /// `floor(mean·M / D)` exactly. When the mean is floored first (`AveragePool → Floor → …`)
+    /// the pool floors and the rest becomes a separate requantization, as the ONNX says.
+    fn integer_avg_pool(
+        &mut self,
+        i: usize,
+        x: Value,
+        pool: PoolAttrs,
+        count_include_pad: bool,
+        c: usize,
+    ) -> Result<()> {
+        let out = self.single_output(i)?;
+        let floors_first = self.consumers.get(out).is_some_and(
+            |u| matches!(u.as_slice(), [n] if matches!(self.nodes[*n].op_type.as_str(), "Floor" | "Cast")),
+        );
+        let in_range = self.graph.tensors.get(&x.ir).and_then(|t| t.dtype.int_range()).unwrap_or((0, 255));
+        let plain = Requant { shift: 0, min: in_range.0, max: in_range.1 };
+        let chain = if floors_first { None } else { Some(self.fold_chain(out, c)?).filter(|ch| ch.is_requant()) };
+        let Some(chain) = chain else {
+            let op = Op::QAvgPool { pool, count_include_pad, mul: 1, add: 0, requant: plain };
+            let v = self.emit(i, op, vec![x.ir], out, Layout::Spatial)?;
+            return self.requant_after(i, out, v, c);
+        };
+        let (mul, add) = chain.scalar_affine().map_err(|m| self.err(i, m))?;
+        let requant =
+            if chain.clip.is_some() { chain.requant() } else { Requant { shift: chain.shift.unwrap_or(0), ..plain } };
+        self.absorb(&chain);
+        let end = chain.end.clone();
+        self.emit(i, Op::QAvgPool { pool, count_include_pad, mul, add, requant }, vec![x.ir], &end, Layout::Spatial)?;
         Ok(())
     }
 
@@ -913,10 +750,7 @@ impl<'m> Importer<'m> {
         if self.add_input_scale(i).is_some() {
             return Ok(()); // the Add that reads it folds it
         }
-        Err(self.err(
-            i,
-            "Mul is neither part of a requantization chain nor the input scaling of an integer Add",
-        ))
+        Err(self.err(i, "Mul is neither part of a requantization chain nor the input scaling of an integer Add"))
     }
 
     /// If node `i` is `Mul(activation, scalar constant)` feeding only an Add of two activations:
@@ -941,8 +775,7 @@ impl<'m> Importer<'m> {
             return None;
         };
         let add = &self.nodes[*user];
-        let both_activations =
-            add.op_type == "Add" && add.inputs.iter().all(|n| !self.consts.contains_key(n));
+        let both_activations = add.op_type == "Add" && add.inputs.iter().all(|n| !self.consts.contains_key(n));
         both_activations.then(|| (act.clone(), vals[0] as i64))
     }
 
@@ -962,10 +795,7 @@ impl<'m> Importer<'m> {
         // Resolve each operand through an optional Mul(activation, scalar).
         let mut operands = Vec::new();
         for name in &node.inputs {
-            let producer = self
-                .nodes
-                .iter()
-                .position(|n| n.outputs.iter().any(|o| o == name));
+            let producer = self.nodes.iter().position(|n| n.outputs.iter().any(|o| o == name));
             let (act, mul) = match producer.and_then(|p| self.add_input_scale(p)) {
                 Some((act, k)) => (act, k),
                 None => (name.clone(), 1),
@@ -974,42 +804,20 @@ impl<'m> Importer<'m> {
         }
         let channels = self.ir_shape(&operands[0].0).last().copied().unwrap_or(1);
         let chain = self.fold_chain(out, channels)?;
-        let (cmul, cadd) = if chain.is_requant() {
-            chain.scalar_affine().map_err(|m| self.err(i, m))?
-        } else {
-            (1, 0)
-        };
+        let (cmul, cadd) = if chain.is_requant() { chain.scalar_affine().map_err(|m| self.err(i, m))? } else { (1, 0) };
         if cadd != 0 {
             return Err(self.err(i, "an offset after an integer Add is not supported"));
         }
         let requant = if chain.is_requant() {
             chain.requant()
         } else {
-            Requant {
-                shift: 0,
-                min: i32::MIN as i64,
-                max: i32::MAX as i64,
-            }
+            Requant { shift: 0, min: i32::MIN as i64, max: i32::MAX as i64 }
         };
         self.absorb(&chain);
-        let end = if chain.is_requant() {
-            chain.end.clone()
-        } else {
-            out.to_string()
-        };
+        let end = if chain.is_requant() { chain.end.clone() } else { out.to_string() };
         let (a, b) = (operands[0].clone(), operands[1].clone());
         let layout = a.0.layout;
-        self.emit(
-            i,
-            Op::QAdd {
-                mul_a: a.1 * cmul,
-                mul_b: b.1 * cmul,
-                requant,
-            },
-            vec![a.0.ir, b.0.ir],
-            &end,
-            layout,
-        )?;
+        self.emit(i, Op::QAdd { mul_a: a.1 * cmul, mul_b: b.1 * cmul, requant }, vec![a.0.ir, b.0.ir], &end, layout)?;
         Ok(())
     }
 
@@ -1019,18 +827,12 @@ impl<'m> Importer<'m> {
         let c = *self.ir_shape(&x).last().unwrap_or(&0);
         let mut inputs = vec![x.ir.clone()];
         for k in 1..=4 {
-            let n = self
-                .input_name(i, k)
-                .ok_or_else(|| self.err(i, format!("missing input #{k}")))?;
+            let n = self.input_name(i, k).ok_or_else(|| self.err(i, format!("missing input #{k}")))?;
             let cst = self.constant(i, n)?.clone();
             if cst.nums.len() != c {
-                return Err(self.err(
-                    i,
-                    format!(
-                        "parameter '{n}' has {} values, the input has {c} channels",
-                        cst.nums.len()
-                    ),
-                ));
+                return Err(
+                    self.err(i, format!("parameter '{n}' has {} values, the input has {c} channels", cst.nums.len()))
+                );
             }
             inputs.push(self.add_const(n, Tensor::constant_f32("", vec![c], to_f32(&cst.nums))));
         }
@@ -1044,11 +846,7 @@ impl<'m> Importer<'m> {
         let node = &self.nodes[i];
         let mut x = self.value(i, &node.inputs[0])?;
         let out = self.single_output(i)?;
-        let is_int = self
-            .graph
-            .tensors
-            .get(&x.ir)
-            .is_some_and(|t| !t.dtype.is_float());
+        let is_int = self.graph.tensors.get(&x.ir).is_some_and(|t| !t.dtype.is_float());
         let op = match node.op_type.as_str() {
             "Relu" => Op::Relu,
             "Sigmoid" => Op::Sigmoid,
@@ -1057,28 +855,21 @@ impl<'m> Importer<'m> {
                 let default = if self.opset >= 13 { -1 } else { 1 };
                 let axis = self.attr(i, attrs::int(node, "axis"))?.unwrap_or(default);
                 if axis != -1 && axis != rank - 1 {
-                    return Err(self.err(
-                        i,
-                        format!("axis {axis} is not supported (only the last axis)"),
-                    ));
+                    return Err(self.err(i, format!("axis {axis} is not supported (only the last axis)")));
                 }
-                if node.op_type == "Softmax" {
-                    Op::Softmax
-                } else {
-                    Op::LogSoftmax
-                }
+                if node.op_type == "Softmax" { Op::Softmax } else { Op::LogSoftmax }
             }
             _ => {
                 let (min, max) = self.clip_bounds(i)?;
-                Op::Clip {
-                    min: min as f32,
-                    max: max as f32,
-                }
+                Op::Clip { min: min as f32, max: max as f32 }
             }
         };
         if is_int {
             if !matches!(op, Op::Sigmoid | Op::Softmax | Op::LogSoftmax) {
-                return Err(self.err(i, "on an integer tensor this op must be part of a requantization chain (Mul/Add → Div → Clip)"));
+                return Err(self.err(
+                    i,
+                    "on an integer tensor this op must be part of a requantization chain (Mul/Add → Div → Clip)",
+                ));
             }
             x = self.dequantize(i, x)?;
         }
@@ -1090,12 +881,8 @@ impl<'m> Importer<'m> {
     fn clip_bounds(&self, i: usize) -> Result<(f64, f64)> {
         let node = &self.nodes[i];
         if self.opset < 11 {
-            let min = self
-                .attr(i, attrs::float(node, "min"))?
-                .map_or(f64::NEG_INFINITY, |v| v as f64);
-            let max = self
-                .attr(i, attrs::float(node, "max"))?
-                .map_or(f64::INFINITY, |v| v as f64);
+            let min = self.attr(i, attrs::float(node, "min"))?.map_or(f64::NEG_INFINITY, |v| v as f64);
+            let max = self.attr(i, attrs::float(node, "max"))?.map_or(f64::INFINITY, |v| v as f64);
             return Ok((min, max));
         }
         let bound = |k: usize, default: f64| -> Result<f64> {
@@ -1116,35 +903,21 @@ impl<'m> Importer<'m> {
     /// Inserts the Dequantize node between the integer network and float post-processing.
     fn dequantize(&mut self, i: usize, x: Value) -> Result<Value> {
         if self.dequantized {
-            return Err(self.err(
-                i,
-                "a second switch from integer to float values is not supported",
-            ));
+            return Err(self.err(i, "a second switch from integer to float values is not supported"));
         }
         self.dequantized = true;
-        let d = self.opts.dequant.clone().unwrap_or(Dequant {
-            scale: vec![1.0],
-            offset: vec![0.0],
-        });
+        let d = self.opts.dequant.clone().unwrap_or(Dequant { scale: vec![1.0], offset: vec![0.0] });
         let name = self.graph.fresh_name(&format!("{}_dequantized", x.ir));
         let layout = x.layout;
         let node = Node {
             name: format!("dequantize_{}", x.ir),
-            op: Op::Dequantize {
-                scale: d.scale,
-                offset: d.offset,
-            },
+            op: Op::Dequantize { scale: d.scale, offset: d.offset },
             inputs: vec![x.ir],
             outputs: vec![name.clone()],
         };
-        let inferred = frontnet_ir::shape::infer_node(&self.graph, &node)
-            .map_err(|e| self.err(i, e.to_string()))?;
-        let (dtype, shape) = inferred
-            .into_iter()
-            .next()
-            .ok_or_else(|| self.err(i, "no output inferred"))?;
-        self.graph
-            .add_tensor(Tensor::activation(&name, dtype, shape));
+        let inferred = frontnet_ir::shape::infer_node(&self.graph, &node).map_err(|e| self.err(i, e.to_string()))?;
+        let (dtype, shape) = inferred.into_iter().next().ok_or_else(|| self.err(i, "no output inferred"))?;
+        self.graph.add_tensor(Tensor::activation(&name, dtype, shape));
         self.graph.nodes.push(node);
         Ok(Value { ir: name, layout })
     }
@@ -1157,21 +930,17 @@ impl<'m> Importer<'m> {
         if node.op_type == "Flatten" {
             let axis = self.attr(i, attrs::int(node, "axis"))?.unwrap_or(1);
             if axis != 1 {
-                return Err(self.err(
-                    i,
-                    format!("axis {axis} is not supported (only 1: keep the batch)"),
-                ));
+                return Err(self.err(i, format!("axis {axis} is not supported (only 1: keep the batch)")));
             }
         } else {
-            let shape_name = self
-                .input_name(i, 1)
-                .ok_or_else(|| self.err(i, "missing shape input"))?;
+            let shape_name = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing shape input"))?;
             let target = self.constant(i, shape_name)?.nums.to_f64();
             let n: usize = dims.iter().product();
             let ok = matches!(target.as_slice(), [b, r] if (*b == 1.0 || *b == 0.0) && (*r == -1.0 || *r == n as f64))
                 || matches!(target.as_slice(), [r] if *r == -1.0 || *r == n as f64);
             if !ok {
-                return Err(self.err(i, format!("Reshape to {target:?} is not supported: only flattening to [1, -1] / [1, {n}]")));
+                return Err(self
+                    .err(i, format!("Reshape to {target:?} is not supported: only flattening to [1, -1] / [1, {n}]")));
             }
         }
         let layout = match (x.layout, dims.as_slice()) {
@@ -1185,64 +954,31 @@ impl<'m> Importer<'m> {
     fn pad(&mut self, i: usize) -> Result<()> {
         let node = &self.nodes[i];
         let x = self.value(i, &node.inputs[0])?;
-        let mode = self
-            .attr(i, attrs::string(node, "mode"))?
-            .unwrap_or_else(|| "constant".into());
+        let mode = self.attr(i, attrs::string(node, "mode"))?.unwrap_or_else(|| "constant".into());
         if mode != "constant" {
-            return Err(self.err(
-                i,
-                format!("pad mode '{mode}' is not supported (constant only)"),
-            ));
+            return Err(self.err(i, format!("pad mode '{mode}' is not supported (constant only)")));
         }
         let (pads, value) = if self.opset < 11 {
-            let pads = self
-                .attr(i, attrs::ints(node, "pads"))?
-                .ok_or_else(|| self.err(i, "missing pads"))?;
-            (
-                pads,
-                self.attr(i, attrs::float(node, "value"))?.unwrap_or(0.0) as f64,
-            )
+            let pads = self.attr(i, attrs::ints(node, "pads"))?.ok_or_else(|| self.err(i, "missing pads"))?;
+            (pads, self.attr(i, attrs::float(node, "value"))?.unwrap_or(0.0) as f64)
         } else {
-            let p = self
-                .input_name(i, 1)
-                .ok_or_else(|| self.err(i, "missing pads input"))?;
-            let pads: Vec<i64> = self
-                .constant(i, p)?
-                .nums
-                .to_f64()
-                .iter()
-                .map(|&v| v as i64)
-                .collect();
+            let p = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing pads input"))?;
+            let pads: Vec<i64> = self.constant(i, p)?.nums.to_f64().iter().map(|&v| v as i64).collect();
             let value = match self.input_name(i, 2) {
-                Some(v) => self
-                    .constant(i, v)?
-                    .nums
-                    .to_f64()
-                    .first()
-                    .copied()
-                    .unwrap_or(0.0),
+                Some(v) => self.constant(i, v)?.nums.to_f64().first().copied().unwrap_or(0.0),
                 None => 0.0,
             };
             (pads, value)
         };
         // 4-D pads: [n_b, c_b, h_b, w_b, n_e, c_e, h_e, w_e].
         let &[nb, cb, hb, wb, ne, ce, he, we] = pads.as_slice() else {
-            return Err(self.err(
-                i,
-                format!("pads {pads:?}: expected 8 values for a [1, C, H, W] tensor"),
-            ));
+            return Err(self.err(i, format!("pads {pads:?}: expected 8 values for a [1, C, H, W] tensor")));
         };
         if nb != 0 || cb != 0 || ne != 0 || ce != 0 || [hb, wb, he, we].iter().any(|&p| p < 0) {
-            return Err(self.err(
-                i,
-                format!("pads {pads:?}: only non-negative spatial padding is supported"),
-            ));
+            return Err(self.err(i, format!("pads {pads:?}: only non-negative spatial padding is supported")));
         }
         let out = self.single_output(i)?;
-        let op = Op::Pad {
-            pads: [hb as usize, wb as usize, he as usize, we as usize],
-            value: value as f32,
-        };
+        let op = Op::Pad { pads: [hb as usize, wb as usize, he as usize, we as usize], value: value as f32 };
         self.emit(i, op, vec![x.ir], out, Layout::Spatial)?;
         Ok(())
     }
@@ -1250,18 +986,14 @@ impl<'m> Importer<'m> {
     fn gather_activation(&mut self, i: usize) -> Result<()> {
         let node = &self.nodes[i];
         let x = self.value(i, &node.inputs[0])?;
-        let idx = self
-            .constant(i, node.inputs.get(1).map_or("", String::as_str))?
-            .nums
-            .to_f64();
+        let idx = self.constant(i, node.inputs.get(1).map_or("", String::as_str))?.nums.to_f64();
         let axis = self.attr(i, attrs::int(node, "axis"))?.unwrap_or(0);
         if x.layout != Layout::Vector || axis != 1 || idx.len() != 1 {
-            return Err(self.err(i, "Gather on an activation is only supported to split a [1, N] output into its elements"));
+            return Err(
+                self.err(i, "Gather on an activation is only supported to split a [1, N] output into its elements")
+            );
         }
-        self.picks.insert(
-            self.single_output(i)?.to_string(),
-            (node.inputs[0].clone(), idx[0] as usize),
-        );
+        self.picks.insert(self.single_output(i)?.to_string(), (node.inputs[0].clone(), idx[0] as usize));
         Ok(())
     }
 
@@ -1281,15 +1013,15 @@ impl<'m> Importer<'m> {
                 }
                 entry.1.push(*k);
             } else {
-                return Err(CompileError::Onnx(format!(
-                    "graph output '{o}' is not computed by any supported node"
-                )));
+                return Err(CompileError::Onnx(format!("graph output '{o}' is not computed by any supported node")));
             }
         }
         if let Some((src, idx)) = split {
-            let v = self.values.get(&src).cloned().ok_or_else(|| {
-                CompileError::Onnx(format!("split source '{src}' is not an activation"))
-            })?;
+            let v = self
+                .values
+                .get(&src)
+                .cloned()
+                .ok_or_else(|| CompileError::Onnx(format!("split source '{src}' is not an activation")))?;
             let n: usize = self.ir_shape(&v).iter().product();
             if !result.is_empty() || idx != (0..n).collect::<Vec<_>>() {
                 return Err(CompileError::Onnx(format!(
@@ -1299,11 +1031,7 @@ impl<'m> Importer<'m> {
             result.push(v);
         }
         for mut v in result {
-            let is_int = self
-                .graph
-                .tensors
-                .get(&v.ir)
-                .is_some_and(|t| !t.dtype.is_float());
+            let is_int = self.graph.tensors.get(&v.ir).is_some_and(|t| !t.dtype.is_float());
             if is_int && !self.dequantized {
                 let last = self.nodes.len() - 1;
                 v = self.dequantize(last, v)?;
@@ -1317,25 +1045,15 @@ impl<'m> Importer<'m> {
         let g = &mut self.graph;
         g.metadata.insert(
             "importer".into(),
-            if self.integer {
-                "onnx (NEMO integer-deployable)"
-            } else {
-                "onnx (float)"
-            }
-            .into(),
+            if self.integer { "onnx (NEMO integer-deployable)" } else { "onnx (float)" }.into(),
         );
         g.metadata.insert("onnx_producer".into(), producer.into());
-        g.metadata
-            .insert("onnx_opset".into(), self.opset.to_string());
+        g.metadata.insert("onnx_opset".into(), self.opset.to_string());
         if self.integer && self.opts.dequant.is_none() {
-            self.notes.push(
-                "no dequantization given (--dequant): the float output equals the integer output"
-                    .into(),
-            );
+            self.notes.push("no dequantization given (--dequant): the float output equals the integer output".into());
         }
         if !self.notes.is_empty() {
-            g.metadata
-                .insert("import_notes".into(), self.notes.join("; "));
+            g.metadata.insert("import_notes".into(), self.notes.join("; "));
         }
         crate::passes::fold_pad::run(g)?;
         g.remove_unused_tensors();
@@ -1366,7 +1084,9 @@ fn integers(n: &Numbers) -> std::result::Result<Vec<i64>, String> {
                 if x.fract() == 0.0 && x.abs() < 9.0e15 {
                     Ok(x as i64)
                 } else {
-                    Err(format!("element {k} = {x} is not an integer (expected integer values in an integer-deployable graph)"))
+                    Err(format!(
+                        "element {k} = {x} is not an integer (expected integer values in an integer-deployable graph)"
+                    ))
                 }
             })
             .collect(),

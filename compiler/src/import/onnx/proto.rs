@@ -44,10 +44,7 @@ impl<'a> Reader<'a> {
     fn varint(&mut self) -> Result<u64> {
         let mut value = 0u64;
         for shift in (0..64).step_by(7) {
-            let byte = *self
-                .buf
-                .get(self.pos)
-                .ok_or_else(|| self.err("truncated varint"))?;
+            let byte = *self.buf.get(self.pos).ok_or_else(|| self.err("truncated varint"))?;
             self.pos += 1;
             value |= ((byte & 0x7f) as u64) << shift;
             if byte & 0x80 == 0 {
@@ -76,21 +73,12 @@ impl<'a> Reader<'a> {
         let number = u32::try_from(key >> 3).map_err(|_| self.err("field number too large"))?;
         let field = match key & 7 {
             0 => Field::Varint(self.varint()?),
-            1 => Field::Fixed64(
-                self.take(8)?
-                    .try_into()
-                    .map_err(|_| self.err("short fixed64"))?,
-            ),
+            1 => Field::Fixed64(self.take(8)?.try_into().map_err(|_| self.err("short fixed64"))?),
             2 => {
-                let len =
-                    usize::try_from(self.varint()?).map_err(|_| self.err("length too large"))?;
+                let len = usize::try_from(self.varint()?).map_err(|_| self.err("length too large"))?;
                 Field::Bytes(self.take(len)?)
             }
-            5 => Field::Fixed32(
-                self.take(4)?
-                    .try_into()
-                    .map_err(|_| self.err("short fixed32"))?,
-            ),
+            5 => Field::Fixed32(self.take(4)?.try_into().map_err(|_| self.err("short fixed32"))?),
             w => return Err(self.err(&format!("unsupported wire type {w}"))),
         };
         Ok(Some((number, field)))
@@ -99,9 +87,7 @@ impl<'a> Reader<'a> {
 
 fn string(f: &Field, what: &str) -> Result<String> {
     match f {
-        Field::Bytes(b) => {
-            String::from_utf8(b.to_vec()).map_err(|_| ProtoError(format!("{what} is not UTF-8")))
-        }
+        Field::Bytes(b) => String::from_utf8(b.to_vec()).map_err(|_| ProtoError(format!("{what} is not UTF-8"))),
         _ => Err(ProtoError(format!("{what}: expected a string"))),
     }
 }
@@ -137,10 +123,7 @@ fn repeated_fixed<const N: usize>(f: &Field, out: &mut Vec<[u8; N]>, what: &str)
         Field::Varint(_) => return Err(ProtoError(format!("{what}: unexpected varint"))),
     };
     if !bytes.len().is_multiple_of(N) {
-        return Err(ProtoError(format!(
-            "{what}: length {} is not a multiple of {N}",
-            bytes.len()
-        )));
+        return Err(ProtoError(format!("{what}: length {} is not a multiple of {N}", bytes.len())));
     }
     for c in bytes.chunks_exact(N) {
         let mut item = [0u8; N];
@@ -233,9 +216,7 @@ pub fn parse_model(buf: &[u8]) -> Result<ModelProto> {
             }
             8 => {
                 let Field::Bytes(b) = f else {
-                    return Err(ProtoError(
-                        "ModelProto.opset_import: expected a message".into(),
-                    ));
+                    return Err(ProtoError("ModelProto.opset_import: expected a message".into()));
                 };
                 let mut rr = Reader::new(b, "OperatorSetIdProto");
                 let (mut domain, mut version) = (String::new(), 0);
@@ -252,9 +233,7 @@ pub fn parse_model(buf: &[u8]) -> Result<ModelProto> {
         }
     }
     if !saw_graph {
-        return Err(ProtoError(
-            "ModelProto has no graph (not an ONNX model, or truncated)".into(),
-        ));
+        return Err(ProtoError("ModelProto has no graph (not an ONNX model, or truncated)".into()));
     }
     Ok(m)
 }
@@ -273,15 +252,9 @@ fn parse_graph(buf: &[u8]) -> Result<GraphProto> {
         match n {
             1 => g.nodes.push(parse_node(message(&f, "GraphProto.node")?)?),
             2 => g.name = string(&f, "GraphProto.name")?,
-            5 => g
-                .initializers
-                .push(parse_tensor(message(&f, "GraphProto.initializer")?)?),
-            11 => g
-                .inputs
-                .push(parse_value_info(message(&f, "GraphProto.input")?)?),
-            12 => g
-                .outputs
-                .push(parse_value_info(message(&f, "GraphProto.output")?)?),
+            5 => g.initializers.push(parse_tensor(message(&f, "GraphProto.initializer")?)?),
+            11 => g.inputs.push(parse_value_info(message(&f, "GraphProto.input")?)?),
+            12 => g.outputs.push(parse_value_info(message(&f, "GraphProto.output")?)?),
             _ => {}
         }
     }
@@ -297,9 +270,7 @@ fn parse_node(buf: &[u8]) -> Result<NodeProto> {
             2 => node.outputs.push(string(&f, "NodeProto.output")?),
             3 => node.name = string(&f, "NodeProto.name")?,
             4 => node.op_type = string(&f, "NodeProto.op_type")?,
-            5 => node
-                .attributes
-                .push(parse_attribute(message(&f, "NodeProto.attribute")?)?),
+            5 => node.attributes.push(parse_attribute(message(&f, "NodeProto.attribute")?)?),
             7 => node.domain = string(&f, "NodeProto.domain")?,
             _ => {}
         }
@@ -322,9 +293,7 @@ fn parse_attribute(buf: &[u8]) -> Result<AttributeProto> {
                 f_val = v.first().map(|b| f32::from_le_bytes(*b));
             }
             3 => i_val = Some(varint(&f, "AttributeProto.i")? as i64),
-            4 => {
-                s_val = Some(String::from_utf8_lossy(message(&f, "AttributeProto.s")?).into_owned())
-            }
+            4 => s_val = Some(String::from_utf8_lossy(message(&f, "AttributeProto.s")?).into_owned()),
             5 => t_val = Some(parse_tensor(message(&f, "AttributeProto.t")?)?),
             7 => {
                 let mut v = Vec::new();
@@ -399,22 +368,17 @@ fn parse_value_info(buf: &[u8]) -> Result<ValueInfoProto> {
                     if n != 1 {
                         continue;
                     }
-                    let mut tt =
-                        Reader::new(message(&f, "TypeProto.tensor_type")?, "TypeProto.Tensor");
+                    let mut tt = Reader::new(message(&f, "TypeProto.tensor_type")?, "TypeProto.Tensor");
                     while let Some((n, f)) = tt.next()? {
                         match n {
                             1 => v.elem_type = varint(&f, "elem_type")? as i32,
                             2 => {
-                                let mut sr = Reader::new(
-                                    message(&f, "TensorShapeProto")?,
-                                    "TensorShapeProto",
-                                );
+                                let mut sr = Reader::new(message(&f, "TensorShapeProto")?, "TensorShapeProto");
                                 while let Some((n, f)) = sr.next()? {
                                     if n != 1 {
                                         continue;
                                     }
-                                    let mut dr =
-                                        Reader::new(message(&f, "Dimension")?, "Dimension");
+                                    let mut dr = Reader::new(message(&f, "Dimension")?, "Dimension");
                                     let mut dim = None;
                                     while let Some((n, f)) = dr.next()? {
                                         if n == 1 {
@@ -467,86 +431,47 @@ impl TensorProto {
     pub fn numbers(&self) -> Result<Numbers> {
         let what = |m: &str| ProtoError(format!("initializer '{}': {m}", self.name));
         if self.external {
-            return Err(what(
-                "data stored outside the .onnx file (external data) is not supported",
-            ));
+            return Err(what("data stored outside the .onnx file (external data) is not supported"));
         }
         let raw = &self.raw_data;
         let fixed = |n: usize| -> Result<std::slice::ChunksExact<'_, u8>> {
             if !raw.len().is_multiple_of(n) {
-                return Err(what(&format!(
-                    "raw_data length {} is not a multiple of {n}",
-                    raw.len()
-                )));
+                return Err(what(&format!("raw_data length {} is not a multiple of {n}", raw.len())));
             }
             Ok(raw.chunks_exact(n))
         };
         // DataType: FLOAT=1 UINT8=2 INT8=3 UINT16=4 INT16=5 INT32=6 INT64=7 BOOL=9 DOUBLE=11 UINT32=12 UINT64=13.
         let out = match self.data_type {
-            1 if !raw.is_empty() => Numbers::Float(
-                fixed(4)?
-                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64)
-                    .collect(),
-            ),
-            1 => Numbers::Float(
-                self.float_data
-                    .iter()
-                    .map(|b| f32::from_le_bytes(*b) as f64)
-                    .collect(),
-            ),
-            11 if !raw.is_empty() => Numbers::Float(
-                fixed(8)?
-                    .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
-                    .collect(),
-            ),
-            11 => Numbers::Float(
-                self.double_data
-                    .iter()
-                    .map(|b| f64::from_le_bytes(*b))
-                    .collect(),
-            ),
+            1 if !raw.is_empty() => {
+                Numbers::Float(fixed(4)?.map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64).collect())
+            }
+            1 => Numbers::Float(self.float_data.iter().map(|b| f32::from_le_bytes(*b) as f64).collect()),
+            11 if !raw.is_empty() => {
+                Numbers::Float(fixed(8)?.map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect())
+            }
+            11 => Numbers::Float(self.double_data.iter().map(|b| f64::from_le_bytes(*b)).collect()),
             2 | 9 if !raw.is_empty() => Numbers::Int(raw.iter().map(|&b| b as i64).collect()),
             3 if !raw.is_empty() => Numbers::Int(raw.iter().map(|&b| b as i8 as i64).collect()),
-            4 if !raw.is_empty() => Numbers::Int(
-                fixed(2)?
-                    .map(|c| u16::from_le_bytes([c[0], c[1]]) as i64)
-                    .collect(),
-            ),
-            5 if !raw.is_empty() => Numbers::Int(
-                fixed(2)?
-                    .map(|c| i16::from_le_bytes([c[0], c[1]]) as i64)
-                    .collect(),
-            ),
-            6 if !raw.is_empty() => Numbers::Int(
-                fixed(4)?
-                    .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as i64)
-                    .collect(),
-            ),
-            12 if !raw.is_empty() => Numbers::Int(
-                fixed(4)?
-                    .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as i64)
-                    .collect(),
-            ),
-            7 | 13 if !raw.is_empty() => Numbers::Int(
-                fixed(8)?
-                    .map(|c| i64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
-                    .collect(),
-            ),
+            4 if !raw.is_empty() => Numbers::Int(fixed(2)?.map(|c| u16::from_le_bytes([c[0], c[1]]) as i64).collect()),
+            5 if !raw.is_empty() => Numbers::Int(fixed(2)?.map(|c| i16::from_le_bytes([c[0], c[1]]) as i64).collect()),
+            6 if !raw.is_empty() => {
+                Numbers::Int(fixed(4)?.map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as i64).collect())
+            }
+            12 if !raw.is_empty() => {
+                Numbers::Int(fixed(4)?.map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as i64).collect())
+            }
+            7 | 13 if !raw.is_empty() => {
+                Numbers::Int(fixed(8)?.map(|c| i64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect())
+            }
             2..=6 | 9 | 12 => Numbers::Int(self.int32_data.clone()),
             7 | 13 => Numbers::Int(self.int64_data.clone()),
             t => {
-                return Err(what(&format!(
-                    "data type {t} is not supported (float, double and integer types are)"
-                )));
+                return Err(what(&format!("data type {t} is not supported (float, double and integer types are)")));
             }
         };
         let expected: i64 = self.dims.iter().product();
         if self.dims.iter().any(|&d| d < 0) || out.len() as i64 != expected {
-            return Err(what(&format!(
-                "dims {:?} need {expected} values, found {}",
-                self.dims,
-                out.len()
-            )));
+            return Err(what(&format!("dims {:?} need {expected} values, found {}", self.dims, out.len())));
         }
         Ok(out)
     }
