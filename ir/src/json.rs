@@ -21,9 +21,11 @@ pub const FORMAT_ID: &str = "frontnet-compile/model";
 /// The model.json version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
 
+/// The file's top level. Nodes are read as raw JSON first (`N = serde_json::Value`) so that
+/// a bad node can be named in the error.
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ModelFile {
+struct ModelFile<N> {
     format: String,
     version: u32,
     name: String,
@@ -32,22 +34,7 @@ struct ModelFile {
     inputs: Vec<String>,
     outputs: Vec<String>,
     tensors: Vec<TensorEntry>,
-    nodes: Vec<NodeEntry>,
-}
-
-/// The same file with nodes left unparsed, so a bad node can be named in the error.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ModelFileRaw {
-    format: String,
-    version: u32,
-    name: String,
-    #[serde(default)]
-    metadata: BTreeMap<String, String>,
-    inputs: Vec<String>,
-    outputs: Vec<String>,
-    tensors: Vec<TensorEntry>,
-    nodes: Vec<serde_json::Value>,
+    nodes: Vec<N>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -140,7 +127,7 @@ pub fn to_json(graph: &Graph) -> Result<String> {
 
 /// Pretty layout with one tensor or node per line: readable, diff-friendly, and far smaller
 /// than serde_json's one-number-per-line pretty printing.
-fn render(file: &ModelFile) -> Result<String> {
+fn render(file: &ModelFile<NodeEntry>) -> Result<String> {
     let compact = |v: &dyn erased::Ser| v.to_compact();
     let mut out = String::from("{\n");
     out.push_str(&format!("  \"format\": {},\n", compact(&file.format)?));
@@ -179,24 +166,7 @@ pub fn looks_like_model_json(text: &str) -> bool {
 
 /// Parses and validates model.json text.
 pub fn from_json(text: &str) -> Result<Graph> {
-    let raw: ModelFileRaw = serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
-    let mut nodes = Vec::with_capacity(raw.nodes.len());
-    for (i, value) in raw.nodes.into_iter().enumerate() {
-        let label =
-            value.get("name").and_then(|n| n.as_str()).map_or(format!("node #{i}"), |n| format!("node #{i} '{n}'"));
-        let entry: NodeEntry = serde_json::from_value(value).map_err(|e| IrError::Json(format!("{label}: {e}")))?;
-        nodes.push(entry);
-    }
-    let file = ModelFile {
-        format: raw.format,
-        version: raw.version,
-        name: raw.name,
-        metadata: raw.metadata,
-        inputs: raw.inputs,
-        outputs: raw.outputs,
-        tensors: raw.tensors,
-        nodes,
-    };
+    let file: ModelFile<serde_json::Value> = serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
     if file.format != FORMAT_ID {
         return Err(IrError::Json(format!("key 'format' is '{}', expected '{FORMAT_ID}'", file.format)));
     }
@@ -214,18 +184,15 @@ pub fn from_json(text: &str) -> Result<Graph> {
             return Err(IrError::tensor(&entry.name, "is listed twice in 'tensors'"));
         }
     }
-    let graph = Graph {
-        name: file.name,
-        inputs: file.inputs,
-        outputs: file.outputs,
-        tensors,
-        nodes: file
-            .nodes
-            .into_iter()
-            .map(|n| Node { name: n.name, op: n.op, inputs: n.inputs, outputs: n.outputs })
-            .collect(),
-        metadata: file.metadata,
-    };
+    let mut nodes = Vec::with_capacity(file.nodes.len());
+    for (i, value) in file.nodes.into_iter().enumerate() {
+        let label =
+            value.get("name").and_then(|n| n.as_str()).map_or(format!("node #{i}"), |n| format!("node #{i} '{n}'"));
+        let n: NodeEntry = serde_json::from_value(value).map_err(|e| IrError::Json(format!("{label}: {e}")))?;
+        nodes.push(Node { name: n.name, op: n.op, inputs: n.inputs, outputs: n.outputs });
+    }
+    let graph =
+        Graph { name: file.name, inputs: file.inputs, outputs: file.outputs, tensors, nodes, metadata: file.metadata };
     validate(&graph)?;
     Ok(graph)
 }
