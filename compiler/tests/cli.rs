@@ -113,6 +113,18 @@ fn nemo_chain_that_is_not_understood_names_the_node() {
     expect_failure(&[&f], &["Ceil", "not supported"]);
 }
 
+#[test]
+fn nan_weights_in_onnx_are_named() {
+    let dir = scratch("onnx-nan");
+    let mut bytes = std::fs::read(reference("pulp-frontnet/frontnet-160x16.float.onnx")).unwrap();
+    // TensorProto: name (field 8) "conv.weight", then raw_data (field 9, tag 0x4a, 2-byte length).
+    let name = b"\x42\x0bconv.weight\x4a";
+    let at = bytes.windows(name.len()).position(|w| w == name).expect("conv.weight initializer") + name.len() + 2;
+    bytes[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    let f = write(&dir, "nan.onnx", &bytes);
+    expect_failure(&[&f], &["nan.onnx", "conv.weight", "NaN"]);
+}
+
 fn model_json(dir: &Path) -> (String, serde_json::Value) {
     let out = dir.join("model.json");
     let o = bin()

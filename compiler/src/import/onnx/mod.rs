@@ -936,8 +936,13 @@ impl<'m> Importer<'m> {
             let shape_name = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing shape input"))?;
             let target = self.constant(i, shape_name)?.nums.to_f64();
             let n: usize = dims.iter().product();
-            let ok = matches!(target.as_slice(), [b, r] if (*b == 1.0 || *b == 0.0) && (*r == -1.0 || *r == n as f64))
-                || matches!(target.as_slice(), [r] if *r == -1.0 || *r == n as f64);
+            // [1, -1], [1, n], [-1, n], [0, -1] (0 keeps the batch) or [n], [-1]: a flatten.
+            let whole = |v: f64| v == -1.0 || v == n as f64;
+            let ok = match target.as_slice() {
+                [b, r] => ((*b == 1.0 || *b == 0.0) && whole(*r)) || (*b == -1.0 && *r == n as f64),
+                [r] => whole(*r),
+                _ => false,
+            };
             if !ok {
                 return Err(self
                     .err(i, format!("Reshape to {target:?} is not supported: only flattening to [1, -1] / [1, {n}]")));
