@@ -12,6 +12,8 @@ pub enum CompileError {
     OnnxNode { node: String, op: String, message: String },
     #[error("DORY bundle {path}: {message}")]
     Bundle { path: String, message: String },
+    #[error("quantizer, layer '{layer}': {message}")]
+    Quantize { layer: String, message: String },
     #[error(transparent)]
     Ir(#[from] frontnet_ir::IrError),
     #[error(transparent)]
