@@ -42,7 +42,8 @@ fn expect_failure(args: &[&str], needles: &[&str]) {
     let o = bin().args(args).output().unwrap();
     let err = stderr(&o);
     assert!(!o.status.success(), "{args:?} succeeded: {err}");
-    assert_eq!(o.status.code(), Some(1), "{args:?}: exit code {:?} (a panic gives 101): {err}", o.status.code());
+    // 1: an error in the input; 2: a usage error (clap). A panic would give 101.
+    assert!(matches!(o.status.code(), Some(1 | 2)), "{args:?}: exit code {:?}: {err}", o.status.code());
     assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
     for n in needles {
         assert!(err.contains(n), "{args:?}: error does not mention '{n}': {err}");
@@ -277,4 +278,115 @@ fn help_teaches() {
     {
         assert!(text.contains(needle), "--help lacks '{needle}': {text}");
     }
+}
+
+fn qat_variant(dir: &Path, name: &str, edit: impl FnOnce(&mut Vec<serde_json::Value>)) -> String {
+    let text = std::fs::read_to_string(reference("pulp-frontnet/frontnet-160x16.qat.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    edit(v["layers"].as_array_mut().unwrap());
+    write(dir, name, serde_json::to_string(&v).unwrap().as_bytes())
+}
+
+fn quantize_fails(dir: &Path, source: &[&str], needles: &[&str]) {
+    let model = reference("pulp-frontnet/frontnet-160x16.qat-float.onnx");
+    let out = dir.join("out.json");
+    let mut args = vec!["quantize", model.to_str().unwrap()];
+    args.extend_from_slice(source);
+    args.extend_from_slice(&["-o", out.to_str().unwrap()]);
+    expect_failure(&args, needles);
+    assert!(!out.exists(), "a failed quantization must not write {}", out.display());
+}
+
+#[test]
+fn quantize_rejects_inconsistent_qat_files() {
+    let dir = scratch("qat");
+    let f = qat_variant(&dir, "missing.json", |l| l.retain(|x| x["name"] != "layer3.conv2"));
+    quantize_fails(&dir, &["--qat", &f], &["missing.json", "layer3.conv2", "no weight parameters"]);
+    let f = qat_variant(&dir, "stray.json", |l| {
+        let mut extra = l.iter().find(|x| x["name"] == "relu1").unwrap().clone();
+        extra["name"] = "layer9.relu1".into();
+        l.push(extra);
+    });
+    quantize_fails(&dir, &["--qat", &f], &["stray.json", "layer9.relu1", "does not have"]);
+    let f = qat_variant(&dir, "wbits.json", |l| l[0]["W_bits"] = 9.into());
+    quantize_fails(&dir, &["--qat", &f], &["wbits.json", "layer 'conv'", "W_bits = 9"]);
+    let f = qat_variant(&dir, "xbits.json", |l| {
+        l.iter_mut().find(|x| x["name"] == "relu1").unwrap()["x_bits"] = 4.into();
+    });
+    quantize_fails(&dir, &["--qat", &f], &["xbits.json", "relu1", "x_bits = 4"]);
+    let f = qat_variant(&dir, "otherbn.json", |l| {
+        let bn = l.iter_mut().find(|x| x["name"] == "layer1.bn1").unwrap();
+        bn["nemo_integer"]["lamda"][0] = 123456789.into();
+    });
+    quantize_fails(&dir, &["--qat", &f], &["layer1.bn1", "does not belong to this model"]);
+    let f = write(&dir, "garbage.json", b"[1, 2");
+    quantize_fails(&dir, &["--qat", &f], &["garbage.json", "invalid JSON"]);
+}
+
+#[test]
+fn quantize_rejects_bad_calibration_folders() {
+    let dir = scratch("calib");
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    quantize_fails(&dir, &["--calibrate", empty.to_str().unwrap()], &["empty", "holds no input images"]);
+    quantize_fails(&dir, &["--calibrate", "/nonexistent/dir"], &["/nonexistent/dir", "cannot read"]);
+    let wrong = dir.join("wrong");
+    std::fs::create_dir_all(&wrong).unwrap();
+    std::fs::copy(reference("pulp-frontnet/images/sample-87.80x48.pgm"), wrong.join("small.pgm")).unwrap();
+    quantize_fails(&dir, &["--calibrate", wrong.to_str().unwrap()], &["small.pgm", "[48, 80, 1]", "[96, 160, 1]"]);
+    quantize_fails(&dir, &[], &["--qat", "--calibrate"]);
+}
+
+#[test]
+fn quantize_rejects_integer_models_and_unsupported_graphs() {
+    let dir = scratch("quant-model");
+    let out = dir.join("out.json");
+    let nemo = reference("pulp-frontnet/frontnet-160x16.nemo-id.onnx");
+    let qat = reference("pulp-frontnet/frontnet-160x16.qat.json");
+    expect_failure(
+        &["quantize", nemo.to_str().unwrap(), "--qat", qat.to_str().unwrap(), "-o", out.to_str().unwrap()],
+        &["already integer"],
+    );
+    // A float graph whose convolution feeds a Sigmoid instead of a ReLU.
+    let good = std::fs::read(reference("pulp-frontnet/frontnet-160x16.qat-float.onnx")).unwrap();
+    let f = write(&dir, "sig.onnx", &replace(&good, b"\x22\x04Relu", b"\x22\x04Tanh"));
+    expect_failure(&["quantize", &f, "--qat", qat.to_str().unwrap(), "-o", out.to_str().unwrap()], &["Tanh"]);
+    // A residual branch whose convolution has no ReLU of its own: no uint8 scale to requantize to.
+    let images = dir.join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    std::fs::copy(fixture("synthetic/float_ops_opset13.input.npy"), images.join("x.npy")).unwrap();
+    let model = fixture("synthetic/float_ops_opset13.onnx");
+    expect_failure(
+        &["quantize", model.to_str().unwrap(), "--calibrate", images.to_str().unwrap(), "-o", out.to_str().unwrap()],
+        &["quantizer, layer 'conv_19'", "followed", "ReLU"],
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn quantize_writes_nemos_network_and_prints_the_error_table() {
+    let dir = scratch("quant-ok");
+    let out = dir.join("model.json");
+    let model = reference("pulp-frontnet/frontnet-80x32.qat-float.onnx");
+    let qat = reference("pulp-frontnet/frontnet-80x32.qat.json");
+    let images = dir.join("images");
+    std::fs::create_dir_all(&images).unwrap();
+    std::fs::copy(reference("pulp-frontnet/images/sample-87.80x48.pgm"), images.join("a.pgm")).unwrap();
+    let o = bin()
+        .args(["quantize", model.to_str().unwrap(), "--qat", qat.to_str().unwrap(), "--eval", images.to_str().unwrap()])
+        .args(["-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    for needle in ["MAE", "QSNR dB", "layer3.conv2", "phi"] {
+        assert!(table.contains(needle), "error table lacks '{needle}': {table}");
+    }
+    assert!(stderr(&o).contains("λ max |Δ|"), "{}", stderr(&o));
+    let o = bin()
+        .args(["run", out.to_str().unwrap(), "--input", images.join("a.pgm").to_str().unwrap(), "--format", "json"])
+        .output()
+        .unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["output_int"], serde_json::json!([-2053, -8998, 636, -9701]));
 }

@@ -11,7 +11,8 @@ use frontnet_ir::{Graph, Op};
 use frontnet_tests::*;
 
 fn quantized(variant: &str, reference_bn: bool) -> (Graph, Quantized) {
-    let float = load(&reference(&format!("pulp-frontnet/frontnet-{variant}.qat-float.onnx")), &ImportOptions::default());
+    let float =
+        load(&reference(&format!("pulp-frontnet/frontnet-{variant}.qat-float.onnx")), &ImportOptions::default());
     let params = from_qat_file(&reference(&format!("pulp-frontnet/frontnet-{variant}.qat.json"))).unwrap();
     let q = quantize(&float, &params, reference_bn).unwrap();
     (float, q)
@@ -63,7 +64,8 @@ fn with_nemos_batch_norm_integers_the_network_is_nemos_bit_for_bit() {
         for img in IMAGES {
             let t = run(&q.graph, &image(v, img));
             let r = &refs["outputs"][v]["images"][img];
-            let acc: Vec<i64> = r["nemo_id_fc_int_accumulator"].as_array().unwrap().iter().map(|x| x.as_i64().unwrap()).collect();
+            let acc: Vec<i64> =
+                r["nemo_id_fc_int_accumulator"].as_array().unwrap().iter().map(|x| x.as_i64().unwrap()).collect();
             assert_eq!(t.output_int.as_ref().unwrap().as_int().unwrap(), &acc[..], "{v} {img}");
             for (o, e) in t.outputs[0].to_f64().iter().zip(r["nemo_id_dequantized"].as_array().unwrap()) {
                 assert!((o - e.as_f64().unwrap()).abs() < 1e-5, "{v} {img}: {o} vs NEMO {e}");
