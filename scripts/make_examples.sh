@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Regenerates the shipped example models in examples/ from the external references.
-# The integer model.json files are NEMO's integer-deployable ONNX imported by frontnet-compile
-# (bit-exact with NEMO by test), with QExport's dequantization and NEMO's float FC bias.
+# Regenerates the shipped example models in examples/ from the external references:
+#   model.json        the quantizer's integer network, from the authors' QAT float model and
+#                     QAT parameters (bit-exact with NEMO's integer-deployable network, by test)
+#   model.float.json  the original full-precision network, imported from its ONNX export
 set -euo pipefail
 cd "$(dirname "$0")/.."
 REF=../shared/reference/pulp-frontnet
@@ -12,8 +13,10 @@ for v in 160x32 160x16 80x32; do
   dir=examples/frontnet-$v
   mkdir -p "$dir"
   size=160x96; [ "$v" = 80x32 ] && size=80x48
-  "$BIN" import "$REF/frontnet-$v.nemo-id.onnx" -o "$dir/model.json" \
-    --dequant "$REF/nemo-id/$v/output_dequant.txt" --nemo-fc-bias
   cp "$REF/images/sample-87.$size.pgm" "$dir/sample-87.pgm"
+  chmod 644 "$dir/sample-87.pgm"
+  "$BIN" quantize "$REF/frontnet-$v.qat-float.onnx" --qat "$REF/frontnet-$v.qat.json" -o "$dir/model.json" > /dev/null
+  "$BIN" import "$REF/frontnet-$v.float.onnx" -o "$dir/model.float.json"
   "$BIN" run "$dir/model.json" --input "$dir/sample-87.pgm" --format json > "$dir/expected-output.json"
+  "$BIN" run "$dir/model.float.json" --input "$dir/sample-87.pgm" --format json > "$dir/expected-output.float.json"
 done

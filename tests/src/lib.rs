@@ -65,3 +65,14 @@ pub fn image(variant: &str, image: &str) -> PathBuf {
 pub fn numbered_layers(graph: &Graph, trace: &Trace) -> Vec<(String, Vec<f64>)> {
     frontnet_compiler::run::numbered_layers(graph, trace).into_iter().map(|(name, v)| (name, v.to_f64())).collect()
 }
+
+/// Asserts two texts are equal, reporting the first line that differs (not megabytes of both).
+pub fn assert_same_text(ours: &str, theirs: &str, what: &str) {
+    if ours == theirs {
+        return;
+    }
+    let (a, b): (Vec<&str>, Vec<&str>) = (ours.lines().collect(), theirs.lines().collect());
+    let line = a.iter().zip(&b).position(|(x, y)| x != y).unwrap_or(a.len().min(b.len()));
+    let cut = |s: Option<&&str>| s.map_or("<end>".to_string(), |s| s.chars().take(200).collect());
+    panic!("{what}: line {} differs:\n ours:   {}\n theirs: {}", line + 1, cut(a.get(line)), cut(b.get(line)));
+}

@@ -120,7 +120,11 @@ pub fn calibrate(graph: &Graph, dir: &Path, method: Method, weight_bits: u32) ->
         input_eps: 1.0,
         default_weight_bits: Some(weight_bits),
         acts,
-        source: format!("calibration ({how}) over {} images in {}", files.len(), dir.display()),
+        source: format!(
+            "calibration ({how}) over {} images of {}",
+            files.len(),
+            dir.file_name().map_or(dir.display().to_string(), |f| f.to_string_lossy().into_owned())
+        ),
         ..Default::default()
     })
 }

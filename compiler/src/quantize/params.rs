@@ -94,7 +94,9 @@ pub fn from_qat_file(path: &std::path::Path) -> Result<QuantParams> {
     let layers =
         v.get("layers").and_then(Value::as_array).ok_or_else(|| CompileError::file(&shown, "no 'layers' array"))?;
     let input_eps = v.get("input").and_then(|i| i.get("eps_in")).and_then(Value::as_f64).unwrap_or(1.0) as f32;
-    let mut p = QuantParams { input_eps, source: format!("QAT parameters {shown}"), ..Default::default() };
+    // The file name, not the path: the model's metadata must not depend on where it was built.
+    let file = path.file_name().map_or(shown.clone(), |f| f.to_string_lossy().into_owned());
+    let mut p = QuantParams { input_eps, source: format!("QAT parameters {file}"), ..Default::default() };
     for (i, l) in layers.iter().enumerate() {
         let name = l
             .get("name")
@@ -141,7 +143,7 @@ impl QuantParams {
                 _ => {}
             }
         }
-        let err = |m: String| CompileError::file(&self.source, m);
+        let err = |m: String| CompileError::Quantize { layer: self.source.clone(), message: m };
         if self.default_weight_bits.is_none()
             && let Some(m) = wanted_w.iter().find(|m| !self.weights.contains_key(*m))
         {
