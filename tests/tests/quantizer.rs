@@ -18,8 +18,11 @@ fn quantized(variant: &str, reference_bn: bool) -> (Graph, Quantized) {
     (float, q)
 }
 
-/// (op, requant shift, [weights, κ, λ] as integers) of every integer layer, in order.
-fn integer_layers(g: &Graph) -> Vec<(&'static str, Option<u32>, Vec<Vec<i64>>)> {
+/// An integer layer: its op, requant shift, and [weights, κ, λ] as integers.
+type IntegerLayer = (&'static str, Option<u32>, Vec<Vec<i64>>);
+
+/// Every integer layer of `g`, in order.
+fn integer_layers(g: &Graph) -> Vec<IntegerLayer> {
     g.nodes
         .iter()
         .filter(|n| matches!(n.op, Op::QConv { .. } | Op::QLinear { .. }))
