@@ -115,6 +115,21 @@ fn shape(s: &[usize]) -> String {
     s.iter().map(usize::to_string).collect::<Vec<_>>().join("x")
 }
 
+/// Three significant digits in the paper's style: 303396 → "3.03e5", 77972 → "7.80e4".
+pub fn scientific(n: u64) -> String {
+    if n == 0 {
+        return "0".into();
+    }
+    let exp = (n as f64).log10().floor() as i32;
+    let mantissa = n as f64 / 10f64.powi(exp);
+    // Rounding can carry into the next power (9.996e4 → 10.00e4).
+    if format!("{mantissa:.2}").starts_with("10") {
+        format!("1.00e{}", exp + 1)
+    } else {
+        format!("{mantissa:.2}e{exp}")
+    }
+}
+
 /// Groups digits by thousands: 14138880 → "14,138,880".
 pub fn thousands(n: u64) -> String {
     let s = n.to_string();
@@ -171,7 +186,7 @@ pub fn render_text(r: &Report) -> String {
     let t = &r.totals;
     let _ = writeln!(out);
     let _ = writeln!(out, "operations   {:>12} MAC  ({:.1} MMAC)", thousands(t.macs), t.macs as f64 / 1e6);
-    let _ = writeln!(out, "parameters   {:>12}      ({:.2}e5)", thousands(t.params), t.params as f64 / 1e5);
+    let _ = writeln!(out, "parameters   {:>12}      ({})", thousands(t.params), scientific(t.params));
     let _ = writeln!(
         out,
         "memory       {:>12} B    ({:.0} kB: input + weights + every activation buffer, 1 byte per element)",

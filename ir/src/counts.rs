@@ -44,9 +44,21 @@ pub fn node_counts(graph: &Graph, node: &Node) -> Result<NodeCounts> {
         Op::Linear | Op::QLinear { .. } => {
             NodeCounts { macs: elements(1)?, params: elements(1)? + elements(2)?, requant_bytes: 0 }
         }
+        // NEMO keeps the last layer's bias in float, added after dequantization: still a
+        // parameter of that layer (unless the layer carries an integer bias of its own).
+        Op::Dequantize { offset, .. } if offset.iter().any(|&o| o != 0.0) && !fed_by_biased_linear(graph, node) => {
+            NodeCounts { params: offset.len() as u64, ..Default::default() }
+        }
         Op::BatchNormalization { .. } => {
             NodeCounts { requant_bytes: (1..=4).map(bytes).sum::<Result<u64>>()?, ..Default::default() }
         }
         _ => NodeCounts::default(),
+    })
+}
+
+fn fed_by_biased_linear(graph: &Graph, node: &Node) -> bool {
+    let Some(input) = node.inputs.first() else { return false };
+    graph.nodes.iter().any(|n| {
+        n.outputs.contains(input) && matches!(n.op, Op::QLinear { .. }) && n.inputs.get(2).is_some_and(|b| !b.is_empty())
     })
 }

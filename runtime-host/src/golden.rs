@@ -44,8 +44,28 @@ fn constant(graph: &Graph, name: &str) -> Option<Activation> {
     Some(Activation { dtype: t.dtype, shape: t.shape.clone(), values })
 }
 
+/// How float convolutions and linear layers are computed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FloatKernels {
+    /// im2col + GEMM on faer (float32 accumulation): the fast reference.
+    #[default]
+    Gemm,
+    /// The plain loops (float64 accumulation): the oracle.
+    Naive,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunOptions {
+    pub float_kernels: FloatKernels,
+}
+
 /// Runs `graph` on `inputs` (one per graph input, in order).
 pub fn run(graph: &Graph, inputs: &[Activation]) -> Result<Trace> {
+    run_with(graph, inputs, RunOptions::default())
+}
+
+/// [`run`] with a choice of float kernels.
+pub fn run_with(graph: &Graph, inputs: &[Activation], options: RunOptions) -> Result<Trace> {
     if inputs.len() != graph.inputs.len() {
         return Err(RuntimeError::input(
             "<inputs>",
@@ -80,7 +100,7 @@ pub fn run(graph: &Graph, inputs: &[Activation]) -> Result<Trace> {
             .collect::<Result<Vec<Option<Activation>>>>()?;
         let out_name = node.outputs.first().ok_or_else(|| RuntimeError::node(&node.name, "has no output"))?;
         let out_t = graph.tensor(out_name)?;
-        let values_out = eval(node, &ins)?;
+        let values_out = eval(node, &ins, options)?;
         let value = Activation { dtype: out_t.dtype, shape: out_t.shape.clone(), values: values_out };
         if value.len() != out_t.elements() {
             return Err(RuntimeError::node(
@@ -105,14 +125,14 @@ pub fn run(graph: &Graph, inputs: &[Activation]) -> Result<Trace> {
     Ok(Trace { layers, outputs, output_int })
 }
 
-fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
+fn eval(node: &Node, ins: &[Option<Activation>], options: RunOptions) -> Result<Values> {
     let x = ins.first().and_then(Option::as_ref).ok_or_else(|| RuntimeError::node(&node.name, "has no first input"))?;
     let is_int = matches!(x.values, Values::Int(_));
     match &node.op {
         op if op.is_integer() || matches!(op, Op::Dequantize { .. }) => kernels_int::eval(node, ins),
         Op::MaxPool(_) | Op::Pad { .. } if is_int => kernels_int::eval(node, ins),
         Op::Flatten | Op::Reshape { .. } | Op::Dropout => Ok(x.values.clone()),
-        _ => kernels_float::eval(node, ins),
+        _ => kernels_float::eval(node, ins, options.float_kernels),
     }
 }
 

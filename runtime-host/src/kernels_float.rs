@@ -4,7 +4,8 @@ use frontnet_ir::{Node, Op};
 
 use crate::activation::{Activation, Values};
 use crate::error::{Result, RuntimeError};
-use crate::golden::{input, spatial};
+use crate::gemm;
+use crate::golden::{FloatKernels, input, spatial};
 use crate::kernels_common::{conv_accumulate, global_pool, pad, pool};
 
 fn floats<'a>(node: &Node, a: &'a Activation) -> Result<&'a [f32]> {
@@ -16,16 +17,20 @@ fn floats<'a>(node: &Node, a: &'a Activation) -> Result<&'a [f32]> {
     }
 }
 
-pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
+pub fn eval(node: &Node, ins: &[Option<Activation>], kernels: FloatKernels) -> Result<Values> {
     let x = input(node, ins, 0)?;
     let xv = floats(node, x)?;
     let map = |f: &dyn Fn(f32) -> f32| Values::Float(xv.iter().map(|&v| f(v)).collect());
     Ok(match &node.op {
         Op::Conv(a) => {
             let w = input(node, ins, 1)?;
-            let (acc, [_, _, cout]) =
-                conv_accumulate(xv, spatial(node, x)?, floats(node, w)?, w.shape[0], a, |p, q| p as f64 * q as f64);
+            let wv = floats(node, w)?;
             let bias = ins.get(2).and_then(Option::as_ref).map(|b| floats(node, b)).transpose()?;
+            let dims = spatial(node, x)?;
+            if kernels == FloatKernels::Gemm {
+                return Ok(Values::Float(gemm::conv(xv, dims, wv, w.shape[0], a, bias)));
+            }
+            let (acc, [_, _, cout]) = conv_accumulate(xv, dims, wv, w.shape[0], a, |p, q| p as f64 * q as f64);
             Values::Float(
                 acc.iter().enumerate().map(|(i, &s)| (s + bias.map_or(0.0, |b| b[i % cout] as f64)) as f32).collect(),
             )
@@ -81,6 +86,9 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
             let w = input(node, ins, 1)?;
             let wv = floats(node, w)?;
             let bias = ins.get(2).and_then(Option::as_ref).map(|b| floats(node, b)).transpose()?;
+            if kernels == FloatKernels::Gemm {
+                return Ok(Values::Float(gemm::linear(xv, wv, w.shape[0], bias)));
+            }
             let n_in = xv.len();
             Values::Float(
                 (0..w.shape[0])

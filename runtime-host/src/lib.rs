@@ -7,6 +7,7 @@
 pub mod activation;
 pub mod dump;
 pub mod error;
+mod gemm;
 pub mod golden;
 pub mod input;
 mod kernels_common;
@@ -15,4 +16,4 @@ mod kernels_int;
 
 pub use activation::{Activation, Values};
 pub use error::RuntimeError;
-pub use golden::{LayerResult, Trace, run};
+pub use golden::{FloatKernels, LayerResult, RunOptions, Trace, run, run_with};

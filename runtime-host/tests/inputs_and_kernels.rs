@@ -114,3 +114,62 @@ fn pools_and_pad_on_integers() {
     assert_eq!(by("a"), Values::Int(vec![5, 7]));
     assert_eq!(by("m"), Values::Int(vec![5, 6]));
 }
+
+/// A small deterministic generator: the same "random" layers on every run.
+struct Lcg(u64);
+
+impl Lcg {
+    fn next(&mut self, n: usize) -> usize {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((self.0 >> 33) as usize) % n
+    }
+}
+
+#[test]
+fn gemm_convolutions_agree_with_the_loops_on_random_layers() {
+    use frontnet_runtime_host::{FloatKernels, RunOptions, run_with};
+    let mut rng = Lcg(7);
+    for case in 0..300 {
+        let group = [1, 1, 2, 4][rng.next(4)];
+        let (cin, cout) = (group * (1 + rng.next(3)), group * (1 + rng.next(3)));
+        let (kh, kw) = (1 + rng.next(3), 1 + rng.next(3));
+        let dilation = [1 + rng.next(2), 1 + rng.next(2)];
+        let (h, w) = ((kh - 1) * dilation[0] + 1 + rng.next(6), (kw - 1) * dilation[1] + 1 + rng.next(6));
+        let conv = ConvAttrs {
+            kernel: [kh, kw],
+            stride: [1 + rng.next(2), 1 + rng.next(2)],
+            pads: [rng.next(kh), rng.next(kw), rng.next(kh), rng.next(kw)],
+            dilation: [1, 1],
+            group,
+        };
+        let mut g =
+            Graph { name: "c".into(), inputs: vec!["x".into()], outputs: vec!["y".into()], ..Default::default() };
+        g.add_tensor(Tensor::activation("x", DType::F32, vec![h, w, cin]));
+        let wn = cout * kh * kw * (cin / group);
+        g.add_tensor(Tensor::constant_f32(
+            "w",
+            vec![cout, kh, kw, cin / group],
+            (0..wn).map(|_| rng.next(200) as f32 / 100.0 - 1.0).collect(),
+        ));
+        g.add_tensor(Tensor::constant_f32("b", vec![cout], (0..cout).map(|_| rng.next(100) as f32 / 50.0).collect()));
+        g.nodes.push(Node {
+            name: "conv".into(),
+            op: Op::Conv(conv.clone()),
+            inputs: ["x", "w", "b"].map(String::from).to_vec(),
+            outputs: vec!["y".into()],
+        });
+        infer_shapes(&mut g).unwrap();
+        let x = Activation {
+            dtype: DType::F32,
+            shape: vec![h, w, cin],
+            values: Values::Float((0..h * w * cin).map(|_| rng.next(256) as f32).collect()),
+        };
+        let fast = run_with(&g, std::slice::from_ref(&x), RunOptions { float_kernels: FloatKernels::Gemm }).unwrap();
+        let slow = run_with(&g, &[x], RunOptions { float_kernels: FloatKernels::Naive }).unwrap();
+        let (a, b) = (fast.outputs[0].to_f64(), slow.outputs[0].to_f64());
+        assert_eq!(a.len(), b.len());
+        for (p, q) in a.iter().zip(&b) {
+            assert!((p - q).abs() <= 1e-3 * q.abs().max(1.0), "case {case} {conv:?}: {p} vs {q}");
+        }
+    }
+}

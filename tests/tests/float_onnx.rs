@@ -25,3 +25,24 @@ fn float_models_match_onnxruntime_within_1e_4() {
         }
     }
 }
+
+#[test]
+fn gemm_float_kernels_agree_with_the_naive_oracle() {
+    use frontnet_runtime_host::{FloatKernels, RunOptions, run_with};
+    for variant in VARIANTS {
+        let graph =
+            load(&reference(&format!("pulp-frontnet/frontnet-{variant}.float.onnx")), &ImportOptions::default());
+        let input = frontnet_runtime_host::input::load_input(
+            &image(variant, "sample-87"),
+            graph.tensor(&graph.inputs[0]).unwrap(),
+        )
+        .unwrap();
+        let fast =
+            run_with(&graph, std::slice::from_ref(&input), RunOptions { float_kernels: FloatKernels::Gemm }).unwrap();
+        let slow = run_with(&graph, &[input], RunOptions { float_kernels: FloatKernels::Naive }).unwrap();
+        for (a, b) in fast.layers.iter().zip(&slow.layers) {
+            let worst = a.value.to_f64().iter().zip(b.value.to_f64()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            assert!(worst < 1e-3, "{variant} {}: GEMM and naive differ by {worst}", a.node);
+        }
+    }
+}

@@ -34,6 +34,25 @@ fn totals_match_the_paper_for_float_and_integer_imports() {
     }
 }
 
+/// The paper's table, printed in its units, from the shipped models' reports.
+#[test]
+fn shipped_models_reproduce_the_papers_table() {
+    const MMAC: [&str; 3] = ["(14.1 MMAC)", "(4.3 MMAC)", "(4.0 MMAC)"];
+    const KB: [&str; 3] = ["(499 kB", "(184 kB", "(348 kB"];
+    const PAPER_PARAMS: [&str; 3] = ["(3.03e5)", "(7.80e4)", "(2.99e5)"];
+    for (v, variant) in VARIANTS.iter().enumerate() {
+        for file in ["model.json", "model.float.json"] {
+            let path = project_root().join(format!("examples/frontnet-{variant}/{file}"));
+            let text = report::render_text(&report::build(&load(&path, &ImportOptions::default()), "gap8").unwrap());
+            let r = report::build(&load(&path, &ImportOptions::default()), "gap8").unwrap();
+            assert_eq!((r.totals.macs, r.totals.params), (MACS[v], PARAMS[v]), "{variant} {file}");
+            for needle in [MMAC[v], KB[v], PAPER_PARAMS[v]] {
+                assert!(text.contains(needle), "{variant} {file}: report lacks '{needle}':\n{text}");
+            }
+        }
+    }
+}
+
 #[test]
 fn report_is_deterministic() {
     let path = reference("pulp-frontnet/frontnet-160x16.nemo-id.onnx");
