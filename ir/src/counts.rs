@@ -59,6 +59,8 @@ pub fn node_counts(graph: &Graph, node: &Node) -> Result<NodeCounts> {
 fn fed_by_biased_linear(graph: &Graph, node: &Node) -> bool {
     let Some(input) = node.inputs.first() else { return false };
     graph.nodes.iter().any(|n| {
-        n.outputs.contains(input) && matches!(n.op, Op::QLinear { .. }) && n.inputs.get(2).is_some_and(|b| !b.is_empty())
+        n.outputs.contains(input)
+            && matches!(n.op, Op::QLinear { .. })
+            && n.inputs.get(2).is_some_and(|b| !b.is_empty())
     })
 }
