@@ -18,11 +18,8 @@ fn shipped_integer_models_are_the_quantizers_output_and_give_nemos_pose() {
         let float = load(&reference(&format!("pulp-frontnet/frontnet-{v}.qat-float.onnx")), &ImportOptions::default());
         let params = from_qat_file(&reference(&format!("pulp-frontnet/frontnet-{v}.qat.json"))).unwrap();
         let q = quantize(&float, &params, true).unwrap();
-        assert_eq!(
-            frontnet_ir::json::to_json(&q.graph).unwrap(),
-            read(dir.join("model.json")),
-            "{v}: rerun scripts/make_examples.sh"
-        );
+        let what = format!("{v} model.json (rerun scripts/make_examples.sh)");
+        assert_same_text(&frontnet_ir::json::to_json(&q.graph).unwrap(), &read(dir.join("model.json")), &what);
         let shipped = load(&dir.join("model.json"), &ImportOptions::default());
         let trace = run(&shipped, &dir.join("sample-87.pgm"));
         let summary = frontnet_compiler::run::summarize(&shipped, &trace);
@@ -34,10 +31,10 @@ fn shipped_integer_models_are_the_quantizers_output_and_give_nemos_pose() {
             assert!((o - e.as_f64().unwrap()).abs() < 1e-5, "{v}: {o} vs {e}");
         }
         let ours = serde_json::to_string_pretty(&summary).unwrap();
-        assert_eq!(
+        assert_same_text(
             ours.trim_end(),
             read(dir.join("expected-output.json")).trim_end(),
-            "{v}: expected-output.json is stale"
+            &format!("{v} expected-output.json"),
         );
     }
 }
@@ -48,23 +45,18 @@ fn shipped_float_models_are_the_import_of_the_float_onnx() {
     for v in VARIANTS {
         let dir = project_root().join(format!("examples/frontnet-{v}"));
         let graph = load(&reference(&format!("pulp-frontnet/frontnet-{v}.float.onnx")), &ImportOptions::default());
-        assert_eq!(
-            frontnet_ir::json::to_json(&graph).unwrap(),
-            read(dir.join("model.float.json")),
-            "{v}: rerun scripts/make_examples.sh"
-        );
+        let what = format!("{v} model.float.json (rerun scripts/make_examples.sh)");
+        assert_same_text(&frontnet_ir::json::to_json(&graph).unwrap(), &read(dir.join("model.float.json")), &what);
         let shipped = load(&dir.join("model.float.json"), &ImportOptions::default());
-        let trace = run(&shipped, &dir.join("sample-87.pgm"));
-        let expected = refs["outputs"][v]["images"]["sample-87"]["float_onnxruntime"].as_array().unwrap();
-        for (o, e) in trace.outputs[0].to_f64().iter().zip(expected) {
+        let out = run(&shipped, &dir.join("sample-87.pgm")).outputs[0].to_f64();
+        let onnxruntime = refs["outputs"][v]["images"]["sample-87"]["float_onnxruntime"].as_array().unwrap();
+        // Float results depend on summation order (faer picks SIMD kernels per CPU): compare
+        // numbers, not bytes.
+        let expected: serde_json::Value = serde_json::from_str(&read(dir.join("expected-output.float.json"))).unwrap();
+        let expected = expected["output"].as_array().unwrap();
+        for ((o, e), shipped) in out.iter().zip(onnxruntime).zip(expected) {
             assert!((o - e.as_f64().unwrap()).abs() < 1e-4, "{v}: {o} vs onnxruntime {e}");
+            assert!((o - shipped.as_f64().unwrap()).abs() < 1e-4, "{v}: {o} vs expected-output.float.json {shipped}");
         }
-        let summary = frontnet_compiler::run::summarize(&shipped, &trace);
-        let ours = serde_json::to_string_pretty(&summary).unwrap();
-        assert_eq!(
-            ours.trim_end(),
-            read(dir.join("expected-output.float.json")).trim_end(),
-            "{v}: stale expected output"
-        );
     }
 }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use frontnet_ir::{Graph, Op};
 use frontnet_runtime_host::input::load_input;
-use frontnet_runtime_host::{Values, run};
+use frontnet_runtime_host::{FloatKernels, RunOptions, Values, run_with};
 
 use super::params::{ActSpec, QuantParams, module_of};
 use crate::error::{CompileError, Result};
@@ -83,7 +83,10 @@ pub fn calibrate(graph: &Graph, dir: &Path, method: Method, weight_bits: u32) ->
     let progress = Progress::new(files.len(), "calibrating");
     for (i, file) in files.iter().enumerate() {
         let x = load_input(file, input)?;
-        let trace = run(graph, &[x]).map_err(|e| CompileError::file(file.display(), e.to_string()))?;
+        // The plain float64-accumulating loops: the same α on every machine (faer's GEMM picks
+        // SIMD kernels per CPU, and the last bits of its sums with them).
+        let options = RunOptions { float_kernels: FloatKernels::Naive };
+        let trace = run_with(graph, &[x], options).map_err(|e| CompileError::file(file.display(), e.to_string()))?;
         for layer in &trace.layers {
             let Some(module) = relus.get(&layer.output) else { continue };
             let Values::Float(v) = &layer.value.values else { continue };
