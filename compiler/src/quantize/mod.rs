@@ -54,6 +54,17 @@ pub struct Quantized {
     pub bn_agreement: Vec<BnAgreement>,
 }
 
+/// A conv or linear layer's quantized weights and what goes with them.
+struct WeightedLayer {
+    x: QValue,
+    module: String,
+    shape: Vec<usize>,
+    weights: nemo::QuantizedWeights,
+    eps_acc: f32,
+    outs: usize,
+    bias: Vec<f32>,
+}
+
 /// A materialized integer activation and its scale.
 #[derive(Clone, Debug)]
 struct QValue {
@@ -244,19 +255,25 @@ impl<'a> Quantizer<'a> {
         }
     }
 
+    /// The common part of a conv or linear layer: its input, quantized weights, the
+    /// accumulator's scale and the float bias.
+    fn weighted_layer(&self, node: &Node) -> Result<WeightedLayer> {
+        let x = self.input(node, 0)?;
+        let module = module_of(self.float, node);
+        let wt = self.float.tensor(&node.inputs[1])?;
+        let w = wt.float_data()?;
+        let spec = self.weight_spec(&module, w)?;
+        let weights = quantize_weights(w, spec.alpha, spec.beta, spec.bits).map_err(|m| self.err(&module, m))?;
+        let outs = wt.shape[0];
+        let bias = self.floats(node, 2)?.unwrap_or_else(|| vec![0.0; outs]);
+        Ok(WeightedLayer { eps_acc: x.eps * weights.eps, x, module, shape: wt.shape.clone(), weights, outs, bias })
+    }
+
     /// Conv → [BatchNormalization] → Relu, as one QConv.
     fn conv_block(&mut self, idx: usize) -> Result<()> {
         let conv = self.node_ref(idx);
         let Op::Conv(attrs) = &conv.op else { return Ok(()) };
-        let x = self.input(conv, 0)?;
-        let module = module_of(self.float, conv);
-        let wt = self.float.tensor(&conv.inputs[1])?;
-        let w = wt.float_data()?;
-        let spec = self.weight_spec(&module, w)?;
-        let wq = quantize_weights(w, spec.alpha, spec.beta, spec.bits).map_err(|m| self.err(&module, m))?;
-        let eps_acc = x.eps * wq.eps;
-        let cout = wt.shape[0];
-        let bias: Vec<f32> = self.floats(conv, 2)?.unwrap_or_else(|| vec![0.0; cout]);
+        let WeightedLayer { x, module, shape, weights: wq, eps_acc, outs: cout, bias } = self.weighted_layer(conv)?;
 
         let bn_idx = self.sole_reader(conv, &["BatchNormalization"]);
         let (kappa, lambda, eps_bn, last) = match bn_idx {
@@ -290,7 +307,7 @@ impl<'a> Quantizer<'a> {
         self.absorbed.insert(relu_idx);
 
         let base = relu.outputs[0].clone();
-        let w_name = self.add_const(format!("{module}.weight"), DType::I8, wt.shape.clone(), wq.ints);
+        let w_name = self.add_const(format!("{module}.weight"), DType::I8, shape, wq.ints);
         let scaled = |v: &[i64]| v.iter().map(|&a| a * r.mul).collect::<Vec<i64>>();
         let (ks, ls) = (scaled(&kappa), scaled(&lambda));
         let k_name =
@@ -351,16 +368,8 @@ impl<'a> Quantizer<'a> {
 
     fn linear(&mut self, idx: usize) -> Result<()> {
         let fc = self.node_ref(idx);
-        let x = self.input(fc, 0)?;
-        let module = module_of(self.float, fc);
-        let wt = self.float.tensor(&fc.inputs[1])?;
-        let w = wt.float_data()?;
-        let spec = self.weight_spec(&module, w)?;
-        let wq = quantize_weights(w, spec.alpha, spec.beta, spec.bits).map_err(|m| self.err(&module, m))?;
-        let eps_acc = x.eps * wq.eps;
-        let outs = wt.shape[0];
-        let bias: Vec<f32> = self.floats(fc, 2)?.unwrap_or_else(|| vec![0.0; outs]);
-        let w_name = self.add_const(format!("{module}.weight"), DType::I8, wt.shape.clone(), wq.ints);
+        let WeightedLayer { x, module, shape, weights: wq, eps_acc, outs, bias } = self.weighted_layer(fc)?;
+        let w_name = self.add_const(format!("{module}.weight"), DType::I8, shape, wq.ints);
         let float_out = fc.outputs[0].clone();
         if let Some(ri) = self.sole_reader(fc, &["Relu", "Clip"]) {
             // A hidden linear layer: integer bias at the accumulator's scale, then PACT.
