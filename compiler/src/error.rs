@@ -14,6 +14,8 @@ pub enum CompileError {
     Bundle { path: String, message: String },
     #[error("quantizer, layer '{layer}': {message}")]
     Quantize { layer: String, message: String },
+    #[error("plan, layer '{layer}': {message}")]
+    Plan { layer: String, message: String },
     #[error(transparent)]
     Ir(#[from] frontnet_ir::IrError),
     #[error(transparent)]

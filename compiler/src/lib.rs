@@ -1,5 +1,6 @@
 //! frontnet-compile: importers, passes, the quantizer and reports over the frontnet IR.
 
+pub mod cost;
 pub mod error;
 pub mod import;
 pub mod load;
@@ -7,5 +8,7 @@ pub mod passes;
 pub mod quantize;
 pub mod report;
 pub mod run;
+pub mod target;
+pub mod tiler;
 
 pub use error::{CompileError, Result};

@@ -131,9 +131,68 @@ enum Command {
         dump_dir: Option<PathBuf>,
         #[arg(long, value_enum, default_value_t = Format::Text)]
         format: Format,
+        /// Run the DeployPlan on the plan executor (simulated L1/L2/L3 and DMA, hazard checks)
+        /// instead of the golden interpreter; the results must be the same bit for bit.
+        #[arg(long)]
+        plan: bool,
         #[command(flatten)]
         import: ImportArgs,
+        #[command(flatten)]
+        deploy: DeployArgs,
     },
+}
+
+/// Deployment options: the target and how to plan for it.
+#[derive(Args, Clone)]
+struct DeployArgs {
+    /// Target description file (JSON, as compiler/targets/gap8.json) instead of the built-in one.
+    #[arg(long, value_name = "FILE")]
+    target_file: Option<PathBuf>,
+    /// default: conv+pool fusion, weights in L2 when they fit, double-buffered DMA.
+    /// dory: DORY's GAP8 deployment (weights from L3 per layer, blocking single-buffered DMA).
+    #[arg(long, value_enum, default_value_t = PolicyArg::Default)]
+    policy: PolicyArg,
+    /// Usable L1 bytes (default: 64,000 minus the cluster stacks of the policy).
+    #[arg(long, value_name = "BYTES")]
+    l1_budget: Option<u32>,
+    /// Usable L2 bytes (default: 512 KiB minus the code reservation).
+    #[arg(long, value_name = "BYTES")]
+    l2_budget: Option<u32>,
+    /// L2 bytes reserved for code (default: 80,000; 132,000 with --policy dory).
+    #[arg(long, value_name = "BYTES")]
+    code_reserve: Option<u32>,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum PolicyArg {
+    Default,
+    Dory,
+}
+
+impl DeployArgs {
+    fn target(&self, name: &str) -> Result<frontnet_compiler::target::Target, CompileError> {
+        use frontnet_compiler::target::Target;
+        match &self.target_file {
+            Some(f) => {
+                let text = std::fs::read_to_string(f).map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}")))?;
+                Target::parse(&text, &f.display().to_string())
+            }
+            None => Target::builtin(name),
+        }
+    }
+
+    fn options(&self) -> frontnet_compiler::tiler::PlanOptions {
+        use frontnet_compiler::tiler::{PlanOptions, Policy};
+        PlanOptions {
+            policy: match self.policy {
+                PolicyArg::Default => Policy::Default,
+                PolicyArg::Dory => Policy::Dory,
+            },
+            l1_budget: self.l1_budget,
+            l2_budget: self.l2_budget,
+            code_reserve: self.code_reserve,
+        }
+    }
 }
 
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CompileError> {
@@ -204,7 +263,28 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             write_atomically(&output, &frontnet_ir::json::to_json(&q.graph)?)?;
             eprintln!("wrote {} ({} nodes)", output.display(), q.graph.nodes.len());
         }
-        Some(Command::Run { model, input, dump_dir, format, import }) => {
+        Some(Command::Run { model, input, dump_dir, format, plan: true, import, deploy }) => {
+            let graph = load_model(&model, &import.options())?;
+            let target = deploy.target("gap8")?;
+            let planned = run::run_planned(&graph, &input, &target, &deploy.options())?;
+            let summary = run::summarize_planned(&graph, &planned);
+            if let Some(dir) = dump_dir {
+                let input_value = frontnet_runtime_host::input::load_input(&input, graph.tensor(&graph.inputs[0])?)?;
+                let files = run::dump_planned(&graph, &planned, &input_value, &dir)?;
+                eprintln!("wrote {} files to {}", files.len(), dir.display());
+            }
+            eprintln!(
+                "plan executor: {} layers, {} transfers, {} kernel calls, no hazard",
+                planned.plan.layers.len(),
+                planned.trace.transfers,
+                planned.trace.kernel_calls
+            );
+            match format {
+                Format::Json => println!("{}", to_json(&summary)?),
+                Format::Text => print!("{}", run::render_text(&summary)),
+            }
+        }
+        Some(Command::Run { model, input, dump_dir, format, plan: false, import, deploy: _ }) => {
             let graph = load_model(&model, &import.options())?;
             let trace = run::run_file(&graph, &input)?;
             let summary = run::summarize(&graph, &trace);

@@ -109,3 +109,90 @@ pub fn render_text(s: &RunSummary) -> String {
     }
     out
 }
+
+/// The result of running a DeployPlan on the plan executor, in the same shape as a golden run.
+pub struct PlannedRun {
+    pub plan: frontnet_ir::plan::DeployPlan,
+    pub trace: frontnet_runtime_host::executor::PlanTrace,
+    /// The float outputs after host-side dequantization and post-processing.
+    pub outputs: Vec<frontnet_runtime_host::Activation>,
+}
+
+/// The host-side tail of an integer graph (Dequantize and float post-processing) as a graph of
+/// its own whose input is the integer output.
+fn host_tail(graph: &Graph) -> Option<Graph> {
+    let int_out = graph.integer_output()?.to_string();
+    let mut tail = Graph { name: format!("{}-host", graph.name), inputs: vec![int_out.clone()], outputs: graph.outputs.clone(), ..Default::default() };
+    let mut live = std::collections::BTreeSet::from([int_out.clone()]);
+    for idx in graph.topological_order().ok()? {
+        let n = &graph.nodes[idx];
+        if n.inputs.iter().any(|i| live.contains(i)) {
+            live.extend(n.outputs.iter().cloned());
+            tail.nodes.push(n.clone());
+        }
+    }
+    let names: Vec<String> = live.iter().cloned().chain(tail.nodes.iter().flat_map(|n| n.inputs.iter().cloned())).collect();
+    for name in names {
+        if let Some(t) = graph.tensors.get(&name) {
+            tail.add_tensor(t.clone());
+        }
+    }
+    if let Some(t) = tail.tensors.get_mut(&int_out) {
+        t.data = None;
+    }
+    Some(tail)
+}
+
+/// Plans `graph` for `target` and runs the plan on the executor.
+pub fn run_planned(
+    graph: &Graph,
+    input: &Path,
+    target: &crate::target::Target,
+    opts: &crate::tiler::PlanOptions,
+) -> Result<PlannedRun> {
+    let plan = crate::tiler::build_plan(graph, target, opts)?;
+    let name = graph.inputs.first().ok_or_else(|| CompileError::file(input.display(), "the model has no input"))?;
+    let value = load_input(input, graph.tensor(name)?)?;
+    let trace = frontnet_runtime_host::executor::execute(&plan, &value)?;
+    let outputs = match host_tail(graph) {
+        Some(tail) if !tail.nodes.is_empty() => run(&tail, std::slice::from_ref(&trace.output))?.outputs,
+        _ => vec![trace.output.clone()],
+    };
+    Ok(PlannedRun { plan, trace, outputs })
+}
+
+pub fn summarize_planned(graph: &Graph, p: &PlannedRun) -> RunSummary {
+    RunSummary {
+        model: graph.name.clone(),
+        output_int: p.trace.output.as_int().map(<[i64]>::to_vec),
+        output: p.outputs.iter().flat_map(|a| a.to_f64()).collect(),
+        layers: p
+            .trace
+            .layers
+            .iter()
+            .map(|(name, v)| LayerSummary { name: name.clone(), shape: v.shape.clone(), byte_sum: v.byte_sum() })
+            .collect(),
+    }
+}
+
+/// Dumps a planned run's layers, numbered as the golden run numbers them (a fused conv's own
+/// output never exists in memory, so its file is absent).
+pub fn dump_planned(graph: &Graph, p: &PlannedRun, input: &frontnet_runtime_host::Activation, dir: &Path) -> Result<Vec<String>> {
+    let golden = run(graph, std::slice::from_ref(input))?;
+    let order: Vec<String> = numbered_layers(graph, &golden).into_iter().map(|(n, _)| n).collect();
+    std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
+    let mut written = Vec::new();
+    let mut write = |file: String, text: String| -> Result<()> {
+        let path = dir.join(&file);
+        std::fs::write(&path, text).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
+        written.push(file);
+        Ok(())
+    };
+    write("input.txt".into(), dory_txt("input", input))?;
+    for (name, v) in &p.trace.layers {
+        if let Some(i) = order.iter().position(|n| n == name) {
+            write(format!("out_layer{i}.txt"), dory_txt(name, v))?;
+        }
+    }
+    Ok(written)
+}

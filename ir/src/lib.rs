@@ -14,6 +14,7 @@ pub mod error;
 pub mod graph;
 pub mod json;
 pub mod op;
+pub mod plan;
 pub mod shape;
 pub mod tensor;
 pub mod validate;

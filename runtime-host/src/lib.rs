@@ -7,6 +7,7 @@
 pub mod activation;
 pub mod dump;
 pub mod error;
+pub mod executor;
 mod gemm;
 pub mod golden;
 pub mod input;

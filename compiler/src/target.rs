@@ -1,0 +1,122 @@
+//! Target descriptions: memory sizes, DMA and compute parameters, each with a unit and a source,
+//! read from a JSON data file (`targets/gap8.json` is built in; `--target-file` overrides it).
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+
+use crate::error::{CompileError, Result};
+
+/// The built-in GAP8 description.
+pub const GAP8_JSON: &str = include_str!("../targets/gap8.json");
+
+#[derive(Clone, Debug, Deserialize)]
+struct Parameter {
+    value: f64,
+    unit: String,
+    source: String,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+struct TargetFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    parameters: BTreeMap<String, Parameter>,
+}
+
+/// A target: named parameters with units and sources.
+#[derive(Clone, Debug)]
+pub struct Target {
+    pub name: String,
+    pub description: String,
+    params: BTreeMap<String, Parameter>,
+}
+
+impl Target {
+    pub fn parse(text: &str, origin: &str) -> Result<Target> {
+        let f: TargetFile = serde_json::from_str(text).map_err(|e| CompileError::file(origin, format!("invalid target file: {e}")))?;
+        for (k, p) in &f.parameters {
+            if !p.value.is_finite() || p.value < 0.0 {
+                return Err(CompileError::file(origin, format!("parameter '{k}' = {} must be finite and non-negative", p.value)));
+            }
+            if p.unit.is_empty() || p.source.is_empty() {
+                return Err(CompileError::file(origin, format!("parameter '{k}' needs a unit and a source")));
+            }
+        }
+        let t = Target { name: f.name, description: f.description, params: f.parameters };
+        for key in REQUIRED {
+            t.get(key).map_err(|e| CompileError::file(origin, e.to_string()))?;
+        }
+        Ok(t)
+    }
+
+    /// The built-in target of that name.
+    pub fn builtin(name: &str) -> Result<Target> {
+        match name {
+            "gap8" => Target::parse(GAP8_JSON, "built-in gap8 target"),
+            other => Err(CompileError::file(other, "unknown target (built in: gap8; or give --target-file)")),
+        }
+    }
+
+    pub fn get(&self, key: &str) -> Result<f64> {
+        self.params
+            .get(key)
+            .map(|p| p.value)
+            .ok_or_else(|| CompileError::file(&self.name, format!("target lacks parameter '{key}'")))
+    }
+
+    /// A parameter that is a whole number of bytes, cycles or cores.
+    pub fn int(&self, key: &str) -> Result<u32> {
+        let v = self.get(key)?;
+        if v.fract() != 0.0 || v > u32::MAX as f64 {
+            return Err(CompileError::file(&self.name, format!("parameter '{key}' = {v} must be a whole number")));
+        }
+        Ok(v as u32)
+    }
+
+    /// `(value, unit, source)` of every parameter, for reports.
+    pub fn describe(&self) -> impl Iterator<Item = (&str, f64, &str, &str)> {
+        self.params.iter().map(|(k, p)| (k.as_str(), p.value, p.unit.as_str(), p.source.as_str()))
+    }
+}
+
+/// Parameters the tiler and the cost estimate read.
+const REQUIRED: [&str; 22] = [
+    "l1_base_bytes",
+    "master_stack_bytes",
+    "slave_stack_bytes",
+    "dory_master_stack_bytes",
+    "dory_slave_stack_bytes",
+    "l2_bytes",
+    "code_reserve_bytes",
+    "dory_l2_base_bytes",
+    "dory_code_reserve_bytes",
+    "l3_bytes",
+    "cores",
+    "cluster_dma_bytes_per_cycle",
+    "cluster_dma_fixed_cycles",
+    "cluster_dma_cycles_per_run",
+    "udma_bytes_per_fc_cycle",
+    "udma_setup_fc_cycles",
+    "fc_mhz",
+    "cluster_mhz",
+    "kernel_cout_block",
+    "im2col_bytes_per_core_per_tap",
+    "tile_overhead_cycles",
+    "linear_mac_per_cycle_per_core",
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_gap8_parses_with_units_and_sources() {
+        let t = Target::builtin("gap8").unwrap();
+        assert_eq!(t.int("l2_bytes").unwrap(), 524_288);
+        assert!(t.describe().all(|(_, _, unit, source)| !unit.is_empty() && !source.is_empty()));
+        assert!(Target::builtin("gap9").is_err());
+        assert!(Target::parse("{\"name\": \"x\", \"parameters\": {}}", "f").is_err());
+    }
+}

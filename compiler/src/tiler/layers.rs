@@ -1,0 +1,170 @@
+//! From an integer graph to the list of deployable layers: convolutions with their fused
+//! max-pool (default policy), pooling, adds, linear layers with their fused requantization.
+//! Views (Flatten, Reshape, Dropout) alias their input's buffer; `Dequantize` and float
+//! post-processing run on the host after the plan.
+
+use std::collections::BTreeMap;
+
+use frontnet_ir::plan::LayerKind;
+use frontnet_ir::{ConvAttrs, Graph, Node, Op, PoolAttrs};
+
+use crate::error::{CompileError, Result};
+
+/// A deployable layer and the geometry the tiler needs.
+#[derive(Clone, Debug)]
+pub struct LayerSpec {
+    pub name: String,
+    pub kind: LayerKind,
+    /// Activation tensors read (after resolving views) and written.
+    pub inputs: Vec<String>,
+    pub output: String,
+    pub in_shape: [u32; 3],
+    /// Shape of the conv's own output before a fused pool (= `out_shape` otherwise).
+    pub mid_shape: [u32; 3],
+    pub out_shape: [u32; 3],
+    pub op: LayerOp,
+    /// Constant tensors: weights, κ, λ (conv) or weights, bias (linear).
+    pub weights: Option<String>,
+    pub kappa: Option<String>,
+    pub lambda: Option<String>,
+    pub bias: Option<String>,
+    /// Bytes per element of the output (1, or 4 for an int32 accumulator).
+    pub out_elem: u32,
+}
+
+#[derive(Clone, Debug)]
+pub enum LayerOp {
+    Conv { conv: ConvAttrs, pool: Option<PoolAttrs> },
+    Pool(PoolAttrs),
+    Elementwise,
+    Linear,
+}
+
+fn shape3(s: &[usize]) -> [u32; 3] {
+    match s {
+        &[h, w, c] => [h as u32, w as u32, c as u32],
+        &[n] => [1, 1, n as u32],
+        _ => [1, 1, s.iter().product::<usize>() as u32],
+    }
+}
+
+/// The layers of `graph`, in execution order. `fuse_pool`: fold a max-pool into the conv
+/// before it (its pads must be zero and it must be the conv's only reader).
+pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
+    let order = graph.topological_order()?;
+    let consumers = graph.consumers();
+    let mut alias: BTreeMap<String, String> = BTreeMap::new();
+    let resolve = |alias: &BTreeMap<String, String>, t: &str| -> String {
+        let mut t = t.to_string();
+        while let Some(a) = alias.get(&t) {
+            t = a.clone();
+        }
+        t
+    };
+    let mut fused: Vec<bool> = vec![false; graph.nodes.len()];
+    let mut out = Vec::new();
+    let sole_reader = |node: &Node| -> Option<usize> {
+        match consumers.get(node.outputs[0].as_str()).map(Vec::as_slice) {
+            Some(&[r]) if !graph.outputs.contains(&node.outputs[0]) => Some(r),
+            _ => None,
+        }
+    };
+    for idx in order {
+        if fused[idx] {
+            continue;
+        }
+        let node = &graph.nodes[idx];
+        let shape = |t: &str| -> Result<[u32; 3]> { Ok(shape3(&graph.tensor(t)?.shape)) };
+        let unsupported = |what: &str| CompileError::Plan {
+            layer: node.name.clone(),
+            message: format!("{what} cannot be deployed: the tiler handles integer graphs (QConv, MaxPool, QAvgPool, QAdd, QLinear, QRequant)"),
+        };
+        let input = node.inputs.first().map(|t| resolve(&alias, t)).unwrap_or_default();
+        let mut spec = LayerSpec {
+            name: node.name.clone(),
+            kind: LayerKind::Requant { node: node.name.clone() },
+            inputs: vec![input.clone()],
+            output: node.outputs[0].clone(),
+            in_shape: [0; 3],
+            mid_shape: [0; 3],
+            out_shape: shape(&node.outputs[0])?,
+            op: LayerOp::Elementwise,
+            weights: None,
+            kappa: None,
+            lambda: None,
+            bias: None,
+            out_elem: graph.tensor(&node.outputs[0])?.dtype.size_bytes() as u32,
+        };
+        if !input.is_empty() {
+            spec.in_shape = shape(&input)?;
+        }
+        spec.mid_shape = spec.out_shape;
+        match &node.op {
+            Op::Flatten | Op::Reshape { .. } | Op::Dropout => {
+                alias.insert(node.outputs[0].clone(), input);
+                continue;
+            }
+            Op::Dequantize { .. } | Op::Sigmoid | Op::Softmax | Op::LogSoftmax => continue,
+            Op::QConv { conv, .. } => {
+                let mut pool = None;
+                let mut kind_pool = None;
+                if fuse_pool
+                    && let Some(r) = sole_reader(node)
+                    && let Op::MaxPool(p) = &graph.nodes[r].op
+                    && p.pads == [0; 4]
+                {
+                    pool = Some(p.clone());
+                    kind_pool = Some(graph.nodes[r].name.clone());
+                    fused[r] = true;
+                    spec.output = graph.nodes[r].outputs[0].clone();
+                    spec.out_shape = shape(&spec.output)?;
+                }
+                spec.kind = LayerKind::Conv { conv: node.name.clone(), pool: kind_pool };
+                spec.op = LayerOp::Conv { conv: conv.clone(), pool };
+                spec.weights = Some(node.inputs[1].clone());
+                spec.kappa = Some(node.inputs[2].clone());
+                spec.lambda = Some(node.inputs[3].clone());
+            }
+            Op::MaxPool(p) => {
+                spec.kind = LayerKind::MaxPool { node: node.name.clone() };
+                spec.op = LayerOp::Pool(p.clone());
+            }
+            Op::QAvgPool { pool, .. } => {
+                spec.kind = LayerKind::AvgPool { node: node.name.clone() };
+                spec.op = LayerOp::Pool(pool.clone());
+            }
+            Op::QAdd { .. } => {
+                spec.kind = LayerKind::Add { node: node.name.clone() };
+                spec.inputs.push(resolve(&alias, &node.inputs[1]));
+            }
+            Op::QRequant { .. } => {}
+            Op::QLinear { .. } => {
+                let mut requant = None;
+                if let Some(r) = sole_reader(node)
+                    && matches!(graph.nodes[r].op, Op::QRequant { .. })
+                {
+                    requant = Some(graph.nodes[r].name.clone());
+                    fused[r] = true;
+                    spec.output = graph.nodes[r].outputs[0].clone();
+                    spec.out_shape = shape(&spec.output)?;
+                    spec.out_elem = graph.tensor(&spec.output)?.dtype.size_bytes() as u32;
+                }
+                spec.kind = LayerKind::Linear { node: node.name.clone(), requant };
+                spec.op = LayerOp::Linear;
+                spec.in_shape = [1, 1, spec.in_shape.iter().product()];
+                spec.weights = Some(node.inputs[1].clone());
+                spec.bias = node.inputs.get(2).filter(|b| !b.is_empty()).cloned();
+            }
+            other => return Err(unsupported(other.name())),
+        }
+        let in_dtype = graph.tensor(&spec.inputs[0])?.dtype;
+        if in_dtype.size_bytes() != 1 {
+            return Err(CompileError::Plan {
+                layer: node.name.clone(),
+                message: format!("reads a {in_dtype} tensor: deployed layers read 8-bit activations"),
+            });
+        }
+        out.push(spec);
+    }
+    Ok(out)
+}

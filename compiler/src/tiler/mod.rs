@@ -1,0 +1,421 @@
+//! The tiler: from an integer graph and a target to a [`DeployPlan`] — layers (with conv+pool
+//! fusion), L1 tiles chosen by the cost estimate, L2/L3 placement of weights and activations,
+//! and the ordered DMA transfers and kernel calls.
+
+pub mod arena;
+pub mod geometry;
+pub mod layers;
+pub mod schedule;
+
+use frontnet_ir::plan::{
+    Addr, Budgets, BufferInfo, Copy3d, DeployPlan, Engine, LayerL2, LayerPlan, Level, Preload, Step, TileShape, Transfer,
+    WeightsHome,
+};
+use frontnet_ir::Graph;
+
+use crate::cost::{CostParams, kernel_cycles, kernel_shape, simulate};
+use crate::error::{CompileError, Result};
+use crate::target::Target;
+use layers::{LayerOp, LayerSpec, layers_of};
+use schedule::{Ids, L1Layout, L2Side, has_weights, l1_layout, layer_steps};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Policy {
+    /// Conv+pool fusion, weights resident in L2 when they fit, double-buffered asynchronous DMA.
+    #[default]
+    Default,
+    /// DORY's GAP8 board deployment: every layer's weights in L3 copied to L2 before the layer,
+    /// single-buffered blocking L1 DMA, no conv+pool fusion, DORY's stacks and code reserve.
+    Dory,
+}
+
+impl Policy {
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::Default => "default",
+            Policy::Dory => "dory",
+        }
+    }
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct PlanOptions {
+    pub policy: Policy,
+    pub l1_budget: Option<u32>,
+    pub l2_budget: Option<u32>,
+    pub code_reserve: Option<u32>,
+}
+
+/// The memory budgets for a policy, with the user's overrides.
+pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
+    let cores = t.int("cores")?;
+    let (l1, code, l2_base) = match o.policy {
+        Policy::Default => (
+            t.int("l1_base_bytes")?.saturating_sub(t.int("master_stack_bytes")? + (cores - 1) * t.int("slave_stack_bytes")?),
+            t.int("code_reserve_bytes")?,
+            t.int("l2_bytes")?,
+        ),
+        Policy::Dory => (
+            t.int("l1_base_bytes")?
+                .saturating_sub(t.int("dory_master_stack_bytes")? + (cores - 1) * t.int("dory_slave_stack_bytes")?),
+            t.int("dory_code_reserve_bytes")?,
+            t.int("dory_l2_base_bytes")?,
+        ),
+    };
+    let code = o.code_reserve.unwrap_or(code);
+    let l2 = o.l2_budget.unwrap_or(l2_base.saturating_sub(code));
+    Ok(Budgets { l1: o.l1_budget.unwrap_or(l1), l2, l3: t.int("l3_bytes")?, code_reserve: code })
+}
+
+fn err(layer: &str, message: impl Into<String>) -> CompileError {
+    CompileError::Plan { layer: layer.to_string(), message: message.into() }
+}
+
+/// Distinct values of `ceil(n / k)`: the tile sizes that split `n` into `k` balanced parts.
+fn balanced(n: u32) -> Vec<u32> {
+    let mut v: Vec<u32> = (1..=n).map(|k| n.div_ceil(k)).collect();
+    v.dedup();
+    v
+}
+
+/// Candidate tile sizes of a layer.
+fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
+    let [oh, ow, oc] = spec.out_shape;
+    let cs: Vec<u32> = match &spec.op {
+        LayerOp::Conv { conv, .. } if conv.group > 1 && !geometry::channelwise(spec) => vec![oc],
+        LayerOp::Conv { .. } | LayerOp::Linear => {
+            let mut v: Vec<u32> = balanced(oc).into_iter().map(|c| (c.div_ceil(cout_block) * cout_block).min(oc)).collect();
+            v.sort_unstable_by(|a, b| b.cmp(a));
+            v.dedup();
+            v
+        }
+        _ => balanced(oc),
+    };
+    let mut out = Vec::new();
+    for &c in &cs {
+        for &h in &balanced(oh) {
+            for &w in &balanced(ow) {
+                out.push(TileShape { h, w, c });
+            }
+        }
+    }
+    out
+}
+
+struct Chosen {
+    tile: TileShape,
+    layout: L1Layout,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn choose_tile(
+    spec: &LayerSpec,
+    index: u32,
+    side: &L2Side,
+    budgets: &Budgets,
+    double: bool,
+    param_bytes: u32,
+    target: &Target,
+    cost: &CostParams,
+    graph: &Graph,
+) -> Result<Chosen> {
+    let slots = if double { 2 } else { 1 };
+    let cores = target.int("cores")?;
+    let per_tap = target.int("im2col_bytes_per_core_per_tap")?;
+    let mut best: Option<(f64, u32, TileShape, L1Layout)> = None;
+    let mut smallest: Option<L1Layout> = None;
+    for t in candidates(spec, target.int("kernel_cout_block")?) {
+        let layout = l1_layout(spec, t, slots, param_bytes, cores, per_tap);
+        if smallest.as_ref().is_none_or(|s| layout.total < s.total) {
+            smallest = Some(layout.clone());
+        }
+        if layout.total > budgets.l1 {
+            continue;
+        }
+        let mut ids = Ids::default();
+        let steps = layer_steps(spec, index, t, &layout, side, param_bytes, double, &mut ids);
+        let shape = kernel_shape_of(spec, graph, t);
+        let cycles = simulate(cost, &steps, |call| kernel_cycles(cost, &shape, call)).cycles;
+        let n = geometry::tiles(spec, t).len() as u32;
+        let better = match &best {
+            None => true,
+            Some((bc, bn, bt, _)) => (cycles, n, std::cmp::Reverse((t.c, t.h, t.w))) < (*bc, *bn, std::cmp::Reverse((bt.c, bt.h, bt.w))),
+        };
+        if better {
+            best = Some((cycles, n, t, layout));
+        }
+    }
+    match best {
+        Some((_, _, tile, layout)) => Ok(Chosen { tile, layout }),
+        None => {
+            let s = smallest.unwrap_or_default();
+            let parts = [
+                ("input tiles", s.in_bytes * s.slots * spec.inputs.len() as u32),
+                ("output tiles", s.out_bytes * s.slots),
+                ("weight tiles", s.weight_bytes * s.weight_slots),
+                ("kappa/lambda", s.param_slot_bytes * 2 * s.weight_slots),
+                ("im2col buffers", s.im2col_bytes),
+                ("fused-pool scratch", s.scratch_bytes),
+            ];
+            let (what, bytes) = parts.iter().max_by_key(|p| p.1).copied().unwrap_or(("buffers", 0));
+            Err(err(
+                &spec.name,
+                format!(
+                    "does not fit the L1 budget of {} B: the smallest tiling needs {} B, most of it {what} ({bytes} B); \
+                     the smallest L1 budget that fits is {} B",
+                    budgets.l1, s.total, s.total
+                ),
+            ))
+        }
+    }
+}
+
+/// The cost estimate's view of a layer being planned.
+fn kernel_shape_of(spec: &LayerSpec, graph: &Graph, t: TileShape) -> crate::cost::KernelShape {
+    let probe = LayerPlan {
+        name: spec.name.clone(),
+        kind: spec.kind.clone(),
+        in_shape: spec.in_shape,
+        out_shape: spec.out_shape,
+        tile: t,
+        tiles: 0,
+        buffering: 0,
+        weights_home: None,
+        weight_bytes: 0,
+        param_bytes: 0,
+        l2: LayerL2 { inputs: vec![], output: 0, weights: None, kappa: None, lambda: None },
+        l1_bytes: 0,
+        steps: vec![],
+    };
+    kernel_shape(graph, &probe)
+}
+
+fn elem_bytes(graph: &Graph, t: &Option<String>) -> Result<u32> {
+    Ok(match t {
+        Some(n) => graph.tensor(n)?.dtype.size_bytes() as u32,
+        None => 0,
+    })
+}
+
+/// A weighted layer's constants as stored: (tensor, element bytes, offset in its block).
+fn weight_block(graph: &Graph, spec: &LayerSpec, param_bytes: u32) -> Result<(Vec<(String, u32, u32)>, u32)> {
+    let mut parts = Vec::new();
+    let mut at = 0u32;
+    let mut add = |name: &Option<String>, elem: u32| -> Result<()> {
+        if let Some(n) = name {
+            let count = graph.tensor(n)?.elements() as u32;
+            parts.push((n.clone(), elem, at));
+            at += (count * elem).div_ceil(4) * 4;
+        }
+        Ok(())
+    };
+    add(&spec.weights, 1)?;
+    add(&spec.kappa, param_bytes)?;
+    add(&spec.lambda, param_bytes)?;
+    add(&spec.bias, param_bytes)?;
+    Ok((parts, at))
+}
+
+/// Builds the deployment plan of an integer graph.
+pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<DeployPlan> {
+    if !graph.is_integer() {
+        return Err(err(&graph.name, "the model is a float network: quantize it first (frontnet-compile quantize)"));
+    }
+    let b = budgets(target, opts)?;
+    let cost = CostParams::from_target(target)?;
+    let double = opts.policy == Policy::Default;
+    let specs = layers_of(graph, opts.policy == Policy::Default)?;
+    if specs.is_empty() {
+        return Err(err(&graph.name, "has no deployable layer"));
+    }
+    let n = specs.len() as i64;
+    // κ, λ and bias widths per layer.
+    let mut param_bytes = Vec::new();
+    for s in &specs {
+        let pb = elem_bytes(graph, &s.kappa)?.max(elem_bytes(graph, &s.lambda)?).max(elem_bytes(graph, &s.bias)?).max(4);
+        param_bytes.push(pb);
+    }
+
+    // Activations: the network input and every layer's output, placed by lifetime.
+    let input_name = specs[0].inputs[0].clone();
+    let mut requests = vec![arena::Request {
+        name: input_name.clone(),
+        bytes: graph.tensor(&input_name)?.size_bytes() as u32,
+        first: -1,
+        last: -1,
+    }];
+    for (i, s) in specs.iter().enumerate() {
+        requests.push(arena::Request { name: s.output.clone(), bytes: graph.tensor(&s.output)?.size_bytes() as u32, first: i as i64, last: i as i64 });
+    }
+    for (i, s) in specs.iter().enumerate() {
+        for inp in &s.inputs {
+            let r = requests.iter_mut().find(|r| &r.name == inp).ok_or_else(|| err(&s.name, format!("reads '{inp}', which no layer produces")))?;
+            r.last = r.last.max(i as i64);
+        }
+    }
+    let final_output = specs[specs.len() - 1].output.clone();
+    if let Some(r) = requests.iter_mut().find(|r| r.name == final_output) {
+        r.last = n;
+    }
+    let (act_offsets, arena_bytes) = arena::place(&requests);
+    let act_addr = |name: &str| -> u32 { requests.iter().position(|r| r.name == name).map_or(0, |i| act_offsets[i]) };
+
+    // Weights: resident in L2 if everything fits, else streamed from L3.
+    let mut blocks = Vec::new();
+    for (i, s) in specs.iter().enumerate() {
+        blocks.push(if has_weights(s) { Some(weight_block(graph, s, param_bytes[i])?) } else { None });
+    }
+    let resident_bytes: u32 = blocks.iter().flatten().map(|(_, size)| size).sum();
+    let max_block: u32 = blocks.iter().flatten().map(|(_, size)| *size).max().unwrap_or(0);
+    let home = match opts.policy {
+        Policy::Default if resident_bytes + arena_bytes <= b.l2 => WeightsHome::L2,
+        _ => WeightsHome::L3,
+    };
+    let staging_slots = match (home, opts.policy) {
+        (WeightsHome::L2, _) => 0,
+        (WeightsHome::L3, Policy::Default) => 2,
+        (WeightsHome::L3, Policy::Dory) => 1,
+    };
+    let weights_l2 = if home == WeightsHome::L2 { resident_bytes } else { staging_slots * max_block };
+    let l2_used = weights_l2 + arena_bytes;
+    if l2_used > b.l2 {
+        return Err(err(
+            &graph.name,
+            format!(
+                "needs {l2_used} B of L2 ({weights_l2} B of weights{}, {arena_bytes} B of activations) but the L2 budget is {} B \
+                 (spilling activations to L3 is not implemented)",
+                if home == WeightsHome::L3 { " staging" } else { "" },
+                b.l2
+            ),
+        ));
+    }
+    let arena_base = weights_l2;
+    let mut preloads = Vec::new();
+    let mut buffers = Vec::new();
+    let mut block_addr: Vec<Option<u32>> = vec![None; specs.len()];
+    let mut at = 0u32;
+    for (i, blk) in blocks.iter().enumerate() {
+        let Some((parts, size)) = blk else { continue };
+        let level = if home == WeightsHome::L2 { Level::L2 } else { Level::L3 };
+        for (tensor, elem, off) in parts {
+            preloads.push(Preload { addr: Addr { level, offset: at + off }, tensor: tensor.clone(), elem_bytes: *elem });
+        }
+        buffers.push(BufferInfo { name: format!("{}.weights", specs[i].name), addr: Addr { level, offset: at }, bytes: *size });
+        block_addr[i] = Some(at);
+        at += size;
+    }
+    let l3_used = if home == WeightsHome::L3 { at } else { 0 };
+    if l3_used > b.l3 {
+        return Err(err(&graph.name, format!("weights need {l3_used} B of L3, which has {} B", b.l3)));
+    }
+    for (r, off) in requests.iter().zip(&act_offsets) {
+        buffers.push(BufferInfo { name: r.name.clone(), addr: Addr { level: Level::L2, offset: arena_base + off }, bytes: r.bytes });
+    }
+
+    let mut ids = Ids::default();
+    let mut prologue = Vec::new();
+    let weighted: Vec<usize> = (0..specs.len()).filter(|&i| blocks[i].is_some()).collect();
+    let slot_of = |i: usize| -> u32 { weighted.iter().position(|&w| w == i).unwrap_or(0) as u32 % staging_slots.max(1) };
+    let udma = |ids: &mut Ids, i: usize| -> Step {
+        let (_, size) = blocks[i].as_ref().map(|b| (0, b.1)).unwrap_or((0, 0));
+        Step::Start(Transfer {
+            id: ids.next(),
+            engine: Engine::MicroDma,
+            src: Addr { level: Level::L3, offset: block_addr[i].unwrap_or(0) },
+            dst: Addr { level: Level::L2, offset: slot_of(i) * max_block },
+            copy: Copy3d::linear(size),
+        })
+    };
+    let mut inflight_weights: Option<u32> = None;
+    if home == WeightsHome::L3
+        && opts.policy == Policy::Default
+        && let Some(&first) = weighted.first()
+    {
+        let s = udma(&mut ids, first);
+        if let Step::Start(t) = &s {
+            inflight_weights = Some(t.id);
+        }
+        prologue.push(s);
+    }
+
+    let mut layers = Vec::new();
+    let mut l1_used = 0u32;
+    for (i, spec) in specs.iter().enumerate() {
+        let pb = param_bytes[i];
+        let wbase = match (home, blocks[i].as_ref()) {
+            (_, None) => None,
+            (WeightsHome::L2, Some(_)) => block_addr[i],
+            (WeightsHome::L3, Some(_)) => Some(slot_of(i) * max_block),
+        };
+        let part = |name: &Option<String>| -> Option<u32> {
+            let (parts, _) = blocks[i].as_ref()?;
+            let n = name.as_ref()?;
+            parts.iter().find(|p| &p.0 == n).map(|p| wbase.unwrap_or(0) + p.2)
+        };
+        let side = L2Side {
+            inputs: spec.inputs.iter().map(|t| arena_base + act_addr(t)).collect(),
+            output: arena_base + act_addr(&spec.output),
+            weights: part(&spec.weights),
+            kappa: part(&spec.kappa),
+            lambda: part(&spec.lambda).or(part(&spec.bias)),
+        };
+        let chosen = choose_tile(spec, i as u32, &side, &b, double, pb, target, &cost, graph)?;
+        let mut steps = Vec::new();
+        if home == WeightsHome::L3 && blocks[i].is_some() {
+            match opts.policy {
+                Policy::Dory => {
+                    let s = udma(&mut ids, i);
+                    let id = if let Step::Start(t) = &s { t.id } else { 0 };
+                    steps.push(s);
+                    steps.push(Step::Wait(id));
+                }
+                Policy::Default => {
+                    if let Some(id) = inflight_weights.take() {
+                        steps.push(Step::Wait(id));
+                    }
+                    // Prefetch the next weighted layer's block into the other slot.
+                    if let Some(&next) = weighted.iter().find(|&&w| w > i) {
+                        let s = udma(&mut ids, next);
+                        if let Step::Start(t) = &s {
+                            inflight_weights = Some(t.id);
+                        }
+                        steps.push(s);
+                    }
+                }
+            }
+        }
+        steps.extend(layer_steps(spec, i as u32, chosen.tile, &chosen.layout, &side, pb, double, &mut ids));
+        l1_used = l1_used.max(chosen.layout.total);
+        layers.push(LayerPlan {
+            name: spec.name.clone(),
+            kind: spec.kind.clone(),
+            in_shape: spec.in_shape,
+            out_shape: spec.out_shape,
+            tile: chosen.tile,
+            tiles: geometry::tiles(spec, chosen.tile).len() as u32,
+            buffering: chosen.layout.slots,
+            weights_home: blocks[i].as_ref().map(|_| home),
+            weight_bytes: blocks[i].as_ref().map_or(0, |b| b.1),
+            param_bytes: pb,
+            l2: LayerL2 { inputs: side.inputs.clone(), output: side.output, weights: side.weights, kappa: side.kappa, lambda: side.lambda },
+            l1_bytes: chosen.layout.total,
+            steps,
+        });
+    }
+    let last = &specs[specs.len() - 1];
+    Ok(DeployPlan {
+        model: graph.name.clone(),
+        target: target.name.clone(),
+        policy: opts.policy.name().into(),
+        budgets: b,
+        graph: graph.clone(),
+        input: Addr { level: Level::L2, offset: arena_base + act_addr(&input_name) },
+        output: Addr { level: Level::L2, offset: arena_base + act_addr(&last.output) },
+        output_bytes: graph.tensor(&last.output)?.size_bytes() as u32,
+        used: [l1_used, l2_used, l3_used],
+        preloads,
+        buffers,
+        layers,
+        prologue,
+    })
+}

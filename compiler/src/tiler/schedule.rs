@@ -1,0 +1,307 @@
+//! One layer's L1 layout and its ordered steps: DMA transfers L2 ↔ L1 and kernel calls per
+//! tile, double-buffered (transfers for tile t+1 run during tile t's kernel, output t is
+//! written back while t+1 computes) or single-buffered and blocking (DORY's GAP8 target).
+
+use frontnet_ir::plan::{Addr, Copy3d, Engine, KernelCall, Level, Region, Step, TileShape, Transfer};
+
+use super::geometry::{Tile, channelwise, fused_conv_extent, max_input_extent, tiles};
+use super::layers::{LayerOp, LayerSpec};
+
+/// L2 addresses a layer reads and writes.
+#[derive(Clone, Debug, Default)]
+pub struct L2Side {
+    pub inputs: Vec<u32>,
+    pub output: u32,
+    pub weights: Option<u32>,
+    pub kappa: Option<u32>,
+    /// λ of a conv, or the bias of a linear layer.
+    pub lambda: Option<u32>,
+}
+
+/// How a layer's L1 is laid out for tile size `t` (offsets from 0, 4-byte aligned).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct L1Layout {
+    pub slots: u32,
+    pub weight_slots: u32,
+    /// Per input (two for an add): `slots` input slots.
+    pub inputs: Vec<Vec<u32>>,
+    pub outputs: Vec<u32>,
+    pub weights: Vec<u32>,
+    pub kappa: Vec<u32>,
+    pub lambda: Vec<u32>,
+    pub scratch: Option<u32>,
+    pub im2col: Option<u32>,
+    /// Bytes of each kind of buffer (one slot), for reports and errors.
+    pub in_bytes: u32,
+    pub out_bytes: u32,
+    pub weight_bytes: u32,
+    pub param_slot_bytes: u32,
+    pub scratch_bytes: u32,
+    pub im2col_bytes: u32,
+    pub total: u32,
+}
+
+fn align4(x: u32) -> u32 {
+    x.div_ceil(4) * 4
+}
+
+/// Weight bytes per output channel.
+pub fn weights_per_channel(spec: &LayerSpec) -> u32 {
+    match &spec.op {
+        LayerOp::Conv { conv, .. } => (conv.kernel[0] * conv.kernel[1]) as u32 * (spec.in_shape[2] / conv.group as u32),
+        LayerOp::Linear => spec.in_shape.iter().product(),
+        _ => 0,
+    }
+}
+
+pub fn has_weights(spec: &LayerSpec) -> bool {
+    matches!(spec.op, LayerOp::Conv { .. } | LayerOp::Linear)
+}
+
+/// The L1 layout for tile size `t`, `slots` activation buffers each, `cores` im2col buffers.
+pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cores: u32, im2col_per_tap: u32) -> L1Layout {
+    let blocks = spec.out_shape[2].div_ceil(t.c);
+    let weight_slots = if has_weights(spec) { if blocks > 1 { slots } else { 1 } } else { 0 };
+    let [rows, cols] = max_input_extent(spec, t);
+    let in_c = if channelwise(spec) { t.c } else { spec.in_shape[2] };
+    let mut l = L1Layout { slots, weight_slots, ..Default::default() };
+    l.in_bytes = match spec.op {
+        LayerOp::Linear => spec.in_shape.iter().product(),
+        _ => rows * cols * in_c,
+    };
+    l.out_bytes = t.h * t.w * t.c * spec.out_elem;
+    l.weight_bytes = t.c * weights_per_channel(spec);
+    let has_lambda = matches!(spec.op, LayerOp::Conv { .. }) || spec.bias.is_some();
+    l.param_slot_bytes = if has_lambda { t.c * param_bytes } else { 0 };
+    let mut at = 0u32;
+    let mut take = |bytes: u32| {
+        let a = at;
+        at += align4(bytes);
+        a
+    };
+    for _ in 0..spec.inputs.len() {
+        let v: Vec<u32> = (0..slots).map(|_| take(l.in_bytes)).collect();
+        l.inputs.push(v);
+    }
+    l.outputs = (0..slots).map(|_| take(l.out_bytes)).collect();
+    l.weights = (0..weight_slots).map(|_| take(l.weight_bytes)).collect();
+    if matches!(spec.op, LayerOp::Conv { .. }) {
+        l.kappa = (0..weight_slots).map(|_| take(l.param_slot_bytes)).collect();
+    }
+    if has_lambda {
+        l.lambda = (0..weight_slots).map(|_| take(l.param_slot_bytes)).collect();
+    }
+    if let Some([r, c]) = fused_conv_extent(spec, t) {
+        l.scratch_bytes = r * c * t.c;
+        l.scratch = Some(take(l.scratch_bytes));
+    }
+    if let LayerOp::Conv { conv, .. } = &spec.op {
+        let taps = (conv.kernel[0] * conv.kernel[1]) as u32 * (spec.in_shape[2] / conv.group as u32);
+        l.im2col_bytes = cores * im2col_per_tap * taps;
+        l.im2col = Some(take(l.im2col_bytes));
+    }
+    l.total = at;
+    l
+}
+
+/// The copy of `region` between a dense HWC tensor of `shape` (elements of `elem` bytes) and a
+/// dense tile buffer, as runs of contiguous bytes.
+pub fn region_copy(shape: [u32; 3], region: &Region, elem: u32) -> (u32, Copy3d) {
+    let [_, w, c] = shape;
+    let offset = ((region.h0 * w + region.w0) * c + region.c0) * elem;
+    let run = region.c * elem;
+    let copy = if region.c == c && region.w == w {
+        Copy3d::linear(region.h * w * c * elem)
+    } else if region.c == c {
+        let row = region.w * c * elem;
+        Copy3d { len: row, n1: region.h, src_stride1: w * c * elem, dst_stride1: row, n2: 1, src_stride2: 0, dst_stride2: 0 }
+    } else {
+        Copy3d {
+            len: run,
+            n1: region.w,
+            src_stride1: c * elem,
+            dst_stride1: run,
+            n2: region.h,
+            src_stride2: w * c * elem,
+            dst_stride2: region.w * run,
+        }
+    };
+    (offset, copy)
+}
+
+/// Swaps the roles of source and destination strides (for L1 → L2 writes).
+fn reversed(c: Copy3d) -> Copy3d {
+    Copy3d { src_stride1: c.dst_stride1, dst_stride1: c.src_stride1, src_stride2: c.dst_stride2, dst_stride2: c.src_stride2, ..c }
+}
+
+/// Allocates transfer ids across the whole plan.
+#[derive(Clone, Debug, Default)]
+pub struct Ids(pub u32);
+
+impl Ids {
+    pub fn next(&mut self) -> u32 {
+        self.0 += 1;
+        self.0
+    }
+}
+
+fn cluster(id: u32, src: Addr, dst: Addr, copy: Copy3d) -> Step {
+    Step::Start(Transfer { id, engine: Engine::ClusterDma, src, dst, copy })
+}
+
+fn l2(offset: u32) -> Addr {
+    Addr { level: Level::L2, offset }
+}
+
+fn l1(offset: u32) -> Addr {
+    Addr { level: Level::L1, offset }
+}
+
+/// Tracks what each L1 slot holds, so a tile whose input or weights are already there loads
+/// nothing.
+struct Loader<'a> {
+    spec: &'a LayerSpec,
+    tiles: &'a [Tile],
+    layout: &'a L1Layout,
+    side: &'a L2Side,
+    param_bytes: u32,
+    in_slot_key: Vec<Option<Region>>,
+    w_slot_block: Vec<Option<u32>>,
+    in_slot_of: Vec<usize>,
+    w_slot_of: Vec<usize>,
+}
+
+impl Loader<'_> {
+    /// Starts the transfers tile `k` needs (the previous tile being `prev`); their ids.
+    fn issue(&mut self, k: usize, prev: Option<usize>, steps: &mut Vec<Step>, ids: &mut Ids) -> Vec<u32> {
+        let tile = self.tiles[k];
+        let mut started = Vec::new();
+        // Input: reuse a slot that already holds this region, else the slot the previous tile
+        // does not use (its kernel has finished).
+        let slot = match self.in_slot_key.iter().position(|r| *r == Some(tile.input)) {
+            Some(s) => s,
+            None => {
+                let s = match prev {
+                    Some(p) if self.layout.slots > 1 => 1 - self.in_slot_of[p],
+                    _ => 0,
+                };
+                for (i, base) in self.side.inputs.iter().enumerate() {
+                    let (off, copy) = region_copy(self.spec.in_shape, &tile.input, 1);
+                    let id = ids.next();
+                    steps.push(cluster(id, l2(base + off), l1(self.layout.inputs[i][s]), copy));
+                    started.push(id);
+                }
+                self.in_slot_key[s] = Some(tile.input);
+                s
+            }
+        };
+        self.in_slot_of[k] = slot;
+        if self.layout.weight_slots == 0 {
+            return started;
+        }
+        let ws = match self.w_slot_block.iter().position(|b| *b == Some(tile.block)) {
+            Some(s) => s,
+            None => {
+                let s = match prev {
+                    Some(p) if self.layout.weight_slots > 1 => 1 - self.w_slot_of[p],
+                    _ => 0,
+                };
+                let c0 = tile.out.c0;
+                let c = tile.out.c;
+                let wpc = weights_per_channel(self.spec);
+                let mut load = |src: Option<u32>, per: u32, dst: Option<&u32>, steps: &mut Vec<Step>| {
+                    if let (Some(base), Some(&dst)) = (src, dst) {
+                        let id = ids.next();
+                        steps.push(cluster(id, l2(base + c0 * per), l1(dst), Copy3d::linear(c * per)));
+                        started.push(id);
+                    }
+                };
+                load(self.side.weights, wpc, self.layout.weights.get(s), steps);
+                load(self.side.kappa, self.param_bytes, self.layout.kappa.get(s), steps);
+                load(self.side.lambda, self.param_bytes, self.layout.lambda.get(s), steps);
+                self.w_slot_block[s] = Some(tile.block);
+                s
+            }
+        };
+        self.w_slot_of[k] = ws;
+        started
+    }
+}
+
+/// The steps of one layer. `double`: double-buffered and asynchronous; otherwise every
+/// transfer is waited for right away.
+#[allow(clippy::too_many_arguments)]
+pub fn layer_steps(
+    spec: &LayerSpec,
+    layer_index: u32,
+    t: TileShape,
+    layout: &L1Layout,
+    side: &L2Side,
+    param_bytes: u32,
+    double: bool,
+    ids: &mut Ids,
+) -> Vec<Step> {
+    let all = tiles(spec, t);
+    let mut steps = Vec::new();
+    let mut loader = Loader {
+        spec,
+        tiles: &all,
+        layout,
+        side,
+        param_bytes,
+        in_slot_key: vec![None; layout.slots as usize],
+        w_slot_block: vec![None; layout.weight_slots as usize],
+        in_slot_of: vec![0; all.len()],
+        w_slot_of: vec![0; all.len()],
+    };
+    let mut pending_loads: Vec<Vec<u32>> = vec![Vec::new(); all.len()];
+    let mut pending_out: Vec<Option<u32>> = vec![None; all.len()];
+    pending_loads[0] = loader.issue(0, None, &mut steps, ids);
+    for k in 0..all.len() {
+        for id in std::mem::take(&mut pending_loads[k]) {
+            steps.push(Step::Wait(id));
+        }
+        if double && k + 1 < all.len() {
+            pending_loads[k + 1] = loader.issue(k + 1, Some(k), &mut steps, ids);
+        }
+        let out_slot = if layout.slots > 1 { k % 2 } else { 0 };
+        // The output slot must have been written back before it is reused.
+        let reuse = if layout.slots > 1 { k.checked_sub(2) } else { k.checked_sub(1) };
+        if let Some(j) = reuse
+            && let Some(id) = pending_out[j].take()
+        {
+            steps.push(Step::Wait(id));
+        }
+        let tile = &all[k];
+        let ws = loader.w_slot_of[k];
+        steps.push(Step::Kernel(KernelCall {
+            layer: layer_index,
+            tile: k as u32,
+            out: tile.out,
+            input: tile.input,
+            pads: tile.pads,
+            in_addr: layout.inputs.iter().map(|slots| slots[loader.in_slot_of[k]]).collect(),
+            out_addr: layout.outputs[out_slot],
+            weights_addr: layout.weights.get(ws).copied(),
+            kappa_addr: layout.kappa.get(ws).copied(),
+            lambda_addr: layout.lambda.get(ws).copied(),
+            scratch_addr: layout.scratch,
+        }));
+        let (off, copy) = region_copy(spec.out_shape, &tile.out, spec.out_elem);
+        let id = ids.next();
+        steps.push(cluster(id, l1(layout.outputs[out_slot]), l2(side.output + off), reversed(copy)));
+        pending_out[k] = Some(id);
+        if !double {
+            // Blocking: write back, then fetch the next tile.
+            steps.push(Step::Wait(id));
+            pending_out[k] = None;
+            if k + 1 < all.len() {
+                pending_loads[k + 1] = loader.issue(k + 1, Some(k), &mut steps, ids);
+            }
+        }
+    }
+    for id in pending_out.into_iter().flatten() {
+        steps.push(Step::Wait(id));
+    }
+    steps
+}
