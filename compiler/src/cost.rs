@@ -48,11 +48,14 @@ impl CostParams {
     pub fn transfer_cycles(&self, engine: Engine, copy: &Copy3d) -> f64 {
         match engine {
             Engine::ClusterDma => {
-                self.dma_fixed_cycles + self.dma_cycles_per_run * copy.runs() as f64 + copy.bytes() as f64 / self.dma_bytes_per_cycle
+                self.dma_fixed_cycles
+                    + self.dma_cycles_per_run * copy.runs() as f64
+                    + copy.bytes() as f64 / self.dma_bytes_per_cycle
             }
             // µDMA time is in FC cycles: a slow FC starves a fast cluster.
             Engine::MicroDma => {
-                (self.udma_setup_fc_cycles + copy.bytes() as f64 / self.udma_bytes_per_fc_cycle) * self.cluster_mhz / self.fc_mhz
+                (self.udma_setup_fc_cycles + copy.bytes() as f64 / self.udma_bytes_per_fc_cycle) * self.cluster_mhz
+                    / self.fc_mhz
             }
         }
     }
@@ -62,6 +65,8 @@ impl CostParams {
 #[derive(Clone, Debug, Default)]
 pub struct KernelShape {
     pub kind: KernelClass,
+    /// Cores the layer's kernels run on.
+    pub cores: u32,
     pub kernel: [u32; 2],
     pub stride: [u32; 2],
     pub cin_per_group: u32,
@@ -80,6 +85,10 @@ pub enum KernelClass {
 
 /// The kernel shape of a planned layer, from the graph's nodes.
 pub fn kernel_shape(graph: &Graph, layer: &LayerPlan) -> KernelShape {
+    KernelShape { cores: layer.cores.max(1), ..kernel_shape_of_op(graph, layer) }
+}
+
+fn kernel_shape_of_op(graph: &Graph, layer: &LayerPlan) -> KernelShape {
     let node = |n: &str| graph.nodes.iter().find(|x| x.name == n);
     let u = |a: [usize; 2]| [a[0] as u32, a[1] as u32];
     match &layer.kind {
@@ -98,6 +107,7 @@ pub fn kernel_shape(graph: &Graph, layer: &LayerPlan) -> KernelShape {
                         stride: u(a.stride),
                         cin_per_group: cin_g,
                         pool_kernel,
+                        ..Default::default()
                     }
                 }
                 _ => KernelShape::default(),
@@ -110,18 +120,24 @@ pub fn kernel_shape(graph: &Graph, layer: &LayerPlan) -> KernelShape {
             };
             KernelShape { kind: KernelClass::Pool, kernel, ..Default::default() }
         }
-        LayerKind::Add { .. } | LayerKind::Requant { .. } => KernelShape { kind: KernelClass::Elementwise, ..Default::default() },
-        LayerKind::Linear { .. } => {
-            KernelShape { kind: KernelClass::Linear, cin_per_group: layer.in_shape.iter().product(), ..Default::default() }
+        LayerKind::Add { .. } | LayerKind::Requant { .. } => {
+            KernelShape { kind: KernelClass::Elementwise, ..Default::default() }
         }
+        LayerKind::Linear { .. } => KernelShape {
+            kind: KernelClass::Linear,
+            cin_per_group: layer.in_shape.iter().product(),
+            ..Default::default()
+        },
     }
 }
 
 /// Cluster cycles of one kernel call.
 pub fn kernel_cycles(p: &CostParams, k: &KernelShape, call: &KernelCall) -> f64 {
-    let cores = p.cores as f64;
+    let cores = k.cores.clamp(1, p.cores) as f64;
     let out = &call.out;
-    let pool_cost = |outputs: f64, taps: f64| outputs * taps * p.pool_cycles_per_output_per_tap / 4.0;
+    // The measured pooling rate is on all cores; fewer cores take proportionally longer.
+    let pool_cost =
+        |outputs: f64, taps: f64| outputs * taps * p.pool_cycles_per_output_per_tap / 4.0 * p.cores as f64 / cores;
     match k.kind {
         KernelClass::Conv | KernelClass::Depthwise => {
             // The conv's own output extent (before a fused pool).
@@ -139,9 +155,12 @@ pub fn kernel_cycles(p: &CostParams, k: &KernelShape, call: &KernelCall) -> f64 
             } else {
                 // MATCH's model of the PULP-NN 4x2 kernel, split over output rows.
                 let k2c = taps * k.cin_per_group as f64;
-                (ho as f64 / cores).ceil() * (wo as f64 / 2.0).ceil() * (2.0 * k2c + (out.c as f64 / 4.0).ceil() * (15.0 + 14.0 * (k2c / 4.0).ceil()))
+                (ho as f64 / cores).ceil()
+                    * (wo as f64 / 2.0).ceil()
+                    * (2.0 * k2c + (out.c as f64 / 4.0).ceil() * (15.0 + 14.0 * (k2c / 4.0).ceil()))
             };
-            let pool = k.pool_kernel.map_or(0.0, |pk| pool_cost((out.h * out.w * out.c) as f64, (pk[0] * pk[1]) as f64));
+            let pool =
+                k.pool_kernel.map_or(0.0, |pk| pool_cost((out.h * out.w * out.c) as f64, (pk[0] * pk[1]) as f64));
             conv + pool
         }
         KernelClass::Pool => pool_cost((out.h * out.w * out.c) as f64, (k.kernel[0] * k.kernel[1]) as f64),

@@ -174,7 +174,8 @@ impl DeployArgs {
         use frontnet_compiler::target::Target;
         match &self.target_file {
             Some(f) => {
-                let text = std::fs::read_to_string(f).map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}")))?;
+                let text = std::fs::read_to_string(f)
+                    .map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}")))?;
                 Target::parse(&text, &f.display().to_string())
             }
             None => Target::builtin(name),

@@ -122,7 +122,12 @@ pub struct PlannedRun {
 /// its own whose input is the integer output.
 fn host_tail(graph: &Graph) -> Option<Graph> {
     let int_out = graph.integer_output()?.to_string();
-    let mut tail = Graph { name: format!("{}-host", graph.name), inputs: vec![int_out.clone()], outputs: graph.outputs.clone(), ..Default::default() };
+    let mut tail = Graph {
+        name: format!("{}-host", graph.name),
+        inputs: vec![int_out.clone()],
+        outputs: graph.outputs.clone(),
+        ..Default::default()
+    };
     let mut live = std::collections::BTreeSet::from([int_out.clone()]);
     for idx in graph.topological_order().ok()? {
         let n = &graph.nodes[idx];
@@ -131,7 +136,8 @@ fn host_tail(graph: &Graph) -> Option<Graph> {
             tail.nodes.push(n.clone());
         }
     }
-    let names: Vec<String> = live.iter().cloned().chain(tail.nodes.iter().flat_map(|n| n.inputs.iter().cloned())).collect();
+    let names: Vec<String> =
+        live.iter().cloned().chain(tail.nodes.iter().flat_map(|n| n.inputs.iter().cloned())).collect();
     for name in names {
         if let Some(t) = graph.tensors.get(&name) {
             tail.add_tensor(t.clone());
@@ -177,7 +183,12 @@ pub fn summarize_planned(graph: &Graph, p: &PlannedRun) -> RunSummary {
 
 /// Dumps a planned run's layers, numbered as the golden run numbers them (a fused conv's own
 /// output never exists in memory, so its file is absent).
-pub fn dump_planned(graph: &Graph, p: &PlannedRun, input: &frontnet_runtime_host::Activation, dir: &Path) -> Result<Vec<String>> {
+pub fn dump_planned(
+    graph: &Graph,
+    p: &PlannedRun,
+    input: &frontnet_runtime_host::Activation,
+    dir: &Path,
+) -> Result<Vec<String>> {
     let golden = run(graph, std::slice::from_ref(input))?;
     let order: Vec<String> = numbered_layers(graph, &golden).into_iter().map(|(n, _)| n).collect();
     std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;

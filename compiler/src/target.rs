@@ -35,10 +35,14 @@ pub struct Target {
 
 impl Target {
     pub fn parse(text: &str, origin: &str) -> Result<Target> {
-        let f: TargetFile = serde_json::from_str(text).map_err(|e| CompileError::file(origin, format!("invalid target file: {e}")))?;
+        let f: TargetFile =
+            serde_json::from_str(text).map_err(|e| CompileError::file(origin, format!("invalid target file: {e}")))?;
         for (k, p) in &f.parameters {
             if !p.value.is_finite() || p.value < 0.0 {
-                return Err(CompileError::file(origin, format!("parameter '{k}' = {} must be finite and non-negative", p.value)));
+                return Err(CompileError::file(
+                    origin,
+                    format!("parameter '{k}' = {} must be finite and non-negative", p.value),
+                ));
             }
             if p.unit.is_empty() || p.source.is_empty() {
                 return Err(CompileError::file(origin, format!("parameter '{k}' needs a unit and a source")));

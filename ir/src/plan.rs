@@ -126,13 +126,27 @@ pub enum Step {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum LayerKind {
     /// `QConv`, optionally followed by a fused `MaxPool` (then `pool` is its node).
-    Conv { conv: String, pool: Option<String> },
-    MaxPool { node: String },
-    AvgPool { node: String },
-    Add { node: String },
+    Conv {
+        conv: String,
+        pool: Option<String>,
+    },
+    MaxPool {
+        node: String,
+    },
+    AvgPool {
+        node: String,
+    },
+    Add {
+        node: String,
+    },
     /// `QLinear`, optionally followed by a fused `QRequant`.
-    Linear { node: String, requant: Option<String> },
-    Requant { node: String },
+    Linear {
+        node: String,
+        requant: Option<String>,
+    },
+    Requant {
+        node: String,
+    },
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -174,6 +188,8 @@ pub struct LayerPlan {
     pub tiles: u32,
     /// Input/output/weight L1 slots (2: double-buffered, 1: single).
     pub buffering: u32,
+    /// Cluster cores the kernels run on (fewer cores need fewer im2col buffers).
+    pub cores: u32,
     pub weights_home: Option<WeightsHome>,
     /// Bytes of weights (+ κ, λ, bias) of this layer.
     pub weight_bytes: u32,

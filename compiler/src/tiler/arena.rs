@@ -14,7 +14,9 @@ pub struct Request {
 /// Offsets (4-byte aligned) for every request, in request order, and the arena size.
 pub fn place(requests: &[Request]) -> (Vec<u32>, u32) {
     let mut order: Vec<usize> = (0..requests.len()).collect();
-    order.sort_by(|&a, &b| requests[b].bytes.cmp(&requests[a].bytes).then_with(|| requests[a].name.cmp(&requests[b].name)));
+    order.sort_by(|&a, &b| {
+        requests[b].bytes.cmp(&requests[a].bytes).then_with(|| requests[a].name.cmp(&requests[b].name))
+    });
     let mut offsets = vec![0u32; requests.len()];
     let mut placed: Vec<usize> = Vec::new();
     let mut size = 0u32;
@@ -61,7 +63,8 @@ mod tests {
 
     #[test]
     fn overlapping_lifetimes_never_overlap_in_memory() {
-        let reqs: Vec<Request> = (0..20).map(|i| req(&format!("t{i}"), 10 + (i * 37 % 90) as u32, i % 5, i % 5 + 2)).collect();
+        let reqs: Vec<Request> =
+            (0..20).map(|i| req(&format!("t{i}"), 10 + (i * 37 % 90) as u32, i % 5, i % 5 + 2)).collect();
         let (off, _) = place(&reqs);
         for a in 0..reqs.len() {
             for b in a + 1..reqs.len() {

@@ -29,7 +29,9 @@ fn window_span(a: u32, b: u32, k: u32, s: u32, d: u32, p: u32, n: u32) -> (u32, 
 fn window(spec: &LayerSpec) -> Option<([u32; 2], [u32; 2], [u32; 2], [u32; 4])> {
     let u = |a: [usize; 2]| [a[0] as u32, a[1] as u32];
     match &spec.op {
-        LayerOp::Conv { conv, .. } => Some((u(conv.kernel), u(conv.stride), u(conv.dilation), conv.pads.map(|p| p as u32))),
+        LayerOp::Conv { conv, .. } => {
+            Some((u(conv.kernel), u(conv.stride), u(conv.dilation), conv.pads.map(|p| p as u32)))
+        }
         LayerOp::Pool(p) => Some((u(p.kernel), u(p.stride), [1, 1], p.pads.map(|p| p as u32))),
         _ => None,
     }
@@ -67,24 +69,39 @@ pub fn tiles(spec: &LayerSpec, t: TileShape) -> Vec<Tile> {
                 let out_region = frontnet_ir::plan::Region { h0: r0, w0: q0, c0, h, w, c };
                 let (in_c0, in_c) = if channelwise(spec) { (c0, c) } else { (0, ic) };
                 let (input, pads) = match window(spec) {
-                    None => (
-                        frontnet_ir::plan::Region { h0: r0, w0: q0, c0: in_c0, h, w, c: in_c },
-                        [0; 4],
-                    ),
+                    None => (frontnet_ir::plan::Region { h0: r0, w0: q0, c0: in_c0, h, w, c: in_c }, [0; 4]),
                     Some((k, s, d, p)) => {
                         // With a fused pool the conv must produce the rows the pool reads.
                         let (ra, rb, qa, qb) = match &spec.op {
                             LayerOp::Conv { pool: Some(pl), .. } => {
-                                let (ra, rb) = pooled_span(r0, r0 + h, pl.kernel[0] as u32, pl.stride[0] as u32, spec.mid_shape[0]);
-                                let (qa, qb) = pooled_span(q0, q0 + w, pl.kernel[1] as u32, pl.stride[1] as u32, spec.mid_shape[1]);
+                                let (ra, rb) = pooled_span(
+                                    r0,
+                                    r0 + h,
+                                    pl.kernel[0] as u32,
+                                    pl.stride[0] as u32,
+                                    spec.mid_shape[0],
+                                );
+                                let (qa, qb) = pooled_span(
+                                    q0,
+                                    q0 + w,
+                                    pl.kernel[1] as u32,
+                                    pl.stride[1] as u32,
+                                    spec.mid_shape[1],
+                                );
                                 (ra, rb, qa, qb)
                             }
                             _ => (r0, r0 + h, q0, q0 + w),
                         };
                         let (h_lo, h_hi, pt, pb) = window_span(ra, rb, k[0], s[0], d[0], p[0], ih);
                         let (w_lo, w_hi, pl, pr) = window_span(qa, qb, k[1], s[1], d[1], p[1], iw);
-                        let region =
-                            frontnet_ir::plan::Region { h0: h_lo, w0: w_lo, c0: in_c0, h: h_hi - h_lo, w: w_hi - w_lo, c: in_c };
+                        let region = frontnet_ir::plan::Region {
+                            h0: h_lo,
+                            w0: w_lo,
+                            c0: in_c0,
+                            h: h_hi - h_lo,
+                            w: w_hi - w_lo,
+                            c: in_c,
+                        };
                         (region, [pt, pl, pb, pr])
                     }
                 };

@@ -77,7 +77,9 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
         let shape = |t: &str| -> Result<[u32; 3]> { Ok(shape3(&graph.tensor(t)?.shape)) };
         let unsupported = |what: &str| CompileError::Plan {
             layer: node.name.clone(),
-            message: format!("{what} cannot be deployed: the tiler handles integer graphs (QConv, MaxPool, QAvgPool, QAdd, QLinear, QRequant)"),
+            message: format!(
+                "{what} cannot be deployed: the tiler handles integer graphs (QConv, MaxPool, QAvgPool, QAdd, QLinear, QRequant)"
+            ),
         };
         let input = node.inputs.first().map(|t| resolve(&alias, t)).unwrap_or_default();
         let mut spec = LayerSpec {

@@ -7,11 +7,11 @@ pub mod geometry;
 pub mod layers;
 pub mod schedule;
 
-use frontnet_ir::plan::{
-    Addr, Budgets, BufferInfo, Copy3d, DeployPlan, Engine, LayerL2, LayerPlan, Level, Preload, Step, TileShape, Transfer,
-    WeightsHome,
-};
 use frontnet_ir::Graph;
+use frontnet_ir::plan::{
+    Addr, Budgets, BufferInfo, Copy3d, DeployPlan, Engine, LayerL2, LayerPlan, Level, Preload, Step, TileShape,
+    Transfer, WeightsHome,
+};
 
 use crate::cost::{CostParams, kernel_cycles, kernel_shape, simulate};
 use crate::error::{CompileError, Result};
@@ -51,7 +51,8 @@ pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
     let cores = t.int("cores")?;
     let (l1, code, l2_base) = match o.policy {
         Policy::Default => (
-            t.int("l1_base_bytes")?.saturating_sub(t.int("master_stack_bytes")? + (cores - 1) * t.int("slave_stack_bytes")?),
+            t.int("l1_base_bytes")?
+                .saturating_sub(t.int("master_stack_bytes")? + (cores - 1) * t.int("slave_stack_bytes")?),
             t.int("code_reserve_bytes")?,
             t.int("l2_bytes")?,
         ),
@@ -84,7 +85,8 @@ fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
     let cs: Vec<u32> = match &spec.op {
         LayerOp::Conv { conv, .. } if conv.group > 1 && !geometry::channelwise(spec) => vec![oc],
         LayerOp::Conv { .. } | LayerOp::Linear => {
-            let mut v: Vec<u32> = balanced(oc).into_iter().map(|c| (c.div_ceil(cout_block) * cout_block).min(oc)).collect();
+            let mut v: Vec<u32> =
+                balanced(oc).into_iter().map(|c| (c.div_ceil(cout_block) * cout_block).min(oc)).collect();
             v.sort_unstable_by(|a, b| b.cmp(a));
             v.dedup();
             v
@@ -104,6 +106,7 @@ fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
 
 struct Chosen {
     tile: TileShape,
+    cores: u32,
     layout: L1Layout,
 }
 
@@ -120,11 +123,19 @@ fn choose_tile(
     graph: &Graph,
 ) -> Result<Chosen> {
     let slots = if double { 2 } else { 1 };
-    let cores = target.int("cores")?;
+    let all_cores = target.int("cores")?;
     let per_tap = target.int("im2col_bytes_per_core_per_tap")?;
-    let mut best: Option<(f64, u32, TileShape, L1Layout)> = None;
+    let mut best: Option<(f64, u32, TileShape, u32, L1Layout)> = None;
     let mut smallest: Option<L1Layout> = None;
-    for t in candidates(spec, target.int("kernel_cout_block")?) {
+    // Convolutions may run on fewer cores to need fewer im2col buffers (DORY's policy: all).
+    let core_options: Vec<u32> = match (&spec.op, double) {
+        (LayerOp::Conv { .. }, true) => std::iter::successors(Some(all_cores), |c| (*c > 1).then_some(c / 2)).collect(),
+        _ => vec![all_cores],
+    };
+    for (t, cores) in candidates(spec, target.int("kernel_cout_block")?)
+        .into_iter()
+        .flat_map(|t| core_options.iter().map(move |&c| (t, c)))
+    {
         let layout = l1_layout(spec, t, slots, param_bytes, cores, per_tap);
         if smallest.as_ref().is_none_or(|s| layout.total < s.total) {
             smallest = Some(layout.clone());
@@ -134,19 +145,20 @@ fn choose_tile(
         }
         let mut ids = Ids::default();
         let steps = layer_steps(spec, index, t, &layout, side, param_bytes, double, &mut ids);
-        let shape = kernel_shape_of(spec, graph, t);
+        let shape = kernel_shape_of(spec, graph, t, cores);
         let cycles = simulate(cost, &steps, |call| kernel_cycles(cost, &shape, call)).cycles;
         let n = geometry::tiles(spec, t).len() as u32;
+        let key = (cycles, n, std::cmp::Reverse((cores, t.c, t.h, t.w)));
         let better = match &best {
             None => true,
-            Some((bc, bn, bt, _)) => (cycles, n, std::cmp::Reverse((t.c, t.h, t.w))) < (*bc, *bn, std::cmp::Reverse((bt.c, bt.h, bt.w))),
+            Some((bc, bn, bt, bcores, _)) => key < (*bc, *bn, std::cmp::Reverse((*bcores, bt.c, bt.h, bt.w))),
         };
         if better {
-            best = Some((cycles, n, t, layout));
+            best = Some((cycles, n, t, cores, layout));
         }
     }
     match best {
-        Some((_, _, tile, layout)) => Ok(Chosen { tile, layout }),
+        Some((_, _, tile, cores, layout)) => Ok(Chosen { tile, cores, layout }),
         None => {
             let s = smallest.unwrap_or_default();
             let parts = [
@@ -171,7 +183,7 @@ fn choose_tile(
 }
 
 /// The cost estimate's view of a layer being planned.
-fn kernel_shape_of(spec: &LayerSpec, graph: &Graph, t: TileShape) -> crate::cost::KernelShape {
+fn kernel_shape_of(spec: &LayerSpec, graph: &Graph, t: TileShape, cores: u32) -> crate::cost::KernelShape {
     let probe = LayerPlan {
         name: spec.name.clone(),
         kind: spec.kind.clone(),
@@ -180,6 +192,7 @@ fn kernel_shape_of(spec: &LayerSpec, graph: &Graph, t: TileShape) -> crate::cost
         tile: t,
         tiles: 0,
         buffering: 0,
+        cores,
         weights_home: None,
         weight_bytes: 0,
         param_bytes: 0,
@@ -232,7 +245,8 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     // κ, λ and bias widths per layer.
     let mut param_bytes = Vec::new();
     for s in &specs {
-        let pb = elem_bytes(graph, &s.kappa)?.max(elem_bytes(graph, &s.lambda)?).max(elem_bytes(graph, &s.bias)?).max(4);
+        let pb =
+            elem_bytes(graph, &s.kappa)?.max(elem_bytes(graph, &s.lambda)?).max(elem_bytes(graph, &s.bias)?).max(4);
         param_bytes.push(pb);
     }
 
@@ -245,11 +259,19 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         last: -1,
     }];
     for (i, s) in specs.iter().enumerate() {
-        requests.push(arena::Request { name: s.output.clone(), bytes: graph.tensor(&s.output)?.size_bytes() as u32, first: i as i64, last: i as i64 });
+        requests.push(arena::Request {
+            name: s.output.clone(),
+            bytes: graph.tensor(&s.output)?.size_bytes() as u32,
+            first: i as i64,
+            last: i as i64,
+        });
     }
     for (i, s) in specs.iter().enumerate() {
         for inp in &s.inputs {
-            let r = requests.iter_mut().find(|r| &r.name == inp).ok_or_else(|| err(&s.name, format!("reads '{inp}', which no layer produces")))?;
+            let r = requests
+                .iter_mut()
+                .find(|r| &r.name == inp)
+                .ok_or_else(|| err(&s.name, format!("reads '{inp}', which no layer produces")))?;
             r.last = r.last.max(i as i64);
         }
     }
@@ -298,9 +320,17 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         let Some((parts, size)) = blk else { continue };
         let level = if home == WeightsHome::L2 { Level::L2 } else { Level::L3 };
         for (tensor, elem, off) in parts {
-            preloads.push(Preload { addr: Addr { level, offset: at + off }, tensor: tensor.clone(), elem_bytes: *elem });
+            preloads.push(Preload {
+                addr: Addr { level, offset: at + off },
+                tensor: tensor.clone(),
+                elem_bytes: *elem,
+            });
         }
-        buffers.push(BufferInfo { name: format!("{}.weights", specs[i].name), addr: Addr { level, offset: at }, bytes: *size });
+        buffers.push(BufferInfo {
+            name: format!("{}.weights", specs[i].name),
+            addr: Addr { level, offset: at },
+            bytes: *size,
+        });
         block_addr[i] = Some(at);
         at += size;
     }
@@ -309,13 +339,18 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         return Err(err(&graph.name, format!("weights need {l3_used} B of L3, which has {} B", b.l3)));
     }
     for (r, off) in requests.iter().zip(&act_offsets) {
-        buffers.push(BufferInfo { name: r.name.clone(), addr: Addr { level: Level::L2, offset: arena_base + off }, bytes: r.bytes });
+        buffers.push(BufferInfo {
+            name: r.name.clone(),
+            addr: Addr { level: Level::L2, offset: arena_base + off },
+            bytes: r.bytes,
+        });
     }
 
     let mut ids = Ids::default();
     let mut prologue = Vec::new();
     let weighted: Vec<usize> = (0..specs.len()).filter(|&i| blocks[i].is_some()).collect();
-    let slot_of = |i: usize| -> u32 { weighted.iter().position(|&w| w == i).unwrap_or(0) as u32 % staging_slots.max(1) };
+    let slot_of =
+        |i: usize| -> u32 { weighted.iter().position(|&w| w == i).unwrap_or(0) as u32 % staging_slots.max(1) };
     let udma = |ids: &mut Ids, i: usize| -> Step {
         let (_, size) = blocks[i].as_ref().map(|b| (0, b.1)).unwrap_or((0, 0));
         Step::Start(Transfer {
@@ -394,10 +429,17 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             tile: chosen.tile,
             tiles: geometry::tiles(spec, chosen.tile).len() as u32,
             buffering: chosen.layout.slots,
+            cores: chosen.cores,
             weights_home: blocks[i].as_ref().map(|_| home),
             weight_bytes: blocks[i].as_ref().map_or(0, |b| b.1),
             param_bytes: pb,
-            l2: LayerL2 { inputs: side.inputs.clone(), output: side.output, weights: side.weights, kappa: side.kappa, lambda: side.lambda },
+            l2: LayerL2 {
+                inputs: side.inputs.clone(),
+                output: side.output,
+                weights: side.weights,
+                kappa: side.kappa,
+                lambda: side.lambda,
+            },
             l1_bytes: chosen.layout.total,
             steps,
         });

@@ -59,7 +59,14 @@ pub fn has_weights(spec: &LayerSpec) -> bool {
 }
 
 /// The L1 layout for tile size `t`, `slots` activation buffers each, `cores` im2col buffers.
-pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cores: u32, im2col_per_tap: u32) -> L1Layout {
+pub fn l1_layout(
+    spec: &LayerSpec,
+    t: TileShape,
+    slots: u32,
+    param_bytes: u32,
+    cores: u32,
+    im2col_per_tap: u32,
+) -> L1Layout {
     let blocks = spec.out_shape[2].div_ceil(t.c);
     let weight_slots = if has_weights(spec) { if blocks > 1 { slots } else { 1 } } else { 0 };
     let [rows, cols] = max_input_extent(spec, t);
@@ -114,7 +121,15 @@ pub fn region_copy(shape: [u32; 3], region: &Region, elem: u32) -> (u32, Copy3d)
         Copy3d::linear(region.h * w * c * elem)
     } else if region.c == c {
         let row = region.w * c * elem;
-        Copy3d { len: row, n1: region.h, src_stride1: w * c * elem, dst_stride1: row, n2: 1, src_stride2: 0, dst_stride2: 0 }
+        Copy3d {
+            len: row,
+            n1: region.h,
+            src_stride1: w * c * elem,
+            dst_stride1: row,
+            n2: 1,
+            src_stride2: 0,
+            dst_stride2: 0,
+        }
     } else {
         Copy3d {
             len: run,
@@ -131,7 +146,13 @@ pub fn region_copy(shape: [u32; 3], region: &Region, elem: u32) -> (u32, Copy3d)
 
 /// Swaps the roles of source and destination strides (for L1 → L2 writes).
 fn reversed(c: Copy3d) -> Copy3d {
-    Copy3d { src_stride1: c.dst_stride1, dst_stride1: c.src_stride1, src_stride2: c.dst_stride2, dst_stride2: c.src_stride2, ..c }
+    Copy3d {
+        src_stride1: c.dst_stride1,
+        dst_stride1: c.src_stride1,
+        src_stride2: c.dst_stride2,
+        dst_stride2: c.src_stride2,
+        ..c
+    }
 }
 
 /// Allocates transfer ids across the whole plan.

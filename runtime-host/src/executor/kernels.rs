@@ -8,7 +8,12 @@ use frontnet_ir::{ConvAttrs, Graph, Op, PoolAttrs, Requant};
 pub type KResult<T> = std::result::Result<T, String>;
 
 fn node<'g>(graph: &'g Graph, name: &str) -> KResult<&'g Op> {
-    graph.nodes.iter().find(|n| n.name == name).map(|n| &n.op).ok_or_else(|| format!("node '{name}' is not in the graph"))
+    graph
+        .nodes
+        .iter()
+        .find(|n| n.name == name)
+        .map(|n| &n.op)
+        .ok_or_else(|| format!("node '{name}' is not in the graph"))
 }
 
 fn requantize(v: i128, r: &Requant) -> i64 {
@@ -76,9 +81,24 @@ impl PaddedTile<'_> {
     }
 }
 
-fn conv_tile(l1: &[u8], call: &KernelCall, a: &ConvAttrs, req: &Requant, cin_g: u32, cout: u32, param_bytes: u32) -> KResult<(Vec<i64>, [u32; 2])> {
+fn conv_tile(
+    l1: &[u8],
+    call: &KernelCall,
+    a: &ConvAttrs,
+    req: &Requant,
+    cin_g: u32,
+    cout: u32,
+    param_bytes: u32,
+) -> KResult<(Vec<i64>, [u32; 2])> {
     let inp = &call.input;
-    let x = PaddedTile { data: read_u8(l1, call.in_addr[0], inp.bytes())?, h: inp.h, w: inp.w, c: inp.c, pads: call.pads, signed: false };
+    let x = PaddedTile {
+        data: read_u8(l1, call.in_addr[0], inp.bytes())?,
+        h: inp.h,
+        w: inp.w,
+        c: inp.c,
+        pads: call.pads,
+        signed: false,
+    };
     let [kh, kw] = [a.kernel[0] as u32, a.kernel[1] as u32];
     let [sh, sw] = [a.stride[0] as i64, a.stride[1] as i64];
     let [dh, dw] = [a.dilation[0] as i64, a.dilation[1] as i64];
@@ -153,7 +173,9 @@ pub fn run_kernel(
     let out = call.out;
     let values = match kind {
         LayerKind::Conv { conv, pool } => {
-            let Op::QConv { conv: a, requant } = node(graph, conv)? else { return Err(format!("'{conv}' is not a QConv")) };
+            let Op::QConv { conv: a, requant } = node(graph, conv)? else {
+                return Err(format!("'{conv}' is not a QConv"));
+            };
             let cin_g = in_shape[2] / a.group as u32;
             let (conv_out, [ho, wo]) = conv_tile(l1, call, a, requant, cin_g, out_shape_c, param_bytes)?;
             match pool {
@@ -171,25 +193,41 @@ pub fn run_kernel(
         }
         LayerKind::MaxPool { node: n } | LayerKind::AvgPool { node: n } => {
             let inp = &call.input;
-            let x = PaddedTile { data: read_u8(l1, call.in_addr[0], inp.bytes())?, h: inp.h, w: inp.w, c: inp.c, pads: call.pads, signed: false };
+            let x = PaddedTile {
+                data: read_u8(l1, call.in_addr[0], inp.bytes())?,
+                h: inp.h,
+                w: inp.w,
+                c: inp.c,
+                pads: call.pads,
+                signed: false,
+            };
             match node(graph, n)? {
                 Op::MaxPool(p) => pool_values(&x, p, out.h, out.w, |win, _| win.iter().copied().max().unwrap_or(0)),
-                Op::QAvgPool { pool, count_include_pad, mul, add, requant } => pool_values(&x, pool, out.h, out.w, |win, full| {
-                    let count = if *count_include_pad { full } else { win.len() as u32 }.max(1) as i128;
-                    let sum: i128 = win.iter().map(|&v| v as i128).sum();
-                    requantize((sum * *mul as i128).div_euclid(count) + *add as i128, requant)
-                }),
+                Op::QAvgPool { pool, count_include_pad, mul, add, requant } => {
+                    pool_values(&x, pool, out.h, out.w, |win, full| {
+                        let count = if *count_include_pad { full } else { win.len() as u32 }.max(1) as i128;
+                        let sum: i128 = win.iter().map(|&v| v as i128).sum();
+                        requantize((sum * *mul as i128).div_euclid(count) + *add as i128, requant)
+                    })
+                }
                 other => return Err(format!("'{n}' is a {}, not a pool", other.name())),
             }
         }
         LayerKind::Add { node: n } => {
-            let Op::QAdd { mul_a, mul_b, requant } = node(graph, n)? else { return Err(format!("'{n}' is not a QAdd")) };
+            let Op::QAdd { mul_a, mul_b, requant } = node(graph, n)? else {
+                return Err(format!("'{n}' is not a QAdd"));
+            };
             let a = read_u8(l1, call.in_addr[0], out.bytes())?.to_vec();
             let b = read_u8(l1, call.in_addr[1], out.bytes())?;
-            a.iter().zip(b).map(|(&x, &y)| requantize(x as i128 * *mul_a as i128 + y as i128 * *mul_b as i128, requant)).collect()
+            a.iter()
+                .zip(b)
+                .map(|(&x, &y)| requantize(x as i128 * *mul_a as i128 + y as i128 * *mul_b as i128, requant))
+                .collect()
         }
         LayerKind::Requant { node: n } => {
-            let Op::QRequant { mul, add, requant } = node(graph, n)? else { return Err(format!("'{n}' is not a QRequant")) };
+            let Op::QRequant { mul, add, requant } = node(graph, n)? else {
+                return Err(format!("'{n}' is not a QRequant"));
+            };
             let x = read_u8(l1, call.in_addr[0], out.bytes())?;
             x.iter().map(|&v| requantize(v as i128 * *mul as i128 + *add as i128, requant)).collect()
         }
@@ -211,7 +249,11 @@ pub fn run_kernel(
             };
             let mut vals = Vec::with_capacity(out.c as usize);
             for o in 0..out.c as usize {
-                let dot: i128 = w[o * n_in as usize..(o + 1) * n_in as usize].iter().zip(&x).map(|(&a, &b)| a as i128 * b as i128).sum();
+                let dot: i128 = w[o * n_in as usize..(o + 1) * n_in as usize]
+                    .iter()
+                    .zip(&x)
+                    .map(|(&a, &b)| a as i128 * b as i128)
+                    .sum();
                 let acc = dot + bias[o] as i128;
                 let v = match (&fused, own) {
                     (Some((mul, add, r)), _) => {
@@ -219,7 +261,9 @@ pub fn run_kernel(
                         requantize(acc * *mul as i128 + *add as i128, r)
                     }
                     (None, Some(r)) => requantize(acc, r),
-                    (None, None) => i32::try_from(acc).map_err(|_| format!("accumulator {acc} overflows int32"))? as i64,
+                    (None, None) => {
+                        i32::try_from(acc).map_err(|_| format!("accumulator {acc} overflows int32"))? as i64
+                    }
                 };
                 vals.push(v);
             }

@@ -61,7 +61,11 @@ impl Exec<'_> {
         let level = r.level.unwrap_or(Level::L1);
         let size = self.mem.level(level).len() as u64;
         if r.end() > size {
-            return Err(self.fail(layer, tile, format!("{what} reaches {}[{}] beyond its {size} B", level_name(level), r.end() - 1)));
+            return Err(self.fail(
+                layer,
+                tile,
+                format!("{what} reaches {}[{}] beyond its {size} B", level_name(level), r.end() - 1),
+            ));
         }
         Ok(())
     }
@@ -76,14 +80,22 @@ impl Exec<'_> {
             (Engine::ClusterDma, Level::L2, Level::L1) | (Engine::ClusterDma, Level::L1, Level::L2) => {}
             (Engine::MicroDma, Level::L3, Level::L2) | (Engine::MicroDma, Level::L2, Level::L3) => {}
             (e, s, d) => {
-                return Err(self.fail(layer, None, format!("{what}: {e:?} cannot copy {} → {}", level_name(s), level_name(d))));
+                return Err(self.fail(
+                    layer,
+                    None,
+                    format!("{what}: {e:?} cannot copy {} → {}", level_name(s), level_name(d)),
+                ));
             }
         }
         for f in &self.inflight {
             let hit = dst.overlap(&f.dst).or(dst.overlap(&f.src)).or(src.overlap(&f.dst));
             if let Some(a) = hit {
                 let level = level_name(dst.level.unwrap_or(Level::L1));
-                return Err(self.fail(layer, None, format!("hazard: {what} touches {level}[{a}] while transfer {} is in flight", f.id)));
+                return Err(self.fail(
+                    layer,
+                    None,
+                    format!("hazard: {what} touches {level}[{a}] while transfer {} is in flight", f.id),
+                ));
             }
         }
         // The data is read now (nobody may write the source until the wait: checked).
@@ -98,7 +110,11 @@ impl Exec<'_> {
     }
 
     fn wait(&mut self, layer: &str, id: u32) -> Result<()> {
-        let pos = self.inflight.iter().position(|f| f.id == id).ok_or_else(|| self.fail(layer, None, format!("waits for transfer {id}, which is not in flight")))?;
+        let pos = self
+            .inflight
+            .iter()
+            .position(|f| f.id == id)
+            .ok_or_else(|| self.fail(layer, None, format!("waits for transfer {id}, which is not in flight")))?;
         let f = self.inflight.remove(pos);
         let m = self.mem.level_mut(f.dst_addr.level);
         let mut at = 0usize;
@@ -140,18 +156,35 @@ impl Exec<'_> {
         for f in &self.inflight {
             for r in &reads {
                 if let Some(a) = r.overlap(&f.dst) {
-                    return Err(self.fail(&lp.name, Some(call.tile), format!("hazard: the kernel reads L1[{a}] before transfer {} has landed", f.id)));
+                    return Err(self.fail(
+                        &lp.name,
+                        Some(call.tile),
+                        format!("hazard: the kernel reads L1[{a}] before transfer {} has landed", f.id),
+                    ));
                 }
             }
             for w in &writes {
                 if let Some(a) = w.overlap(&f.dst).or(w.overlap(&f.src)) {
-                    return Err(self.fail(&lp.name, Some(call.tile), format!("hazard: the kernel writes L1[{a}] while transfer {} uses it", f.id)));
+                    return Err(self.fail(
+                        &lp.name,
+                        Some(call.tile),
+                        format!("hazard: the kernel writes L1[{a}] while transfer {} uses it", f.id),
+                    ));
                 }
             }
         }
         let graph = &self.plan.graph;
-        kernels::run_kernel(graph, &lp.kind, lp.in_shape, lp.out_shape[2], lp.param_bytes, out_elem, &mut self.mem.l1, call)
-            .map_err(|m| self.fail(&lp.name, Some(call.tile), m))?;
+        kernels::run_kernel(
+            graph,
+            &lp.kind,
+            lp.in_shape,
+            lp.out_shape[2],
+            lp.param_bytes,
+            out_elem,
+            &mut self.mem.l1,
+            call,
+        )
+        .map_err(|m| self.fail(&lp.name, Some(call.tile), m))?;
         self.kernels += 1;
         Ok(())
     }
@@ -162,9 +195,14 @@ impl Exec<'_> {
                 Step::Start(t) => self.start(layer, t)?,
                 Step::Wait(id) => self.wait(layer, *id)?,
                 Step::Kernel(call) => {
-                    let li = layer_index.ok_or_else(|| self.fail(layer, None, "a kernel call outside a layer".into()))?;
+                    let li =
+                        layer_index.ok_or_else(|| self.fail(layer, None, "a kernel call outside a layer".into()))?;
                     if call.layer as usize != li {
-                        return Err(self.fail(layer, Some(call.tile), format!("kernel call of layer {} inside layer {li}", call.layer)));
+                        return Err(self.fail(
+                            layer,
+                            Some(call.tile),
+                            format!("kernel call of layer {} inside layer {li}", call.layer),
+                        ));
                     }
                     self.kernel(li, call)?;
                 }
@@ -201,7 +239,11 @@ fn output_tensor(plan: &DeployPlan, layer_index: usize) -> Option<&str> {
 }
 
 fn producer_name(plan: &DeployPlan, tensor: &str) -> String {
-    plan.graph.nodes.iter().find(|n| n.outputs.iter().any(|o| o == tensor)).map_or(tensor.to_string(), |n| n.name.clone())
+    plan.graph
+        .nodes
+        .iter()
+        .find(|n| n.outputs.iter().any(|o| o == tensor))
+        .map_or(tensor.to_string(), |n| n.name.clone())
 }
 
 fn lp_out_elem(plan: &DeployPlan, layer_index: usize) -> u32 {
@@ -225,7 +267,8 @@ fn weights_per_channel(plan: &DeployPlan, lp: &frontnet_ir::plan::LayerPlan) -> 
 /// Bytes of a fused pool's conv tile: the conv output of the call's padded input.
 fn scratch_bytes(plan: &DeployPlan, lp: &frontnet_ir::plan::LayerPlan, call: &frontnet_ir::plan::KernelCall) -> u32 {
     let frontnet_ir::plan::LayerKind::Conv { conv, .. } = &lp.kind else { return 0 };
-    let Some(frontnet_ir::Op::QConv { conv: a, .. }) = plan.graph.nodes.iter().find(|n| &n.name == conv).map(|n| &n.op) else {
+    let Some(frontnet_ir::Op::QConv { conv: a, .. }) = plan.graph.nodes.iter().find(|n| &n.name == conv).map(|n| &n.op)
+    else {
         return 0;
     };
     let extent = |n: u32, p0: u32, p1: u32, k: usize, s: usize, d: usize| {
@@ -250,7 +293,11 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
     let b = plan.budgets;
     let mut ex = Exec {
         plan,
-        mem: Memories { l1: vec![0; b.l1 as usize], l2: vec![0; b.l2 as usize], l3: vec![0; plan.used[2].max(1) as usize] },
+        mem: Memories {
+            l1: vec![0; b.l1 as usize],
+            l2: vec![0; b.l2 as usize],
+            l3: vec![0; plan.used[2].max(1) as usize],
+        },
         inflight: Vec::new(),
         transfers: 0,
         kernels: 0,
@@ -265,11 +312,16 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
         let m = ex.mem.level_mut(p.addr.level);
         let end = p.addr.offset as usize + bytes.len();
         if end > m.len() {
-            return Err(RuntimeError::node(&p.tensor, format!("preload reaches {}[{end}] beyond its {} B", level_name(p.addr.level), m.len())));
+            return Err(RuntimeError::node(
+                &p.tensor,
+                format!("preload reaches {}[{end}] beyond its {} B", level_name(p.addr.level), m.len()),
+            ));
         }
         m[p.addr.offset as usize..end].copy_from_slice(&bytes);
     }
-    let Values::Int(x) = &input.values else { return Err(RuntimeError::input("<input>", "the plan takes an integer input")) };
+    let Values::Int(x) = &input.values else {
+        return Err(RuntimeError::input("<input>", "the plan takes an integer input"));
+    };
     let at = plan.input.offset as usize;
     let input_bytes: Vec<u8> = x.iter().map(|&v| v as u8).collect();
     let end = at + input_bytes.len();
@@ -280,12 +332,14 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
 
     ex.steps("prologue", None, &plan.prologue)?;
     let mut layers = Vec::new();
-    let buffers: BTreeMap<&str, &frontnet_ir::plan::BufferInfo> = plan.buffers.iter().map(|b| (b.name.as_str(), b)).collect();
+    let buffers: BTreeMap<&str, &frontnet_ir::plan::BufferInfo> =
+        plan.buffers.iter().map(|b| (b.name.as_str(), b)).collect();
     for (i, lp) in plan.layers.iter().enumerate() {
         ex.steps(&lp.name, Some(i), &lp.steps)?;
         let tensor = output_tensor(plan, i).ok_or_else(|| RuntimeError::node(&lp.name, "output tensor not found"))?;
         let t = plan.graph.tensor(tensor)?;
-        let buf = buffers.get(tensor).ok_or_else(|| RuntimeError::node(&lp.name, format!("no L2 buffer for '{tensor}'")))?;
+        let buf =
+            buffers.get(tensor).ok_or_else(|| RuntimeError::node(&lp.name, format!("no L2 buffer for '{tensor}'")))?;
         let bytes = &ex.mem.l2[buf.addr.offset as usize..(buf.addr.offset + buf.bytes) as usize];
         layers.push((producer_name(plan, tensor), decode(bytes, t.dtype, t.shape.clone())));
     }
@@ -301,7 +355,10 @@ fn decode(bytes: &[u8], dtype: DType, shape: Vec<usize>) -> Activation {
         1 if dtype == DType::I8 => bytes.iter().map(|&b| b as i8 as i64).collect(),
         1 => bytes.iter().map(|&b| b as i64).collect(),
         4 => bytes.chunks_exact(4).map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as i64).collect(),
-        _ => bytes.chunks_exact(8).map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])).collect(),
+        _ => bytes
+            .chunks_exact(8)
+            .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect(),
     };
     Activation { dtype, shape, values: Values::Int(values) }
 }
