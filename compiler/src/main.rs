@@ -34,6 +34,8 @@ struct ReportArgs {
     format: Format,
     #[command(flatten)]
     import: ImportArgs,
+    #[command(flatten)]
+    deploy: DeployArgs,
 }
 
 #[derive(Args, Clone)]
@@ -303,7 +305,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             let args = cli.report;
             let model = args.model.ok_or_else(|| CompileError::Onnx("no model given".into()))?;
             let graph = load_model(&model, &args.import.options())?;
-            let r = report::build(&graph, &args.target)?;
+            let r = report::build_with(&graph, &args.deploy.target(&args.target)?, &args.deploy.options())?;
             match args.format {
                 Format::Json => println!("{}", to_json(&r)?),
                 Format::Text => print!("{}", report::render_text(&r)),

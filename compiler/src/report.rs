@@ -10,10 +10,14 @@ use std::collections::BTreeSet;
 use std::fmt::Write;
 
 use frontnet_ir::counts::node_counts;
+use frontnet_ir::plan::{DeployPlan, Engine, LayerKind, Step, WeightsHome};
 use frontnet_ir::{Graph, Op};
 use serde::Serialize;
 
+use crate::cost::{CostParams, Simulator, kernel_cycles, kernel_shape};
 use crate::error::Result;
+use crate::target::Target;
+use crate::tiler::{PlanOptions, build_plan};
 
 #[derive(Clone, Debug, Serialize)]
 pub struct LayerRow {
@@ -26,6 +30,57 @@ pub struct LayerRow {
     /// Bytes of this node's output buffer as deployed (0 when fused into the next node).
     pub activation_bytes: u64,
     pub requant_bytes: u64,
+    /// Where the layer lives and how it moves, for integer graphs (from the DeployPlan).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub deploy: Option<DeployRow>,
+}
+
+/// L2 bytes a layer needs while it runs, split as the Frontnet paper's memory figure.
+#[derive(Clone, Debug, Serialize)]
+pub struct L2Split {
+    pub code: u64,
+    pub weights: u64,
+    pub weights_next: u64,
+    pub input: u64,
+    pub output: u64,
+    pub total: u64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct DeployRow {
+    pub tiles: u32,
+    /// Output tile `[h, w, c]`.
+    pub tile: [u32; 3],
+    pub cores: u32,
+    pub l1_bytes: u64,
+    pub l2_bytes: L2Split,
+    pub l3_bytes: u64,
+    pub dma_in_bytes: u64,
+    pub dma_out_bytes: u64,
+    pub udma_bytes: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub weights_home: Option<&'static str>,
+    /// The tiler's estimate (cluster cycles at the target's clocks).
+    pub cycles_estimate: u64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Level {
+    pub given: u64,
+    pub used: u64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct DeployTotals {
+    pub policy: String,
+    pub peak_l2_bytes: u64,
+    pub l3_traffic_bytes: u64,
+    pub l1_tiles: u64,
+    pub l1: Level,
+    pub l2: Level,
+    pub l3: Level,
+    pub code_reserve_bytes: u64,
+    pub cycles_estimate: u64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -36,6 +91,8 @@ pub struct Totals {
     pub requant_bytes: u64,
     pub input_bytes: u64,
     pub activation_bytes: u64,
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub deploy: Option<DeployTotals>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -70,11 +127,33 @@ fn unbuffered(graph: &Graph) -> BTreeSet<usize> {
     skip
 }
 
+/// The report with the built-in target of that name and the default plan options.
 pub fn build(graph: &Graph, target: &str) -> Result<Report> {
+    build_with(graph, &Target::builtin(target)?, &PlanOptions::default())
+}
+
+/// The report; integer graphs are planned for `target` and get the deployment columns.
+pub fn build_with(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<Report> {
+    let mut r = graph_report(graph, &target.name)?;
+    if graph.is_integer() {
+        let plan = build_plan(graph, target, opts)?;
+        add_deployment(&mut r, graph, &plan, target)?;
+    }
+    Ok(r)
+}
+
+fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
     let skip = unbuffered(graph);
     let mut layers = Vec::new();
-    let mut totals =
-        Totals { macs: 0, params: 0, memory_bytes: 0, requant_bytes: 0, input_bytes: 0, activation_bytes: 0 };
+    let mut totals = Totals {
+        macs: 0,
+        params: 0,
+        memory_bytes: 0,
+        requant_bytes: 0,
+        input_bytes: 0,
+        activation_bytes: 0,
+        deploy: None,
+    };
     for name in &graph.inputs {
         let t = graph.tensor(name)?;
         totals.input_bytes += t.elements() as u64;
@@ -97,6 +176,7 @@ pub fn build(graph: &Graph, target: &str) -> Result<Report> {
             params: counts.params,
             activation_bytes: if buffered { out.size_bytes() as u64 } else { 0 },
             requant_bytes: counts.requant_bytes,
+            deploy: None,
         };
         totals.macs += row.macs;
         totals.params += row.params;
@@ -109,6 +189,118 @@ pub fn build(graph: &Graph, target: &str) -> Result<Report> {
     }
     totals.memory_bytes += totals.input_bytes + totals.params;
     Ok(Report { model: graph.name.clone(), target: target.to_string(), totals, layers })
+}
+
+/// The graph nodes a planned layer fuses.
+fn fused_nodes(kind: &LayerKind) -> Vec<&str> {
+    match kind {
+        LayerKind::Conv { conv, pool } => std::iter::once(conv.as_str()).chain(pool.as_deref()).collect(),
+        LayerKind::Linear { node, requant } => std::iter::once(node.as_str()).chain(requant.as_deref()).collect(),
+        LayerKind::MaxPool { node }
+        | LayerKind::AvgPool { node }
+        | LayerKind::Add { node }
+        | LayerKind::Requant { node } => {
+            vec![node.as_str()]
+        }
+    }
+}
+
+/// Replaces the node rows of an integer graph by the plan's layers and adds the deployment.
+fn add_deployment(r: &mut Report, graph: &Graph, plan: &DeployPlan, target: &Target) -> Result<()> {
+    let cost = CostParams::from_target(target)?;
+    let mut sim = Simulator::default();
+    sim.run(&cost, &plan.prologue, |_| 0.0);
+    let code = plan.budgets.code_reserve as u64;
+    let buffer_bytes =
+        |tensor: &str| -> u64 { plan.buffers.iter().find(|b| b.name == tensor).map_or(0, |b| b.bytes as u64) };
+    let mut rows = Vec::new();
+    let (mut l1_tiles, mut l3_traffic, mut cycles) = (0u64, 0u64, 0u64);
+    for (i, lp) in plan.layers.iter().enumerate() {
+        let names = fused_nodes(&lp.kind);
+        let mut row = LayerRow {
+            name: lp.name.clone(),
+            op: names
+                .iter()
+                .filter_map(|n| graph.nodes.iter().find(|x| &x.name == n))
+                .map(|n| n.op.name())
+                .collect::<Vec<_>>()
+                .join("+"),
+            input_shape: lp.in_shape.iter().map(|&d| d as usize).collect(),
+            output_shape: lp.out_shape.iter().map(|&d| d as usize).collect(),
+            macs: 0,
+            params: 0,
+            activation_bytes: 0,
+            requant_bytes: 0,
+            deploy: None,
+        };
+        for n in &names {
+            if let Some(node) = graph.nodes.iter().find(|x| &x.name == n) {
+                let c = node_counts(graph, node)?;
+                row.macs += c.macs;
+                row.params += c.params;
+                row.requant_bytes += c.requant_bytes;
+            }
+        }
+        row.activation_bytes = buffer_bytes(&lp.l2.output_tensor);
+        let (mut din, mut dout, mut udma) = (0u64, 0u64, 0u64);
+        for s in &lp.steps {
+            if let Step::Start(t) = s {
+                match (t.engine, t.dst.level) {
+                    (Engine::MicroDma, _) => udma += t.copy.bytes(),
+                    (Engine::ClusterDma, frontnet_ir::plan::Level::L1) => din += t.copy.bytes(),
+                    (Engine::ClusterDma, _) => dout += t.copy.bytes(),
+                }
+            }
+        }
+        let shape = kernel_shape(graph, lp);
+        let timeline = sim.run(&cost, &lp.steps, |call| kernel_cycles(&cost, &shape, call));
+        let next_weights = match lp.weights_home {
+            Some(WeightsHome::L3) if plan.policy == "default" => {
+                plan.layers[i + 1..].iter().find(|l| l.weight_bytes > 0).map_or(0, |l| l.weight_bytes as u64)
+            }
+            _ => 0,
+        };
+        let inputs: u64 = lp.l2.input_tensors.iter().map(|t| buffer_bytes(t)).sum();
+        let l2 = L2Split {
+            code,
+            weights: lp.weight_bytes as u64,
+            weights_next: next_weights,
+            input: inputs,
+            output: row.activation_bytes,
+            total: code + lp.weight_bytes as u64 + next_weights + inputs + row.activation_bytes,
+        };
+        l1_tiles += lp.tiles as u64;
+        l3_traffic += udma;
+        cycles += timeline.cycles.round() as u64;
+        row.deploy = Some(DeployRow {
+            tiles: lp.tiles,
+            tile: [lp.tile.h, lp.tile.w, lp.tile.c],
+            cores: lp.cores,
+            l1_bytes: lp.l1_bytes as u64,
+            l2_bytes: l2,
+            l3_bytes: if lp.weights_home == Some(WeightsHome::L3) { lp.weight_bytes as u64 } else { 0 },
+            dma_in_bytes: din,
+            dma_out_bytes: dout,
+            udma_bytes: udma,
+            weights_home: lp.weights_home.map(|h| if h == WeightsHome::L2 { "L2" } else { "L3" }),
+            cycles_estimate: timeline.cycles.round() as u64,
+        });
+        rows.push(row);
+    }
+    r.layers = rows;
+    let b = plan.budgets;
+    r.totals.deploy = Some(DeployTotals {
+        policy: plan.policy.clone(),
+        peak_l2_bytes: code + plan.used[1] as u64,
+        l3_traffic_bytes: l3_traffic,
+        l1_tiles,
+        l1: Level { given: b.l1 as u64, used: plan.used[0] as u64 },
+        l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
+        l3: Level { given: b.l3 as u64, used: plan.used[2] as u64 },
+        code_reserve_bytes: code,
+        cycles_estimate: cycles,
+    });
+    Ok(())
 }
 
 fn shape(s: &[usize]) -> String {
@@ -183,6 +375,9 @@ pub fn render_text(r: &Report) -> String {
     for row in &rows {
         line(row, &mut out);
     }
+    if r.layers.iter().any(|l| l.deploy.is_some()) {
+        render_deployment(r, &mut out);
+    }
     let t = &r.totals;
     let _ = writeln!(out);
     let _ = writeln!(out, "operations   {:>12} MAC  ({:.1} MMAC)", thousands(t.macs), t.macs as f64 / 1e6);
@@ -199,4 +394,85 @@ pub fn render_text(r: &Report) -> String {
         thousands(t.requant_bytes)
     );
     out
+}
+
+fn render_deployment(r: &Report, out: &mut String) {
+    let headers =
+        ["layer", "tile HxWxC", "tiles", "cores", "L1 B", "L2 W/in/out B", "L3 B", "DMA in/out B", "home", "cycles"];
+    let rows: Vec<Vec<String>> = r
+        .layers
+        .iter()
+        .filter_map(|l| {
+            let d = l.deploy.as_ref()?;
+            Some(vec![
+                l.name.clone(),
+                format!("{}x{}x{}", d.tile[0], d.tile[1], d.tile[2]),
+                d.tiles.to_string(),
+                d.cores.to_string(),
+                thousands(d.l1_bytes),
+                format!(
+                    "{}/{}/{}",
+                    thousands(d.l2_bytes.weights),
+                    thousands(d.l2_bytes.input),
+                    thousands(d.l2_bytes.output)
+                ),
+                thousands(d.l3_bytes),
+                format!("{}/{}", thousands(d.dma_in_bytes), thousands(d.dma_out_bytes)),
+                d.weights_home.unwrap_or("-").to_string(),
+                thousands(d.cycles_estimate),
+            ])
+        })
+        .collect();
+    let mut widths: Vec<usize> = headers.iter().map(|h| h.len()).collect();
+    for row in &rows {
+        for (w, c) in widths.iter_mut().zip(row) {
+            *w = (*w).max(c.chars().count());
+        }
+    }
+    let _ = writeln!(out);
+    let line = |cells: &[String], out: &mut String| {
+        let parts: Vec<String> = cells
+            .iter()
+            .zip(&widths)
+            .enumerate()
+            .map(|(i, (c, w))| if i < 2 { format!("{c:<w$}") } else { format!("{c:>w$}") })
+            .collect();
+        let _ = writeln!(out, "{}", parts.join("  ").trim_end());
+    };
+    line(&headers.map(String::from), out);
+    line(&widths.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>(), out);
+    for row in &rows {
+        line(row, out);
+    }
+    if let Some(d) = &r.totals.deploy {
+        let _ = writeln!(out);
+        let _ = writeln!(
+            out,
+            "policy {}: {} L1 tiles, estimated {} cluster cycles",
+            d.policy,
+            thousands(d.l1_tiles),
+            thousands(d.cycles_estimate)
+        );
+        let _ = writeln!(
+            out,
+            "L1  given {:>9} B  used {:>9} B (largest layer)",
+            thousands(d.l1.given),
+            thousands(d.l1.used)
+        );
+        let _ = writeln!(
+            out,
+            "L2  given {:>9} B  used {:>9} B  (+{} B code reserve; peak {} B)",
+            thousands(d.l2.given),
+            thousands(d.l2.used),
+            thousands(d.code_reserve_bytes),
+            thousands(d.peak_l2_bytes)
+        );
+        let _ = writeln!(
+            out,
+            "L3  given {:>9} B  used {:>9} B  (traffic {} B per frame)",
+            thousands(d.l3.given),
+            thousands(d.l3.used),
+            thousands(d.l3_traffic_bytes)
+        );
+    }
 }

@@ -168,6 +168,9 @@ pub struct TileShape {
 /// The L2 side of a layer.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct LayerL2 {
+    /// Tensors read (two for an add) and written.
+    pub input_tensors: Vec<String>,
+    pub output_tensor: String,
     /// Input activations (two for an add).
     pub inputs: Vec<u32>,
     pub output: u32,

@@ -25,8 +25,11 @@ fn window_span(a: u32, b: u32, k: u32, s: u32, d: u32, p: u32, n: u32) -> (u32, 
     (lo, hi, (lo as i64 - start) as u32, (end - hi as i64).max(0) as u32)
 }
 
-/// Window parameters `(kh, kw, sh, sw, dh, dw, [pt, pl, pb, pr])` of a layer's main op.
-fn window(spec: &LayerSpec) -> Option<([u32; 2], [u32; 2], [u32; 2], [u32; 4])> {
+/// A sliding window: kernel, stride, dilation, pads `[top, left, bottom, right]`.
+type Window = ([u32; 2], [u32; 2], [u32; 2], [u32; 4]);
+
+/// The window of a layer's main op (none for element-wise and linear layers).
+fn window(spec: &LayerSpec) -> Option<Window> {
     let u = |a: [usize; 2]| [a[0] as u32, a[1] as u32];
     match &spec.op {
         LayerOp::Conv { conv, .. } => {

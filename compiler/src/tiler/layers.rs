@@ -41,9 +41,9 @@ pub enum LayerOp {
 }
 
 fn shape3(s: &[usize]) -> [u32; 3] {
-    match s {
-        &[h, w, c] => [h as u32, w as u32, c as u32],
-        &[n] => [1, 1, n as u32],
+    match *s {
+        [h, w, c] => [h as u32, w as u32, c as u32],
+        [n] => [1, 1, n as u32],
         _ => [1, 1, s.iter().product::<usize>() as u32],
     }
 }

@@ -196,7 +196,15 @@ fn kernel_shape_of(spec: &LayerSpec, graph: &Graph, t: TileShape, cores: u32) ->
         weights_home: None,
         weight_bytes: 0,
         param_bytes: 0,
-        l2: LayerL2 { inputs: vec![], output: 0, weights: None, kappa: None, lambda: None },
+        l2: LayerL2 {
+            input_tensors: vec![],
+            output_tensor: String::new(),
+            inputs: vec![],
+            output: 0,
+            weights: None,
+            kappa: None,
+            lambda: None,
+        },
         l1_bytes: 0,
         steps: vec![],
     };
@@ -210,8 +218,11 @@ fn elem_bytes(graph: &Graph, t: &Option<String>) -> Result<u32> {
     })
 }
 
-/// A weighted layer's constants as stored: (tensor, element bytes, offset in its block).
-fn weight_block(graph: &Graph, spec: &LayerSpec, param_bytes: u32) -> Result<(Vec<(String, u32, u32)>, u32)> {
+/// A constant of a weight block: tensor, element bytes, offset in the block.
+type BlockPart = (String, u32, u32);
+
+/// A weighted layer's constants as stored, and the block's size.
+fn weight_block(graph: &Graph, spec: &LayerSpec, param_bytes: u32) -> Result<(Vec<BlockPart>, u32)> {
     let mut parts = Vec::new();
     let mut at = 0u32;
     let mut add = |name: &Option<String>, elem: u32| -> Result<()> {
@@ -354,7 +365,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     let udma = |ids: &mut Ids, i: usize| -> Step {
         let (_, size) = blocks[i].as_ref().map(|b| (0, b.1)).unwrap_or((0, 0));
         Step::Start(Transfer {
-            id: ids.next(),
+            id: ids.fresh(),
             engine: Engine::MicroDma,
             src: Addr { level: Level::L3, offset: block_addr[i].unwrap_or(0) },
             dst: Addr { level: Level::L2, offset: slot_of(i) * max_block },
@@ -434,6 +445,8 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             weight_bytes: blocks[i].as_ref().map_or(0, |b| b.1),
             param_bytes: pb,
             l2: LayerL2 {
+                input_tensors: spec.inputs.clone(),
+                output_tensor: spec.output.clone(),
                 inputs: side.inputs.clone(),
                 output: side.output,
                 weights: side.weights,

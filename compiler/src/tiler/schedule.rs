@@ -160,7 +160,7 @@ fn reversed(c: Copy3d) -> Copy3d {
 pub struct Ids(pub u32);
 
 impl Ids {
-    pub fn next(&mut self) -> u32 {
+    pub fn fresh(&mut self) -> u32 {
         self.0 += 1;
         self.0
     }
@@ -208,7 +208,7 @@ impl Loader<'_> {
                 };
                 for (i, base) in self.side.inputs.iter().enumerate() {
                     let (off, copy) = region_copy(self.spec.in_shape, &tile.input, 1);
-                    let id = ids.next();
+                    let id = ids.fresh();
                     steps.push(cluster(id, l2(base + off), l1(self.layout.inputs[i][s]), copy));
                     started.push(id);
                 }
@@ -232,7 +232,7 @@ impl Loader<'_> {
                 let wpc = weights_per_channel(self.spec);
                 let mut load = |src: Option<u32>, per: u32, dst: Option<&u32>, steps: &mut Vec<Step>| {
                     if let (Some(base), Some(&dst)) = (src, dst) {
-                        let id = ids.next();
+                        let id = ids.fresh();
                         steps.push(cluster(id, l2(base + c0 * per), l1(dst), Copy3d::linear(c * per)));
                         started.push(id);
                     }
@@ -309,7 +309,7 @@ pub fn layer_steps(
             scratch_addr: layout.scratch,
         }));
         let (off, copy) = region_copy(spec.out_shape, &tile.out, spec.out_elem);
-        let id = ids.next();
+        let id = ids.fresh();
         steps.push(cluster(id, l1(layout.outputs[out_slot]), l2(side.output + off), reversed(copy)));
         pending_out[k] = Some(id);
         if !double {
