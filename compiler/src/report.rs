@@ -135,7 +135,8 @@ pub fn build(graph: &Graph, target: &str) -> Result<Report> {
 /// The report; integer graphs are planned for `target` and get the deployment columns.
 pub fn build_with(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<Report> {
     let mut r = graph_report(graph, &target.name)?;
-    if graph.is_integer() {
+    let integer_input = graph.inputs.iter().all(|i| graph.tensors.get(i).is_some_and(|t| !t.dtype.is_float()));
+    if graph.is_integer() || integer_input {
         let plan = build_plan(graph, target, opts)?;
         add_deployment(&mut r, graph, &plan, target)?;
     }

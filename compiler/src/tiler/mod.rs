@@ -7,11 +7,11 @@ pub mod geometry;
 pub mod layers;
 pub mod schedule;
 
-use frontnet_ir::Graph;
 use frontnet_ir::plan::{
     Addr, Budgets, BufferInfo, Copy3d, DeployPlan, Engine, LayerL2, LayerPlan, Level, Preload, Step, TileShape,
     Transfer, WeightsHome,
 };
+use frontnet_ir::{Graph, Op};
 
 use crate::cost::{CostParams, kernel_cycles, kernel_shape, simulate};
 use crate::error::{CompileError, Result};
@@ -242,7 +242,10 @@ fn weight_block(graph: &Graph, spec: &LayerSpec, param_bytes: u32) -> Result<(Ve
 
 /// Builds the deployment plan of an integer graph.
 pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<DeployPlan> {
-    if !graph.is_integer() {
+    let float_input = graph.inputs.iter().any(|i| graph.tensors.get(i).is_none_or(|t| t.dtype.is_float()));
+    if float_input
+        || graph.nodes.iter().any(|n| matches!(n.op, Op::Conv(_) | Op::Linear | Op::BatchNormalization { .. }))
+    {
         return Err(err(&graph.name, "the model is a float network: quantize it first (frontnet-compile quantize)"));
     }
     let b = budgets(target, opts)?;

@@ -1,0 +1,141 @@
+//! DeployPlans of the Frontnet models: executed on the simulated memories they equal the golden
+//! interpreter bit for bit, at DORY's, GreenWaves' and a tight L1 budget, under both policies;
+//! and they are what the issue asks of them (L2 residency, fewer tiles than DORY, determinism).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
+
+use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::report;
+use frontnet_compiler::target::Target;
+use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
+use frontnet_ir::plan::WeightsHome;
+use frontnet_runtime_host::executor::execute;
+use frontnet_tests::*;
+
+fn shipped(v: &str) -> frontnet_ir::Graph {
+    load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default())
+}
+
+#[test]
+fn plans_execute_bit_exactly_at_every_budget_and_policy() {
+    let target = Target::builtin("gap8").unwrap();
+    for v in VARIANTS {
+        let graph = shipped(v);
+        for img in ["sample-87", "himax-test0"] {
+            let path = image(v, img);
+            let golden = run(&graph, &path);
+            let input =
+                frontnet_runtime_host::input::load_input(&path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
+            for policy in [Policy::Default, Policy::Dory] {
+                // DORY's policy runs every kernel on all 8 cores: 20,000 B is too small for their
+                // im2col buffers, as it is for DORY itself (checked below).
+                let budgets: &[u32] =
+                    if policy == Policy::Dory { &[36_700, 52_736] } else { &[36_700, 52_736, 20_000] };
+                for &l1 in budgets {
+                    let opts = PlanOptions { policy, l1_budget: Some(l1), ..Default::default() };
+                    let plan =
+                        build_plan(&graph, &target, &opts).unwrap_or_else(|e| panic!("{v} {policy:?} L1 {l1}: {e}"));
+                    assert!(
+                        plan.used[0] <= l1 && plan.used[1] <= plan.budgets.l2,
+                        "{v} {policy:?} L1 {l1}: {:?}",
+                        plan.used
+                    );
+                    let trace = execute(&plan, &input).unwrap_or_else(|e| panic!("{v} {img} {policy:?} L1 {l1}: {e}"));
+                    assert_eq!(
+                        trace.output.values,
+                        golden.output_int.as_ref().unwrap().values,
+                        "{v} {img} {policy:?} L1 {l1}"
+                    );
+                    // Every layer's output in L2 equals the golden activation of the same node.
+                    for (node, value) in &trace.layers {
+                        let g = golden.layers.iter().find(|l| &l.node == node).unwrap();
+                        assert_eq!(value.values, g.value.values, "{v} {img} {policy:?} L1 {l1}: layer {node}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn frontnet_160x32_keeps_all_weights_in_l2_with_fewer_tiles_than_dory() {
+    let target = Target::builtin("gap8").unwrap();
+    let graph = shipped("160x32");
+    let plan = build_plan(&graph, &target, &PlanOptions::default()).unwrap();
+    assert_eq!(plan.budgets.code_reserve, 80_000);
+    assert!(plan.layers.iter().filter(|l| l.weight_bytes > 0).all(|l| l.weights_home == Some(WeightsHome::L2)));
+    let peak = plan.budgets.code_reserve + plan.used[1];
+    assert!(peak <= 512 * 1024, "peak L2 {peak} B");
+    // The conv+pool fusion keeps the 48x80x32 conv output out of L2.
+    let activations = plan.buffers.iter().filter(|b| !b.name.ends_with(".weights"));
+    assert!(activations.clone().all(|b| b.bytes < 122_880), "{:?}", activations.collect::<Vec<_>>());
+    // DORY's own tiling of this network at 36,700 B of L1 has 76 tiles (nanocockpit manifest).
+    let manifest: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(reference("nanocockpit-frontnet-160x32-bgaug/manifest.json")).unwrap(),
+    )
+    .unwrap();
+    let dory_tiles = manifest["dory_deployment_facts"]["dory_l1_tiles_total"].as_u64().unwrap();
+    let at_dory_budget =
+        build_plan(&graph, &target, &PlanOptions { l1_budget: Some(36_700), ..Default::default() }).unwrap();
+    let ours: u64 = at_dory_budget.layers.iter().map(|l| l.tiles as u64).sum();
+    assert!(ours < dory_tiles, "{ours} tiles, DORY {dory_tiles}");
+}
+
+#[test]
+fn dory_policy_streams_weights_from_l3_without_fusion() {
+    let target = Target::builtin("gap8").unwrap();
+    let plan =
+        build_plan(&shipped("160x32"), &target, &PlanOptions { policy: Policy::Dory, ..Default::default() }).unwrap();
+    assert_eq!((plan.budgets.l1, plan.budgets.l2, plan.budgets.code_reserve), (36_700, 380_000, 132_000));
+    assert_eq!(plan.layers.len(), 9, "no conv+pool fusion");
+    assert!(plan.layers.iter().all(|l| l.buffering == 1));
+    assert!(plan.layers.iter().filter(|l| l.weight_bytes > 0).all(|l| l.weights_home == Some(WeightsHome::L3)));
+    // DORY's weight block sizes: 307,248 B in all (weights + 32-bit κ, λ; FC bias).
+    let total: u32 = plan.layers.iter().map(|l| l.weight_bytes).sum();
+    assert_eq!(total, 307_232, "weights + κ + λ as 32-bit values");
+}
+
+#[test]
+fn dory_policy_cannot_fit_20000_bytes_of_l1_and_says_why() {
+    let target = Target::builtin("gap8").unwrap();
+    let opts = PlanOptions { policy: Policy::Dory, l1_budget: Some(20_000), ..Default::default() };
+    let e = build_plan(&shipped("160x32"), &target, &opts).unwrap_err().to_string();
+    assert!(e.contains("im2col buffers") && e.contains("smallest L1 budget that fits"), "{e}");
+}
+
+#[test]
+fn too_small_a_budget_names_the_binding_buffer_and_the_smallest_budget() {
+    let target = Target::builtin("gap8").unwrap();
+    let graph = shipped("160x32");
+    let e = build_plan(&graph, &target, &PlanOptions { l1_budget: Some(6_000), ..Default::default() })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("does not fit the L1 budget of 6000 B") && e.contains("smallest L1 budget that fits is"), "{e}");
+    let smallest: u32 = e.rsplit("fits is ").next().unwrap().trim_end_matches(" B").parse().unwrap();
+    let layer = e.split('\'').nth(1).unwrap().to_string();
+    // That budget is enough for the named layer (another layer may then bind).
+    let r = build_plan(&graph, &target, &PlanOptions { l1_budget: Some(smallest), ..Default::default() });
+    if let Err(e2) = r {
+        assert!(!e2.to_string().contains(&format!("'{layer}'")), "{e2}");
+    }
+    let e = build_plan(&graph, &target, &PlanOptions { l2_budget: Some(100_000), ..Default::default() })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("L2 budget is 100000 B"), "{e}");
+}
+
+#[test]
+fn same_input_gives_byte_identical_plans_and_reports() {
+    let target = Target::builtin("gap8").unwrap();
+    for v in VARIANTS {
+        let graph = shipped(v);
+        for policy in [Policy::Default, Policy::Dory] {
+            let opts = PlanOptions { policy, ..Default::default() };
+            let a = serde_json::to_string(&build_plan(&graph, &target, &opts).unwrap()).unwrap();
+            let b = serde_json::to_string(&build_plan(&graph, &target, &opts).unwrap()).unwrap();
+            assert_eq!(a, b, "{v} {policy:?}");
+            let ra = report::render_text(&report::build_with(&graph, &target, &opts).unwrap());
+            let rb = report::render_text(&report::build_with(&graph, &target, &opts).unwrap());
+            assert_eq!(ra, rb);
+        }
+    }
+}
