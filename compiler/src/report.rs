@@ -354,28 +354,10 @@ pub fn render_text(r: &Report) -> String {
             ]
         })
         .collect();
-    let mut widths: Vec<usize> = headers.iter().map(|h| h.len()).collect();
-    for row in &rows {
-        for (w, cell) in widths.iter_mut().zip(row) {
-            *w = (*w).max(cell.chars().count());
-        }
-    }
     let mut out = String::new();
     let _ = writeln!(out, "model {}  target {}", r.model, r.target);
-    let line = |cells: &[String], out: &mut String| {
-        let parts: Vec<String> = cells
-            .iter()
-            .zip(&widths)
-            .enumerate()
-            .map(|(i, (c, w))| if i < 4 { format!("{c:<w$}") } else { format!("{c:>w$}") })
-            .collect();
-        let _ = writeln!(out, "{}", parts.join("  ").trim_end());
-    };
-    line(&headers.map(String::from), &mut out);
-    line(&widths.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>(), &mut out);
-    for row in &rows {
-        line(row, &mut out);
-    }
+    let rows: Vec<Vec<String>> = rows.into_iter().map(Vec::from).collect();
+    table(&headers, &rows, 4, &mut out);
     if r.layers.iter().any(|l| l.deploy.is_some()) {
         render_deployment(r, &mut out);
     }
@@ -424,27 +406,8 @@ fn render_deployment(r: &Report, out: &mut String) {
             ])
         })
         .collect();
-    let mut widths: Vec<usize> = headers.iter().map(|h| h.len()).collect();
-    for row in &rows {
-        for (w, c) in widths.iter_mut().zip(row) {
-            *w = (*w).max(c.chars().count());
-        }
-    }
     let _ = writeln!(out);
-    let line = |cells: &[String], out: &mut String| {
-        let parts: Vec<String> = cells
-            .iter()
-            .zip(&widths)
-            .enumerate()
-            .map(|(i, (c, w))| if i < 2 { format!("{c:<w$}") } else { format!("{c:>w$}") })
-            .collect();
-        let _ = writeln!(out, "{}", parts.join("  ").trim_end());
-    };
-    line(&headers.map(String::from), out);
-    line(&widths.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>(), out);
-    for row in &rows {
-        line(row, out);
-    }
+    table(&headers, &rows, 2, out);
     if let Some(d) = &r.totals.deploy {
         let _ = writeln!(out);
         let _ = writeln!(
@@ -475,5 +438,29 @@ fn render_deployment(r: &Report, out: &mut String) {
             thousands(d.l3.used),
             thousands(d.l3_traffic_bytes)
         );
+    }
+}
+
+/// A text table: the first `left` columns left-aligned, the rest right-aligned.
+fn table(headers: &[&str], rows: &[Vec<String>], left: usize, out: &mut String) {
+    let mut widths: Vec<usize> = headers.iter().map(|h| h.len()).collect();
+    for row in rows {
+        for (w, cell) in widths.iter_mut().zip(row) {
+            *w = (*w).max(cell.chars().count());
+        }
+    }
+    let line = |cells: &[String], out: &mut String| {
+        let parts: Vec<String> = cells
+            .iter()
+            .zip(&widths)
+            .enumerate()
+            .map(|(i, (c, w))| if i < left { format!("{c:<w$}") } else { format!("{c:>w$}") })
+            .collect();
+        let _ = writeln!(out, "{}", parts.join("  ").trim_end());
+    };
+    line(&headers.iter().map(|h| h.to_string()).collect::<Vec<_>>(), out);
+    line(&widths.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>(), out);
+    for row in rows {
+        line(row, out);
     }
 }

@@ -71,19 +71,24 @@ pub fn dump(
     input_value: Option<&frontnet_runtime_host::Activation>,
     dir: &Path,
 ) -> Result<Vec<String>> {
+    let mut files = Vec::new();
+    if let Some(v) = input_value {
+        files.push(("input.txt".to_string(), dory_txt("input", v)));
+    }
+    for (i, (name, v)) in numbered_layers(graph, trace).iter().enumerate() {
+        files.push((format!("out_layer{i}.txt"), dory_txt(name, v)));
+    }
+    write_files(dir, files)
+}
+
+/// Writes `(file name, text)` pairs into `dir` (created if needed); the names written.
+fn write_files(dir: &Path, files: Vec<(String, String)>) -> Result<Vec<String>> {
     std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
     let mut written = Vec::new();
-    let mut write = |file: String, text: String| -> Result<()> {
+    for (file, text) in files {
         let path = dir.join(&file);
         std::fs::write(&path, text).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
         written.push(file);
-        Ok(())
-    };
-    if let Some(v) = input_value {
-        write("input.txt".into(), dory_txt("input", v))?;
-    }
-    for (i, (name, v)) in numbered_layers(graph, trace).iter().enumerate() {
-        write(format!("out_layer{i}.txt"), dory_txt(name, v))?;
     }
     Ok(written)
 }
@@ -191,19 +196,11 @@ pub fn dump_planned(
 ) -> Result<Vec<String>> {
     let golden = run(graph, std::slice::from_ref(input))?;
     let order: Vec<String> = numbered_layers(graph, &golden).into_iter().map(|(n, _)| n).collect();
-    std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
-    let mut written = Vec::new();
-    let mut write = |file: String, text: String| -> Result<()> {
-        let path = dir.join(&file);
-        std::fs::write(&path, text).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
-        written.push(file);
-        Ok(())
-    };
-    write("input.txt".into(), dory_txt("input", input))?;
+    let mut files = vec![("input.txt".to_string(), dory_txt("input", input))];
     for (name, v) in &p.trace.layers {
         if let Some(i) = order.iter().position(|n| n == name) {
-            write(format!("out_layer{i}.txt"), dory_txt(name, v))?;
+            files.push((format!("out_layer{i}.txt"), dory_txt(name, v)));
         }
     }
-    Ok(written)
+    write_files(dir, files)
 }

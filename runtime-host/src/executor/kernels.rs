@@ -81,6 +81,19 @@ impl PaddedTile<'_> {
     }
 }
 
+/// The call's (first) input tile with its padding.
+fn input_tile<'a>(l1: &'a [u8], call: &KernelCall) -> KResult<PaddedTile<'a>> {
+    let inp = &call.input;
+    Ok(PaddedTile {
+        data: read_u8(l1, call.in_addr[0], inp.bytes())?,
+        h: inp.h,
+        w: inp.w,
+        c: inp.c,
+        pads: call.pads,
+        signed: false,
+    })
+}
+
 fn conv_tile(
     l1: &[u8],
     call: &KernelCall,
@@ -90,15 +103,7 @@ fn conv_tile(
     cout: u32,
     param_bytes: u32,
 ) -> KResult<(Vec<i64>, [u32; 2])> {
-    let inp = &call.input;
-    let x = PaddedTile {
-        data: read_u8(l1, call.in_addr[0], inp.bytes())?,
-        h: inp.h,
-        w: inp.w,
-        c: inp.c,
-        pads: call.pads,
-        signed: false,
-    };
+    let x = input_tile(l1, call)?;
     let [kh, kw] = [a.kernel[0] as u32, a.kernel[1] as u32];
     let [sh, sw] = [a.stride[0] as i64, a.stride[1] as i64];
     let [dh, dw] = [a.dilation[0] as i64, a.dilation[1] as i64];
@@ -192,15 +197,7 @@ pub fn run_kernel(
             }
         }
         LayerKind::MaxPool { node: n } | LayerKind::AvgPool { node: n } => {
-            let inp = &call.input;
-            let x = PaddedTile {
-                data: read_u8(l1, call.in_addr[0], inp.bytes())?,
-                h: inp.h,
-                w: inp.w,
-                c: inp.c,
-                pads: call.pads,
-                signed: false,
-            };
+            let x = input_tile(l1, call)?;
             match node(graph, n)? {
                 Op::MaxPool(p) => pool_values(&x, p, out.h, out.w, |win, _| win.iter().copied().max().unwrap_or(0)),
                 Op::QAvgPool { pool, count_include_pad, mul, add, requant } => {
