@@ -390,3 +390,71 @@ fn quantize_writes_nemos_network_and_prints_the_error_table() {
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(j["output_int"], serde_json::json!([-2053, -8998, 636, -9701]));
 }
+
+#[test]
+fn run_with_plan_matches_the_golden_run_and_dumps_in_dory_numbering() {
+    let model = root().join("examples/frontnet-160x32/model.json");
+    let img = root().join("examples/frontnet-160x32/sample-87.pgm");
+    let (m, i) = (model.to_str().unwrap(), img.to_str().unwrap());
+    let golden = bin().args(["run", m, "--input", i, "--format", "json"]).output().unwrap();
+    assert!(golden.status.success(), "{}", stderr(&golden));
+    let g: serde_json::Value = serde_json::from_slice(&golden.stdout).unwrap();
+    for extra in [
+        &[][..],
+        &["--policy", "dory"][..],
+        &["--l1-budget", "20000"][..],
+        &["--l1-budget", "36700", "--code-reserve", "90000"][..],
+    ] {
+        let dir = scratch(&format!("plan-dump-{}", extra.len()));
+        let o = bin()
+            .args(["run", m, "--input", i, "--format", "json", "--plan", "--dump-dir"])
+            .arg(&dir)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("no hazard"), "{}", stderr(&o));
+        let p: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(p["output_int"], g["output_int"], "{extra:?}");
+        assert_eq!(p["output"], g["output"], "{extra:?}");
+        // Every layer the plan materialises has the golden byte sum of the same layer.
+        for l in p["layers"].as_array().unwrap() {
+            let gl = g["layers"].as_array().unwrap().iter().find(|x| x["name"] == l["name"]).unwrap();
+            assert_eq!(l["byte_sum"], gl["byte_sum"], "{extra:?} {}", l["name"]);
+        }
+        // Files carry DORY's numbering: the pool's output is out_layer1 with or without fusion.
+        let golden_pool = std::fs::read_to_string(dir.join("out_layer1.txt")).unwrap();
+        assert!(golden_pool.starts_with("# maxpool (shape [24, 40, 32]),"), "{extra:?}");
+    }
+}
+
+#[test]
+fn report_json_has_the_deployment_keys_and_untileable_budgets_fail() {
+    let model = root().join("examples/frontnet-160x16/model.json");
+    let o = bin().args([model.to_str().unwrap(), "--format", "json", "--l1-budget", "36700"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for key in ["peak_l2_bytes", "l3_traffic_bytes", "l1_tiles", "l1", "l2", "l3", "policy"] {
+        assert!(r["totals"].get(key).is_some(), "totals lack '{key}'");
+    }
+    assert_eq!(r["totals"]["l1"]["given"], 36_700);
+    for layer in r["layers"].as_array().unwrap() {
+        for key in ["tiles", "l1_bytes", "l2_bytes", "l3_bytes", "dma_in_bytes", "dma_out_bytes", "weights_home"] {
+            assert!(layer.get(key).is_some(), "layer {} lacks '{key}'", layer["name"]);
+        }
+        for key in ["code", "weights", "weights_next", "input", "output"] {
+            assert!(layer["l2_bytes"].get(key).is_some());
+        }
+    }
+    expect_failure(
+        &[model.to_str().unwrap(), "--l1-budget", "3000"],
+        &["does not fit the L1 budget of 3000 B", "smallest L1 budget that fits"],
+    );
+    expect_failure(&[model.to_str().unwrap(), "--l2-budget", "20000"], &["L2 budget is 20000 B"]);
+    let f = scratch("target").join("bad-target.json");
+    std::fs::write(&f, b"{\"name\": \"x\", \"parameters\": {}}").unwrap();
+    expect_failure(
+        &[model.to_str().unwrap(), "--target-file", f.to_str().unwrap()],
+        &["bad-target.json", "lacks parameter"],
+    );
+}
