@@ -131,7 +131,14 @@ fn graph_of(layer: &Layer, [h, w, c]: [usize; 3], seed: u64) -> Option<Graph> {
     Some(g)
 }
 
-fn check(layer: Layer, shape: [usize; 3], l1: u32, policy: Policy, seed: u64) -> Result<(), TestCaseError> {
+fn check(
+    layer: Layer,
+    shape: [usize; 3],
+    l1: u32,
+    l2: Option<u32>,
+    policy: Policy,
+    seed: u64,
+) -> Result<(), TestCaseError> {
     let graph = graph_of(&layer, shape, seed);
     // Geometry that does not fit the input is rejected (proptest fails if that happens too often).
     prop_assume!(graph.is_some());
@@ -143,20 +150,24 @@ fn check(layer: Layer, shape: [usize; 3], l1: u32, policy: Policy, seed: u64) ->
         values: Values::Int(Lcg(seed ^ 7).vec(shape.iter().product(), 0, 255)),
     };
     let golden = run(&graph, std::slice::from_ref(&x)).unwrap();
-    let opts = PlanOptions { policy, l1_budget: Some(l1), ..Default::default() };
+    let opts = PlanOptions { policy, l1_budget: Some(l1), l2_budget: l2, ..Default::default() };
     let plan = match build_plan(&graph, &target, &opts) {
         Ok(p) => p,
         Err(e) => {
             let msg = e.to_string();
+            if l2.is_some() && msg.contains("the L2 budget is") {
+                return Ok(()); // a deliberately tiny L2: refused with the bytes it needs
+            }
             prop_assert!(msg.contains("smallest L1 budget that fits is"), "{layer:?} {shape:?} L1 {l1}: {msg}");
             let smallest: u32 = msg.rsplit("fits is ").next().unwrap().trim_end_matches(" B").parse().unwrap();
             prop_assert!(smallest > l1);
             // The budget the error names really is enough.
-            return check(layer, shape, smallest.max(l1 + 1), policy, seed);
+            return check(layer, shape, smallest.max(l1 + 1), l2, policy, seed);
         }
     };
     prop_assert!(plan.used[0] <= plan.budgets.l1, "L1 {:?} over {:?}", plan.used, plan.budgets);
     prop_assert!(plan.used[1] <= plan.budgets.l2);
+    prop_assert!(l2.is_none_or(|l2| plan.budgets.l2 == l2));
     for lp in &plan.layers {
         prop_assert!(lp.l1_bytes <= l1);
     }
@@ -181,26 +192,27 @@ proptest! {
     #[test]
     fn random_convolutions(h in 1usize..14, w in 1usize..14, c in 1usize..12, cout in 1usize..20, k in 1usize..4,
                            stride in 1usize..3, pad in 0usize..2, depthwise in any::<bool>(), pool in any::<bool>(),
-                           l1 in 600u32..20_000, policy in policy(), seed in any::<u64>()) {
-        check(Layer::Conv { cout, k, stride, pad: pad.min(k - 1), depthwise, pool }, [h, w, c], l1, policy, seed)?;
+                           l1 in 600u32..20_000, l2 in proptest::option::of(200u32..3_000), policy in policy(), seed in any::<u64>()) {
+        // A small L2 budget spills activations to L3.
+        check(Layer::Conv { cout, k, stride, pad: pad.min(k - 1), depthwise, pool }, [h, w, c], l1, l2, policy, seed)?;
     }
 
     #[test]
     fn random_pools_and_adds(h in 1usize..16, w in 1usize..16, c in 1usize..20, k in 1usize..4, stride in 1usize..3,
                              pad in 0usize..2, kind in 0u8..3, include_pad in any::<bool>(),
-                             l1 in 100u32..8_000, policy in policy(), seed in any::<u64>()) {
+                             l1 in 100u32..8_000, l2 in proptest::option::of(100u32..2_000), policy in policy(), seed in any::<u64>()) {
         let pad = pad.min(k - 1);
         let layer = match kind {
             0 => Layer::MaxPool { k, stride, pad },
             1 => Layer::AvgPool { k, stride, pad, include_pad },
             _ => Layer::Add,
         };
-        check(layer, [h, w, c], l1, policy, seed)?;
+        check(layer, [h, w, c], l1, l2, policy, seed)?;
     }
 
     #[test]
     fn random_linear_layers(h in 1usize..6, w in 1usize..6, c in 1usize..16, outs in 1usize..24, requant in any::<bool>(),
                             l1 in 200u32..6_000, policy in policy(), seed in any::<u64>()) {
-        check(Layer::Linear { outs, requant }, [h, w, c], l1, policy, seed)?;
+        check(Layer::Linear { outs, requant }, [h, w, c], l1, None, policy, seed)?;
     }
 }

@@ -139,3 +139,28 @@ fn same_input_gives_byte_identical_plans_and_reports() {
         }
     }
 }
+
+#[test]
+fn activations_spill_to_l3_when_l2_is_short_and_stay_bit_exact() {
+    let target = Target::builtin("gap8").unwrap();
+    let graph = shipped("160x32");
+    let path = image("160x32", "sample-87");
+    let golden = run(&graph, &path);
+    let input = frontnet_runtime_host::input::load_input(&path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
+    for l2 in [185_000, 175_000] {
+        let plan = build_plan(&graph, &target, &PlanOptions { l2_budget: Some(l2), ..Default::default() }).unwrap();
+        assert!(plan.used[1] <= l2);
+        let spilled: Vec<_> = plan
+            .buffers
+            .iter()
+            .filter(|b| b.addr.level == frontnet_ir::plan::Level::L3 && !b.name.ends_with(".weights"))
+            .collect();
+        assert!(!spilled.is_empty(), "L2 {l2}: nothing spilled");
+        let trace = execute(&plan, &input).unwrap();
+        assert_eq!(trace.output.values, golden.output_int.as_ref().unwrap().values, "L2 {l2}");
+        for (node, value) in &trace.layers {
+            let g = golden.layers.iter().find(|l| &l.node == node).unwrap();
+            assert_eq!(value.values, g.value.values, "L2 {l2}: layer {node}");
+        }
+    }
+}

@@ -241,6 +241,15 @@ fn weight_block(graph: &Graph, spec: &LayerSpec, param_bytes: u32) -> Result<(Ve
 }
 
 /// Builds the deployment plan of an integer graph.
+/// L2 bytes a layer needs to stage tiles of spilled (L3) activations: two input slots per
+/// spilled input, two output slots if its output is spilled.
+fn staging_bytes(spec: &LayerSpec, layout: &L1Layout, spilled: &std::collections::BTreeSet<String>) -> u32 {
+    let ins = spec.inputs.iter().filter(|t| spilled.contains(*t)).count() as u32;
+    let out = u32::from(spilled.contains(&spec.output));
+    layout.slots * (ins * layout.in_bytes.div_ceil(4) * 4 + out * layout.out_bytes.div_ceil(4) * 4)
+}
+
+/// Builds the deployment plan of an integer graph.
 pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<DeployPlan> {
     let float_input = graph.inputs.iter().any(|i| graph.tensors.get(i).is_none_or(|t| t.dtype.is_float()));
     if float_input
@@ -262,6 +271,21 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         let pb =
             elem_bytes(graph, &s.kappa)?.max(elem_bytes(graph, &s.lambda)?).max(elem_bytes(graph, &s.bias)?).max(4);
         param_bytes.push(pb);
+    }
+
+    // Tiles first: their cost does not depend on where the buffers are.
+    let mut chosen = Vec::new();
+    for (i, spec) in specs.iter().enumerate() {
+        let has = |t: &Option<String>| t.as_ref().map(|_| 0u32);
+        let probe = L2Side {
+            inputs: vec![0; spec.inputs.len()],
+            output: 0,
+            weights: has(&spec.weights),
+            kappa: has(&spec.kappa),
+            lambda: has(&spec.lambda).or(has(&spec.bias)),
+            ..Default::default()
+        };
+        chosen.push(choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], target, &cost, graph)?);
     }
 
     // Activations: the network input and every layer's output, placed by lifetime.
@@ -293,8 +317,6 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     if let Some(r) = requests.iter_mut().find(|r| r.name == final_output) {
         r.last = n;
     }
-    let (act_offsets, arena_bytes) = arena::place(&requests);
-    let act_addr = |name: &str| -> u32 { requests.iter().position(|r| r.name == name).map_or(0, |i| act_offsets[i]) };
 
     // Weights: resident in L2 if everything fits, else streamed from L3.
     let mut blocks = Vec::new();
@@ -303,29 +325,53 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     }
     let resident_bytes: u32 = blocks.iter().flatten().map(|(_, size)| size).sum();
     let max_block: u32 = blocks.iter().flatten().map(|(_, size)| *size).max().unwrap_or(0);
+    let (_, full_arena) = arena::place(&requests);
     let home = match opts.policy {
-        Policy::Default if resident_bytes + arena_bytes <= b.l2 => WeightsHome::L2,
+        Policy::Default if resident_bytes + full_arena <= b.l2 => WeightsHome::L2,
         _ => WeightsHome::L3,
     };
+    // Streamed weights: two L2 slots (the next layer's block arrives during this layer) when
+    // they fit next to the smallest activation footprint, else one (copied before each layer).
+    let min_arena = requests.iter().map(|r| r.bytes).max().unwrap_or(0).min(full_arena);
     let staging_slots = match (home, opts.policy) {
         (WeightsHome::L2, _) => 0,
-        (WeightsHome::L3, Policy::Default) => 2,
-        (WeightsHome::L3, Policy::Dory) => 1,
+        (WeightsHome::L3, Policy::Default) if 2 * max_block + min_arena <= b.l2 => 2,
+        (WeightsHome::L3, _) => 1,
     };
     let weights_l2 = if home == WeightsHome::L2 { resident_bytes } else { staging_slots * max_block };
-    let l2_used = weights_l2 + arena_bytes;
-    if l2_used > b.l2 {
-        return Err(err(
-            &graph.name,
-            format!(
-                "needs {l2_used} B of L2 ({weights_l2} B of weights{}, {arena_bytes} B of activations) but the L2 budget is {} B \
-                 (spilling activations to L3 is not implemented)",
-                if home == WeightsHome::L3 { " staging" } else { "" },
-                b.l2
-            ),
-        ));
+
+    // Activations that do not fit L2 spill to L3, largest first; layers that touch them stage
+    // their tiles through L2.
+    let mut spilled: std::collections::BTreeSet<String> = std::collections::BTreeSet::new();
+    let (mut l2_requests, mut act_offsets, mut arena_bytes, mut staging);
+    loop {
+        l2_requests = requests.iter().filter(|r| !spilled.contains(&r.name)).cloned().collect::<Vec<_>>();
+        (act_offsets, arena_bytes) = arena::place(&l2_requests);
+        staging = specs.iter().zip(&chosen).map(|(s, c)| staging_bytes(s, &c.layout, &spilled)).max().unwrap_or(0);
+        if weights_l2 + staging + arena_bytes <= b.l2 {
+            break;
+        }
+        let Some(next) =
+            l2_requests.iter().max_by(|a, b| a.bytes.cmp(&b.bytes).then_with(|| b.name.cmp(&a.name))).cloned()
+        else {
+            return Err(err(
+                &graph.name,
+                format!(
+                    "needs {} B of L2 for weights{} and {staging} B of staging even with every activation in L3, but the L2 budget is {} B",
+                    weights_l2,
+                    if home == WeightsHome::L3 { " staging" } else { "" },
+                    b.l2
+                ),
+            ));
+        };
+        spilled.insert(next.name.clone());
     }
-    let arena_base = weights_l2;
+    let l2_used = weights_l2 + staging + arena_bytes;
+    let staging_base = weights_l2;
+    let arena_base = weights_l2 + staging;
+    let act_addr =
+        |name: &str| -> u32 { l2_requests.iter().position(|r| r.name == name).map_or(0, |i| act_offsets[i]) };
+
     let mut preloads = Vec::new();
     let mut buffers = Vec::new();
     let mut block_addr: Vec<Option<u32>> = vec![None; specs.len()];
@@ -348,18 +394,30 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         block_addr[i] = Some(at);
         at += size;
     }
-    let l3_used = if home == WeightsHome::L3 { at } else { 0 };
-    if l3_used > b.l3 {
-        return Err(err(&graph.name, format!("weights need {l3_used} B of L3, which has {} B", b.l3)));
+    let weights_l3 = if home == WeightsHome::L3 { at } else { 0 };
+    // Spilled activations after the weights in L3 (each its own bytes: L3 is plentiful).
+    let mut l3_at = weights_l3;
+    let mut l3_addr: std::collections::BTreeMap<String, u32> = std::collections::BTreeMap::new();
+    for r in requests.iter().filter(|r| spilled.contains(&r.name)) {
+        l3_addr.insert(r.name.clone(), l3_at);
+        buffers.push(BufferInfo {
+            name: r.name.clone(),
+            addr: Addr { level: Level::L3, offset: l3_at },
+            bytes: r.bytes,
+        });
+        l3_at += r.bytes.div_ceil(4) * 4;
     }
-    for (r, off) in requests.iter().zip(&act_offsets) {
+    let l3_used = l3_at;
+    if l3_used > b.l3 {
+        return Err(err(&graph.name, format!("needs {l3_used} B of L3, which has {} B", b.l3)));
+    }
+    for (r, off) in l2_requests.iter().zip(&act_offsets) {
         buffers.push(BufferInfo {
             name: r.name.clone(),
             addr: Addr { level: Level::L2, offset: arena_base + off },
             bytes: r.bytes,
         });
     }
-
     let mut ids = Ids::default();
     let mut prologue = Vec::new();
     let weighted: Vec<usize> = (0..specs.len()).filter(|&i| blocks[i].is_some()).collect();
@@ -377,7 +435,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     };
     let mut inflight_weights: Option<u32> = None;
     if home == WeightsHome::L3
-        && opts.policy == Policy::Default
+        && staging_slots == 2
         && let Some(&first) = weighted.first()
     {
         let s = udma(&mut ids, first);
@@ -401,24 +459,45 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             let n = name.as_ref()?;
             parts.iter().find(|p| &p.0 == n).map(|p| wbase.unwrap_or(0) + p.2)
         };
+        let chosen = &chosen[i];
+        // Staging slots in L2 for tiles of spilled activations.
+        let mut stage_at = staging_base;
+        let mut stage = |bytes: u32| -> Vec<u32> {
+            (0..chosen.layout.slots)
+                .map(|_| {
+                    let a = stage_at;
+                    stage_at += bytes.div_ceil(4) * 4;
+                    a
+                })
+                .collect()
+        };
+        let in_stage: Vec<Vec<u32>> = spec
+            .inputs
+            .iter()
+            .map(|t| if spilled.contains(t) { stage(chosen.layout.in_bytes) } else { vec![] })
+            .collect();
+        let out_stage = if spilled.contains(&spec.output) { stage(chosen.layout.out_bytes) } else { vec![] };
         let side = L2Side {
             inputs: spec.inputs.iter().map(|t| arena_base + act_addr(t)).collect(),
             output: arena_base + act_addr(&spec.output),
             weights: part(&spec.weights),
             kappa: part(&spec.kappa),
             lambda: part(&spec.lambda).or(part(&spec.bias)),
+            inputs_l3: spec.inputs.iter().map(|t| l3_addr.get(t).copied()).collect(),
+            output_l3: l3_addr.get(&spec.output).copied(),
+            in_stage,
+            out_stage,
         };
-        let chosen = choose_tile(spec, i as u32, &side, &b, double, pb, target, &cost, graph)?;
         let mut steps = Vec::new();
         if home == WeightsHome::L3 && blocks[i].is_some() {
-            match opts.policy {
-                Policy::Dory => {
+            match (opts.policy, staging_slots) {
+                (Policy::Dory, _) | (_, 1) => {
                     let s = udma(&mut ids, i);
                     let id = if let Step::Start(t) = &s { t.id } else { 0 };
                     steps.push(s);
                     steps.push(Step::Wait(id));
                 }
-                Policy::Default => {
+                _ => {
                     if let Some(id) = inflight_weights.take() {
                         steps.push(Step::Wait(id));
                     }
@@ -467,8 +546,14 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         policy: opts.policy.name().into(),
         budgets: b,
         graph: graph.clone(),
-        input: Addr { level: Level::L2, offset: arena_base + act_addr(&input_name) },
-        output: Addr { level: Level::L2, offset: arena_base + act_addr(&last.output) },
+        input: match l3_addr.get(&input_name) {
+            Some(&a) => Addr { level: Level::L3, offset: a },
+            None => Addr { level: Level::L2, offset: arena_base + act_addr(&input_name) },
+        },
+        output: match l3_addr.get(&last.output) {
+            Some(&a) => Addr { level: Level::L3, offset: a },
+            None => Addr { level: Level::L2, offset: arena_base + act_addr(&last.output) },
+        },
         output_bytes: graph.tensor(&last.output)?.size_bytes() as u32,
         used: [l1_used, l2_used, l3_used],
         preloads,

@@ -16,6 +16,12 @@ pub struct L2Side {
     pub kappa: Option<u32>,
     /// λ of a conv, or the bias of a linear layer.
     pub lambda: Option<u32>,
+    /// L3 addresses of inputs / the output spilled to L3 (their tiles pass through L2 staging).
+    pub inputs_l3: Vec<Option<u32>>,
+    pub output_l3: Option<u32>,
+    /// L2 staging slots per spilled input, and for a spilled output.
+    pub in_stage: Vec<Vec<u32>>,
+    pub out_stage: Vec<u32>,
 }
 
 /// How a layer's L1 is laid out for tile size `t` (offsets from 0, 4-byte aligned).
@@ -174,6 +180,10 @@ fn l2(offset: u32) -> Addr {
     Addr { level: Level::L2, offset }
 }
 
+fn l3(offset: u32) -> Addr {
+    Addr { level: Level::L3, offset }
+}
+
 fn l1(offset: u32) -> Addr {
     Addr { level: Level::L1, offset }
 }
@@ -209,7 +219,28 @@ impl Loader<'_> {
                 for (i, base) in self.side.inputs.iter().enumerate() {
                     let (off, copy) = region_copy(self.spec.in_shape, &tile.input, 1);
                     let id = ids.fresh();
-                    steps.push(cluster(id, l2(base + off), l1(self.layout.inputs[i][s]), copy));
+                    match self.side.inputs_l3.get(i).copied().flatten() {
+                        // Spilled: L3 → L2 staging (blocking µDMA), then staging → L1.
+                        Some(base3) => {
+                            let stage = self.side.in_stage[i][s];
+                            let up = ids.fresh();
+                            steps.push(Step::Start(Transfer {
+                                id: up,
+                                engine: Engine::MicroDma,
+                                src: l3(base3 + off),
+                                dst: l2(stage),
+                                copy,
+                            }));
+                            steps.push(Step::Wait(up));
+                            steps.push(cluster(
+                                id,
+                                l2(stage),
+                                l1(self.layout.inputs[i][s]),
+                                Copy3d::linear(copy.bytes() as u32),
+                            ));
+                        }
+                        None => steps.push(cluster(id, l2(base + off), l1(self.layout.inputs[i][s]), copy)),
+                    }
                     started.push(id);
                 }
                 self.in_slot_key[s] = Some(tile.input);
@@ -310,12 +341,32 @@ pub fn layer_steps(
         }));
         let (off, copy) = region_copy(spec.out_shape, &tile.out, spec.out_elem);
         let id = ids.fresh();
-        steps.push(cluster(id, l1(layout.outputs[out_slot]), l2(side.output + off), reversed(copy)));
-        pending_out[k] = Some(id);
+        match side.output_l3 {
+            // Spilled: L1 → L2 staging, then staging → L3 (the µDMA is what the slot waits for).
+            Some(base3) => {
+                let stage = side.out_stage[out_slot];
+                steps.push(cluster(id, l1(layout.outputs[out_slot]), l2(stage), Copy3d::linear(copy.bytes() as u32)));
+                steps.push(Step::Wait(id));
+                let down = ids.fresh();
+                steps.push(Step::Start(Transfer {
+                    id: down,
+                    engine: Engine::MicroDma,
+                    src: l2(stage),
+                    dst: l3(base3 + off),
+                    copy: reversed(copy),
+                }));
+                pending_out[k] = Some(down);
+            }
+            None => {
+                steps.push(cluster(id, l1(layout.outputs[out_slot]), l2(side.output + off), reversed(copy)));
+                pending_out[k] = Some(id);
+            }
+        }
         if !double {
             // Blocking: write back, then fetch the next tile.
-            steps.push(Step::Wait(id));
-            pending_out[k] = None;
+            if let Some(last) = pending_out[k].take() {
+                steps.push(Step::Wait(last));
+            }
             if k + 1 < all.len() {
                 pending_loads[k + 1] = loader.issue(k + 1, Some(k), &mut steps, ids);
             }

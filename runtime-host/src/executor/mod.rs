@@ -325,10 +325,14 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
     let at = plan.input.offset as usize;
     let input_bytes: Vec<u8> = x.iter().map(|&v| v as u8).collect();
     let end = at + input_bytes.len();
-    if end > ex.mem.l2.len() {
-        return Err(RuntimeError::input("<input>", format!("the input does not fit L2 at {at}")));
+    let m = ex.mem.level_mut(plan.input.level);
+    if end > m.len() {
+        return Err(RuntimeError::input(
+            "<input>",
+            format!("the input does not fit {} at {at}", level_name(plan.input.level)),
+        ));
     }
-    ex.mem.l2[at..end].copy_from_slice(&input_bytes);
+    m[at..end].copy_from_slice(&input_bytes);
 
     ex.steps("prologue", None, &plan.prologue)?;
     let mut layers = Vec::new();
@@ -340,7 +344,7 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
         let t = plan.graph.tensor(tensor)?;
         let buf =
             buffers.get(tensor).ok_or_else(|| RuntimeError::node(&lp.name, format!("no L2 buffer for '{tensor}'")))?;
-        let bytes = &ex.mem.l2[buf.addr.offset as usize..(buf.addr.offset + buf.bytes) as usize];
+        let bytes = &ex.mem.level(buf.addr.level)[buf.addr.offset as usize..(buf.addr.offset + buf.bytes) as usize];
         layers.push((producer_name(plan, tensor), decode(bytes, t.dtype, t.shape.clone())));
     }
     if let Some(f) = ex.inflight.first() {
