@@ -174,6 +174,18 @@ def integer_pool_requant():
     g.save("integer_pool_requant", [1, 4, 7, 9], out, [1, 3], 9, x)
 
 
+def integer_mlp():
+    """Integer fully-connected layers as NEMO writes an MLP: Gemm → per-channel batch-norm
+    (Mul κ, Add λ) → Cast → Mul(M) → Div(D) → Cast → Clip, then a final Gemm."""
+    g = G()
+    x = ints(0, 255, (1, 2, 3, 4))
+    fl = g.op("Flatten", ["x"], axis=1)
+    h = g.op("Gemm", [fl, g.const(ints(-6, 6, (10, 24))), g.const(ints(-90, 90, (10,)))], transB=1)
+    y = requant(g, h, ints(1, 7, (1, 10)), ints(-3000, 3000, (1, 10)), 13, 4096)
+    out = g.op("Gemm", [y, g.const(ints(-9, 9, (3, 10))), g.const(ints(-20, 20, (3,)))], transB=1)
+    g.save("integer_mlp", [1, 2, 3, 4], out, [1, 3], 9, x)
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
     float_ops(13)
@@ -181,3 +193,4 @@ if __name__ == "__main__":
     integer_ops()
     integer_gap()
     integer_pool_requant()
+    integer_mlp()

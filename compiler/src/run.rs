@@ -36,17 +36,31 @@ pub fn run_file(graph: &Graph, input: &Path) -> Result<Trace> {
 }
 
 /// Layers as DORY numbers them: compute nodes up to the integer output (views and host-side
-/// float post-processing excluded for integer graphs).
+/// float post-processing excluded for integer graphs). A requantization that only a pooling or
+/// linear layer feeds is part of that layer, as in DORY (its "Pooling"/"FullyConnected" with the
+/// following ReLU): the numbered value is the requantized one.
 pub fn numbered_layers(graph: &Graph, trace: &Trace) -> Vec<(String, frontnet_runtime_host::Activation)> {
     let int_out = graph.integer_output().map(str::to_string);
+    let consumers = graph.consumers();
+    let layers: Vec<_> = trace.compute_layers().collect();
+    let folded_into_next = |k: usize| -> bool {
+        let (l, Some(next)) = (layers[k], layers.get(k + 1)) else { return false };
+        next.op == "QRequant"
+            && graph.nodes.iter().any(|n| n.name == next.node && n.inputs.first() == Some(&l.output))
+            && consumers.get(l.output.as_str()).is_some_and(|c| c.len() == 1)
+            && !graph.outputs.contains(&l.output)
+    };
     let mut out = Vec::new();
-    for l in trace.compute_layers() {
+    for (k, l) in layers.iter().enumerate() {
         if graph.is_integer() && matches!(l.op, "Dequantize" | "Sigmoid" | "Softmax" | "LogSoftmax") {
             continue;
         }
-        out.push((l.node.clone(), l.value.clone()));
         if graph.is_integer() && int_out.as_deref() == Some(l.output.as_str()) {
+            out.push((l.node.clone(), l.value.clone()));
             break;
+        }
+        if !folded_into_next(k) {
+            out.push((l.node.clone(), l.value.clone()));
         }
     }
     out

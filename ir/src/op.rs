@@ -123,6 +123,8 @@ pub enum Op {
         requant: Requant,
     },
     /// Element-wise integer requantization: `y = clamp((x·mul + add) >> shift, min, max)`.
+    /// With the optional inputs κ `[C]` and λ `[C]` (per channel of the last axis, e.g. a
+    /// batch-norm after a linear layer) `y = clamp((κ·(x·mul + add) + λ) >> shift, min, max)`.
     QRequant {
         mul: i64,
         add: i64,
@@ -192,6 +194,7 @@ impl Op {
             Op::Add | Op::QAdd { .. } => (2, 2),
             Op::Linear | Op::QLinear { .. } => (2, 3),
             Op::QConv { .. } => (4, 4),
+            Op::QRequant { .. } => (1, 3),
             _ => (1, 1),
         }
     }

@@ -307,6 +307,14 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
         Op::QRequant { requant, .. } => {
             let x = cx.input(0)?;
             cx.expect_int(x)?;
+            if node.inputs.len() > 1 {
+                if node.inputs.len() != 3 {
+                    return Err(cx.err("takes κ and λ together, or neither"));
+                }
+                let c = x.shape.last().copied().unwrap_or(1);
+                cx.per_channel(1, "kappa", c)?;
+                cx.per_channel(2, "lambda", c)?;
+            }
             (cx.requant(requant)?, x.shape.clone())
         }
         Op::Dequantize { scale, offset } => {

@@ -59,7 +59,20 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
             Values::Int(out)
         }
         Op::QRequant { mul, add, requant } => {
-            Values::Int(xv.iter().map(|&v| requantize(v as i128 * *mul as i128 + *add as i128, requant)).collect())
+            let affine = |v: i64| v as i128 * *mul as i128 + *add as i128;
+            match (ins.get(1).and_then(Option::as_ref), ins.get(2).and_then(Option::as_ref)) {
+                (Some(k), Some(l)) => {
+                    let (k, l) = (ints(node, k)?, ints(node, l)?);
+                    let c = k.len().max(1);
+                    Values::Int(
+                        xv.iter()
+                            .enumerate()
+                            .map(|(i, &v)| requantize(k[i % c] as i128 * affine(v) + l[i % c] as i128, requant))
+                            .collect(),
+                    )
+                }
+                _ => Values::Int(xv.iter().map(|&v| requantize(affine(v), requant)).collect()),
+            }
         }
         Op::QAdd { mul_a, mul_b, requant } => {
             let b = ints(node, input(node, ins, 1)?)?;

@@ -73,3 +73,15 @@ fn integer_average_pooling_requantizes_like_pulp_nn() {
     let g = check("integer_pool_requant", 0.0);
     assert_eq!(op_names(&g), ["QConv", "QAvgPool", "QAvgPool", "Flatten", "QLinear", "Dequantize"]);
 }
+
+#[test]
+fn integer_linear_layers_with_per_channel_requantization() {
+    let g = check("integer_mlp", 0.0);
+    assert_eq!(op_names(&g), ["Flatten", "QLinear", "QRequant", "QLinear", "Dequantize"]);
+    let requant = g.nodes.iter().find(|n| n.op.name() == "QRequant").unwrap();
+    assert_eq!(requant.inputs.len(), 3, "per-channel κ and λ");
+    // Numbered as DORY numbers layers: the hidden FC and its requantization are one layer.
+    let trace = run(&g, &fixture("synthetic/integer_mlp.input.npy"));
+    let layers = numbered_layers(&g, &trace);
+    assert_eq!(layers.len(), 2);
+}

@@ -139,11 +139,13 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
                 spec.kind = LayerKind::Add { node: node.name.clone() };
                 spec.inputs.push(resolve(&alias, &node.inputs[1]));
             }
+            Op::QRequant { .. } if node.inputs.len() > 1 => return Err(unsupported("a per-channel QRequant")),
             Op::QRequant { .. } => {}
             Op::QLinear { .. } => {
                 let mut requant = None;
                 if let Some(r) = sole_reader(node)
                     && matches!(graph.nodes[r].op, Op::QRequant { .. })
+                    && graph.nodes[r].inputs.len() == 1
                 {
                     requant = Some(graph.nodes[r].name.clone());
                     fused[r] = true;

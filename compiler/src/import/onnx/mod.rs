@@ -661,12 +661,33 @@ impl<'m> Importer<'m> {
             self.values.insert(chain.end.clone(), v);
             return Ok(());
         }
-        let (mul, add) = chain.scalar_affine().map_err(|m| self.err(i, m))?;
         let requant = chain.requant();
         self.absorb(&chain);
         let end = chain.end.clone();
         let layout = v.layout;
-        self.emit(i, Op::QRequant { mul, add, requant }, vec![v.ir], &end, layout)?;
+        let op_inputs = match chain.scalar_affine() {
+            Ok((mul, add)) => (Op::QRequant { mul, add, requant }, vec![v.ir]),
+            // Per-channel (a batch-norm after a linear layer): κ and λ as tensors.
+            Err(_) => {
+                let (kappa, lambda) = chain.per_channel_affine(channels, None).map_err(|m| self.err(i, m))?;
+                let base = format!("{}.requant", v.ir);
+                let k = self.add_const(
+                    &format!("{base}.kappa"),
+                    Tensor::constant_int("", DType::smallest_signed_for(&kappa).max(DType::I32), vec![channels], kappa),
+                );
+                let l = self.add_const(
+                    &format!("{base}.lambda"),
+                    Tensor::constant_int(
+                        "",
+                        DType::smallest_signed_for(&lambda).max(DType::I32),
+                        vec![channels],
+                        lambda,
+                    ),
+                );
+                (Op::QRequant { mul: 1, add: 0, requant }, vec![v.ir, k, l])
+            }
+        };
+        self.emit(i, op_inputs.0, op_inputs.1, &end, layout)?;
         Ok(())
     }
 
