@@ -44,6 +44,13 @@ impl CostParams {
         })
     }
 
+    /// The parameters at an operating point (µDMA time depends on the FC clock).
+    pub fn at(mut self, op: &crate::operating_point::OperatingPoint) -> Self {
+        self.fc_mhz = op.fc_mhz.max(1e-9);
+        self.cluster_mhz = op.cl_mhz.max(1e-9);
+        self
+    }
+
     /// Cluster cycles of one transfer.
     pub fn transfer_cycles(&self, engine: Engine, copy: &Copy3d) -> f64 {
         match engine {
@@ -181,6 +188,8 @@ pub struct Timeline {
     pub compute_cycles: f64,
     /// Cycles the cores spent waiting for transfers.
     pub wait_cycles: f64,
+    /// Of `wait_cycles`, the cycles spent waiting for the µDMA (L3).
+    pub udma_wait_cycles: f64,
     pub dma_bytes: u64,
     pub udma_bytes: u64,
 }
@@ -192,7 +201,8 @@ pub struct Timeline {
 pub struct Simulator {
     now: f64,
     engine_free: [f64; 2],
-    done: BTreeMap<u32, f64>,
+    /// Completion time and engine of every started transfer.
+    done: BTreeMap<u32, (f64, usize)>,
 }
 
 impl Simulator {
@@ -215,12 +225,15 @@ impl Simulator {
                     };
                     let begin = self.now.max(self.engine_free[e]);
                     self.engine_free[e] = begin + p.transfer_cycles(tr.engine, &tr.copy);
-                    self.done.insert(tr.id, self.engine_free[e]);
+                    self.done.insert(tr.id, (self.engine_free[e], e));
                 }
                 Step::Wait(id) => {
-                    let until = self.done.get(id).copied().unwrap_or(self.now);
+                    let (until, engine) = self.done.get(id).copied().unwrap_or((self.now, 0));
                     if until > self.now {
                         t.wait_cycles += until - self.now;
+                        if engine == 1 {
+                            t.udma_wait_cycles += until - self.now;
+                        }
                         self.now = until;
                     }
                 }

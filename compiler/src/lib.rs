@@ -1,13 +1,18 @@
 //! frontnet-compile: importers, passes, the quantizer and reports over the frontnet IR.
 
 pub mod cost;
+pub mod energy;
 pub mod error;
+pub mod estimate;
+pub mod fit;
 pub mod import;
 pub mod load;
+pub mod operating_point;
 pub mod passes;
 pub mod quantize;
 pub mod report;
 pub mod run;
+pub mod sweep;
 pub mod target;
 pub mod tiler;
 

@@ -119,6 +119,40 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Sweep the operating points: FC and cluster clocks in 25 MHz steps up to their maxima, the
+    /// lowest VDD for each pair; frame rate, power and energy per frame at each.
+    ///
+    ///   frontnet-compile sweep examples/frontnet-80x32/model.json --policy dory
+    Sweep {
+        /// An integer model (model.json, NEMO ONNX or a DORY bundle).
+        model: PathBuf,
+        #[arg(long, value_enum, default_value_t = Format::Text)]
+        format: Format,
+        /// Clock step, MHz.
+        #[arg(long, default_value_t = 25.0)]
+        step: f64,
+        #[command(flatten)]
+        import: ImportArgs,
+        #[command(flatten)]
+        deploy: DeployArgs,
+    },
+    /// Refit the power model to the target's calibration points and print the residuals.
+    ///
+    ///   frontnet-compile fit-power --write compiler/targets/gap8.json
+    FitPower {
+        /// Folder with the calibration models as <model>/model.json.
+        #[arg(long, default_value = "examples")]
+        examples: PathBuf,
+        /// Calibration points (JSON; default: the built-in GAP8 points of docs/gap8.md).
+        #[arg(long, value_name = "FILE")]
+        calibration: Option<PathBuf>,
+        /// Target description to start from (default: the built-in gap8).
+        #[arg(long, value_name = "FILE")]
+        target_file: Option<PathBuf>,
+        /// Write the target file with the fitted coefficients here.
+        #[arg(long, value_name = "FILE")]
+        write: Option<PathBuf>,
+    },
     /// Run one inference on the golden host interpreter.
     ///
     ///   frontnet-compile run model.json --input image.pgm --dump-dir out/
@@ -163,6 +197,12 @@ struct DeployArgs {
     /// L2 bytes reserved for code (default: 80,000; 132,000 with --policy dory).
     #[arg(long, value_name = "BYTES")]
     code_reserve: Option<u32>,
+    /// FC (SoC) clock for the estimate, MHz (default: the target's, 250).
+    #[arg(long, value_name = "MHZ")]
+    fc_mhz: Option<f64>,
+    /// Cluster clock for the estimate, MHz (default: the target's, 175).
+    #[arg(long, value_name = "MHZ")]
+    cl_mhz: Option<f64>,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
@@ -182,6 +222,22 @@ impl DeployArgs {
             }
             None => Target::builtin(name),
         }
+    }
+
+    /// The operating point: the given clocks (or the target's) at the lowest VDD allowing them.
+    fn operating_point(
+        &self,
+        t: &frontnet_compiler::target::Target,
+    ) -> Result<frontnet_compiler::operating_point::OperatingPoint, CompileError> {
+        let fc = match self.fc_mhz {
+            Some(f) => f,
+            None => t.get("fc_mhz")?,
+        };
+        let cl = match self.cl_mhz {
+            Some(f) => f,
+            None => t.get("cluster_mhz")?,
+        };
+        frontnet_compiler::operating_point::operating_point(t, fc, cl)
     }
 
     fn options(&self) -> frontnet_compiler::tiler::PlanOptions {
@@ -266,6 +322,46 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             write_atomically(&output, &frontnet_ir::json::to_json(&q.graph)?)?;
             eprintln!("wrote {} ({} nodes)", output.display(), q.graph.nodes.len());
         }
+        Some(Command::Sweep { model, format, step, import, deploy }) => {
+            if !(step > 0.0 && step.is_finite()) {
+                return Err(CompileError::file("--step", format!("{step} must be a positive number of MHz")));
+            }
+            let graph = load_model(&model, &import.options())?;
+            let target = deploy.target("gap8")?;
+            let plan = frontnet_compiler::tiler::build_plan(&graph, &target, &deploy.options())?;
+            let s = frontnet_compiler::sweep::sweep(&plan, &graph, &target, step)?;
+            match format {
+                Format::Json => println!("{}", to_json(&s)?),
+                Format::Text => print!("{}", frontnet_compiler::sweep::render_text(&s, &graph.name)),
+            }
+        }
+        Some(Command::FitPower { examples, calibration, target_file, write }) => {
+            use frontnet_compiler::{fit, target::Target};
+            let read = |f: &PathBuf| {
+                std::fs::read_to_string(f).map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}")))
+            };
+            let target_text = match &target_file {
+                Some(f) => read(f)?,
+                None => frontnet_compiler::target::GAP8_JSON.to_string(),
+            };
+            let target = Target::parse(&target_text, "target")?;
+            let cal = match &calibration {
+                Some(f) => read(f)?,
+                None => fit::GAP8_CALIBRATION.to_string(),
+            };
+            let r = fit::fit_power(&target, &cal, &examples)?;
+            println!("power model P = k*f*V^2 + L*V^gamma per domain, least squares on relative residuals:");
+            println!("  FC      k = {:.6} mW/(MHz*V^2)   L = {:.4} mW at 1 V", r.fc_dynamic, r.fc_leakage);
+            println!("  cluster k = {:.6} mW/(MHz*V^2)   L = {:.4} mW at 1 V", r.cl_dynamic, r.cl_leakage);
+            println!("{:<70} {:>10} {:>10} {:>8}", "measurement", "measured", "model", "error");
+            for x in r.power.iter().chain(&r.timing) {
+                println!("{:<70} {:>10.3} {:>10.3} {:>7.1}%", x.what, x.measured, x.predicted, 100.0 * x.relative());
+            }
+            if let Some(out) = write {
+                write_atomically(&out, &fit::with_coefficients(&target_text, &r)?)?;
+                eprintln!("wrote {}", out.display());
+            }
+        }
         Some(Command::Run { model, input, dump_dir, format, plan: true, import, deploy }) => {
             let graph = load_model(&model, &import.options())?;
             let target = deploy.target("gap8")?;
@@ -305,7 +401,9 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             let args = cli.report;
             let model = args.model.ok_or_else(|| CompileError::Onnx("no model given".into()))?;
             let graph = load_model(&model, &args.import.options())?;
-            let r = report::build_with(&graph, &args.deploy.target(&args.target)?, &args.deploy.options())?;
+            let target = args.deploy.target(&args.target)?;
+            let op = args.deploy.operating_point(&target)?;
+            let r = report::build_with(&graph, &target, &args.deploy.options(), &op)?;
             match args.format {
                 Format::Json => println!("{}", to_json(&r)?),
                 Format::Text => print!("{}", report::render_text(&r)),

@@ -14,7 +14,6 @@ use frontnet_ir::plan::{DeployPlan, Engine, LayerKind, Step, WeightsHome};
 use frontnet_ir::{Graph, Op};
 use serde::Serialize;
 
-use crate::cost::{CostParams, Simulator, kernel_cycles, kernel_shape};
 use crate::error::Result;
 use crate::target::Target;
 use crate::tiler::{PlanOptions, build_plan};
@@ -60,8 +59,15 @@ pub struct DeployRow {
     pub udma_bytes: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub weights_home: Option<&'static str>,
-    /// The tiler's estimate (cluster cycles at the target's clocks).
-    pub cycles_estimate: u64,
+    /// Cluster cycles of the layer (the cost estimate), its time, throughput and energy.
+    pub cycles: u64,
+    pub latency_ms: f64,
+    pub mac_per_cycle: f64,
+    /// "compute" when the cores computed more than they waited for transfers, else "dma".
+    pub bound: &'static str,
+    /// Cluster cycles the cores waited for the µDMA (L3).
+    pub udma_wait_cycles: u64,
+    pub energy_uj: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -80,7 +86,15 @@ pub struct DeployTotals {
     pub l2: Level,
     pub l3: Level,
     pub code_reserve_bytes: u64,
-    pub cycles_estimate: u64,
+    pub cycles: u64,
+    pub latency_ms: f64,
+    pub fps: f64,
+    pub power_mw: f64,
+    pub energy_mj: f64,
+    pub energy_fc_mj: f64,
+    pub energy_cl_mj: f64,
+    pub udma_wait_ms: f64,
+    pub operating_point: crate::operating_point::OperatingPoint,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -129,16 +143,23 @@ fn unbuffered(graph: &Graph) -> BTreeSet<usize> {
 
 /// The report with the built-in target of that name and the default plan options.
 pub fn build(graph: &Graph, target: &str) -> Result<Report> {
-    build_with(graph, &Target::builtin(target)?, &PlanOptions::default())
+    let t = Target::builtin(target)?;
+    let op = crate::operating_point::default_point(&t)?;
+    build_with(graph, &t, &PlanOptions::default(), &op)
 }
 
 /// The report; integer graphs are planned for `target` and get the deployment columns.
-pub fn build_with(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<Report> {
+pub fn build_with(
+    graph: &Graph,
+    target: &Target,
+    opts: &PlanOptions,
+    op: &crate::operating_point::OperatingPoint,
+) -> Result<Report> {
     let mut r = graph_report(graph, &target.name)?;
     let integer_input = graph.inputs.iter().all(|i| graph.tensors.get(i).is_some_and(|t| !t.dtype.is_float()));
     if graph.is_integer() || integer_input {
         let plan = build_plan(graph, target, opts)?;
-        add_deployment(&mut r, graph, &plan, target)?;
+        add_deployment(&mut r, graph, &plan, target, op)?;
     }
     Ok(r)
 }
@@ -207,15 +228,19 @@ fn fused_nodes(kind: &LayerKind) -> Vec<&str> {
 }
 
 /// Replaces the node rows of an integer graph by the plan's layers and adds the deployment.
-fn add_deployment(r: &mut Report, graph: &Graph, plan: &DeployPlan, target: &Target) -> Result<()> {
-    let cost = CostParams::from_target(target)?;
-    let mut sim = Simulator::default();
-    sim.run(&cost, &plan.prologue, |_| 0.0);
+fn add_deployment(
+    r: &mut Report,
+    graph: &Graph,
+    plan: &DeployPlan,
+    target: &Target,
+    op: &crate::operating_point::OperatingPoint,
+) -> Result<()> {
+    let est = crate::estimate::estimate(plan, graph, target, op)?;
     let code = plan.budgets.code_reserve as u64;
     let buffer_bytes =
         |tensor: &str| -> u64 { plan.buffers.iter().find(|b| b.name == tensor).map_or(0, |b| b.bytes as u64) };
     let mut rows = Vec::new();
-    let (mut l1_tiles, mut l3_traffic, mut cycles) = (0u64, 0u64, 0u64);
+    let (mut l1_tiles, mut l3_traffic) = (0u64, 0u64);
     for (i, lp) in plan.layers.iter().enumerate() {
         let names = fused_nodes(&lp.kind);
         let mut row = LayerRow {
@@ -253,8 +278,7 @@ fn add_deployment(r: &mut Report, graph: &Graph, plan: &DeployPlan, target: &Tar
                 }
             }
         }
-        let shape = kernel_shape(graph, lp);
-        let timeline = sim.run(&cost, &lp.steps, |call| kernel_cycles(&cost, &shape, call));
+        let timeline = &est.layers[i].timeline;
         let next_weights = match lp.weights_home {
             Some(WeightsHome::L3) if plan.policy == "default" => {
                 plan.layers[i + 1..].iter().find(|l| l.weight_bytes > 0).map_or(0, |l| l.weight_bytes as u64)
@@ -272,7 +296,6 @@ fn add_deployment(r: &mut Report, graph: &Graph, plan: &DeployPlan, target: &Tar
         };
         l1_tiles += lp.tiles as u64;
         l3_traffic += udma;
-        cycles += timeline.cycles.round() as u64;
         row.deploy = Some(DeployRow {
             tiles: lp.tiles,
             tile: [lp.tile.h, lp.tile.w, lp.tile.c],
@@ -284,7 +307,12 @@ fn add_deployment(r: &mut Report, graph: &Graph, plan: &DeployPlan, target: &Tar
             dma_out_bytes: dout,
             udma_bytes: udma,
             weights_home: lp.weights_home.map(|h| if h == WeightsHome::L2 { "L2" } else { "L3" }),
-            cycles_estimate: timeline.cycles.round() as u64,
+            cycles: timeline.cycles.round() as u64,
+            latency_ms: timeline.cycles / op.cl_mhz / 1000.0,
+            mac_per_cycle: if timeline.cycles > 0.0 { row.macs as f64 / timeline.cycles } else { 0.0 },
+            bound: if timeline.wait_cycles > timeline.compute_cycles { "dma" } else { "compute" },
+            udma_wait_cycles: timeline.udma_wait_cycles.round() as u64,
+            energy_uj: est.layers[i].energy.total_uj(),
         });
         rows.push(row);
     }
@@ -299,7 +327,15 @@ fn add_deployment(r: &mut Report, graph: &Graph, plan: &DeployPlan, target: &Tar
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
         l3: Level { given: b.l3 as u64, used: plan.used[2] as u64 },
         code_reserve_bytes: code,
-        cycles_estimate: cycles,
+        cycles: est.cycles.round() as u64,
+        latency_ms: est.latency_ms,
+        fps: est.fps,
+        power_mw: est.power_mw,
+        energy_mj: est.energy.total_uj() / 1000.0,
+        energy_fc_mj: est.energy.fc_uj / 1000.0,
+        energy_cl_mj: est.energy.cl_uj / 1000.0,
+        udma_wait_ms: est.udma_wait_cycles / op.cl_mhz / 1000.0,
+        operating_point: *op,
     });
     Ok(())
 }
@@ -402,7 +438,11 @@ fn render_deployment(r: &Report, out: &mut String) {
                 thousands(d.l3_bytes),
                 format!("{}/{}", thousands(d.dma_in_bytes), thousands(d.dma_out_bytes)),
                 d.weights_home.unwrap_or("-").to_string(),
-                thousands(d.cycles_estimate),
+                thousands(d.cycles),
+                format!("{:.3}", d.latency_ms),
+                format!("{:.2}", d.mac_per_cycle),
+                d.bound.to_string(),
+                format!("{:.1}", d.energy_uj),
             ])
         })
         .collect();
@@ -410,12 +450,22 @@ fn render_deployment(r: &Report, out: &mut String) {
     table(&headers, &rows, 2, out);
     if let Some(d) = &r.totals.deploy {
         let _ = writeln!(out);
+        let op = &d.operating_point;
+        let _ = writeln!(out, "policy {}: {} L1 tiles", d.policy, thousands(d.l1_tiles));
         let _ = writeln!(
             out,
-            "policy {}: {} L1 tiles, estimated {} cluster cycles",
-            d.policy,
-            thousands(d.l1_tiles),
-            thousands(d.cycles_estimate)
+            "at FC {} MHz / cluster {} MHz / {} mV: {} cycles, {:.3} ms, {:.1} frame/s, {:.1} mW, {:.3} mJ/frame (FC {:.3}, cluster {:.3}); {:.3} ms waiting for L3",
+            op.fc_mhz,
+            op.cl_mhz,
+            op.vdd_mv,
+            thousands(d.cycles),
+            d.latency_ms,
+            d.fps,
+            d.power_mw,
+            d.energy_mj,
+            d.energy_fc_mj,
+            d.energy_cl_mj,
+            d.udma_wait_ms
         );
         let _ = writeln!(
             out,

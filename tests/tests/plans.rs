@@ -133,8 +133,9 @@ fn same_input_gives_byte_identical_plans_and_reports() {
             let a = serde_json::to_string(&build_plan(&graph, &target, &opts).unwrap()).unwrap();
             let b = serde_json::to_string(&build_plan(&graph, &target, &opts).unwrap()).unwrap();
             assert_eq!(a, b, "{v} {policy:?}");
-            let ra = report::render_text(&report::build_with(&graph, &target, &opts).unwrap());
-            let rb = report::render_text(&report::build_with(&graph, &target, &opts).unwrap());
+            let op = frontnet_compiler::operating_point::default_point(&target).unwrap();
+            let ra = report::render_text(&report::build_with(&graph, &target, &opts, &op).unwrap());
+            let rb = report::render_text(&report::build_with(&graph, &target, &opts, &op).unwrap());
             assert_eq!(ra, rb);
         }
     }

@@ -1,0 +1,62 @@
+//! The estimate of a whole plan at an operating point: per-layer cycles (the cost simulation),
+//! latency, energy split FC / cluster, and the frame totals.
+
+use frontnet_ir::Graph;
+use frontnet_ir::plan::DeployPlan;
+
+use crate::cost::{CostParams, Simulator, Timeline, kernel_cycles, kernel_shape};
+use crate::energy::{Energy, PowerModel};
+use crate::error::Result;
+use crate::operating_point::OperatingPoint;
+use crate::target::Target;
+
+#[derive(Clone, Debug)]
+pub struct LayerEstimate {
+    pub timeline: Timeline,
+    pub energy: Energy,
+}
+
+#[derive(Clone, Debug)]
+pub struct PlanEstimate {
+    pub op: OperatingPoint,
+    pub layers: Vec<LayerEstimate>,
+    /// Cluster cycles of the frame (prologue included).
+    pub cycles: f64,
+    pub latency_ms: f64,
+    pub fps: f64,
+    pub energy: Energy,
+    pub power_mw: f64,
+    /// Cluster cycles spent waiting for the µDMA.
+    pub udma_wait_cycles: f64,
+}
+
+pub fn estimate(plan: &DeployPlan, graph: &Graph, target: &Target, op: &OperatingPoint) -> Result<PlanEstimate> {
+    let cost = CostParams::from_target(target)?.at(op);
+    let power = PowerModel::from_target(target)?;
+    let mut sim = Simulator::default();
+    let prologue = sim.run(&cost, &plan.prologue, |_| 0.0);
+    let mut energy = power.energy(op, &prologue);
+    let (mut cycles, mut udma_wait) = (prologue.cycles, prologue.udma_wait_cycles);
+    let mut layers = Vec::new();
+    for lp in &plan.layers {
+        let shape = kernel_shape(graph, lp);
+        let t = sim.run(&cost, &lp.steps, |call| kernel_cycles(&cost, &shape, call));
+        let e = power.energy(op, &t);
+        cycles += t.cycles;
+        udma_wait += t.udma_wait_cycles;
+        energy.fc_uj += e.fc_uj;
+        energy.cl_uj += e.cl_uj;
+        layers.push(LayerEstimate { timeline: t, energy: e });
+    }
+    let latency_ms = cycles / op.cl_mhz / 1000.0;
+    Ok(PlanEstimate {
+        op: *op,
+        layers,
+        cycles,
+        latency_ms,
+        fps: if latency_ms > 0.0 { 1000.0 / latency_ms } else { 0.0 },
+        power_mw: if latency_ms > 0.0 { energy.total_uj() / latency_ms } else { 0.0 },
+        energy,
+        udma_wait_cycles: udma_wait,
+    })
+}

@@ -1,0 +1,71 @@
+//! Operating points: FC and cluster frequencies and the supply voltage they need.
+
+use serde::Serialize;
+
+use crate::error::{CompileError, Result};
+use crate::target::Target;
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct OperatingPoint {
+    pub fc_mhz: f64,
+    pub cl_mhz: f64,
+    pub vdd_mv: u32,
+}
+
+/// The highest FC and cluster frequencies at `mv` (SDK `pmu_driver.c`).
+pub fn max_mhz(t: &Target, mv: u32) -> Result<(f64, f64)> {
+    let dv = mv as f64 - t.get("vdd_min_mv")?;
+    Ok((
+        t.get("fc_max_mhz_at_vdd_min")? + t.get("fc_max_mhz_per_mv")? * dv,
+        t.get("cl_max_mhz_at_vdd_min")? + t.get("cl_max_mhz_per_mv")? * dv,
+    ))
+}
+
+/// The operating point of two frequencies: the lowest VDD step that allows both.
+pub fn operating_point(t: &Target, fc_mhz: f64, cl_mhz: f64) -> Result<OperatingPoint> {
+    if !(fc_mhz > 0.0 && cl_mhz > 0.0 && fc_mhz.is_finite() && cl_mhz.is_finite()) {
+        return Err(CompileError::file(
+            &t.name,
+            format!("frequencies FC {fc_mhz} MHz / cluster {cl_mhz} MHz must be positive"),
+        ));
+    }
+    let (lo, hi, step) = (t.int("vdd_min_mv")?, t.int("vdd_max_mv")?, t.int("vdd_step_mv")?.max(1));
+    let mut mv = lo;
+    while mv <= hi {
+        let (fc_max, cl_max) = max_mhz(t, mv)?;
+        if fc_mhz <= fc_max + 1e-9 && cl_mhz <= cl_max + 1e-9 {
+            return Ok(OperatingPoint { fc_mhz, cl_mhz, vdd_mv: mv });
+        }
+        mv += step;
+    }
+    let (fc_max, cl_max) = max_mhz(t, hi)?;
+    Err(CompileError::file(
+        &t.name,
+        format!(
+            "FC {fc_mhz} MHz / cluster {cl_mhz} MHz need more than {hi} mV (at {hi} mV: FC ≤ {fc_max} MHz, cluster ≤ {cl_max} MHz)"
+        ),
+    ))
+}
+
+/// The target's default (peak-throughput) operating point.
+pub fn default_point(t: &Target) -> Result<OperatingPoint> {
+    operating_point(t, t.get("fc_mhz")?, t.get("cluster_mhz")?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vdd_is_the_lowest_50_mv_step_that_allows_both_clocks() {
+        let t = Target::builtin("gap8").unwrap();
+        assert_eq!(operating_point(&t, 250.0, 175.0).unwrap().vdd_mv, 1200);
+        assert_eq!(operating_point(&t, 50.0, 75.0).unwrap().vdd_mv, 1000);
+        assert_eq!(operating_point(&t, 150.0, 87.0).unwrap().vdd_mv, 1000);
+        // 175 MHz FC needs 1050 mV; 100 MHz cluster needs 1000 + 13/0.44 = 1029.5 → 1050.
+        assert_eq!(operating_point(&t, 175.0, 25.0).unwrap().vdd_mv, 1050);
+        assert_eq!(operating_point(&t, 25.0, 100.0).unwrap().vdd_mv, 1050);
+        assert!(operating_point(&t, 300.0, 100.0).is_err());
+        assert!(operating_point(&t, 0.0, 100.0).is_err());
+    }
+}
