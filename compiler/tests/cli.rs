@@ -458,3 +458,35 @@ fn report_json_has_the_deployment_keys_and_untileable_budgets_fail() {
         &["bad-target.json", "lacks parameter"],
     );
 }
+
+#[test]
+fn report_sweep_and_fit_power_give_the_cost_figures() {
+    let model = root().join("examples/frontnet-80x32/model.json");
+    let m = model.to_str().unwrap();
+    let o = bin().args([m, "--format", "json", "--policy", "dory", "--fc-mhz", "50", "--cl-mhz", "75"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for key in ["cycles", "latency_ms", "fps", "power_mw", "energy_mj", "operating_point"] {
+        assert!(r["totals"].get(key).is_some(), "totals lack '{key}'");
+    }
+    assert_eq!(r["totals"]["operating_point"], serde_json::json!({"fc_mhz": 50.0, "cl_mhz": 75.0, "vdd_mv": 1000}));
+    for layer in r["layers"].as_array().unwrap() {
+        for key in ["cycles", "latency_ms", "mac_per_cycle", "bound", "energy_uj"] {
+            assert!(layer.get(key).is_some(), "layer lacks '{key}'");
+        }
+        assert!(matches!(layer["bound"].as_str(), Some("compute" | "dma")));
+    }
+    let o = bin().args(["sweep", m, "--policy", "dory", "--format", "json"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["points"].as_array().unwrap().len(), 70);
+    for key in ["best_energy", "peak_throughput", "min_power"] {
+        assert!(s[key]["energy_mj"].is_number(), "{key}");
+    }
+    let o = bin().args(["fit-power", "--examples"]).arg(root().join("examples")).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("frontnet-80x32 at FC 50/CL 75 MHz: FC power mW") && text.contains("frame time ms"), "{text}");
+    expect_failure(&[m, "--fc-mhz", "300"], &["FC 300 MHz", "more than 1200 mV"]);
+    expect_failure(&["sweep", m, "--step", "0"], &["--step", "positive"]);
+}
