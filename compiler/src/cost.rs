@@ -23,6 +23,9 @@ pub struct CostParams {
     pub fc_mhz: f64,
     pub cluster_mhz: f64,
     pub tile_overhead_cycles: f64,
+    /// Core time to program and to wait for a cluster-DMA transfer (SDK calls).
+    pub dma_start_sw_cycles: f64,
+    pub dma_wait_sw_cycles: f64,
     pub linear_mac_per_cycle_per_core: f64,
     pub pool_cycles_per_output_per_tap: f64,
 }
@@ -39,6 +42,8 @@ impl CostParams {
             fc_mhz: t.get("fc_mhz")?.max(1e-9),
             cluster_mhz: t.get("cluster_mhz")?.max(1e-9),
             tile_overhead_cycles: t.get("tile_overhead_cycles")?,
+            dma_start_sw_cycles: t.get("cluster_dma_start_sw_cycles")?,
+            dma_wait_sw_cycles: t.get("cluster_dma_wait_sw_cycles")?,
             linear_mac_per_cycle_per_core: t.get("linear_mac_per_cycle_per_core")?.max(1e-9),
             pool_cycles_per_output_per_tap: t.get("pool_cycles_per_output_per_tap")?,
         })
@@ -216,6 +221,9 @@ impl Simulator {
                     let e = match tr.engine {
                         Engine::ClusterDma => {
                             t.dma_bytes += tr.copy.bytes();
+                            // The cores program the transfer before it can start.
+                            self.now += p.dma_start_sw_cycles;
+                            t.compute_cycles += p.dma_start_sw_cycles;
                             0
                         }
                         Engine::MicroDma => {
@@ -229,6 +237,10 @@ impl Simulator {
                 }
                 Step::Wait(id) => {
                     let (until, engine) = self.done.get(id).copied().unwrap_or((self.now, 0));
+                    if engine == 0 {
+                        self.now += p.dma_wait_sw_cycles;
+                        t.compute_cycles += p.dma_wait_sw_cycles;
+                    }
                     if until > self.now {
                         t.wait_cycles += until - self.now;
                         if engine == 1 {

@@ -463,7 +463,8 @@ fn report_json_has_the_deployment_keys_and_untileable_budgets_fail() {
 fn report_sweep_and_fit_power_give_the_cost_figures() {
     let model = root().join("examples/frontnet-80x32/model.json");
     let m = model.to_str().unwrap();
-    let o = bin().args([m, "--format", "json", "--policy", "dory", "--fc-mhz", "50", "--cl-mhz", "75"]).output().unwrap();
+    let o =
+        bin().args([m, "--format", "json", "--policy", "dory", "--fc-mhz", "50", "--cl-mhz", "75"]).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     for key in ["cycles", "latency_ms", "fps", "power_mw", "energy_mj", "operating_point"] {
@@ -486,7 +487,10 @@ fn report_sweep_and_fit_power_give_the_cost_figures() {
     let o = bin().args(["fit-power", "--examples"]).arg(root().join("examples")).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("frontnet-80x32 at FC 50/CL 75 MHz: FC power mW") && text.contains("frame time ms"), "{text}");
+    assert!(
+        text.contains("frontnet-80x32 at FC 50/CL 75 MHz: FC power mW") && text.contains("frame time ms"),
+        "{text}"
+    );
     expect_failure(&[m, "--fc-mhz", "300"], &["FC 300 MHz", "more than 1200 mV"]);
     expect_failure(&["sweep", m, "--step", "0"], &["--step", "positive"]);
 }

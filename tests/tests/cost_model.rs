@@ -32,7 +32,14 @@ fn call(h: u32, w: u32, c: u32, cin: u32) -> KernelCall {
 #[test]
 fn more_macs_never_take_fewer_cycles() {
     let p = CostParams::from_target(&Target::builtin("gap8").unwrap()).unwrap();
-    let conv = KernelShape { kind: KernelClass::Conv, cores: 8, kernel: [3, 3], stride: [1, 1], cin_per_group: 32, pool_kernel: None };
+    let conv = KernelShape {
+        kind: KernelClass::Conv,
+        cores: 8,
+        kernel: [3, 3],
+        stride: [1, 1],
+        cin_per_group: 32,
+        pool_kernel: None,
+    };
     let mut last = 0.0;
     for (h, w, c) in [(1, 2, 4), (2, 2, 4), (8, 2, 4), (8, 4, 4), (8, 4, 8), (16, 8, 8), (16, 8, 32), (24, 40, 32)] {
         let cycles = kernel_cycles(&p, &conv, &call(h, w, c, 32));
@@ -53,7 +60,13 @@ fn more_macs_never_take_fewer_cycles() {
 
 fn transfer(id: u32, bytes: u32) -> Step {
     let a = Addr { level: Level::L2, offset: 0 };
-    Step::Start(Transfer { id, engine: Engine::ClusterDma, src: a, dst: Addr { level: Level::L1, offset: 0 }, copy: Copy3d::linear(bytes) })
+    Step::Start(Transfer {
+        id,
+        engine: Engine::ClusterDma,
+        src: a,
+        dst: Addr { level: Level::L1, offset: 0 },
+        copy: Copy3d::linear(bytes),
+    })
 }
 
 #[test]
@@ -62,16 +75,24 @@ fn overlapped_transfers_cost_the_max_blocking_ones_add() {
     let k = |_: &KernelCall| 10_000.0;
     let dma = p.transfer_cycles(Engine::ClusterDma, &Copy3d::linear(40_000));
     let c = call(1, 1, 1, 1);
-    // Start a transfer, compute meanwhile, then wait: max(compute, transfer).
+    let (issue, wait) = (p.dma_start_sw_cycles, p.dma_wait_sw_cycles);
+    // Start a transfer, compute meanwhile, then wait: the transfer hides behind the compute.
     let overlapped = simulate(&p, &[transfer(1, 40_000), Step::Kernel(c.clone()), Step::Wait(1)], k);
     let compute = 10_000.0 + p.tile_overhead_cycles;
-    assert!((overlapped.cycles - compute.max(dma)).abs() < 1e-6, "{overlapped:?}");
-    // Wait first, then compute: the sum.
+    let expected = (issue + compute + wait).max(issue + dma);
+    assert!((overlapped.cycles - expected).abs() < 1e-6, "{overlapped:?} vs {expected}");
+    // Wait first, then compute: the transfer and the compute add up.
     let blocking = simulate(&p, &[transfer(1, 40_000), Step::Wait(1), Step::Kernel(c)], k);
-    assert!((blocking.cycles - (compute + dma)).abs() < 1e-6);
-    assert!((blocking.wait_cycles - dma).abs() < 1e-6);
+    let expected = (issue + wait).max(issue + dma) + compute;
+    assert!((blocking.cycles - expected).abs() < 1e-6, "{blocking:?} vs {expected}");
+    assert!(blocking.cycles > overlapped.cycles);
+    assert!((blocking.wait_cycles - (dma - wait)).abs() < 1e-6);
     // The µDMA runs on the FC clock: a slower FC makes it longer in cluster cycles.
-    let fast = p.clone().at(&frontnet_compiler::operating_point::OperatingPoint { fc_mhz: 250.0, cl_mhz: 175.0, vdd_mv: 1200 });
+    let fast = p.clone().at(&frontnet_compiler::operating_point::OperatingPoint {
+        fc_mhz: 250.0,
+        cl_mhz: 175.0,
+        vdd_mv: 1200,
+    });
     let slow = p.at(&frontnet_compiler::operating_point::OperatingPoint { fc_mhz: 50.0, cl_mhz: 175.0, vdd_mv: 1200 });
     let copy = Copy3d::linear(100_000);
     assert!(slow.transfer_cycles(Engine::MicroDma, &copy) > 4.9 * fast.transfer_cycles(Engine::MicroDma, &copy));

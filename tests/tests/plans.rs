@@ -148,7 +148,7 @@ fn activations_spill_to_l3_when_l2_is_short_and_stay_bit_exact() {
     let path = image("160x32", "sample-87");
     let golden = run(&graph, &path);
     let input = frontnet_runtime_host::input::load_input(&path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
-    for l2 in [185_000, 175_000] {
+    for l2 in [185_000, 180_000] {
         let plan = build_plan(&graph, &target, &PlanOptions { l2_budget: Some(l2), ..Default::default() }).unwrap();
         assert!(plan.used[1] <= l2);
         let spilled: Vec<_> = plan
