@@ -1,7 +1,20 @@
 //! Code emitters of frontnet-compile.
 //!
-//! Each backend will be a plain module that walks a `DeployPlan` (defined in `frontnet-ir`) and
-//! writes sources: `c` for GAP8 with PMSIS / gap_sdk, `rust` for a `no_std` GAP8 crate. Adding a
-//! backend never touches another. No backend exists yet: the DeployPlan arrives with the tiler
-//! (issue 4) and the C backend with issue 6. This crate is part of the workspace now so that the
-//! dependency graph (backends → ir, never → compiler) is fixed from the start.
+//! Each backend is a plain module that walks a [`DeployPlan`](frontnet_ir::plan::DeployPlan)
+//! and writes sources; adding a backend never touches another. `c` emits portable C that runs
+//! the plan (its transfers and kernel calls, in order) on the runtime-gap8 C kernels; today it
+//! builds and runs on the host, the GAP8 (PMSIS) platform layer comes next.
+
+pub mod c;
+
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum BackendError {
+    #[error("C backend, layer '{layer}': {message}")]
+    Layer { layer: String, message: String },
+    #[error("C backend: {0}")]
+    Plan(String),
+}
+
+pub type Result<T> = std::result::Result<T, BackendError>;

@@ -32,6 +32,9 @@ struct ReportArgs {
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Text)]
     format: Format,
+    /// Emit the deployment as C into this folder (network.h/.c, runtime, host main, Makefile).
+    #[arg(short, long, value_name = "DIR")]
+    output: Option<PathBuf>,
     #[command(flatten)]
     import: ImportArgs,
     #[command(flatten)]
@@ -404,6 +407,19 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             let target = args.deploy.target(&args.target)?;
             let op = args.deploy.operating_point(&target)?;
             let r = report::build_with(&graph, &target, &args.deploy.options(), &op)?;
+            if let Some(dir) = &args.output {
+                let plan = frontnet_compiler::tiler::build_plan(&graph, &target, &args.deploy.options())?;
+                let files =
+                    frontnet_backends::c::emit(&plan).map_err(|e| CompileError::file(dir.display(), e.to_string()))?;
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
+                for (name, text) in &files {
+                    let path = dir.join(name);
+                    std::fs::write(&path, text)
+                        .map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
+                }
+                eprintln!("wrote {} files to {}", files.len(), dir.display());
+            }
             match args.format {
                 Format::Json => println!("{}", to_json(&r)?),
                 Format::Text => print!("{}", report::render_text(&r)),

@@ -1,0 +1,135 @@
+/* Integer tile kernels on L1 buffers (portable C). */
+#include "fn_runtime.h"
+
+static int64_t requantize(int64_t v, const fn_requant *r) {
+    int64_t s = v >> r->shift; /* arithmetic: floor */
+    return s < r->lo ? r->lo : (s > r->hi ? r->hi : s);
+}
+
+static int64_t read_int(const uint8_t *p, uint32_t width) {
+    if (width == 1) return (int8_t)p[0];
+    if (width == 4) return (int32_t)((uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24);
+    uint64_t v = 0;
+    for (int i = 7; i >= 0; i--) v = v << 8 | p[i];
+    return (int64_t)v;
+}
+
+static void write_int32(uint8_t *p, int64_t v) {
+    uint32_t u = (uint32_t)(int32_t)v;
+    p[0] = (uint8_t)u;
+    p[1] = (uint8_t)(u >> 8);
+    p[2] = (uint8_t)(u >> 16);
+    p[3] = (uint8_t)(u >> 24);
+}
+
+void fn_conv(const fn_conv_args *a) {
+    uint8_t *l1 = fn_memory(FN_L1);
+    const uint8_t *x = l1 + a->in;
+    const int8_t *w = (const int8_t *)(l1 + a->weights);
+    uint32_t ph = a->in_h + a->pad_t + a->pad_b, pw = a->in_w + a->pad_l + a->pad_r;
+    uint32_t ho = (ph - ((a->k_h - 1) * a->d_h + 1)) / a->s_h + 1;
+    uint32_t wo = (pw - ((a->k_w - 1) * a->d_w + 1)) / a->s_w + 1;
+    uint8_t *dst = l1 + (a->pool ? a->scratch : a->out);
+    for (uint32_t oy = 0; oy < ho; oy++) {
+        for (uint32_t ox = 0; ox < wo; ox++) {
+            for (uint32_t co = 0; co < a->out_c; co++) {
+                uint32_t ci_base = a->depthwise ? co : ((a->out_c0 + co) / a->cout_g) * a->cin_g;
+                int64_t acc = 0;
+                for (uint32_t ky = 0; ky < a->k_h; ky++) {
+                    int64_t r = (int64_t)(oy * a->s_h + ky * a->d_h) - a->pad_t;
+                    if (r < 0 || r >= (int64_t)a->in_h) continue;
+                    for (uint32_t kx = 0; kx < a->k_w; kx++) {
+                        int64_t c = (int64_t)(ox * a->s_w + kx * a->d_w) - a->pad_l;
+                        if (c < 0 || c >= (int64_t)a->in_w) continue;
+                        const uint8_t *px = x + ((uint32_t)r * a->in_w + (uint32_t)c) * a->in_c + ci_base;
+                        const int8_t *pwt = w + ((co * a->k_h + ky) * a->k_w + kx) * a->cin_g;
+                        for (uint32_t ci = 0; ci < a->cin_g; ci++) acc += (int64_t)px[ci] * pwt[ci];
+                    }
+                }
+                int64_t k = read_int(l1 + a->kappa + co * a->param_bytes, a->param_bytes);
+                int64_t l = read_int(l1 + a->lambda + co * a->param_bytes, a->param_bytes);
+                dst[(oy * wo + ox) * a->out_c + co] = (uint8_t)requantize(k * acc + l, &a->rq);
+            }
+        }
+    }
+    if (!a->pool) return;
+    /* Fused max-pool over the conv tile in the scratch buffer (no padding). */
+    uint8_t *out = l1 + a->out;
+    for (uint32_t oy = 0; oy < a->out_h; oy++)
+        for (uint32_t ox = 0; ox < a->out_w; ox++)
+            for (uint32_t ch = 0; ch < a->out_c; ch++) {
+                uint8_t m = 0;
+                for (uint32_t ky = 0; ky < a->pool_k_h; ky++)
+                    for (uint32_t kx = 0; kx < a->pool_k_w; kx++) {
+                        uint32_t r = oy * a->pool_s_h + ky, c = ox * a->pool_s_w + kx;
+                        uint8_t v = dst[(r * wo + c) * a->out_c + ch];
+                        if (v > m) m = v;
+                    }
+                out[(oy * a->out_w + ox) * a->out_c + ch] = m;
+            }
+}
+
+void fn_pool(const fn_pool_args *a) {
+    uint8_t *l1 = fn_memory(FN_L1);
+    const uint8_t *x = l1 + a->in;
+    uint8_t *out = l1 + a->out;
+    for (uint32_t oy = 0; oy < a->out_h; oy++)
+        for (uint32_t ox = 0; ox < a->out_w; ox++)
+            for (uint32_t ch = 0; ch < a->in_c; ch++) {
+                int64_t best = 0, sum = 0;
+                uint32_t taps = 0;
+                for (uint32_t ky = 0; ky < a->k_h; ky++) {
+                    int64_t r = (int64_t)(oy * a->s_h + ky) - a->pad_t;
+                    if (r < 0 || r >= (int64_t)a->in_h) continue;
+                    for (uint32_t kx = 0; kx < a->k_w; kx++) {
+                        int64_t c = (int64_t)(ox * a->s_w + kx) - a->pad_l;
+                        if (c < 0 || c >= (int64_t)a->in_w) continue;
+                        int64_t v = x[((uint32_t)r * a->in_w + (uint32_t)c) * a->in_c + ch];
+                        if (v > best) best = v;
+                        sum += v;
+                        taps++;
+                    }
+                }
+                int64_t y = best;
+                if (a->average) {
+                    int64_t n = a->count_include_pad ? (int64_t)(a->k_h * a->k_w) : (int64_t)taps;
+                    if (n < 1) n = 1;
+                    int64_t q = sum * a->mul;
+                    int64_t d = q >= 0 ? q / n : -((-q + n - 1) / n); /* floor */
+                    y = requantize(d + a->add, &a->rq);
+                }
+                out[(oy * a->out_w + ox) * a->in_c + ch] = (uint8_t)y;
+            }
+}
+
+void fn_add(const fn_add_args *a) {
+    uint8_t *l1 = fn_memory(FN_L1);
+    for (uint32_t i = 0; i < a->n; i++)
+        l1[a->out + i] = (uint8_t)requantize((int64_t)l1[a->a + i] * a->mul_a + (int64_t)l1[a->b + i] * a->mul_b, &a->rq);
+}
+
+void fn_requantize(const fn_requant_args *a) {
+    uint8_t *l1 = fn_memory(FN_L1);
+    for (uint32_t i = 0; i < a->n; i++) l1[a->out + i] = (uint8_t)requantize((int64_t)l1[a->in + i] * a->mul + a->add, &a->rq);
+}
+
+void fn_linear(const fn_linear_args *a) {
+    uint8_t *l1 = fn_memory(FN_L1);
+    const uint8_t *x = l1 + a->in;
+    const int8_t *w = (const int8_t *)(l1 + a->weights);
+    for (uint32_t o = 0; o < a->out_c; o++) {
+        int64_t acc = a->has_bias ? read_int(l1 + a->bias + o * a->param_bytes, a->param_bytes) : 0;
+        const int8_t *row = w + o * a->n_in;
+        for (uint32_t i = 0; i < a->n_in; i++) acc += (int64_t)x[i] * row[i];
+        if (a->requant)
+            l1[a->out + o] = (uint8_t)requantize(acc * a->mul + a->add, &a->rq);
+        else
+            write_int32(l1 + a->out + 4 * o, acc);
+    }
+}
+
+uint32_t fn_byte_sum(const uint8_t *p, uint32_t n) {
+    uint32_t s = 0;
+    for (uint32_t i = 0; i < n; i++) s += p[i];
+    return s;
+}

@@ -1,0 +1,83 @@
+/* frontnet-compile runtime for GAP8: integer tile kernels and DMA helpers.
+ * Portable C99; the same semantics as the golden interpreter (NEMO/DORY integer arithmetic:
+ * accumulate exactly, requantize with an arithmetic shift, clip). */
+#ifndef FN_RUNTIME_H
+#define FN_RUNTIME_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+/* Memory levels of the DeployPlan. */
+enum fn_level { FN_L1 = 0, FN_L2 = 1, FN_L3 = 2 };
+
+/* The three memories; the platform layer provides them. */
+uint8_t *fn_memory(int level);
+
+/* A strided 3-D copy: n2 blocks of n1 runs of len contiguous bytes. */
+typedef struct {
+    uint32_t len, n1, src_stride1, dst_stride1, n2, src_stride2, dst_stride2;
+} fn_copy3d;
+
+/* Starts a transfer; fn_dma_wait blocks until transfer `id` has landed. */
+void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint32_t dst, const fn_copy3d *copy);
+void fn_dma_wait(uint32_t id);
+
+/* Requantization: clamp(v >> shift, lo, hi), the shift arithmetic (floor). */
+typedef struct {
+    uint32_t shift;
+    int64_t lo, hi;
+} fn_requant;
+
+/* One tile of a convolution (optionally followed by a fused max-pool). */
+typedef struct {
+    uint32_t in, out, weights, kappa, lambda, scratch; /* L1 offsets */
+    uint32_t in_h, in_w, in_c;                         /* stored input tile */
+    uint32_t pad_t, pad_l, pad_b, pad_r;
+    uint32_t k_h, k_w, s_h, s_w, d_h, d_w;
+    uint32_t cin_g, cout_g, depthwise;
+    uint32_t out_c0, out_c;                            /* output channels of the tile */
+    uint32_t param_bytes;
+    fn_requant rq;
+    uint32_t pool, pool_k_h, pool_k_w, pool_s_h, pool_s_w, out_h, out_w;
+} fn_conv_args;
+
+typedef struct {
+    uint32_t in, out;
+    uint32_t in_h, in_w, in_c, out_h, out_w;
+    uint32_t pad_t, pad_l, pad_b, pad_r;
+    uint32_t k_h, k_w, s_h, s_w;
+    uint32_t average, count_include_pad;
+    int64_t mul, add;
+    fn_requant rq;
+} fn_pool_args;
+
+typedef struct {
+    uint32_t a, b, out, n;
+    int64_t mul_a, mul_b;
+    fn_requant rq;
+} fn_add_args;
+
+typedef struct {
+    uint32_t in, out, n;
+    int64_t mul, add;
+    fn_requant rq;
+} fn_requant_args;
+
+typedef struct {
+    uint32_t in, out, weights, bias, has_bias;
+    uint32_t n_in, out_c, param_bytes;
+    uint32_t requant;            /* 1: fused QRequant below, 0: int32 output */
+    int64_t mul, add;
+    fn_requant rq;
+} fn_linear_args;
+
+void fn_conv(const fn_conv_args *a);
+void fn_pool(const fn_pool_args *a);
+void fn_add(const fn_add_args *a);
+void fn_requantize(const fn_requant_args *a);
+void fn_linear(const fn_linear_args *a);
+
+/* DORY's checksum: the 32-bit sum of a buffer's bytes, read as unsigned. */
+uint32_t fn_byte_sum(const uint8_t *p, uint32_t n);
+
+#endif
