@@ -4,9 +4,20 @@
 # The emitted C is built with the host's cc and make: installed from Debian when missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if ! command -v cc >/dev/null || ! command -v make >/dev/null; then
-  echo "installing the host C compiler and make (needed by the C backend tests)" >&2
-  if [ "$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq gcc make; else sudo apt-get update -qq && sudo apt-get install -y -qq gcc make; fi
+# The emitted C is built with the host's cc and make, and cross-compiled for 32-bit RISC-V and
+# run under QEMU: the Debian packages are installed when missing.
+need=()
+command -v cc >/dev/null || need+=(gcc)
+command -v make >/dev/null || need+=(make)
+command -v riscv64-unknown-elf-gcc >/dev/null || need+=(gcc-riscv64-unknown-elf)
+[ -e /usr/lib/picolibc/riscv64-unknown-elf/picolibc.specs ] || dpkg -s picolibc-riscv64-unknown-elf >/dev/null 2>&1 || need+=(picolibc-riscv64-unknown-elf)
+command -v qemu-system-riscv32 >/dev/null || need+=(qemu-system-misc)
+if [ ${#need[@]} -gt 0 ]; then
+  echo "installing ${need[*]} (the C backend tests build and run the emitted code)" >&2
+  sudo_cmd=""
+  [ "$(id -u)" = 0 ] || sudo_cmd="sudo"
+  $sudo_cmd apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${need[@]}" >/dev/null
 fi
 if [ ! -d ../shared/reference ]; then
   echo "error: the external reference data is missing: expected $(cd .. && pwd)/shared/reference" >&2

@@ -34,14 +34,42 @@ fn build_and_run(dir: &Path, input: &[u8]) -> serde_json::Value {
     serde_json::from_slice(&run.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&run.stdout)))
 }
 
+/// Builds the bare-metal RV32 image with `input` embedded and runs it under QEMU.
+fn build_and_run_qemu(dir: &Path, input: &[u8]) -> serde_json::Value {
+    for tool in ["riscv64-unknown-elf-gcc", "qemu-system-riscv32"] {
+        let found =
+            Command::new("sh").arg("-c").arg(format!("command -v {tool}")).output().is_ok_and(|o| o.status.success());
+        assert!(
+            found,
+            "{tool} is missing: install gcc-riscv64-unknown-elf picolibc-riscv64-unknown-elf qemu-system-misc (scripts/test.sh does)"
+        );
+    }
+    std::fs::write(dir.join("input.bin"), input).unwrap();
+    let out =
+        Command::new("make").args(["-s", "qemu", "INPUT=input.bin"]).current_dir(dir).output().expect("make qemu");
+    assert!(
+        out.status.success(),
+        "qemu build/run failed in {}: {}",
+        dir.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let json = &text[text.find('{').unwrap_or_else(|| panic!("no JSON from QEMU: {text}"))..];
+    serde_json::from_str(json).unwrap_or_else(|e| panic!("{e}: {json}"))
+}
+
 fn check(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str) {
+    check_on(graph, input_path, opts, what, false);
+}
+
+fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str, qemu: bool) {
     let target = Target::builtin("gap8").unwrap();
     let plan = build_plan(graph, &target, opts).unwrap();
     let dir = scratch(&what.replace([' ', '/'], "-"));
     emit(&plan, &dir);
     let input = frontnet_runtime_host::input::load_input(input_path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
     let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
-    let c = build_and_run(&dir, &bytes);
+    let c = if qemu { build_and_run_qemu(&dir, &bytes) } else { build_and_run(&dir, &bytes) };
     let golden = frontnet_compiler::run::summarize(graph, &run(graph, input_path));
     assert_eq!(c["output_int"], serde_json::json!(golden.output_int), "{what}");
     for (o, e) in c["output"].as_array().unwrap().iter().zip(&golden.output) {
@@ -80,6 +108,34 @@ fn dory_references_run_bit_exactly_from_the_emitted_c() {
         &PlanOptions { policy: Policy::Dory, ..Default::default() },
         "nanocockpit",
     );
+}
+
+#[test]
+fn the_same_c_runs_bit_exactly_on_rv32_under_qemu() {
+    for v in VARIANTS {
+        let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
+        let img = image(v, "sample-87");
+        check_on(&graph, &img, &PlanOptions::default(), &format!("qemu {v} default"), true);
+        check_on(
+            &graph,
+            &img,
+            &PlanOptions { policy: Policy::Dory, ..Default::default() },
+            &format!("qemu {v} dory"),
+            true,
+        );
+        check_on(
+            &graph,
+            &img,
+            &PlanOptions { l1_budget: Some(20_000), ..Default::default() },
+            &format!("qemu {v} l1 20000"),
+            true,
+        );
+    }
+    let penguin = load(&reference("dory-penguinet32/model_int.onnx"), &ImportOptions::default());
+    check_on(&penguin, &reference("dory-penguinet32/input.txt"), &PlanOptions::default(), "qemu penguinet", true);
+    let bundle = load(&reference("nanocockpit-frontnet-160x32-bgaug/manifest.json"), &ImportOptions::default());
+    let opts = PlanOptions { l1_budget: Some(36_700), ..Default::default() };
+    check_on(&bundle, &reference("nanocockpit-frontnet-160x32-bgaug/bin/inputs.bin"), &opts, "qemu nanocockpit", true);
 }
 
 #[test]
