@@ -125,11 +125,19 @@ fn requant_c(r: &frontnet_ir::Requant) -> String {
     format!("{{{}u, {}LL, {}LL}}", r.shift, r.min, r.max)
 }
 
+/// `{ static const <ty> a = {fields}; <f>(&a); }`
+fn call(ty: &str, f: &str, fields: &[String]) -> String {
+    format!("{{ static const {ty} a = {{{}}}; {f}(&a); }}", fields.join(", "))
+}
+
 /// The C statement of one kernel call.
 fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
     let err = |m: &str| BackendError::Layer { layer: lp.name.clone(), message: m.into() };
-    let addr = |a: Option<u32>| a.unwrap_or(0);
+    let addr = |a: Option<u32>| u(a.unwrap_or(0));
     let (i, o) = (&k.input, &k.out);
+    let pads: Vec<String> = k.pads.iter().map(|&p| u(p)).collect();
+    let pair = |a: [usize; 2]| [u(a[0] as u32), u(a[1] as u32)];
+    let ll = |v: i64| format!("{v}LL");
     Ok(match &lp.kind {
         LayerKind::Conv { conv, pool } => {
             let Op::QConv { conv: a, requant } = node(g, conv)? else { return Err(err("not a QConv")) };
@@ -137,48 +145,26 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
             let cout = lp.out_shape[2];
             let depthwise = a.group > 1 && cin_g == 1 && cout == a.group as u32;
             let (pk, ps) = match pool.as_deref().map(|p| node(g, p)).transpose()? {
-                Some(Op::MaxPool(p)) => {
-                    ([p.kernel[0] as u32, p.kernel[1] as u32], [p.stride[0] as u32, p.stride[1] as u32])
-                }
+                Some(Op::MaxPool(p)) => (pair(p.kernel), pair(p.stride)),
                 Some(_) => return Err(err("fused pool is not a MaxPool")),
-                None => ([0, 0], [0, 0]),
+                None => (pair([0, 0]), pair([0, 0])),
             };
-            format!(
-                "{{ static const fn_conv_args a = {{{}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}}}; fn_conv(&a); }}",
-                u(k.in_addr[0]),
-                u(k.out_addr),
-                u(addr(k.weights_addr)),
-                u(addr(k.kappa_addr)),
-                u(addr(k.lambda_addr)),
-                u(addr(k.scratch_addr)),
-                u(i.h),
-                u(i.w),
-                u(i.c),
-                u(k.pads[0]),
-                u(k.pads[1]),
-                u(k.pads[2]),
-                u(k.pads[3]),
-                u(a.kernel[0] as u32),
-                u(a.kernel[1] as u32),
-                u(a.stride[0] as u32),
-                u(a.stride[1] as u32),
-                u(a.dilation[0] as u32),
-                u(a.dilation[1] as u32),
+            let mut f =
+                vec![u(k.in_addr[0]), u(k.out_addr), addr(k.weights_addr), addr(k.kappa_addr), addr(k.lambda_addr)];
+            f.extend([addr(k.scratch_addr), u(i.h), u(i.w), u(i.c)]);
+            f.extend(pads);
+            f.extend(pair(a.kernel).into_iter().chain(pair(a.stride)).chain(pair(a.dilation)));
+            f.extend([
                 u(cin_g),
                 u((cout / a.group as u32).max(1)),
                 u(depthwise as u32),
                 u(o.c0),
                 u(o.c),
                 u(lp.param_bytes),
-                requant_c(requant),
-                u(pool.is_some() as u32),
-                u(pk[0]),
-                u(pk[1]),
-                u(ps[0]),
-                u(ps[1]),
-                u(o.h),
-                u(o.w)
-            )
+            ]);
+            f.extend([requant_c(requant), u(pool.is_some() as u32)]);
+            f.extend(pk.into_iter().chain(ps).chain([u(o.h), u(o.w)]));
+            call("fn_conv_args", "fn_conv", &f)
         }
         LayerKind::MaxPool { node: n } | LayerKind::AvgPool { node: n } => {
             let (p, avg, cip, mul, add, rq) = match node(g, n)? {
@@ -188,54 +174,29 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
                 }
                 _ => return Err(err("not a pool")),
             };
-            format!(
-                "{{ static const fn_pool_args a = {{{}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}LL, {}LL, {}}}; fn_pool(&a); }}",
-                u(k.in_addr[0]),
-                u(k.out_addr),
-                u(i.h),
-                u(i.w),
-                u(i.c),
-                u(o.h),
-                u(o.w),
-                u(k.pads[0]),
-                u(k.pads[1]),
-                u(k.pads[2]),
-                u(k.pads[3]),
-                u(p.kernel[0] as u32),
-                u(p.kernel[1] as u32),
-                u(p.stride[0] as u32),
-                u(p.stride[1] as u32),
-                u(avg),
-                u(cip as u32),
-                mul,
-                add,
-                requant_c(&rq)
-            )
+            let mut f = vec![u(k.in_addr[0]), u(k.out_addr), u(i.h), u(i.w), u(i.c), u(o.h), u(o.w)];
+            f.extend(pads);
+            f.extend(pair(p.kernel).into_iter().chain(pair(p.stride)));
+            f.extend([u(avg), u(cip as u32), ll(mul), ll(add), requant_c(&rq)]);
+            call("fn_pool_args", "fn_pool", &f)
         }
         LayerKind::Add { node: n } => {
             let Op::QAdd { mul_a, mul_b, requant } = node(g, n)? else { return Err(err("not a QAdd")) };
-            format!(
-                "{{ static const fn_add_args a = {{{}, {}, {}, {}, {}LL, {}LL, {}}}; fn_add(&a); }}",
+            let f = [
                 u(k.in_addr[0]),
                 u(k.in_addr[1]),
                 u(k.out_addr),
                 u(o.bytes()),
-                mul_a,
-                mul_b,
-                requant_c(requant)
-            )
+                ll(*mul_a),
+                ll(*mul_b),
+                requant_c(requant),
+            ];
+            call("fn_add_args", "fn_add", &f)
         }
         LayerKind::Requant { node: n } => {
             let Op::QRequant { mul, add, requant } = node(g, n)? else { return Err(err("not a QRequant")) };
-            format!(
-                "{{ static const fn_requant_args a = {{{}, {}, {}, {}LL, {}LL, {}}}; fn_requantize(&a); }}",
-                u(k.in_addr[0]),
-                u(k.out_addr),
-                u(o.bytes()),
-                mul,
-                add,
-                requant_c(requant)
-            )
+            let f = [u(k.in_addr[0]), u(k.out_addr), u(o.bytes()), ll(*mul), ll(*add), requant_c(requant)];
+            call("fn_requant_args", "fn_requantize", &f)
         }
         LayerKind::Linear { node: n, requant } => {
             if !matches!(node(g, n)?, Op::QLinear { requant: None }) {
@@ -246,21 +207,10 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
                 Some(_) => return Err(err("fused requant is not a QRequant")),
                 None => (0, 1, 0, frontnet_ir::Requant { shift: 0, min: 0, max: 0 }),
             };
-            format!(
-                "{{ static const fn_linear_args a = {{{}, {}, {}, {}, {}, {}, {}, {}, {}, {}LL, {}LL, {}}}; fn_linear(&a); }}",
-                u(k.in_addr[0]),
-                u(k.out_addr),
-                u(addr(k.weights_addr)),
-                u(addr(k.lambda_addr)),
-                u(k.lambda_addr.is_some() as u32),
-                u(i.c),
-                u(o.c),
-                u(lp.param_bytes),
-                u(on),
-                mul,
-                add,
-                requant_c(&rq)
-            )
+            let mut f = vec![u(k.in_addr[0]), u(k.out_addr), addr(k.weights_addr), addr(k.lambda_addr)];
+            f.extend([u(k.lambda_addr.is_some() as u32), u(i.c), u(o.c), u(lp.param_bytes), u(on)]);
+            f.extend([ll(mul), ll(add), requant_c(&rq)]);
+            call("fn_linear_args", "fn_linear", &f)
         }
     })
 }
