@@ -268,7 +268,7 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
     let _ = writeln!(s, "const char *const NETWORK_MODEL = {};\n", c_string(&plan.model));
     let _ = writeln!(
         s,
-        "uint8_t fn_l1[NETWORK_L1_BYTES];\nuint8_t fn_l2[NETWORK_L2_BYTES];\nuint8_t fn_l3[NETWORK_L3_BYTES];\n"
+        "FN_L1_DATA uint8_t fn_l1[NETWORK_L1_BYTES];\nFN_L2_DATA uint8_t fn_l2[NETWORK_L2_BYTES];\nuint8_t fn_l3[NETWORK_L3_BYTES];\n"
     );
     // Constants: one blob per preload.
     let mut table = String::new();

@@ -1,4 +1,4 @@
-/* Integer tile kernels on L1 buffers (portable C). */
+/* Integer tile kernels on L1 buffers (portable C), each split over FN_CORES cluster cores. */
 #include "fn_runtime.h"
 
 static int64_t requantize(int64_t v, const fn_requant *r) {
@@ -22,15 +22,31 @@ static void write_int32(uint8_t *p, int64_t v) {
     p[3] = (uint8_t)(u >> 24);
 }
 
-void fn_conv(const fn_conv_args *a) {
+/* This core's share [lo, hi) of n work items: contiguous chunks, the last ones possibly short. */
+static void share(uint32_t n, uint32_t *lo, uint32_t *hi) {
+    uint32_t chunk = (n + FN_CORES - 1) / FN_CORES, id = fn_core_id();
+    *lo = id * chunk < n ? id * chunk : n;
+    *hi = *lo + chunk < n ? *lo + chunk : n;
+}
+
+static uint32_t conv_out_h(const fn_conv_args *a) {
+    return (a->in_h + a->pad_t + a->pad_b - ((a->k_h - 1) * a->d_h + 1)) / a->s_h + 1;
+}
+
+static uint32_t conv_out_w(const fn_conv_args *a) {
+    return (a->in_w + a->pad_l + a->pad_r - ((a->k_w - 1) * a->d_w + 1)) / a->s_w + 1;
+}
+
+/* The convolution's output rows, split over the cores (as PULP-NN splits the output height). */
+static void conv_rows(void *arg) {
+    const fn_conv_args *a = arg;
     uint8_t *l1 = fn_memory(FN_L1);
     const uint8_t *x = l1 + a->in;
     const int8_t *w = (const int8_t *)(l1 + a->weights);
-    uint32_t ph = a->in_h + a->pad_t + a->pad_b, pw = a->in_w + a->pad_l + a->pad_r;
-    uint32_t ho = (ph - ((a->k_h - 1) * a->d_h + 1)) / a->s_h + 1;
-    uint32_t wo = (pw - ((a->k_w - 1) * a->d_w + 1)) / a->s_w + 1;
+    uint32_t ho = conv_out_h(a), wo = conv_out_w(a), lo, hi;
     uint8_t *dst = l1 + (a->pool ? a->scratch : a->out);
-    for (uint32_t oy = 0; oy < ho; oy++) {
+    share(ho, &lo, &hi);
+    for (uint32_t oy = lo; oy < hi; oy++) {
         for (uint32_t ox = 0; ox < wo; ox++) {
             for (uint32_t co = 0; co < a->out_c; co++) {
                 uint32_t ci_base = a->depthwise ? co : ((a->out_c0 + co) / a->cout_g) * a->cin_g;
@@ -52,28 +68,44 @@ void fn_conv(const fn_conv_args *a) {
             }
         }
     }
-    if (!a->pool) return;
-    /* Fused max-pool over the conv tile in the scratch buffer (no padding). */
+}
+
+/* The fused max-pool over the conv tile in the scratch buffer (no padding), split by output row.
+ * It reads conv rows other cores wrote, so it runs as a second fork after the first has joined. */
+static void pool_rows(void *arg) {
+    const fn_conv_args *a = arg;
+    uint8_t *l1 = fn_memory(FN_L1);
+    const uint8_t *src = l1 + a->scratch;
     uint8_t *out = l1 + a->out;
-    for (uint32_t oy = 0; oy < a->out_h; oy++)
+    uint32_t wo = conv_out_w(a), lo, hi;
+    share(a->out_h, &lo, &hi);
+    for (uint32_t oy = lo; oy < hi; oy++)
         for (uint32_t ox = 0; ox < a->out_w; ox++)
             for (uint32_t ch = 0; ch < a->out_c; ch++) {
                 uint8_t m = 0;
                 for (uint32_t ky = 0; ky < a->pool_k_h; ky++)
                     for (uint32_t kx = 0; kx < a->pool_k_w; kx++) {
                         uint32_t r = oy * a->pool_s_h + ky, c = ox * a->pool_s_w + kx;
-                        uint8_t v = dst[(r * wo + c) * a->out_c + ch];
+                        uint8_t v = src[(r * wo + c) * a->out_c + ch];
                         if (v > m) m = v;
                     }
                 out[(oy * a->out_w + ox) * a->out_c + ch] = m;
             }
 }
 
-void fn_pool(const fn_pool_args *a) {
+void fn_conv(const fn_conv_args *a) {
+    fn_parallel(conv_rows, (void *)a);
+    if (a->pool) fn_parallel(pool_rows, (void *)a);
+}
+
+static void pool_body(void *arg) {
+    const fn_pool_args *a = arg;
     uint8_t *l1 = fn_memory(FN_L1);
     const uint8_t *x = l1 + a->in;
     uint8_t *out = l1 + a->out;
-    for (uint32_t oy = 0; oy < a->out_h; oy++)
+    uint32_t lo, hi;
+    share(a->out_h, &lo, &hi);
+    for (uint32_t oy = lo; oy < hi; oy++)
         for (uint32_t ox = 0; ox < a->out_w; ox++)
             for (uint32_t ch = 0; ch < a->in_c; ch++) {
                 int64_t best = 0, sum = 0;
@@ -102,22 +134,44 @@ void fn_pool(const fn_pool_args *a) {
             }
 }
 
-void fn_add(const fn_add_args *a) {
+void fn_pool(const fn_pool_args *a) {
+    fn_parallel(pool_body, (void *)a);
+}
+
+static void add_body(void *arg) {
+    const fn_add_args *a = arg;
     uint8_t *l1 = fn_memory(FN_L1);
-    for (uint32_t i = 0; i < a->n; i++)
+    uint32_t lo, hi;
+    share(a->n, &lo, &hi);
+    for (uint32_t i = lo; i < hi; i++)
         l1[a->out + i] = (uint8_t)requantize((int64_t)l1[a->a + i] * a->mul_a + (int64_t)l1[a->b + i] * a->mul_b, &a->rq);
 }
 
-void fn_requantize(const fn_requant_args *a) {
-    uint8_t *l1 = fn_memory(FN_L1);
-    for (uint32_t i = 0; i < a->n; i++) l1[a->out + i] = (uint8_t)requantize((int64_t)l1[a->in + i] * a->mul + a->add, &a->rq);
+void fn_add(const fn_add_args *a) {
+    fn_parallel(add_body, (void *)a);
 }
 
-void fn_linear(const fn_linear_args *a) {
+static void requant_body(void *arg) {
+    const fn_requant_args *a = arg;
+    uint8_t *l1 = fn_memory(FN_L1);
+    uint32_t lo, hi;
+    share(a->n, &lo, &hi);
+    for (uint32_t i = lo; i < hi; i++) l1[a->out + i] = (uint8_t)requantize((int64_t)l1[a->in + i] * a->mul + a->add, &a->rq);
+}
+
+void fn_requantize(const fn_requant_args *a) {
+    fn_parallel(requant_body, (void *)a);
+}
+
+/* Split by output neuron: each core reads the whole input and its own weight rows. */
+static void linear_body(void *arg) {
+    const fn_linear_args *a = arg;
     uint8_t *l1 = fn_memory(FN_L1);
     const uint8_t *x = l1 + a->in;
     const int8_t *w = (const int8_t *)(l1 + a->weights);
-    for (uint32_t o = 0; o < a->out_c; o++) {
+    uint32_t lo, hi;
+    share(a->out_c, &lo, &hi);
+    for (uint32_t o = lo; o < hi; o++) {
         int64_t acc = a->has_bias ? read_int(l1 + a->bias + o * a->param_bytes, a->param_bytes) : 0;
         const int8_t *row = w + o * a->n_in;
         for (uint32_t i = 0; i < a->n_in; i++) acc += (int64_t)x[i] * row[i];
@@ -126,6 +180,10 @@ void fn_linear(const fn_linear_args *a) {
         else
             write_int32(l1 + a->out + 4 * o, acc);
     }
+}
+
+void fn_linear(const fn_linear_args *a) {
+    fn_parallel(linear_body, (void *)a);
 }
 
 uint32_t fn_byte_sum(const uint8_t *p, uint32_t n) {

@@ -13,6 +13,26 @@ enum fn_level { FN_L1 = 0, FN_L2 = 1, FN_L3 = 2 };
 /* The three memories; the platform layer provides them. */
 uint8_t *fn_memory(int level);
 
+/* Where the memories live: the PMSIS layer puts them in the cluster L1 and the L2 sections. */
+#ifdef FN_PMSIS
+#include "pmsis.h"
+#define FN_L1_DATA PI_L1
+#define FN_L2_DATA PI_L2
+#else
+#define FN_L1_DATA
+#define FN_L2_DATA
+#endif
+
+/* The cluster cores a kernel is split over (GAP8: 8). */
+#ifndef FN_CORES
+#define FN_CORES 8
+#endif
+
+/* Runs body(arg) once on each of the FN_CORES cores and returns when all have finished;
+ * inside, fn_core_id() is the running core's index, 0 .. FN_CORES-1. */
+void fn_parallel(void (*body)(void *), void *arg);
+uint32_t fn_core_id(void);
+
 /* A strided 3-D copy: n2 blocks of n1 runs of len contiguous bytes. */
 typedef struct {
     uint32_t len, n1, src_stride1, dst_stride1, n2, src_stride2, dst_stride2;
