@@ -12,6 +12,18 @@ use crate::{BackendError, Result};
 const RUNTIME_H: &str = include_str!("../../runtime-gap8/c/fn_runtime.h");
 const KERNELS_C: &str = include_str!("../../runtime-gap8/c/fn_kernels.c");
 const HOST_C: &str = include_str!("../../runtime-gap8/c/fn_host.c");
+const PMSIS_C: &str = include_str!("../../runtime-gap8/c/fn_pmsis.c");
+const IO_H: &str = include_str!("../c/fn_io.h");
+const IO_C: &str = include_str!("../c/fn_io.c");
+const MAIN_HOST: &str = include_str!("../c/main_host.c");
+const MAIN_GAP8: &str = include_str!("../c/main_gap8.c");
+const EMBED_C: &str = include_str!("../c/fn_embed.c");
+const MAKEFILE: &str = include_str!("../c/Makefile");
+const MAKEFILE_GAP8: &str = include_str!("../c/Makefile.gap8");
+const PMSIS_CHECK_H: &str = include_str!("../c/pmsis_check/pmsis.h");
+const PMSIS_CHECK_C: &str = include_str!("../c/pmsis_check/pmsis_check.c");
+const PMSIS_CHECK_RAM_H: &str = include_str!("../c/pmsis_check/bsp/ram.h");
+const PMSIS_CHECK_HYPERRAM_H: &str = include_str!("../c/pmsis_check/bsp/ram/hyperram.h");
 
 /// The emitted files: (relative path, contents), in a fixed order.
 pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, String)>> {
@@ -20,11 +32,20 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, String)>> {
         ("fn_runtime.h".into(), RUNTIME_H.into()),
         ("fn_kernels.c".into(), KERNELS_C.into()),
         ("fn_host.c".into(), HOST_C.into()),
+        ("fn_pmsis.c".into(), PMSIS_C.into()),
+        ("fn_io.h".into(), IO_H.into()),
+        ("fn_io.c".into(), IO_C.into()),
         ("network.h".into(), network_h(plan, g)?),
         ("network.c".into(), network_c(plan, g)?),
         ("main_host.c".into(), MAIN_HOST.into()),
+        ("main_gap8.c".into(), MAIN_GAP8.into()),
         ("fn_embed.c".into(), EMBED_C.into()),
         ("Makefile".into(), MAKEFILE.into()),
+        ("Makefile.gap8".into(), MAKEFILE_GAP8.into()),
+        ("pmsis_check/pmsis.h".into(), PMSIS_CHECK_H.into()),
+        ("pmsis_check/pmsis_check.c".into(), PMSIS_CHECK_C.into()),
+        ("pmsis_check/bsp/ram.h".into(), PMSIS_CHECK_RAM_H.into()),
+        ("pmsis_check/bsp/ram/hyperram.h".into(), PMSIS_CHECK_HYPERRAM_H.into()),
         ("README.md".into(), readme(plan)),
     ])
 }
@@ -97,6 +118,7 @@ fn network_h(plan: &DeployPlan, g: &Graph) -> Result<String> {
     let _ = writeln!(s, "#define NETWORK_L1_BYTES {}u", plan.budgets.l1);
     let _ = writeln!(s, "#define NETWORK_L2_BYTES {}u", plan.budgets.l2);
     let _ = writeln!(s, "#define NETWORK_L3_BYTES {}u", plan.used[2].max(4));
+    let _ = writeln!(s, "#define NETWORK_L3_USED {}", u8::from(plan.used[2] > 0));
     let _ = writeln!(s, "#define NETWORK_LAYERS {}u\n", plan.layers.len());
     let _ = writeln!(
         s,
@@ -264,11 +286,11 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
         "/* {} deployed by frontnet-compile (policy {}). Generated: do not edit. */",
         plan.model, plan.policy
     );
-    let _ = writeln!(s, "#include <string.h>\n\n#include \"fn_runtime.h\"\n#include \"network.h\"\n");
+    let _ = writeln!(s, "#include \"fn_runtime.h\"\n#include \"network.h\"\n");
     let _ = writeln!(s, "const char *const NETWORK_MODEL = {};\n", c_string(&plan.model));
     let _ = writeln!(
         s,
-        "FN_L1_DATA uint8_t fn_l1[NETWORK_L1_BYTES];\nFN_L2_DATA uint8_t fn_l2[NETWORK_L2_BYTES];\nuint8_t fn_l3[NETWORK_L3_BYTES];\n"
+        "FN_L1_DATA uint8_t fn_l1[NETWORK_L1_BYTES];\nFN_L2_DATA uint8_t fn_l2[NETWORK_L2_BYTES];\n#ifndef FN_PMSIS /* on the chip L3 is HyperRAM */\nuint8_t fn_l3[NETWORK_L3_BYTES];\n#endif\n"
     );
     // Constants: one blob per preload.
     let mut table = String::new();
@@ -289,7 +311,7 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
         s.push_str("\n};\n");
         let _ = writeln!(
             table,
-            "    memcpy(fn_memory({}) + {}u, fn_const_{n}, sizeof fn_const_{n});",
+            "    fn_store({}, {}u, fn_const_{n}, sizeof fn_const_{n});",
             level(p.addr.level),
             p.addr.offset
         );
@@ -330,22 +352,18 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
     let _ = writeln!(s, "static const uint32_t fn_shapes[NETWORK_LAYERS][4] = {{{shapes}}};");
     let _ = writeln!(s, "static uint32_t fn_sums[NETWORK_LAYERS];\n");
     let _ = writeln!(s, "void network_run(const uint8_t *input, uint8_t *output) {{");
-    let _ = writeln!(
-        s,
-        "    memcpy(fn_memory({}) + {}u, input, NETWORK_INPUT_BYTES);",
-        level(plan.input.level),
-        plan.input.offset
-    );
+    let _ =
+        writeln!(s, "    fn_store({}, {}u, input, NETWORK_INPUT_BYTES);", level(plan.input.level), plan.input.offset);
     steps_c(&mut s, g, None, &plan.prologue)?;
     for i in 0..plan.layers.len() {
         let _ = writeln!(
             s,
-            "    layer_{i}();\n    fn_sums[{i}] = fn_byte_sum(fn_memory(fn_outputs[{i}].level) + fn_outputs[{i}].offset, fn_outputs[{i}].bytes);"
+            "    layer_{i}();\n    fn_sums[{i}] = fn_level_byte_sum(fn_outputs[{i}].level, fn_outputs[{i}].offset, fn_outputs[{i}].bytes);"
         );
     }
     let _ = writeln!(
         s,
-        "    memcpy(output, fn_memory({}) + {}u, NETWORK_OUTPUT_BYTES);\n}}\n",
+        "    fn_load({}, {}u, output, NETWORK_OUTPUT_BYTES);\n}}\n",
         level(plan.output.level),
         plan.output.offset
     );
@@ -370,166 +388,20 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
 }
 
 fn readme(plan: &DeployPlan) -> String {
+    let input = plan.graph.tensors.get(&plan.graph.inputs[0]).map_or(0, |t| t.size_bytes());
     format!(
         "# {} for GAP8 (generated by frontnet-compile, policy {})\n\n\
          `network.h` is the API: `network_init()` once, then `network_run(input, output)` per frame\n\
-         (input uint8 HWC, {} B), `network_dequantize(output, values)` for the float outputs.\n\
+         (input uint8 HWC, {input} B), `network_dequantize(output, values)` for the float outputs.\n\
          `network.c` holds the memories, the constants and one function per layer issuing the plan's\n\
-         transfers and kernel calls; `fn_*.c` is the runtime (portable C kernels).\n\n\
+         transfers and kernel calls; `fn_kernels.c` is the runtime (portable C kernels, each split\n\
+         over FN_CORES cluster cores). The platform layer is `fn_host.c` (host, QEMU) or `fn_pmsis.c`\n\
+         (GAP8: cluster DMA, team fork; `network_run` must run on cluster core 0, as `main_gap8.c` does).\n\n\
          Host build and run (prints the same JSON as `frontnet-compile run --format json`):\n\n\
-         ```\nmake host\n./network_host input.pgm   # or a raw .bin of {} bytes\n```\n\n\
-         The GAP8 platform layer (PMSIS cluster DMA and team fork in place of `fn_host.c`) is not\n\
-         emitted yet.\n",
-        plan.model,
-        plan.policy,
-        plan.graph.tensors.get(&plan.graph.inputs[0]).map_or(0, |t| t.size_bytes()),
-        plan.graph.tensors.get(&plan.graph.inputs[0]).map_or(0, |t| t.size_bytes()),
+         ```\nmake host\n./network_host input.pgm   # or a raw .bin of {input} bytes\n```\n\n\
+         GAP8: `make input_data.c INPUT=input.pgm`, then with the GAP SDK sourced\n\
+         `make -f Makefile.gap8 clean all run`. `make qemu-pmsis INPUT=input.pgm` checks that same\n\
+         build off-chip against `pmsis_check/pmsis.h`, a stand-in for the PMSIS calls it makes.\n",
+        plan.model, plan.policy,
     )
 }
-
-const MAKEFILE: &str = r#"# Generated by frontnet-compile.
-#   make host && ./network_host INPUT     the host build (INPUT: a .pgm or raw .bin frame)
-#   make qemu INPUT=frame.pgm             32-bit RISC-V bare metal under QEMU, INPUT in the image
-CC ?= cc
-CFLAGS ?= -O2 -std=c99 -Wall -Wextra -Werror
-RV_CC ?= riscv64-unknown-elf-gcc
-RV_SIZE ?= riscv64-unknown-elf-size
-QEMU ?= qemu-system-riscv32
-RV_FLAGS = -march=rv32imac -mabi=ilp32 -O2 -std=c99 -Wall -Wextra -Werror \
-  --specs=picolibc.specs --oslib=semihost --crt0=semihost \
-  -Wl,--defsym=__flash=0x80000000 -Wl,--defsym=__flash_size=0x400000 \
-  -Wl,--defsym=__ram=0x80400000 -Wl,--defsym=__ram_size=0x400000
-SOURCES = main_host.c network.c fn_kernels.c fn_host.c
-
-host: network_host
-
-network_host: $(SOURCES) network.h fn_runtime.h
-	$(CC) $(CFLAGS) -o $@ $(SOURCES)
-
-run-host: network_host
-	./network_host $(INPUT)
-
-fn_embed: fn_embed.c
-	$(CC) $(CFLAGS) -o $@ fn_embed.c
-
-input_data.c: fn_embed $(INPUT)
-	@test -n "$(INPUT)" || { echo "make qemu needs INPUT=frame.pgm (or a raw .bin)"; exit 1; }
-	./fn_embed $(INPUT) > $@
-
-network_qemu.elf: $(SOURCES) input_data.c network.h fn_runtime.h
-	$(RV_CC) $(RV_FLAGS) -DFN_EMBEDDED_INPUT -o $@ $(SOURCES) input_data.c
-	$(RV_SIZE) $@
-
-# Semihosting writes the frame's JSON to this process's standard output.
-qemu: network_qemu.elf
-	$(QEMU) -machine virt -bios none -display none -monitor none -serial none \
-	  -chardev stdio,id=fn0 -semihosting-config enable=on,target=native,chardev=fn0 \
-	  -kernel network_qemu.elf
-
-clean:
-	rm -f network_host fn_embed input_data.c network_qemu.elf
-
-.PHONY: host run-host qemu clean
-"#;
-
-const EMBED_C: &str = r#"/* Writes a file as a C array (the frame embedded in bare-metal images). */
-#include <stdio.h>
-
-int main(int argc, char **argv) {
-    if (argc != 2) { fprintf(stderr, "usage: %s FILE\n", argv[0]); return 2; }
-    FILE *f = fopen(argv[1], "rb");
-    if (!f) { fprintf(stderr, "error: cannot open %s\n", argv[1]); return 1; }
-    printf("const unsigned char fn_input_data[] = {");
-    int c;
-    unsigned long n = 0;
-    while ((c = fgetc(f)) != EOF) printf("%s%d,", (n++ % 24) ? "" : "\n", c);
-    printf("\n};\nconst unsigned long fn_input_size = %luUL;\n", n);
-    fclose(f);
-    return 0;
-}
-"#;
-
-const MAIN_HOST: &str = r#"/* Runs one frame on the host and prints it as `frontnet-compile run --format json` does. */
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
-#include "network.h"
-
-static uint8_t input[NETWORK_INPUT_BYTES];
-static uint8_t output[NETWORK_OUTPUT_BYTES];
-
-/* A binary PGM (P5, comments allowed) or a raw file of exactly NETWORK_INPUT_BYTES bytes. */
-#ifdef FN_EMBEDDED_INPUT
-/* Bare-metal builds (QEMU) carry the frame in the image: see fn_embed.c and the Makefile. */
-extern const unsigned char fn_input_data[];
-extern const unsigned long fn_input_size;
-#endif
-
-static int read_input(const char *path) {
-#ifdef FN_EMBEDDED_INPUT
-    (void)path;
-    const uint8_t *buf = fn_input_data;
-    size_t n = fn_input_size;
-#else
-    FILE *f = fopen(path, "rb");
-    if (!f) { fprintf(stderr, "error: cannot open %s\n", path); return 1; }
-    static uint8_t buf[NETWORK_INPUT_BYTES + 4096];
-    size_t n = fread(buf, 1, sizeof buf, f);
-    fclose(f);
-#endif
-    size_t at = 0;
-    if (n > 2 && buf[0] == 'P' && buf[1] == '5') {
-        int fields = 0;
-        at = 2;
-        while (fields < 3 && at < n) {
-            while (at < n && (buf[at] == ' ' || buf[at] == '\t' || buf[at] == '\r' || buf[at] == '\n')) at++;
-            if (at < n && buf[at] == '#') { while (at < n && buf[at] != '\n') at++; continue; }
-            while (at < n && buf[at] >= '0' && buf[at] <= '9') at++;
-            fields++;
-        }
-        at++; /* the single whitespace after maxval */
-    }
-    if (n - at < NETWORK_INPUT_BYTES) {
-        fprintf(stderr, "error: %s holds %lu pixel bytes, the network needs %u\n", path, (unsigned long)(n - at), NETWORK_INPUT_BYTES);
-        return 1;
-    }
-    memcpy(input, buf + at, NETWORK_INPUT_BYTES);
-    return 0;
-}
-
-int main(int argc, char **argv) {
-#ifdef FN_EMBEDDED_INPUT
-    (void)argc;
-    (void)argv;
-    if (read_input("embedded")) return 1;
-#else
-    if (argc != 2) { fprintf(stderr, "usage: %s INPUT.pgm|INPUT.bin\n", argv[0]); return 2; }
-    if (read_input(argv[1])) return 1;
-#endif
-    network_init();
-    network_run(input, output);
-    float values[NETWORK_OUTPUT_COUNT];
-    network_dequantize(output, values);
-    printf("{\n  \"model\": \"%s\",\n  \"output_int\": [", NETWORK_MODEL);
-    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {
-#if NETWORK_OUTPUT_INT32
-        int32_t v = (int32_t)((uint32_t)output[4 * i] | (uint32_t)output[4 * i + 1] << 8 | (uint32_t)output[4 * i + 2] << 16 | (uint32_t)output[4 * i + 3] << 24);
-#else
-        int32_t v = output[i];
-#endif
-        printf("%s%ld", i ? ", " : "", (long)v);
-    }
-    printf("],\n  \"output\": [");
-    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) printf("%s%.9g", i ? ", " : "", (double)values[i]);
-    printf("],\n  \"layers\": [");
-    for (unsigned i = 0; i < NETWORK_LAYERS; i++) {
-        const uint32_t *s = network_layer_shape(i);
-        printf("%s\n    {\"name\": \"%s\", \"shape\": [", i ? "," : "", network_layer_name(i));
-        for (uint32_t d = 0; d < s[0]; d++) printf("%s%u", d ? ", " : "", (unsigned)s[1 + d]);
-        printf("], \"byte_sum\": %u}", (unsigned)network_layer_byte_sum(i));
-    }
-    printf("\n  ]\n}\n");
-    return 0;
-}
-"#;

@@ -415,6 +415,10 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                     .map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
                 for (name, text) in &files {
                     let path = dir.join(name);
+                    if let Some(parent) = path.parent() {
+                        std::fs::create_dir_all(parent)
+                            .map_err(|e| CompileError::file(parent.display(), format!("cannot create: {e}")))?;
+                    }
                     std::fs::write(&path, text)
                         .map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
                 }

@@ -12,6 +12,14 @@ uint8_t *fn_memory(int level) {
     return level == FN_L1 ? fn_l1 : (level == FN_L2 ? fn_l2 : fn_l3);
 }
 
+void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes) {
+    memcpy(fn_memory(level) + offset, src, bytes);
+}
+
+void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes) {
+    memcpy(dst, fn_memory(level) + offset, bytes);
+}
+
 void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint32_t dst, const fn_copy3d *c) {
     (void)id;
     const uint8_t *s = fn_memory(src_level) + src;

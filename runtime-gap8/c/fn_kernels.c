@@ -191,3 +191,14 @@ uint32_t fn_byte_sum(const uint8_t *p, uint32_t n) {
     for (uint32_t i = 0; i < n; i++) s += p[i];
     return s;
 }
+
+uint32_t fn_level_byte_sum(int level, uint32_t offset, uint32_t n) {
+    static uint8_t chunk[256];
+    uint32_t s = 0;
+    for (uint32_t at = 0; at < n; at += sizeof chunk) {
+        uint32_t len = n - at < sizeof chunk ? n - at : (uint32_t)sizeof chunk;
+        fn_load(level, offset + at, chunk, len);
+        s += fn_byte_sum(chunk, len);
+    }
+    return s;
+}

@@ -10,14 +10,21 @@
 /* Memory levels of the DeployPlan. */
 enum fn_level { FN_L1 = 0, FN_L2 = 1, FN_L3 = 2 };
 
-/* The three memories; the platform layer provides them. */
+/* The memories the cores address (L1, L2; on the host also L3); the platform layer provides them. */
 uint8_t *fn_memory(int level);
+
+/* Copies between a memory and a plain buffer (constants, the frame, the output): on the chip
+ * L3 is HyperRAM, reached through its driver rather than by address. */
+void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes);
+void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes);
 
 /* Where the memories live: the PMSIS layer puts them in the cluster L1 and the L2 sections. */
 #ifdef FN_PMSIS
 #include "pmsis.h"
 #define FN_L1_DATA PI_L1
 #define FN_L2_DATA PI_L2
+/* The HyperRAM device and the base of the network's L3 area in it (before network_init). */
+void fn_pmsis_use_ram(struct pi_device *ram, uint32_t base);
 #else
 #define FN_L1_DATA
 #define FN_L2_DATA
@@ -97,7 +104,8 @@ void fn_add(const fn_add_args *a);
 void fn_requantize(const fn_requant_args *a);
 void fn_linear(const fn_linear_args *a);
 
-/* DORY's checksum: the 32-bit sum of a buffer's bytes, read as unsigned. */
+/* DORY's checksum: the 32-bit sum of a buffer's bytes, read as unsigned; of bytes in a memory. */
 uint32_t fn_byte_sum(const uint8_t *p, uint32_t n);
+uint32_t fn_level_byte_sum(int level, uint32_t offset, uint32_t n);
 
 #endif

@@ -9,6 +9,7 @@ use std::process::Command;
 use frontnet_compiler::load::ImportOptions;
 use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
+use frontnet_ir::plan::Level;
 use frontnet_tests::*;
 
 fn scratch(name: &str) -> PathBuf {
@@ -20,7 +21,9 @@ fn scratch(name: &str) -> PathBuf {
 
 fn emit(plan: &frontnet_ir::plan::DeployPlan, dir: &Path) {
     for (name, text) in frontnet_backends::c::emit(plan).unwrap() {
-        std::fs::write(dir.join(name), text).unwrap();
+        let path = dir.join(name);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, text).unwrap();
     }
 }
 
@@ -34,8 +37,7 @@ fn build_and_run(dir: &Path, input: &[u8]) -> serde_json::Value {
     serde_json::from_slice(&run.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&run.stdout)))
 }
 
-/// Builds the bare-metal RV32 image with `input` embedded and runs it under QEMU.
-fn build_and_run_qemu(dir: &Path, input: &[u8]) -> serde_json::Value {
+fn require_cross_tools() {
     for tool in ["riscv64-unknown-elf-gcc", "qemu-system-riscv32"] {
         let found =
             Command::new("sh").arg("-c").arg(format!("command -v {tool}")).output().is_ok_and(|o| o.status.success());
@@ -44,32 +46,53 @@ fn build_and_run_qemu(dir: &Path, input: &[u8]) -> serde_json::Value {
             "{tool} is missing: install gcc-riscv64-unknown-elf picolibc-riscv64-unknown-elf qemu-system-misc (scripts/test.sh does)"
         );
     }
+}
+
+/// Runs `make <target> INPUT=input.bin` with `input` embedded; Err(stderr) when the build fails.
+fn make_embedded(dir: &Path, target: &str, input: &[u8]) -> Result<String, String> {
+    require_cross_tools();
     std::fs::write(dir.join("input.bin"), input).unwrap();
-    let out =
-        Command::new("make").args(["-s", "qemu", "INPUT=input.bin"]).current_dir(dir).output().expect("make qemu");
-    assert!(
-        out.status.success(),
-        "qemu build/run failed in {}: {}",
-        dir.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
-    let json = &text[text.find('{').unwrap_or_else(|| panic!("no JSON from QEMU: {text}"))..];
-    serde_json::from_str(json).unwrap_or_else(|e| panic!("{e}: {json}"))
+    let out = Command::new("make").args(["-s", target, "INPUT=input.bin"]).current_dir(dir).output().expect("make");
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    } else {
+        Err(format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr)))
+    }
+}
+
+/// Builds a bare-metal RV32 image (`qemu`: the host layer, `qemu-pmsis`: the GAP8 build against
+/// the PMSIS stand-in) with `input` embedded and runs it under QEMU.
+fn build_and_run_qemu(dir: &Path, target: &str, input: &[u8]) -> serde_json::Value {
+    let text = make_embedded(dir, target, input)
+        .unwrap_or_else(|e| panic!("{target} build/run failed in {}: {e}", dir.display()));
+    let start = text.find('{').unwrap_or_else(|| panic!("no JSON from QEMU: {text}"));
+    let end = text.rfind('}').unwrap_or_else(|| panic!("no JSON from QEMU: {text}")) + 1;
+    serde_json::from_str(&text[start..end]).unwrap_or_else(|e| panic!("{e}: {text}"))
+}
+
+#[derive(Clone, Copy)]
+enum Build {
+    Host,
+    Qemu,
+    QemuPmsis,
 }
 
 fn check(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str) {
-    check_on(graph, input_path, opts, what, false);
+    check_on(graph, input_path, opts, what, Build::Host);
 }
 
-fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str, qemu: bool) {
+fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str, build: Build) {
     let target = Target::builtin("gap8").unwrap();
     let plan = build_plan(graph, &target, opts).unwrap();
     let dir = scratch(&what.replace([' ', '/'], "-"));
     emit(&plan, &dir);
     let input = frontnet_runtime_host::input::load_input(input_path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
     let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
-    let c = if qemu { build_and_run_qemu(&dir, &bytes) } else { build_and_run(&dir, &bytes) };
+    let c = match build {
+        Build::Host => build_and_run(&dir, &bytes),
+        Build::Qemu => build_and_run_qemu(&dir, "qemu", &bytes),
+        Build::QemuPmsis => build_and_run_qemu(&dir, "qemu-pmsis", &bytes),
+    };
     let golden = frontnet_compiler::run::summarize(graph, &run(graph, input_path));
     assert_eq!(c["output_int"], serde_json::json!(golden.output_int), "{what}");
     for (o, e) in c["output"].as_array().unwrap().iter().zip(&golden.output) {
@@ -110,32 +133,48 @@ fn dory_references_run_bit_exactly_from_the_emitted_c() {
     );
 }
 
-#[test]
-fn the_same_c_runs_bit_exactly_on_rv32_under_qemu() {
+/// Every shipped model under three plans, PenguiNet and the nanocockpit bundle, built as `build`.
+fn check_all_under(build: Build, prefix: &str) {
     for v in VARIANTS {
         let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
         let img = image(v, "sample-87");
-        check_on(&graph, &img, &PlanOptions::default(), &format!("qemu {v} default"), true);
-        check_on(
-            &graph,
-            &img,
-            &PlanOptions { policy: Policy::Dory, ..Default::default() },
-            &format!("qemu {v} dory"),
-            true,
-        );
-        check_on(
-            &graph,
-            &img,
-            &PlanOptions { l1_budget: Some(20_000), ..Default::default() },
-            &format!("qemu {v} l1 20000"),
-            true,
-        );
+        check_on(&graph, &img, &PlanOptions::default(), &format!("{prefix} {v} default"), build);
+        let dory = PlanOptions { policy: Policy::Dory, ..Default::default() };
+        check_on(&graph, &img, &dory, &format!("{prefix} {v} dory"), build);
+        let small = PlanOptions { l1_budget: Some(20_000), ..Default::default() };
+        check_on(&graph, &img, &small, &format!("{prefix} {v} l1 20000"), build);
     }
     let penguin = load(&reference("dory-penguinet32/model_int.onnx"), &ImportOptions::default());
-    check_on(&penguin, &reference("dory-penguinet32/input.txt"), &PlanOptions::default(), "qemu penguinet", true);
+    check_on(
+        &penguin,
+        &reference("dory-penguinet32/input.txt"),
+        &PlanOptions::default(),
+        &format!("{prefix} penguinet"),
+        build,
+    );
     let bundle = load(&reference("nanocockpit-frontnet-160x32-bgaug/manifest.json"), &ImportOptions::default());
     let opts = PlanOptions { l1_budget: Some(36_700), ..Default::default() };
-    check_on(&bundle, &reference("nanocockpit-frontnet-160x32-bgaug/bin/inputs.bin"), &opts, "qemu nanocockpit", true);
+    let input = reference("nanocockpit-frontnet-160x32-bgaug/bin/inputs.bin");
+    check_on(&bundle, &input, &opts, &format!("{prefix} nanocockpit"), build);
+}
+
+#[test]
+fn the_same_c_runs_bit_exactly_on_rv32_under_qemu() {
+    check_all_under(Build::Qemu, "qemu");
+}
+
+#[test]
+fn the_gap8_build_runs_bit_exactly_against_the_pmsis_stand_in() {
+    check_all_under(Build::QemuPmsis, "pmsis");
+}
+
+#[test]
+fn the_gap8_build_drives_l3_through_the_hyperram_requests() {
+    let graph = load(&project_root().join("examples/frontnet-160x32/model.json"), &ImportOptions::default());
+    let opts = PlanOptions { l2_budget: Some(185_000), ..Default::default() };
+    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+    assert!(plan.buffers.iter().any(|b| b.addr.level == Level::L3 && !b.name.ends_with(".weights")), "no spill");
+    check_on(&graph, &image("160x32", "sample-87"), &opts, "pmsis 160x32 l2 185000", Build::QemuPmsis);
 }
 
 #[test]

@@ -1,0 +1,50 @@
+/* Frame input and result output shared by the host and GAP8 mains. */
+#include <stdio.h>
+#include <string.h>
+
+#include "fn_io.h"
+
+int fn_parse_frame(const uint8_t *buf, size_t n, uint8_t *input) {
+    size_t at = 0;
+    if (n > 2 && buf[0] == 'P' && buf[1] == '5') {
+        int fields = 0;
+        at = 2;
+        while (fields < 3 && at < n) {
+            while (at < n && (buf[at] == ' ' || buf[at] == '\t' || buf[at] == '\r' || buf[at] == '\n')) at++;
+            if (at < n && buf[at] == '#') { while (at < n && buf[at] != '\n') at++; continue; }
+            while (at < n && buf[at] >= '0' && buf[at] <= '9') at++;
+            fields++;
+        }
+        at++; /* the single whitespace after maxval */
+    }
+    if (at > n || n - at < NETWORK_INPUT_BYTES) {
+        printf("error: the frame holds %lu pixel bytes, the network needs %u\n", (unsigned long)(at > n ? 0 : n - at), NETWORK_INPUT_BYTES);
+        return 1;
+    }
+    memcpy(input, buf + at, NETWORK_INPUT_BYTES);
+    return 0;
+}
+
+void fn_print_result(const uint8_t *output) {
+    float values[NETWORK_OUTPUT_COUNT];
+    network_dequantize(output, values);
+    printf("{\n  \"model\": \"%s\",\n  \"output_int\": [", NETWORK_MODEL);
+    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {
+#if NETWORK_OUTPUT_INT32
+        int32_t v = (int32_t)((uint32_t)output[4 * i] | (uint32_t)output[4 * i + 1] << 8 | (uint32_t)output[4 * i + 2] << 16 | (uint32_t)output[4 * i + 3] << 24);
+#else
+        int32_t v = output[i];
+#endif
+        printf("%s%ld", i ? ", " : "", (long)v);
+    }
+    printf("],\n  \"output\": [");
+    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) printf("%s%.9g", i ? ", " : "", (double)values[i]);
+    printf("],\n  \"layers\": [");
+    for (unsigned i = 0; i < NETWORK_LAYERS; i++) {
+        const uint32_t *s = network_layer_shape(i);
+        printf("%s\n    {\"name\": \"%s\", \"shape\": [", i ? "," : "", network_layer_name(i));
+        for (uint32_t d = 0; d < s[0]; d++) printf("%s%u", d ? ", " : "", (unsigned)s[1 + d]);
+        printf("], \"byte_sum\": %u}", (unsigned)network_layer_byte_sum(i));
+    }
+    printf("\n  ]\n}\n");
+}

@@ -1,0 +1,2 @@
+/* Stand-in for the GAP SDK header: see ../../pmsis.h. */
+#include "pmsis.h"

@@ -1,0 +1,186 @@
+/* NOT the GAP SDK. A stand-in for exactly the PMSIS calls the emitted code makes, so the GAP8
+ * build (fn_pmsis.c, main_gap8.c) can be checked off-chip: `make qemu-pmsis` compiles it for
+ * 32-bit RISC-V and runs it under QEMU. It follows the documented semantics, stricter where it
+ * can be: a DMA command's data lands only when the command is waited for, and the cluster's
+ * cores run one after the other. It models no timing: the cycle counter reads 0. Its state (the
+ * commands in flight, the RAM, the running core) lives in pmsis_check.c, shared by all files. */
+#ifndef FN_PMSIS_CHECK_H
+#define FN_PMSIS_CHECK_H
+
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define PI_L1
+#define PI_L2
+
+struct pi_device { void *config; };
+
+/* Cluster DMA. ext: the L2 side, strided in 2-D commands; loc: the L1 side, contiguous. */
+typedef enum { PI_CL_DMA_DIR_LOC2EXT = 0, PI_CL_DMA_DIR_EXT2LOC = 1 } pi_cl_dma_dir_e;
+
+typedef struct {
+    uint32_t ext, loc, size, stride, length, dir;
+} pi_cl_dma_cmd_t;
+
+/* Commands started and not yet waited for (the SDK needs no initialisation of a command, so
+ * the stand-in keeps this list itself rather than trusting a field of it). */
+#define PI_CHECK_MAX_PENDING 64
+extern pi_cl_dma_cmd_t *pi_check_pending[PI_CHECK_MAX_PENDING];
+
+static inline int pi_check_find(const pi_cl_dma_cmd_t *cmd) {
+    for (int i = 0; i < PI_CHECK_MAX_PENDING; i++)
+        if (pi_check_pending[i] == cmd) return i;
+    return -1;
+}
+
+static inline void pi_cl_dma_cmd_2d(uint32_t ext, uint32_t loc, uint32_t size, uint32_t stride, uint32_t length,
+                                    pi_cl_dma_dir_e dir, pi_cl_dma_cmd_t *cmd) {
+    if (pi_check_find(cmd) >= 0) { printf("pmsis check: a DMA command reused before it was waited for\n"); exit(3); }
+    if (length == 0 || size % length != 0) { printf("pmsis check: 2-D size %u is not a multiple of length %u\n", (unsigned)size, (unsigned)length); exit(3); }
+    int free_at = pi_check_find(NULL);
+    if (free_at < 0) { printf("pmsis check: more than %d DMA commands in flight\n", PI_CHECK_MAX_PENDING); exit(3); }
+    cmd->ext = ext, cmd->loc = loc, cmd->size = size, cmd->stride = stride, cmd->length = length, cmd->dir = (uint32_t)dir;
+    pi_check_pending[free_at] = cmd;
+}
+
+static inline void pi_cl_dma_cmd(uint32_t ext, uint32_t loc, uint32_t size, pi_cl_dma_dir_e dir, pi_cl_dma_cmd_t *cmd) {
+    pi_cl_dma_cmd_2d(ext, loc, size, size, size, dir, cmd);
+}
+
+/* The data moves now: a kernel that read a buffer before waiting for it would see stale bytes. */
+static inline void pi_cl_dma_cmd_wait(pi_cl_dma_cmd_t *cmd) {
+    int at = pi_check_find(cmd);
+    if (at < 0) return;
+    for (uint32_t row = 0; row < cmd->size / cmd->length; row++) {
+        uint8_t *ext = (uint8_t *)(uintptr_t)(cmd->ext + row * cmd->stride);
+        uint8_t *loc = (uint8_t *)(uintptr_t)(cmd->loc + row * cmd->length);
+        if (cmd->dir == PI_CL_DMA_DIR_EXT2LOC)
+            memcpy(loc, ext, cmd->length);
+        else
+            memcpy(ext, loc, cmd->length);
+    }
+    pi_check_pending[at] = NULL;
+}
+
+/* HyperRAM: an array here; requests from the cluster land when waited for, like DMA commands.
+ * In 2-D requests the stride applies on the RAM side, the L2 side is contiguous. */
+#ifndef PI_CHECK_RAM_BYTES
+#define PI_CHECK_RAM_BYTES (1u << 20)
+#endif
+extern uint8_t pi_check_ram[PI_CHECK_RAM_BYTES];
+extern uint32_t pi_check_ram_top;
+
+struct pi_hyperram_conf { int unused; };
+typedef struct {
+    uint32_t ram_addr, addr, size, stride, length, write, pending;
+} pi_cl_ram_req_t;
+
+static inline void pi_hyperram_conf_init(struct pi_hyperram_conf *conf) { conf->unused = 0; }
+static inline int pi_ram_open(struct pi_device *device) { (void)device; return 0; }
+
+static inline int pi_ram_alloc(struct pi_device *device, uint32_t *addr, uint32_t size) {
+    (void)device;
+    if (size > PI_CHECK_RAM_BYTES - pi_check_ram_top) return -1;
+    *addr = pi_check_ram_top;
+    pi_check_ram_top += (size + 3u) & ~3u;
+    return 0;
+}
+
+static inline void pi_check_ram_request(uint32_t ram_addr, void *addr, uint32_t size, uint32_t stride, uint32_t length,
+                                        uint32_t write, pi_cl_ram_req_t *req) {
+    uint32_t rows = length ? size / length : 0;
+    if (length == 0 || size % length != 0 || ram_addr + (rows - 1) * stride + length > pi_check_ram_top) {
+        printf("pmsis check: RAM request outside the allocated RAM or with a bad 2-D shape (address %u, size %u, stride %u, length %u)\n", (unsigned)ram_addr, (unsigned)size, (unsigned)stride, (unsigned)length);
+        exit(3);
+    }
+    req->ram_addr = ram_addr, req->addr = (uint32_t)(uintptr_t)addr, req->size = size, req->stride = stride;
+    req->length = length, req->write = write, req->pending = 1;
+}
+
+static inline void pi_check_ram_wait(pi_cl_ram_req_t *req) {
+    if (!req->pending) { printf("pmsis check: a RAM request waited for twice or never started\n"); exit(3); }
+    for (uint32_t row = 0; row < req->size / req->length; row++) {
+        uint8_t *ram = pi_check_ram + req->ram_addr + row * req->stride;
+        uint8_t *mem = (uint8_t *)(uintptr_t)(req->addr + row * req->length);
+        if (req->write)
+            memcpy(ram, mem, req->length);
+        else
+            memcpy(mem, ram, req->length);
+    }
+    req->pending = 0;
+}
+
+static inline void pi_cl_ram_read(struct pi_device *device, uint32_t ram_addr, void *addr, uint32_t size, pi_cl_ram_req_t *req) {
+    (void)device;
+    pi_check_ram_request(ram_addr, addr, size, size, size, 0, req);
+}
+static inline void pi_cl_ram_write(struct pi_device *device, uint32_t ram_addr, void *addr, uint32_t size, pi_cl_ram_req_t *req) {
+    (void)device;
+    pi_check_ram_request(ram_addr, addr, size, size, size, 1, req);
+}
+static inline void pi_cl_ram_read_2d(struct pi_device *device, uint32_t ram_addr, void *addr, uint32_t size, uint32_t stride,
+                                     uint32_t length, pi_cl_ram_req_t *req) {
+    (void)device;
+    pi_check_ram_request(ram_addr, addr, size, stride, length, 0, req);
+}
+static inline void pi_cl_ram_write_2d(struct pi_device *device, uint32_t ram_addr, void *addr, uint32_t size, uint32_t stride,
+                                      uint32_t length, pi_cl_ram_req_t *req) {
+    (void)device;
+    pi_check_ram_request(ram_addr, addr, size, stride, length, 1, req);
+}
+static inline void pi_cl_ram_read_wait(pi_cl_ram_req_t *req) { pi_check_ram_wait(req); }
+static inline void pi_cl_ram_write_wait(pi_cl_ram_req_t *req) { pi_check_ram_wait(req); }
+
+/* The cluster team. */
+extern uint32_t pi_check_core;
+
+static inline int pi_core_id(void) {
+    return (int)pi_check_core;
+}
+
+static inline void pi_cl_team_fork(int nb_cores, void (*entry)(void *), void *arg) {
+    for (pi_check_core = 0; pi_check_core < (uint32_t)nb_cores; pi_check_core++) entry(arg);
+    pi_check_core = 0;
+}
+
+/* Cluster device and tasks, run to completion when sent. */
+struct pi_cluster_conf { int id; };
+struct pi_cluster_task { void (*entry)(void *); void *arg; };
+
+static inline void pi_cluster_conf_init(struct pi_cluster_conf *conf) { conf->id = 0; }
+static inline void pi_open_from_conf(struct pi_device *device, void *conf) { device->config = conf; }
+static inline int pi_cluster_open(struct pi_device *device) { (void)device; return 0; }
+static inline void pi_cluster_close(struct pi_device *device) { (void)device; }
+
+static inline struct pi_cluster_task *pi_cluster_task(struct pi_cluster_task *task, void (*entry)(void *), void *arg) {
+    task->entry = entry, task->arg = arg;
+    return task;
+}
+
+static inline int pi_cluster_send_task_to_cl(struct pi_device *device, struct pi_cluster_task *task) {
+    (void)device;
+    task->entry(task->arg);
+    return 0;
+}
+
+/* Performance counters (not modelled). */
+#define PI_PERF_CYCLES 0
+static inline void pi_perf_conf(unsigned events) { (void)events; }
+static inline void pi_perf_reset(void) {}
+static inline void pi_perf_start(void) {}
+static inline void pi_perf_stop(void) {}
+static inline unsigned int pi_perf_read(int event) { (void)event; return 0; }
+
+/* Start-up and exit. */
+static inline int pmsis_kickoff(void *entry) {
+    ((void (*)(void))entry)();
+    return 0;
+}
+
+static inline void pmsis_exit(int status) {
+    exit(status);
+}
+
+#endif

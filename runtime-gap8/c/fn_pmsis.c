@@ -1,0 +1,191 @@
+/* PMSIS platform layer (GAP8 cluster): L1 and L2 are arrays in their sections, L3 an area of
+ * HyperRAM. A transfer between L2 and L1 is a cluster-DMA command, one between L3 and L2 a
+ * cluster RAM request (the HyperRAM's uDMA reaches L2 only); a kernel is forked on the cluster
+ * team. network_run must be called from cluster core 0 (main_gap8.c sends it as a task).
+ *
+ * A transfer of the plan is a 3-D strided copy; both engines move 1-D or 2-D blocks whose
+ * near side (L1 for the DMA, L2 for the RAM) is contiguous. A transfer becomes one command
+ * per block when its rows are contiguous on the near side, otherwise one per row; all but the
+ * last command are waited for at once, the last one when the plan waits for the transfer. */
+#include <string.h>
+
+#include "fn_runtime.h"
+#include "bsp/ram.h"
+
+extern uint8_t fn_l1[], fn_l2[];
+
+/* Bytes one command may move: some PMSIS versions keep a command's size in 16 bits. */
+#define FN_DMA_MAX_BYTES 0xFFFFu
+/* Transfers in flight at once: the GAP8 cluster DMA queues 16 commands. */
+#define FN_SLOTS 16u
+
+enum engine { ENGINE_DMA, ENGINE_RAM_READ, ENGINE_RAM_WRITE };
+
+typedef struct {
+    int engine;
+    pi_cl_dma_cmd_t dma;
+    pi_cl_ram_req_t ram;
+} request;
+
+static struct {
+    uint32_t id, busy;
+    request req;
+} slots[FN_SLOTS];
+
+static struct pi_device *ram;
+static uint32_t ram_base;
+
+void fn_pmsis_use_ram(struct pi_device *device, uint32_t base) {
+    ram = device;
+    ram_base = base;
+}
+
+static void fail(const char *what) {
+    printf("fn_pmsis: %s\n", what);
+    pmsis_exit(2);
+}
+
+uint8_t *fn_memory(int level) {
+    if (level == FN_L3) fail("L3 is not addressable");
+    return level == FN_L1 ? fn_l1 : fn_l2;
+}
+
+static uint32_t address(const uint8_t *p) {
+    return (uint32_t)(uintptr_t)p;
+}
+
+/* One command: `rows` rows of `len` bytes, `far_stride` apart on the far side, back to back near
+ * (a single row when len is a piece of a longer row). */
+static void issue(request *r, uint32_t far, uint32_t far_stride, uint32_t near, uint32_t len, uint32_t rows,
+                  pi_cl_dma_dir_e dir) {
+    int flat = rows == 1 || far_stride == len;
+    void *p = (void *)(uintptr_t)near;
+    if (r->engine == ENGINE_DMA) {
+        if (flat)
+            pi_cl_dma_cmd(far, near, len * rows, dir, &r->dma);
+        else
+            pi_cl_dma_cmd_2d(far, near, len * rows, far_stride, len, dir, &r->dma);
+    } else if (r->engine == ENGINE_RAM_READ) {
+        if (flat)
+            pi_cl_ram_read(ram, far, p, len * rows, &r->ram);
+        else
+            pi_cl_ram_read_2d(ram, far, p, len * rows, far_stride, len, &r->ram);
+    } else {
+        if (flat)
+            pi_cl_ram_write(ram, far, p, len * rows, &r->ram);
+        else
+            pi_cl_ram_write_2d(ram, far, p, len * rows, far_stride, len, &r->ram);
+    }
+}
+
+static void finish(request *r) {
+    if (r->engine == ENGINE_DMA)
+        pi_cl_dma_cmd_wait(&r->dma);
+    else if (r->engine == ENGINE_RAM_READ)
+        pi_cl_ram_read_wait(&r->ram);
+    else
+        pi_cl_ram_write_wait(&r->ram);
+}
+
+static request *free_slot(uint32_t id, int engine) {
+    uint32_t at = 0;
+    while (at < FN_SLOTS && slots[at].busy) at++;
+    if (at == FN_SLOTS) { /* more in flight than the queue holds (the plans never do): finish one */
+        at = 0;
+        finish(&slots[0].req);
+    }
+    slots[at].busy = 1;
+    slots[at].id = id;
+    slots[at].req.engine = engine;
+    return &slots[at].req;
+}
+
+/* Copies the cores make themselves (L2 to L2, L1 to L1): the plans have none today. */
+static void copy_by_core(uint8_t *d, const uint8_t *s, const fn_copy3d *c) {
+    for (uint32_t j = 0; j < c->n2; j++)
+        for (uint32_t i = 0; i < c->n1; i++)
+            memcpy(d + j * c->dst_stride2 + i * c->dst_stride1, s + j * c->src_stride2 + i * c->src_stride1, c->len);
+}
+
+void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint32_t dst, const fn_copy3d *c) {
+    if (c->len == 0 || c->n1 == 0 || c->n2 == 0) return;
+    if (src_level == dst_level && src_level != FN_L3) {
+        copy_by_core(fn_memory(dst_level) + dst, fn_memory(src_level) + src, c);
+        return;
+    }
+    int with_l3 = src_level == FN_L3 || dst_level == FN_L3;
+    if (with_l3 && (src_level == FN_L1 || dst_level == FN_L1 || src_level == dst_level))
+        fail("the plan moves data between L3 and L1 or within L3; the HyperRAM reaches L2 only");
+    if (with_l3 && !ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
+    /* far: the strided side (L2 for the DMA, L3 for the RAM); near: the contiguous side. */
+    int near_is_dst = with_l3 ? dst_level == FN_L2 : dst_level == FN_L1;
+    int engine = !with_l3 ? ENGINE_DMA : (near_is_dst ? ENGINE_RAM_READ : ENGINE_RAM_WRITE);
+    pi_cl_dma_dir_e dir = near_is_dst ? PI_CL_DMA_DIR_EXT2LOC : PI_CL_DMA_DIR_LOC2EXT;
+    uint32_t far_off = near_is_dst ? src : dst, near_off = near_is_dst ? dst : src;
+    uint32_t far = with_l3 ? ram_base + far_off : address(fn_l2 + far_off);
+    uint32_t near = address(fn_memory(near_is_dst ? dst_level : src_level) + near_off);
+    uint32_t far1 = near_is_dst ? c->src_stride1 : c->dst_stride1, far2 = near_is_dst ? c->src_stride2 : c->dst_stride2;
+    uint32_t near1 = near_is_dst ? c->dst_stride1 : c->src_stride1, near2 = near_is_dst ? c->dst_stride2 : c->src_stride2;
+    /* Rows per command: a whole block when its rows are contiguous near and fit one command. */
+    uint32_t rows = (near1 == c->len && c->len * c->n1 <= FN_DMA_MAX_BYTES) ? c->n1 : 1;
+    /* A row longer than one command moves goes as pieces (rows is then 1). */
+    uint32_t piece = c->len < FN_DMA_MAX_BYTES ? c->len : FN_DMA_MAX_BYTES;
+    request now;
+    now.engine = engine;
+    for (uint32_t j = 0; j < c->n2; j++)
+        for (uint32_t i = 0; i < c->n1; i += rows)
+            for (uint32_t p = 0; p < c->len; p += piece) {
+                uint32_t f = far + j * far2 + i * far1 + p, n = near + j * near2 + i * near1 + p;
+                uint32_t len = c->len - p < piece ? c->len - p : piece;
+                if (j + 1 == c->n2 && i + rows >= c->n1 && p + piece >= c->len) {
+                    issue(free_slot(id, engine), f, far1, n, len, rows, dir);
+                } else {
+                    issue(&now, f, far1, n, len, rows, dir);
+                    finish(&now);
+                }
+            }
+}
+
+void fn_dma_wait(uint32_t id) {
+    for (uint32_t i = 0; i < FN_SLOTS; i++)
+        if (slots[i].busy && slots[i].id == id) {
+            finish(&slots[i].req);
+            slots[i].busy = 0;
+        }
+}
+
+void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes) {
+    if (level != FN_L3) {
+        memcpy(fn_memory(level) + offset, src, bytes);
+        return;
+    }
+    if (!ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
+    pi_cl_ram_req_t req;
+    for (uint32_t at = 0; at < bytes; at += FN_DMA_MAX_BYTES) {
+        uint32_t len = bytes - at < FN_DMA_MAX_BYTES ? bytes - at : FN_DMA_MAX_BYTES;
+        pi_cl_ram_write(ram, ram_base + offset + at, (uint8_t *)(uintptr_t)src + at, len, &req);
+        pi_cl_ram_write_wait(&req);
+    }
+}
+
+void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes) {
+    if (level != FN_L3) {
+        memcpy(dst, fn_memory(level) + offset, bytes);
+        return;
+    }
+    if (!ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
+    pi_cl_ram_req_t req;
+    for (uint32_t at = 0; at < bytes; at += FN_DMA_MAX_BYTES) {
+        uint32_t len = bytes - at < FN_DMA_MAX_BYTES ? bytes - at : FN_DMA_MAX_BYTES;
+        pi_cl_ram_read(ram, ram_base + offset + at, (uint8_t *)dst + at, len, &req);
+        pi_cl_ram_read_wait(&req);
+    }
+}
+
+void fn_parallel(void (*body)(void *), void *arg) {
+    pi_cl_team_fork(FN_CORES, body, arg);
+}
+
+uint32_t fn_core_id(void) {
+    return (uint32_t)pi_core_id();
+}
