@@ -116,7 +116,8 @@ fn network_h(plan: &DeployPlan, g: &Graph) -> Result<String> {
     let _ = writeln!(s, "#define NETWORK_OUTPUT_BYTES {}u", out_t.size_bytes());
     let _ = writeln!(s, "#define NETWORK_OUTPUT_INT32 {}", u8::from(out_t.dtype.size_bytes() == 4));
     let _ = writeln!(s, "#define NETWORK_L1_BYTES {}u", plan.budgets.l1);
-    let _ = writeln!(s, "#define NETWORK_L2_BYTES {}u", plan.budgets.l2);
+    let _ =
+        writeln!(s, "#define NETWORK_L2_BYTES {}u /* used of the {} B budget */", plan.used[1].max(4), plan.budgets.l2);
     let _ = writeln!(s, "#define NETWORK_L3_BYTES {}u", plan.used[2].max(4));
     let _ = writeln!(s, "#define NETWORK_L3_USED {}", u8::from(plan.used[2] > 0));
     let _ = writeln!(s, "#define NETWORK_LAYERS {}u\n", plan.layers.len());
@@ -271,6 +272,16 @@ fn steps_c(out: &mut String, g: &Graph, lp: Option<&LayerPlan>, steps: &[Step]) 
     Ok(())
 }
 
+/// `b0,b1,...` in lines of 24 (an initializer's body).
+fn byte_list(out: &mut String, bytes: &[u8]) {
+    for (i, b) in bytes.iter().enumerate() {
+        if i % 24 == 0 {
+            out.push_str("\n    ");
+        }
+        let _ = write!(out, "{b},");
+    }
+}
+
 fn le(v: i64, width: u32) -> Vec<u8> {
     match width {
         1 => vec![v as u8],
@@ -288,11 +299,10 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
     );
     let _ = writeln!(s, "#include \"fn_runtime.h\"\n#include \"network.h\"\n");
     let _ = writeln!(s, "const char *const NETWORK_MODEL = {};\n", c_string(&plan.model));
-    let _ = writeln!(
-        s,
-        "FN_L1_DATA uint8_t fn_l1[NETWORK_L1_BYTES];\nFN_L2_DATA uint8_t fn_l2[NETWORK_L2_BYTES];\n#ifndef FN_PMSIS /* on the chip L3 is HyperRAM */\nuint8_t fn_l3[NETWORK_L3_BYTES];\n#endif\n"
-    );
-    // Constants: one blob per preload.
+    // Constants bound for L2 are the initial image of the L2 array itself, so the chip holds
+    // them once (its L2 is 512 KB); the others are blobs network_init stores in L1 / L3.
+    let mut l2_image: Vec<u8> = Vec::new();
+    let mut blobs = String::new();
     let mut table = String::new();
     for (n, p) in plan.preloads.iter().enumerate() {
         let t =
@@ -301,14 +311,17 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
             return Err(BackendError::Plan(format!("'{}' has no integer data", p.tensor)));
         };
         let bytes: Vec<u8> = v.iter().flat_map(|&x| le(x, p.elem_bytes)).collect();
-        let _ = write!(s, "/* {} */\nstatic const uint8_t fn_const_{n}[{}] = {{", p.tensor, bytes.len());
-        for (i, b) in bytes.iter().enumerate() {
-            if i % 24 == 0 {
-                s.push_str("\n    ");
+        if p.addr.level == Level::L2 {
+            let at = p.addr.offset as usize;
+            if l2_image.len() < at + bytes.len() {
+                l2_image.resize(at + bytes.len(), 0);
             }
-            let _ = write!(s, "{b},");
+            l2_image[at..at + bytes.len()].copy_from_slice(&bytes);
+            continue;
         }
-        s.push_str("\n};\n");
+        let _ = write!(blobs, "/* {} */\nstatic const uint8_t fn_const_{n}[{}] = {{", p.tensor, bytes.len());
+        byte_list(&mut blobs, &bytes);
+        blobs.push_str("\n};\n");
         let _ = writeln!(
             table,
             "    fn_store({}, {}u, fn_const_{n}, sizeof fn_const_{n});",
@@ -316,6 +329,18 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
             p.addr.offset
         );
     }
+    let _ = writeln!(s, "FN_L1_DATA uint8_t fn_l1[NETWORK_L1_BYTES];");
+    let _ = write!(
+        s,
+        "/* The weights kept in L2 ({} B at offset 0 on). */\nFN_L2_DATA uint8_t fn_l2[NETWORK_L2_BYTES] = {{",
+        l2_image.len()
+    );
+    byte_list(&mut s, if l2_image.is_empty() { &[0] } else { &l2_image });
+    let _ = writeln!(
+        s,
+        "\n}};\n#ifndef FN_PMSIS /* on the chip L3 is HyperRAM */\nuint8_t fn_l3[NETWORK_L3_BYTES];\n#endif\n"
+    );
+    s.push_str(&blobs);
     let _ = writeln!(s, "\nvoid network_init(void) {{\n{table}}}\n");
     // Layers.
     for (i, lp) in plan.layers.iter().enumerate() {
