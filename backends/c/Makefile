@@ -3,7 +3,8 @@
 #   make qemu INPUT=frame.pgm             32-bit RISC-V bare metal under QEMU, INPUT in the image
 #   make qemu-pmsis INPUT=frame.pgm       the GAP8 build (fn_pmsis.c, main_gap8.c) against the
 #                                         PMSIS stand-in in pmsis_check/, under QEMU
-#   make input_data.c INPUT=frame.pgm     then, with the GAP SDK sourced: make -f Makefile.gap8 all run
+#   make gap8-inputs INPUT=frame.pgm      input_data.c and expected_crc.h (the host's per-layer CRC-32s);
+#                                         then, with the GAP SDK sourced: make -f Makefile.gap8 clean all run
 CC ?= cc
 CFLAGS ?= -O2 -std=c99 -Wall -Wextra -Werror
 RV_CC ?= riscv64-unknown-elf-gcc
@@ -39,8 +40,14 @@ network_qemu.elf: $(SOURCES) input_data.c $(HEADERS)
 	$(RV_CC) $(RV_FLAGS) -DFN_EMBEDDED_INPUT -o $@ $(SOURCES) input_data.c
 	$(RV_SIZE) $@
 
-network_pmsis.elf: $(PMSIS_SOURCES) input_data.c $(HEADERS) pmsis_check/pmsis.h pmsis_check/pmsis_check.c
-	$(RV_CC) $(RV_FLAGS) -DFN_PMSIS -Ipmsis_check -o $@ $(PMSIS_SOURCES) input_data.c pmsis_check/pmsis_check.c
+expected_crc.h: network_host $(INPUT)
+	@test -n "$(INPUT)" || { echo "this target needs INPUT=frame.pgm (or a raw .bin)"; exit 1; }
+	./network_host $(INPUT) --crc-header > $@
+
+gap8-inputs: input_data.c expected_crc.h
+
+network_pmsis.elf: $(PMSIS_SOURCES) input_data.c expected_crc.h $(HEADERS) pmsis_check/pmsis.h pmsis_check/pmsis_check.c
+	$(RV_CC) $(RV_FLAGS) -DFN_PMSIS -DFN_EXPECTED_CRC -Ipmsis_check -o $@ $(PMSIS_SOURCES) input_data.c pmsis_check/pmsis_check.c
 	$(RV_SIZE) $@
 
 # Semihosting writes the frame's JSON to this process's standard output.
@@ -51,6 +58,6 @@ qemu-pmsis: network_pmsis.elf
 	$(QEMU_RUN) network_pmsis.elf
 
 clean:
-	rm -f network_host fn_embed input_data.c network_qemu.elf network_pmsis.elf
+	rm -f network_host fn_embed input_data.c expected_crc.h network_qemu.elf network_pmsis.elf
 
-.PHONY: host run-host qemu qemu-pmsis clean
+.PHONY: host run-host qemu qemu-pmsis gap8-inputs clean

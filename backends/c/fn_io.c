@@ -44,7 +44,30 @@ void fn_print_result(const uint8_t *output) {
         const uint32_t *s = network_layer_shape(i);
         printf("%s\n    {\"name\": \"%s\", \"shape\": [", i ? "," : "", network_layer_name(i));
         for (uint32_t d = 0; d < s[0]; d++) printf("%s%u", d ? ", " : "", (unsigned)s[1 + d]);
-        printf("], \"byte_sum\": %u}", (unsigned)network_layer_byte_sum(i));
+        printf("], \"byte_sum\": %u, \"crc32\": %lu}", (unsigned)network_layer_byte_sum(i), (unsigned long)network_layer_crc32(i));
     }
     printf("\n  ]\n}\n");
 }
+
+void fn_print_crc_header(void) {
+    printf("/* Per-layer CRC-32s of one frame, from the host build (network_host FRAME --crc-header). */\n");
+    printf("static const unsigned long fn_expected_crc32[%u] = {", NETWORK_LAYERS);
+    for (unsigned i = 0; i < NETWORK_LAYERS; i++) printf("%s0x%08lxUL", i ? ", " : "", (unsigned long)network_layer_crc32(i));
+    printf("};\n");
+}
+
+#ifdef FN_EXPECTED_CRC
+#include "expected_crc.h"
+
+unsigned fn_check_crcs(void) {
+    unsigned bad = 0;
+    for (unsigned i = 0; i < NETWORK_LAYERS; i++)
+        if (network_layer_crc32(i) != fn_expected_crc32[i]) {
+            printf("crc32 mismatch: layer %u (%s): 0x%08lx, the host computed 0x%08lx\n", i, network_layer_name(i),
+                   (unsigned long)network_layer_crc32(i), fn_expected_crc32[i]);
+            bad++;
+        }
+    if (!bad) printf("crc32 check: all %u layers match the host\n", NETWORK_LAYERS);
+    return bad;
+}
+#endif

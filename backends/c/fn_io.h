@@ -14,4 +14,12 @@ int fn_parse_frame(const uint8_t *buf, size_t n, uint8_t *input);
 /* The output and the per-layer checksums as `frontnet-compile run --format json` prints them. */
 void fn_print_result(const uint8_t *output);
 
+/* The layers' CRC-32s after a run, as a C header (expected_crc.h) for a build on the chip. */
+void fn_print_crc_header(void);
+
+#ifdef FN_EXPECTED_CRC
+/* Compares the layers' CRC-32s with expected_crc.h, prints the mismatches; how many there were. */
+unsigned fn_check_crcs(void);
+#endif
+
 #endif

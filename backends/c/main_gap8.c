@@ -1,7 +1,8 @@
 /* GAP8 (PMSIS) main: the fabric controller opens the HyperRAM when the plan uses L3, opens the
  * cluster and sends it one task that loads the constants and runs the embedded frame on
  * cluster core 0 (the kernels fork onto all FN_CORES cores), then prints the result and the
- * cluster cycles the run took. */
+ * cluster cycles the run took, per layer and in all; built with FN_EXPECTED_CRC it checks every
+ * layer's CRC-32 against expected_crc.h (made by the host build) and fails on a mismatch. */
 #include "pmsis.h"
 #include "bsp/ram.h"
 #include "bsp/ram/hyperram.h"
@@ -62,8 +63,14 @@ static void start(void) {
     pi_cluster_send_task_to_cl(&cluster, &task);
     pi_cluster_close(&cluster);
     fn_print_result(output);
+    for (unsigned i = 0; i < NETWORK_LAYERS; i++)
+        printf("layer %2u %-28s %10lu cycles\n", i, network_layer_name(i), (unsigned long)network_layer_cycles(i));
     printf("cluster cycles: %lu\n", (unsigned long)cycles);
+#ifdef FN_EXPECTED_CRC
+    pmsis_exit(fn_check_crcs() ? 1 : 0);
+#else
     pmsis_exit(0);
+#endif
 }
 
 int main(void) {

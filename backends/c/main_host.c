@@ -1,6 +1,8 @@
 /* Runs one frame on the host (or bare metal, frame embedded) and prints it as
- * `frontnet-compile run --format json` does. */
+ * `frontnet-compile run --format json` does; with --crc-header, the layers' CRC-32s as the
+ * expected_crc.h a GAP8 build checks itself against. */
 #include <stdio.h>
+#include <string.h>
 
 #include "fn_io.h"
 
@@ -19,7 +21,10 @@ static int read_input(int argc, char **argv) {
 }
 #else
 static int read_input(int argc, char **argv) {
-    if (argc != 2) { fprintf(stderr, "usage: %s INPUT.pgm|INPUT.bin\n", argv[0]); return 2; }
+    if (argc < 2 || argc > 3 || (argc == 3 && strcmp(argv[2], "--crc-header") != 0)) {
+        fprintf(stderr, "usage: %s INPUT.pgm|INPUT.bin [--crc-header]\n", argv[0]);
+        return 2;
+    }
     FILE *f = fopen(argv[1], "rb");
     if (!f) { fprintf(stderr, "error: cannot open %s\n", argv[1]); return 1; }
     static uint8_t buf[NETWORK_INPUT_BYTES + 4096];
@@ -34,6 +39,12 @@ int main(int argc, char **argv) {
     if (rc) return rc;
     network_init();
     network_run(input, output);
+#ifndef FN_EMBEDDED_INPUT
+    if (argc == 3) {
+        fn_print_crc_header();
+        return 0;
+    }
+#endif
     fn_print_result(output);
     return 0;
 }

@@ -20,6 +20,7 @@ const MAIN_GAP8: &str = include_str!("../c/main_gap8.c");
 const EMBED_C: &str = include_str!("../c/fn_embed.c");
 const MAKEFILE: &str = include_str!("../c/Makefile");
 const MAKEFILE_GAP8: &str = include_str!("../c/Makefile.gap8");
+const NETWORK_MK: &str = include_str!("../c/network.mk");
 const PMSIS_CHECK_H: &str = include_str!("../c/pmsis_check/pmsis.h");
 const PMSIS_CHECK_C: &str = include_str!("../c/pmsis_check/pmsis_check.c");
 const PMSIS_CHECK_RAM_H: &str = include_str!("../c/pmsis_check/bsp/ram.h");
@@ -42,6 +43,7 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, String)>> {
         ("fn_embed.c".into(), EMBED_C.into()),
         ("Makefile".into(), MAKEFILE.into()),
         ("Makefile.gap8".into(), MAKEFILE_GAP8.into()),
+        ("network.mk".into(), NETWORK_MK.into()),
         ("pmsis_check/pmsis.h".into(), PMSIS_CHECK_H.into()),
         ("pmsis_check/pmsis_check.c".into(), PMSIS_CHECK_C.into()),
         ("pmsis_check/bsp/ram.h".into(), PMSIS_CHECK_RAM_H.into()),
@@ -131,8 +133,14 @@ fn network_h(plan: &DeployPlan, g: &Graph) -> Result<String> {
         s,
         "/* output[i] * scale[i] + offset[i]. */\nvoid network_dequantize(const uint8_t *output, float *values);"
     );
-    let _ = writeln!(s, "/* Layer i's output checksum after the last run (DORY's byte sum), name and shape. */");
-    let _ = writeln!(s, "uint32_t network_layer_byte_sum(unsigned i);\nconst char *network_layer_name(unsigned i);");
+    let _ = writeln!(
+        s,
+        "/* Layer i after the last run: its output's checksums (DORY's byte sum; CRC-32 as zlib's), the\n * cycles it took (0 where the platform has no counter), its name and shape. */"
+    );
+    let _ = writeln!(
+        s,
+        "uint32_t network_layer_byte_sum(unsigned i);\nuint32_t network_layer_crc32(unsigned i);\nuint32_t network_layer_cycles(unsigned i);\nconst char *network_layer_name(unsigned i);"
+    );
     let _ = writeln!(
         s,
         "const uint32_t *network_layer_shape(unsigned i);\nextern const char *const NETWORK_MODEL;\n\n#endif"
@@ -375,15 +383,23 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
     );
     let _ = writeln!(s, "static const char *const fn_names[NETWORK_LAYERS] = {{{names}}};");
     let _ = writeln!(s, "static const uint32_t fn_shapes[NETWORK_LAYERS][4] = {{{shapes}}};");
-    let _ = writeln!(s, "static uint32_t fn_sums[NETWORK_LAYERS];\n");
+    let _ = writeln!(
+        s,
+        "static uint32_t fn_sums[NETWORK_LAYERS], fn_crcs[NETWORK_LAYERS], fn_cycles_of[NETWORK_LAYERS];\n"
+    );
+    let _ = writeln!(
+        s,
+        "/* Layer i's checksums, outside its cycle count (FN_NO_CHECKSUMS leaves them out). */\nstatic void check_layer(unsigned i) {{\n#ifndef FN_NO_CHECKSUMS\n    fn_sums[i] = fn_level_byte_sum(fn_outputs[i].level, fn_outputs[i].offset, fn_outputs[i].bytes);\n    fn_crcs[i] = fn_level_crc32(fn_outputs[i].level, fn_outputs[i].offset, fn_outputs[i].bytes);\n#else\n    (void)i;\n#endif\n}}\n"
+    );
     let _ = writeln!(s, "void network_run(const uint8_t *input, uint8_t *output) {{");
     let _ =
         writeln!(s, "    fn_store({}, {}u, input, NETWORK_INPUT_BYTES);", level(plan.input.level), plan.input.offset);
     steps_c(&mut s, g, None, &plan.prologue)?;
+    let _ = writeln!(s, "    uint32_t t0;");
     for i in 0..plan.layers.len() {
         let _ = writeln!(
             s,
-            "    layer_{i}();\n    fn_sums[{i}] = fn_level_byte_sum(fn_outputs[{i}].level, fn_outputs[{i}].offset, fn_outputs[{i}].bytes);"
+            "    t0 = fn_cycles();\n    layer_{i}();\n    fn_cycles_of[{i}] = fn_cycles() - t0;\n    check_layer({i});"
         );
     }
     let _ = writeln!(
@@ -403,6 +419,9 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
     );
     let _ =
         writeln!(s, "uint32_t network_layer_byte_sum(unsigned i) {{ return i < NETWORK_LAYERS ? fn_sums[i] : 0; }}");
+    let _ = writeln!(s, "uint32_t network_layer_crc32(unsigned i) {{ return i < NETWORK_LAYERS ? fn_crcs[i] : 0; }}");
+    let _ =
+        writeln!(s, "uint32_t network_layer_cycles(unsigned i) {{ return i < NETWORK_LAYERS ? fn_cycles_of[i] : 0; }}");
     let _ =
         writeln!(s, "const char *network_layer_name(unsigned i) {{ return i < NETWORK_LAYERS ? fn_names[i] : \"\"; }}");
     let _ = writeln!(

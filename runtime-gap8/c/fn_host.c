@@ -43,3 +43,8 @@ void fn_parallel(void (*body)(void *), void *arg) {
 uint32_t fn_core_id(void) {
     return current_core;
 }
+
+/* The host build is about results, not time: no cycle counter. */
+uint32_t fn_cycles(void) {
+    return 0;
+}

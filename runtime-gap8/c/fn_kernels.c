@@ -192,13 +192,35 @@ uint32_t fn_byte_sum(const uint8_t *p, uint32_t n) {
     return s;
 }
 
-uint32_t fn_level_byte_sum(int level, uint32_t offset, uint32_t n) {
+/* Feeds a memory's bytes to `eat` in chunks (L3 is not addressable on the chip). */
+static uint32_t fold_level(int level, uint32_t offset, uint32_t n, uint32_t acc,
+                           uint32_t (*eat)(uint32_t, const uint8_t *, uint32_t)) {
     static uint8_t chunk[256];
-    uint32_t s = 0;
     for (uint32_t at = 0; at < n; at += sizeof chunk) {
         uint32_t len = n - at < sizeof chunk ? n - at : (uint32_t)sizeof chunk;
         fn_load(level, offset + at, chunk, len);
-        s += fn_byte_sum(chunk, len);
+        acc = eat(acc, chunk, len);
     }
-    return s;
+    return acc;
+}
+
+static uint32_t add_bytes(uint32_t acc, const uint8_t *p, uint32_t n) {
+    return acc + fn_byte_sum(p, n);
+}
+
+/* Bitwise CRC-32 on the reflected polynomial: no table, the checksum is off the hot path. */
+static uint32_t crc_bytes(uint32_t crc, const uint8_t *p, uint32_t n) {
+    for (uint32_t i = 0; i < n; i++) {
+        crc ^= p[i];
+        for (int b = 0; b < 8; b++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    }
+    return crc;
+}
+
+uint32_t fn_level_byte_sum(int level, uint32_t offset, uint32_t n) {
+    return fold_level(level, offset, n, 0, add_bytes);
+}
+
+uint32_t fn_level_crc32(int level, uint32_t offset, uint32_t n) {
+    return ~fold_level(level, offset, n, 0xFFFFFFFFu, crc_bytes);
 }

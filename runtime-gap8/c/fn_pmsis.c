@@ -189,3 +189,8 @@ void fn_parallel(void (*body)(void *), void *arg) {
 uint32_t fn_core_id(void) {
     return (uint32_t)pi_core_id();
 }
+
+/* The cluster core's cycle counter, started by the caller (main_gap8.c) with pi_perf_start. */
+uint32_t fn_cycles(void) {
+    return (uint32_t)pi_perf_read(PI_PERF_CYCLES);
+}

@@ -107,5 +107,10 @@ void fn_linear(const fn_linear_args *a);
 /* DORY's checksum: the 32-bit sum of a buffer's bytes, read as unsigned; of bytes in a memory. */
 uint32_t fn_byte_sum(const uint8_t *p, uint32_t n);
 uint32_t fn_level_byte_sum(int level, uint32_t offset, uint32_t n);
+/* CRC-32 (IEEE 802.3, reflected, as zlib's crc32) of bytes in a memory. */
+uint32_t fn_level_crc32(int level, uint32_t offset, uint32_t n);
+
+/* A free-running cycle count (0 where the platform has none). */
+uint32_t fn_cycles(void);
 
 #endif

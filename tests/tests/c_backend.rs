@@ -65,9 +65,24 @@ fn make_embedded(dir: &Path, target: &str, input: &[u8]) -> Result<String, Strin
 fn build_and_run_qemu(dir: &Path, target: &str, input: &[u8]) -> serde_json::Value {
     let text = make_embedded(dir, target, input)
         .unwrap_or_else(|e| panic!("{target} build/run failed in {}: {e}", dir.display()));
+    if target == "qemu-pmsis" {
+        assert!(text.contains("crc32 check: all"), "the GAP8 build's CRC-32 self-check did not pass: {text}");
+    }
     let start = text.find('{').unwrap_or_else(|| panic!("no JSON from QEMU: {text}"));
     let end = text.rfind('}').unwrap_or_else(|| panic!("no JSON from QEMU: {text}")) + 1;
     serde_json::from_str(&text[start..end]).unwrap_or_else(|e| panic!("{e}: {text}"))
+}
+
+/// CRC-32 as zlib computes it (reflected 0xEDB88320), written here independently of the C.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 == 1 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
+        }
+    }
+    !crc
 }
 
 #[derive(Clone, Copy)]
@@ -99,6 +114,18 @@ fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, w
         assert!((o.as_f64().unwrap() - e).abs() <= 1e-6 * e.abs().max(1.0), "{what}: {o} vs {e}");
     }
     let layers = c["layers"].as_array().unwrap();
+    let ints = golden.output_int.as_ref().expect("an integer output");
+    let last = graph.tensor(&plan.layers.last().unwrap().l2.output_tensor).unwrap();
+    let out_bytes: Vec<u8> = if last.dtype.size_bytes() == 4 {
+        ints.iter().flat_map(|&v| (v as i32).to_le_bytes()).collect()
+    } else {
+        ints.iter().map(|&v| v as u8).collect()
+    };
+    assert_eq!(
+        layers.last().unwrap()["crc32"].as_u64().unwrap(),
+        u64::from(crc32(&out_bytes)),
+        "{what}: output CRC-32"
+    );
     assert_eq!(layers.len(), plan.layers.len());
     for l in layers {
         let g = golden.layers.iter().find(|x| x.name == l["name"].as_str().unwrap()).unwrap();
