@@ -443,8 +443,9 @@ fn readme(plan: &DeployPlan) -> String {
          (GAP8: cluster DMA, team fork; `network_run` must run on cluster core 0, as `main_gap8.c` does).\n\n\
          Host build and run (prints the same JSON as `frontnet-compile run --format json`):\n\n\
          ```\nmake host\n./network_host input.pgm   # or a raw .bin of {input} bytes\n```\n\n\
-         GAP8: `make input_data.c INPUT=input.pgm`, then with the GAP SDK sourced\n\
-         `make -f Makefile.gap8 clean all run`. `make qemu-pmsis INPUT=input.pgm` checks that same\n\
+         GAP8: `make gap8-inputs INPUT=input.pgm` (the frame and the host's per-layer CRC-32s), then\n\
+         with the GAP SDK sourced `make -f Makefile.gap8 clean all run`. In your own gap_sdk app,\n\
+         `include network.mk` before `pmsis_rules.mk`. `make qemu-pmsis INPUT=input.pgm` checks that same\n\
          build off-chip against `pmsis_check/pmsis.h`, a stand-in for the PMSIS calls it makes.\n",
         plan.model, plan.policy,
     )
