@@ -1,5 +1,6 @@
 //! frontnet-compile: importers, passes, the quantizer and reports over the frontnet IR.
 
+pub mod code_size;
 pub mod cost;
 pub mod energy;
 pub mod error;

@@ -406,7 +406,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             let graph = load_model(&model, &args.import.options())?;
             let target = args.deploy.target(&args.target)?;
             let op = args.deploy.operating_point(&target)?;
-            let r = report::build_with(&graph, &target, &args.deploy.options(), &op)?;
+            let mut r = report::build_with(&graph, &target, &args.deploy.options(), &op)?;
             if let Some(dir) = &args.output {
                 let plan = frontnet_compiler::tiler::build_plan(&graph, &target, &args.deploy.options())?;
                 let files =
@@ -423,6 +423,18 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                         .map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
                 }
                 eprintln!("wrote {} files to {}", files.len(), dir.display());
+                let code =
+                    frontnet_compiler::code_size::measure(dir).map_err(|e| CompileError::file(dir.display(), e))?;
+                if let (Some(c), Some(d)) = (code, r.totals.deploy.as_mut()) {
+                    if c.text > d.code_reserve_bytes {
+                        eprintln!(
+                            "warning: the emitted code and read-only constants take {} B on rv32imac, more than the {} B \
+                             reserved for code in L2; pass --code-reserve {} (or more) to plan with the measured size",
+                            c.text, d.code_reserve_bytes, c.text
+                        );
+                    }
+                    d.code_bytes = Some(c);
+                }
             }
             match args.format {
                 Format::Json => println!("{}", to_json(&r)?),

@@ -86,6 +86,9 @@ pub struct DeployTotals {
     pub l2: Level,
     pub l3: Level,
     pub code_reserve_bytes: u64,
+    /// The emitted C's sections on RV32, when `-o` emitted it and the cross compiler measured it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub code_bytes: Option<crate::code_size::CodeBytes>,
     pub cycles: u64,
     pub latency_ms: f64,
     pub fps: f64,
@@ -327,6 +330,7 @@ fn add_deployment(
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
         l3: Level { given: b.l3 as u64, used: plan.used[2] as u64 },
         code_reserve_bytes: code,
+        code_bytes: None,
         cycles: est.cycles.round() as u64,
         latency_ms: est.latency_ms,
         fps: est.fps,
@@ -481,6 +485,15 @@ fn render_deployment(r: &Report, out: &mut String) {
             thousands(d.code_reserve_bytes),
             thousands(d.peak_l2_bytes)
         );
+        if let Some(c) = d.code_bytes {
+            let _ = writeln!(
+                out,
+                "code  text {} B  data {} B  bss {} B  (the emitted C on rv32imac -O2, measured)",
+                thousands(c.text),
+                thousands(c.data),
+                thousands(c.bss)
+            );
+        }
         let _ = writeln!(
             out,
             "L3  given {:>9} B  used {:>9} B  (traffic {} B per frame)",

@@ -494,3 +494,24 @@ fn report_sweep_and_fit_power_give_the_cost_figures() {
     expect_failure(&[m, "--fc-mhz", "300"], &["FC 300 MHz", "more than 1200 mV"]);
     expect_failure(&["sweep", m, "--step", "0"], &["--step", "positive"]);
 }
+
+#[test]
+fn emitting_c_reports_the_measured_rv32_code_size() {
+    let dir = scratch("code-size");
+    let out = dir.join("out");
+    let model = root().join("examples/frontnet-80x32/model.json");
+    let o = bin()
+        .args([model.to_str().unwrap(), "--target", "gap8", "--format", "json", "-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let code = &j["totals"]["code_bytes"];
+    assert!(
+        code["text"].as_u64().is_some_and(|t| t > 1_000),
+        "no measured code size (riscv64-unknown-elf-gcc missing? scripts/test.sh installs it): {j}"
+    );
+    // The L2 weights are the L2 array's image: its initialised data is exactly the used L2.
+    assert_eq!(code["data"], j["totals"]["l2"]["used"], "{code}");
+    assert!(!out.join(".code-size").exists(), "the measurement left its objects behind");
+}
