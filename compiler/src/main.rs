@@ -32,8 +32,11 @@ struct ReportArgs {
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Text)]
     format: Format,
-    /// Emit the deployment as C into this folder (network.h/.c, runtime, host main, Makefile).
-    #[arg(short, long, value_name = "DIR")]
+    /// Emit the deployment as C into this folder: network.h/.c, the runtime (host and GAP8/PMSIS
+    /// platform layers), host and GAP8 mains, network.mk for gap_sdk and a Makefile
+    /// (`make host`, `make qemu INPUT=f.pgm`, `make qemu-pmsis INPUT=f.pgm`); see its README.md.
+    /// With the RV32 cross compiler installed the report adds the measured code size.
+    #[arg(short, long, value_name = "DIR", verbatim_doc_comment)]
     output: Option<PathBuf>,
     #[command(flatten)]
     import: ImportArgs,
