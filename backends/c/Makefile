@@ -19,7 +19,7 @@ QEMU_RUN = $(QEMU) -machine virt -bios none -display none -monitor none -serial 
 COMMON = network.c fn_kernels.c fn_io.c
 HEADERS = network.h fn_runtime.h fn_io.h
 SOURCES = main_host.c fn_host.c $(COMMON)
-PMSIS_SOURCES = main_gap8.c fn_pmsis.c $(COMMON)
+PMSIS_SOURCES = main_gap8.c network_gap8.c fn_pmsis.c $(COMMON)
 
 host: network_host
 
@@ -46,7 +46,7 @@ expected_crc.h: network_host $(INPUT)
 
 gap8-inputs: input_data.c expected_crc.h
 
-network_pmsis.elf: $(PMSIS_SOURCES) input_data.c expected_crc.h $(HEADERS) pmsis_check/pmsis.h pmsis_check/pmsis_check.c
+network_pmsis.elf: $(PMSIS_SOURCES) input_data.c expected_crc.h $(HEADERS) network_gap8.h pmsis_check/pmsis.h pmsis_check/pmsis_check.c
 	$(RV_CC) $(RV_FLAGS) -DFN_PMSIS -DFN_EXPECTED_CRC -Ipmsis_check -o $@ $(PMSIS_SOURCES) input_data.c pmsis_check/pmsis_check.c
 	$(RV_SIZE) $@
 

@@ -9,24 +9,13 @@
 
 #include "fn_io.h"
 #include "fn_runtime.h"
+#include "network_gap8.h"
 
 extern const unsigned char fn_input_data[];
 extern const unsigned long fn_input_size;
 
 static PI_L2 uint8_t input[NETWORK_INPUT_BYTES];
 static PI_L2 uint8_t output[NETWORK_OUTPUT_BYTES];
-static uint32_t cycles;
-
-static void on_cluster(void *arg) {
-    (void)arg;
-    network_init();
-    pi_perf_conf(1 << PI_PERF_CYCLES);
-    pi_perf_reset();
-    pi_perf_start();
-    network_run(input, output);
-    pi_perf_stop();
-    cycles = (uint32_t)pi_perf_read(PI_PERF_CYCLES);
-}
 
 #if NETWORK_L3_USED
 static struct pi_device ram;
@@ -58,14 +47,21 @@ static void start(void) {
         printf("error: cannot open the cluster\n");
         pmsis_exit(1);
     }
+    /* The first frame also loads the constants; later frames would pass init = 0. */
+    network_job job = {input, output, 1, 0};
     struct pi_cluster_task task;
-    pi_cluster_task(&task, on_cluster, NULL);
-    pi_cluster_send_task_to_cl(&cluster, &task);
+    pi_task_t done;
+    pi_task_block(&done);
+    if (network_run_async(&cluster, &job, &task, &done)) {
+        printf("error: cannot send the frame to the cluster\n");
+        pmsis_exit(1);
+    }
+    pi_task_wait_on(&done); /* the FC is free until here: grab the next camera frame, say */
     pi_cluster_close(&cluster);
     fn_print_result(output);
     for (unsigned i = 0; i < NETWORK_LAYERS; i++)
         printf("layer %2u %-28s %10lu cycles\n", i, network_layer_name(i), (unsigned long)network_layer_cycles(i));
-    printf("cluster cycles: %lu\n", (unsigned long)cycles);
+    printf("cluster cycles: %lu\n", (unsigned long)job.cycles);
 #ifdef FN_EXPECTED_CRC
     pmsis_exit(fn_check_crcs() ? 1 : 0);
 #else

@@ -17,6 +17,8 @@ const IO_H: &str = include_str!("../c/fn_io.h");
 const IO_C: &str = include_str!("../c/fn_io.c");
 const MAIN_HOST: &str = include_str!("../c/main_host.c");
 const MAIN_GAP8: &str = include_str!("../c/main_gap8.c");
+const NETWORK_GAP8_H: &str = include_str!("../c/network_gap8.h");
+const NETWORK_GAP8_C: &str = include_str!("../c/network_gap8.c");
 const EMBED_C: &str = include_str!("../c/fn_embed.c");
 const MAKEFILE: &str = include_str!("../c/Makefile");
 const MAKEFILE_GAP8: &str = include_str!("../c/Makefile.gap8");
@@ -39,6 +41,8 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, String)>> {
         ("network.h".into(), network_h(plan, g)?),
         ("network.c".into(), network_c(plan, g)?),
         ("main_host.c".into(), MAIN_HOST.into()),
+        ("network_gap8.h".into(), NETWORK_GAP8_H.into()),
+        ("network_gap8.c".into(), NETWORK_GAP8_C.into()),
         ("main_gap8.c".into(), MAIN_GAP8.into()),
         ("fn_embed.c".into(), EMBED_C.into()),
         ("Makefile".into(), MAKEFILE.into()),
@@ -440,7 +444,8 @@ fn readme(plan: &DeployPlan) -> String {
          `network.c` holds the memories, the constants and one function per layer issuing the plan's\n\
          transfers and kernel calls; `fn_kernels.c` is the runtime (portable C kernels, each split\n\
          over FN_CORES cluster cores). The platform layer is `fn_host.c` (host, QEMU) or `fn_pmsis.c`\n\
-         (GAP8: cluster DMA, team fork; `network_run` must run on cluster core 0, as `main_gap8.c` does).\n\n\
+         (GAP8: cluster DMA, team fork). On GAP8 run frames from the fabric controller with\n\
+         `network_run_async` / `network_run_on_cluster` (`network_gap8.h`), as `main_gap8.c` does.\n\n\
          Host build and run (prints the same JSON as `frontnet-compile run --format json`):\n\n\
          ```\nmake host\n./network_host input.pgm   # or a raw .bin of {input} bytes\n```\n\n\
          GAP8: `make gap8-inputs INPUT=input.pgm` (the frame and the host's per-layer CRC-32s), then\n\

@@ -20,7 +20,7 @@ pub struct CodeBytes {
 
 const CC: &str = "riscv64-unknown-elf-gcc";
 const SIZE: &str = "riscv64-unknown-elf-size";
-const SOURCES: [&str; 4] = ["network.c", "fn_kernels.c", "fn_pmsis.c", "fn_io.c"];
+const SOURCES: [&str; 5] = ["network.c", "fn_kernels.c", "fn_pmsis.c", "fn_io.c", "network_gap8.c"];
 
 fn available(tool: &str) -> bool {
     Command::new(tool).arg("--version").output().is_ok_and(|o| o.status.success())

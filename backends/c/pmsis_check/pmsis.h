@@ -159,6 +159,25 @@ static inline struct pi_cluster_task *pi_cluster_task(struct pi_cluster_task *ta
     return task;
 }
 
+/* Fabric-controller tasks: the asynchronous send runs the cluster task, then pushes `done`. */
+typedef struct { int blocked, pushed; } pi_task_t;
+
+static inline pi_task_t *pi_task_block(pi_task_t *task) {
+    task->blocked = 1, task->pushed = 0;
+    return task;
+}
+
+static inline void pi_task_wait_on(pi_task_t *task) {
+    if (!task->blocked || !task->pushed) { printf("pmsis check: waited on a task that was never pushed\n"); exit(3); }
+}
+
+static inline int pi_cluster_send_task_to_cl_async(struct pi_device *device, struct pi_cluster_task *task, pi_task_t *done) {
+    (void)device;
+    task->entry(task->arg);
+    done->pushed = 1;
+    return 0;
+}
+
 static inline int pi_cluster_send_task_to_cl(struct pi_device *device, struct pi_cluster_task *task) {
     (void)device;
     task->entry(task->arg);
