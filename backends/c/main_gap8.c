@@ -1,6 +1,6 @@
 /* GAP8 (PMSIS) main: the fabric controller opens the HyperRAM when the plan uses L3, opens the
  * cluster and sends it one task that loads the constants and runs the embedded frame on
- * cluster core 0 (the kernels fork onto all FN_CORES cores), then prints the result and the
+ * cluster core 0 (the kernels fork onto each layer's cores), then prints the result and the
  * cluster cycles the run took, per layer and in all; built with FN_EXPECTED_CRC it checks every
  * layer's CRC-32 against expected_crc.h (made by the host build) and fails on a mismatch. */
 #include "pmsis.h"

@@ -6,5 +6,5 @@ NETWORK_DIR := $(patsubst %/,%,$(dir $(lastword $(MAKEFILE_LIST))))
 APP_SRCS += $(NETWORK_DIR)/network.c $(NETWORK_DIR)/fn_kernels.c $(NETWORK_DIR)/fn_pmsis.c $(NETWORK_DIR)/fn_io.c \
   $(NETWORK_DIR)/network_gap8.c
 APP_INC += $(NETWORK_DIR)
-APP_CFLAGS += -O3 -std=gnu99 -DFN_PMSIS -DFN_CORES=8 -I$(NETWORK_DIR)
+APP_CFLAGS += -O3 -std=gnu99 -DFN_PMSIS -I$(NETWORK_DIR)
 APP_CFLAGS += $(if $(wildcard $(NETWORK_DIR)/expected_crc.h),-DFN_EXPECTED_CRC)

@@ -358,8 +358,8 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
     for (i, lp) in plan.layers.iter().enumerate() {
         let _ = writeln!(
             s,
-            "/* layer {i}: {} ({} tiles of {}x{}x{}) */\nstatic void layer_{i}(void) {{",
-            lp.name, lp.tiles, lp.tile.h, lp.tile.w, lp.tile.c
+            "/* layer {i}: {} ({} tiles of {}x{}x{}) */\nstatic void layer_{i}(void) {{\n    fn_set_cores({}u);",
+            lp.name, lp.tiles, lp.tile.h, lp.tile.w, lp.tile.c, lp.cores
         );
         steps_c(&mut s, g, Some(lp), &lp.steps)?;
         s.push_str("}\n\n");
@@ -443,7 +443,7 @@ fn readme(plan: &DeployPlan) -> String {
          (input uint8 HWC, {input} B), `network_dequantize(output, values)` for the float outputs.\n\
          `network.c` holds the memories, the constants and one function per layer issuing the plan's\n\
          transfers and kernel calls; `fn_kernels.c` is the runtime (portable C kernels, each split\n\
-         over FN_CORES cluster cores). The platform layer is `fn_host.c` (host, QEMU) or `fn_pmsis.c`\n\
+         over the layer's cluster cores). The platform layer is `fn_host.c` (host, QEMU) or `fn_pmsis.c`\n\
          (GAP8: cluster DMA, team fork). On GAP8 run frames from the fabric controller with\n\
          `network_run_async` / `network_run_on_cluster` (`network_gap8.h`), as `main_gap8.c` does.\n\n\
          Host build and run (prints the same JSON as `frontnet-compile run --format json`):\n\n\

@@ -1,7 +1,7 @@
 /* Host platform layer: the memories as static arrays sized by the emitted network, transfers
  * as copies that land when they are started (the plan executor has already proven that no
  * access touches a transfer in flight), and the cluster's cores run one after the other, so
- * every kernel's split over FN_CORES is exercised exactly as on the chip. */
+ * every kernel's split over the layer's cores is exercised exactly as on the chip. */
 #include <string.h>
 
 #include "fn_runtime.h"
@@ -35,8 +35,8 @@ void fn_dma_wait(uint32_t id) {
 
 static uint32_t current_core;
 
-void fn_parallel(void (*body)(void *), void *arg) {
-    for (current_core = 0; current_core < FN_CORES; current_core++) body(arg);
+void fn_parallel(uint32_t cores, void (*body)(void *), void *arg) {
+    for (current_core = 0; current_core < cores; current_core++) body(arg);
     current_core = 0;
 }
 

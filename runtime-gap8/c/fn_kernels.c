@@ -1,4 +1,4 @@
-/* Integer tile kernels on L1 buffers (portable C), each split over FN_CORES cluster cores. */
+/* Integer tile kernels on L1 buffers (portable C), each split over the layer's cluster cores. */
 #include "fn_runtime.h"
 
 static int64_t requantize(int64_t v, const fn_requant *r) {
@@ -22,9 +22,20 @@ static void write_int32(uint8_t *p, int64_t v) {
     p[3] = (uint8_t)(u >> 24);
 }
 
+static uint32_t team = 1;
+
+void fn_set_cores(uint32_t cores) {
+    team = cores ? cores : 1;
+}
+
+/* Runs body on the team. */
+static void fork_team(void (*body)(void *), const void *args) {
+    fn_parallel(team, body, (void *)args);
+}
+
 /* This core's share [lo, hi) of n work items: contiguous chunks, the last ones possibly short. */
 static void share(uint32_t n, uint32_t *lo, uint32_t *hi) {
-    uint32_t chunk = (n + FN_CORES - 1) / FN_CORES, id = fn_core_id();
+    uint32_t chunk = (n + team - 1) / team, id = fn_core_id();
     *lo = id * chunk < n ? id * chunk : n;
     *hi = *lo + chunk < n ? *lo + chunk : n;
 }
@@ -94,8 +105,8 @@ static void pool_rows(void *arg) {
 }
 
 void fn_conv(const fn_conv_args *a) {
-    fn_parallel(conv_rows, (void *)a);
-    if (a->pool) fn_parallel(pool_rows, (void *)a);
+    fork_team(conv_rows, a);
+    if (a->pool) fork_team(pool_rows, a);
 }
 
 static void pool_body(void *arg) {
@@ -135,7 +146,7 @@ static void pool_body(void *arg) {
 }
 
 void fn_pool(const fn_pool_args *a) {
-    fn_parallel(pool_body, (void *)a);
+    fork_team(pool_body, a);
 }
 
 static void add_body(void *arg) {
@@ -148,7 +159,7 @@ static void add_body(void *arg) {
 }
 
 void fn_add(const fn_add_args *a) {
-    fn_parallel(add_body, (void *)a);
+    fork_team(add_body, a);
 }
 
 static void requant_body(void *arg) {
@@ -160,7 +171,7 @@ static void requant_body(void *arg) {
 }
 
 void fn_requantize(const fn_requant_args *a) {
-    fn_parallel(requant_body, (void *)a);
+    fork_team(requant_body, a);
 }
 
 /* Split by output neuron: each core reads the whole input and its own weight rows. */
@@ -183,7 +194,7 @@ static void linear_body(void *arg) {
 }
 
 void fn_linear(const fn_linear_args *a) {
-    fn_parallel(linear_body, (void *)a);
+    fork_team(linear_body, a);
 }
 
 uint32_t fn_byte_sum(const uint8_t *p, uint32_t n) {

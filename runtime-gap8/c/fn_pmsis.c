@@ -182,8 +182,8 @@ void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes) {
     }
 }
 
-void fn_parallel(void (*body)(void *), void *arg) {
-    pi_cl_team_fork(FN_CORES, body, arg);
+void fn_parallel(uint32_t cores, void (*body)(void *), void *arg) {
+    pi_cl_team_fork((int)cores, body, arg);
 }
 
 uint32_t fn_core_id(void) {

@@ -30,15 +30,14 @@ void fn_pmsis_use_ram(struct pi_device *ram, uint32_t base);
 #define FN_L2_DATA
 #endif
 
-/* The cluster cores a kernel is split over (GAP8: 8). */
-#ifndef FN_CORES
-#define FN_CORES 8
-#endif
-
-/* Runs body(arg) once on each of the FN_CORES cores and returns when all have finished;
- * inside, fn_core_id() is the running core's index, 0 .. FN_CORES-1. */
-void fn_parallel(void (*body)(void *), void *arg);
+/* Runs body(arg) once on each of `cores` cluster cores and returns when all have finished;
+ * inside, fn_core_id() is the running core's index, 0 .. cores-1. */
+void fn_parallel(uint32_t cores, void (*body)(void *), void *arg);
 uint32_t fn_core_id(void);
+
+/* The cores the following kernels are split over: the layer's count in the plan (set by
+ * network.c at the start of each layer). */
+void fn_set_cores(uint32_t cores);
 
 /* A strided 3-D copy: n2 blocks of n1 runs of len contiguous bytes. */
 typedef struct {
