@@ -126,7 +126,10 @@ fn network_h(plan: &DeployPlan, g: &Graph) -> Result<String> {
         writeln!(s, "#define NETWORK_L2_BYTES {}u /* used of the {} B budget */", plan.used[1].max(4), plan.budgets.l2);
     let _ = writeln!(s, "#define NETWORK_L3_BYTES {}u", plan.used[2].max(4));
     let _ = writeln!(s, "#define NETWORK_L3_USED {}", u8::from(plan.used[2] > 0));
-    let _ = writeln!(s, "#define NETWORK_LAYERS {}u\n", plan.layers.len());
+    let _ = writeln!(s, "#define NETWORK_LAYERS {}u", plan.layers.len());
+    let _ = writeln!(s, "/* Transfers in flight at once, at most; the bytes one engine command may move. */");
+    let _ = writeln!(s, "#define NETWORK_MAX_IN_FLIGHT {}u", plan.max_in_flight().max(1));
+    let _ = writeln!(s, "#define NETWORK_MAX_COMMAND_BYTES {}u\n", plan.max_command_bytes);
     let _ = writeln!(
         s,
         "/* Copies the constants to their memories; once before the first run. */\nvoid network_init(void);"

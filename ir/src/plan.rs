@@ -253,4 +253,28 @@ pub struct DeployPlan {
     pub layers: Vec<LayerPlan>,
     /// Transfers before the first layer (e.g. the first layer's weights from L3).
     pub prologue: Vec<Step>,
+    /// The most bytes one DMA or RAM command may move (the target's); a platform layer splits
+    /// longer rows.
+    pub max_command_bytes: u32,
+}
+
+impl DeployPlan {
+    /// The most transfers started and not yet waited for at any point of a frame.
+    pub fn max_in_flight(&self) -> usize {
+        let mut in_flight = std::collections::BTreeSet::new();
+        let mut most = 0;
+        for step in self.prologue.iter().chain(self.layers.iter().flat_map(|l| &l.steps)) {
+            match step {
+                Step::Start(t) => {
+                    in_flight.insert(t.id);
+                    most = most.max(in_flight.len());
+                }
+                Step::Wait(id) => {
+                    in_flight.remove(id);
+                }
+                Step::Kernel(_) => {}
+            }
+        }
+        most
+    }
 }

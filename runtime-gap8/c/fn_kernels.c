@@ -22,7 +22,7 @@ static void write_int32(uint8_t *p, int64_t v) {
     p[3] = (uint8_t)(u >> 24);
 }
 
-static uint32_t team = 1;
+static uint32_t team; /* set by fn_set_cores before each layer's kernels (network.c) */
 
 void fn_set_cores(uint32_t cores) {
     team = cores ? cores : 1;

@@ -11,14 +11,12 @@
 
 #include "fn_runtime.h"
 #include "bsp/ram.h"
+#include "network.h"
 
 extern uint8_t fn_l1[], fn_l2[];
 
-/* Bytes one command may move: some PMSIS versions keep a command's size in 16 bits. */
-#define FN_DMA_MAX_BYTES 0xFFFFu
-/* Transfers in flight at once: the GAP8 cluster DMA queues 16 commands. */
-#define FN_SLOTS 16u
-
+/* The plan (network.h) bounds both the transfers in flight at once (one slot each) and the
+ * bytes one engine command may move (NETWORK_MAX_COMMAND_BYTES, the target's). */
 enum engine { ENGINE_DMA, ENGINE_RAM_READ, ENGINE_RAM_WRITE };
 
 typedef struct {
@@ -30,7 +28,7 @@ typedef struct {
 static struct {
     uint32_t id, busy;
     request req;
-} slots[FN_SLOTS];
+} slots[NETWORK_MAX_IN_FLIGHT];
 
 static struct pi_device *ram;
 static uint32_t ram_base;
@@ -89,11 +87,8 @@ static void finish(request *r) {
 
 static request *free_slot(uint32_t id, int engine) {
     uint32_t at = 0;
-    while (at < FN_SLOTS && slots[at].busy) at++;
-    if (at == FN_SLOTS) { /* more in flight than the queue holds (the plans never do): finish one */
-        at = 0;
-        finish(&slots[0].req);
-    }
+    while (at < NETWORK_MAX_IN_FLIGHT && slots[at].busy) at++;
+    if (at == NETWORK_MAX_IN_FLIGHT) fail("more transfers in flight than the plan has");
     slots[at].busy = 1;
     slots[at].id = id;
     slots[at].req.engine = engine;
@@ -127,9 +122,9 @@ void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint3
     uint32_t far1 = near_is_dst ? c->src_stride1 : c->dst_stride1, far2 = near_is_dst ? c->src_stride2 : c->dst_stride2;
     uint32_t near1 = near_is_dst ? c->dst_stride1 : c->src_stride1, near2 = near_is_dst ? c->dst_stride2 : c->src_stride2;
     /* Rows per command: a whole block when its rows are contiguous near and fit one command. */
-    uint32_t rows = (near1 == c->len && c->len * c->n1 <= FN_DMA_MAX_BYTES) ? c->n1 : 1;
+    uint32_t rows = (near1 == c->len && c->len * c->n1 <= NETWORK_MAX_COMMAND_BYTES) ? c->n1 : 1;
     /* A row longer than one command moves goes as pieces (rows is then 1). */
-    uint32_t piece = c->len < FN_DMA_MAX_BYTES ? c->len : FN_DMA_MAX_BYTES;
+    uint32_t piece = c->len < NETWORK_MAX_COMMAND_BYTES ? c->len : NETWORK_MAX_COMMAND_BYTES;
     request now;
     now.engine = engine;
     for (uint32_t j = 0; j < c->n2; j++)
@@ -147,7 +142,7 @@ void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint3
 }
 
 void fn_dma_wait(uint32_t id) {
-    for (uint32_t i = 0; i < FN_SLOTS; i++)
+    for (uint32_t i = 0; i < NETWORK_MAX_IN_FLIGHT; i++)
         if (slots[i].busy && slots[i].id == id) {
             finish(&slots[i].req);
             slots[i].busy = 0;
@@ -161,8 +156,8 @@ void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes) {
     }
     if (!ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
     pi_cl_ram_req_t req;
-    for (uint32_t at = 0; at < bytes; at += FN_DMA_MAX_BYTES) {
-        uint32_t len = bytes - at < FN_DMA_MAX_BYTES ? bytes - at : FN_DMA_MAX_BYTES;
+    for (uint32_t at = 0; at < bytes; at += NETWORK_MAX_COMMAND_BYTES) {
+        uint32_t len = bytes - at < NETWORK_MAX_COMMAND_BYTES ? bytes - at : NETWORK_MAX_COMMAND_BYTES;
         pi_cl_ram_write(ram, ram_base + offset + at, (uint8_t *)(uintptr_t)src + at, len, &req);
         pi_cl_ram_write_wait(&req);
     }
@@ -175,8 +170,8 @@ void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes) {
     }
     if (!ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
     pi_cl_ram_req_t req;
-    for (uint32_t at = 0; at < bytes; at += FN_DMA_MAX_BYTES) {
-        uint32_t len = bytes - at < FN_DMA_MAX_BYTES ? bytes - at : FN_DMA_MAX_BYTES;
+    for (uint32_t at = 0; at < bytes; at += NETWORK_MAX_COMMAND_BYTES) {
+        uint32_t len = bytes - at < NETWORK_MAX_COMMAND_BYTES ? bytes - at : NETWORK_MAX_COMMAND_BYTES;
         pi_cl_ram_read(ram, ram_base + offset + at, (uint8_t *)dst + at, len, &req);
         pi_cl_ram_read_wait(&req);
     }

@@ -560,5 +560,6 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         buffers,
         layers,
         prologue,
+        max_command_bytes: target.int("cluster_dma_max_command_bytes")?,
     })
 }
