@@ -94,8 +94,9 @@ fn output_node(g: &Graph, lp: &LayerPlan) -> String {
 }
 
 /// The dequantization of the integer output (scale, offset per element).
-fn dequant(g: &Graph, n: usize) -> (Vec<f32>, Vec<f32>) {
-    let pick = |v: &[f32], i: usize| if v.len() == 1 { v[0] } else { v.get(i).copied().unwrap_or(0.0) };
+fn dequant(g: &Graph, out: &frontnet_ir::Tensor) -> (Vec<f32>, Vec<f32>) {
+    let (n, last) = (out.elements(), out.shape.last().copied().unwrap_or(1));
+    let pick = |v: &[f32], i: usize| frontnet_ir::op::dequant_param(v, i, last);
     match g.nodes.iter().find_map(|x| match &x.op {
         Op::Dequantize { scale, offset } => Some((scale, offset)),
         _ => None,
@@ -415,8 +416,9 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
         level(plan.output.level),
         plan.output.offset
     );
-    let n = g.tensors.get(&plan.layers[plan.layers.len() - 1].l2.output_tensor).map_or(0, |t| t.elements());
-    let (scale, offset) = dequant(g, n);
+    let out_name = &plan.layers[plan.layers.len() - 1].l2.output_tensor;
+    let out = g.tensors.get(out_name).ok_or_else(|| BackendError::Plan(format!("output '{out_name}' missing")))?;
+    let (scale, offset) = dequant(g, out);
     let list = |v: &[f32]| v.iter().map(|x| format!("{:e}", *x as f64)).collect::<Vec<_>>().join(", ");
     let _ = writeln!(s, "static const double fn_scale[NETWORK_OUTPUT_COUNT] = {{{}}};", list(&scale));
     let _ = writeln!(s, "static const double fn_offset[NETWORK_OUTPUT_COUNT] = {{{}}};", list(&offset));

@@ -144,6 +144,12 @@ pub enum Op {
     },
 }
 
+/// The Dequantize parameter (`scale` or `offset`) of element `i` of a tensor whose last axis has
+/// `last` elements: the single value, or the one of `i`'s position on the last axis.
+pub fn dequant_param(values: &[f32], i: usize, last: usize) -> f32 {
+    if values.len() == 1 { values[0] } else { values[i % last.max(1)] }
+}
+
 impl Op {
     /// Short operator name, as in reports and error messages.
     pub fn name(&self) -> &'static str {

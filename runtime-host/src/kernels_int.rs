@@ -93,8 +93,8 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
         }
         Op::Pad { pads, value } => Values::Int(pad(xv, spatial(node, x)?, *pads, *value as i64)),
         Op::Dequantize { scale, offset } => {
-            let last = x.shape.last().copied().unwrap_or(1).max(1);
-            let pick = |v: &[f32], i: usize| if v.len() == 1 { v[0] } else { v[i % last] } as f64;
+            let last = x.shape.last().copied().unwrap_or(1);
+            let pick = |v: &[f32], i: usize| f64::from(frontnet_ir::op::dequant_param(v, i, last));
             Values::Float(
                 xv.iter().enumerate().map(|(i, &v)| (v as f64 * pick(scale, i) + pick(offset, i)) as f32).collect(),
             )
