@@ -149,32 +149,30 @@ void fn_dma_wait(uint32_t id) {
         }
 }
 
-void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes) {
-    if (level != FN_L3) {
-        memcpy(fn_memory(level) + offset, src, bytes);
-        return;
-    }
+/* A blocking copy between HyperRAM and a buffer, through the same requests as transfers. */
+static void ram_copy(int engine, uint32_t offset, uint8_t *buf, uint32_t bytes) {
     if (!ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
-    pi_cl_ram_req_t req;
+    request r;
+    r.engine = engine;
     for (uint32_t at = 0; at < bytes; at += NETWORK_MAX_COMMAND_BYTES) {
         uint32_t len = bytes - at < NETWORK_MAX_COMMAND_BYTES ? bytes - at : NETWORK_MAX_COMMAND_BYTES;
-        pi_cl_ram_write(ram, ram_base + offset + at, (uint8_t *)(uintptr_t)src + at, len, &req);
-        pi_cl_ram_write_wait(&req);
+        issue(&r, ram_base + offset + at, len, address(buf + at), len, 1, PI_CL_DMA_DIR_EXT2LOC);
+        finish(&r);
     }
 }
 
+void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes) {
+    if (level == FN_L3)
+        ram_copy(ENGINE_RAM_WRITE, offset, (uint8_t *)(uintptr_t)src, bytes);
+    else
+        memcpy(fn_memory(level) + offset, src, bytes);
+}
+
 void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes) {
-    if (level != FN_L3) {
+    if (level == FN_L3)
+        ram_copy(ENGINE_RAM_READ, offset, dst, bytes);
+    else
         memcpy(dst, fn_memory(level) + offset, bytes);
-        return;
-    }
-    if (!ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
-    pi_cl_ram_req_t req;
-    for (uint32_t at = 0; at < bytes; at += NETWORK_MAX_COMMAND_BYTES) {
-        uint32_t len = bytes - at < NETWORK_MAX_COMMAND_BYTES ? bytes - at : NETWORK_MAX_COMMAND_BYTES;
-        pi_cl_ram_read(ram, ram_base + offset + at, (uint8_t *)dst + at, len, &req);
-        pi_cl_ram_read_wait(&req);
-    }
 }
 
 void fn_parallel(uint32_t cores, void (*body)(void *), void *arg) {

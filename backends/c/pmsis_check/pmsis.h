@@ -17,6 +17,18 @@
 
 struct pi_device { void *config; };
 
+/* What a 2-D command does: `size` bytes in rows of `length`, `stride` apart on the far side and
+ * back to back on the near side, copied far → near when `to_near`, else near → far. */
+static inline void pi_check_copy_rows(uint8_t *far, uint8_t *near, uint32_t size, uint32_t stride, uint32_t length,
+                                      int to_near) {
+    for (uint32_t row = 0; row < size / length; row++) {
+        if (to_near)
+            memcpy(near + row * length, far + row * stride, length);
+        else
+            memcpy(far + row * stride, near + row * length, length);
+    }
+}
+
 /* Cluster DMA. ext: the L2 side, strided in 2-D commands; loc: the L1 side, contiguous. */
 typedef enum { PI_CL_DMA_DIR_LOC2EXT = 0, PI_CL_DMA_DIR_EXT2LOC = 1 } pi_cl_dma_dir_e;
 
@@ -53,14 +65,8 @@ static inline void pi_cl_dma_cmd(uint32_t ext, uint32_t loc, uint32_t size, pi_c
 static inline void pi_cl_dma_cmd_wait(pi_cl_dma_cmd_t *cmd) {
     int at = pi_check_find(cmd);
     if (at < 0) return;
-    for (uint32_t row = 0; row < cmd->size / cmd->length; row++) {
-        uint8_t *ext = (uint8_t *)(uintptr_t)(cmd->ext + row * cmd->stride);
-        uint8_t *loc = (uint8_t *)(uintptr_t)(cmd->loc + row * cmd->length);
-        if (cmd->dir == PI_CL_DMA_DIR_EXT2LOC)
-            memcpy(loc, ext, cmd->length);
-        else
-            memcpy(ext, loc, cmd->length);
-    }
+    pi_check_copy_rows((uint8_t *)(uintptr_t)cmd->ext, (uint8_t *)(uintptr_t)cmd->loc, cmd->size, cmd->stride, cmd->length,
+                       cmd->dir == PI_CL_DMA_DIR_EXT2LOC);
     pi_check_pending[at] = NULL;
 }
 
@@ -101,14 +107,8 @@ static inline void pi_check_ram_request(uint32_t ram_addr, void *addr, uint32_t 
 
 static inline void pi_check_ram_wait(pi_cl_ram_req_t *req) {
     if (!req->pending) { printf("pmsis check: a RAM request waited for twice or never started\n"); exit(3); }
-    for (uint32_t row = 0; row < req->size / req->length; row++) {
-        uint8_t *ram = pi_check_ram + req->ram_addr + row * req->stride;
-        uint8_t *mem = (uint8_t *)(uintptr_t)(req->addr + row * req->length);
-        if (req->write)
-            memcpy(ram, mem, req->length);
-        else
-            memcpy(mem, ram, req->length);
-    }
+    pi_check_copy_rows(pi_check_ram + req->ram_addr, (uint8_t *)(uintptr_t)req->addr, req->size, req->stride, req->length,
+                       !req->write);
     req->pending = 0;
 }
 
