@@ -9,51 +9,36 @@ use frontnet_ir::{Graph, Op, TensorData};
 
 use crate::{BackendError, Result};
 
-const RUNTIME_H: &str = include_str!("../../runtime-gap8/c/fn_runtime.h");
-const KERNELS_C: &str = include_str!("../../runtime-gap8/c/fn_kernels.c");
-const HOST_C: &str = include_str!("../../runtime-gap8/c/fn_host.c");
-const PMSIS_C: &str = include_str!("../../runtime-gap8/c/fn_pmsis.c");
-const IO_H: &str = include_str!("../c/fn_io.h");
-const IO_C: &str = include_str!("../c/fn_io.c");
-const MAIN_HOST: &str = include_str!("../c/main_host.c");
-const MAIN_GAP8: &str = include_str!("../c/main_gap8.c");
-const NETWORK_GAP8_H: &str = include_str!("../c/network_gap8.h");
-const NETWORK_GAP8_C: &str = include_str!("../c/network_gap8.c");
-const EMBED_C: &str = include_str!("../c/fn_embed.c");
-const MAKEFILE: &str = include_str!("../c/Makefile");
-const MAKEFILE_GAP8: &str = include_str!("../c/Makefile.gap8");
-const NETWORK_MK: &str = include_str!("../c/network.mk");
-const PMSIS_CHECK_H: &str = include_str!("../c/pmsis_check/pmsis.h");
-const PMSIS_CHECK_C: &str = include_str!("../c/pmsis_check/pmsis_check.c");
-const PMSIS_CHECK_RAM_H: &str = include_str!("../c/pmsis_check/bsp/ram.h");
-const PMSIS_CHECK_HYPERRAM_H: &str = include_str!("../c/pmsis_check/bsp/ram/hyperram.h");
+/// The files copied as they are: (path in the folder, contents).
+const FIXED_FILES: &[(&str, &str)] = &[
+    ("fn_runtime.h", include_str!("../../runtime-gap8/c/fn_runtime.h")),
+    ("fn_kernels.c", include_str!("../../runtime-gap8/c/fn_kernels.c")),
+    ("fn_host.c", include_str!("../../runtime-gap8/c/fn_host.c")),
+    ("fn_pmsis.c", include_str!("../../runtime-gap8/c/fn_pmsis.c")),
+    ("fn_io.h", include_str!("../c/fn_io.h")),
+    ("fn_io.c", include_str!("../c/fn_io.c")),
+    ("main_host.c", include_str!("../c/main_host.c")),
+    ("network_gap8.h", include_str!("../c/network_gap8.h")),
+    ("network_gap8.c", include_str!("../c/network_gap8.c")),
+    ("main_gap8.c", include_str!("../c/main_gap8.c")),
+    ("fn_embed.c", include_str!("../c/fn_embed.c")),
+    ("Makefile", include_str!("../c/Makefile")),
+    ("Makefile.gap8", include_str!("../c/Makefile.gap8")),
+    ("network.mk", include_str!("../c/network.mk")),
+    ("pmsis_check/pmsis.h", include_str!("../c/pmsis_check/pmsis.h")),
+    ("pmsis_check/pmsis_check.c", include_str!("../c/pmsis_check/pmsis_check.c")),
+    ("pmsis_check/bsp/ram.h", include_str!("../c/pmsis_check/bsp/ram.h")),
+    ("pmsis_check/bsp/ram/hyperram.h", include_str!("../c/pmsis_check/bsp/ram/hyperram.h")),
+];
 
 /// The emitted files: (relative path, contents), in a fixed order.
 pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, String)>> {
     let g = &plan.graph;
-    Ok(vec![
-        ("fn_runtime.h".into(), RUNTIME_H.into()),
-        ("fn_kernels.c".into(), KERNELS_C.into()),
-        ("fn_host.c".into(), HOST_C.into()),
-        ("fn_pmsis.c".into(), PMSIS_C.into()),
-        ("fn_io.h".into(), IO_H.into()),
-        ("fn_io.c".into(), IO_C.into()),
-        ("network.h".into(), network_h(plan, g)?),
-        ("network.c".into(), network_c(plan, g)?),
-        ("main_host.c".into(), MAIN_HOST.into()),
-        ("network_gap8.h".into(), NETWORK_GAP8_H.into()),
-        ("network_gap8.c".into(), NETWORK_GAP8_C.into()),
-        ("main_gap8.c".into(), MAIN_GAP8.into()),
-        ("fn_embed.c".into(), EMBED_C.into()),
-        ("Makefile".into(), MAKEFILE.into()),
-        ("Makefile.gap8".into(), MAKEFILE_GAP8.into()),
-        ("network.mk".into(), NETWORK_MK.into()),
-        ("pmsis_check/pmsis.h".into(), PMSIS_CHECK_H.into()),
-        ("pmsis_check/pmsis_check.c".into(), PMSIS_CHECK_C.into()),
-        ("pmsis_check/bsp/ram.h".into(), PMSIS_CHECK_RAM_H.into()),
-        ("pmsis_check/bsp/ram/hyperram.h".into(), PMSIS_CHECK_HYPERRAM_H.into()),
-        ("README.md".into(), readme(plan)),
-    ])
+    let mut files: Vec<(String, String)> = FIXED_FILES.iter().map(|(p, t)| ((*p).into(), (*t).into())).collect();
+    files.push(("network.h".into(), network_h(plan, g)?));
+    files.push(("network.c".into(), network_c(plan, g)?));
+    files.push(("README.md".into(), readme(plan)));
+    Ok(files)
 }
 
 fn level(l: Level) -> &'static str {
