@@ -1,4 +1,4 @@
-/* Frame input and result output shared by the host and GAP8 mains. */
+/* Frame input and result output of main.c. */
 #include <stdio.h>
 #include <string.h>
 
@@ -25,7 +25,7 @@ int fn_parse_frame(const uint8_t *buf, size_t n, uint8_t *input) {
     return 0;
 }
 
-void fn_print_result(const uint8_t *output) {
+void fn_print_result(const uint8_t *output, uint32_t cluster_cycles) {
     float values[NETWORK_OUTPUT_COUNT];
     network_dequantize(output, values);
     printf("{\n  \"model\": \"%s\",\n  \"output_int\": [", NETWORK_MODEL);
@@ -44,9 +44,10 @@ void fn_print_result(const uint8_t *output) {
         const uint32_t *s = network_layer_shape(i);
         printf("%s\n    {\"name\": \"%s\", \"shape\": [", i ? "," : "", network_layer_name(i));
         for (uint32_t d = 0; d < s[0]; d++) printf("%s%u", d ? ", " : "", (unsigned)s[1 + d]);
-        printf("], \"byte_sum\": %u, \"crc32\": %lu}", (unsigned)network_layer_byte_sum(i), (unsigned long)network_layer_crc32(i));
+        printf("], \"byte_sum\": %u, \"crc32\": %lu, \"cycles\": %lu}", (unsigned)network_layer_byte_sum(i),
+               (unsigned long)network_layer_crc32(i), (unsigned long)network_layer_cycles(i));
     }
-    printf("\n  ]\n}\n");
+    printf("\n  ],\n  \"cluster_cycles\": %lu\n}\n", (unsigned long)cluster_cycles);
 }
 
 void fn_print_crc_header(void) {

@@ -1,4 +1,4 @@
-/* Frame input and result output shared by the host and GAP8 mains. */
+/* Frame input and result output of main.c. */
 #ifndef FN_IO_H
 #define FN_IO_H
 
@@ -11,8 +11,9 @@
  * to `input`. Non-zero (and a message) when the frame is too small. */
 int fn_parse_frame(const uint8_t *buf, size_t n, uint8_t *input);
 
-/* The output and the per-layer checksums as `frontnet-compile run --format json` prints them. */
-void fn_print_result(const uint8_t *output);
+/* The output and the per-layer checksums as `frontnet-compile run --format json` prints them,
+ * with each layer's cycles and the whole run's (0 where the platform has no counter). */
+void fn_print_result(const uint8_t *output, uint32_t cluster_cycles);
 
 /* The layers' CRC-32s after a run, as a C header (expected_crc.h) for a build on the chip. */
 void fn_print_crc_header(void);

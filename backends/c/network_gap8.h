@@ -1,10 +1,20 @@
-/* The GAP8 (PMSIS) side of the API: running frames on the cluster from the fabric controller. */
+/* The GAP8 (PMSIS) side of the API: preparing L3 and running frames on the cluster from the
+ * fabric controller. */
 #ifndef NETWORK_GAP8_H
 #define NETWORK_GAP8_H
 
 #include "pmsis.h"
 
 #include "network.h"
+
+/* When the plan uses L3 (NETWORK_L3_USED): opens the HyperRAM in `ram`, allocates the network's
+ * NETWORK_L3_BYTES in it and fills it with the L3-bound constants, read from the HyperFlash's
+ * read-only file system (the file NETWORK_L3_FILE, flashed by network.mk's READFS_FILES).
+ * From the fabric controller, before the first frame. 0, or -1 after printing why. */
+int network_open_l3(struct pi_device *ram);
+
+/* Frees the L3 area and closes the HyperRAM opened by network_open_l3. */
+void network_close_l3(struct pi_device *ram);
 
 /* One frame for the cluster. `init` runs network_init first (the first frame); `cycles` is the
  * cluster cycles network_run took, filled in when the frame is done. */

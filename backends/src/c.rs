@@ -13,32 +13,78 @@ use crate::{BackendError, Result};
 const FIXED_FILES: &[(&str, &str)] = &[
     ("fn_runtime.h", include_str!("../../runtime-gap8/c/fn_runtime.h")),
     ("fn_kernels.c", include_str!("../../runtime-gap8/c/fn_kernels.c")),
-    ("fn_host.c", include_str!("../../runtime-gap8/c/fn_host.c")),
     ("fn_pmsis.c", include_str!("../../runtime-gap8/c/fn_pmsis.c")),
     ("fn_io.h", include_str!("../c/fn_io.h")),
     ("fn_io.c", include_str!("../c/fn_io.c")),
-    ("main_host.c", include_str!("../c/main_host.c")),
     ("network_gap8.h", include_str!("../c/network_gap8.h")),
     ("network_gap8.c", include_str!("../c/network_gap8.c")),
-    ("main_gap8.c", include_str!("../c/main_gap8.c")),
+    ("main.c", include_str!("../c/main.c")),
     ("fn_embed.c", include_str!("../c/fn_embed.c")),
     ("Makefile", include_str!("../c/Makefile")),
     ("Makefile.gap8", include_str!("../c/Makefile.gap8")),
     ("network.mk", include_str!("../c/network.mk")),
-    ("pmsis_check/pmsis.h", include_str!("../c/pmsis_check/pmsis.h")),
-    ("pmsis_check/pmsis_check.c", include_str!("../c/pmsis_check/pmsis_check.c")),
-    ("pmsis_check/bsp/ram.h", include_str!("../c/pmsis_check/bsp/ram.h")),
-    ("pmsis_check/bsp/ram/hyperram.h", include_str!("../c/pmsis_check/bsp/ram/hyperram.h")),
+    ("pmsis_shim/pmsis.h", include_str!("../c/pmsis_shim/pmsis.h")),
+    ("pmsis_shim/pmsis_shim.c", include_str!("../c/pmsis_shim/pmsis_shim.c")),
+    ("pmsis_shim/bsp/ram.h", include_str!("../c/pmsis_shim/bsp/ram.h")),
+    ("pmsis_shim/bsp/ram/hyperram.h", include_str!("../c/pmsis_shim/bsp/ram/hyperram.h")),
+    ("pmsis_shim/bsp/flash/hyperflash.h", include_str!("../c/pmsis_shim/bsp/flash/hyperflash.h")),
+    ("pmsis_shim/bsp/fs.h", include_str!("../c/pmsis_shim/bsp/fs.h")),
+    ("pmsis_shim/bsp/fs/readfs.h", include_str!("../c/pmsis_shim/bsp/fs/readfs.h")),
 ];
 
+/// The network's sources of a GAP8 application (network.mk's `APP_SRCS`), for tools that build
+/// the folder themselves (the code-size measurement).
+pub const NETWORK_SOURCES: [&str; 5] = ["network.c", "network_gap8.c", "fn_kernels.c", "fn_pmsis.c", "fn_io.c"];
+
+/// The flash file holding the L3-bound constants, as laid out in L3 from offset 0.
+pub const L3_FILE: &str = "network_l3.bin";
+
 /// The emitted files: (relative path, contents), in a fixed order.
-pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, String)>> {
+pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
     let g = &plan.graph;
-    let mut files: Vec<(String, String)> = FIXED_FILES.iter().map(|(p, t)| ((*p).into(), (*t).into())).collect();
-    files.push(("network.h".into(), network_h(plan, g)?));
-    files.push(("network.c".into(), network_c(plan, g)?));
-    files.push(("README.md".into(), readme(plan)));
+    let mut files: Vec<(String, Vec<u8>)> =
+        FIXED_FILES.iter().map(|(p, t)| ((*p).into(), t.as_bytes().to_vec())).collect();
+    let images = constant_images(plan, g)?;
+    files.push(("network.h".into(), network_h(plan, g, &images)?.into_bytes()));
+    files.push(("network.c".into(), network_c(plan, g, &images)?.into_bytes()));
+    files.push(("README.md".into(), readme(plan).into_bytes()));
+    if !images.l3.is_empty() {
+        files.push((L3_FILE.into(), images.l3));
+    }
     Ok(files)
+}
+
+/// The constants as memory images: L2's and L3's from offset 0 (the L2 array's initial value and
+/// the flash file), L1's as blobs network_init stores.
+struct ConstantImages {
+    l2: Vec<u8>,
+    l3: Vec<u8>,
+    l1: Vec<(String, u32, Vec<u8>)>,
+}
+
+fn place(image: &mut Vec<u8>, at: usize, bytes: &[u8]) {
+    if image.len() < at + bytes.len() {
+        image.resize(at + bytes.len(), 0);
+    }
+    image[at..at + bytes.len()].copy_from_slice(bytes);
+}
+
+fn constant_images(plan: &DeployPlan, g: &Graph) -> Result<ConstantImages> {
+    let mut images = ConstantImages { l2: Vec::new(), l3: Vec::new(), l1: Vec::new() };
+    for p in &plan.preloads {
+        let t =
+            g.tensors.get(&p.tensor).ok_or_else(|| BackendError::Plan(format!("preload '{}' missing", p.tensor)))?;
+        let Some(TensorData::Int(v)) = &t.data else {
+            return Err(BackendError::Plan(format!("'{}' has no integer data", p.tensor)));
+        };
+        let bytes: Vec<u8> = v.iter().flat_map(|&x| le(x, p.elem_bytes)).collect();
+        match p.addr.level {
+            Level::L2 => place(&mut images.l2, p.addr.offset as usize, &bytes),
+            Level::L3 => place(&mut images.l3, p.addr.offset as usize, &bytes),
+            Level::L1 => images.l1.push((p.tensor.clone(), p.addr.offset, bytes)),
+        }
+    }
+    Ok(images)
 }
 
 fn level(l: Level) -> &'static str {
@@ -91,7 +137,7 @@ fn dequant(g: &Graph, out: &frontnet_ir::Tensor) -> (Vec<f32>, Vec<f32>) {
     }
 }
 
-fn network_h(plan: &DeployPlan, g: &Graph) -> Result<String> {
+fn network_h(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<String> {
     let last = plan.layers.last().ok_or_else(|| BackendError::Plan("the plan has no layers".into()))?;
     let out_t =
         g.tensors.get(&last.l2.output_tensor).ok_or_else(|| BackendError::Plan("output tensor missing".into()))?;
@@ -112,6 +158,9 @@ fn network_h(plan: &DeployPlan, g: &Graph) -> Result<String> {
         writeln!(s, "#define NETWORK_L2_BYTES {}u /* used of the {} B budget */", plan.used[1].max(4), plan.budgets.l2);
     let _ = writeln!(s, "#define NETWORK_L3_BYTES {}u", plan.used[2].max(4));
     let _ = writeln!(s, "#define NETWORK_L3_USED {}", u8::from(plan.used[2] > 0));
+    let _ = writeln!(s, "/* The L3-bound constants: a flash file, L3's bytes from offset 0 (network_open_l3). */");
+    let _ = writeln!(s, "#define NETWORK_L3_FILE \"{L3_FILE}\"");
+    let _ = writeln!(s, "#define NETWORK_L3_FILE_BYTES {}u", images.l3.len());
     let _ = writeln!(s, "#define NETWORK_LAYERS {}u", plan.layers.len());
     let _ = writeln!(s, "/* Transfers in flight at once, at most; the bytes one engine command may move. */");
     let _ = writeln!(s, "#define NETWORK_MAX_IN_FLIGHT {}u", plan.max_in_flight().max(1));
@@ -291,7 +340,7 @@ fn le(v: i64, width: u32) -> Vec<u8> {
     }
 }
 
-fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
+fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -301,47 +350,23 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
     let _ = writeln!(s, "#include \"fn_runtime.h\"\n#include \"network.h\"\n");
     let _ = writeln!(s, "const char *const NETWORK_MODEL = {};\n", c_string(&plan.model));
     // Constants bound for L2 are the initial image of the L2 array itself, so the chip holds
-    // them once (its L2 is 512 KB); the others are blobs network_init stores in L1 / L3.
-    let mut l2_image: Vec<u8> = Vec::new();
-    let mut blobs = String::new();
-    let mut table = String::new();
-    for (n, p) in plan.preloads.iter().enumerate() {
-        let t =
-            g.tensors.get(&p.tensor).ok_or_else(|| BackendError::Plan(format!("preload '{}' missing", p.tensor)))?;
-        let Some(TensorData::Int(v)) = &t.data else {
-            return Err(BackendError::Plan(format!("'{}' has no integer data", p.tensor)));
-        };
-        let bytes: Vec<u8> = v.iter().flat_map(|&x| le(x, p.elem_bytes)).collect();
-        if p.addr.level == Level::L2 {
-            let at = p.addr.offset as usize;
-            if l2_image.len() < at + bytes.len() {
-                l2_image.resize(at + bytes.len(), 0);
-            }
-            l2_image[at..at + bytes.len()].copy_from_slice(&bytes);
-            continue;
-        }
-        let _ = write!(blobs, "/* {} */\nstatic const uint8_t fn_const_{n}[{}] = {{", p.tensor, bytes.len());
-        byte_list(&mut blobs, &bytes);
-        blobs.push_str("\n};\n");
-        let _ = writeln!(
-            table,
-            "    fn_store({}, {}u, fn_const_{n}, sizeof fn_const_{n});",
-            level(p.addr.level),
-            p.addr.offset
-        );
-    }
+    // them once (its L2 is 512 KB); L3's are a flash file (network_gap8.c), L1's are blobs
+    // network_init stores.
     let _ = writeln!(s, "FN_L1_DATA uint8_t fn_l1[NETWORK_L1_BYTES];");
     let _ = write!(
         s,
         "/* The weights kept in L2 ({} B at offset 0 on). */\nFN_L2_DATA uint8_t fn_l2[NETWORK_L2_BYTES] = {{",
-        l2_image.len()
+        images.l2.len()
     );
-    byte_list(&mut s, if l2_image.is_empty() { &[0] } else { &l2_image });
-    let _ = writeln!(
-        s,
-        "\n}};\n#ifndef FN_PMSIS /* on the chip L3 is HyperRAM */\nuint8_t fn_l3[NETWORK_L3_BYTES];\n#endif\n"
-    );
-    s.push_str(&blobs);
+    byte_list(&mut s, if images.l2.is_empty() { &[0] } else { &images.l2 });
+    s.push_str("\n};\n\n");
+    let mut table = String::new();
+    for (n, (tensor, offset, bytes)) in images.l1.iter().enumerate() {
+        let _ = write!(s, "/* {tensor} */\nstatic const uint8_t fn_const_{n}[{}] = {{", bytes.len());
+        byte_list(&mut s, bytes);
+        s.push_str("\n};\n");
+        let _ = writeln!(table, "    fn_store(FN_L1, {offset}u, fn_const_{n}, sizeof fn_const_{n});");
+    }
     let _ = writeln!(s, "\nvoid network_init(void) {{\n{table}}}\n");
     // Layers.
     for (i, lp) in plan.layers.iter().enumerate() {
@@ -427,21 +452,46 @@ fn network_c(plan: &DeployPlan, g: &Graph) -> Result<String> {
 
 fn readme(plan: &DeployPlan) -> String {
     let input = plan.graph.tensors.get(&plan.graph.inputs[0]).map_or(0, |t| t.size_bytes());
+    let l3 = if plan.used[2] > 0 {
+        format!(
+            "This plan uses {} B of L3 (HyperRAM). Its L3-bound constants are `{L3_FILE}`, a file of\n\
+             the HyperFlash's read-only file system (network.mk adds it to `FLASH_FILES` and\n\
+             `READFS_FILES`, so `make all` flashes it); call `network_open_l3(&ram)` once from the fabric\n\
+             controller before the first frame: it opens the HyperRAM, allocates the network's area\n\
+             and copies the file into it.\n\n",
+            plan.used[2]
+        )
+    } else {
+        "This plan does not use L3: no HyperRAM, no flash file.\n\n".into()
+    };
     format!(
-        "# {} for GAP8 (generated by frontnet-compile, policy {})\n\n\
-         `network.h` is the API: `network_init()` once, then `network_run(input, output)` per frame\n\
-         (input uint8 HWC, {input} B), `network_dequantize(output, values)` for the float outputs.\n\
-         `network.c` holds the memories, the constants and one function per layer issuing the plan's\n\
-         transfers and kernel calls; `fn_kernels.c` is the runtime (portable C kernels, each split\n\
-         over the layer's cluster cores). The platform layer is `fn_host.c` (host, QEMU) or `fn_pmsis.c`\n\
-         (GAP8: cluster DMA, team fork). On GAP8 run frames from the fabric controller with\n\
-         `network_run_async` / `network_run_on_cluster` (`network_gap8.h`), as `main_gap8.c` does.\n\n\
-         Host build and run (prints the same JSON as `frontnet-compile run --format json`):\n\n\
-         ```\nmake host\n./network_host input.pgm   # or a raw .bin of {input} bytes\n```\n\n\
-         GAP8: `make gap8-inputs INPUT=input.pgm` (the frame and the host's per-layer CRC-32s), then\n\
-         with the GAP SDK sourced `make -f Makefile.gap8 clean all run`. In your own gap_sdk app,\n\
-         `include network.mk` before `pmsis_rules.mk`. `make qemu-pmsis INPUT=input.pgm` checks that same\n\
-         build off-chip against `pmsis_check/pmsis.h`, a stand-in for the PMSIS calls it makes.\n",
-        plan.model, plan.policy,
+        "# {model} for GAP8 (generated by frontnet-compile, policy {policy})\n\n\
+         ## Files\n\n\
+         - `network.h`: the API. `network_init()` once, `network_run(input, output)` per frame (input\n\
+           uint8 HWC, {input} B; from cluster core 0), `network_dequantize(output, values)` for the float\n\
+           outputs, each layer's byte sum / CRC-32 / cycles after a run; sizes as `NETWORK_*` macros.\n\
+         - `network_gap8.h`: the fabric controller's side: `network_open_l3`, `network_run_async` (a\n\
+           PMSIS task pushed when the frame is done) and `network_run_on_cluster` (blocking).\n\
+         - `network.c`: the memories (the L2 weights are the L2 array's initial value), one function\n\
+           per layer issuing the plan's transfers and kernel calls in order.\n\
+         - `fn_kernels.c`, `fn_pmsis.c`, `fn_runtime.h`: the runtime (integer kernels split over the\n\
+           layer's cluster cores; cluster DMA, HyperRAM requests and the team fork on PMSIS).\n\
+         - `main.c`, `fn_io.c`: an example application running one frame.\n\
+         - `pmsis_shim/`: NOT the GAP SDK: a shim of exactly the PMSIS calls above, so the same\n\
+           sources build on the host and for bare-metal RISC-V.\n\n\
+         {l3}\
+         ## In your gap_sdk / AI-deck application\n\n\
+         ```make\ninclude path/to/this/folder/network.mk   # before pmsis_rules.mk\n```\n\n\
+         Then, on the fabric controller: open the cluster, `network_open_l3` if `NETWORK_L3_USED`,\n\
+         and per camera frame fill a `network_job` (`init = 1` for the first) and call\n\
+         `network_run_async(&cluster, &job, &task, &done)`; the FC is free until `done` is pushed.\n\
+         `main.c` does exactly that.\n\n\
+         ## Try it\n\n\
+         ```\nmake host && ./network_host frame.pgm   # or a raw .bin of {input} B; prints the result as JSON\n\
+         make qemu INPUT=frame.pgm                # rv32imac under QEMU, CRC-32s checked against the host\n\
+         make gap8-inputs INPUT=frame.pgm         # input_data.c + expected_crc.h for the chip\n\
+         make -f Makefile.gap8 clean all run      # with the GAP SDK sourced: the same check on GAP8\n```\n",
+        model = plan.model,
+        policy = plan.policy,
     )
 }

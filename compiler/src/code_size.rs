@@ -1,5 +1,5 @@
 //! The emitted C's size on the chip, measured: the network sources compiled for 32-bit RISC-V
-//! (rv32imac, -O2, the PMSIS platform layer against its stand-in headers) and summed by `size`.
+//! (rv32imac, -O2, against the folder's PMSIS shim headers) and summed by `size`.
 //! Known only where the cross compiler is installed; a guess is never reported as a measurement.
 
 use std::path::Path;
@@ -10,7 +10,7 @@ use serde::Serialize;
 /// Sections of the network's objects, bytes (Berkeley `size` totals).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct CodeBytes {
-    /// Code and read-only data (the L3-bound constant blobs live here).
+    /// Code and read-only data.
     pub text: u64,
     /// Initialised data: mostly the L2 array's image (the L2-resident weights).
     pub data: u64,
@@ -20,7 +20,6 @@ pub struct CodeBytes {
 
 const CC: &str = "riscv64-unknown-elf-gcc";
 const SIZE: &str = "riscv64-unknown-elf-size";
-const SOURCES: [&str; 5] = ["network.c", "fn_kernels.c", "fn_pmsis.c", "fn_io.c", "network_gap8.c"];
 
 fn available(tool: &str) -> bool {
     Command::new(tool).arg("--version").output().is_ok_and(|o| o.status.success())
@@ -35,11 +34,10 @@ pub fn measure(dir: &Path) -> Result<Option<CodeBytes>, String> {
     let objects = dir.join(".code-size");
     std::fs::create_dir_all(&objects).map_err(|e| format!("cannot create {}: {e}", objects.display()))?;
     let mut paths = Vec::new();
-    for src in SOURCES {
+    for src in frontnet_backends::c::NETWORK_SOURCES {
         let obj = objects.join(src.replace(".c", ".o"));
         let out = Command::new(CC)
-            .args(["-march=rv32imac", "-mabi=ilp32", "-O2", "-std=c99", "--specs=picolibc.specs", "-DFN_PMSIS"])
-            .arg("-Ipmsis_check")
+            .args(["-march=rv32imac", "-mabi=ilp32", "-O2", "-std=c99", "--specs=picolibc.specs", "-Ipmsis_shim"])
             .arg("-c")
             .arg(src)
             .arg("-o")

@@ -32,9 +32,10 @@ struct ReportArgs {
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Text)]
     format: Format,
-    /// Emit the deployment as C into this folder: network.h/.c, the runtime (host and GAP8/PMSIS
-    /// platform layers), host and GAP8 mains, network.mk for gap_sdk and a Makefile
-    /// (`make host`, `make qemu INPUT=f.pgm`, `make qemu-pmsis INPUT=f.pgm`); see its README.md.
+    /// Emit the deployment as C into this folder: network.h/.c, the runtime (kernels, PMSIS layer),
+    /// an example main.c, network.mk for gap_sdk, network_l3.bin (the L3 constants, a flash file)
+    /// and a Makefile that builds the same sources against a PMSIS shim (`make host`,
+    /// `make qemu INPUT=f.pgm`); see its README.md.
     /// With the RV32 cross compiler installed the report adds the measured code size.
     #[arg(short, long, value_name = "DIR", verbatim_doc_comment)]
     output: Option<PathBuf>,

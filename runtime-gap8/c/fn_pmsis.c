@@ -1,7 +1,7 @@
 /* PMSIS platform layer (GAP8 cluster): L1 and L2 are arrays in their sections, L3 an area of
  * HyperRAM. A transfer between L2 and L1 is a cluster-DMA command, one between L3 and L2 a
  * cluster RAM request (the HyperRAM's uDMA reaches L2 only); a kernel is forked on the cluster
- * team. network_run must be called from cluster core 0 (main_gap8.c sends it as a task).
+ * team. network_run must be called from cluster core 0 (network_gap8.c sends it as a task).
  *
  * A transfer of the plan is a 3-D strided copy; both engines move 1-D or 2-D blocks whose
  * near side (L1 for the DMA, L2 for the RAM) is contiguous. A transfer becomes one command
@@ -48,13 +48,14 @@ uint8_t *fn_memory(int level) {
     return level == FN_L1 ? fn_l1 : fn_l2;
 }
 
-static uint32_t address(const uint8_t *p) {
-    return (uint32_t)(uintptr_t)p;
+/* Pointer-wide, so the host shim works on 64-bit too; on the chip this is the SDK's uint32_t. */
+static uintptr_t address(const uint8_t *p) {
+    return (uintptr_t)p;
 }
 
 /* One command: `rows` rows of `len` bytes, `far_stride` apart on the far side, back to back near
  * (a single row when len is a piece of a longer row). */
-static void issue(request *r, uint32_t far, uint32_t far_stride, uint32_t near, uint32_t len, uint32_t rows,
+static void issue(request *r, uintptr_t far, uint32_t far_stride, uintptr_t near, uint32_t len, uint32_t rows,
                   pi_cl_dma_dir_e dir) {
     int flat = rows == 1 || far_stride == len;
     void *p = (void *)(uintptr_t)near;
@@ -65,14 +66,14 @@ static void issue(request *r, uint32_t far, uint32_t far_stride, uint32_t near, 
             pi_cl_dma_cmd_2d(far, near, len * rows, far_stride, len, dir, &r->dma);
     } else if (r->engine == ENGINE_RAM_READ) {
         if (flat)
-            pi_cl_ram_read(ram, far, p, len * rows, &r->ram);
+            pi_cl_ram_read(ram, (uint32_t)far, p, len * rows, &r->ram);
         else
-            pi_cl_ram_read_2d(ram, far, p, len * rows, far_stride, len, &r->ram);
+            pi_cl_ram_read_2d(ram, (uint32_t)far, p, len * rows, far_stride, len, &r->ram);
     } else {
         if (flat)
-            pi_cl_ram_write(ram, far, p, len * rows, &r->ram);
+            pi_cl_ram_write(ram, (uint32_t)far, p, len * rows, &r->ram);
         else
-            pi_cl_ram_write_2d(ram, far, p, len * rows, far_stride, len, &r->ram);
+            pi_cl_ram_write_2d(ram, (uint32_t)far, p, len * rows, far_stride, len, &r->ram);
     }
 }
 
@@ -117,8 +118,8 @@ void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint3
     int engine = !with_l3 ? ENGINE_DMA : (near_is_dst ? ENGINE_RAM_READ : ENGINE_RAM_WRITE);
     pi_cl_dma_dir_e dir = near_is_dst ? PI_CL_DMA_DIR_EXT2LOC : PI_CL_DMA_DIR_LOC2EXT;
     uint32_t far_off = near_is_dst ? src : dst, near_off = near_is_dst ? dst : src;
-    uint32_t far = with_l3 ? ram_base + far_off : address(fn_l2 + far_off);
-    uint32_t near = address(fn_memory(near_is_dst ? dst_level : src_level) + near_off);
+    uintptr_t far = with_l3 ? ram_base + far_off : address(fn_l2 + far_off);
+    uintptr_t near = address(fn_memory(near_is_dst ? dst_level : src_level) + near_off);
     uint32_t far1 = near_is_dst ? c->src_stride1 : c->dst_stride1, far2 = near_is_dst ? c->src_stride2 : c->dst_stride2;
     uint32_t near1 = near_is_dst ? c->dst_stride1 : c->src_stride1, near2 = near_is_dst ? c->dst_stride2 : c->src_stride2;
     /* Rows per command: a whole block when its rows are contiguous near and fit one command. */
@@ -130,7 +131,7 @@ void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint3
     for (uint32_t j = 0; j < c->n2; j++)
         for (uint32_t i = 0; i < c->n1; i += rows)
             for (uint32_t p = 0; p < c->len; p += piece) {
-                uint32_t f = far + j * far2 + i * far1 + p, n = near + j * near2 + i * near1 + p;
+                uintptr_t f = far + j * far2 + i * far1 + p, n = near + j * near2 + i * near1 + p;
                 uint32_t len = c->len - p < piece ? c->len - p : piece;
                 if (j + 1 == c->n2 && i + rows >= c->n1 && p + piece >= c->len) {
                     issue(free_slot(id, engine), f, far1, n, len, rows, dir);
@@ -183,7 +184,7 @@ uint32_t fn_core_id(void) {
     return (uint32_t)pi_core_id();
 }
 
-/* The cluster core's cycle counter, started by the caller (main_gap8.c) with pi_perf_start. */
+/* The cluster core's cycle counter, started by the caller (network_gap8.c) with pi_perf_start. */
 uint32_t fn_cycles(void) {
     return (uint32_t)pi_perf_read(PI_PERF_CYCLES);
 }

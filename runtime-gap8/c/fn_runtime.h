@@ -10,7 +10,7 @@
 /* Memory levels of the DeployPlan. */
 enum fn_level { FN_L1 = 0, FN_L2 = 1, FN_L3 = 2 };
 
-/* The memories the cores address (L1, L2; on the host also L3); the platform layer provides them. */
+/* The memories the cores address (L1, L2); the platform layer provides them. */
 uint8_t *fn_memory(int level);
 
 /* Copies between a memory and a plain buffer (constants, the frame, the output): on the chip
@@ -18,17 +18,13 @@ uint8_t *fn_memory(int level);
 void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes);
 void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes);
 
-/* Where the memories live: the PMSIS layer puts them in the cluster L1 and the L2 sections. */
-#ifdef FN_PMSIS
+/* The memories live in the cluster L1 and the L2 sections (PMSIS: the GAP SDK on the chip, its
+ * shim in the emitted folder's pmsis_shim/ on the host and under QEMU). */
 #include "pmsis.h"
 #define FN_L1_DATA PI_L1
 #define FN_L2_DATA PI_L2
 /* The HyperRAM device and the base of the network's L3 area in it (before network_init). */
 void fn_pmsis_use_ram(struct pi_device *ram, uint32_t base);
-#else
-#define FN_L1_DATA
-#define FN_L2_DATA
-#endif
 
 /* Runs body(arg) once on each of `cores` cluster cores and returns when all have finished;
  * inside, fn_core_id() is the running core's index, 0 .. cores-1. */

@@ -60,14 +60,12 @@ fn make_embedded(dir: &Path, target: &str, input: &[u8]) -> Result<String, Strin
     }
 }
 
-/// Builds a bare-metal RV32 image (`qemu`: the host layer, `qemu-pmsis`: the GAP8 build against
-/// the PMSIS stand-in) with `input` embedded and runs it under QEMU.
-fn build_and_run_qemu(dir: &Path, target: &str, input: &[u8]) -> serde_json::Value {
-    let text = make_embedded(dir, target, input)
-        .unwrap_or_else(|e| panic!("{target} build/run failed in {}: {e}", dir.display()));
-    if target == "qemu-pmsis" {
-        assert!(text.contains("crc32 check: all"), "the GAP8 build's CRC-32 self-check did not pass: {text}");
-    }
+/// Builds the bare-metal RV32 image (the GAP8 sources against the PMSIS shim) with `input`
+/// embedded and runs it under QEMU; it also checks its layers' CRC-32s against the host build's.
+fn build_and_run_qemu(dir: &Path, input: &[u8]) -> serde_json::Value {
+    let text =
+        make_embedded(dir, "qemu", input).unwrap_or_else(|e| panic!("qemu build/run failed in {}: {e}", dir.display()));
+    assert!(text.contains("crc32 check: all"), "the RV32 build's CRC-32 self-check did not pass: {text}");
     let start = text.find('{').unwrap_or_else(|| panic!("no JSON from QEMU: {text}"));
     let end = text.rfind('}').unwrap_or_else(|| panic!("no JSON from QEMU: {text}")) + 1;
     serde_json::from_str(&text[start..end]).unwrap_or_else(|e| panic!("{e}: {text}"))
@@ -89,7 +87,6 @@ fn crc32(bytes: &[u8]) -> u32 {
 enum Build {
     Host,
     Qemu,
-    QemuPmsis,
 }
 
 fn check(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str) {
@@ -105,8 +102,7 @@ fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, w
     let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
     let c = match build {
         Build::Host => build_and_run(&dir, &bytes),
-        Build::Qemu => build_and_run_qemu(&dir, "qemu", &bytes),
-        Build::QemuPmsis => build_and_run_qemu(&dir, "qemu-pmsis", &bytes),
+        Build::Qemu => build_and_run_qemu(&dir, &bytes),
     };
     let golden = frontnet_compiler::run::summarize(graph, &run(graph, input_path));
     assert_eq!(c["output_int"], serde_json::json!(golden.output_int), "{what}");
@@ -191,17 +187,13 @@ fn the_same_c_runs_bit_exactly_on_rv32_under_qemu() {
 }
 
 #[test]
-fn the_gap8_build_runs_bit_exactly_against_the_pmsis_stand_in() {
-    check_all_under(Build::QemuPmsis, "pmsis");
-}
-
-#[test]
-fn the_gap8_build_drives_l3_through_the_hyperram_requests() {
+fn spilled_activations_go_through_the_hyperram_requests() {
     let graph = load(&project_root().join("examples/frontnet-160x32/model.json"), &ImportOptions::default());
     let opts = PlanOptions { l2_budget: Some(185_000), ..Default::default() };
     let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &opts).unwrap();
     assert!(plan.buffers.iter().any(|b| b.addr.level == Level::L3 && !b.name.ends_with(".weights")), "no spill");
-    check_on(&graph, &image("160x32", "sample-87"), &opts, "pmsis 160x32 l2 185000", Build::QemuPmsis);
+    check_on(&graph, &image("160x32", "sample-87"), &opts, "host 160x32 l2 185000", Build::Host);
+    check_on(&graph, &image("160x32", "sample-87"), &opts, "qemu 160x32 l2 185000", Build::Qemu);
 }
 
 #[test]
@@ -209,4 +201,47 @@ fn emitting_twice_gives_identical_files() {
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
     let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
     assert_eq!(frontnet_backends::c::emit(&plan).unwrap(), frontnet_backends::c::emit(&plan).unwrap());
+}
+
+#[test]
+fn l3_constants_are_a_flash_file_and_a_missing_or_short_file_is_named() {
+    let graph = load(&project_root().join("examples/frontnet-160x16/model.json"), &ImportOptions::default());
+    let opts = PlanOptions { policy: Policy::Dory, ..Default::default() };
+    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+    let dir = scratch("l3-file");
+    emit(&plan, &dir);
+    // The file is L3 from offset 0 to the last constant's end; nothing of it is in network.c.
+    let end = plan
+        .preloads
+        .iter()
+        .filter(|p| p.addr.level == Level::L3)
+        .map(|p| p.addr.offset as usize + graph.tensor(&p.tensor).unwrap().elements() * p.elem_bytes as usize)
+        .max()
+        .expect("the dory policy keeps weights in L3");
+    let file = std::fs::read(dir.join("network_l3.bin")).unwrap();
+    assert_eq!(file.len(), end);
+    let header = std::fs::read_to_string(dir.join("network.h")).unwrap();
+    assert!(header.contains(&format!("#define NETWORK_L3_FILE_BYTES {end}u")), "{header}");
+    assert!(std::fs::metadata(dir.join("network.c")).unwrap().len() < file.len() as u64);
+    let mk = std::fs::read_to_string(dir.join("network.mk")).unwrap();
+    assert!(mk.contains("READFS_FILES += $(NETWORK_L3_FILE)") && mk.contains("FLASH_FILES += $(NETWORK_L3_FILE)"));
+
+    let input = frontnet_runtime_host::input::load_input(
+        &image("160x16", "sample-87"),
+        graph.tensor(&graph.inputs[0]).unwrap(),
+    )
+    .unwrap();
+    let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
+    build_and_run(&dir, &bytes);
+    let run = |what: &str| {
+        let out = Command::new(dir.join("network_host")).arg(dir.join("input.bin")).output().unwrap();
+        assert!(!out.status.success(), "{what}: the run should fail");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    std::fs::write(dir.join("network_l3.bin"), &file[..file.len() - 1]).unwrap();
+    let short = run("a short file");
+    assert!(short.contains(&format!("network_l3.bin ends at {} B, the network needs {end} B", end - 1)), "{short}");
+    std::fs::remove_file(dir.join("network_l3.bin")).unwrap();
+    let missing = run("no file");
+    assert!(missing.contains("network_l3.bin is not in the flash's file system"), "{missing}");
 }

@@ -1,2 +1,0 @@
-/* Stand-in for the GAP SDK header: see ../../pmsis.h. */
-#include "pmsis.h"

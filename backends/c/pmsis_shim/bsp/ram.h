@@ -1,0 +1,2 @@
+/* Shim of the GAP SDK header: see ../pmsis.h. */
+#include "pmsis.h"

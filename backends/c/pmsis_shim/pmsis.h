@@ -1,0 +1,281 @@
+/* NOT the GAP SDK. A shim of exactly the PMSIS calls the emitted code makes, so the very sources
+ * built for GAP8 (network.c, fn_pmsis.c, main.c, ...) also build with the host C compiler
+ * (`make host`) and for bare-metal 32-bit RISC-V under QEMU (`make qemu`). It follows the
+ * documented semantics, stricter where it can be: a DMA command's or RAM request's data lands
+ * only when it is waited for, and the cluster's cores run one after the other. The flash's
+ * read-only file system reads the files from PI_SHIM_FLASH_DIR (the folder, set by the
+ * Makefile; under QEMU through semihosting). It models no timing: the cycle counter reads 0.
+ * Addresses are pointer-wide (the SDK's are uint32_t: the same width on the chip), so the shim
+ * also runs on a 64-bit host. Its state (commands in flight, the RAM, the running core) lives
+ * in pmsis_shim.c, shared by all files. */
+#ifndef FN_PMSIS_SHIM_H
+#define FN_PMSIS_SHIM_H
+
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define PI_L1
+#define PI_L2
+
+struct pi_device { void *config; };
+
+/* What a 2-D command does: `size` bytes in rows of `length`, `stride` apart on the far side and
+ * back to back on the near side, copied far → near when `to_near`, else near → far. */
+static inline void pi_shim_copy_rows(uint8_t *far, uint8_t *near, uint32_t size, uint32_t stride, uint32_t length,
+                                      int to_near) {
+    for (uint32_t row = 0; row < size / length; row++) {
+        if (to_near)
+            memcpy(near + row * length, far + row * stride, length);
+        else
+            memcpy(far + row * stride, near + row * length, length);
+    }
+}
+
+/* Cluster DMA. ext: the L2 side, strided in 2-D commands; loc: the L1 side, contiguous. */
+typedef enum { PI_CL_DMA_DIR_LOC2EXT = 0, PI_CL_DMA_DIR_EXT2LOC = 1 } pi_cl_dma_dir_e;
+
+typedef struct {
+    uintptr_t ext, loc;
+    uint32_t size, stride, length, dir;
+} pi_cl_dma_cmd_t;
+
+/* Commands started and not yet waited for (the SDK needs no initialisation of a command, so
+ * the stand-in keeps this list itself rather than trusting a field of it). */
+#define PI_SHIM_MAX_PENDING 64
+extern pi_cl_dma_cmd_t *pi_shim_pending[PI_SHIM_MAX_PENDING];
+
+static inline int pi_shim_find(const pi_cl_dma_cmd_t *cmd) {
+    for (int i = 0; i < PI_SHIM_MAX_PENDING; i++)
+        if (pi_shim_pending[i] == cmd) return i;
+    return -1;
+}
+
+static inline void pi_cl_dma_cmd_2d(uintptr_t ext, uintptr_t loc, uint32_t size, uint32_t stride, uint32_t length,
+                                    pi_cl_dma_dir_e dir, pi_cl_dma_cmd_t *cmd) {
+    if (pi_shim_find(cmd) >= 0) { printf("pmsis shim: a DMA command reused before it was waited for\n"); exit(3); }
+    if (length == 0 || size % length != 0) { printf("pmsis shim: 2-D size %u is not a multiple of length %u\n", (unsigned)size, (unsigned)length); exit(3); }
+    int free_at = pi_shim_find(NULL);
+    if (free_at < 0) { printf("pmsis shim: more than %d DMA commands in flight\n", PI_SHIM_MAX_PENDING); exit(3); }
+    cmd->ext = ext, cmd->loc = loc, cmd->size = size, cmd->stride = stride, cmd->length = length, cmd->dir = (uint32_t)dir;
+    pi_shim_pending[free_at] = cmd;
+}
+
+static inline void pi_cl_dma_cmd(uintptr_t ext, uintptr_t loc, uint32_t size, pi_cl_dma_dir_e dir, pi_cl_dma_cmd_t *cmd) {
+    pi_cl_dma_cmd_2d(ext, loc, size, size, size, dir, cmd);
+}
+
+/* The data moves now: a kernel that read a buffer before waiting for it would see stale bytes. */
+static inline void pi_cl_dma_cmd_wait(pi_cl_dma_cmd_t *cmd) {
+    int at = pi_shim_find(cmd);
+    if (at < 0) return;
+    pi_shim_copy_rows((uint8_t *)(uintptr_t)cmd->ext, (uint8_t *)(uintptr_t)cmd->loc, cmd->size, cmd->stride, cmd->length,
+                       cmd->dir == PI_CL_DMA_DIR_EXT2LOC);
+    pi_shim_pending[at] = NULL;
+}
+
+/* HyperRAM: an array here; requests from the cluster land when waited for, like DMA commands.
+ * In 2-D requests the stride applies on the RAM side, the L2 side is contiguous. */
+#ifndef PI_SHIM_RAM_BYTES
+#define PI_SHIM_RAM_BYTES (8u << 20) /* the AI-deck's HyperRAM */
+#endif
+extern uint8_t pi_shim_ram[PI_SHIM_RAM_BYTES];
+extern uint32_t pi_shim_ram_top;
+
+struct pi_hyperram_conf { int unused; };
+typedef struct {
+    uintptr_t addr;
+    uint32_t ram_addr, size, stride, length, write, pending;
+} pi_cl_ram_req_t;
+
+static inline void pi_hyperram_conf_init(struct pi_hyperram_conf *conf) { conf->unused = 0; }
+static inline int pi_ram_open(struct pi_device *device) { (void)device; return 0; }
+
+static inline int pi_ram_alloc(struct pi_device *device, uint32_t *addr, uint32_t size) {
+    (void)device;
+    if (size > PI_SHIM_RAM_BYTES - pi_shim_ram_top) return -1;
+    *addr = pi_shim_ram_top;
+    pi_shim_ram_top += (size + 3u) & ~3u;
+    return 0;
+}
+
+/* A bump allocator: only the last chunk can be freed (all the emitted code does). */
+static inline int32_t pi_ram_free(struct pi_device *device, uint32_t addr, uint32_t size) {
+    (void)device;
+    if (addr + ((size + 3u) & ~3u) != pi_shim_ram_top) { printf("pmsis shim: RAM freed out of order\n"); exit(3); }
+    pi_shim_ram_top = addr;
+    return 0;
+}
+static inline void pi_ram_close(struct pi_device *device) { (void)device; }
+
+static inline void pi_shim_ram_request(uint32_t ram_addr, void *addr, uint32_t size, uint32_t stride, uint32_t length,
+                                        uint32_t write, pi_cl_ram_req_t *req) {
+    uint32_t rows = length ? size / length : 0;
+    if (length == 0 || size % length != 0 || ram_addr + (rows - 1) * stride + length > pi_shim_ram_top) {
+        printf("pmsis shim: RAM request outside the allocated RAM or with a bad 2-D shape (address %u, size %u, stride %u, length %u)\n", (unsigned)ram_addr, (unsigned)size, (unsigned)stride, (unsigned)length);
+        exit(3);
+    }
+    req->ram_addr = ram_addr, req->addr = (uintptr_t)addr, req->size = size, req->stride = stride;
+    req->length = length, req->write = write, req->pending = 1;
+}
+
+static inline void pi_shim_ram_wait(pi_cl_ram_req_t *req) {
+    if (!req->pending) { printf("pmsis shim: a RAM request waited for twice or never started\n"); exit(3); }
+    pi_shim_copy_rows(pi_shim_ram + req->ram_addr, (uint8_t *)(uintptr_t)req->addr, req->size, req->stride, req->length,
+                       !req->write);
+    req->pending = 0;
+}
+
+static inline void pi_cl_ram_read(struct pi_device *device, uint32_t ram_addr, void *addr, uint32_t size, pi_cl_ram_req_t *req) {
+    (void)device;
+    pi_shim_ram_request(ram_addr, addr, size, size, size, 0, req);
+}
+static inline void pi_cl_ram_write(struct pi_device *device, uint32_t ram_addr, void *addr, uint32_t size, pi_cl_ram_req_t *req) {
+    (void)device;
+    pi_shim_ram_request(ram_addr, addr, size, size, size, 1, req);
+}
+static inline void pi_cl_ram_read_2d(struct pi_device *device, uint32_t ram_addr, void *addr, uint32_t size, uint32_t stride,
+                                     uint32_t length, pi_cl_ram_req_t *req) {
+    (void)device;
+    pi_shim_ram_request(ram_addr, addr, size, stride, length, 0, req);
+}
+static inline void pi_cl_ram_write_2d(struct pi_device *device, uint32_t ram_addr, void *addr, uint32_t size, uint32_t stride,
+                                      uint32_t length, pi_cl_ram_req_t *req) {
+    (void)device;
+    pi_shim_ram_request(ram_addr, addr, size, stride, length, 1, req);
+}
+static inline void pi_cl_ram_read_wait(pi_cl_ram_req_t *req) { pi_shim_ram_wait(req); }
+static inline void pi_cl_ram_write_wait(pi_cl_ram_req_t *req) { pi_shim_ram_wait(req); }
+
+/* The fabric controller's blocking RAM copies (the data moves at once). */
+static inline void pi_ram_write(struct pi_device *device, uint32_t ram_addr, void *data, uint32_t size) {
+    pi_cl_ram_req_t req;
+    pi_cl_ram_write(device, ram_addr, data, size, &req);
+    pi_shim_ram_wait(&req);
+}
+static inline void pi_ram_read(struct pi_device *device, uint32_t ram_addr, void *data, uint32_t size) {
+    pi_cl_ram_req_t req;
+    pi_cl_ram_read(device, ram_addr, data, size, &req);
+    pi_shim_ram_wait(&req);
+}
+
+/* HyperFlash and its read-only file system (readfs): a file of the flash image is a file of
+ * PI_SHIM_FLASH_DIR, read with stdio. */
+#ifndef PI_SHIM_FLASH_DIR
+#define PI_SHIM_FLASH_DIR "."
+#endif
+struct pi_hyperflash_conf { int unused; };
+static inline void pi_hyperflash_conf_init(struct pi_hyperflash_conf *conf) { conf->unused = 0; }
+static inline int32_t pi_flash_open(struct pi_device *device) { (void)device; return 0; }
+static inline void pi_flash_close(struct pi_device *device) { (void)device; }
+
+typedef enum { PI_FS_READ_ONLY = 0, PI_FS_HOST = 1 } pi_fs_type_e;
+struct pi_fs_conf { pi_fs_type_e type; struct pi_device *flash; };
+struct pi_readfs_conf { struct pi_fs_conf fs; };
+typedef struct { FILE *file; } pi_fs_file_t;
+#define PI_FS_FLAGS_READ 0
+
+static inline void pi_readfs_conf_init(struct pi_readfs_conf *conf) {
+    conf->fs.type = PI_FS_READ_ONLY;
+    conf->fs.flash = NULL;
+}
+
+static inline int32_t pi_fs_mount(struct pi_device *device) {
+    const struct pi_fs_conf *conf = device->config;
+    if (!conf || !conf->flash) { printf("pmsis shim: a file system mounted without its flash device\n"); exit(3); }
+    return 0;
+}
+static inline void pi_fs_unmount(struct pi_device *device) { (void)device; }
+
+/* One file open at a time is all the emitted code needs. */
+extern pi_fs_file_t pi_shim_open_file;
+
+static inline pi_fs_file_t *pi_fs_open(struct pi_device *device, const char *name, int flags) {
+    (void)device;
+    if (flags != PI_FS_FLAGS_READ || pi_shim_open_file.file) return NULL;
+    char path[512];
+    snprintf(path, sizeof path, "%s/%s", PI_SHIM_FLASH_DIR, name);
+    pi_shim_open_file.file = fopen(path, "rb");
+    return pi_shim_open_file.file ? &pi_shim_open_file : NULL;
+}
+
+static inline int32_t pi_fs_read(pi_fs_file_t *file, void *buffer, uint32_t size) {
+    return (int32_t)fread(buffer, 1, size, file->file);
+}
+
+static inline void pi_fs_close(pi_fs_file_t *file) {
+    fclose(file->file);
+    file->file = NULL;
+}
+
+/* The cluster team. */
+extern uint32_t pi_shim_core;
+
+static inline int pi_core_id(void) {
+    return (int)pi_shim_core;
+}
+
+static inline void pi_cl_team_fork(int nb_cores, void (*entry)(void *), void *arg) {
+    for (pi_shim_core = 0; pi_shim_core < (uint32_t)nb_cores; pi_shim_core++) entry(arg);
+    pi_shim_core = 0;
+}
+
+/* Cluster device and tasks, run to completion when sent. */
+struct pi_cluster_conf { int id; };
+struct pi_cluster_task { void (*entry)(void *); void *arg; };
+
+static inline void pi_cluster_conf_init(struct pi_cluster_conf *conf) { conf->id = 0; }
+static inline void pi_open_from_conf(struct pi_device *device, void *conf) { device->config = conf; }
+static inline int pi_cluster_open(struct pi_device *device) { (void)device; return 0; }
+static inline void pi_cluster_close(struct pi_device *device) { (void)device; }
+
+static inline struct pi_cluster_task *pi_cluster_task(struct pi_cluster_task *task, void (*entry)(void *), void *arg) {
+    task->entry = entry, task->arg = arg;
+    return task;
+}
+
+/* Fabric-controller tasks: the asynchronous send runs the cluster task, then pushes `done`. */
+typedef struct { int blocked, pushed; } pi_task_t;
+
+static inline pi_task_t *pi_task_block(pi_task_t *task) {
+    task->blocked = 1, task->pushed = 0;
+    return task;
+}
+
+static inline void pi_task_wait_on(pi_task_t *task) {
+    if (!task->blocked || !task->pushed) { printf("pmsis shim: waited on a task that was never pushed\n"); exit(3); }
+}
+
+static inline int pi_cluster_send_task_to_cl_async(struct pi_device *device, struct pi_cluster_task *task, pi_task_t *done) {
+    (void)device;
+    task->entry(task->arg);
+    done->pushed = 1;
+    return 0;
+}
+
+static inline int pi_cluster_send_task_to_cl(struct pi_device *device, struct pi_cluster_task *task) {
+    (void)device;
+    task->entry(task->arg);
+    return 0;
+}
+
+/* Performance counters (not modelled). */
+#define PI_PERF_CYCLES 0
+static inline void pi_perf_conf(unsigned events) { (void)events; }
+static inline void pi_perf_reset(void) {}
+static inline void pi_perf_start(void) {}
+static inline void pi_perf_stop(void) {}
+static inline unsigned int pi_perf_read(int event) { (void)event; return 0; }
+
+/* Start-up and exit. */
+static inline int pmsis_kickoff(void *entry) {
+    ((void (*)(void))entry)();
+    return 0;
+}
+
+static inline void pmsis_exit(int status) {
+    exit(status);
+}
+
+#endif
