@@ -410,27 +410,22 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             let graph = load_model(&model, &args.import.options())?;
             let target = args.deploy.target(&args.target)?;
             let op = args.deploy.operating_point(&target)?;
-            let mut r = report::build_with(&graph, &target, &args.deploy.options(), &op)?;
-            if let Some(dir) = &args.output {
-                let plan = frontnet_compiler::tiler::build_plan(&graph, &target, &args.deploy.options())?;
-                let files =
-                    frontnet_backends::c::emit(&plan).map_err(|e| CompileError::file(dir.display(), e.to_string()))?;
-                std::fs::create_dir_all(dir)
-                    .map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
-                for (name, text) in &files {
-                    let path = dir.join(name);
-                    if let Some(parent) = path.parent() {
-                        std::fs::create_dir_all(parent)
-                            .map_err(|e| CompileError::file(parent.display(), format!("cannot create: {e}")))?;
-                    }
-                    std::fs::write(&path, text)
-                        .map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
+            let mut opts = args.deploy.options();
+            let emitted = match &args.output {
+                Some(dir) => {
+                    let e = frontnet_compiler::emit_c::emit_measured(&graph, &target, &opts, dir)?;
+                    eprintln!("wrote {} files to {}", e.files, dir.display());
+                    opts = e.options.clone();
+                    Some(e)
                 }
-                eprintln!("wrote {} files to {}", files.len(), dir.display());
-                let code =
-                    frontnet_compiler::code_size::measure(dir).map_err(|e| CompileError::file(dir.display(), e))?;
-                if let (Some(c), Some(d)) = (code, r.totals.deploy.as_mut()) {
-                    if c.text > d.code_reserve_bytes {
+                None => None,
+            };
+            let mut r = report::build_with(&graph, &target, &opts, &op)?;
+            if let (Some(e), Some(d)) = (emitted, r.totals.deploy.as_mut()) {
+                d.code_reserve_from = e.reserve;
+                if let Some(c) = e.code {
+                    if e.reserve != frontnet_compiler::emit_c::ReserveSource::Measured && c.text > d.code_reserve_bytes
+                    {
                         eprintln!(
                             "warning: the emitted code and read-only constants take {} B on rv32imac, more than the {} B \
                              reserved for code in L2; pass --code-reserve {} (or more) to plan with the measured size",

@@ -86,6 +86,8 @@ pub struct DeployTotals {
     pub l2: Level,
     pub l3: Level,
     pub code_reserve_bytes: u64,
+    /// Where the reservation came from: the target file, `--code-reserve`, or the measured code.
+    pub code_reserve_from: crate::emit_c::ReserveSource,
     /// The emitted C's sections on RV32, when `-o` emitted it and the cross compiler measured it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub code_bytes: Option<crate::code_size::CodeBytes>,
@@ -162,7 +164,7 @@ pub fn build_with(
     let integer_input = graph.inputs.iter().all(|i| graph.tensors.get(i).is_some_and(|t| !t.dtype.is_float()));
     if graph.is_integer() || integer_input {
         let plan = build_plan(graph, target, opts)?;
-        add_deployment(&mut r, graph, &plan, target, op)?;
+        add_deployment(&mut r, graph, &plan, target, op, opts.code_reserve.is_some())?;
     }
     Ok(r)
 }
@@ -237,6 +239,7 @@ fn add_deployment(
     plan: &DeployPlan,
     target: &Target,
     op: &crate::operating_point::OperatingPoint,
+    opts_reserve_given: bool,
 ) -> Result<()> {
     let est = crate::estimate::estimate(plan, graph, target, op)?;
     let code = plan.budgets.code_reserve as u64;
@@ -330,6 +333,11 @@ fn add_deployment(
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
         l3: Level { given: b.l3 as u64, used: plan.used[2] as u64 },
         code_reserve_bytes: code,
+        code_reserve_from: if opts_reserve_given {
+            crate::emit_c::ReserveSource::Given
+        } else {
+            crate::emit_c::ReserveSource::Target
+        },
         code_bytes: None,
         cycles: est.cycles.round() as u64,
         latency_ms: est.latency_ms,
@@ -479,10 +487,15 @@ fn render_deployment(r: &Report, out: &mut String) {
         );
         let _ = writeln!(
             out,
-            "L2  given {:>9} B  used {:>9} B  (+{} B code reserve; peak {} B)",
+            "L2  given {:>9} B  used {:>9} B  (+{} B code reserve, {}; peak {} B)",
             thousands(d.l2.given),
             thousands(d.l2.used),
             thousands(d.code_reserve_bytes),
+            match d.code_reserve_from {
+                crate::emit_c::ReserveSource::Target => "the target's figure",
+                crate::emit_c::ReserveSource::Given => "given",
+                crate::emit_c::ReserveSource::Measured => "measured",
+            },
             thousands(d.peak_l2_bytes)
         );
         if let Some(c) = d.code_bytes {

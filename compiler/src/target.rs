@@ -86,7 +86,7 @@ impl Target {
 }
 
 /// Parameters the tiler and the cost estimate read.
-const REQUIRED: [&str; 22] = [
+const REQUIRED: [&str; 23] = [
     "l1_base_bytes",
     "master_stack_bytes",
     "slave_stack_bytes",
@@ -94,6 +94,7 @@ const REQUIRED: [&str; 22] = [
     "dory_slave_stack_bytes",
     "l2_bytes",
     "code_reserve_bytes",
+    "app_runtime_bytes",
     "dory_l2_base_bytes",
     "dory_code_reserve_bytes",
     "l3_bytes",

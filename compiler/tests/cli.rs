@@ -514,4 +514,34 @@ fn emitting_c_reports_the_measured_rv32_code_size() {
     // The L2 weights are the L2 array's image: its initialised data is exactly the used L2.
     assert_eq!(code["data"], j["totals"]["l2"]["used"], "{code}");
     assert!(!out.join(".code-size").exists(), "the measurement left its objects behind");
+    // The plan reserves the measured code (less the plan's own L1/L2 arrays) plus the rest of
+    // a PMSIS application, instead of the target's guess.
+    let t = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+    let n = |v: &serde_json::Value| v.as_u64().unwrap();
+    let own = n(&code["text"]) + n(&code["data"]) + n(&code["bss"]) - n(&j["totals"]["l1"]["given"]) - n(&code["data"]);
+    let d = &j["totals"];
+    assert_eq!(d["code_reserve_from"], "measured", "{d}");
+    assert_eq!(n(&d["code_reserve_bytes"]), own + u64::from(t.int("app_runtime_bytes").unwrap()), "{d}");
+    assert_ne!(n(&d["code_reserve_bytes"]), u64::from(t.int("code_reserve_bytes").unwrap()));
+    assert_eq!(n(&d["l2"]["given"]), u64::from(t.int("l2_bytes").unwrap()) - n(&d["code_reserve_bytes"]));
+    // A reservation given on the command line, or DORY's under its policy, is kept.
+    for (args, from, bytes) in
+        [(vec!["--code-reserve", "90000"], "given", 90_000), (vec!["--policy", "dory"], "target", 132_000)]
+    {
+        let o = bin()
+            .args([model.to_str().unwrap(), "--format", "json", "-o", out.to_str().unwrap()])
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(j["totals"]["code_reserve_from"], from, "{args:?}");
+        assert_eq!(j["totals"]["code_reserve_bytes"], bytes, "{args:?}");
+    }
+    // The dory plan keeps its weights in L3: the flash file; the default plan has none, and
+    // emitting it again removes the stale file.
+    assert!(out.join("network_l3.bin").exists());
+    let o = bin().args([model.to_str().unwrap(), "-o", out.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!out.join("network_l3.bin").exists(), "a stale network_l3.bin was left behind");
 }
