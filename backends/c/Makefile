@@ -17,7 +17,7 @@ RV_FLAGS = -march=rv32imac -mabi=ilp32 -O2 -std=c99 -Wall -Wextra -Werror \
   --specs=picolibc.specs --oslib=semihost --crt0=semihost \
   -Wl,--defsym=__flash=0x80000000 -Wl,--defsym=__flash_size=0x800000 \
   -Wl,--defsym=__ram=0x80800000 -Wl,--defsym=__ram_size=0x1000000
-QEMU_RUN = $(QEMU) -machine virt -m 64M -bios none -display none -monitor none -serial none \
+QEMU_RUN = $(QEMU) -machine virt -m 64M -icount shift=0 -bios none -display none -monitor none -serial none \
   -chardev stdio,id=fn0 -semihosting-config enable=on,target=native,chardev=fn0 -kernel
 SOURCES = main.c network.c network_gap8.c fn_kernels.c fn_pmsis.c fn_io.c pmsis_shim/pmsis_shim.c
 HEADERS = network.h network_gap8.h fn_runtime.h fn_io.h pmsis_shim/pmsis.h
@@ -25,7 +25,7 @@ HEADERS = network.h network_gap8.h fn_runtime.h fn_io.h pmsis_shim/pmsis.h
 host: network_host
 
 network_host: $(SOURCES) $(HEADERS)
-	$(CC) $(CFLAGS) $(SHIM_FLAGS) -o $@ $(SOURCES)
+	$(CC) $(CFLAGS) $(SHIM_FLAGS) -o $@ $(SOURCES) -lm
 
 run-host: network_host
 	./network_host $(INPUT)
@@ -44,7 +44,7 @@ expected_crc.h: network_host $(INPUT)
 gap8-inputs: input_data.c expected_crc.h
 
 network_qemu.elf: $(SOURCES) $(HEADERS) input_data.c expected_crc.h
-	$(RV_CC) $(RV_FLAGS) $(SHIM_FLAGS) -DFN_EMBEDDED_INPUT -DFN_EXPECTED_CRC -o $@ $(SOURCES) input_data.c
+	$(RV_CC) $(RV_FLAGS) $(SHIM_FLAGS) -DFN_EMBEDDED_INPUT -DFN_EXPECTED_CRC -o $@ $(SOURCES) input_data.c -lm
 	$(RV_SIZE) $@
 
 # Semihosting writes the frame's JSON to this process's standard output.

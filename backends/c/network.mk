@@ -7,6 +7,8 @@ APP_SRCS += $(NETWORK_DIR)/network.c $(NETWORK_DIR)/network_gap8.c $(NETWORK_DIR
   $(NETWORK_DIR)/fn_pmsis.c $(NETWORK_DIR)/fn_io.c
 APP_INC += $(NETWORK_DIR)
 APP_CFLAGS += -O3 -std=gnu99 -I$(NETWORK_DIR)
+# The kernels' 4-byte dot products as XpulpV2 SIMD (sdotusp4): the GAP8 toolchain only.
+APP_CFLAGS += -DFN_XPULPV2
 APP_CFLAGS += $(if $(wildcard $(NETWORK_DIR)/expected_crc.h),-DFN_EXPECTED_CRC)
 # The L3-bound constants, when the plan has any: a file of the flash's read-only file system
 # that network_open_l3 copies into HyperRAM.

@@ -45,6 +45,14 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
     let mut files: Vec<(String, Vec<u8>)> =
         FIXED_FILES.iter().map(|(p, t)| ((*p).into(), t.as_bytes().to_vec())).collect();
     let images = constant_images(plan, g)?;
+    if !post_ops(g)?.is_empty() {
+        // The post-processing calls exp/log: link the maths library.
+        for (name, text) in &mut files {
+            if name == "network.mk" {
+                text.extend_from_slice(b"APP_LDFLAGS += -lm\n");
+            }
+        }
+    }
     files.push(("network.h".into(), network_h(plan, g, &images)?.into_bytes()));
     files.push(("network.c".into(), network_c(plan, g, &images)?.into_bytes()));
     files.push(("README.md".into(), readme(plan).into_bytes()));
@@ -137,6 +145,78 @@ fn dequant(g: &Graph, out: &frontnet_ir::Tensor) -> (Vec<f32>, Vec<f32>) {
     }
 }
 
+/// The float operations the model applies after dequantizing (host post-processing in the
+/// golden interpreter), in order.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum PostOp {
+    Sigmoid,
+    Softmax,
+    LogSoftmax,
+}
+
+fn post_ops(g: &Graph) -> Result<Vec<PostOp>> {
+    let Some(mut at) = g.nodes.iter().find(|n| matches!(n.op, Op::Dequantize { .. })) else { return Ok(Vec::new()) };
+    let mut ops = Vec::new();
+    while let Some(next) = g.nodes.iter().find(|n| n.inputs.first() == at.outputs.first()) {
+        ops.push(match next.op {
+            Op::Sigmoid => PostOp::Sigmoid,
+            Op::Softmax => PostOp::Softmax,
+            Op::LogSoftmax => PostOp::LogSoftmax,
+            ref other => {
+                return Err(BackendError::Plan(format!(
+                    "'{}' ({}) after the output's dequantization is not emitted (Sigmoid, Softmax, LogSoftmax are)",
+                    next.name,
+                    other.name()
+                )));
+            }
+        });
+        at = next;
+    }
+    Ok(ops)
+}
+
+/// C statements applying the post-processing to `values`, and the helpers they call.
+fn post_ops_c(ops: &[PostOp], row: usize) -> (String, String) {
+    let (mut helpers, mut calls) = (String::new(), String::new());
+    if ops.contains(&PostOp::Sigmoid) {
+        helpers.push_str(
+            "static void fn_sigmoid(float *v, unsigned n) {
+    for (unsigned i = 0; i < n; i++) v[i] = (float)(1.0 / (1.0 + exp(-(double)v[i])));
+}
+",
+        );
+    }
+    if ops.iter().any(|o| *o != PostOp::Sigmoid) {
+        helpers.push_str(
+            "/* Over rows of `row` values, in double as the golden interpreter does. */
+static void fn_softmax(float *v, unsigned n, unsigned row, int take_log) {
+    for (unsigned r = 0; r + row <= n; r += row) {
+        double max = -HUGE_VAL, sum = 0.0;
+        for (unsigned i = r; i < r + row; i++) max = (double)v[i] > max ? (double)v[i] : max;
+        for (unsigned i = r; i < r + row; i++) sum += exp((double)v[i] - max);
+        for (unsigned i = r; i < r + row; i++) {
+            double z = (double)v[i] - max;
+            v[i] = (float)(take_log ? z - log(sum) : exp(z) / sum);
+        }
+    }
+}
+",
+        );
+    }
+    for op in ops {
+        let _ = writeln!(
+            calls,
+            "    {}",
+            match op {
+                PostOp::Sigmoid => "fn_sigmoid(values, NETWORK_OUTPUT_COUNT);".to_string(),
+                PostOp::Softmax => format!("fn_softmax(values, NETWORK_OUTPUT_COUNT, {row}u, 0);"),
+                PostOp::LogSoftmax => format!("fn_softmax(values, NETWORK_OUTPUT_COUNT, {row}u, 1);"),
+            }
+        );
+    }
+    (helpers, calls)
+}
+
 fn network_h(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<String> {
     let last = plan.layers.last().ok_or_else(|| BackendError::Plan("the plan has no layers".into()))?;
     let out_t =
@@ -173,7 +253,7 @@ fn network_h(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<St
     let _ = writeln!(s, "void network_run(const uint8_t *input, uint8_t *output);");
     let _ = writeln!(
         s,
-        "/* output[i] * scale[i] + offset[i]. */\nvoid network_dequantize(const uint8_t *output, float *values);"
+        "/* The float outputs: output[i] * scale[i] + offset[i], then the model's trailing Sigmoid /\n * Softmax / LogSoftmax if it has them. */\nvoid network_dequantize(const uint8_t *output, float *values);"
     );
     let _ = writeln!(
         s,
@@ -224,7 +304,7 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
             };
             let mut f =
                 vec![u(k.in_addr[0]), u(k.out_addr), addr(k.weights_addr), addr(k.kappa_addr), addr(k.lambda_addr)];
-            f.extend([addr(k.scratch_addr), u(i.h), u(i.w), u(i.c)]);
+            f.extend([addr(k.scratch_addr), addr(k.im2col_addr), u(k.im2col_bytes), u(i.h), u(i.w), u(i.c)]);
             f.extend(pads);
             f.extend(pair(a.kernel).into_iter().chain(pair(a.stride)).chain(pair(a.dilation)));
             f.extend([
@@ -347,6 +427,9 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<St
         "/* {} deployed by frontnet-compile (policy {}). Generated: do not edit. */",
         plan.model, plan.policy
     );
+    if !post_ops(g)?.is_empty() {
+        let _ = writeln!(s, "#include <math.h>");
+    }
     let _ = writeln!(s, "#include \"fn_runtime.h\"\n#include \"network.h\"\n");
     let _ = writeln!(s, "const char *const NETWORK_MODEL = {};\n", c_string(&plan.model));
     // Constants bound for L2 are the initial image of the L2 array itself, so the chip holds
@@ -429,12 +512,14 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<St
     let out_name = &plan.layers[plan.layers.len() - 1].l2.output_tensor;
     let out = g.tensors.get(out_name).ok_or_else(|| BackendError::Plan(format!("output '{out_name}' missing")))?;
     let (scale, offset) = dequant(g, out);
+    let (helpers, post) = post_ops_c(&post_ops(g)?, out.shape.last().copied().unwrap_or(1).max(1));
+    s.push_str(&helpers);
     let list = |v: &[f32]| v.iter().map(|x| format!("{:e}", *x as f64)).collect::<Vec<_>>().join(", ");
     let _ = writeln!(s, "static const double fn_scale[NETWORK_OUTPUT_COUNT] = {{{}}};", list(&scale));
     let _ = writeln!(s, "static const double fn_offset[NETWORK_OUTPUT_COUNT] = {{{}}};", list(&offset));
     let _ = writeln!(
         s,
-        "void network_dequantize(const uint8_t *out, float *values) {{\n    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {{\n#if NETWORK_OUTPUT_INT32\n        int32_t v = (int32_t)((uint32_t)out[4 * i] | (uint32_t)out[4 * i + 1] << 8 | (uint32_t)out[4 * i + 2] << 16 | (uint32_t)out[4 * i + 3] << 24);\n#else\n        int32_t v = out[i];\n#endif\n        values[i] = (float)((double)v * (double)(float)fn_scale[i] + (double)(float)fn_offset[i]);\n    }}\n}}\n"
+        "void network_dequantize(const uint8_t *out, float *values) {{\n    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {{\n#if NETWORK_OUTPUT_INT32\n        int32_t v = (int32_t)((uint32_t)out[4 * i] | (uint32_t)out[4 * i + 1] << 8 | (uint32_t)out[4 * i + 2] << 16 | (uint32_t)out[4 * i + 3] << 24);\n#else\n        int32_t v = out[i];\n#endif\n        values[i] = (float)((double)v * (double)(float)fn_scale[i] + (double)(float)fn_offset[i]);\n    }}\n{post}}}\n"
     );
     let _ =
         writeln!(s, "uint32_t network_layer_byte_sum(unsigned i) {{ return i < NETWORK_LAYERS ? fn_sums[i] : 0; }}");

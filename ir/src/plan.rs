@@ -108,8 +108,13 @@ pub struct KernelCall {
     pub weights_addr: Option<u32>,
     pub kappa_addr: Option<u32>,
     pub lambda_addr: Option<u32>,
-    /// L1 buffer for a fused pool's conv output / a conv's im2col rows.
+    /// L1 buffer for a fused pool's conv output.
     pub scratch_addr: Option<u32>,
+    /// L1 buffer for a conv's im2col columns (two output pixels per core), and its bytes.
+    #[serde(default)]
+    pub im2col_addr: Option<u32>,
+    #[serde(default)]
+    pub im2col_bytes: u32,
 }
 
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -1,5 +1,35 @@
-/* Integer tile kernels on L1 buffers (portable C), each split over the layer's cluster cores. */
+/* Integer tile kernels on L1 buffers, each split over the layer's cluster cores. A convolution
+ * runs as PULP-NN does: each core gathers two output pixels' receptive fields into its im2col
+ * columns, then a 4x2 kernel dots them with four output channels' weight rows at a time, four
+ * bytes per step. The 4-byte dot product is XpulpV2's sdotusp4 when built with FN_XPULPV2 (the
+ * GAP8 toolchain; network.mk sets it), portable C otherwise: the same loops either way. */
+#include <string.h>
+
 #include "fn_runtime.h"
+
+#ifdef FN_XPULPV2
+typedef unsigned char fn_v4u __attribute__((vector_size(4)));
+typedef signed char fn_v4s __attribute__((vector_size(4)));
+/* The cores take misaligned words in two accesses, so rows need no padding. */
+#define DOT4(acc, a, b) ((acc) = __builtin_pulp_sdotusp4(*(const fn_v4u *)(a), *(const fn_v4s *)(b), (acc)))
+#else
+static inline int32_t dot4(const uint8_t *a, const int8_t *b, int32_t acc) {
+    return acc + a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+}
+#define DOT4(acc, a, b) ((acc) = dot4((a), (b), (acc)))
+#endif
+
+/* 8-bit products summed in 32 bits stay exact up to this many terms (255 * 128 * n < 2^31). */
+#define MAX_EXACT_TERMS 65793u
+
+/* One row of n activations against one weight row. */
+static int32_t dot(const uint8_t *x, const int8_t *w, uint32_t n) {
+    int32_t acc = 0;
+    uint32_t i = 0;
+    for (; i + 4 <= n; i += 4) DOT4(acc, x + i, w + i);
+    for (; i < n; i++) acc += x[i] * w[i];
+    return acc;
+}
 
 static int64_t requantize(int64_t v, const fn_requant *r) {
     int64_t s = v >> r->shift; /* arithmetic: floor */
@@ -48,7 +78,100 @@ static uint32_t conv_out_w(const fn_conv_args *a) {
     return (a->in_w + a->pad_l + a->pad_r - ((a->k_w - 1) * a->d_w + 1)) / a->s_w + 1;
 }
 
-/* The convolution's output rows, split over the cores (as PULP-NN splits the output height). */
+/* Output channel co's result from its accumulator: the batch-norm / requantization. */
+static uint8_t conv_output(const fn_conv_args *a, const uint8_t *l1, uint32_t co, int64_t acc) {
+    int64_t k = read_int(l1 + a->kappa + co * a->param_bytes, a->param_bytes);
+    int64_t l = read_int(l1 + a->lambda + co * a->param_bytes, a->param_bytes);
+    return (uint8_t)requantize(k * acc + l, &a->rq);
+}
+
+/* Output pixel (oy, ox)'s receptive field as one column, HWC order like a weight row; taps
+ * in the padding are zeros. */
+static void im2col(const fn_conv_args *a, const uint8_t *x, uint32_t oy, uint32_t ox, uint8_t *col) {
+    uint32_t row = a->k_w * a->in_c;
+    int64_t c0 = (int64_t)(ox * a->s_w) - a->pad_l, c1 = c0 + (int64_t)((a->k_w - 1) * a->d_w);
+    for (uint32_t ky = 0; ky < a->k_h; ky++) {
+        int64_t r = (int64_t)(oy * a->s_h + ky * a->d_h) - a->pad_t;
+        /* Inside the tile and undilated, a kernel row is one contiguous run of the input. */
+        if (a->d_w == 1 && r >= 0 && r < (int64_t)a->in_h && c0 >= 0 && c1 < (int64_t)a->in_w) {
+            memcpy(col, x + ((uint32_t)r * a->in_w + (uint32_t)c0) * a->in_c, row);
+            col += row;
+            continue;
+        }
+        for (uint32_t kx = 0; kx < a->k_w; kx++, col += a->in_c) {
+            int64_t c = (int64_t)(ox * a->s_w + kx * a->d_w) - a->pad_l;
+            if (r < 0 || r >= (int64_t)a->in_h || c < 0 || c >= (int64_t)a->in_w)
+                memset(col, 0, a->in_c);
+            else
+                memcpy(col, x + ((uint32_t)r * a->in_w + (uint32_t)c) * a->in_c, a->in_c);
+        }
+    }
+}
+
+/* PULP-NN's 4x2 kernel: columns p and q against weight rows w0..w3 (n bytes each). */
+static void dot_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint32_t n, int32_t acc[8]) {
+    const int8_t *w0 = w, *w1 = w + n, *w2 = w + 2 * n, *w3 = w + 3 * n;
+    int32_t s0 = 0, s1 = 0, s2 = 0, s3 = 0, t0 = 0, t1 = 0, t2 = 0, t3 = 0;
+    uint32_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+        DOT4(s0, p + i, w0 + i);
+        DOT4(s1, p + i, w1 + i);
+        DOT4(s2, p + i, w2 + i);
+        DOT4(s3, p + i, w3 + i);
+        DOT4(t0, q + i, w0 + i);
+        DOT4(t1, q + i, w1 + i);
+        DOT4(t2, q + i, w2 + i);
+        DOT4(t3, q + i, w3 + i);
+    }
+    for (; i < n; i++) {
+        s0 += p[i] * w0[i], s1 += p[i] * w1[i], s2 += p[i] * w2[i], s3 += p[i] * w3[i];
+        t0 += q[i] * w0[i], t1 += q[i] * w1[i], t2 += q[i] * w2[i], t3 += q[i] * w3[i];
+    }
+    acc[0] = s0, acc[1] = s1, acc[2] = s2, acc[3] = s3, acc[4] = t0, acc[5] = t1, acc[6] = t2, acc[7] = t3;
+}
+
+/* A dense convolution (one group) by im2col + 4x2 kernel, output rows split over the cores. */
+static void conv_im2col_rows(void *arg) {
+    const fn_conv_args *a = arg;
+    uint8_t *l1 = fn_memory(FN_L1);
+    const uint8_t *x = l1 + a->in;
+    const int8_t *w = (const int8_t *)(l1 + a->weights);
+    uint32_t n = a->k_h * a->k_w * a->in_c, ho = conv_out_h(a), wo = conv_out_w(a), lo, hi;
+    uint8_t *dst = l1 + (a->pool ? a->scratch : a->out);
+    uint8_t *cols = l1 + a->im2col + fn_core_id() * 2 * n;
+    share(ho, &lo, &hi);
+    for (uint32_t oy = lo; oy < hi; oy++) {
+        for (uint32_t ox = 0; ox < wo; ox += 2) {
+            uint32_t pixels = ox + 1 < wo ? 2 : 1;
+            im2col(a, x, oy, ox, cols);
+            if (pixels == 2) im2col(a, x, oy, ox + 1, cols + n);
+            const uint8_t *second = pixels == 2 ? cols + n : cols;
+            uint8_t *out = dst + (oy * wo + ox) * a->out_c;
+            uint32_t co = 0;
+            for (; co + 4 <= a->out_c; co += 4) {
+                int32_t acc[8];
+                dot_4x2(cols, second, w + co * n, n, acc);
+                for (uint32_t j = 0; j < 4; j++) {
+                    out[co + j] = conv_output(a, l1, co + j, acc[j]);
+                    if (pixels == 2) out[a->out_c + co + j] = conv_output(a, l1, co + j, acc[4 + j]);
+                }
+            }
+            for (; co < a->out_c; co++) {
+                out[co] = conv_output(a, l1, co, dot(cols, w + co * n, n));
+                if (pixels == 2) out[a->out_c + co] = conv_output(a, l1, co, dot(second, w + co * n, n));
+            }
+        }
+    }
+}
+
+/* Whether the im2col path applies: one group, the plan's buffer holds two columns per core,
+ * and 32-bit sums are exact. */
+static int im2col_fits(const fn_conv_args *a) {
+    uint32_t n = a->k_h * a->k_w * a->in_c;
+    return !a->depthwise && a->cin_g == a->in_c && a->im2col_bytes >= team * 2 * n && n <= MAX_EXACT_TERMS;
+}
+
+/* Direct loops for what im2col does not cover (depthwise, grouped), split by output rows. */
 static void conv_rows(void *arg) {
     const fn_conv_args *a = arg;
     uint8_t *l1 = fn_memory(FN_L1);
@@ -73,9 +196,7 @@ static void conv_rows(void *arg) {
                         for (uint32_t ci = 0; ci < a->cin_g; ci++) acc += (int64_t)px[ci] * pwt[ci];
                     }
                 }
-                int64_t k = read_int(l1 + a->kappa + co * a->param_bytes, a->param_bytes);
-                int64_t l = read_int(l1 + a->lambda + co * a->param_bytes, a->param_bytes);
-                dst[(oy * wo + ox) * a->out_c + co] = (uint8_t)requantize(k * acc + l, &a->rq);
+                dst[(oy * wo + ox) * a->out_c + co] = conv_output(a, l1, co, acc);
             }
         }
     }
@@ -105,7 +226,7 @@ static void pool_rows(void *arg) {
 }
 
 void fn_conv(const fn_conv_args *a) {
-    fork_team(conv_rows, a);
+    fork_team(im2col_fits(a) ? conv_im2col_rows : conv_rows, a);
     if (a->pool) fork_team(pool_rows, a);
 }
 
@@ -185,7 +306,10 @@ static void linear_body(void *arg) {
     for (uint32_t o = lo; o < hi; o++) {
         int64_t acc = a->has_bias ? read_int(l1 + a->bias + o * a->param_bytes, a->param_bytes) : 0;
         const int8_t *row = w + o * a->n_in;
-        for (uint32_t i = 0; i < a->n_in; i++) acc += (int64_t)x[i] * row[i];
+        if (a->n_in <= MAX_EXACT_TERMS)
+            acc += dot(x, row, a->n_in);
+        else
+            for (uint32_t i = 0; i < a->n_in; i++) acc += (int64_t)x[i] * row[i];
         if (a->requant)
             l1[a->out + o] = (uint8_t)requantize(acc * a->mul + a->add, &a->rq);
         else

@@ -53,6 +53,7 @@ typedef struct {
 /* One tile of a convolution (optionally followed by a fused max-pool). */
 typedef struct {
     uint32_t in, out, weights, kappa, lambda, scratch; /* L1 offsets */
+    uint32_t im2col, im2col_bytes;                     /* each core's two im2col columns */
     uint32_t in_h, in_w, in_c;                         /* stored input tile */
     uint32_t pad_t, pad_l, pad_b, pad_r;
     uint32_t k_h, k_w, s_h, s_w, d_h, d_w;

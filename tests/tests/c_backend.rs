@@ -9,7 +9,7 @@ use std::process::Command;
 use frontnet_compiler::load::ImportOptions;
 use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
-use frontnet_ir::plan::Level;
+use frontnet_ir::plan::{LayerKind, Level};
 use frontnet_tests::*;
 
 fn scratch(name: &str) -> PathBuf {
@@ -123,11 +123,22 @@ fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, w
         "{what}: output CRC-32"
     );
     assert_eq!(layers.len(), plan.layers.len());
-    for l in layers {
-        let g = golden.layers.iter().find(|x| x.name == l["name"].as_str().unwrap()).unwrap();
+    // Layers both number alike are equal. (The golden interpreter numbers DORY's way — a pool's
+    // requantization is part of the pool, a conv and its pool are two — where a plan may fuse a
+    // conv with its pool or keep a requantization apart; the output's layer is always shared.)
+    for (l, lp) in layers.iter().zip(&plan.layers) {
+        let Some(g) = golden.layers.iter().find(|g| l["name"] == g.name.as_str()) else {
+            let numbered_apart = matches!(
+                lp.kind,
+                LayerKind::Conv { pool: Some(_), .. } | LayerKind::AvgPool { .. } | LayerKind::MaxPool { .. }
+            );
+            assert!(numbered_apart, "{what}: layer {} is not among the golden layers", l["name"]);
+            continue;
+        };
         assert_eq!(l["byte_sum"].as_u64().unwrap(), g.byte_sum as u64, "{what}: layer {}", g.name);
         assert_eq!(l["shape"], serde_json::json!(g.shape), "{what}: layer {}", g.name);
     }
+    assert_eq!(layers.last().unwrap()["name"], golden.layers.last().unwrap().name.as_str(), "{what}");
 }
 
 #[test]
@@ -244,4 +255,52 @@ fn l3_constants_are_a_flash_file_and_a_missing_or_short_file_is_named() {
     std::fs::remove_file(dir.join("network_l3.bin")).unwrap();
     let missing = run("no file");
     assert!(missing.contains("network_l3.bin is not in the flash's file system"), "{missing}");
+}
+
+/// Random single layers with the shapes the kernels' edge cases need (odd widths, channel counts
+/// not a multiple of 4, 1-channel inputs, padding, strides, depthwise, fused pools), tiled by a
+/// small L1 budget, against the golden interpreter; the DORY-op fixtures besides.
+#[test]
+fn kernels_edge_cases_run_bit_exactly_from_the_emitted_c() {
+    use frontnet_tests::random_layers::{Layer, Lcg, graph_of};
+    let conv = |cout, k, stride, pad, depthwise, pool| Layer::Conv { cout, k, stride, pad, depthwise, pool };
+    let cases: Vec<(Layer, [usize; 3])> = vec![
+        (conv(5, 3, 1, 1, false, false), [7, 9, 3]),
+        (conv(13, 5, 2, 2, false, false), [11, 13, 1]),
+        (conv(8, 1, 1, 0, false, false), [5, 7, 7]),
+        (conv(3, 3, 2, 0, false, true), [13, 15, 4]),
+        (conv(6, 3, 1, 1, true, false), [9, 11, 6]),
+        (conv(4, 5, 1, 2, true, true), [12, 10, 5]),
+        (conv(17, 3, 1, 1, false, true), [10, 12, 9]),
+        (Layer::MaxPool { k: 3, stride: 2, pad: 1 }, [9, 11, 5]),
+        (Layer::AvgPool { k: 2, stride: 2, pad: 0, include_pad: false }, [8, 10, 3]),
+        (Layer::Add, [6, 7, 5]),
+        (Layer::Linear { outs: 7, requant: false }, [3, 5, 3]),
+        (Layer::Linear { outs: 6, requant: true }, [2, 3, 5]),
+    ];
+    let target = Target::builtin("gap8").unwrap();
+    for (i, (layer, shape)) in cases.into_iter().enumerate() {
+        let seed = 1000 + i as u64;
+        let graph = graph_of(&layer, shape, seed).unwrap_or_else(|| panic!("case {i}: {layer:?} {shape:?} is invalid"));
+        let input: Vec<u8> = Lcg(seed ^ 7).vec(shape.iter().product(), 0, 255).iter().map(|&v| v as u8).collect();
+        let dir = scratch(&format!("edge-{i}"));
+        let input_path = dir.join("frame.bin");
+        std::fs::write(&input_path, &input).unwrap();
+        // A budget small enough to tile; raised to the smallest that fits when the tiler says so.
+        let mut opts = PlanOptions { l1_budget: Some(2_000), ..Default::default() };
+        if let Err(e) = build_plan(&graph, &target, &opts) {
+            let msg = e.to_string();
+            let smallest = msg.rsplit("fits is ").next().unwrap().trim_end_matches(" B").parse::<u32>();
+            opts.l1_budget = Some(smallest.unwrap_or_else(|_| panic!("case {i}: {msg}")));
+        }
+        let what = format!("edge {i} {layer:?} {shape:?}");
+        check_on(&graph, &input_path, &opts, &what, Build::Host);
+        if i % 3 == 0 {
+            check_on(&graph, &input_path, &opts, &format!("qemu {what}"), Build::Qemu);
+        }
+    }
+    for name in ["integer_ops", "integer_gap", "integer_pool_requant"] {
+        let graph = load(&fixture(&format!("synthetic/{name}.onnx")), &ImportOptions::default());
+        check(&graph, &fixture(&format!("synthetic/{name}.input.npy")), &PlanOptions::default(), name);
+    }
 }

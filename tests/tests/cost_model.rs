@@ -26,6 +26,8 @@ fn call(h: u32, w: u32, c: u32, cin: u32) -> KernelCall {
         kappa_addr: None,
         lambda_addr: None,
         scratch_addr: None,
+        im2col_addr: None,
+        im2col_bytes: 0,
     }
 }
 

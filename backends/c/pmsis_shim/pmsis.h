@@ -4,7 +4,8 @@
  * documented semantics, stricter where it can be: a DMA command's or RAM request's data lands
  * only when it is waited for, and the cluster's cores run one after the other. The flash's
  * read-only file system reads the files from PI_SHIM_FLASH_DIR (the folder, set by the
- * Makefile; under QEMU through semihosting). It models no timing: the cycle counter reads 0.
+ * Makefile; under QEMU through semihosting). It models no timing: the cycle counter reads the
+ * instructions retired on RV32 (see pi_perf_read), 0 on the host.
  * Addresses are pointer-wide (the SDK's are uint32_t: the same width on the chip), so the shim
  * also runs on a 64-bit host. Its state (commands in flight, the RAM, the running core) lives
  * in pmsis_shim.c, shared by all files. */
@@ -260,13 +261,25 @@ static inline int pi_cluster_send_task_to_cl(struct pi_device *device, struct pi
     return 0;
 }
 
-/* Performance counters (not modelled). */
+/* Performance counters: on 32-bit RISC-V the instructions retired (`make qemu` runs QEMU with
+ * -icount, so the count is exact and repeatable) -- a measure of the code's work, not GAP8
+ * cycles (no SIMD, no hardware loops, one core running every core's share); 0 on the host. */
 #define PI_PERF_CYCLES 0
 static inline void pi_perf_conf(unsigned events) { (void)events; }
 static inline void pi_perf_reset(void) {}
 static inline void pi_perf_start(void) {}
 static inline void pi_perf_stop(void) {}
-static inline unsigned int pi_perf_read(int event) { (void)event; return 0; }
+static inline unsigned int pi_perf_read(int event) {
+    (void)event;
+#if defined(__riscv) && __riscv_xlen == 32
+    unsigned int n;
+    /* rv32imac names no CSR extension (the multilib has none): enable Zicsr for this one read. */
+    __asm__ volatile(".option push\n.option arch, +zicsr\ncsrr %0, minstret\n.option pop" : "=r"(n));
+    return n;
+#else
+    return 0;
+#endif
+}
 
 /* Start-up and exit. */
 static inline int pmsis_kickoff(void *entry) {

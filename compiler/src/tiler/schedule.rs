@@ -338,6 +338,8 @@ pub fn layer_steps(
             kappa_addr: layout.kappa.get(ws).copied(),
             lambda_addr: layout.lambda.get(ws).copied(),
             scratch_addr: layout.scratch,
+            im2col_addr: layout.im2col,
+            im2col_bytes: layout.im2col_bytes,
         }));
         let (off, copy) = region_copy(spec.out_shape, &tile.out, spec.out_elem);
         let id = ids.fresh();

@@ -150,6 +150,9 @@ impl Exec<'_> {
         if let Some(a) = call.scratch_addr {
             writes.push(span(a, scratch_bytes(self.plan, lp, call)));
         }
+        if let Some(a) = call.im2col_addr {
+            writes.push(span(a, call.im2col_bytes));
+        }
         for r in reads.iter().chain(&writes) {
             self.check_bounds(&lp.name, Some(call.tile), r, "kernel access")?;
         }
