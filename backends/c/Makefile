@@ -7,6 +7,9 @@
 #   make gap8-inputs INPUT=frame.pgm      input_data.c and expected_crc.h (the host's per-layer CRC-32s);
 #                                         then, with the GAP SDK sourced: make -f Makefile.gap8 clean all run
 # The shim's flash file system reads network_l3.bin (when the plan has L3 constants) from this folder.
+# Variants of the host build through CFLAGS, e.g. the cores as threads under ThreadSanitizer:
+#   make host CFLAGS="-O1 -g -std=c99 -Wall -Wextra -Werror -DPI_SHIM_THREADS -pthread -fsanitize=thread"
+# or the XpulpV2 SIMD path with the shim's emulation of its builtins: CFLAGS="... -DFN_XPULPV2".
 CC ?= cc
 CFLAGS ?= -O2 -std=c99 -Wall -Wextra -Werror
 RV_CC ?= riscv64-unknown-elf-gcc

@@ -29,7 +29,17 @@ fn emit(plan: &frontnet_ir::plan::DeployPlan, dir: &Path) {
 
 /// Builds the emitted folder and runs it on `input` (raw uint8 bytes).
 fn build_and_run(dir: &Path, input: &[u8]) -> serde_json::Value {
-    let out = Command::new("make").arg("-s").arg("host").current_dir(dir).output().expect("make");
+    build_and_run_with(dir, input, None)
+}
+
+/// The same with the host build's CFLAGS replaced.
+fn build_and_run_with(dir: &Path, input: &[u8], cflags: Option<&str>) -> serde_json::Value {
+    let mut make = Command::new("make");
+    make.arg("-s").arg("host").current_dir(dir);
+    if let Some(flags) = cflags {
+        make.arg(format!("CFLAGS={flags}"));
+    }
+    let out = make.output().expect("make");
     assert!(out.status.success(), "build failed in {}: {}", dir.display(), String::from_utf8_lossy(&out.stderr));
     std::fs::write(dir.join("input.bin"), input).unwrap();
     let run = Command::new(dir.join("network_host")).arg(dir.join("input.bin")).output().unwrap();
@@ -86,6 +96,8 @@ fn crc32(bytes: &[u8]) -> u32 {
 #[derive(Clone, Copy)]
 enum Build {
     Host,
+    /// The host build with these CFLAGS.
+    HostWith(&'static str),
     Qemu,
 }
 
@@ -102,6 +114,7 @@ fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, w
     let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
     let c = match build {
         Build::Host => build_and_run(&dir, &bytes),
+        Build::HostWith(flags) => build_and_run_with(&dir, &bytes, Some(flags)),
         Build::Qemu => build_and_run_qemu(&dir, &bytes),
     };
     let golden = frontnet_compiler::run::summarize(graph, &run(graph, input_path));
@@ -303,4 +316,24 @@ fn kernels_edge_cases_run_bit_exactly_from_the_emitted_c() {
         let graph = load(&fixture(&format!("synthetic/{name}.onnx")), &ImportOptions::default());
         check(&graph, &fixture(&format!("synthetic/{name}.input.npy")), &PlanOptions::default(), name);
     }
+}
+
+/// The cluster's cores as threads at once under ThreadSanitizer (a core reading what another has
+/// not finished writing is a reported race and a failed run), and the XpulpV2 SIMD path with the
+/// shim's emulation of its builtin: both bit-exact.
+#[test]
+fn the_cores_run_as_threads_without_races_and_the_simd_path_is_bit_exact() {
+    const THREADS: &str = "-O1 -g -std=c99 -Wall -Wextra -Werror -DPI_SHIM_THREADS -pthread -fsanitize=thread";
+    const SIMD: &str = "-O2 -std=c99 -Wall -Wextra -Werror -DFN_XPULPV2";
+    for v in VARIANTS {
+        let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
+        let img = image(v, "sample-87");
+        check_on(&graph, &img, &PlanOptions::default(), &format!("threads {v}"), Build::HostWith(THREADS));
+        let small = PlanOptions { l1_budget: Some(20_000), ..Default::default() };
+        check_on(&graph, &img, &small, &format!("simd {v} l1 20000"), Build::HostWith(SIMD));
+    }
+    let graph = load(&fixture("synthetic/integer_ops.onnx"), &ImportOptions::default());
+    let input = fixture("synthetic/integer_ops.input.npy");
+    check_on(&graph, &input, &PlanOptions::default(), "threads integer_ops", Build::HostWith(THREADS));
+    check_on(&graph, &input, &PlanOptions::default(), "simd integer_ops", Build::HostWith(SIMD));
 }

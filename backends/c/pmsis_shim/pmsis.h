@@ -210,16 +210,62 @@ static inline void pi_fs_close(pi_fs_file_t *file) {
     file->file = NULL;
 }
 
-/* The cluster team. */
+/* The GAP8 toolchain's XpulpV2 builtin the kernels use under FN_XPULPV2, emulated with the
+ * GCC/Clang vector extension so that path builds and runs off-chip too: acc + sum a[i] * b[i],
+ * a unsigned, b signed. */
+#ifdef FN_XPULPV2
+typedef unsigned char pi_shim_v4u __attribute__((vector_size(4)));
+typedef signed char pi_shim_v4s __attribute__((vector_size(4)));
+static inline int pi_shim_sdotusp4(pi_shim_v4u a, pi_shim_v4s b, int acc) {
+    return acc + a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+}
+#define __builtin_pulp_sdotusp4(a, b, acc) pi_shim_sdotusp4((a), (b), (acc))
+#endif
+
+/* The cluster team: its cores run one after the other, or with PI_SHIM_THREADS (host only,
+ * link with -pthread) as threads at once, so a kernel that reads what another core has not
+ * finished writing shows up (the more surely under -fsanitize=thread). */
+#define PI_SHIM_MAX_CORES 8
+
+#ifdef PI_SHIM_THREADS
+#include <pthread.h>
+extern __thread uint32_t pi_shim_core;
+
+typedef struct {
+    void (*entry)(void *);
+    void *arg;
+    uint32_t id;
+} pi_shim_worker;
+
+static inline void *pi_shim_run_core(void *worker) {
+    pi_shim_worker *w = worker;
+    pi_shim_core = w->id;
+    w->entry(w->arg);
+    return NULL;
+}
+#else
 extern uint32_t pi_shim_core;
+#endif
 
 static inline int pi_core_id(void) {
     return (int)pi_shim_core;
 }
 
 static inline void pi_cl_team_fork(int nb_cores, void (*entry)(void *), void *arg) {
+    if (nb_cores < 1 || nb_cores > PI_SHIM_MAX_CORES) { printf("pmsis shim: a fork on %d cores\n", nb_cores); exit(3); }
+#ifdef PI_SHIM_THREADS
+    pthread_t threads[PI_SHIM_MAX_CORES];
+    pi_shim_worker workers[PI_SHIM_MAX_CORES];
+    for (int i = 1; i < nb_cores; i++) {
+        workers[i].entry = entry, workers[i].arg = arg, workers[i].id = (uint32_t)i;
+        if (pthread_create(&threads[i], NULL, pi_shim_run_core, &workers[i])) { printf("pmsis shim: no thread\n"); exit(3); }
+    }
+    entry(arg); /* core 0 is the caller, as on the chip */
+    for (int i = 1; i < nb_cores; i++) pthread_join(threads[i], NULL);
+#else
     for (pi_shim_core = 0; pi_shim_core < (uint32_t)nb_cores; pi_shim_core++) entry(arg);
     pi_shim_core = 0;
+#endif
 }
 
 /* Cluster device and tasks, run to completion when sent. */
