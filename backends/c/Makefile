@@ -2,8 +2,8 @@
 # the PMSIS shim in pmsis_shim/ instead of the GAP SDK:
 #   make host && ./network_host INPUT     the host C compiler (INPUT: a .pgm or raw .bin frame)
 #   make qemu INPUT=frame.pgm             bare-metal 32-bit RISC-V (rv32imac, picolibc) under QEMU,
-#                                         INPUT in the image, each layer's CRC-32 checked against the
-#                                         host build's
+#                                         INPUT and network_l3.bin in the image, the result over the
+#                                         UART, each layer's CRC-32 checked against the host build's
 #   make gap8-inputs INPUT=frame.pgm      input_data.c and expected_crc.h (the host's per-layer CRC-32s);
 #                                         then, with the GAP SDK sourced: make -f Makefile.gap8 clean all run
 # The shim's flash file system reads network_l3.bin (when the plan has L3 constants) from this folder.
@@ -16,12 +16,11 @@ RV_CC ?= riscv64-unknown-elf-gcc
 RV_SIZE ?= riscv64-unknown-elf-size
 QEMU ?= qemu-system-riscv32
 SHIM_FLAGS = -Ipmsis_shim -DPI_SHIM_FLASH_DIR='"$(CURDIR)"'
-RV_FLAGS = -march=rv32imac -mabi=ilp32 -O2 -std=c99 -Wall -Wextra -Werror \
-  --specs=picolibc.specs --oslib=semihost --crt0=semihost \
+RV_FLAGS = -march=rv32imac -mabi=ilp32 -O2 -std=c99 -Wall -Wextra -Werror --specs=picolibc.specs \
   -Wl,--defsym=__flash=0x80000000 -Wl,--defsym=__flash_size=0x800000 \
   -Wl,--defsym=__ram=0x80800000 -Wl,--defsym=__ram_size=0x1000000
-QEMU_RUN = $(QEMU) -machine virt -m 64M -icount shift=0 -bios none -display none -monitor none -serial none \
-  -chardev stdio,id=fn0 -semihosting-config enable=on,target=native,chardev=fn0 -kernel
+# -icount: the instruction counter (the shim's cycle counter) counts exactly and repeatably.
+QEMU_RUN = $(QEMU) -machine virt -m 64M -nographic -bios none -icount shift=0 -kernel
 SOURCES = main.c network.c network_gap8.c fn_kernels.c fn_pmsis.c fn_io.c pmsis_shim/pmsis_shim.c
 HEADERS = network.h network_gap8.h fn_runtime.h fn_io.h pmsis_shim/pmsis.h
 
@@ -40,21 +39,27 @@ input_data.c: fn_embed $(INPUT)
 	@test -n "$(INPUT)" || { echo "this target needs INPUT=frame.pgm (or a raw .bin)"; exit 1; }
 	./fn_embed $(INPUT) > $@
 
+# The flash image of a bare-metal build: the plan's flash file, if it has one.
+FLASH_IMAGE = $(wildcard network_l3.bin)
+flash_data.c: fn_embed $(FLASH_IMAGE)
+	./fn_embed --flash $(FLASH_IMAGE) > $@
+
 expected_crc.h: network_host $(INPUT)
 	@test -n "$(INPUT)" || { echo "this target needs INPUT=frame.pgm (or a raw .bin)"; exit 1; }
 	./network_host $(INPUT) --crc-header > $@
 
 gap8-inputs: input_data.c expected_crc.h
 
-network_qemu.elf: $(SOURCES) $(HEADERS) input_data.c expected_crc.h
-	$(RV_CC) $(RV_FLAGS) $(SHIM_FLAGS) -DFN_EMBEDDED_INPUT -DFN_EXPECTED_CRC -o $@ $(SOURCES) input_data.c -lm
+network_qemu.elf: $(SOURCES) $(HEADERS) input_data.c flash_data.c expected_crc.h pmsis_shim/qemu_virt.c
+	$(RV_CC) $(RV_FLAGS) $(SHIM_FLAGS) -DPI_SHIM_EMBEDDED_FLASH -DFN_EMBEDDED_INPUT -DFN_EXPECTED_CRC -o $@ \
+	  $(SOURCES) input_data.c flash_data.c pmsis_shim/qemu_virt.c -lm
 	$(RV_SIZE) $@
 
-# Semihosting writes the frame's JSON to this process's standard output.
+# The frame's JSON comes over the virt machine's UART (this process's standard output).
 qemu: network_qemu.elf
 	$(QEMU_RUN) network_qemu.elf
 
 clean:
-	rm -f network_host fn_embed input_data.c expected_crc.h network_qemu.elf
+	rm -f network_host fn_embed input_data.c flash_data.c expected_crc.h network_qemu.elf
 
 .PHONY: host run-host qemu gap8-inputs clean

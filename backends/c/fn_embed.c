@@ -1,15 +1,53 @@
-/* Writes a file as a C array (the frame embedded in bare-metal images). */
+/* Writes files as C arrays for bare-metal images (QEMU, GAP8), which have no file system:
+ *   fn_embed FRAME             the frame as fn_input_data / fn_input_size (input_data.c)
+ *   fn_embed --flash FILE...   the files as the PMSIS shim's flash image (flash_data.c) */
 #include <stdio.h>
+#include <string.h>
+
+/* `static const unsigned char <name>[] = {...};`; the byte count, or -1 when unreadable. */
+static long array(const char *path, const char *name, const char *storage) {
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "error: cannot open %s\n", path);
+        return -1;
+    }
+    printf("%sconst unsigned char %s[] = {", storage, name);
+    int c;
+    long n = 0;
+    while ((c = fgetc(f)) != EOF) printf("%s%d,", (n++ % 24) ? "" : "\n", c);
+    printf("%s\n};\n", n ? "" : "0");
+    fclose(f);
+    return n;
+}
 
 int main(int argc, char **argv) {
-    if (argc != 2) { fprintf(stderr, "usage: %s FILE\n", argv[0]); return 2; }
-    FILE *f = fopen(argv[1], "rb");
-    if (!f) { fprintf(stderr, "error: cannot open %s\n", argv[1]); return 1; }
-    printf("const unsigned char fn_input_data[] = {");
-    int c;
-    unsigned long n = 0;
-    while ((c = fgetc(f)) != EOF) printf("%s%d,", (n++ % 24) ? "" : "\n", c);
-    printf("\n};\nconst unsigned long fn_input_size = %luUL;\n", n);
-    fclose(f);
+    if (argc == 2 && strcmp(argv[1], "--flash") != 0) {
+        long n = array(argv[1], "fn_input_data", "");
+        if (n < 0) return 1;
+        printf("const unsigned long fn_input_size = %ldUL;\n", n);
+        return 0;
+    }
+    if (argc < 2 || strcmp(argv[1], "--flash") != 0) {
+        fprintf(stderr, "usage: %s FRAME | %s --flash FILE...\n", argv[0], argv[0]);
+        return 2;
+    }
+    printf("#include \"pmsis.h\"\n");
+    long sizes[64];
+    int files = argc - 2;
+    if (files > 64) {
+        fprintf(stderr, "error: at most 64 flash files\n");
+        return 2;
+    }
+    for (int i = 0; i < files; i++) {
+        char name[32];
+        snprintf(name, sizeof name, "file_%d", i);
+        if ((sizes[i] = array(argv[2 + i], name, "static ")) < 0) return 1;
+    }
+    printf("const pi_shim_flash_file pi_shim_flash_files[] = {");
+    for (int i = 0; i < files; i++) {
+        const char *base = strrchr(argv[2 + i], '/');
+        printf("\n    {\"%s\", file_%d, %ldUL},", base ? base + 1 : argv[2 + i], i, sizes[i]);
+    }
+    printf("%s\n};\nconst unsigned pi_shim_flash_count = %d;\n", files ? "" : "\n    {\"\", 0, 0}", files);
     return 0;
 }

@@ -25,6 +25,7 @@ const FIXED_FILES: &[(&str, &str)] = &[
     ("network.mk", include_str!("../c/network.mk")),
     ("pmsis_shim/pmsis.h", include_str!("../c/pmsis_shim/pmsis.h")),
     ("pmsis_shim/pmsis_shim.c", include_str!("../c/pmsis_shim/pmsis_shim.c")),
+    ("pmsis_shim/qemu_virt.c", include_str!("../c/pmsis_shim/qemu_virt.c")),
     ("pmsis_shim/bsp/ram.h", include_str!("../c/pmsis_shim/bsp/ram.h")),
     ("pmsis_shim/bsp/ram/hyperram.h", include_str!("../c/pmsis_shim/bsp/ram/hyperram.h")),
     ("pmsis_shim/bsp/flash/hyperflash.h", include_str!("../c/pmsis_shim/bsp/flash/hyperflash.h")),

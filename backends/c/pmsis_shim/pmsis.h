@@ -2,9 +2,9 @@
  * built for GAP8 (network.c, fn_pmsis.c, main.c, ...) also build with the host C compiler
  * (`make host`) and for bare-metal 32-bit RISC-V under QEMU (`make qemu`). It follows the
  * documented semantics, stricter where it can be: a DMA command's or RAM request's data lands
- * only when it is waited for, and the cluster's cores run one after the other. The flash's
- * read-only file system reads the files from PI_SHIM_FLASH_DIR (the folder, set by the
- * Makefile; under QEMU through semihosting). It models no timing: the cycle counter reads the
+ * only when it is waited for, and the cluster's cores run one after the other (or as threads).
+ * The flash's read-only file system reads the files from PI_SHIM_FLASH_DIR (the folder, set by
+ * the Makefile), or on bare metal from the image. It models no timing: the cycle counter reads the
  * instructions retired on RV32 (see pi_perf_read), 0 on the host.
  * Addresses are pointer-wide (the SDK's are uint32_t: the same width on the chip), so the shim
  * also runs on a 64-bit host. Its state (commands in flight, the RAM, the running core) lives
@@ -162,10 +162,16 @@ static inline void pi_ram_read(struct pi_device *device, uint32_t ram_addr, void
 }
 
 /* HyperFlash and its read-only file system (readfs): a file of the flash image is a file of
- * PI_SHIM_FLASH_DIR, read with stdio. */
+ * PI_SHIM_FLASH_DIR, read with stdio; with PI_SHIM_EMBEDDED_FLASH (bare metal, no files) an
+ * entry of pi_shim_flash_files, made by `fn_embed --flash` (flash_data.c). */
 #ifndef PI_SHIM_FLASH_DIR
 #define PI_SHIM_FLASH_DIR "."
 #endif
+typedef struct {
+    const char *name;
+    const unsigned char *data;
+    unsigned long size;
+} pi_shim_flash_file;
 struct pi_hyperflash_conf { int unused; };
 static inline void pi_hyperflash_conf_init(struct pi_hyperflash_conf *conf) { conf->unused = 0; }
 static inline int32_t pi_flash_open(struct pi_device *device) { (void)device; return 0; }
@@ -174,7 +180,12 @@ static inline void pi_flash_close(struct pi_device *device) { (void)device; }
 typedef enum { PI_FS_READ_ONLY = 0, PI_FS_HOST = 1 } pi_fs_type_e;
 struct pi_fs_conf { pi_fs_type_e type; struct pi_device *flash; };
 struct pi_readfs_conf { struct pi_fs_conf fs; };
-typedef struct { FILE *file; } pi_fs_file_t;
+typedef struct {
+    int open;
+    FILE *file;                       /* from PI_SHIM_FLASH_DIR */
+    const pi_shim_flash_file *image;  /* or embedded */
+    unsigned long at;
+} pi_fs_file_t;
 #define PI_FS_FLAGS_READ 0
 
 static inline void pi_readfs_conf_init(struct pi_readfs_conf *conf) {
@@ -192,22 +203,40 @@ static inline void pi_fs_unmount(struct pi_device *device) { (void)device; }
 /* One file open at a time is all the emitted code needs. */
 extern pi_fs_file_t pi_shim_open_file;
 
+#ifdef PI_SHIM_EMBEDDED_FLASH
+extern const pi_shim_flash_file pi_shim_flash_files[];
+extern const unsigned pi_shim_flash_count;
+#endif
+
 static inline pi_fs_file_t *pi_fs_open(struct pi_device *device, const char *name, int flags) {
     (void)device;
-    if (flags != PI_FS_FLAGS_READ || pi_shim_open_file.file) return NULL;
+    pi_fs_file_t *f = &pi_shim_open_file;
+    if (flags != PI_FS_FLAGS_READ || f->open) return NULL;
+    f->file = NULL, f->image = NULL, f->at = 0;
+#ifdef PI_SHIM_EMBEDDED_FLASH
+    for (unsigned i = 0; i < pi_shim_flash_count; i++)
+        if (strcmp(pi_shim_flash_files[i].name, name) == 0) f->image = &pi_shim_flash_files[i];
+    f->open = f->image != NULL;
+#else
     char path[512];
     snprintf(path, sizeof path, "%s/%s", PI_SHIM_FLASH_DIR, name);
-    pi_shim_open_file.file = fopen(path, "rb");
-    return pi_shim_open_file.file ? &pi_shim_open_file : NULL;
+    f->file = fopen(path, "rb");
+    f->open = f->file != NULL;
+#endif
+    return f->open ? f : NULL;
 }
 
 static inline int32_t pi_fs_read(pi_fs_file_t *file, void *buffer, uint32_t size) {
-    return (int32_t)fread(buffer, 1, size, file->file);
+    if (file->file) return (int32_t)fread(buffer, 1, size, file->file);
+    unsigned long left = file->image->size - file->at, n = size < left ? size : left;
+    memcpy(buffer, file->image->data + file->at, n);
+    file->at += n;
+    return (int32_t)n;
 }
 
 static inline void pi_fs_close(pi_fs_file_t *file) {
-    fclose(file->file);
-    file->file = NULL;
+    if (file->file) fclose(file->file);
+    file->open = 0, file->file = NULL, file->image = NULL;
 }
 
 /* The GAP8 toolchain's XpulpV2 builtin the kernels use under FN_XPULPV2, emulated with the
