@@ -21,7 +21,7 @@ RV_FLAGS = -march=rv32imac -mabi=ilp32 -O2 -std=c99 -Wall -Wextra -Werror --spec
   -Wl,--defsym=__ram=0x80800000 -Wl,--defsym=__ram_size=0x1000000
 # -icount: the instruction counter (the shim's cycle counter) counts exactly and repeatably.
 QEMU_RUN = $(QEMU) -machine virt -m 64M -nographic -bios none -icount shift=0 -kernel
-SOURCES = main.c network.c network_gap8.c fn_kernels.c fn_pmsis.c fn_io.c pmsis_shim/pmsis_shim.c
+SOURCES = main.c @NETWORK_SOURCES@ pmsis_shim/pmsis_shim.c
 HEADERS = network.h network_gap8.h fn_runtime.h fn_io.h pmsis_shim/pmsis.h
 
 host: network_host

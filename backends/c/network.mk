@@ -3,8 +3,7 @@
 # network_open_l3 once when NETWORK_L3_USED, then run frames with network_run_async /
 # network_run_on_cluster (network_gap8.h); see README.md and main.c.
 NETWORK_DIR := $(patsubst %/,%,$(dir $(lastword $(MAKEFILE_LIST))))
-APP_SRCS += $(NETWORK_DIR)/network.c $(NETWORK_DIR)/network_gap8.c $(NETWORK_DIR)/fn_kernels.c \
-  $(NETWORK_DIR)/fn_pmsis.c $(NETWORK_DIR)/fn_io.c
+APP_SRCS += $(addprefix $(NETWORK_DIR)/,@NETWORK_SOURCES@)
 APP_INC += $(NETWORK_DIR)
 APP_CFLAGS += -O3 -std=gnu99 -I$(NETWORK_DIR)
 # The kernels' 4-byte dot products as XpulpV2 SIMD (sdotusp4): the GAP8 toolchain only.

@@ -43,8 +43,12 @@ pub const L3_FILE: &str = "network_l3.bin";
 /// The emitted files: (relative path, contents), in a fixed order.
 pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
     let g = &plan.graph;
-    let mut files: Vec<(String, Vec<u8>)> =
-        FIXED_FILES.iter().map(|(p, t)| ((*p).into(), t.as_bytes().to_vec())).collect();
+    // The Makefiles list the network's sources from the one list here.
+    let sources = NETWORK_SOURCES.join(" ");
+    let mut files: Vec<(String, Vec<u8>)> = FIXED_FILES
+        .iter()
+        .map(|(p, t)| ((*p).into(), t.replace("@NETWORK_SOURCES@", &sources).into_bytes()))
+        .collect();
     let images = constant_images(plan, g)?;
     if !post_ops(g)?.is_empty() {
         // The post-processing calls exp/log: link the maths library.

@@ -224,7 +224,11 @@ fn spilled_activations_go_through_the_hyperram_requests() {
 fn emitting_twice_gives_identical_files() {
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
     let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
-    assert_eq!(frontnet_backends::c::emit(&plan).unwrap(), frontnet_backends::c::emit(&plan).unwrap());
+    let files = frontnet_backends::c::emit(&plan).unwrap();
+    assert_eq!(files, frontnet_backends::c::emit(&plan).unwrap());
+    for (name, bytes) in &files {
+        assert!(!String::from_utf8_lossy(bytes).contains("@NETWORK_"), "{name} keeps a template placeholder");
+    }
 }
 
 #[test]
