@@ -45,10 +45,8 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
     let g = &plan.graph;
     // The Makefiles list the network's sources from the one list here.
     let sources = NETWORK_SOURCES.join(" ");
-    let mut files: Vec<(String, Vec<u8>)> = FIXED_FILES
-        .iter()
-        .map(|(p, t)| ((*p).into(), t.replace("@NETWORK_SOURCES@", &sources).into_bytes()))
-        .collect();
+    let mut files: Vec<(String, Vec<u8>)> =
+        FIXED_FILES.iter().map(|(p, t)| ((*p).into(), t.replace("@NETWORK_SOURCES@", &sources).into_bytes())).collect();
     let images = constant_images(plan, g)?;
     if !post_ops(g)?.is_empty() {
         // The post-processing calls exp/log: link the maths library.

@@ -101,10 +101,6 @@ enum Build {
     Qemu,
 }
 
-fn check(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str) {
-    check_on(graph, input_path, opts, what, Build::Host);
-}
-
 fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str, build: Build) {
     let target = Target::builtin("gap8").unwrap();
     let plan = build_plan(graph, &target, opts).unwrap();
@@ -154,55 +150,43 @@ fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, w
     assert_eq!(layers.last().unwrap()["name"], golden.layers.last().unwrap().name.as_str(), "{what}");
 }
 
-#[test]
-fn shipped_models_run_bit_exactly_from_the_emitted_c() {
-    for v in VARIANTS {
-        let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
-        let img = image(v, "sample-87");
-        check(&graph, &img, &PlanOptions::default(), &format!("{v} default"));
-        check(&graph, &img, &PlanOptions { policy: Policy::Dory, ..Default::default() }, &format!("{v} dory"));
-        for l1 in [36_700, 20_000] {
-            check(&graph, &img, &PlanOptions { l1_budget: Some(l1), ..Default::default() }, &format!("{v} l1 {l1}"));
+/// The shipped models, PenguiNet_32 and the nanocockpit bundle, each under the default policy,
+/// `--policy dory` and L1 budgets of 36,700 and 20,000 B, built as `build`.
+fn check_all_under(build: Build, prefix: &str) {
+    let mut models: Vec<(String, frontnet_ir::Graph, PathBuf)> = VARIANTS
+        .iter()
+        .map(|v| {
+            let graph =
+                load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
+            (v.to_string(), graph, image(v, "sample-87"))
+        })
+        .collect();
+    models.push((
+        "penguinet".into(),
+        load(&reference("dory-penguinet32/model_int.onnx"), &ImportOptions::default()),
+        reference("dory-penguinet32/input.txt"),
+    ));
+    models.push((
+        "nanocockpit".into(),
+        load(&reference("nanocockpit-frontnet-160x32-bgaug/manifest.json"), &ImportOptions::default()),
+        reference("nanocockpit-frontnet-160x32-bgaug/bin/inputs.bin"),
+    ));
+    let configs = [
+        ("default", PlanOptions::default()),
+        ("dory", PlanOptions { policy: Policy::Dory, ..Default::default() }),
+        ("l1 36700", PlanOptions { l1_budget: Some(36_700), ..Default::default() }),
+        ("l1 20000", PlanOptions { l1_budget: Some(20_000), ..Default::default() }),
+    ];
+    for (name, graph, input) in &models {
+        for (config, opts) in &configs {
+            check_on(graph, input, opts, &format!("{prefix} {name} {config}"), build);
         }
     }
 }
 
 #[test]
-fn dory_references_run_bit_exactly_from_the_emitted_c() {
-    let penguin = load(&reference("dory-penguinet32/model_int.onnx"), &ImportOptions::default());
-    check(&penguin, &reference("dory-penguinet32/input.txt"), &PlanOptions::default(), "penguinet");
-    let bundle = load(&reference("nanocockpit-frontnet-160x32-bgaug/manifest.json"), &ImportOptions::default());
-    check(
-        &bundle,
-        &reference("nanocockpit-frontnet-160x32-bgaug/bin/inputs.bin"),
-        &PlanOptions { policy: Policy::Dory, ..Default::default() },
-        "nanocockpit",
-    );
-}
-
-/// Every shipped model under three plans, PenguiNet and the nanocockpit bundle, built as `build`.
-fn check_all_under(build: Build, prefix: &str) {
-    for v in VARIANTS {
-        let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
-        let img = image(v, "sample-87");
-        check_on(&graph, &img, &PlanOptions::default(), &format!("{prefix} {v} default"), build);
-        let dory = PlanOptions { policy: Policy::Dory, ..Default::default() };
-        check_on(&graph, &img, &dory, &format!("{prefix} {v} dory"), build);
-        let small = PlanOptions { l1_budget: Some(20_000), ..Default::default() };
-        check_on(&graph, &img, &small, &format!("{prefix} {v} l1 20000"), build);
-    }
-    let penguin = load(&reference("dory-penguinet32/model_int.onnx"), &ImportOptions::default());
-    check_on(
-        &penguin,
-        &reference("dory-penguinet32/input.txt"),
-        &PlanOptions::default(),
-        &format!("{prefix} penguinet"),
-        build,
-    );
-    let bundle = load(&reference("nanocockpit-frontnet-160x32-bgaug/manifest.json"), &ImportOptions::default());
-    let opts = PlanOptions { l1_budget: Some(36_700), ..Default::default() };
-    let input = reference("nanocockpit-frontnet-160x32-bgaug/bin/inputs.bin");
-    check_on(&bundle, &input, &opts, &format!("{prefix} nanocockpit"), build);
+fn the_emitted_c_runs_bit_exactly_on_the_host() {
+    check_all_under(Build::Host, "host");
 }
 
 #[test]
@@ -318,7 +302,7 @@ fn kernels_edge_cases_run_bit_exactly_from_the_emitted_c() {
     }
     for name in ["integer_ops", "integer_gap", "integer_pool_requant"] {
         let graph = load(&fixture(&format!("synthetic/{name}.onnx")), &ImportOptions::default());
-        check(&graph, &fixture(&format!("synthetic/{name}.input.npy")), &PlanOptions::default(), name);
+        check_on(&graph, &fixture(&format!("synthetic/{name}.input.npy")), &PlanOptions::default(), name, Build::Host);
     }
 }
 
