@@ -201,7 +201,8 @@ struct DeployArgs {
     /// Usable L2 bytes (default: 512 KiB minus the code reservation).
     #[arg(long, value_name = "BYTES")]
     l2_budget: Option<u32>,
-    /// L2 bytes reserved for code (default: 80,000; 132,000 with --policy dory).
+    /// L2 bytes reserved for code (default: 80,000; 132,000 with --policy dory; with -o and the
+    /// RV32 cross compiler installed, the default policy reserves the measured size instead).
     #[arg(long, value_name = "BYTES")]
     code_reserve: Option<u32>,
     /// FC (SoC) clock for the estimate, MHz (default: the target's, 250).
