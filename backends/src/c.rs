@@ -236,7 +236,8 @@ fn network_h(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<St
     let _ = writeln!(s, "#define NETWORK_OUTPUT_COUNT {}u", out_t.elements());
     let _ = writeln!(s, "#define NETWORK_OUTPUT_BYTES {}u", out_t.size_bytes());
     let _ = writeln!(s, "#define NETWORK_OUTPUT_INT32 {}", u8::from(out_t.dtype.size_bytes() == 4));
-    let _ = writeln!(s, "#define NETWORK_L1_BYTES {}u", plan.budgets.l1);
+    let _ =
+        writeln!(s, "#define NETWORK_L1_BYTES {}u /* used of the {} B budget */", plan.used[0].max(4), plan.budgets.l1);
     let _ =
         writeln!(s, "#define NETWORK_L2_BYTES {}u /* used of the {} B budget */", plan.used[1].max(4), plan.budgets.l2);
     let _ = writeln!(s, "#define NETWORK_L3_BYTES {}u", plan.used[2].max(4));

@@ -72,7 +72,7 @@ pub fn emit_measured(graph: &Graph, target: &Target, opts: &PlanOptions, dir: &P
 /// measured, less the L1 and L2 arrays they contain (those are the plan's), plus the rest of a
 /// PMSIS application.
 fn reserve_for(c: &CodeBytes, plan: &DeployPlan, target: &Target) -> Result<u32> {
-    let arrays = u64::from(plan.budgets.l1) + u64::from(plan.used[1].max(4));
+    let arrays = u64::from(plan.used[0].max(4)) + u64::from(plan.used[1].max(4));
     let own = (c.text + c.data + c.bss).saturating_sub(arrays);
     let total = own + u64::from(target.int("app_runtime_bytes")?);
     u32::try_from(total).map_err(|_| CompileError::file("code size", format!("{total} B does not fit 32 bits")))

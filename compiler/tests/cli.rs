@@ -518,7 +518,7 @@ fn emitting_c_reports_the_measured_rv32_code_size() {
     // a PMSIS application, instead of the target's guess.
     let t = frontnet_compiler::target::Target::builtin("gap8").unwrap();
     let n = |v: &serde_json::Value| v.as_u64().unwrap();
-    let own = n(&code["text"]) + n(&code["data"]) + n(&code["bss"]) - n(&j["totals"]["l1"]["given"]) - n(&code["data"]);
+    let own = n(&code["text"]) + n(&code["data"]) + n(&code["bss"]) - n(&j["totals"]["l1"]["used"]) - n(&code["data"]);
     let d = &j["totals"];
     assert_eq!(d["code_reserve_from"], "measured", "{d}");
     assert_eq!(n(&d["code_reserve_bytes"]), own + u64::from(t.int("app_runtime_bytes").unwrap()), "{d}");
