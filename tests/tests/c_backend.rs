@@ -307,11 +307,13 @@ fn kernels_edge_cases_run_bit_exactly_from_the_emitted_c() {
 }
 
 /// The cluster's cores as threads at once under ThreadSanitizer (a core reading what another has
-/// not finished writing is a reported race and a failed run), and the XpulpV2 SIMD path with the
-/// shim's emulation of its builtin: both bit-exact.
+/// not finished writing is a reported race and a failed run), every access inside its array under
+/// AddressSanitizer and UBSan (the L1 array is only as large as the plan's L1 use), and the XpulpV2
+/// SIMD path with the shim's emulation of its builtin: all bit-exact.
 #[test]
 fn the_cores_run_as_threads_without_races_and_the_simd_path_is_bit_exact() {
     const THREADS: &str = "-O1 -g -std=c99 -Wall -Wextra -Werror -DPI_SHIM_THREADS -pthread -fsanitize=thread";
+    const BOUNDS: &str = "-O1 -g -std=c99 -Wall -Wextra -Werror -fsanitize=address,undefined -fno-sanitize-recover=all";
     const SIMD: &str = "-O2 -std=c99 -Wall -Wextra -Werror -DFN_XPULPV2";
     for v in VARIANTS {
         let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
@@ -319,6 +321,9 @@ fn the_cores_run_as_threads_without_races_and_the_simd_path_is_bit_exact() {
         check_on(&graph, &img, &PlanOptions::default(), &format!("threads {v}"), Build::HostWith(THREADS));
         let small = PlanOptions { l1_budget: Some(20_000), ..Default::default() };
         check_on(&graph, &img, &small, &format!("simd {v} l1 20000"), Build::HostWith(SIMD));
+        let dory = PlanOptions { policy: Policy::Dory, ..Default::default() };
+        check_on(&graph, &img, &dory, &format!("sanitized {v} dory"), Build::HostWith(BOUNDS));
+        check_on(&graph, &img, &small, &format!("sanitized {v} l1 20000"), Build::HostWith(BOUNDS));
     }
     let graph = load(&fixture("synthetic/integer_ops.onnx"), &ImportOptions::default());
     let input = fixture("synthetic/integer_ops.input.npy");
