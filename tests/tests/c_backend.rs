@@ -42,7 +42,17 @@ fn build_and_run_with(dir: &Path, input: &[u8], cflags: Option<&str>) -> serde_j
     let out = make.output().expect("make");
     assert!(out.status.success(), "build failed in {}: {}", dir.display(), String::from_utf8_lossy(&out.stderr));
     std::fs::write(dir.join("input.bin"), input).unwrap();
-    let run = Command::new(dir.join("network_host")).arg(dir.join("input.bin")).output().unwrap();
+    let mut run = Command::new(dir.join("network_host")).arg(dir.join("input.bin")).output().unwrap();
+    if String::from_utf8_lossy(&run.stderr).contains("unexpected memory mapping") {
+        // ThreadSanitizer cannot map its shadow under some kernels' address randomisation: the
+        // usual remedy is to run without it.
+        run = Command::new("setarch")
+            .args([std::env::consts::ARCH, "-R"])
+            .arg(dir.join("network_host"))
+            .arg(dir.join("input.bin"))
+            .output()
+            .unwrap();
+    }
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     serde_json::from_slice(&run.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&run.stdout)))
 }
