@@ -43,7 +43,7 @@ typedef struct {
 } pi_cl_dma_cmd_t;
 
 /* Commands started and not yet waited for (the SDK needs no initialisation of a command, so
- * the stand-in keeps this list itself rather than trusting a field of it). */
+ * the shim keeps this list itself rather than trusting a field of it). */
 #define PI_SHIM_MAX_PENDING 64
 extern pi_cl_dma_cmd_t *pi_shim_pending[PI_SHIM_MAX_PENDING];
 
