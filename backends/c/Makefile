@@ -16,7 +16,7 @@ RV_CC ?= riscv64-unknown-elf-gcc
 RV_SIZE ?= riscv64-unknown-elf-size
 QEMU ?= qemu-system-riscv32
 SHIM_FLAGS = -Ipmsis_shim -DPI_SHIM_FLASH_DIR='"$(CURDIR)"'
-RV_FLAGS = -march=rv32imac -mabi=ilp32 -O2 -std=c99 -Wall -Wextra -Werror --specs=picolibc.specs \
+RV_FLAGS = @RV32_FLAGS@ -Wall -Wextra -Werror \
   -Wl,--defsym=__flash=0x80000000 -Wl,--defsym=__flash_size=0x800000 \
   -Wl,--defsym=__ram=0x80800000 -Wl,--defsym=__ram_size=0x1000000
 # -icount: the instruction counter (the shim's cycle counter) counts exactly and repeatably.

@@ -37,16 +37,20 @@ const FIXED_FILES: &[(&str, &str)] = &[
 /// the folder themselves (the code-size measurement).
 pub const NETWORK_SOURCES: [&str; 5] = ["network.c", "network_gap8.c", "fn_kernels.c", "fn_pmsis.c", "fn_io.c"];
 
+/// How the off-chip RV32 build compiles (the Makefile's `RV_FLAGS` start with these), for the
+/// code-size measurement.
+pub const RV32_FLAGS: [&str; 5] = ["-march=rv32imac", "-mabi=ilp32", "-O2", "-std=c99", "--specs=picolibc.specs"];
+
 /// The flash file holding the L3-bound constants, as laid out in L3 from offset 0.
 pub const L3_FILE: &str = "network_l3.bin";
 
 /// The emitted files: (relative path, contents), in a fixed order.
 pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
     let g = &plan.graph;
-    // The Makefiles list the network's sources from the one list here.
-    let sources = NETWORK_SOURCES.join(" ");
-    let mut files: Vec<(String, Vec<u8>)> =
-        FIXED_FILES.iter().map(|(p, t)| ((*p).into(), t.replace("@NETWORK_SOURCES@", &sources).into_bytes())).collect();
+    // The Makefiles take the network's sources and the RV32 flags from the one list here.
+    let (sources, rv32) = (NETWORK_SOURCES.join(" "), RV32_FLAGS.join(" "));
+    let fill = |t: &str| t.replace("@NETWORK_SOURCES@", &sources).replace("@RV32_FLAGS@", &rv32).into_bytes();
+    let mut files: Vec<(String, Vec<u8>)> = FIXED_FILES.iter().map(|(p, t)| ((*p).into(), fill(t))).collect();
     let images = constant_images(plan, g)?;
     if !post_ops(g)?.is_empty() {
         // The post-processing calls exp/log: link the maths library.

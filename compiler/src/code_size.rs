@@ -37,7 +37,8 @@ pub fn measure(dir: &Path) -> Result<Option<CodeBytes>, String> {
     for src in frontnet_backends::c::NETWORK_SOURCES {
         let obj = objects.join(src.replace(".c", ".o"));
         let out = Command::new(CC)
-            .args(["-march=rv32imac", "-mabi=ilp32", "-O2", "-std=c99", "--specs=picolibc.specs", "-Ipmsis_shim"])
+            .args(frontnet_backends::c::RV32_FLAGS)
+            .arg("-Ipmsis_shim")
             .arg("-c")
             .arg(src)
             .arg("-o")

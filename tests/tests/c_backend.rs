@@ -221,7 +221,8 @@ fn emitting_twice_gives_identical_files() {
     let files = frontnet_backends::c::emit(&plan).unwrap();
     assert_eq!(files, frontnet_backends::c::emit(&plan).unwrap());
     for (name, bytes) in &files {
-        assert!(!String::from_utf8_lossy(bytes).contains("@NETWORK_"), "{name} keeps a template placeholder");
+        let text = String::from_utf8_lossy(bytes);
+        assert!(!text.contains("@NETWORK_") && !text.contains("@RV32_"), "{name} keeps a template placeholder");
     }
 }
 
