@@ -443,7 +443,7 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<St
     // Constants bound for L2 are the initial image of the L2 array itself, so the chip holds
     // them once (its L2 is 512 KB); L3's are a flash file (network_gap8.c), L1's are blobs
     // network_init stores.
-    let _ = writeln!(s, "FN_L1_DATA uint8_t fn_l1[NETWORK_L1_BYTES];");
+    let _ = writeln!(s, "FN_L1_DATA uint32_t fn_l1_words[(NETWORK_L1_BYTES + 3u) / 4u];");
     let _ = write!(
         s,
         "/* The weights kept in L2 ({} B at offset 0 on). */\nFN_L2_DATA uint8_t fn_l2[NETWORK_L2_BYTES] = {{",

@@ -85,6 +85,18 @@ static uint8_t conv_output(const fn_conv_args *a, const uint8_t *l1, uint32_t co
     return (uint8_t)requantize(k * acc + l, &a->rq);
 }
 
+/* A tile's kappa and lambda as int32 arrays, when they are (4-byte, word-aligned in L1: the
+ * tiler aligns every buffer); NULL otherwise. Word loads instead of byte assembly, and a
+ * 32x32->64 multiply instead of a 64-bit one, per output. */
+static const int32_t *words(const fn_conv_args *a, const uint8_t *l1, uint32_t offset) {
+    const uint8_t *p = l1 + offset;
+    return a->param_bytes == 4 && ((uintptr_t)p & 3u) == 0 ? (const int32_t *)(const void *)p : NULL;
+}
+
+static uint8_t conv_output32(const fn_requant *r, const int32_t *k, const int32_t *l, uint32_t co, int32_t acc) {
+    return (uint8_t)requantize((int64_t)k[co] * acc + l[co], r);
+}
+
 /* Output pixel (oy, ox)'s receptive field as one column, HWC order like a weight row; taps
  * in the padding are zeros. */
 static void im2col(const fn_conv_args *a, const uint8_t *x, uint32_t oy, uint32_t ox, uint8_t *col) {
@@ -139,6 +151,7 @@ static void conv_im2col_rows(void *arg) {
     uint32_t n = a->k_h * a->k_w * a->in_c, ho = conv_out_h(a), wo = conv_out_w(a), lo, hi;
     uint8_t *dst = l1 + (a->pool ? a->scratch : a->out);
     uint8_t *cols = l1 + a->im2col + fn_core_id() * 2 * n;
+    const int32_t *k32 = words(a, l1, a->kappa), *l32 = words(a, l1, a->lambda);
     share(ho, &lo, &hi);
     for (uint32_t oy = lo; oy < hi; oy++) {
         for (uint32_t ox = 0; ox < wo; ox += 2) {
@@ -151,6 +164,13 @@ static void conv_im2col_rows(void *arg) {
             for (; co + 4 <= a->out_c; co += 4) {
                 int32_t acc[8];
                 dot_4x2(cols, second, w + co * n, n, acc);
+                if (k32 && l32) {
+                    for (uint32_t j = 0; j < 4; j++) {
+                        out[co + j] = conv_output32(&a->rq, k32, l32, co + j, acc[j]);
+                        if (pixels == 2) out[a->out_c + co + j] = conv_output32(&a->rq, k32, l32, co + j, acc[4 + j]);
+                    }
+                    continue;
+                }
                 for (uint32_t j = 0; j < 4; j++) {
                     out[co + j] = conv_output(a, l1, co + j, acc[j]);
                     if (pixels == 2) out[a->out_c + co + j] = conv_output(a, l1, co + j, acc[4 + j]);

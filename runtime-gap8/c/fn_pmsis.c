@@ -13,7 +13,9 @@
 #include "bsp/ram.h"
 #include "network.h"
 
-extern uint8_t fn_l1[], fn_l2[];
+/* L1 as words: the kernels read a tile's 4-byte parameters with word loads. */
+extern uint32_t fn_l1_words[];
+extern uint8_t fn_l2[];
 
 /* The plan (network.h) bounds both the transfers in flight at once (one slot each) and the
  * bytes one engine command may move (NETWORK_MAX_COMMAND_BYTES, the target's). */
@@ -45,7 +47,7 @@ static void fail(const char *what) {
 
 uint8_t *fn_memory(int level) {
     if (level == FN_L3) fail("L3 is not addressable");
-    return level == FN_L1 ? fn_l1 : fn_l2;
+    return level == FN_L1 ? (uint8_t *)fn_l1_words : fn_l2;
 }
 
 /* Pointer-wide, so the host shim works on 64-bit too; on the chip this is the SDK's uint32_t. */
