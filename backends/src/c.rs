@@ -283,12 +283,14 @@ fn u(x: u32) -> String {
 }
 
 fn requant_c(r: &frontnet_ir::Requant) -> String {
-    format!("{{{}u, {}LL, {}LL}}", r.shift, r.min, r.max)
+    format!("{{.shift = {}u, .lo = {}LL, .hi = {}LL}}", r.shift, r.min, r.max)
 }
 
-/// `{ static const <ty> a = {fields}; <f>(&a); }`
-fn call(ty: &str, f: &str, fields: &[String]) -> String {
-    format!("{{ static const {ty} a = {{{}}}; {f}(&a); }}", fields.join(", "))
+/// `{ static const <ty> a = {.field = value, ...}; <f>(&a); }`: designated initializers, so a
+/// field this emitter and fn_runtime.h disagree on is a compile error, not a silent shift.
+fn call(ty: &str, f: &str, fields: &[(&str, String)]) -> String {
+    let body: Vec<String> = fields.iter().map(|(name, value)| format!(".{name} = {value}")).collect();
+    format!("{{ static const {ty} a = {{{}}}; {f}(&a); }}", body.join(", "))
 }
 
 /// The C statement of one kernel call.
@@ -296,9 +298,10 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
     let err = |m: &str| BackendError::Layer { layer: lp.name.clone(), message: m.into() };
     let addr = |a: Option<u32>| u(a.unwrap_or(0));
     let (i, o) = (&k.input, &k.out);
-    let pads: Vec<String> = k.pads.iter().map(|&p| u(p)).collect();
-    let pair = |a: [usize; 2]| [u(a[0] as u32), u(a[1] as u32)];
+    let [pad_t, pad_l, pad_b, pad_r] = k.pads.map(u);
     let ll = |v: i64| format!("{v}LL");
+    let dim = |v: usize| u(v as u32);
+    let flag = |b: bool| u(u32::from(b));
     Ok(match &lp.kind {
         LayerKind::Conv { conv, pool } => {
             let Op::QConv { conv: a, requant } = node(g, conv)? else { return Err(err("not a QConv")) };
@@ -306,57 +309,104 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
             let cout = lp.out_shape[2];
             let depthwise = a.group > 1 && cin_g == 1 && cout == a.group as u32;
             let (pk, ps) = match pool.as_deref().map(|p| node(g, p)).transpose()? {
-                Some(Op::MaxPool(p)) => (pair(p.kernel), pair(p.stride)),
+                Some(Op::MaxPool(p)) => (p.kernel, p.stride),
                 Some(_) => return Err(err("fused pool is not a MaxPool")),
-                None => (pair([0, 0]), pair([0, 0])),
+                None => ([0, 0], [0, 0]),
             };
-            let mut f =
-                vec![u(k.in_addr[0]), u(k.out_addr), addr(k.weights_addr), addr(k.kappa_addr), addr(k.lambda_addr)];
-            f.extend([addr(k.scratch_addr), addr(k.im2col_addr), u(k.im2col_bytes), u(i.h), u(i.w), u(i.c)]);
-            f.extend(pads);
-            f.extend(pair(a.kernel).into_iter().chain(pair(a.stride)).chain(pair(a.dilation)));
-            f.extend([
-                u(cin_g),
-                u((cout / a.group as u32).max(1)),
-                u(depthwise as u32),
-                u(o.c0),
-                u(o.c),
-                u(lp.param_bytes),
-            ]);
-            f.extend([requant_c(requant), u(pool.is_some() as u32)]);
-            f.extend(pk.into_iter().chain(ps).chain([u(o.h), u(o.w)]));
+            let f = [
+                ("in", u(k.in_addr[0])),
+                ("out", u(k.out_addr)),
+                ("weights", addr(k.weights_addr)),
+                ("kappa", addr(k.kappa_addr)),
+                ("lambda", addr(k.lambda_addr)),
+                ("scratch", addr(k.scratch_addr)),
+                ("im2col", addr(k.im2col_addr)),
+                ("im2col_bytes", u(k.im2col_bytes)),
+                ("in_h", u(i.h)),
+                ("in_w", u(i.w)),
+                ("in_c", u(i.c)),
+                ("pad_t", pad_t),
+                ("pad_l", pad_l),
+                ("pad_b", pad_b),
+                ("pad_r", pad_r),
+                ("k_h", dim(a.kernel[0])),
+                ("k_w", dim(a.kernel[1])),
+                ("s_h", dim(a.stride[0])),
+                ("s_w", dim(a.stride[1])),
+                ("d_h", dim(a.dilation[0])),
+                ("d_w", dim(a.dilation[1])),
+                ("cin_g", u(cin_g)),
+                ("cout_g", u((cout / a.group as u32).max(1))),
+                ("depthwise", flag(depthwise)),
+                ("out_c0", u(o.c0)),
+                ("out_c", u(o.c)),
+                ("param_bytes", u(lp.param_bytes)),
+                ("rq", requant_c(requant)),
+                ("pool", flag(pool.is_some())),
+                ("pool_k_h", dim(pk[0])),
+                ("pool_k_w", dim(pk[1])),
+                ("pool_s_h", dim(ps[0])),
+                ("pool_s_w", dim(ps[1])),
+                ("out_h", u(o.h)),
+                ("out_w", u(o.w)),
+            ];
             call("fn_conv_args", "fn_conv", &f)
         }
         LayerKind::MaxPool { node: n } | LayerKind::AvgPool { node: n } => {
             let (p, avg, cip, mul, add, rq) = match node(g, n)? {
-                Op::MaxPool(p) => (p, 0, false, 1, 0, frontnet_ir::Requant { shift: 0, min: 0, max: 255 }),
+                Op::MaxPool(p) => (p, false, false, 1, 0, frontnet_ir::Requant { shift: 0, min: 0, max: 255 }),
                 Op::QAvgPool { pool, count_include_pad, mul, add, requant } => {
-                    (pool, 1, *count_include_pad, *mul, *add, requant.clone())
+                    (pool, true, *count_include_pad, *mul, *add, requant.clone())
                 }
                 _ => return Err(err("not a pool")),
             };
-            let mut f = vec![u(k.in_addr[0]), u(k.out_addr), u(i.h), u(i.w), u(i.c), u(o.h), u(o.w)];
-            f.extend(pads);
-            f.extend(pair(p.kernel).into_iter().chain(pair(p.stride)));
-            f.extend([u(avg), u(cip as u32), ll(mul), ll(add), requant_c(&rq)]);
+            let f = [
+                ("in", u(k.in_addr[0])),
+                ("out", u(k.out_addr)),
+                ("in_h", u(i.h)),
+                ("in_w", u(i.w)),
+                ("in_c", u(i.c)),
+                ("out_h", u(o.h)),
+                ("out_w", u(o.w)),
+                ("pad_t", pad_t),
+                ("pad_l", pad_l),
+                ("pad_b", pad_b),
+                ("pad_r", pad_r),
+                ("k_h", dim(p.kernel[0])),
+                ("k_w", dim(p.kernel[1])),
+                ("s_h", dim(p.stride[0])),
+                ("s_w", dim(p.stride[1])),
+                ("average", flag(avg)),
+                ("count_include_pad", flag(cip)),
+                ("mul", ll(mul)),
+                ("add", ll(add)),
+                ("rq", requant_c(&rq)),
+            ];
             call("fn_pool_args", "fn_pool", &f)
         }
         LayerKind::Add { node: n } => {
             let Op::QAdd { mul_a, mul_b, requant } = node(g, n)? else { return Err(err("not a QAdd")) };
             let f = [
-                u(k.in_addr[0]),
-                u(k.in_addr[1]),
-                u(k.out_addr),
-                u(o.bytes()),
-                ll(*mul_a),
-                ll(*mul_b),
-                requant_c(requant),
+                ("a", u(k.in_addr[0])),
+                ("b", u(k.in_addr[1])),
+                ("out", u(k.out_addr)),
+                ("n", u(o.bytes())),
+                ("mul_a", ll(*mul_a)),
+                ("mul_b", ll(*mul_b)),
+                ("rq", requant_c(requant)),
             ];
             call("fn_add_args", "fn_add", &f)
         }
         LayerKind::Requant { node: n } => {
             let Op::QRequant { mul, add, requant } = node(g, n)? else { return Err(err("not a QRequant")) };
-            let f = [u(k.in_addr[0]), u(k.out_addr), u(o.bytes()), ll(*mul), ll(*add), requant_c(requant)];
+            let f = [
+                ("in", u(k.in_addr[0])),
+                ("out", u(k.out_addr)),
+                ("n", u(o.bytes())),
+                ("mul", ll(*mul)),
+                ("add", ll(*add)),
+                ("rq", requant_c(requant)),
+            ];
             call("fn_requant_args", "fn_requantize", &f)
         }
         LayerKind::Linear { node: n, requant } => {
@@ -364,13 +414,24 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
                 return Err(err("a QLinear with its own requantization is not emitted"));
             }
             let (on, mul, add, rq) = match requant.as_deref().map(|r| node(g, r)).transpose()? {
-                Some(Op::QRequant { mul, add, requant }) => (1, *mul, *add, requant.clone()),
+                Some(Op::QRequant { mul, add, requant }) => (true, *mul, *add, requant.clone()),
                 Some(_) => return Err(err("fused requant is not a QRequant")),
-                None => (0, 1, 0, frontnet_ir::Requant { shift: 0, min: 0, max: 0 }),
+                None => (false, 1, 0, frontnet_ir::Requant { shift: 0, min: 0, max: 0 }),
             };
-            let mut f = vec![u(k.in_addr[0]), u(k.out_addr), addr(k.weights_addr), addr(k.lambda_addr)];
-            f.extend([u(k.lambda_addr.is_some() as u32), u(i.c), u(o.c), u(lp.param_bytes), u(on)]);
-            f.extend([ll(mul), ll(add), requant_c(&rq)]);
+            let f = [
+                ("in", u(k.in_addr[0])),
+                ("out", u(k.out_addr)),
+                ("weights", addr(k.weights_addr)),
+                ("bias", addr(k.lambda_addr)),
+                ("has_bias", flag(k.lambda_addr.is_some())),
+                ("n_in", u(i.c)),
+                ("out_c", u(o.c)),
+                ("param_bytes", u(lp.param_bytes)),
+                ("requant", flag(on)),
+                ("mul", ll(mul)),
+                ("add", ll(add)),
+                ("rq", requant_c(&rq)),
+            ];
             call("fn_linear_args", "fn_linear", &f)
         }
     })
@@ -383,7 +444,7 @@ fn steps_c(out: &mut String, g: &Graph, lp: Option<&LayerPlan>, steps: &[Step]) 
                 let c = &t.copy;
                 let _ = writeln!(
                     out,
-                    "    {{ static const fn_copy3d c = {{{}u, {}u, {}u, {}u, {}u, {}u, {}u}}; fn_dma_start({}u, {}, {}u, {}, {}u, &c); }}",
+                    "    {{ static const fn_copy3d c = {{.len = {}u, .n1 = {}u, .src_stride1 = {}u, .dst_stride1 = {}u, .n2 = {}u, .src_stride2 = {}u, .dst_stride2 = {}u}}; fn_dma_start({}u, {}, {}u, {}, {}u, &c); }}",
                     c.len,
                     c.n1,
                     c.src_stride1,
