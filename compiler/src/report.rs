@@ -81,6 +81,8 @@ pub struct DeployTotals {
     pub policy: String,
     pub peak_l2_bytes: u64,
     pub l3_traffic_bytes: u64,
+    /// The L3-bound constants, which the C backend writes as a flash file (network_l3.bin).
+    pub flash_bytes: u64,
     pub l1_tiles: u64,
     pub l1: Level,
     pub l2: Level,
@@ -328,6 +330,16 @@ fn add_deployment(
         policy: plan.policy.clone(),
         peak_l2_bytes: code + plan.used[1] as u64,
         l3_traffic_bytes: l3_traffic,
+        flash_bytes: plan
+            .preloads
+            .iter()
+            .filter(|p| p.addr.level == frontnet_ir::plan::Level::L3)
+            .map(|p| {
+                let n = graph.tensors.get(&p.tensor).map_or(0, |t| t.elements() as u64);
+                u64::from(p.addr.offset) + n * u64::from(p.elem_bytes)
+            })
+            .max()
+            .unwrap_or(0),
         l1_tiles,
         l1: Level { given: b.l1 as u64, used: plan.used[0] as u64 },
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
@@ -509,10 +521,11 @@ fn render_deployment(r: &Report, out: &mut String) {
         }
         let _ = writeln!(
             out,
-            "L3  given {:>9} B  used {:>9} B  (traffic {} B per frame)",
+            "L3  given {:>9} B  used {:>9} B  (traffic {} B per frame; {} B of constants from flash)",
             thousands(d.l3.given),
             thousands(d.l3.used),
-            thousands(d.l3_traffic_bytes)
+            thousands(d.l3_traffic_bytes),
+            thousands(d.flash_bytes)
         );
     }
 }

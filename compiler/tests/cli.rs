@@ -537,6 +537,8 @@ fn emitting_c_reports_the_measured_rv32_code_size() {
         let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(j["totals"]["code_reserve_from"], from, "{args:?}");
         assert_eq!(j["totals"]["code_reserve_bytes"], bytes, "{args:?}");
+        let flash = std::fs::metadata(out.join("network_l3.bin")).map_or(0, |m| m.len());
+        assert_eq!(j["totals"]["flash_bytes"], flash, "{args:?}: the report's flash bytes are the file's");
     }
     // The dory plan keeps its weights in L3: the flash file; the default plan has none, and
     // emitting it again removes the stale file.
