@@ -36,9 +36,11 @@ static int64_t requantize(int64_t v, const fn_requant *r) {
     return s < r->lo ? r->lo : (s > r->hi ? r->hi : s);
 }
 
+/* A parameter (kappa, lambda, bias) of `width` bytes, little endian. The 4-byte ones are word
+ * loads: the tiler aligns every L1 buffer to 4 bytes and L1 is declared as words. */
 static int64_t read_int(const uint8_t *p, uint32_t width) {
     if (width == 1) return (int8_t)p[0];
-    if (width == 4) return (int32_t)((uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24);
+    if (width == 4) return *(const int32_t *)(const void *)p;
     uint64_t v = 0;
     for (int i = 7; i >= 0; i--) v = v << 8 | p[i];
     return (int64_t)v;
@@ -78,23 +80,13 @@ static uint32_t conv_out_w(const fn_conv_args *a) {
     return (a->in_w + a->pad_l + a->pad_r - ((a->k_w - 1) * a->d_w + 1)) / a->s_w + 1;
 }
 
-/* Output channel co's result from its accumulator: the batch-norm / requantization. */
-static uint8_t conv_output(const fn_conv_args *a, const uint8_t *l1, uint32_t co, int64_t acc) {
-    int64_t k = read_int(l1 + a->kappa + co * a->param_bytes, a->param_bytes);
-    int64_t l = read_int(l1 + a->lambda + co * a->param_bytes, a->param_bytes);
-    return (uint8_t)requantize(k * acc + l, &a->rq);
-}
-
-/* A tile's kappa and lambda as int32 arrays, when they are (4-byte, word-aligned in L1: the
- * tiler aligns every buffer); NULL otherwise. Word loads instead of byte assembly, and a
- * 32x32->64 multiply instead of a 64-bit one, per output. */
-static const int32_t *words(const fn_conv_args *a, const uint8_t *l1, uint32_t offset) {
-    const uint8_t *p = l1 + offset;
-    return a->param_bytes == 4 && ((uintptr_t)p & 3u) == 0 ? (const int32_t *)(const void *)p : NULL;
-}
-
-static uint8_t conv_output32(const fn_requant *r, const int32_t *k, const int32_t *l, uint32_t co, int32_t acc) {
-    return (uint8_t)requantize((int64_t)k[co] * acc + l[co], r);
+/* Output channel co's result from its accumulator: the batch-norm / requantization. With 4-byte
+ * parameters and a 32-bit sum (the im2col path) the product is one 32x32->64 multiply. */
+static inline uint8_t conv_output(const fn_conv_args *a, const uint8_t *l1, uint32_t co, int64_t acc) {
+    const uint8_t *k = l1 + a->kappa + co * a->param_bytes, *l = l1 + a->lambda + co * a->param_bytes;
+    int64_t v = a->param_bytes == 4 ? (int64_t)(int32_t)read_int(k, 4) * acc + (int32_t)read_int(l, 4)
+                                    : read_int(k, a->param_bytes) * acc + read_int(l, a->param_bytes);
+    return (uint8_t)requantize(v, &a->rq);
 }
 
 /* Output pixel (oy, ox)'s receptive field as one column, HWC order like a weight row; taps
@@ -151,7 +143,6 @@ static void conv_im2col_rows(void *arg) {
     uint32_t n = a->k_h * a->k_w * a->in_c, ho = conv_out_h(a), wo = conv_out_w(a), lo, hi;
     uint8_t *dst = l1 + (a->pool ? a->scratch : a->out);
     uint8_t *cols = l1 + a->im2col + fn_core_id() * 2 * n;
-    const int32_t *k32 = words(a, l1, a->kappa), *l32 = words(a, l1, a->lambda);
     share(ho, &lo, &hi);
     for (uint32_t oy = lo; oy < hi; oy++) {
         for (uint32_t ox = 0; ox < wo; ox += 2) {
@@ -164,13 +155,6 @@ static void conv_im2col_rows(void *arg) {
             for (; co + 4 <= a->out_c; co += 4) {
                 int32_t acc[8];
                 dot_4x2(cols, second, w + co * n, n, acc);
-                if (k32 && l32) {
-                    for (uint32_t j = 0; j < 4; j++) {
-                        out[co + j] = conv_output32(&a->rq, k32, l32, co + j, acc[j]);
-                        if (pixels == 2) out[a->out_c + co + j] = conv_output32(&a->rq, k32, l32, co + j, acc[4 + j]);
-                    }
-                    continue;
-                }
                 for (uint32_t j = 0; j < 4; j++) {
                     out[co + j] = conv_output(a, l1, co + j, acc[j]);
                     if (pixels == 2) out[a->out_c + co + j] = conv_output(a, l1, co + j, acc[4 + j]);
