@@ -41,6 +41,12 @@ pub const NETWORK_SOURCES: [&str; 5] = ["network.c", "network_gap8.c", "fn_kerne
 /// code-size measurement.
 pub const RV32_FLAGS: [&str; 5] = ["-march=rv32imac", "-mabi=ilp32", "-O2", "-std=c99", "--specs=picolibc.specs"];
 
+/// The bytes of the emitted L1 and L2 arrays (`fn_l1_words`, `fn_l2`): what the plan uses of each
+/// (at least a word, so an unused level still declares a valid array).
+pub fn array_bytes(plan: &DeployPlan) -> [u32; 2] {
+    [plan.used[0].max(4), plan.used[1].max(4)]
+}
+
 /// The flash file holding the L3-bound constants, as laid out in L3 from offset 0.
 pub const L3_FILE: &str = "network_l3.bin";
 
@@ -240,10 +246,18 @@ fn network_h(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<St
     let _ = writeln!(s, "#define NETWORK_OUTPUT_COUNT {}u", out_t.elements());
     let _ = writeln!(s, "#define NETWORK_OUTPUT_BYTES {}u", out_t.size_bytes());
     let _ = writeln!(s, "#define NETWORK_OUTPUT_INT32 {}", u8::from(out_t.dtype.size_bytes() == 4));
-    let _ =
-        writeln!(s, "#define NETWORK_L1_BYTES {}u /* used of the {} B budget */", plan.used[0].max(4), plan.budgets.l1);
-    let _ =
-        writeln!(s, "#define NETWORK_L2_BYTES {}u /* used of the {} B budget */", plan.used[1].max(4), plan.budgets.l2);
+    let _ = writeln!(
+        s,
+        "#define NETWORK_L1_BYTES {}u /* used of the {} B budget */",
+        array_bytes(plan)[0],
+        plan.budgets.l1
+    );
+    let _ = writeln!(
+        s,
+        "#define NETWORK_L2_BYTES {}u /* used of the {} B budget */",
+        array_bytes(plan)[1],
+        plan.budgets.l2
+    );
     let _ = writeln!(s, "#define NETWORK_L3_BYTES {}u", plan.used[2].max(4));
     let _ = writeln!(s, "#define NETWORK_L3_USED {}", u8::from(plan.used[2] > 0));
     let _ = writeln!(s, "/* The L3-bound constants: a flash file, L3's bytes from offset 0 (network_open_l3). */");

@@ -29,7 +29,10 @@ pub struct Emitted {
     pub plan: DeployPlan,
     pub options: PlanOptions,
     pub code: Option<CodeBytes>,
-    pub reserve: ReserveSource,
+    /// Whether the plan's code reservation is the measured one (`options.code_reserve`).
+    pub measured_reserve: bool,
+    /// The reservation the measured code needs, when it was measured.
+    pub needed_reserve: Option<u32>,
     pub files: usize,
 }
 
@@ -43,14 +46,13 @@ pub fn emit_measured(graph: &Graph, target: &Target, opts: &PlanOptions, dir: &P
     let mut plan = build_plan(graph, target, &options)?;
     let mut files = write_folder(&plan, dir)?;
     let mut code = code_size::measure(dir).map_err(|e| CompileError::file(dir.display(), e))?;
-    let mut reserve = if opts.code_reserve.is_some() { ReserveSource::Given } else { ReserveSource::Target };
-    if opts.code_reserve.is_some() || opts.policy == Policy::Dory {
-        return Ok(Emitted { plan, options, code, reserve, files });
-    }
-    for _ in 0..MAX_ROUNDS {
+    let mut measured_reserve = false;
+    let replan = opts.code_reserve.is_none() && opts.policy != Policy::Dory;
+    let rounds = if replan { MAX_ROUNDS } else { 0 };
+    for _ in 0..rounds {
         let Some(c) = code else { break };
         let needed = reserve_for(&c, &plan, target)?;
-        if reserve == ReserveSource::Measured && needed <= plan.budgets.code_reserve {
+        if measured_reserve && needed <= plan.budgets.code_reserve {
             break;
         }
         options.code_reserve = Some(needed);
@@ -63,16 +65,17 @@ pub fn emit_measured(graph: &Graph, target: &Target, opts: &PlanOptions, dir: &P
         })?;
         files = write_folder(&plan, dir)?;
         code = code_size::measure(dir).map_err(|e| CompileError::file(dir.display(), e))?;
-        reserve = ReserveSource::Measured;
+        measured_reserve = true;
     }
-    Ok(Emitted { plan, options, code, reserve, files })
+    let needed_reserve = code.map(|c| reserve_for(&c, &plan, target)).transpose()?;
+    Ok(Emitted { plan, options, code, measured_reserve, needed_reserve, files })
 }
 
 /// L2 the application needs besides the plan's arrays: the network objects' code and data as
 /// measured, less the L1 and L2 arrays they contain (those are the plan's), plus the rest of a
 /// PMSIS application.
 fn reserve_for(c: &CodeBytes, plan: &DeployPlan, target: &Target) -> Result<u32> {
-    let arrays = u64::from(plan.used[0].max(4)) + u64::from(plan.used[1].max(4));
+    let arrays: u64 = frontnet_backends::c::array_bytes(plan).iter().map(|&b| u64::from(b)).sum();
     let own = (c.text + c.data + c.bss).saturating_sub(arrays);
     let total = own + u64::from(target.int("app_runtime_bytes")?);
     u32::try_from(total).map_err(|_| CompileError::file("code size", format!("{total} B does not fit 32 bits")))

@@ -423,18 +423,18 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             };
             let mut r = report::build_with(&graph, &target, &opts, &op)?;
             if let (Some(e), Some(d)) = (emitted, r.totals.deploy.as_mut()) {
-                d.code_reserve_from = e.reserve;
-                if let Some(c) = e.code {
-                    if e.reserve != frontnet_compiler::emit_c::ReserveSource::Measured && c.text > d.code_reserve_bytes
-                    {
-                        eprintln!(
-                            "warning: the emitted code and read-only constants take {} B on rv32imac, more than the {} B \
-                             reserved for code in L2; pass --code-reserve {} (or more) to plan with the measured size",
-                            c.text, d.code_reserve_bytes, c.text
-                        );
-                    }
-                    d.code_bytes = Some(c);
+                if e.measured_reserve {
+                    d.code_reserve_from = frontnet_compiler::emit_c::ReserveSource::Measured;
                 }
+                if let Some(needed) = e.needed_reserve.filter(|&n| u64::from(n) > d.code_reserve_bytes) {
+                    eprintln!(
+                        "warning: the emitted network needs {needed} B of L2 besides the plan's arrays (its measured \
+                         rv32imac objects plus the target's app_runtime_bytes), more than the {} B reserved for code; \
+                         pass --code-reserve {needed} (or more) to plan with it",
+                        d.code_reserve_bytes
+                    );
+                }
+                d.code_bytes = e.code;
             }
             match args.format {
                 Format::Json => println!("{}", to_json(&r)?),

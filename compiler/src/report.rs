@@ -330,16 +330,7 @@ fn add_deployment(
         policy: plan.policy.clone(),
         peak_l2_bytes: code + plan.used[1] as u64,
         l3_traffic_bytes: l3_traffic,
-        flash_bytes: plan
-            .preloads
-            .iter()
-            .filter(|p| p.addr.level == frontnet_ir::plan::Level::L3)
-            .map(|p| {
-                let n = graph.tensors.get(&p.tensor).map_or(0, |t| t.elements() as u64);
-                u64::from(p.addr.offset) + n * u64::from(p.elem_bytes)
-            })
-            .max()
-            .unwrap_or(0),
+        flash_bytes: plan.l3_constant_bytes(),
         l1_tiles,
         l1: Level { given: b.l1 as u64, used: plan.used[0] as u64 },
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },

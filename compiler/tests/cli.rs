@@ -546,4 +546,10 @@ fn emitting_c_reports_the_measured_rv32_code_size() {
     let o = bin().args([model.to_str().unwrap(), "-o", out.to_str().unwrap()]).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!out.join("network_l3.bin").exists(), "a stale network_l3.bin was left behind");
+    // A reservation smaller than the measured code is warned about, with the figure to give.
+    let o =
+        bin().args([model.to_str().unwrap(), "--code-reserve", "1000", "-o", out.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let needed = n(&d["code_reserve_bytes"]);
+    assert!(stderr(&o).contains(&format!("pass --code-reserve {needed}")), "{}", stderr(&o));
 }

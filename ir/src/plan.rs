@@ -282,4 +282,17 @@ impl DeployPlan {
         }
         most
     }
+
+    /// The bytes of L3 the constants span from offset 0 (the C backend's flash file).
+    pub fn l3_constant_bytes(&self) -> u64 {
+        self.preloads
+            .iter()
+            .filter(|p| p.addr.level == Level::L3)
+            .map(|p| {
+                let n = self.graph.tensors.get(&p.tensor).map_or(0, |t| t.elements() as u64);
+                u64::from(p.addr.offset) + n * u64::from(p.elem_bytes)
+            })
+            .max()
+            .unwrap_or(0)
+    }
 }
