@@ -58,7 +58,8 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
     let fill = |t: &str| t.replace("@NETWORK_SOURCES@", &sources).replace("@RV32_FLAGS@", &rv32).into_bytes();
     let mut files: Vec<(String, Vec<u8>)> = FIXED_FILES.iter().map(|(p, t)| ((*p).into(), fill(t))).collect();
     let images = constant_images(plan, g)?;
-    if !post_ops(g)?.is_empty() {
+    let post = post_ops(g)?;
+    if !post.is_empty() {
         // The post-processing calls exp/log: link the maths library.
         for (name, text) in &mut files {
             if name == "network.mk" {
@@ -67,7 +68,7 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
         }
     }
     files.push(("network.h".into(), network_h(plan, g, &images)?.into_bytes()));
-    files.push(("network.c".into(), network_c(plan, g, &images)?.into_bytes()));
+    files.push(("network.c".into(), network_c(plan, g, &images, &post)?.into_bytes()));
     files.push(("README.md".into(), readme(plan).into_bytes()));
     if !images.l3.is_empty() {
         files.push((L3_FILE.into(), images.l3));
@@ -503,14 +504,14 @@ fn le(v: i64, width: u32) -> Vec<u8> {
     }
 }
 
-fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<String> {
+fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[PostOp]) -> Result<String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
         "/* {} deployed by frontnet-compile (policy {}). Generated: do not edit. */",
         plan.model, plan.policy
     );
-    if !post_ops(g)?.is_empty() {
+    if !post.is_empty() {
         let _ = writeln!(s, "#include <math.h>");
     }
     let _ = writeln!(s, "#include \"fn_runtime.h\"\n#include \"network.h\"\n");
@@ -595,7 +596,7 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<St
     let out_name = &plan.layers[plan.layers.len() - 1].l2.output_tensor;
     let out = g.tensors.get(out_name).ok_or_else(|| BackendError::Plan(format!("output '{out_name}' missing")))?;
     let (scale, offset) = dequant(g, out);
-    let (helpers, post) = post_ops_c(&post_ops(g)?, out.shape.last().copied().unwrap_or(1).max(1));
+    let (helpers, post) = post_ops_c(post, out.shape.last().copied().unwrap_or(1).max(1));
     s.push_str(&helpers);
     let list = |v: &[f32]| v.iter().map(|x| format!("{:e}", *x as f64)).collect::<Vec<_>>().join(", ");
     let _ = writeln!(s, "static const double fn_scale[NETWORK_OUTPUT_COUNT] = {{{}}};", list(&scale));
