@@ -35,6 +35,13 @@ pub struct Requant {
     pub max: i64,
 }
 
+impl Requant {
+    /// `clamp(v >> shift, min, max)` on an exact pre-activation.
+    pub fn apply(&self, v: i128) -> i64 {
+        (v >> self.shift).clamp(self.min as i128, self.max as i128) as i64
+    }
+}
+
 fn one() -> usize {
     1
 }

@@ -2,7 +2,7 @@
 //! accumulate in wide integers, requantize with an arithmetic (flooring) shift, clip.
 //! Everything is computed in i128 so no model, however extreme, overflows silently.
 
-use frontnet_ir::{Node, Op, Requant};
+use frontnet_ir::{Node, Op};
 
 use crate::activation::{Activation, Values};
 use crate::error::{Result, RuntimeError};
@@ -19,10 +19,6 @@ fn ints<'a>(node: &Node, a: &'a Activation) -> Result<&'a [i64]> {
 }
 
 /// `clamp(v >> shift, min, max)`, the shift arithmetic (floor).
-fn requantize(v: i128, r: &Requant) -> i64 {
-    (v >> r.shift).clamp(r.min as i128, r.max as i128) as i64
-}
-
 pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
     let x = input(node, ins, 0)?;
     let xv = ints(node, x)?;
@@ -36,7 +32,7 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
             Values::Int(
                 acc.iter()
                     .enumerate()
-                    .map(|(i, &a)| requantize(kappa[i % cout] as i128 * a + lambda[i % cout] as i128, requant))
+                    .map(|(i, &a)| requant.apply(kappa[i % cout] as i128 * a + lambda[i % cout] as i128))
                     .collect(),
             )
         }
@@ -50,7 +46,7 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
                 let dot: i128 = wv[o * n_in..(o + 1) * n_in].iter().zip(xv).map(|(&p, &q)| p as i128 * q as i128).sum();
                 let acc = dot + bias.map_or(0, |b| b[o] as i128);
                 out.push(match requant {
-                    Some(r) => requantize(acc, r),
+                    Some(r) => r.apply(acc),
                     None => i32::try_from(acc).map_err(|_| {
                         RuntimeError::node(&node.name, format!("output {o}: accumulator {acc} overflows int32"))
                     })? as i64,
@@ -67,11 +63,11 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
                     Values::Int(
                         xv.iter()
                             .enumerate()
-                            .map(|(i, &v)| requantize(k[i % c] as i128 * affine(v) + l[i % c] as i128, requant))
+                            .map(|(i, &v)| requant.apply(k[i % c] as i128 * affine(v) + l[i % c] as i128))
                             .collect(),
                     )
                 }
-                _ => Values::Int(xv.iter().map(|&v| requantize(affine(v), requant)).collect()),
+                _ => Values::Int(xv.iter().map(|&v| requant.apply(affine(v))).collect()),
             }
         }
         Op::QAdd { mul_a, mul_b, requant } => {
@@ -79,7 +75,7 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
             Values::Int(
                 xv.iter()
                     .zip(b)
-                    .map(|(&p, &q)| requantize(p as i128 * *mul_a as i128 + q as i128 * *mul_b as i128, requant))
+                    .map(|(&p, &q)| requant.apply(p as i128 * *mul_a as i128 + q as i128 * *mul_b as i128))
                     .collect(),
             )
         }
@@ -88,7 +84,7 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
             Values::Int(pool(xv, spatial(node, x)?, p, |win, full| {
                 let n = if *count_include_pad { full } else { win.len() }.max(1) as i128;
                 let sum: i128 = win.iter().map(|&v| v as i128).sum();
-                requantize((sum * *mul as i128).div_euclid(n) + *add as i128, requant)
+                requant.apply((sum * *mul as i128).div_euclid(n) + *add as i128)
             }))
         }
         Op::Pad { pads, value } => Values::Int(pad(xv, spatial(node, x)?, *pads, *value as i64)),

@@ -16,10 +16,6 @@ fn node<'g>(graph: &'g Graph, name: &str) -> KResult<&'g Op> {
         .ok_or_else(|| format!("node '{name}' is not in the graph"))
 }
 
-fn requantize(v: i128, r: &Requant) -> i64 {
-    (v >> r.shift).clamp(r.min as i128, r.max as i128) as i64
-}
-
 /// Reads `n` little-endian signed integers of `width` bytes.
 fn read_ints(mem: &[u8], at: u32, n: u32, width: u32) -> KResult<Vec<i64>> {
     let start = at as usize;
@@ -134,7 +130,7 @@ fn conv_tile(
                         }
                     }
                 }
-                out.push(requantize(kappa[co as usize] as i128 * acc + lambda[co as usize] as i128, req));
+                out.push(req.apply(kappa[co as usize] as i128 * acc + lambda[co as usize] as i128));
             }
         }
     }
@@ -204,7 +200,7 @@ pub fn run_kernel(
                     pool_values(&x, pool, out.h, out.w, |win, full| {
                         let count = if *count_include_pad { full } else { win.len() as u32 }.max(1) as i128;
                         let sum: i128 = win.iter().map(|&v| v as i128).sum();
-                        requantize((sum * *mul as i128).div_euclid(count) + *add as i128, requant)
+                        requant.apply((sum * *mul as i128).div_euclid(count) + *add as i128)
                     })
                 }
                 other => return Err(format!("'{n}' is a {}, not a pool", other.name())),
@@ -218,7 +214,7 @@ pub fn run_kernel(
             let b = read_u8(l1, call.in_addr[1], out.bytes())?;
             a.iter()
                 .zip(b)
-                .map(|(&x, &y)| requantize(x as i128 * *mul_a as i128 + y as i128 * *mul_b as i128, requant))
+                .map(|(&x, &y)| requant.apply(x as i128 * *mul_a as i128 + y as i128 * *mul_b as i128))
                 .collect()
         }
         LayerKind::Requant { node: n } => {
@@ -226,7 +222,7 @@ pub fn run_kernel(
                 return Err(format!("'{n}' is not a QRequant"));
             };
             let x = read_u8(l1, call.in_addr[0], out.bytes())?;
-            x.iter().map(|&v| requantize(v as i128 * *mul as i128 + *add as i128, requant)).collect()
+            x.iter().map(|&v| requant.apply(v as i128 * *mul as i128 + *add as i128)).collect()
         }
         LayerKind::Linear { node: n, requant } => {
             let Op::QLinear { requant: own } = node(graph, n)? else { return Err(format!("'{n}' is not a QLinear")) };
@@ -255,9 +251,9 @@ pub fn run_kernel(
                 let v = match (&fused, own) {
                     (Some((mul, add, r)), _) => {
                         let acc = i32::try_from(acc).map_err(|_| format!("accumulator {acc} overflows int32"))? as i128;
-                        requantize(acc * *mul as i128 + *add as i128, r)
+                        r.apply(acc * *mul as i128 + *add as i128)
                     }
-                    (None, Some(r)) => requantize(acc, r),
+                    (None, Some(r)) => r.apply(acc),
                     (None, None) => {
                         i32::try_from(acc).map_err(|_| format!("accumulator {acc} overflows int32"))? as i64
                     }
