@@ -20,11 +20,7 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn emit(plan: &frontnet_ir::plan::DeployPlan, dir: &Path) {
-    for (name, text) in frontnet_backends::c::emit(plan).unwrap() {
-        let path = dir.join(name);
-        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-        std::fs::write(path, text).unwrap();
-    }
+    frontnet_compiler::emit_c::write_folder(plan, dir).unwrap();
 }
 
 /// Builds the emitted folder and runs it on `input` (raw uint8 bytes).
@@ -68,23 +64,19 @@ fn require_cross_tools() {
     }
 }
 
-/// Runs `make <target> INPUT=input.bin` with `input` embedded; Err(stderr) when the build fails.
-fn make_embedded(dir: &Path, target: &str, input: &[u8]) -> Result<String, String> {
-    require_cross_tools();
-    std::fs::write(dir.join("input.bin"), input).unwrap();
-    let out = Command::new("make").args(["-s", target, "INPUT=input.bin"]).current_dir(dir).output().expect("make");
-    if out.status.success() {
-        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
-    } else {
-        Err(format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr)))
-    }
-}
-
 /// Builds the bare-metal RV32 image (the GAP8 sources against the PMSIS shim) with `input`
 /// embedded and runs it under QEMU; it also checks its layers' CRC-32s against the host build's.
 fn build_and_run_qemu(dir: &Path, input: &[u8]) -> serde_json::Value {
-    let text =
-        make_embedded(dir, "qemu", input).unwrap_or_else(|e| panic!("qemu build/run failed in {}: {e}", dir.display()));
+    require_cross_tools();
+    std::fs::write(dir.join("input.bin"), input).unwrap();
+    let out = Command::new("make").args(["-s", "qemu", "INPUT=input.bin"]).current_dir(dir).output().expect("make");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "qemu build/run failed in {}: {text}{}",
+        dir.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(text.contains("crc32 check: all"), "the RV32 build's CRC-32 self-check did not pass: {text}");
     let start = text.find('{').unwrap_or_else(|| panic!("no JSON from QEMU: {text}"));
     let end = text.rfind('}').unwrap_or_else(|| panic!("no JSON from QEMU: {text}")) + 1;
