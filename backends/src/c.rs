@@ -1,6 +1,7 @@
 //! The C backend: a self-contained folder that runs a DeployPlan — `network.h` (the API),
 //! `network.c` (memories, constants, one function per layer issuing the plan's transfers and
-//! kernel calls in order), the runtime-gap8 C sources it needs, a host `main`, a Makefile.
+//! kernel calls in order), the flash file of the L3 constants, the runtime-gap8 C sources, an
+//! example `main.c`, network.mk for gap_sdk and a Makefile building it all against a PMSIS shim.
 
 use std::fmt::Write;
 

@@ -1,9 +1,9 @@
 //! Code emitters of frontnet-compile.
 //!
 //! Each backend is a plain module that walks a [`DeployPlan`](frontnet_ir::plan::DeployPlan)
-//! and writes sources; adding a backend never touches another. `c` emits portable C that runs
-//! the plan (its transfers and kernel calls, in order) on the runtime-gap8 C kernels; today it
-//! builds and runs on the host, the GAP8 (PMSIS) platform layer comes next.
+//! and writes sources; adding a backend never touches another. `c` emits C that runs the plan
+//! (its transfers and kernel calls, in order) on the runtime-gap8 C kernels over PMSIS: with the
+//! GAP SDK on the chip, and against its own PMSIS shim on the host and under QEMU.
 
 pub mod c;
 
