@@ -12,18 +12,6 @@ use crate::error::{CompileError, Result};
 use crate::target::Target;
 use crate::tiler::{PlanOptions, Policy, build_plan};
 
-/// Where the plan's L2 code reservation came from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ReserveSource {
-    /// The target file's figure (or DORY's configuration under `--policy dory`).
-    Target,
-    /// `--code-reserve`.
-    Given,
-    /// The emitted objects' measured size plus the target's `app_runtime_bytes`.
-    Measured,
-}
-
 /// The emitted deployment: the plan written out, the options that made it.
 pub struct Emitted {
     pub plan: DeployPlan,

@@ -424,7 +424,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             let mut r = report::build_with(&graph, &target, &opts, &op)?;
             if let (Some(e), Some(d)) = (emitted, r.totals.deploy.as_mut()) {
                 if e.measured_reserve {
-                    d.code_reserve_from = frontnet_compiler::emit_c::ReserveSource::Measured;
+                    d.code_reserve_from = report::ReserveSource::Measured;
                 }
                 if let Some(needed) = e.needed_reserve.filter(|&n| u64::from(n) > d.code_reserve_bytes) {
                     eprintln!(

@@ -76,6 +76,18 @@ pub struct Level {
     pub used: u64,
 }
 
+/// Where the plan's L2 code reservation came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReserveSource {
+    /// The target file's figure (or DORY's configuration under `--policy dory`).
+    Target,
+    /// `--code-reserve`.
+    Given,
+    /// The emitted objects' measured size plus the target's `app_runtime_bytes`.
+    Measured,
+}
+
 #[derive(Clone, Debug, Serialize)]
 pub struct DeployTotals {
     pub policy: String,
@@ -89,7 +101,7 @@ pub struct DeployTotals {
     pub l3: Level,
     pub code_reserve_bytes: u64,
     /// Where the reservation came from: the target file, `--code-reserve`, or the measured code.
-    pub code_reserve_from: crate::emit_c::ReserveSource,
+    pub code_reserve_from: ReserveSource,
     /// The emitted C's sections on RV32, when `-o` emitted it and the cross compiler measured it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub code_bytes: Option<crate::code_size::CodeBytes>,
@@ -336,11 +348,7 @@ fn add_deployment(
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
         l3: Level { given: b.l3 as u64, used: plan.used[2] as u64 },
         code_reserve_bytes: code,
-        code_reserve_from: if opts_reserve_given {
-            crate::emit_c::ReserveSource::Given
-        } else {
-            crate::emit_c::ReserveSource::Target
-        },
+        code_reserve_from: if opts_reserve_given { ReserveSource::Given } else { ReserveSource::Target },
         code_bytes: None,
         cycles: est.cycles.round() as u64,
         latency_ms: est.latency_ms,
@@ -495,9 +503,9 @@ fn render_deployment(r: &Report, out: &mut String) {
             thousands(d.l2.used),
             thousands(d.code_reserve_bytes),
             match d.code_reserve_from {
-                crate::emit_c::ReserveSource::Target => "the target's figure",
-                crate::emit_c::ReserveSource::Given => "given",
-                crate::emit_c::ReserveSource::Measured => "measured",
+                ReserveSource::Target => "the target's figure",
+                ReserveSource::Given => "given",
+                ReserveSource::Measured => "measured",
             },
             thousands(d.peak_l2_bytes)
         );
