@@ -206,34 +206,6 @@ static void conv_rows(void *arg) {
     }
 }
 
-/* The fused max-pool over the conv tile in the scratch buffer (no padding), split by output row.
- * It reads conv rows other cores wrote, so it runs as a second fork after the first has joined. */
-static void pool_rows(void *arg) {
-    const fn_conv_args *a = arg;
-    uint8_t *l1 = fn_memory(FN_L1);
-    const uint8_t *src = l1 + a->scratch;
-    uint8_t *out = l1 + a->out;
-    uint32_t wo = conv_out_w(a), lo, hi;
-    share(a->out_h, &lo, &hi);
-    for (uint32_t oy = lo; oy < hi; oy++)
-        for (uint32_t ox = 0; ox < a->out_w; ox++)
-            for (uint32_t ch = 0; ch < a->out_c; ch++) {
-                uint8_t m = 0;
-                for (uint32_t ky = 0; ky < a->pool_k_h; ky++)
-                    for (uint32_t kx = 0; kx < a->pool_k_w; kx++) {
-                        uint32_t r = oy * a->pool_s_h + ky, c = ox * a->pool_s_w + kx;
-                        uint8_t v = src[(r * wo + c) * a->out_c + ch];
-                        if (v > m) m = v;
-                    }
-                out[(oy * a->out_w + ox) * a->out_c + ch] = m;
-            }
-}
-
-void fn_conv(const fn_conv_args *a) {
-    fork_team(im2col_fits(a) ? conv_im2col_rows : conv_rows, a);
-    if (a->pool) fork_team(pool_rows, a);
-}
-
 static void pool_body(void *arg) {
     const fn_pool_args *a = arg;
     uint8_t *l1 = fn_memory(FN_L1);
@@ -244,15 +216,15 @@ static void pool_body(void *arg) {
     for (uint32_t oy = lo; oy < hi; oy++)
         for (uint32_t ox = 0; ox < a->out_w; ox++)
             for (uint32_t ch = 0; ch < a->in_c; ch++) {
-                int64_t best = 0, sum = 0;
-                uint32_t taps = 0;
+                /* 32-bit window arithmetic: a tile's coordinates and a window's byte sum fit. */
+                uint32_t best = 0, sum = 0, taps = 0;
                 for (uint32_t ky = 0; ky < a->k_h; ky++) {
-                    int64_t r = (int64_t)(oy * a->s_h + ky) - a->pad_t;
-                    if (r < 0 || r >= (int64_t)a->in_h) continue;
+                    int32_t r = (int32_t)(oy * a->s_h + ky) - (int32_t)a->pad_t;
+                    if (r < 0 || r >= (int32_t)a->in_h) continue;
                     for (uint32_t kx = 0; kx < a->k_w; kx++) {
-                        int64_t c = (int64_t)(ox * a->s_w + kx) - a->pad_l;
-                        if (c < 0 || c >= (int64_t)a->in_w) continue;
-                        int64_t v = x[((uint32_t)r * a->in_w + (uint32_t)c) * a->in_c + ch];
+                        int32_t c = (int32_t)(ox * a->s_w + kx) - (int32_t)a->pad_l;
+                        if (c < 0 || c >= (int32_t)a->in_w) continue;
+                        uint32_t v = x[((uint32_t)r * a->in_w + (uint32_t)c) * a->in_c + ch];
                         if (v > best) best = v;
                         sum += v;
                         taps++;
@@ -262,7 +234,7 @@ static void pool_body(void *arg) {
                 if (a->average) {
                     int64_t n = a->count_include_pad ? (int64_t)(a->k_h * a->k_w) : (int64_t)taps;
                     if (n < 1) n = 1;
-                    int64_t q = sum * a->mul;
+                    int64_t q = (int64_t)sum * a->mul;
                     int64_t d = q >= 0 ? q / n : -((-q + n - 1) / n); /* floor */
                     y = requantize(d + a->add, &a->rq);
                 }
@@ -272,6 +244,18 @@ static void pool_body(void *arg) {
 
 void fn_pool(const fn_pool_args *a) {
     fork_team(pool_body, a);
+}
+
+/* A fused max-pool is the pooling kernel over the conv tile in the scratch buffer (no padding).
+ * It reads conv rows other cores wrote, so it runs as a second fork after the first has joined. */
+void fn_conv(const fn_conv_args *a) {
+    fork_team(im2col_fits(a) ? conv_im2col_rows : conv_rows, a);
+    if (!a->pool) return;
+    fn_pool_args p = {.in = a->scratch, .out = a->out, .in_h = conv_out_h(a), .in_w = conv_out_w(a),
+                      .in_c = a->out_c, .out_h = a->out_h, .out_w = a->out_w, .k_h = a->pool_k_h,
+                      .k_w = a->pool_k_w, .s_h = a->pool_s_h, .s_w = a->pool_s_w, .mul = 1,
+                      .rq = {.shift = 0, .lo = 0, .hi = 255}};
+    fork_team(pool_body, &p);
 }
 
 static void add_body(void *arg) {
