@@ -5,7 +5,7 @@
 
 use std::fmt::Write;
 
-use frontnet_ir::plan::{DeployPlan, KernelCall, LayerKind, LayerPlan, Level, Step};
+use frontnet_ir::plan::{DeployPlan, KernelCall, LayerKind, LayerPlan, Level, Step, WorkSplit};
 use frontnet_ir::{Graph, Op, TensorData};
 
 use crate::{BackendError, Result};
@@ -358,6 +358,8 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
                 ("out_c", u(o.c)),
                 ("param_bytes", u(lp.param_bytes)),
                 ("rq", requant_c(requant)),
+                ("narrow", flag(lp.narrow_requant)),
+                ("split_channels", flag(k.split == WorkSplit::Channels)),
                 ("pool", flag(pool.is_some())),
                 ("pool_k_h", dim(pk[0])),
                 ("pool_k_w", dim(pk[1])),

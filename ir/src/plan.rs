@@ -115,6 +115,36 @@ pub struct KernelCall {
     pub im2col_addr: Option<u32>,
     #[serde(default)]
     pub im2col_bytes: u32,
+    /// How a convolution's work is shared by the cores.
+    #[serde(default)]
+    pub split: WorkSplit,
+}
+
+/// How a conv kernel call's outputs are shared by the cores.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WorkSplit {
+    /// Each core a contiguous run of output pixel pairs (row-major over the tile, all
+    /// channels): the inner kernel's two pixels, so no core repeats another's im2col.
+    #[default]
+    Pixels,
+    /// Each core a contiguous run of output-channel blocks of every pixel: for tiles with
+    /// fewer pixel pairs than cores; every core then builds every pixel's im2col column.
+    Channels,
+}
+
+impl WorkSplit {
+    /// The split for `pixels` output pixels of `channels` channels, `block` channels at a time
+    /// on `cores`: channel blocks only when they at least halve the busiest core's share of
+    /// inner-kernel passes (the repeated im2col and per-pixel work eat the rest; measured on
+    /// GVSoC, see docs/cost-model.md).
+    pub fn for_conv(pixels: u32, channels: u32, cores: u32, block: u32) -> WorkSplit {
+        let cores = cores.max(1) as u64;
+        let pairs = (pixels as u64).div_ceil(2);
+        let blocks = (channels as u64).div_ceil(block.max(1) as u64);
+        let by_pixels = pairs.div_ceil(cores) * blocks;
+        let by_channels = pairs * blocks.div_ceil(cores);
+        if 2 * by_channels <= by_pixels { WorkSplit::Channels } else { WorkSplit::Pixels }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -203,6 +233,10 @@ pub struct LayerPlan {
     pub weight_bytes: u32,
     /// Byte width of κ / λ / bias values.
     pub param_bytes: u32,
+    /// A conv whose `κ·acc + λ` fits 32 bits for every input its activations' type allows (the
+    /// tiler's range analysis of its weights): the kernels may requantize in 32-bit arithmetic.
+    #[serde(default)]
+    pub narrow_requant: bool,
     pub l2: LayerL2,
     /// L1 bytes the layer's buffers occupy at most.
     pub l1_bytes: u32,

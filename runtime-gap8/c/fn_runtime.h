@@ -53,7 +53,7 @@ typedef struct {
 /* One tile of a convolution (optionally followed by a fused max-pool). */
 typedef struct {
     uint32_t in, out, weights, kappa, lambda, scratch; /* L1 offsets */
-    uint32_t im2col, im2col_bytes;                     /* each core's two im2col columns */
+    uint32_t im2col, im2col_bytes;                     /* two word-padded columns per core (+ padded weights) */
     uint32_t in_h, in_w, in_c;                         /* stored input tile */
     uint32_t pad_t, pad_l, pad_b, pad_r;
     uint32_t k_h, k_w, s_h, s_w, d_h, d_w;
@@ -61,6 +61,8 @@ typedef struct {
     uint32_t out_c0, out_c;                            /* output channels of the tile */
     uint32_t param_bytes;
     fn_requant rq;
+    uint32_t narrow;                                   /* 1: kappa * acc + lambda fits 32 bits (plan) */
+    uint32_t split_channels;                           /* 1: cores share 4-channel blocks, not pixel pairs */
     uint32_t pool, pool_k_h, pool_k_w, pool_s_h, pool_s_w, out_h, out_w;
 } fn_conv_args;
 

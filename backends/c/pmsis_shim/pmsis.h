@@ -239,7 +239,7 @@ static inline void pi_fs_close(pi_fs_file_t *file) {
     file->open = 0, file->file = NULL, file->image = NULL;
 }
 
-/* The GAP8 toolchain's XpulpV2 builtin the kernels use under FN_XPULPV2, emulated with the
+/* The GAP8 toolchain's XpulpV2 builtins the kernels use under FN_XPULPV2, emulated with the
  * GCC/Clang vector extension so that path builds and runs off-chip too: acc + sum a[i] * b[i],
  * a unsigned, b signed. */
 #ifdef FN_XPULPV2
@@ -249,6 +249,12 @@ static inline int pi_shim_sdotusp4(pi_shim_v4u a, pi_shim_v4s b, int acc) {
     return acc + a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
 }
 #define __builtin_pulp_sdotusp4(a, b, acc) pi_shim_sdotusp4((a), (b), (acc))
+/* The lane-wise unsigned maximum of two byte vectors (pv.maxu.b). */
+static inline pi_shim_v4u pi_shim_maxu4(pi_shim_v4u a, pi_shim_v4u b) {
+    return (pi_shim_v4u){a[0] > b[0] ? a[0] : b[0], a[1] > b[1] ? a[1] : b[1], a[2] > b[2] ? a[2] : b[2],
+                         a[3] > b[3] ? a[3] : b[3]};
+}
+#define __builtin_pulp_maxu4(a, b) pi_shim_maxu4((a), (b))
 #endif
 
 /* The cluster team: its cores run one after the other, or with PI_SHIM_THREADS (host only,

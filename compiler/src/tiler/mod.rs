@@ -5,6 +5,7 @@
 pub mod arena;
 pub mod geometry;
 pub mod layers;
+pub mod narrow;
 pub mod schedule;
 
 use frontnet_ir::plan::{
@@ -17,7 +18,7 @@ use crate::cost::{CostParams, kernel_cycles, kernel_shape, simulate};
 use crate::error::{CompileError, Result};
 use crate::target::Target;
 use layers::{LayerOp, LayerSpec, layers_of};
-use schedule::{Ids, L1Layout, L2Side, has_weights, l1_layout, layer_steps};
+use schedule::{CoreUse, Ids, L1Layout, L2Side, has_weights, l1_layout, layer_steps};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Policy {
@@ -125,6 +126,7 @@ fn choose_tile(
     let slots = if double { 2 } else { 1 };
     let all_cores = target.int("cores")?;
     let per_tap = target.int("im2col_bytes_per_core_per_tap")?;
+    let cout_block = target.int("kernel_cout_block")?;
     let mut best: Option<(f64, u32, TileShape, u32, L1Layout)> = None;
     let mut smallest: Option<L1Layout> = None;
     // Convolutions may run on fewer cores to need fewer im2col buffers (DORY's policy: all).
@@ -132,11 +134,11 @@ fn choose_tile(
         (LayerOp::Conv { .. }, true) => std::iter::successors(Some(all_cores), |c| (*c > 1).then_some(c / 2)).collect(),
         _ => vec![all_cores],
     };
-    for (t, cores) in candidates(spec, target.int("kernel_cout_block")?)
+    for (t, cores) in candidates(spec, cout_block)
         .into_iter()
         .flat_map(|t| core_options.iter().map(move |&c| (t, c)))
     {
-        let layout = l1_layout(spec, t, slots, param_bytes, cores, per_tap);
+        let layout = l1_layout(spec, t, slots, param_bytes, CoreUse { cores, im2col_per_tap: per_tap, cout_block });
         if smallest.as_ref().is_none_or(|s| layout.total < s.total) {
             smallest = Some(layout.clone());
         }
@@ -196,6 +198,7 @@ fn kernel_shape_of(spec: &LayerSpec, graph: &Graph, t: TileShape, cores: u32) ->
         weights_home: None,
         weight_bytes: 0,
         param_bytes: 0,
+        narrow_requant: false,
         l2: LayerL2 {
             input_tensors: vec![],
             output_tensor: String::new(),
@@ -251,6 +254,10 @@ fn staging_bytes(spec: &LayerSpec, layout: &L1Layout, spilled: &std::collections
 
 /// Builds the deployment plan of an integer graph.
 pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<DeployPlan> {
+    // The plan runs the graph with its requantization shifts reduced (exact; see the pass).
+    let mut reduced = graph.clone();
+    crate::passes::requant_shift::run(&mut reduced)?;
+    let graph = &reduced;
     let float_input = graph.inputs.iter().any(|i| graph.tensors.get(i).is_none_or(|t| t.dtype.is_float()));
     if float_input
         || graph.nodes.iter().any(|n| matches!(n.op, Op::Conv(_) | Op::Linear | Op::BatchNormalization { .. }))
@@ -526,6 +533,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             weights_home: blocks[i].as_ref().map(|_| home),
             weight_bytes: blocks[i].as_ref().map_or(0, |b| b.1),
             param_bytes: pb,
+            narrow_requant: narrow::requant_fits_i32(graph, spec)?,
             l2: LayerL2 {
                 input_tensors: spec.inputs.clone(),
                 output_tensor: spec.output.clone(),

@@ -2,7 +2,7 @@
 //! tile, double-buffered (transfers for tile t+1 run during tile t's kernel, output t is
 //! written back while t+1 computes) or single-buffered and blocking (DORY's GAP8 target).
 
-use frontnet_ir::plan::{Addr, Copy3d, Engine, KernelCall, Level, Region, Step, TileShape, Transfer};
+use frontnet_ir::plan::{Addr, Copy3d, Engine, KernelCall, Level, Region, Step, TileShape, Transfer, WorkSplit};
 
 use super::geometry::{Tile, channelwise, fused_conv_extent, max_input_extent, tiles};
 use super::layers::{LayerOp, LayerSpec};
@@ -44,6 +44,9 @@ pub struct L1Layout {
     pub param_slot_bytes: u32,
     pub scratch_bytes: u32,
     pub im2col_bytes: u32,
+    /// Cores the layer's kernels run on, and the inner kernel's output channels at once.
+    pub cores: u32,
+    pub cout_block: u32,
     pub total: u32,
 }
 
@@ -64,20 +67,24 @@ pub fn has_weights(spec: &LayerSpec) -> bool {
     matches!(spec.op, LayerOp::Conv { .. } | LayerOp::Linear)
 }
 
-/// The L1 layout for tile size `t`, `slots` activation buffers each, `cores` im2col buffers.
-pub fn l1_layout(
-    spec: &LayerSpec,
-    t: TileShape,
-    slots: u32,
-    param_bytes: u32,
-    cores: u32,
-    im2col_per_tap: u32,
-) -> L1Layout {
+/// The cores a layer runs on and the im2col kernel's shape (target figures).
+#[derive(Clone, Copy, Debug)]
+pub struct CoreUse {
+    pub cores: u32,
+    /// im2col bytes per core per tap (two columns: 2).
+    pub im2col_per_tap: u32,
+    /// Output channels the inner kernel computes at once.
+    pub cout_block: u32,
+}
+
+/// The L1 layout for tile size `t`, `slots` activation buffers each, one im2col buffer per core.
+pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cu: CoreUse) -> L1Layout {
+    let CoreUse { cores, im2col_per_tap, cout_block } = cu;
     let blocks = spec.out_shape[2].div_ceil(t.c);
     let weight_slots = if has_weights(spec) { if blocks > 1 { slots } else { 1 } } else { 0 };
     let [rows, cols] = max_input_extent(spec, t);
     let in_c = if channelwise(spec) { t.c } else { spec.in_shape[2] };
-    let mut l = L1Layout { slots, weight_slots, ..Default::default() };
+    let mut l = L1Layout { slots, weight_slots, cores, cout_block, ..Default::default() };
     l.in_bytes = match spec.op {
         LayerOp::Linear => spec.in_shape.iter().product(),
         _ => rows * cols * in_c,
@@ -108,13 +115,31 @@ pub fn l1_layout(
         l.scratch_bytes = r * c * t.c;
         l.scratch = Some(take(l.scratch_bytes));
     }
-    if let LayerOp::Conv { conv, .. } = &spec.op {
-        let taps = (conv.kernel[0] * conv.kernel[1]) as u32 * (spec.in_shape[2] / conv.group as u32);
-        l.im2col_bytes = cores * im2col_per_tap * taps;
+    if let LayerOp::Conv { conv, .. } = &spec.op
+        && conv.group == 1
+    {
+        // Each core's columns are padded to whole words; rows that are not whole words are
+        // read from a word-padded copy of the tile's weights after them.
+        let taps = (conv.kernel[0] * conv.kernel[1]) as u32 * spec.in_shape[2];
+        let padded = align4(taps);
+        let weight_copy = if padded == taps { 0 } else { t.c * padded };
+        l.im2col_bytes = cores * im2col_per_tap * padded + weight_copy;
         l.im2col = Some(take(l.im2col_bytes));
     }
     l.total = at;
     l
+}
+
+/// How the cores share a conv tile: the im2col kernel's channel blocks or the conv's own
+/// pixels (before a fused pool).
+fn work_split(spec: &LayerSpec, out: &Region, layout: &L1Layout) -> WorkSplit {
+    match &spec.op {
+        LayerOp::Conv { conv, .. } if conv.group == 1 => {
+            let [rows, cols] = fused_conv_extent(spec, TileShape { h: out.h, w: out.w, c: out.c }).unwrap_or([out.h, out.w]);
+            WorkSplit::for_conv(rows * cols, out.c, layout.cores, layout.cout_block)
+        }
+        _ => WorkSplit::Pixels,
+    }
 }
 
 /// The copy of `region` between a dense HWC tensor of `shape` (elements of `elem` bytes) and a
@@ -340,6 +365,7 @@ pub fn layer_steps(
             scratch_addr: layout.scratch,
             im2col_addr: layout.im2col,
             im2col_bytes: layout.im2col_bytes,
+            split: work_split(spec, &tile.out, layout),
         }));
         let (off, copy) = region_copy(spec.out_shape, &tile.out, spec.out_elem);
         let id = ids.fresh();

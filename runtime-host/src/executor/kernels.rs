@@ -90,6 +90,7 @@ fn input_tile<'a>(l1: &'a [u8], call: &KernelCall) -> KResult<PaddedTile<'a>> {
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn conv_tile(
     l1: &[u8],
     call: &KernelCall,
@@ -98,6 +99,7 @@ fn conv_tile(
     cin_g: u32,
     cout: u32,
     param_bytes: u32,
+    narrow: bool,
 ) -> KResult<(Vec<i64>, [u32; 2])> {
     let x = input_tile(l1, call)?;
     let [kh, kw] = [a.kernel[0] as u32, a.kernel[1] as u32];
@@ -130,7 +132,15 @@ fn conv_tile(
                         }
                     }
                 }
-                out.push(req.apply(kappa[co as usize] as i128 * acc + lambda[co as usize] as i128));
+                let v = kappa[co as usize] as i128 * acc + lambda[co as usize] as i128;
+                // The kernels requantize such a layer in 32 bits: the plan's claim is checked here.
+                if narrow && i32::try_from(v).is_err() {
+                    return Err(format!(
+                        "the plan requantizes in 32 bits, but kappa*acc+lambda = {v} at output ({oy}, {ox}, {})",
+                        call.out.c0 + co
+                    ));
+                }
+                out.push(req.apply(v));
             }
         }
     }
@@ -167,6 +177,7 @@ pub fn run_kernel(
     in_shape: [u32; 3],
     out_shape_c: u32,
     param_bytes: u32,
+    narrow: bool,
     out_elem: u32,
     l1: &mut [u8],
     call: &KernelCall,
@@ -178,7 +189,7 @@ pub fn run_kernel(
                 return Err(format!("'{conv}' is not a QConv"));
             };
             let cin_g = in_shape[2] / a.group as u32;
-            let (conv_out, [ho, wo]) = conv_tile(l1, call, a, requant, cin_g, out_shape_c, param_bytes)?;
+            let (conv_out, [ho, wo]) = conv_tile(l1, call, a, requant, cin_g, out_shape_c, param_bytes, narrow)?;
             match pool {
                 None => conv_out,
                 Some(p) => {
