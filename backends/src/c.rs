@@ -5,7 +5,7 @@
 
 use std::fmt::Write;
 
-use frontnet_ir::plan::{DeployPlan, KernelCall, LayerKind, LayerPlan, Level, Step, WorkSplit};
+use frontnet_ir::plan::{DeployPlan, KernelCall, LayerKind, LayerPlan, Level, RequantMode, Step, WorkSplit};
 use frontnet_ir::{Graph, Op, TensorData};
 
 use crate::{BackendError, Result};
@@ -298,6 +298,16 @@ fn u(x: u32) -> String {
     format!("{x}u")
 }
 
+/// fn_runtime.h's FN_RQ_* constant of a requantization mode.
+fn requant_mode_c(m: RequantMode) -> &'static str {
+    match m {
+        RequantMode::Narrow => "FN_RQ_NARROW",
+        RequantMode::Window => "FN_RQ_WINDOW",
+        RequantMode::Split => "FN_RQ_SPLIT",
+        RequantMode::Wide => "FN_RQ_WIDE",
+    }
+}
+
 fn requant_c(r: &frontnet_ir::Requant) -> String {
     format!("{{.shift = {}u, .lo = {}LL, .hi = {}LL}}", r.shift, r.min, r.max)
 }
@@ -358,7 +368,7 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
                 ("out_c", u(o.c)),
                 ("param_bytes", u(lp.param_bytes)),
                 ("rq", requant_c(requant)),
-                ("narrow", flag(lp.narrow_requant)),
+                ("requant_mode", requant_mode_c(lp.requant).into()),
                 ("split_channels", flag(k.split == WorkSplit::Channels)),
                 ("pool", flag(pool.is_some())),
                 ("pool_k_h", dim(pk[0])),

@@ -86,7 +86,7 @@ impl Target {
 }
 
 /// Parameters the tiler and the cost estimate read.
-const REQUIRED: [&str; 23] = [
+const REQUIRED: [&str; 25] = [
     "l1_base_bytes",
     "master_stack_bytes",
     "slave_stack_bytes",
@@ -107,6 +107,8 @@ const REQUIRED: [&str; 23] = [
     "fc_mhz",
     "cluster_mhz",
     "kernel_cout_block",
+    "requant_window_bytes_per_channel",
+    "requant_window_max_taps",
     "im2col_bytes_per_core_per_tap",
     "tile_overhead_cycles",
     "linear_mac_per_cycle_per_core",

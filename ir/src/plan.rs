@@ -120,6 +120,21 @@ pub struct KernelCall {
     pub split: WorkSplit,
 }
 
+/// How a conv's `clamp((κ·acc + λ) >> d, lo, hi)` is computed; every mode gives the same values.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RequantMode {
+    /// In 32-bit arithmetic: `κ·acc + λ` proved to fit an `i32` for every possible input.
+    Narrow,
+    /// The accumulator clamped to each channel's window (thresholds found per tile), then
+    /// 32-bit wrap-around arithmetic and a logical shift.
+    Window,
+    /// The 64-bit value in 32-bit halves (shifts of 1 to 31).
+    Split,
+    /// In 64-bit arithmetic.
+    #[default]
+    Wide,
+}
+
 /// How a conv kernel call's outputs are shared by the cores.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum WorkSplit {
@@ -233,10 +248,10 @@ pub struct LayerPlan {
     pub weight_bytes: u32,
     /// Byte width of κ / λ / bias values.
     pub param_bytes: u32,
-    /// A conv whose `κ·acc + λ` fits 32 bits for every input its activations' type allows (the
-    /// tiler's range analysis of its weights): the kernels may requantize in 32-bit arithmetic.
+    /// How a conv's requantization runs on the target (the compiler's choice; see
+    /// `compiler/src/tiler/requant_mode.rs`).
     #[serde(default)]
-    pub narrow_requant: bool,
+    pub requant: RequantMode,
     pub l2: LayerL2,
     /// L1 bytes the layer's buffers occupy at most.
     pub l1_bytes: u32,

@@ -63,9 +63,13 @@ FN_INLINE fn_rq32 rq32_of(const fn_requant *r) {
     return q;
 }
 
-/* clamp(v >> shift, lo, hi) in 32 bits: one unsigned compare when v lands inside. */
+/* clamp(v >> shift, lo, hi) in 32 bits: one unsigned compare when v lands inside; on XpulpV2
+ * one p.clipur when lo is 0 (a ReLU's clip). */
 FN_INLINE int32_t requantize32(int32_t v, fn_rq32 r) {
     int32_t s = v >> r.shift;
+#ifdef FN_XPULPV2
+    if (r.lo == 0) return __builtin_pulp_clipu_r(s, (int32_t)r.range);
+#endif
     uint32_t d = (uint32_t)s - (uint32_t)r.lo;
     if (d > r.range) s = s < r.lo ? r.lo : (int32_t)((uint32_t)r.lo + r.range);
     return s;
@@ -133,7 +137,9 @@ FN_INLINE uint32_t conv_taps(const fn_conv_args *a) {
     return a->k_h * a->k_w * a->in_c;
 }
 
-/* n bytes from s to d: as words when both ends and the length allow, else bytes. */
+/* n bytes from s to d: as words when both ends and the length allow, else bytes. On the chip
+ * a core loads and stores misaligned words in two accesses, so short runs (the rows of a
+ * one-channel window) go a word at a time too: the asm keeps the compiler from splitting them. */
 FN_INLINE void copy_run(uint8_t *restrict d, const uint8_t *restrict s, uint32_t n) {
     if ((((uintptr_t)d | (uintptr_t)s | n) & 3u) == 0) {
         fn_word *dw = (fn_word *)(void *)d;
@@ -141,7 +147,15 @@ FN_INLINE void copy_run(uint8_t *restrict d, const uint8_t *restrict s, uint32_t
         for (uint32_t i = 0; i < n / 4; i++) dw[i] = sw[i];
         return;
     }
-    for (uint32_t i = 0; i < n; i++) d[i] = s[i];
+    uint32_t i = 0;
+#if defined(FN_XPULPV2) && defined(__riscv)
+    for (; i + 4 <= n; i += 4) {
+        uint32_t v;
+        __asm__ volatile("lw %0, 0(%1)" : "=r"(v) : "r"(s + i) : "memory");
+        __asm__ volatile("sw %0, 0(%1)" : : "r"(v), "r"(d + i) : "memory");
+    }
+#endif
+    for (; i < n; i++) d[i] = s[i];
 }
 
 FN_INLINE void zero_run(uint8_t *d, uint32_t n) {
@@ -154,7 +168,16 @@ static void im2col(const fn_conv_args *a, const uint8_t *x, uint32_t oy, uint32_
     uint32_t row = a->k_w * a->in_c;
     int32_t c0 = (int32_t)(ox * a->s_w) - (int32_t)a->pad_l, c1 = c0 + (int32_t)((a->k_w - 1) * a->d_w);
     int inside_w = a->d_w == 1 && c0 >= 0 && c1 < (int32_t)a->in_w;
+    int32_t r0 = (int32_t)(oy * a->s_h) - (int32_t)a->pad_t;
     uint8_t *start = col;
+    /* A window wholly inside the tile (most of them): k_h runs, no per-row tests. */
+    if (inside_w && r0 >= 0 && r0 + (int32_t)((a->k_h - 1) * a->d_h) < (int32_t)a->in_h) {
+        uint32_t stride = a->d_h * a->in_w * a->in_c;
+        const uint8_t *src = x + ((uint32_t)r0 * a->in_w + (uint32_t)c0) * a->in_c;
+        for (uint32_t ky = 0; ky < a->k_h; ky++, src += stride, col += row) copy_run(col, src, row);
+        zero_run(col, n4 - (uint32_t)(col - start));
+        return;
+    }
     for (uint32_t ky = 0; ky < a->k_h; ky++) {
         int32_t r = (int32_t)(oy * a->s_h + ky * a->d_h) - (int32_t)a->pad_t;
         int inside_h = r >= 0 && r < (int32_t)a->in_h;
@@ -175,6 +198,51 @@ static void im2col(const fn_conv_args *a, const uint8_t *x, uint32_t oy, uint32_
     zero_run(col, n4 - (uint32_t)(col - start));
 }
 
+/* Which output pixels' windows lie wholly inside the tile: oy in [oy_lo, oy_hi], ox in
+ * [ox_lo, ox_hi] (empty when lo > hi); with the input's row bytes, a kernel row's bytes and the
+ * input bytes between kernel rows. */
+typedef struct {
+    uint32_t oy_lo, oy_hi, ox_lo, ox_hi, in_row, row, stride;
+} window_geometry;
+
+FN_INLINE uint32_t first_inside(uint32_t pad, uint32_t s) {
+    return (pad + s - 1) / s;
+}
+
+/* The last output index whose window [o * s - pad, o * s - pad + span] ends inside n, or
+ * none (returns 0 with *ok = 0). */
+FN_INLINE uint32_t last_inside(uint32_t n, uint32_t pad, uint32_t span, uint32_t s, int *ok) {
+    *ok = n + pad > span;
+    return *ok ? (n + pad - span - 1) / s : 0;
+}
+
+FN_INLINE window_geometry geometry_of(const fn_conv_args *a) {
+    window_geometry g;
+    int ok_h, ok_w;
+    g.oy_lo = first_inside(a->pad_t, a->s_h);
+    g.oy_hi = last_inside(a->in_h, a->pad_t, (a->k_h - 1) * a->d_h, a->s_h, &ok_h);
+    g.ox_lo = first_inside(a->pad_l, a->s_w);
+    g.ox_hi = last_inside(a->in_w, a->pad_l, (a->k_w - 1) * a->d_w, a->s_w, &ok_w);
+    /* Dilated rows are not one run: those windows take the general path. */
+    if (!ok_h || !ok_w || a->d_w != 1) g.oy_lo = 1, g.oy_hi = 0;
+    g.in_row = a->in_w * a->in_c, g.row = a->k_w * a->in_c, g.stride = a->d_h * g.in_row;
+    return g;
+}
+
+FN_INLINE int inside(const window_geometry *g, uint32_t oy, uint32_t ox) {
+    return oy >= g->oy_lo && oy <= g->oy_hi && ox >= g->ox_lo && ox <= g->ox_hi;
+}
+
+/* A window wholly inside the tile as one column: `rows` runs of `row` bytes, `stride` apart in
+ * the input; the tail past the taps zeroed. Inlined in the conv loop: no call, no tests per
+ * row beyond the run copy. */
+FN_INLINE void column_inside(uint8_t *restrict col, const uint8_t *restrict src, uint32_t rows, uint32_t row,
+                             uint32_t stride, uint32_t n4) {
+    uint8_t *c = col;
+    for (uint32_t ky = 0; ky < rows; ky++, src += stride, c += row) copy_run(c, src, row);
+    zero_run(c, n4 - rows * row);
+}
+
 /* PULP-NN's 4x2 kernel: columns p and q (n4 bytes, a multiple of 4) against the weight rows
  * w, w + stride, w + 2 stride, w + 3 stride. Pointer walks only, so the loop body is the loads
  * and the dot products; on XpulpV2 two words per pass. */
@@ -183,7 +251,39 @@ FN_INLINE void dot_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint
     const int8_t *w0 = w, *w1 = w + stride, *w2 = w1 + stride, *w3 = w2 + stride;
     const uint8_t *end = p + n4;
     int32_t s0 = 0, s1 = 0, s2 = 0, s3 = 0, t0 = 0, t1 = 0, t2 = 0, t3 = 0;
-#ifdef FN_XPULPV2
+#if defined(FN_XPULPV2) && defined(__riscv)
+    /* On the chip: four words a pass with post-increment loads (p.lw), which the GAP8 cores have
+     * and a compiler without the Xpulp extensions would not use: 24 loads and 32 dot products
+     * per 128 MACs, no address arithmetic. */
+    /* The six loaded words in fixed temporaries (t0-t2, t4-t6): the accumulators and
+     * pointers alone use up GCC's 30 asm operands. */
+#define FN_WORD_4X2                                                                                  \
+    "p.lw t0, 4(%[p]!)\n\tp.lw t1, 4(%[q]!)\n\tp.lw t2, 4(%[w0]!)\n\tp.lw t4, 4(%[w1]!)\n\t"          \
+    "p.lw t5, 4(%[w2]!)\n\tp.lw t6, 4(%[w3]!)\n\t"                                                      \
+    "pv.sdotusp.b %[s0], t0, t2\n\tpv.sdotusp.b %[s1], t0, t4\n\t"                                      \
+    "pv.sdotusp.b %[s2], t0, t5\n\tpv.sdotusp.b %[s3], t0, t6\n\t"                                      \
+    "pv.sdotusp.b %[t0], t1, t2\n\tpv.sdotusp.b %[t1], t1, t4\n\t"                                      \
+    "pv.sdotusp.b %[t2], t1, t5\n\tpv.sdotusp.b %[t3], t1, t6\n\t"
+    if (p + 16 <= end) {
+        const uint8_t *end16 = p + ((uint32_t)(end - p) & ~15u);
+        __asm__ volatile("1:\n\t" FN_WORD_4X2 FN_WORD_4X2 FN_WORD_4X2 FN_WORD_4X2 "bltu %[p], %[e], 1b\n\t"
+                         : [p] "+r"(p), [q] "+r"(q), [w0] "+r"(w0), [w1] "+r"(w1), [w2] "+r"(w2), [w3] "+r"(w3),
+                           [s0] "+r"(s0), [s1] "+r"(s1), [s2] "+r"(s2), [s3] "+r"(s3), [t0] "+r"(t0),
+                           [t1] "+r"(t1), [t2] "+r"(t2), [t3] "+r"(t3)
+                         : [e] "r"(end16)
+                         : "t0", "t1", "t2", "t4", "t5", "t6", "memory");
+    }
+    /* The last one to three words, a word a pass. */
+    if (p < end) {
+        __asm__ volatile("1:\n\t" FN_WORD_4X2 "bltu %[p], %[e], 1b\n\t"
+                         : [p] "+r"(p), [q] "+r"(q), [w0] "+r"(w0), [w1] "+r"(w1), [w2] "+r"(w2), [w3] "+r"(w3),
+                           [s0] "+r"(s0), [s1] "+r"(s1), [s2] "+r"(s2), [s3] "+r"(s3), [t0] "+r"(t0),
+                           [t1] "+r"(t1), [t2] "+r"(t2), [t3] "+r"(t3)
+                         : [e] "r"(end)
+                         : "t0", "t1", "t2", "t4", "t5", "t6", "memory");
+    }
+#undef FN_WORD_4X2
+#elif defined(FN_XPULPV2)
     for (; p + 8 <= end; p += 8, q += 8, w0 += 8, w1 += 8, w2 += 8, w3 += 8) {
         DOT4(s0, p, w0), DOT4(s1, p, w1), DOT4(s2, p, w2), DOT4(s3, p, w3);
         DOT4(t0, q, w0), DOT4(t1, q, w1), DOT4(t2, q, w2), DOT4(t3, q, w3);
@@ -207,29 +307,88 @@ FN_INLINE void dot_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint
     acc[0] = s0, acc[1] = s1, acc[2] = s2, acc[3] = s3, acc[4] = t0, acc[5] = t1, acc[6] = t2, acc[7] = t3;
 }
 
-/* The weights the im2col kernel reads: in place when a row is whole words, else a copy with
- * every row padded to whole words, after the cores' columns in the im2col buffer. */
+FN_INLINE uint32_t conv_taps(const fn_conv_args *a);
+static int conv_mode(const fn_conv_args *a);
+
+/* The im2col buffer: each core's two columns, then (when a weight row is not whole words) the
+ * tile's weights with every row padded to whole words, then (FN_RQ_WINDOW) each channel's
+ * requantization window. */
 FN_INLINE uint32_t packed_weights(const fn_conv_args *a, uint32_t n4) {
     return a->im2col + team * 2 * n4;
 }
 
-static void repack_weights(void *arg) {
+FN_INLINE uint32_t window_table(const fn_conv_args *a, uint32_t n, uint32_t n4) {
+    return packed_weights(a, n4) + (n == n4 ? 0 : a->out_c * n4);
+}
+
+/* One output channel's requantization window [lo_acc, hi_acc]: the accumulators at which the
+ * output first reaches its two saturated values. Clamped into it, kappa * acc + lambda -
+ * (lo << shift) lies in [0, 2^32) (the plan checked |kappa| <= 2^shift and the output range),
+ * so its 32-bit wrap-around value is exact and one logical shift gives the output. Found once
+ * per tile by 64-bit division. */
+typedef struct {
+    int32_t lo_acc, hi_acc;
+} fn_window;
+
+FN_INLINE int32_t clamp_acc(int32_t acc, fn_window w) {
+#if defined(FN_XPULPV2) && defined(__riscv)
+    __asm__("p.max %0, %0, %1" : "+r"(acc) : "r"(w.lo_acc));
+    __asm__("p.min %0, %0, %1" : "+r"(acc) : "r"(w.hi_acc));
+    return acc;
+#else
+    acc = acc < w.lo_acc ? w.lo_acc : acc;
+    return acc > w.hi_acc ? w.hi_acc : acc;
+#endif
+}
+
+FN_INLINE uint8_t window_out(int32_t acc, fn_window w, uint32_t k, uint32_t l, fn_rq32 r) {
+    return (uint8_t)((uint32_t)r.lo + ((k * (uint32_t)clamp_acc(acc, w) + l) >> r.shift));
+}
+
+static int64_t floor_div(int64_t n, int64_t d) {
+    int64_t q = n / d;
+    return (n % d != 0 && ((n < 0) != (d < 0))) ? q - 1 : q;
+}
+
+/* The plan keeps every window inside int32; saturating only keeps a bad plan defined. */
+static int32_t saturate32(int64_t v) {
+    return v < INT32_MIN ? INT32_MIN : (v > INT32_MAX ? INT32_MAX : (int32_t)v);
+}
+
+/* For kappa > 0 the output is lo up to the largest acc with kappa * acc + lambda < (lo + 1) *
+ * 2^shift and hi from the smallest with kappa * acc + lambda >= hi * 2^shift; mirrored for
+ * kappa < 0 (the plan has no kappa = 0 in this mode). */
+static fn_window window_of(int64_t k, int64_t l, const fn_requant *r) {
+    int64_t step = (int64_t)1 << r->shift, top = r->hi * step - l, bottom = (r->lo + 1) * step - l;
+    fn_window w;
+    if (k > 0)
+        w.lo_acc = saturate32(-floor_div(-bottom, k) - 1), w.hi_acc = saturate32(-floor_div(-top, k));
+    else
+        w.lo_acc = saturate32(floor_div(top, k)), w.hi_acc = saturate32(floor_div(bottom, k) + 1);
+    return w;
+}
+
+/* What a conv call does before its im2col kernel, split over the cores by output channel: the
+ * weight rows padded to whole words when they are not, the requantization windows (FN_RQ_WINDOW). */
+static void conv_prepare(void *arg) {
     const fn_conv_args a = *(const fn_conv_args *)arg;
     uint8_t *l1 = fn_memory(FN_L1);
     uint32_t n = conv_taps(&a), n4 = round4(n), lo, hi;
     const uint8_t *src = l1 + a.weights;
     uint8_t *dst = l1 + packed_weights(&a, n4);
+    fn_window *table = (fn_window *)(void *)(l1 + window_table(&a, n, n4));
+    const fn_sword *k32 = (const fn_sword *)(const void *)(l1 + a.kappa), *l32 = (const fn_sword *)(const void *)(l1 + a.lambda);
+    int windows = conv_mode(&a) == FN_RQ_WINDOW;
     share(a.out_c, &lo, &hi);
     for (uint32_t co = lo; co < hi; co++) {
-        copy_run(dst + co * n4, src + co * n, n);
-        zero_run(dst + co * n4 + n, n4 - n);
+        if (n != n4) {
+            copy_run(dst + co * n4, src + co * n, n);
+            zero_run(dst + co * n4 + n, n4 - n);
+        }
+        if (windows) table[co] = window_of(k32[co], l32[co], &a.rq);
     }
 }
 
-/* How a conv's batch-norm and requantization run, chosen once per call: in 32 bits when the plan proved
- * kappa * acc + lambda fits; with 32-bit halves of the 64-bit value for word parameters and
- * shifts of 1 to 31; in 64-bit arithmetic otherwise. */
-enum { RQ_NARROW, RQ_SPLIT, RQ_WIDE };
 
 /* A dense convolution (one group) by im2col + 4x2 kernel, split over the cores as the plan says. */
 FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
@@ -244,6 +403,8 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
     const fn_sword *k32 = (const fn_sword *)(const void *)kap, *l32 = (const fn_sword *)(const void *)lam;
     uint32_t pb = a.param_bytes;
     fn_rq32 r32 = rq32_of(&a.rq);
+    const fn_window *table = (const fn_window *)(const void *)(l1 + window_table(&a, n, n4));
+    uint32_t lo_shifted = (uint32_t)r32.lo << (r32.shift & 31u);
     /* This core's pixels [first, last) (row-major) and channels [c_lo, c_hi): a run of pixel
      * pairs, or (split_channels) a run of 4-channel blocks of every pixel. */
     uint32_t pixels = ho * wo, first = 0, last = pixels, c_lo = 0, c_hi = oc;
@@ -256,13 +417,22 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
         first = 2 * lo, last = 2 * hi < pixels ? 2 * hi : pixels;
     }
     uint32_t oy = wo ? first / wo : 0, ox = wo ? first % wo : 0;
+    window_geometry g = geometry_of(&a);
     for (uint32_t i = first; i < last; i += 2) {
         /* The pair's second pixel may start the next row. */
         uint32_t oy2 = oy, ox2 = ox + 1;
         if (ox2 == wo) ox2 = 0, oy2++;
         int two = i + 1 < last;
-        im2col(&a, x, oy, ox, p, n4);
-        if (two) im2col(&a, x, oy2, ox2, q, n4);
+        if (inside(&g, oy, ox))
+            column_inside(p, x + (oy * a.s_h - a.pad_t) * g.in_row + (ox * a.s_w - a.pad_l) * a.in_c, a.k_h, g.row,
+                          g.stride, n4);
+        else
+            im2col(&a, x, oy, ox, p, n4);
+        if (two && inside(&g, oy2, ox2))
+            column_inside(q, x + (oy2 * a.s_h - a.pad_t) * g.in_row + (ox2 * a.s_w - a.pad_l) * a.in_c, a.k_h, g.row,
+                          g.stride, n4);
+        else if (two)
+            im2col(&a, x, oy2, ox2, q, n4);
         oy = oy2, ox = ox2 + 1;
         if (ox == wo) ox = 0, oy++;
         {
@@ -281,13 +451,18 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
                 }
                 for (uint32_t j = 0; j < group; j++) {
                     uint32_t c = co + j;
-                    if (mode == RQ_NARROW) {
+                    if (mode == FN_RQ_NARROW) {
                         int32_t kj = k32[c], lj = l32[c];
                         out[c] = (uint8_t)requantize32((int32_t)((uint32_t)kj * (uint32_t)acc[j] + (uint32_t)lj), r32);
                         if (two)
                             out[oc + c] =
                                 (uint8_t)requantize32((int32_t)((uint32_t)kj * (uint32_t)acc[4 + j] + (uint32_t)lj), r32);
-                    } else if (mode == RQ_SPLIT) {
+                    } else if (mode == FN_RQ_WINDOW) {
+                        fn_window wc = table[c];
+                        uint32_t kj = (uint32_t)k32[c], lj = (uint32_t)l32[c] - lo_shifted;
+                        out[c] = window_out(acc[j], wc, kj, lj, r32);
+                        if (two) out[oc + c] = window_out(acc[4 + j], wc, kj, lj, r32);
+                    } else if (mode == FN_RQ_SPLIT) {
                         int32_t kj = k32[c], lj = l32[c];
                         out[c] = (uint8_t)requantize_split(kj, acc[j], lj, r32);
                         if (two) out[oc + c] = (uint8_t)requantize_split(kj, acc[4 + j], lj, r32);
@@ -304,19 +479,29 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
 
 static void conv_im2col_body(void *arg) {
     const fn_conv_args *a = arg;
-    int mode = a->param_bytes != 4                        ? RQ_WIDE
-               : a->narrow                                ? RQ_NARROW
-               : a->rq.shift >= 1 && a->rq.shift <= 31 ? RQ_SPLIT
-                                                          : RQ_WIDE;
-    conv_im2col(a, mode);
+    conv_im2col(a, conv_mode(a));
+}
+
+/* Bytes of the im2col buffer the call needs: the columns, the padded weights, and `windows`
+ * the window table. */
+static uint32_t im2col_need(const fn_conv_args *a, int windows) {
+    uint32_t n = conv_taps(a), n4 = round4(n);
+    return team * 2 * n4 + (n == n4 ? 0 : a->out_c * n4) + (windows ? a->out_c * (uint32_t)sizeof(fn_window) : 0);
+}
+
+/* The plan's mode, unless its preconditions fail (then a slower exact one). */
+static int conv_mode(const fn_conv_args *a) {
+    uint32_t d = a->rq.shift, m = a->requant_mode;
+    if (a->param_bytes != 4) return FN_RQ_WIDE;
+    if (m == FN_RQ_NARROW) return FN_RQ_NARROW;
+    if (m == FN_RQ_WINDOW && d >= 1 && d <= 31 && a->im2col_bytes >= im2col_need(a, 1)) return FN_RQ_WINDOW;
+    return d >= 1 && d <= 31 ? FN_RQ_SPLIT : FN_RQ_WIDE;
 }
 
 /* Whether the im2col path applies: one group, the plan's buffer holds two word-padded columns
  * per core (and the padded weights when rows are not whole words), and 32-bit sums are exact. */
 static int im2col_fits(const fn_conv_args *a) {
-    uint32_t n = conv_taps(a), n4 = round4(n);
-    uint32_t need = team * 2 * n4 + (n == n4 ? 0 : a->out_c * n4);
-    return !a->depthwise && a->cin_g == a->in_c && a->im2col_bytes >= need && n <= MAX_EXACT_TERMS;
+    return !a->depthwise && a->cin_g == a->in_c && a->im2col_bytes >= im2col_need(a, 0) && conv_taps(a) <= MAX_EXACT_TERMS;
 }
 
 /* Direct loops for what im2col does not cover (depthwise, grouped), split by output rows. */
@@ -435,11 +620,11 @@ void fn_pool(const fn_pool_args *a) {
 
 /* A fused max-pool is the pooling kernel over the conv tile in the scratch buffer (no padding).
  * It reads conv rows other cores wrote, so it runs as a second fork after the first has joined;
- * so does the im2col kernel after the cores have padded the weight rows. */
+ * so does the im2col kernel after the cores have prepared its weights and windows. */
 void fn_conv(const fn_conv_args *a) {
     if (im2col_fits(a)) {
         uint32_t n = conv_taps(a);
-        if (n != round4(n)) fork_team(repack_weights, a);
+        if (n != round4(n) || conv_mode(a) == FN_RQ_WINDOW) fork_team(conv_prepare, a);
         fork_team(conv_im2col_body, a);
     } else {
         fork_team(conv_rows, a);

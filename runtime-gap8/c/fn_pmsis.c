@@ -105,7 +105,9 @@ static void copy_by_core(uint8_t *d, const uint8_t *s, const fn_copy3d *c) {
             memcpy(d + j * c->dst_stride2 + i * c->dst_stride1, s + j * c->src_stride2 + i * c->src_stride1, c->len);
 }
 
-void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint32_t dst, const fn_copy3d *c) {
+void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint32_t dst, const fn_copy3d *shape) {
+    /* The shape lives in L2: read once, not at every command (the issue calls may alias it). */
+    const fn_copy3d copy = *shape, *c = &copy;
     if (c->len == 0 || c->n1 == 0 || c->n2 == 0) return;
     if (src_level == dst_level && src_level != FN_L3) {
         copy_by_core(fn_memory(dst_level) + dst, fn_memory(src_level) + src, c);

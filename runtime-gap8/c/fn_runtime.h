@@ -50,6 +50,11 @@ typedef struct {
     int64_t lo, hi;
 } fn_requant;
 
+/* How a conv requantizes (the plan's RequantMode): in 32 bits (kappa * acc + lambda proved to
+ * fit), through per-channel accumulator windows, with the 64-bit value in 32-bit halves, or in
+ * 64-bit arithmetic. Every mode gives the same values. */
+enum { FN_RQ_NARROW, FN_RQ_WINDOW, FN_RQ_SPLIT, FN_RQ_WIDE };
+
 /* One tile of a convolution (optionally followed by a fused max-pool). */
 typedef struct {
     uint32_t in, out, weights, kappa, lambda, scratch; /* L1 offsets */
@@ -61,7 +66,7 @@ typedef struct {
     uint32_t out_c0, out_c;                            /* output channels of the tile */
     uint32_t param_bytes;
     fn_requant rq;
-    uint32_t narrow;                                   /* 1: kappa * acc + lambda fits 32 bits (plan) */
+    uint32_t requant_mode;                             /* FN_RQ_*: how the plan has it requantize */
     uint32_t split_channels;                           /* 1: cores share 4-channel blocks, not pixel pairs */
     uint32_t pool, pool_k_h, pool_k_w, pool_s_h, pool_s_w, out_h, out_w;
 } fn_conv_args;

@@ -240,8 +240,8 @@ static inline void pi_fs_close(pi_fs_file_t *file) {
 }
 
 /* The GAP8 toolchain's XpulpV2 builtins the kernels use under FN_XPULPV2, emulated with the
- * GCC/Clang vector extension so that path builds and runs off-chip too: acc + sum a[i] * b[i],
- * a unsigned, b signed. */
+ * GCC/Clang vector extension so that path builds and runs off-chip too. sdotusp4: acc + sum
+ * a[i] * b[i], a unsigned, b signed. */
 #ifdef FN_XPULPV2
 typedef unsigned char pi_shim_v4u __attribute__((vector_size(4)));
 typedef signed char pi_shim_v4s __attribute__((vector_size(4)));
@@ -255,6 +255,11 @@ static inline pi_shim_v4u pi_shim_maxu4(pi_shim_v4u a, pi_shim_v4u b) {
                          a[3] > b[3] ? a[3] : b[3]};
 }
 #define __builtin_pulp_maxu4(a, b) pi_shim_maxu4((a), (b))
+/* p.clipur: x clipped to [0, hi] (hi >= 0). */
+static inline int pi_shim_clipu_r(int x, int hi) {
+    return x < 0 ? 0 : (x > hi ? hi : x);
+}
+#define __builtin_pulp_clipu_r(x, hi) pi_shim_clipu_r((x), (hi))
 #endif
 
 /* The cluster team: its cores run one after the other, or with PI_SHIM_THREADS (host only,

@@ -5,7 +5,7 @@
 pub mod arena;
 pub mod geometry;
 pub mod layers;
-pub mod narrow;
+pub mod requant_mode;
 pub mod schedule;
 
 use frontnet_ir::plan::{
@@ -119,6 +119,7 @@ fn choose_tile(
     budgets: &Budgets,
     double: bool,
     param_bytes: u32,
+    windows: bool,
     target: &Target,
     cost: &CostParams,
     graph: &Graph,
@@ -127,6 +128,7 @@ fn choose_tile(
     let all_cores = target.int("cores")?;
     let per_tap = target.int("im2col_bytes_per_core_per_tap")?;
     let cout_block = target.int("kernel_cout_block")?;
+    let window_bytes = if windows { target.int("requant_window_bytes_per_channel")? } else { 0 };
     let mut best: Option<(f64, u32, TileShape, u32, L1Layout)> = None;
     let mut smallest: Option<L1Layout> = None;
     // Convolutions may run on fewer cores to need fewer im2col buffers (DORY's policy: all).
@@ -138,7 +140,7 @@ fn choose_tile(
         .into_iter()
         .flat_map(|t| core_options.iter().map(move |&c| (t, c)))
     {
-        let layout = l1_layout(spec, t, slots, param_bytes, CoreUse { cores, im2col_per_tap: per_tap, cout_block });
+        let layout = l1_layout(spec, t, slots, param_bytes, CoreUse { cores, im2col_per_tap: per_tap, cout_block, window_bytes });
         if smallest.as_ref().is_none_or(|s| layout.total < s.total) {
             smallest = Some(layout.clone());
         }
@@ -198,7 +200,7 @@ fn kernel_shape_of(spec: &LayerSpec, graph: &Graph, t: TileShape, cores: u32) ->
         weights_home: None,
         weight_bytes: 0,
         param_bytes: 0,
-        narrow_requant: false,
+        requant: Default::default(),
         l2: LayerL2 {
             input_tensors: vec![],
             output_tensor: String::new(),
@@ -280,7 +282,14 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         param_bytes.push(pb);
     }
 
-    // Tiles first: their cost does not depend on where the buffers are.
+    // Requantization modes (a window table takes L1), then tiles: their cost does not depend
+    // on where the buffers are.
+    let window_max_taps = target.int("requant_window_max_taps")?;
+    let modes = specs
+        .iter()
+        .zip(&param_bytes)
+        .map(|(s, &pb)| requant_mode::requant_mode(graph, s, pb, window_max_taps))
+        .collect::<Result<Vec<_>>>()?;
     let mut chosen = Vec::new();
     for (i, spec) in specs.iter().enumerate() {
         let has = |t: &Option<String>| t.as_ref().map(|_| 0u32);
@@ -292,7 +301,8 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             lambda: has(&spec.lambda).or(has(&spec.bias)),
             ..Default::default()
         };
-        chosen.push(choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], target, &cost, graph)?);
+        let windows = modes[i] == frontnet_ir::plan::RequantMode::Window;
+        chosen.push(choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], windows, target, &cost, graph)?);
     }
 
     // Activations: the network input and every layer's output, placed by lifetime.
@@ -533,7 +543,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             weights_home: blocks[i].as_ref().map(|_| home),
             weight_bytes: blocks[i].as_ref().map_or(0, |b| b.1),
             param_bytes: pb,
-            narrow_requant: narrow::requant_fits_i32(graph, spec)?,
+            requant: modes[i],
             l2: LayerL2 {
                 input_tensors: spec.inputs.clone(),
                 output_tensor: spec.output.clone(),

@@ -75,11 +75,14 @@ pub struct CoreUse {
     pub im2col_per_tap: u32,
     /// Output channels the inner kernel computes at once.
     pub cout_block: u32,
+    /// im2col-buffer bytes per output channel for the kernel's requantization windows (0 unless
+    /// the layer requantizes through windows).
+    pub window_bytes: u32,
 }
 
 /// The L1 layout for tile size `t`, `slots` activation buffers each, one im2col buffer per core.
 pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cu: CoreUse) -> L1Layout {
-    let CoreUse { cores, im2col_per_tap, cout_block } = cu;
+    let CoreUse { cores, im2col_per_tap, cout_block, window_bytes } = cu;
     let blocks = spec.out_shape[2].div_ceil(t.c);
     let weight_slots = if has_weights(spec) { if blocks > 1 { slots } else { 1 } } else { 0 };
     let [rows, cols] = max_input_extent(spec, t);
@@ -119,11 +122,13 @@ pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, c
         && conv.group == 1
     {
         // Each core's columns are padded to whole words; rows that are not whole words are
-        // read from a word-padded copy of the tile's weights after them.
+        // read from a word-padded copy of the tile's weights after them; then the channels'
+        // requantization windows.
         let taps = (conv.kernel[0] * conv.kernel[1]) as u32 * spec.in_shape[2];
         let padded = align4(taps);
         let weight_copy = if padded == taps { 0 } else { t.c * padded };
-        l.im2col_bytes = cores * im2col_per_tap * padded + weight_copy;
+        let windows = t.c * window_bytes;
+        l.im2col_bytes = cores * im2col_per_tap * padded + weight_copy + windows;
         l.im2col = Some(take(l.im2col_bytes));
     }
     l.total = at;

@@ -183,7 +183,7 @@ impl Exec<'_> {
             lp.in_shape,
             lp.out_shape[2],
             lp.param_bytes,
-            lp.narrow_requant,
+            lp.requant == frontnet_ir::plan::RequantMode::Narrow,
             out_elem,
             &mut self.mem.l1,
             call,
