@@ -98,6 +98,16 @@ void network_cluster_entry(void *arg) {
 }
 
 int network_run_async(struct pi_device *cluster, network_job *job, struct pi_cluster_task *task, pi_task_t *done) {
+    /* The plan's L1, taken from the cluster's L1 heap once (the cluster stays open). */
+    static void *l1;
+    if (!l1) {
+        l1 = pi_cl_l1_malloc(cluster, NETWORK_L1_BYTES);
+        if (!l1) {
+            printf("error: cannot allocate the network's %u B of cluster L1\n", NETWORK_L1_BYTES);
+            return -1;
+        }
+        fn_pmsis_use_l1(l1);
+    }
     pi_cluster_task(task, network_cluster_entry, job);
     return pi_cluster_send_task_to_cl_async(cluster, task, done);
 }

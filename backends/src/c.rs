@@ -42,8 +42,8 @@ pub const NETWORK_SOURCES: [&str; 5] = ["network.c", "network_gap8.c", "fn_kerne
 /// code-size measurement.
 pub const RV32_FLAGS: [&str; 5] = ["-march=rv32imac", "-mabi=ilp32", "-O2", "-std=c99", "--specs=picolibc.specs"];
 
-/// The bytes of the emitted L1 and L2 arrays (`fn_l1_words`, `fn_l2`): what the plan uses of each
-/// (at least a word, so an unused level still declares a valid array).
+/// The bytes of the L1 area (allocated at run time) and of the emitted L2 array (`fn_l2`): what
+/// the plan uses of each (at least a word, so an unused level still has a valid area).
 pub fn array_bytes(plan: &DeployPlan) -> [u32; 2] {
     [plan.used[0].max(4), plan.used[1].max(4)]
 }
@@ -531,8 +531,8 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[Post
     let _ = writeln!(s, "const char *const NETWORK_MODEL = {};\n", c_string(&plan.model));
     // Constants bound for L2 are the initial image of the L2 array itself, so the chip holds
     // them once (its L2 is 512 KB); L3's are a flash file (network_gap8.c), L1's are blobs
-    // network_init stores.
-    let _ = writeln!(s, "FN_L1_DATA uint32_t fn_l1_words[(NETWORK_L1_BYTES + 3u) / 4u];");
+    // network_init stores. L1 itself is allocated when the cluster is open (network_gap8.c):
+    // a static L1 array would also keep its image in L2.
     let _ = write!(
         s,
         "/* The weights kept in L2 ({} B at offset 0 on). */\nFN_L2_DATA uint8_t fn_l2[NETWORK_L2_BYTES] = {{",

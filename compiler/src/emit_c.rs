@@ -59,11 +59,11 @@ pub fn emit_measured(graph: &Graph, target: &Target, opts: &PlanOptions, dir: &P
     Ok(Emitted { plan, options, code, measured_reserve, needed_reserve, files })
 }
 
-/// L2 the application needs besides the plan's arrays: the network objects' code and data as
-/// measured, less the L1 and L2 arrays they contain (those are the plan's), plus the rest of a
-/// PMSIS application.
+/// L2 the application needs besides the plan's L2 array: the network objects' code and data as
+/// measured, less that array (it is the plan's), plus the rest of a PMSIS application. (L1 is
+/// allocated at run time, so it takes no L2.)
 fn reserve_for(c: &CodeBytes, plan: &DeployPlan, target: &Target) -> Result<u32> {
-    let arrays: u64 = frontnet_backends::c::array_bytes(plan).iter().map(|&b| u64::from(b)).sum();
+    let arrays = u64::from(frontnet_backends::c::array_bytes(plan)[1]);
     let own = (c.text + c.data + c.bss).saturating_sub(arrays);
     let total = own + u64::from(target.int("app_runtime_bytes")?);
     u32::try_from(total).map_err(|_| CompileError::file("code size", format!("{total} B does not fit 32 bits")))

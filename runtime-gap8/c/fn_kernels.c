@@ -391,6 +391,64 @@ static void conv_prepare(void *arg) {
 
 
 /* A dense convolution (one group) by im2col + 4x2 kernel, split over the cores as the plan says. */
+/* What a conv's outputs need for requantization, gathered once per call. */
+typedef struct {
+    int mode;
+    const uint8_t *kappa, *lambda; /* param_bytes each */
+    uint32_t param_bytes;
+    const fn_window *windows;
+    fn_rq32 r32;
+    uint32_t lo_shifted; /* lo << shift, modulo 2^32 */
+    fn_requant wide;
+} conv_rq;
+
+FN_INLINE conv_rq conv_rq_of(const fn_conv_args *a, uint8_t *l1, uint32_t table, int mode) {
+    conv_rq q;
+    q.mode = mode, q.kappa = l1 + a->kappa, q.lambda = l1 + a->lambda, q.param_bytes = a->param_bytes;
+    q.windows = (const fn_window *)(const void *)(l1 + table), q.r32 = rq32_of(&a->rq), q.wide = a->rq;
+    q.lo_shifted = (uint32_t)q.r32.lo << (q.r32.shift & 31u);
+    return q;
+}
+
+/* The outputs of channels co .. co + group - 1 from their accumulators: one pixel's at out[j]
+ * from acc[j], and (second != 0) the next pixel's at out[second + j] from acc[4 + j]. One loop
+ * per mode, the mode tested once per group. */
+static void store_group(const conv_rq *q, uint8_t *out, uint32_t second, uint32_t co, uint32_t group,
+                        const int32_t acc[8]) {
+    const fn_sword *k32 = (const fn_sword *)(const void *)q->kappa + co, *l32 = (const fn_sword *)(const void *)q->lambda + co;
+    fn_rq32 r = q->r32;
+    switch (q->mode) {
+    case FN_RQ_NARROW:
+        for (uint32_t j = 0; j < group; j++) {
+            uint32_t k = (uint32_t)k32[j], l = (uint32_t)l32[j];
+            out[j] = (uint8_t)requantize32((int32_t)(k * (uint32_t)acc[j] + l), r);
+            if (second) out[second + j] = (uint8_t)requantize32((int32_t)(k * (uint32_t)acc[4 + j] + l), r);
+        }
+        break;
+    case FN_RQ_WINDOW:
+        for (uint32_t j = 0; j < group; j++) {
+            fn_window w = q->windows[co + j];
+            uint32_t k = (uint32_t)k32[j], l = (uint32_t)l32[j] - q->lo_shifted;
+            out[j] = window_out(acc[j], w, k, l, r);
+            if (second) out[second + j] = window_out(acc[4 + j], w, k, l, r);
+        }
+        break;
+    case FN_RQ_SPLIT:
+        for (uint32_t j = 0; j < group; j++) {
+            out[j] = (uint8_t)requantize_split(k32[j], acc[j], l32[j], r);
+            if (second) out[second + j] = (uint8_t)requantize_split(k32[j], acc[4 + j], l32[j], r);
+        }
+        break;
+    default:
+        for (uint32_t j = 0; j < group; j++) {
+            uint32_t pb = q->param_bytes, c = co + j;
+            int64_t k = read_int(q->kappa + c * pb, pb), l = read_int(q->lambda + c * pb, pb);
+            out[j] = (uint8_t)requantize(k * acc[j] + l, &q->wide);
+            if (second) out[second + j] = (uint8_t)requantize(k * acc[4 + j] + l, &q->wide);
+        }
+    }
+}
+
 FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
     const fn_conv_args a = *args; /* one read of the L2 arguments */
     uint8_t *l1 = fn_memory(FN_L1);
@@ -399,12 +457,7 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
     const int8_t *w = (const int8_t *)(l1 + (n == n4 ? a.weights : packed_weights(&a, n4)));
     uint8_t *dst = l1 + (a.pool ? a.scratch : a.out);
     uint8_t *p = l1 + a.im2col + fn_core_id() * 2 * n4, *q = p + n4;
-    const uint8_t *kap = l1 + a.kappa, *lam = l1 + a.lambda;
-    const fn_sword *k32 = (const fn_sword *)(const void *)kap, *l32 = (const fn_sword *)(const void *)lam;
-    uint32_t pb = a.param_bytes;
-    fn_rq32 r32 = rq32_of(&a.rq);
-    const fn_window *table = (const fn_window *)(const void *)(l1 + window_table(&a, n, n4));
-    uint32_t lo_shifted = (uint32_t)r32.lo << (r32.shift & 31u);
+    conv_rq rq = conv_rq_of(&a, l1, window_table(&a, n, n4), mode);
     /* This core's pixels [first, last) (row-major) and channels [c_lo, c_hi): a run of pixel
      * pairs, or (split_channels) a run of 4-channel blocks of every pixel. */
     uint32_t pixels = ho * wo, first = 0, last = pixels, c_lo = 0, c_hi = oc;
@@ -449,29 +502,7 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
                         acc[4 + j] = dot(second, w + (co + j) * n4, n4);
                     }
                 }
-                for (uint32_t j = 0; j < group; j++) {
-                    uint32_t c = co + j;
-                    if (mode == FN_RQ_NARROW) {
-                        int32_t kj = k32[c], lj = l32[c];
-                        out[c] = (uint8_t)requantize32((int32_t)((uint32_t)kj * (uint32_t)acc[j] + (uint32_t)lj), r32);
-                        if (two)
-                            out[oc + c] =
-                                (uint8_t)requantize32((int32_t)((uint32_t)kj * (uint32_t)acc[4 + j] + (uint32_t)lj), r32);
-                    } else if (mode == FN_RQ_WINDOW) {
-                        fn_window wc = table[c];
-                        uint32_t kj = (uint32_t)k32[c], lj = (uint32_t)l32[c] - lo_shifted;
-                        out[c] = window_out(acc[j], wc, kj, lj, r32);
-                        if (two) out[oc + c] = window_out(acc[4 + j], wc, kj, lj, r32);
-                    } else if (mode == FN_RQ_SPLIT) {
-                        int32_t kj = k32[c], lj = l32[c];
-                        out[c] = (uint8_t)requantize_split(kj, acc[j], lj, r32);
-                        if (two) out[oc + c] = (uint8_t)requantize_split(kj, acc[4 + j], lj, r32);
-                    } else {
-                        int64_t kj = read_int(kap + c * pb, pb), lj = read_int(lam + c * pb, pb);
-                        out[c] = (uint8_t)requantize(kj * acc[j] + lj, &a.rq);
-                        if (two) out[oc + c] = (uint8_t)requantize(kj * acc[4 + j] + lj, &a.rq);
-                    }
-                }
+                store_group(&rq, out + co, two ? oc : 0, co, group, acc);
             }
         }
     }

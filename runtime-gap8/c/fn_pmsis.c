@@ -13,9 +13,15 @@
 #include "bsp/ram.h"
 #include "network.h"
 
-/* L1 as words: the kernels read a tile's 4-byte parameters with word loads. */
-extern uint32_t fn_l1_words[];
 extern uint8_t fn_l2[];
+
+/* The cluster L1 area the plan uses, allocated when the cluster is open (network_gap8.c); word
+ * aligned, as the kernels' word loads need. */
+static uint8_t *l1_area;
+
+void fn_pmsis_use_l1(void *base) {
+    l1_area = base;
+}
 
 /* The plan (network.h) bounds both the transfers in flight at once (one slot each) and the
  * bytes one engine command may move (NETWORK_MAX_COMMAND_BYTES, the target's). */
@@ -47,7 +53,8 @@ static void fail(const char *what) {
 
 uint8_t *fn_memory(int level) {
     if (level == FN_L3) fail("L3 is not addressable");
-    return level == FN_L1 ? (uint8_t *)fn_l1_words : fn_l2;
+    if (level == FN_L1 && !l1_area) fail("no L1 area (network_run_async allocates it)");
+    return level == FN_L1 ? l1_area : fn_l2;
 }
 
 /* Pointer-wide, so the host shim works on 64-bit too; on the chip this is the SDK's uint32_t. */

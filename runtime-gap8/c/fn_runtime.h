@@ -18,11 +18,12 @@ uint8_t *fn_memory(int level);
 void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes);
 void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes);
 
-/* The memories live in the cluster L1 and the L2 sections (PMSIS: the GAP SDK on the chip, its
- * shim in the emitted folder's pmsis_shim/ on the host and under QEMU). */
+/* L2 is an array in the L2 section, L1 an area of the cluster's L1 allocated when the cluster
+ * is open (PMSIS: the GAP SDK on the chip, its shim in the emitted folder's pmsis_shim/ on the
+ * host and under QEMU). */
 #include "pmsis.h"
-#define FN_L1_DATA PI_L1
 #define FN_L2_DATA PI_L2
+void fn_pmsis_use_l1(void *base);
 /* The HyperRAM device and the base of the network's L3 area in it (before network_init). */
 void fn_pmsis_use_ram(struct pi_device *ram, uint32_t base);
 

@@ -317,6 +317,13 @@ static inline void pi_open_from_conf(struct pi_device *device, void *conf) { dev
 static inline int pi_cluster_open(struct pi_device *device) { (void)device; return 0; }
 static inline void pi_cluster_close(struct pi_device *device) { (void)device; }
 
+/* The cluster's L1 heap: the C heap, so the sanitizers see an area's exact bounds; 4-byte
+ * aligned as the SDK's is. */
+static inline void *pi_cl_l1_malloc(struct pi_device *device, uint32_t size) {
+    (void)device;
+    return malloc(size ? size : 4u);
+}
+
 static inline struct pi_cluster_task *pi_cluster_task(struct pi_cluster_task *task, void (*entry)(void *), void *arg) {
     task->entry = entry, task->arg = arg;
     return task;
