@@ -729,10 +729,12 @@ uint32_t fn_byte_sum(const uint8_t *p, uint32_t n) {
     return s;
 }
 
-/* Feeds a memory's bytes to `eat` in chunks (L3 is not addressable on the chip). */
+/* Feeds a memory's bytes to `eat`: L1 and L2 in place, L3 (not addressable on the chip) in
+ * chunks. */
 static uint32_t fold_level(int level, uint32_t offset, uint32_t n, uint32_t acc,
                            uint32_t (*eat)(uint32_t, const uint8_t *, uint32_t)) {
     static uint8_t chunk[256];
+    if (level != FN_L3) return eat(acc, fn_memory(level) + offset, n);
     for (uint32_t at = 0; at < n; at += sizeof chunk) {
         uint32_t len = n - at < sizeof chunk ? n - at : (uint32_t)sizeof chunk;
         fn_load(level, offset + at, chunk, len);

@@ -173,9 +173,31 @@ static void ram_copy(int engine, uint32_t offset, uint8_t *buf, uint32_t bytes) 
     }
 }
 
+/* A copy between two L2 buffers as cluster-DMA round trips through the L1 area: a core reaches
+ * L2 at several cycles a byte, the DMA at several bytes a cycle. Only for network_run's frame
+ * and result, when no layer holds L1; byte-wise when there is no L1 area. */
+static void l2_copy(uint8_t *dst, const uint8_t *src, uint32_t bytes) {
+    uint32_t room = NETWORK_L1_BYTES < NETWORK_MAX_COMMAND_BYTES ? NETWORK_L1_BYTES : NETWORK_MAX_COMMAND_BYTES;
+    if (!l1_area || room < 4) {
+        memcpy(dst, src, bytes);
+        return;
+    }
+    request r;
+    r.engine = ENGINE_DMA;
+    for (uint32_t at = 0; at < bytes; at += room) {
+        uint32_t len = bytes - at < room ? bytes - at : room;
+        issue(&r, address(src + at), len, address(l1_area), len, 1, PI_CL_DMA_DIR_EXT2LOC);
+        finish(&r);
+        issue(&r, address(dst + at), len, address(l1_area), len, 1, PI_CL_DMA_DIR_LOC2EXT);
+        finish(&r);
+    }
+}
+
 void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes) {
     if (level == FN_L3)
         ram_copy(ENGINE_RAM_WRITE, offset, (uint8_t *)(uintptr_t)src, bytes);
+    else if (level == FN_L2)
+        l2_copy(fn_l2 + offset, src, bytes);
     else
         memcpy(fn_memory(level) + offset, src, bytes);
 }
@@ -183,6 +205,8 @@ void fn_store(int level, uint32_t offset, const void *src, uint32_t bytes) {
 void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes) {
     if (level == FN_L3)
         ram_copy(ENGINE_RAM_READ, offset, dst, bytes);
+    else if (level == FN_L2)
+        l2_copy(dst, fn_l2 + offset, bytes);
     else
         memcpy(dst, fn_memory(level) + offset, bytes);
 }
