@@ -238,9 +238,21 @@ FN_INLINE int inside(const window_geometry *g, uint32_t oy, uint32_t ox) {
  * row beyond the run copy. */
 FN_INLINE void column_inside(uint8_t *restrict col, const uint8_t *restrict src, uint32_t rows, uint32_t row,
                              uint32_t stride, uint32_t n4) {
-    uint8_t *c = col;
-    for (uint32_t ky = 0; ky < rows; ky++, src += stride, c += row) copy_run(c, src, row);
-    zero_run(c, n4 - rows * row);
+    /* The tail (under a word) first, as a zero word the runs then partly overwrite. */
+    *(fn_word *)(void *)(col + n4 - 4) = 0;
+#if defined(FN_XPULPV2) && defined(__riscv)
+    /* Short runs (one or two input channels): a misaligned word and single bytes, no tests. */
+    if (row >= 4 && row < 8) {
+        for (uint32_t ky = 0; ky < rows; ky++, src += stride, col += row) {
+            uint32_t v;
+            __asm__ volatile("lw %0, 0(%1)" : "=r"(v) : "r"(src) : "memory");
+            __asm__ volatile("sw %0, 0(%1)" : : "r"(v), "r"(col) : "memory");
+            for (uint32_t b = 4; b < row; b++) col[b] = src[b];
+        }
+        return;
+    }
+#endif
+    for (uint32_t ky = 0; ky < rows; ky++, src += stride, col += row) copy_run(col, src, row);
 }
 
 /* PULP-NN's 4x2 kernel: columns p and q (n4 bytes, a multiple of 4) against the weight rows
