@@ -47,7 +47,8 @@ void fn_print_result(const uint8_t *output, uint32_t cluster_cycles) {
         printf("], \"byte_sum\": %u, \"crc32\": %lu, \"cycles\": %lu}", (unsigned)network_layer_byte_sum(i),
                (unsigned long)network_layer_crc32(i), (unsigned long)network_layer_cycles(i));
     }
-    printf("\n  ],\n  \"cluster_cycles\": %lu\n}\n", (unsigned long)cluster_cycles);
+    printf("\n  ],\n  \"cluster_cycles\": %lu,\n  \"network_cycles\": %lu\n}\n", (unsigned long)cluster_cycles,
+           (unsigned long)(cluster_cycles - network_check_cycles()));
 }
 
 void fn_print_crc_header(void) {

@@ -12,7 +12,8 @@
 int fn_parse_frame(const uint8_t *buf, size_t n, uint8_t *input);
 
 /* The output and the per-layer checksums as `frontnet-compile run --format json` prints them,
- * with each layer's cycles and the whole run's (0 where the platform has no counter). */
+ * with each layer's cycles, the whole run's and the network's alone (the run's less the
+ * checksums'; 0 where the platform has no counter). */
 void fn_print_result(const uint8_t *output, uint32_t cluster_cycles);
 
 /* The layers' CRC-32s after a run, as a C header (expected_crc.h) for a build on the chip. */

@@ -285,7 +285,7 @@ fn network_h(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<St
     );
     let _ = writeln!(
         s,
-        "uint32_t network_layer_byte_sum(unsigned i);\nuint32_t network_layer_crc32(unsigned i);\nuint32_t network_layer_cycles(unsigned i);\nconst char *network_layer_name(unsigned i);"
+        "uint32_t network_layer_byte_sum(unsigned i);\nuint32_t network_layer_crc32(unsigned i);\nuint32_t network_layer_cycles(unsigned i);\nconst char *network_layer_name(unsigned i);\n/* Cycles the last run spent on the per-layer checksums (0 under FN_NO_CHECKSUMS): the\n * network alone took the run's cycles less these. */\nuint32_t network_check_cycles(void);"
     );
     let _ = writeln!(
         s,
@@ -583,13 +583,13 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[Post
     let _ = writeln!(s, "static const uint32_t fn_shapes[NETWORK_LAYERS][4] = {{{shapes}}};");
     let _ = writeln!(
         s,
-        "static uint32_t fn_sums[NETWORK_LAYERS], fn_crcs[NETWORK_LAYERS], fn_cycles_of[NETWORK_LAYERS];\n"
+        "static uint32_t fn_sums[NETWORK_LAYERS], fn_crcs[NETWORK_LAYERS], fn_cycles_of[NETWORK_LAYERS], fn_check_cycles;\n"
     );
     let _ = writeln!(
         s,
-        "/* Layer i's checksums, outside its cycle count (FN_NO_CHECKSUMS leaves them out). */\nstatic void check_layer(unsigned i) {{\n#ifndef FN_NO_CHECKSUMS\n    fn_sums[i] = fn_level_byte_sum(fn_outputs[i].level, fn_outputs[i].offset, fn_outputs[i].bytes);\n    fn_crcs[i] = fn_level_crc32(fn_outputs[i].level, fn_outputs[i].offset, fn_outputs[i].bytes);\n#else\n    (void)i;\n#endif\n}}\n"
+        "/* Layer i's checksums, outside its cycle count and counted apart (FN_NO_CHECKSUMS leaves them\n * out). */\nstatic void check_layer(unsigned i) {{\n#ifndef FN_NO_CHECKSUMS\n    uint32_t t0 = fn_cycles();\n    fn_sums[i] = fn_level_byte_sum(fn_outputs[i].level, fn_outputs[i].offset, fn_outputs[i].bytes);\n    fn_crcs[i] = fn_level_crc32(fn_outputs[i].level, fn_outputs[i].offset, fn_outputs[i].bytes);\n    fn_check_cycles += fn_cycles() - t0;\n#else\n    (void)i;\n#endif\n}}\n"
     );
-    let _ = writeln!(s, "void network_run(const uint8_t *input, uint8_t *output) {{");
+    let _ = writeln!(s, "void network_run(const uint8_t *input, uint8_t *output) {{\n    fn_check_cycles = 0;");
     let _ =
         writeln!(s, "    fn_store({}, {}u, input, NETWORK_INPUT_BYTES);", level(plan.input.level), plan.input.offset);
     steps_c(&mut s, g, None, &plan.prologue)?;
@@ -623,6 +623,7 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[Post
     let _ = writeln!(s, "uint32_t network_layer_crc32(unsigned i) {{ return i < NETWORK_LAYERS ? fn_crcs[i] : 0; }}");
     let _ =
         writeln!(s, "uint32_t network_layer_cycles(unsigned i) {{ return i < NETWORK_LAYERS ? fn_cycles_of[i] : 0; }}");
+    let _ = writeln!(s, "uint32_t network_check_cycles(void) {{ return fn_check_cycles; }}");
     let _ =
         writeln!(s, "const char *network_layer_name(unsigned i) {{ return i < NETWORK_LAYERS ? fn_names[i] : \"\"; }}");
     let _ = writeln!(
