@@ -1,15 +1,32 @@
 //! The cost estimate: cycles of a layer's steps on the target, by a small event simulation of
 //! the plan (one cluster DMA engine, one µDMA engine, the cores). The tiler minimises it and the
-//! report prints it, so both always agree. Compute cycles per kernel call follow the published
-//! PULP-NN models of the target file (see docs/cost-model.md).
+//! report prints it, so both always agree. A kernel call's cycles are the counts its loops run
+//! times per-term coefficients fitted to GVSoC measurements (see docs/cost-model.md).
 
 use std::collections::BTreeMap;
 
-use frontnet_ir::plan::{Copy3d, Engine, KernelCall, LayerKind, LayerPlan, Step};
+use frontnet_ir::plan::{Copy3d, Engine, KernelCall, LayerKind, LayerPlan, RequantMode, Step, WorkSplit};
 use frontnet_ir::{Graph, Op};
 
 use crate::error::Result;
 use crate::target::Target;
+
+/// The kernel model's coefficients, in cluster cycles, each the target-file key of one
+/// [`KernelFeatures`] term (fitted to GVSoC measurements by `frontnet-compile fit-cycles`).
+pub const KERNEL_TERMS: [&str; 12] = [
+    "conv_cycles_per_mac_word",
+    "conv_cycles_per_group",
+    "conv_cycles_per_wide_group",
+    "conv_cycles_per_pair",
+    "conv_cycles_per_column_row",
+    "conv_cycles_per_column_word",
+    "conv_cycles_per_direct_mac",
+    "conv_prepare_cycles_per_channel",
+    "pool_cycles_per_tap",
+    "linear_cycles_per_word",
+    "elementwise_cycles_per_byte",
+    "kernel_call_cycles",
+];
 
 /// Target parameters the estimate uses.
 #[derive(Clone, Debug)]
@@ -22,16 +39,23 @@ pub struct CostParams {
     pub udma_setup_fc_cycles: f64,
     pub fc_mhz: f64,
     pub cluster_mhz: f64,
-    pub tile_overhead_cycles: f64,
     /// Core time to program and to wait for a cluster-DMA transfer (SDK calls).
     pub dma_start_sw_cycles: f64,
     pub dma_wait_sw_cycles: f64,
-    pub linear_mac_per_cycle_per_core: f64,
-    pub pool_cycles_per_output_per_tap: f64,
+    /// The kernel model, in [`KERNEL_TERMS`] order.
+    pub kernel: [f64; 12],
+    /// `network_run` besides its layers: a fixed part and one per byte of frame and result
+    /// (they cross L2 through L1 by DMA).
+    pub frame_cycles: f64,
+    pub frame_cycles_per_io_byte: f64,
 }
 
 impl CostParams {
     pub fn from_target(t: &Target) -> Result<Self> {
+        let mut kernel = [0.0; 12];
+        for (k, name) in kernel.iter_mut().zip(KERNEL_TERMS) {
+            *k = t.get(name)?;
+        }
         Ok(CostParams {
             cores: t.int("cores")?.max(1),
             dma_bytes_per_cycle: t.get("cluster_dma_bytes_per_cycle")?.max(1e-9),
@@ -41,11 +65,11 @@ impl CostParams {
             udma_setup_fc_cycles: t.get("udma_setup_fc_cycles")?,
             fc_mhz: t.get("fc_mhz")?.max(1e-9),
             cluster_mhz: t.get("cluster_mhz")?.max(1e-9),
-            tile_overhead_cycles: t.get("tile_overhead_cycles")?,
             dma_start_sw_cycles: t.get("cluster_dma_start_sw_cycles")?,
             dma_wait_sw_cycles: t.get("cluster_dma_wait_sw_cycles")?,
-            linear_mac_per_cycle_per_core: t.get("linear_mac_per_cycle_per_core")?.max(1e-9),
-            pool_cycles_per_output_per_tap: t.get("pool_cycles_per_output_per_tap")?,
+            kernel,
+            frame_cycles: t.get("frame_cycles")?,
+            frame_cycles_per_io_byte: t.get("frame_cycles_per_io_byte")?,
         })
     }
 
@@ -71,6 +95,11 @@ impl CostParams {
             }
         }
     }
+
+    /// `network_run`'s cycles outside its layers for a frame of `io_bytes` in and out.
+    pub fn frame_overhead(&self, io_bytes: u64) -> f64 {
+        self.frame_cycles + self.frame_cycles_per_io_byte * io_bytes as f64
+    }
 }
 
 /// What the compute estimate needs of a layer's op.
@@ -81,15 +110,20 @@ pub struct KernelShape {
     pub cores: u32,
     pub kernel: [u32; 2],
     pub stride: [u32; 2],
+    pub dilation: [u32; 2],
     pub cin_per_group: u32,
     pub pool_kernel: Option<[u32; 2]>,
+    /// How a conv requantizes (the plan's choice).
+    pub requant: RequantMode,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum KernelClass {
+    /// A dense convolution: the im2col + 4x2 kernel.
     #[default]
     Conv,
-    Depthwise,
+    /// Grouped and depthwise convolutions: the direct loops.
+    Grouped,
     Pool,
     Elementwise,
     Linear,
@@ -97,7 +131,7 @@ pub enum KernelClass {
 
 /// The kernel shape of a planned layer, from the graph's nodes.
 pub fn kernel_shape(graph: &Graph, layer: &LayerPlan) -> KernelShape {
-    KernelShape { cores: layer.cores.max(1), ..kernel_shape_of_op(graph, layer) }
+    KernelShape { cores: layer.cores.max(1), requant: layer.requant, ..kernel_shape_of_op(graph, layer) }
 }
 
 fn kernel_shape_of_op(graph: &Graph, layer: &LayerPlan) -> KernelShape {
@@ -110,18 +144,15 @@ fn kernel_shape_of_op(graph: &Graph, layer: &LayerPlan) -> KernelShape {
                 _ => None,
             });
             match node(conv).map(|n| &n.op) {
-                Some(Op::QConv { conv: a, .. }) => {
-                    let cin_g = layer.in_shape[2] / a.group.max(1) as u32;
-                    let depthwise = a.group > 1 && cin_g == 1;
-                    KernelShape {
-                        kind: if depthwise { KernelClass::Depthwise } else { KernelClass::Conv },
-                        kernel: u(a.kernel),
-                        stride: u(a.stride),
-                        cin_per_group: cin_g,
-                        pool_kernel,
-                        ..Default::default()
-                    }
-                }
+                Some(Op::QConv { conv: a, .. }) => KernelShape {
+                    kind: if a.group == 1 { KernelClass::Conv } else { KernelClass::Grouped },
+                    kernel: u(a.kernel),
+                    stride: u(a.stride),
+                    dilation: u(a.dilation),
+                    cin_per_group: layer.in_shape[2] / a.group.max(1) as u32,
+                    pool_kernel,
+                    ..Default::default()
+                },
                 _ => KernelShape::default(),
             }
         }
@@ -143,45 +174,62 @@ fn kernel_shape_of_op(graph: &Graph, layer: &LayerPlan) -> KernelShape {
     }
 }
 
+/// The work of one kernel call on its busiest core, term by term ([`KERNEL_TERMS`] order): the
+/// counts the kernels' loops run (fn_kernels.c), so that cycles are their dot product with the
+/// fitted coefficients.
+pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; 12] {
+    let cores = k.cores.max(1) as u64;
+    let out = &call.out;
+    let mut f = [0.0; 12];
+    f[11] = 1.0;
+    // The busiest core's share of n items split into contiguous chunks.
+    let share = |n: u64| n.div_ceil(cores) as f64;
+    // Pooling splits output rows (on the chip four channels a word; the coefficient has it).
+    let pool = |taps: u64| share(out.h as u64) * (out.w as u64 * out.c as u64 * taps) as f64;
+    match k.kind {
+        KernelClass::Conv | KernelClass::Grouped => {
+            // The conv's own output extent (before a fused pool).
+            let extent = |n: u32, pad: u32, kk: u32, s: u32, d: u32| {
+                (n + pad).saturating_sub((kk.max(1) - 1) * d.max(1) + 1) / s.max(1) + 1
+            };
+            let ho = extent(call.input.h, call.pads[0] + call.pads[2], k.kernel[0], k.stride[0], k.dilation[0]);
+            let wo = extent(call.input.w, call.pads[1] + call.pads[3], k.kernel[1], k.stride[1], k.dilation[1]);
+            let taps = (k.kernel[0] * k.kernel[1] * k.cin_per_group) as u64;
+            if k.kind == KernelClass::Conv {
+                let words = taps.div_ceil(4) as f64;
+                let pairs = (ho as u64 * wo as u64).div_ceil(2);
+                let groups = (out.c as u64).div_ceil(4);
+                let (pairs_c, groups_c) = match call.split {
+                    WorkSplit::Pixels => (share(pairs), groups as f64),
+                    WorkSplit::Channels => (pairs as f64, share(groups)),
+                };
+                f[0] = pairs_c * groups_c * words;
+                f[1] = pairs_c * groups_c;
+                f[2] = if matches!(k.requant, RequantMode::Split | RequantMode::Wide) { pairs_c * groups_c } else { 0.0 };
+                f[3] = pairs_c;
+                f[4] = pairs_c * 2.0 * k.kernel[0] as f64;
+                f[5] = pairs_c * 2.0 * words;
+                if taps % 4 != 0 || k.requant == RequantMode::Window {
+                    f[7] = share(out.c as u64);
+                }
+            } else {
+                f[6] = share(ho as u64) * (wo as u64 * out.c as u64 * taps) as f64;
+            }
+            if let Some(pk) = k.pool_kernel {
+                f[8] = pool((pk[0] * pk[1]) as u64);
+                f[11] += 1.0;
+            }
+        }
+        KernelClass::Pool => f[8] = pool((k.kernel[0] * k.kernel[1]) as u64),
+        KernelClass::Elementwise => f[10] = share(out.bytes() as u64),
+        KernelClass::Linear => f[9] = share(out.c as u64) * (k.cin_per_group as u64).div_ceil(4) as f64,
+    }
+    f
+}
+
 /// Cluster cycles of one kernel call.
 pub fn kernel_cycles(p: &CostParams, k: &KernelShape, call: &KernelCall) -> f64 {
-    let cores = k.cores.clamp(1, p.cores) as f64;
-    let out = &call.out;
-    // The measured pooling rate is on all cores; fewer cores take proportionally longer.
-    let pool_cost =
-        |outputs: f64, taps: f64| outputs * taps * p.pool_cycles_per_output_per_tap / 4.0 * p.cores as f64 / cores;
-    match k.kind {
-        KernelClass::Conv | KernelClass::Depthwise => {
-            // The conv's own output extent (before a fused pool).
-            let (ho, wo) = match k.pool_kernel {
-                Some(_) => (
-                    (call.input.h + call.pads[0] + call.pads[2] - k.kernel[0]) / k.stride[0].max(1) + 1,
-                    (call.input.w + call.pads[1] + call.pads[3] - k.kernel[1]) / k.stride[1].max(1) + 1,
-                ),
-                None => (out.h, out.w),
-            };
-            let taps = (k.kernel[0] * k.kernel[1]) as f64;
-            let conv = if k.kind == KernelClass::Depthwise {
-                // One MAC per cycle per core, channels split over the cores (assumption).
-                (out.c as f64 / cores).ceil() * (ho * wo) as f64 * taps
-            } else {
-                // MATCH's model of the PULP-NN 4x2 kernel, split over output rows.
-                let k2c = taps * k.cin_per_group as f64;
-                (ho as f64 / cores).ceil()
-                    * (wo as f64 / 2.0).ceil()
-                    * (2.0 * k2c + (out.c as f64 / 4.0).ceil() * (15.0 + 14.0 * (k2c / 4.0).ceil()))
-            };
-            let pool =
-                k.pool_kernel.map_or(0.0, |pk| pool_cost((out.h * out.w * out.c) as f64, (pk[0] * pk[1]) as f64));
-            conv + pool
-        }
-        KernelClass::Pool => pool_cost((out.h * out.w * out.c) as f64, (k.kernel[0] * k.kernel[1]) as f64),
-        KernelClass::Elementwise => pool_cost((out.h * out.w * out.c) as f64, 1.0),
-        KernelClass::Linear => {
-            let macs = k.cin_per_group as f64 * out.c as f64;
-            macs / (p.linear_mac_per_cycle_per_core * cores.min(out.c as f64).max(1.0))
-        }
-    }
+    kernel_features(k, call).iter().zip(&p.kernel).map(|(x, c)| x * c).sum()
 }
 
 /// The simulated timeline of a list of steps.
@@ -250,7 +298,7 @@ impl Simulator {
                     }
                 }
                 Step::Kernel(call) => {
-                    let c = kernel(call) + p.tile_overhead_cycles;
+                    let c = kernel(call);
                     t.compute_cycles += c;
                     self.now += c;
                 }

@@ -20,7 +20,7 @@ pub struct LayerEstimate {
 pub struct PlanEstimate {
     pub op: OperatingPoint,
     pub layers: Vec<LayerEstimate>,
-    /// Cluster cycles of the frame (prologue included).
+    /// Cluster cycles of the frame (prologue and network_run's own work included).
     pub cycles: f64,
     pub latency_ms: f64,
     pub fps: f64,
@@ -48,6 +48,9 @@ pub fn estimate(plan: &DeployPlan, graph: &Graph, target: &Target, op: &Operatin
         energy.cl_uj += e.cl_uj;
         layers.push(LayerEstimate { timeline: t, energy: e });
     }
+    // network_run itself: the frame in and the result out (through L1 by DMA), the calls.
+    let input_bytes: u64 = graph.inputs.iter().filter_map(|i| graph.tensors.get(i)).map(|t| t.size_bytes() as u64).sum();
+    cycles += cost.frame_overhead(input_bytes + u64::from(plan.output_bytes));
     let latency_ms = cycles / op.cl_mhz / 1000.0;
     Ok(PlanEstimate {
         op: *op,

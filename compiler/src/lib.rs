@@ -7,6 +7,7 @@ pub mod energy;
 pub mod error;
 pub mod estimate;
 pub mod fit;
+pub mod fit_cycles;
 pub mod import;
 pub mod load;
 pub mod operating_point;

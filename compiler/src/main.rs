@@ -160,6 +160,28 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         write: Option<PathBuf>,
     },
+    /// Refit the cycle model to cycles measured on the GAP8 simulator and print the residuals
+    /// per layer and per frame.
+    ///
+    ///   frontnet-compile fit-cycles --write compiler/targets/gap8.json
+    ///
+    /// Each measured run names its model (relative to --root), policy, L1 budget and the
+    /// parameters its plan was made with (scripts/gvsoc_cycles.py writes the file).
+    FitCycles {
+        /// Measured cycles (JSON; default: the built-in GVSoC measurements,
+        /// compiler/targets/gap8-gvsoc-cycles.json).
+        #[arg(long, value_name = "FILE")]
+        measurements: Option<PathBuf>,
+        /// Folder the runs' model paths are relative to.
+        #[arg(long, default_value = ".")]
+        root: PathBuf,
+        /// Target description to start from (default: the built-in gap8).
+        #[arg(long, value_name = "FILE")]
+        target_file: Option<PathBuf>,
+        /// Write the target file with the fitted coefficients here.
+        #[arg(long, value_name = "FILE")]
+        write: Option<PathBuf>,
+    },
     /// Run one inference on the golden host interpreter.
     ///
     ///   frontnet-compile run model.json --input image.pgm --dump-dir out/
@@ -367,6 +389,31 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             }
             if let Some(out) = write {
                 write_atomically(&out, &fit::with_coefficients(&target_text, &r)?)?;
+                eprintln!("wrote {}", out.display());
+            }
+        }
+        Some(Command::FitCycles { measurements, root, target_file, write }) => {
+            use frontnet_compiler::{fit_cycles, target::Target};
+            let read = |f: &PathBuf| {
+                std::fs::read_to_string(f).map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}")))
+            };
+            let target_text = match &target_file {
+                Some(f) => read(f)?,
+                None => frontnet_compiler::target::GAP8_JSON.to_string(),
+            };
+            let target = Target::parse(&target_text, "target")?;
+            let text = match &measurements {
+                Some(f) => read(f)?,
+                None => fit_cycles::GAP8_GVSOC_CYCLES.to_string(),
+            };
+            let r = fit_cycles::fit_cycles(&target, &text, &root)?;
+            println!("cycle model, least squares on relative residuals (cluster cycles):");
+            for (k, v) in &r.values {
+                println!("  {k:<34} {v:>12.4}");
+            }
+            print!("{}", fit_cycles::render_residuals(&r.layers, &r.frames));
+            if let Some(out) = write {
+                write_atomically(&out, &fit_cycles::with_values(&target_text, &r)?)?;
                 eprintln!("wrote {}", out.display());
             }
         }

@@ -79,6 +79,23 @@ impl Target {
         Ok(v as u32)
     }
 
+    /// The same target with some parameters' values replaced (units and sources kept); an unknown
+    /// key is an error.
+    pub fn with_values<'a>(&self, values: impl IntoIterator<Item = (&'a str, f64)>) -> Result<Target> {
+        let mut t = self.clone();
+        for (key, value) in values {
+            let p = t
+                .params
+                .get_mut(key)
+                .ok_or_else(|| CompileError::file(&self.name, format!("target lacks parameter '{key}'")))?;
+            if !value.is_finite() || value < 0.0 {
+                return Err(CompileError::file(&self.name, format!("parameter '{key}' = {value} must be finite and non-negative")));
+            }
+            p.value = value;
+        }
+        Ok(t)
+    }
+
     /// `(value, unit, source)` of every parameter, for reports.
     pub fn describe(&self) -> impl Iterator<Item = (&str, f64, &str, &str)> {
         self.params.iter().map(|(k, p)| (k.as_str(), p.value, p.unit.as_str(), p.source.as_str()))
@@ -86,13 +103,14 @@ impl Target {
 }
 
 /// Parameters the tiler and the cost estimate read.
-const REQUIRED: [&str; 25] = [
+const REQUIRED: [&str; 40] = [
     "l1_base_bytes",
     "master_stack_bytes",
     "slave_stack_bytes",
     "dory_master_stack_bytes",
     "dory_slave_stack_bytes",
     "l2_bytes",
+    "l2_boot_rom_bytes",
     "code_reserve_bytes",
     "app_runtime_bytes",
     "dory_l2_base_bytes",
@@ -110,8 +128,22 @@ const REQUIRED: [&str; 25] = [
     "requant_window_bytes_per_channel",
     "requant_window_max_taps",
     "im2col_bytes_per_core_per_tap",
-    "tile_overhead_cycles",
-    "linear_mac_per_cycle_per_core",
+    "cluster_dma_start_sw_cycles",
+    "cluster_dma_wait_sw_cycles",
+    "conv_cycles_per_mac_word",
+    "conv_cycles_per_group",
+    "conv_cycles_per_wide_group",
+    "conv_cycles_per_pair",
+    "conv_cycles_per_column_row",
+    "conv_cycles_per_column_word",
+    "conv_cycles_per_direct_mac",
+    "conv_prepare_cycles_per_channel",
+    "pool_cycles_per_tap",
+    "linear_cycles_per_word",
+    "elementwise_cycles_per_byte",
+    "kernel_call_cycles",
+    "frame_cycles",
+    "frame_cycles_per_io_byte",
 ];
 
 #[cfg(test)]

@@ -28,6 +28,7 @@ fn call(h: u32, w: u32, c: u32, cin: u32) -> KernelCall {
         scratch_addr: None,
         im2col_addr: None,
         im2col_bytes: 0,
+        split: Default::default(),
     }
 }
 
@@ -41,6 +42,7 @@ fn more_macs_never_take_fewer_cycles() {
         stride: [1, 1],
         cin_per_group: 32,
         pool_kernel: None,
+        ..Default::default()
     };
     let mut last = 0.0;
     for (h, w, c) in [(1, 2, 4), (2, 2, 4), (8, 2, 4), (8, 4, 4), (8, 4, 8), (16, 8, 8), (16, 8, 32), (24, 40, 32)] {
@@ -80,7 +82,7 @@ fn overlapped_transfers_cost_the_max_blocking_ones_add() {
     let (issue, wait) = (p.dma_start_sw_cycles, p.dma_wait_sw_cycles);
     // Start a transfer, compute meanwhile, then wait: the transfer hides behind the compute.
     let overlapped = simulate(&p, &[transfer(1, 40_000), Step::Kernel(c.clone()), Step::Wait(1)], k);
-    let compute = 10_000.0 + p.tile_overhead_cycles;
+    let compute = 10_000.0;
     let expected = (issue + compute + wait).max(issue + dma);
     assert!((overlapped.cycles - expected).abs() < 1e-6, "{overlapped:?} vs {expected}");
     // Wait first, then compute: the transfer and the compute add up.

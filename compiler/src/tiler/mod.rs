@@ -55,7 +55,8 @@ pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
             t.int("l1_base_bytes")?
                 .saturating_sub(t.int("master_stack_bytes")? + (cores - 1) * t.int("slave_stack_bytes")?),
             t.int("code_reserve_bytes")?,
-            t.int("l2_bytes")?,
+            // A flash-booted image must leave the boot ROM's top of L2 free.
+            t.int("l2_bytes")?.saturating_sub(t.int("l2_boot_rom_bytes")?),
         ),
         Policy::Dory => (
             t.int("l1_base_bytes")?
