@@ -40,7 +40,7 @@ pub const NETWORK_SOURCES: [&str; 5] = ["network.c", "network_gap8.c", "fn_kerne
 
 /// How the off-chip RV32 build compiles (the Makefile's `RV_FLAGS` start with these), for the
 /// code-size measurement.
-pub const RV32_FLAGS: [&str; 5] = ["-march=rv32imac", "-mabi=ilp32", "-O2", "-std=c99", "--specs=picolibc.specs"];
+pub const RV32_FLAGS: [&str; 5] = ["-march=rv32imac", "-mabi=ilp32", "-O3", "-std=c99", "--specs=picolibc.specs"];
 
 /// The bytes of the L1 area (allocated at run time) and of the emitted L2 array (`fn_l2`): what
 /// the plan uses of each (at least a word, so an unused level still has a valid area).

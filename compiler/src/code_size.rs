@@ -1,5 +1,5 @@
 //! The emitted C's size on the chip, measured: the network sources compiled for 32-bit RISC-V
-//! (rv32imac, -O2, against the folder's PMSIS shim headers) and summed by `size`.
+//! (rv32imac, -O3 as the chip build, against the folder's PMSIS shim headers) and summed by `size`.
 //! Known only where the cross compiler is installed; a guess is never reported as a measurement.
 
 use std::path::Path;

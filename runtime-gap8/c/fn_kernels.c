@@ -307,14 +307,28 @@ FN_INLINE void dot_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint
         DOT4(t0, q, w0), DOT4(t1, q, w1), DOT4(t2, q, w2), DOT4(t3, q, w3);
     }
 #else
-    /* Byte products, each activation and weight loaded once per 8 MACs. */
+    /* Byte products, each activation and weight loaded once per 8 MACs; the word's four bytes
+     * written out, so they are loads at fixed offsets from pointers that step once a word. */
+#define FN_BYTE_4X2(b)                                                                                 \
+    do {                                                                                                \
+        int32_t x = p[b], y = q[b], a0 = w0[b], a1 = w1[b], a2 = w2[b], a3 = w3[b];                   \
+        s0 += x * a0, s1 += x * a1, s2 += x * a2, s3 += x * a3;                                         \
+        t0 += y * a0, t1 += y * a1, t2 += y * a2, t3 += y * a3;                                         \
+    } while (0)
+    /* An empty asm between the bytes keeps the compiler from hoisting all 24 loads (and spilling
+     * the accumulators to make room for them). */
+#define FN_NEXT_BYTE() __asm__ volatile("" ::: "memory")
     for (; p < end; p += 4, q += 4, w0 += 4, w1 += 4, w2 += 4, w3 += 4) {
-        for (int b = 0; b < 4; b++) {
-            int32_t x = p[b], y = q[b], a0 = w0[b], a1 = w1[b], a2 = w2[b], a3 = w3[b];
-            s0 += x * a0, s1 += x * a1, s2 += x * a2, s3 += x * a3;
-            t0 += y * a0, t1 += y * a1, t2 += y * a2, t3 += y * a3;
-        }
+        FN_BYTE_4X2(0);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(1);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(2);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(3);
     }
+#undef FN_NEXT_BYTE
+#undef FN_BYTE_4X2
 #endif
     acc[0] = s0, acc[1] = s1, acc[2] = s2, acc[3] = s3, acc[4] = t0, acc[5] = t1, acc[6] = t2, acc[7] = t3;
 }
