@@ -205,11 +205,12 @@ pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; 12] {
                 };
                 f[0] = pairs_c * groups_c * words;
                 f[1] = pairs_c * groups_c;
-                f[2] = if matches!(k.requant, RequantMode::Split | RequantMode::Wide) { pairs_c * groups_c } else { 0.0 };
+                f[2] =
+                    if matches!(k.requant, RequantMode::Split | RequantMode::Wide) { pairs_c * groups_c } else { 0.0 };
                 f[3] = pairs_c;
                 f[4] = pairs_c * 2.0 * k.kernel[0] as f64;
                 f[5] = pairs_c * 2.0 * words;
-                if taps % 4 != 0 || k.requant == RequantMode::Window {
+                if !taps.is_multiple_of(4) || k.requant == RequantMode::Window {
                     f[7] = share(out.c as u64);
                 }
             } else {

@@ -49,7 +49,8 @@ pub fn estimate(plan: &DeployPlan, graph: &Graph, target: &Target, op: &Operatin
         layers.push(LayerEstimate { timeline: t, energy: e });
     }
     // network_run itself: the frame in and the result out (through L1 by DMA), the calls.
-    let input_bytes: u64 = graph.inputs.iter().filter_map(|i| graph.tensors.get(i)).map(|t| t.size_bytes() as u64).sum();
+    let input_bytes: u64 =
+        graph.inputs.iter().filter_map(|i| graph.tensors.get(i)).map(|t| t.size_bytes() as u64).sum();
     cycles += cost.frame_overhead(input_bytes + u64::from(plan.output_bytes));
     let latency_ms = cycles / op.cl_mhz / 1000.0;
     Ok(PlanEstimate {

@@ -230,7 +230,12 @@ fn waits_per_layer(planned: &[Planned], params: &CostParams) -> Vec<f64> {
 
 /// Least squares on relative residuals over the `used` terms, dropping any term that comes out
 /// negative and solving again (a cost is never negative). Unused terms keep `prior`.
-fn solve_nonnegative(rows: &[([f64; 14], f64, usize, usize)], waits: &[f64], used: &[usize], prior: &[f64]) -> Result<Vec<f64>> {
+fn solve_nonnegative(
+    rows: &[([f64; 14], f64, usize, usize)],
+    waits: &[f64],
+    used: &[usize],
+    prior: &[f64],
+) -> Result<Vec<f64>> {
     let mut active: Vec<usize> = used.to_vec();
     loop {
         let a = Mat::from_fn(rows.len(), active.len(), |i, j| rows[i].0[active[j]] / rows[i].1.max(1.0));
@@ -300,7 +305,8 @@ pub fn render_residuals(layers: &[Residual], frames: &[Residual]) -> String {
     for (title, rows) in [("layer", layers), ("frame", frames)] {
         let _ = writeln!(s, "{:<72} {:>10} {:>10} {:>7}", title, "measured", "estimate", "error");
         for r in rows {
-            let _ = writeln!(s, "{:<72} {:>10.0} {:>10.0} {:>6.1}%", r.what, r.measured, r.predicted, 100.0 * r.relative());
+            let _ =
+                writeln!(s, "{:<72} {:>10.0} {:>10.0} {:>6.1}%", r.what, r.measured, r.predicted, 100.0 * r.relative());
         }
         let worst = rows.iter().map(|r| r.relative().abs()).fold(0.0, f64::max);
         let mean = rows.iter().map(|r| r.relative().abs()).sum::<f64>() / rows.len().max(1) as f64;

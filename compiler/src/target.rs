@@ -89,7 +89,10 @@ impl Target {
                 .get_mut(key)
                 .ok_or_else(|| CompileError::file(&self.name, format!("target lacks parameter '{key}'")))?;
             if !value.is_finite() || value < 0.0 {
-                return Err(CompileError::file(&self.name, format!("parameter '{key}' = {value} must be finite and non-negative")));
+                return Err(CompileError::file(
+                    &self.name,
+                    format!("parameter '{key}' = {value} must be finite and non-negative"),
+                ));
             }
             p.value = value;
         }

@@ -5,6 +5,7 @@
 use frontnet_compiler::cost::{CostParams, KernelClass, KernelShape, kernel_cycles, simulate};
 use frontnet_compiler::estimate::estimate;
 use frontnet_compiler::fit::{GAP8_CALIBRATION, fit_power};
+use frontnet_compiler::fit_cycles::{GAP8_GVSOC_CYCLES, fit_cycles, residuals};
 use frontnet_compiler::load::ImportOptions;
 use frontnet_compiler::operating_point::operating_point;
 use frontnet_compiler::sweep::sweep;
@@ -156,4 +157,34 @@ fn refitting_reproduces_the_stored_power_coefficients() {
     assert_eq!(fit.power.len(), 6);
     assert!(fit.power.iter().all(|r| r.relative().abs() < 0.10), "{:?}", fit.power);
     assert_eq!(fit.timing.len(), 4);
+}
+
+/// The cycle estimate against the GVSoC measurements of the emitted code (three Frontnet models,
+/// PenguiNet_32 and the nanocockpit bundle, both policies, two L1 budgets): every layer within
+/// ±20 % and every frame within ±10 % of the simulator, each run planned as it was measured.
+#[test]
+fn the_cycle_estimate_agrees_with_the_gvsoc_measurements() {
+    // The measurements name PenguiNet_32 and the nanocockpit bundle in ../shared/reference.
+    reference("dory-penguinet32/model_int.onnx");
+    let target = Target::builtin("gap8").unwrap();
+    let (layers, frames) = residuals(&target, GAP8_GVSOC_CYCLES, &project_root()).unwrap();
+    assert!(layers.len() >= 100 && frames.len() >= 16, "{} layers, {} frames", layers.len(), frames.len());
+    for r in &layers {
+        assert!(r.relative().abs() <= 0.20, "{}: measured {}, estimated {:.0}", r.what, r.measured, r.predicted);
+    }
+    for r in &frames {
+        assert!(r.relative().abs() <= 0.10, "{}: measured {}, estimated {:.0}", r.what, r.measured, r.predicted);
+    }
+}
+
+/// The stored cycle coefficients are what `fit-cycles` gives on the stored measurements.
+#[test]
+fn the_cycle_fit_reproduces_the_stored_coefficients() {
+    reference("dory-penguinet32/model_int.onnx");
+    let target = Target::builtin("gap8").unwrap();
+    let fit = fit_cycles(&target, GAP8_GVSOC_CYCLES, &project_root()).unwrap();
+    for (key, value) in &fit.values {
+        let stored = target.get(key).unwrap();
+        assert!((stored - value).abs() <= 1e-3 + 1e-4 * value.abs(), "{key}: stored {stored}, refit {value}");
+    }
 }

@@ -22,10 +22,12 @@ pub fn run(graph: &mut Graph) -> Result<()> {
             continue;
         }
         let (kappa, lambda) = (kappa.clone(), lambda.clone());
-        let common = graph.tensor(&kappa)?.int_data()?.iter().chain(graph.tensor(&lambda)?.int_data()?).fold(
-            u32::MAX,
-            |t, &v| if v == 0 { t } else { t.min(v.trailing_zeros()) },
-        );
+        let common = graph
+            .tensor(&kappa)?
+            .int_data()?
+            .iter()
+            .chain(graph.tensor(&lambda)?.int_data()?)
+            .fold(u32::MAX, |t, &v| if v == 0 { t } else { t.min(v.trailing_zeros()) });
         let t = common.min(requant.shift);
         if t == 0 || t == u32::MAX {
             continue;

@@ -137,11 +137,14 @@ fn choose_tile(
         (LayerOp::Conv { .. }, true) => std::iter::successors(Some(all_cores), |c| (*c > 1).then_some(c / 2)).collect(),
         _ => vec![all_cores],
     };
-    for (t, cores) in candidates(spec, cout_block)
-        .into_iter()
-        .flat_map(|t| core_options.iter().map(move |&c| (t, c)))
-    {
-        let layout = l1_layout(spec, t, slots, param_bytes, CoreUse { cores, im2col_per_tap: per_tap, cout_block, window_bytes });
+    for (t, cores) in candidates(spec, cout_block).into_iter().flat_map(|t| core_options.iter().map(move |&c| (t, c))) {
+        let layout = l1_layout(
+            spec,
+            t,
+            slots,
+            param_bytes,
+            CoreUse { cores, im2col_per_tap: per_tap, cout_block, window_bytes },
+        );
         if smallest.as_ref().is_none_or(|s| layout.total < s.total) {
             smallest = Some(layout.clone());
         }
@@ -217,11 +220,15 @@ fn kernel_shape_of(spec: &LayerSpec, graph: &Graph, t: TileShape, cores: u32) ->
     kernel_shape(graph, &probe)
 }
 
+/// Bytes a κ / λ / bias constant is stored in: its dtype's, narrowed to 4 when every value fits
+/// an `i32` (DORY bundles carry int64 parameters that seldom need it, and word parameters take the
+/// kernels' 32-bit requantization paths).
 fn elem_bytes(graph: &Graph, t: &Option<String>) -> Result<u32> {
-    Ok(match t {
-        Some(n) => graph.tensor(n)?.dtype.size_bytes() as u32,
-        None => 0,
-    })
+    let Some(n) = t else { return Ok(0) };
+    let tensor = graph.tensor(n)?;
+    let bytes = tensor.dtype.size_bytes() as u32;
+    let fits_word = || tensor.int_data().is_ok_and(|d| d.iter().all(|v| i32::try_from(*v).is_ok()));
+    Ok(if bytes > 4 && fits_word() { 4 } else { bytes })
 }
 
 /// A constant of a weight block: tensor, element bytes, offset in the block.

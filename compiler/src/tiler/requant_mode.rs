@@ -80,7 +80,11 @@ fn window_fits(kappa: &[i64], lambda: &[i64], lo: i64, hi: i64, d: u32) -> bool 
 /// The window `[lo_acc, hi_acc]` of one channel, as fn_kernels.c's `window_of` computes it.
 fn window_ends(k: i128, l: i128, lo: i128, hi: i128, step: i128) -> (i128, i128) {
     let (top, bottom) = (hi * step - l, (lo + 1) * step - l);
-    if k > 0 { (-(-bottom).div_euclid(k) - 1, -(-top).div_euclid(k)) } else { (floor_div(top, k), floor_div(bottom, k) + 1) }
+    if k > 0 {
+        (-(-bottom).div_euclid(k) - 1, -(-top).div_euclid(k))
+    } else {
+        (floor_div(top, k), floor_div(bottom, k) + 1)
+    }
 }
 
 fn floor_div(n: i128, d: i128) -> i128 {
@@ -105,7 +109,8 @@ mod tests {
     /// requantization, for every accumulator around both window ends, κ of both signs.
     #[test]
     fn the_window_arithmetic_is_exact_wherever_the_plan_allows_it() {
-        let cases = [(98_304i64 >> 4, -1_234_567i64, 20u32), (-(75_776 >> 1), 3_000_000, 22), (1 << 20, 0, 20), (-1, 5, 1)];
+        let cases =
+            [(98_304i64 >> 4, -1_234_567i64, 20u32), (-(75_776 >> 1), 3_000_000, 22), (1 << 20, 0, 20), (-1, 5, 1)];
         for (k, l, d) in cases {
             let (lo, hi) = (0i64, 255i64);
             assert!(window_fits(&[k], &[l], lo, hi, d), "case {k} {l} {d}");

@@ -140,7 +140,8 @@ pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, c
 fn work_split(spec: &LayerSpec, out: &Region, layout: &L1Layout) -> WorkSplit {
     match &spec.op {
         LayerOp::Conv { conv, .. } if conv.group == 1 => {
-            let [rows, cols] = fused_conv_extent(spec, TileShape { h: out.h, w: out.w, c: out.c }).unwrap_or([out.h, out.w]);
+            let [rows, cols] =
+                fused_conv_extent(spec, TileShape { h: out.h, w: out.w, c: out.c }).unwrap_or([out.h, out.w]);
             WorkSplit::for_conv(rows * cols, out.c, layout.cores, layout.cout_block)
         }
         _ => WorkSplit::Pixels,
