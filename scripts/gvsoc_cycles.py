@@ -16,7 +16,7 @@ import json
 import sys
 
 FITTED = [
-    "conv_cycles_per_mac_word", "conv_cycles_per_group", "conv_cycles_per_wide_group", "conv_cycles_per_pair",
+    "conv_cycles_per_mac_word", "conv_cycles_per_group", "conv_cycles_per_split_group", "conv_cycles_per_wide_group", "conv_cycles_per_pair",
     "conv_cycles_per_column_row", "conv_cycles_per_column_word", "conv_cycles_per_direct_mac",
     "conv_prepare_cycles_per_channel", "pool_cycles_per_tap", "linear_cycles_per_word",
     "elementwise_cycles_per_byte", "kernel_call_cycles", "cluster_dma_start_sw_cycles",

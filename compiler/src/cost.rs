@@ -13,9 +13,10 @@ use crate::target::Target;
 
 /// The kernel model's coefficients, in cluster cycles, each the target-file key of one
 /// [`KernelFeatures`] term (fitted to GVSoC measurements by `frontnet-compile fit-cycles`).
-pub const KERNEL_TERMS: [&str; 12] = [
+pub const KERNEL_TERMS: [&str; 13] = [
     "conv_cycles_per_mac_word",
     "conv_cycles_per_group",
+    "conv_cycles_per_split_group",
     "conv_cycles_per_wide_group",
     "conv_cycles_per_pair",
     "conv_cycles_per_column_row",
@@ -43,7 +44,7 @@ pub struct CostParams {
     pub dma_start_sw_cycles: f64,
     pub dma_wait_sw_cycles: f64,
     /// The kernel model, in [`KERNEL_TERMS`] order.
-    pub kernel: [f64; 12],
+    pub kernel: [f64; 13],
     /// `network_run` besides its layers: a fixed part and one per byte of frame and result
     /// (they cross L2 through L1 by DMA).
     pub frame_cycles: f64,
@@ -52,7 +53,7 @@ pub struct CostParams {
 
 impl CostParams {
     pub fn from_target(t: &Target) -> Result<Self> {
-        let mut kernel = [0.0; 12];
+        let mut kernel = [0.0; 13];
         for (k, name) in kernel.iter_mut().zip(KERNEL_TERMS) {
             *k = t.get(name)?;
         }
@@ -177,11 +178,11 @@ fn kernel_shape_of_op(graph: &Graph, layer: &LayerPlan) -> KernelShape {
 /// The work of one kernel call on its busiest core, term by term ([`KERNEL_TERMS`] order): the
 /// counts the kernels' loops run (fn_kernels.c), so that cycles are their dot product with the
 /// fitted coefficients.
-pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; 12] {
+pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; 13] {
     let cores = k.cores.max(1) as u64;
     let out = &call.out;
-    let mut f = [0.0; 12];
-    f[11] = 1.0;
+    let mut f = [0.0; 13];
+    f[12] = 1.0;
     // The busiest core's share of n items split into contiguous chunks.
     let share = |n: u64| n.div_ceil(cores) as f64;
     // Pooling splits output rows (on the chip four channels a word; the coefficient has it).
@@ -205,25 +206,28 @@ pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; 12] {
                 };
                 f[0] = pairs_c * groups_c * words;
                 f[1] = pairs_c * groups_c;
-                f[2] =
-                    if matches!(k.requant, RequantMode::Split | RequantMode::Wide) { pairs_c * groups_c } else { 0.0 };
-                f[3] = pairs_c;
-                f[4] = pairs_c * 2.0 * k.kernel[0] as f64;
-                f[5] = pairs_c * 2.0 * words;
+                match k.requant {
+                    RequantMode::Split => f[2] = pairs_c * groups_c,
+                    RequantMode::Wide => f[3] = pairs_c * groups_c,
+                    RequantMode::Narrow | RequantMode::Window => {}
+                }
+                f[4] = pairs_c;
+                f[5] = pairs_c * 2.0 * k.kernel[0] as f64;
+                f[6] = pairs_c * 2.0 * words;
                 if !taps.is_multiple_of(4) || k.requant == RequantMode::Window {
-                    f[7] = share(out.c as u64);
+                    f[8] = share(out.c as u64);
                 }
             } else {
-                f[6] = share(ho as u64) * (wo as u64 * out.c as u64 * taps) as f64;
+                f[7] = share(ho as u64) * (wo as u64 * out.c as u64 * taps) as f64;
             }
             if let Some(pk) = k.pool_kernel {
-                f[8] = pool((pk[0] * pk[1]) as u64);
-                f[11] += 1.0;
+                f[9] = pool((pk[0] * pk[1]) as u64);
+                f[12] += 1.0;
             }
         }
-        KernelClass::Pool => f[8] = pool((k.kernel[0] * k.kernel[1]) as u64),
-        KernelClass::Elementwise => f[10] = share(out.bytes() as u64),
-        KernelClass::Linear => f[9] = share(out.c as u64) * (k.cin_per_group as u64).div_ceil(4) as f64,
+        KernelClass::Pool => f[9] = pool((k.kernel[0] * k.kernel[1]) as u64),
+        KernelClass::Elementwise => f[11] = share(out.bytes() as u64),
+        KernelClass::Linear => f[10] = share(out.c as u64) * (k.cin_per_group as u64).div_ceil(4) as f64,
     }
     f
 }

@@ -28,7 +28,7 @@ use crate::tiler::{PlanOptions, Policy, build_plan};
 pub const GAP8_GVSOC_CYCLES: &str = include_str!("../targets/gap8-gvsoc-cycles.json");
 
 /// The fitted parameters: the kernel terms, then the DMA calls' core time.
-pub const FITTED: [&str; 14] = [
+pub const FITTED: [&str; 15] = [
     KERNEL_TERMS[0],
     KERNEL_TERMS[1],
     KERNEL_TERMS[2],
@@ -41,6 +41,7 @@ pub const FITTED: [&str; 14] = [
     KERNEL_TERMS[9],
     KERNEL_TERMS[10],
     KERNEL_TERMS[11],
+    KERNEL_TERMS[12],
     "cluster_dma_start_sw_cycles",
     "cluster_dma_wait_sw_cycles",
 ];
@@ -92,7 +93,8 @@ impl Run {
 
 #[derive(Clone, Debug)]
 pub struct CycleFit {
-    /// Values in [`FITTED`] order, then `frame_cycles`, `frame_cycles_per_io_byte`.
+    /// Values in [`FITTED`] order, then `udma_setup_fc_cycles`, `frame_cycles`,
+    /// `frame_cycles_per_io_byte`.
     pub values: Vec<(String, f64)>,
     /// Per measured layer and per frame: cycles measured and estimated.
     pub layers: Vec<Residual>,
@@ -134,11 +136,11 @@ pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> 
     let op = operating_point(target, fc_mhz, cl_mhz)?;
     let base = CostParams::from_target(target)?.at(&op);
     // Per layer: the feature counts (kernel terms, DMA starts, DMA waits) and the measurement.
-    let mut rows: Vec<([f64; 14], f64, usize, usize)> = Vec::new();
+    let mut rows: Vec<([f64; 15], f64, usize, usize)> = Vec::new();
     for (r, p) in planned.iter().enumerate() {
         for (l, (lp, m)) in p.plan.layers.iter().zip(&p.run.layers).enumerate() {
             let shape = kernel_shape(&p.graph, lp);
-            let mut x = [0.0; 14];
+            let mut x = [0.0; 15];
             for step in &lp.steps {
                 match step {
                     Step::Kernel(call) => {
@@ -146,8 +148,8 @@ pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> 
                             *a += b;
                         }
                     }
-                    Step::Start(t) if t.engine == Engine::ClusterDma => x[12] += 1.0,
-                    Step::Wait(_) => x[13] += 1.0,
+                    Step::Start(t) if t.engine == Engine::ClusterDma => x[13] += 1.0,
+                    Step::Wait(_) => x[14] += 1.0,
                     _ => {}
                 }
             }
@@ -155,15 +157,32 @@ pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> 
         }
     }
     // Terms no measured layer exercises keep the target's values.
-    let used: Vec<usize> = (0..14).filter(|&j| rows.iter().any(|(x, ..)| x[j] > 0.0)).collect();
-    let mut theta: Vec<f64> = FITTED.iter().map(|k| target.get(k)).collect::<Result<_>>()?;
-    for _ in 0..8 {
+    let used: Vec<usize> = (0..15).filter(|&j| rows.iter().any(|(x, ..)| x[j] > 0.0)).collect();
+    let prior: Vec<f64> = FITTED.iter().map(|k| target.get(k)).collect::<Result<_>>()?;
+    // A HyperRAM request's fixed cost (FC cycles: the FC serves the cluster's request) enters
+    // only through the simulated waits, so it is chosen from a grid by the residuals.
+    let mut best: Option<(f64, f64, Vec<f64>)> = None;
+    for setup in UDMA_SETUP_GRID {
+        let base = CostParams { udma_setup_fc_cycles: setup, ..base.clone() };
+        let mut theta = prior.clone();
+        for _ in 0..8 {
+            // Waits as the event simulation has them with the current coefficients.
+            let waits = waits_per_layer(&planned, &with_theta(&base, &theta));
+            theta = solve_nonnegative(&rows, &waits, &used, &theta)?;
+        }
         let params = with_theta(&base, &theta);
-        // Waits as the event simulation has them with the current coefficients; only the DMA
-        // waits on the µDMA and transfers not hidden behind compute remain.
-        let waits: Vec<f64> = waits_per_layer(&planned, &params);
-        theta = solve_nonnegative(&rows, &waits, &used, &theta)?;
+        let sse: f64 = layer_cycles(&planned, &params)
+            .iter()
+            .zip(&rows)
+            .map(|(e, (_, m, ..))| ((e - m) / m.max(1.0)).powi(2))
+            .sum();
+        if best.as_ref().is_none_or(|(b, ..)| sse < *b) {
+            best = Some((sse, setup, theta));
+        }
     }
+    let Some((_, udma_setup, theta)) = best else {
+        return Err(CompileError::file("cycle measurements", "no fit"));
+    };
     // network_run besides its layers: frames' measured totals less their measured layers.
     let frame_rows: Vec<(f64, f64)> = planned
         .iter()
@@ -171,6 +190,7 @@ pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> 
         .collect();
     let (frame, per_byte) = fit_line(&frame_rows);
     let mut values: Vec<(String, f64)> = FITTED.iter().zip(&theta).map(|(k, v)| (k.to_string(), *v)).collect();
+    values.push(("udma_setup_fc_cycles".into(), udma_setup));
     values.push(("frame_cycles".into(), frame));
     values.push(("frame_cycles_per_io_byte".into(), per_byte));
     let fitted = target.with_values(values.iter().map(|(k, v)| (k.as_str(), round(*v))))?;
@@ -207,31 +227,42 @@ fn residuals_with(
 
 fn with_theta(base: &CostParams, theta: &[f64]) -> CostParams {
     let mut p = base.clone();
-    p.kernel.copy_from_slice(&theta[..12]);
-    p.dma_start_sw_cycles = theta[12];
-    p.dma_wait_sw_cycles = theta[13];
+    p.kernel.copy_from_slice(&theta[..13]);
+    p.dma_start_sw_cycles = theta[13];
+    p.dma_wait_sw_cycles = theta[14];
     p
 }
 
-/// The cycles each layer waits for transfers in the event simulation with `params`.
-fn waits_per_layer(planned: &[Planned], params: &CostParams) -> Vec<f64> {
+/// The candidates for a HyperRAM request's fixed cost, FC cycles.
+const UDMA_SETUP_GRID: [f64; 8] = [80.0, 250.0, 500.0, 1000.0, 2000.0, 3000.0, 4000.0, 6000.0];
+
+/// Each layer's timeline in the event simulation with `params`.
+fn timelines(planned: &[Planned], params: &CostParams) -> Vec<crate::cost::Timeline> {
     let mut out = Vec::new();
     for p in planned {
         let mut sim = Simulator::default();
         sim.run(params, &p.plan.prologue, |_| 0.0);
         for lp in &p.plan.layers {
             let shape = kernel_shape(&p.graph, lp);
-            let t = sim.run(params, &lp.steps, |call| crate::cost::kernel_cycles(params, &shape, call));
-            out.push(t.wait_cycles);
+            out.push(sim.run(params, &lp.steps, |call| crate::cost::kernel_cycles(params, &shape, call)));
         }
     }
     out
 }
 
+/// The cycles each layer waits for transfers.
+fn waits_per_layer(planned: &[Planned], params: &CostParams) -> Vec<f64> {
+    timelines(planned, params).iter().map(|t| t.wait_cycles).collect()
+}
+
+fn layer_cycles(planned: &[Planned], params: &CostParams) -> Vec<f64> {
+    timelines(planned, params).iter().map(|t| t.cycles).collect()
+}
+
 /// Least squares on relative residuals over the `used` terms, dropping any term that comes out
 /// negative and solving again (a cost is never negative). Unused terms keep `prior`.
 fn solve_nonnegative(
-    rows: &[([f64; 14], f64, usize, usize)],
+    rows: &[([f64; 15], f64, usize, usize)],
     waits: &[f64],
     used: &[usize],
     prior: &[f64],

@@ -106,7 +106,7 @@ impl Target {
 }
 
 /// Parameters the tiler and the cost estimate read.
-const REQUIRED: [&str; 40] = [
+const REQUIRED: [&str; 41] = [
     "l1_base_bytes",
     "master_stack_bytes",
     "slave_stack_bytes",
@@ -135,6 +135,7 @@ const REQUIRED: [&str; 40] = [
     "cluster_dma_wait_sw_cycles",
     "conv_cycles_per_mac_word",
     "conv_cycles_per_group",
+    "conv_cycles_per_split_group",
     "conv_cycles_per_wide_group",
     "conv_cycles_per_pair",
     "conv_cycles_per_column_row",
