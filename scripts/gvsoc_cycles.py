@@ -13,6 +13,7 @@ the folders were emitted with: its fitted parameters are recorded with each run,
 """
 import argparse
 import json
+import re
 import sys
 
 FITTED = [
@@ -39,12 +40,17 @@ def main():
         model, policy = parts[0], parts[1]
         l1 = int(parts[2]) if len(parts) > 2 else None
         result = json.load(open(f"{folder}/result.json"))
+        # The L2 budget the emitted plan had: `-o` re-plans with the measured code reserve.
+        budget = re.search(r"NETWORK_L2_BYTES \d+u /\* used of the (\d+) B budget", open(f"{folder}/network.h").read())
+        if not budget:
+            sys.exit(f"{folder}/network.h does not state the L2 budget")
         if "network_cycles" not in result:
             sys.exit(f"{folder}/result.json has no network_cycles (an older emitted main?)")
         if any(layer.get("crc32", 0) for layer in result["layers"]):
             sys.exit(f"{folder}: built with checksums; measure with 10-run-emitted.sh ... nock")
         runs.append({
-            "model": model, "policy": policy, "l1_budget": l1, "planned_with": planned_with,
+            "model": model, "policy": policy, "l1_budget": l1, "l2_budget": int(budget.group(1)),
+            "planned_with": planned_with,
             "network_cycles": result["network_cycles"],
             "layers": [{"name": layer["name"], "cycles": layer["cycles"]} for layer in result["layers"]],
         })

@@ -62,6 +62,10 @@ pub struct Run {
     pub policy: String,
     #[serde(default)]
     pub l1_budget: Option<u32>,
+    /// The L2 budget the emitted plan had (with `-o` the compiler re-plans with the measured
+    /// code reserve, so this is not always the default's).
+    #[serde(default)]
+    pub l2_budget: Option<u32>,
     /// The [`FITTED`] parameters the measured plan was made with.
     pub planned_with: std::collections::BTreeMap<String, f64>,
     /// `network_cycles` of the emitted GAP8 main (the run less the checksums; built without them).
@@ -87,7 +91,7 @@ impl Run {
             "dory" => Policy::Dory,
             other => return Err(CompileError::file("measurements", format!("unknown policy '{other}'"))),
         };
-        Ok(PlanOptions { policy, l1_budget: self.l1_budget, ..Default::default() })
+        Ok(PlanOptions { policy, l1_budget: self.l1_budget, l2_budget: self.l2_budget, ..Default::default() })
     }
 }
 

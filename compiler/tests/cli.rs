@@ -514,16 +514,18 @@ fn emitting_c_reports_the_measured_rv32_code_size() {
     // The L2 weights are the L2 array's image: its initialised data is exactly the used L2.
     assert_eq!(code["data"], j["totals"]["l2"]["used"], "{code}");
     assert!(!out.join(".code-size").exists(), "the measurement left its objects behind");
-    // The plan reserves the measured code (less the plan's own L1/L2 arrays) plus the rest of
-    // a PMSIS application, instead of the target's guess.
+    // The plan reserves the measured code (less the plan's own L2 array; L1 is allocated at run
+    // time) plus the rest of a PMSIS application, instead of the target's guess.
     let t = frontnet_compiler::target::Target::builtin("gap8").unwrap();
     let n = |v: &serde_json::Value| v.as_u64().unwrap();
-    let own = n(&code["text"]) + n(&code["data"]) + n(&code["bss"]) - n(&j["totals"]["l1"]["used"]) - n(&code["data"]);
+    let own = n(&code["text"]) + n(&code["data"]) + n(&code["bss"]) - n(&code["data"]);
     let d = &j["totals"];
     assert_eq!(d["code_reserve_from"], "measured", "{d}");
     assert_eq!(n(&d["code_reserve_bytes"]), own + u64::from(t.int("app_runtime_bytes").unwrap()), "{d}");
     assert_ne!(n(&d["code_reserve_bytes"]), u64::from(t.int("code_reserve_bytes").unwrap()));
-    assert_eq!(n(&d["l2"]["given"]), u64::from(t.int("l2_bytes").unwrap()) - n(&d["code_reserve_bytes"]));
+    // The boot ROM's top of L2 stays free too.
+    let l2_base = u64::from(t.int("l2_bytes").unwrap() - t.int("l2_boot_rom_bytes").unwrap());
+    assert_eq!(n(&d["l2"]["given"]), l2_base - n(&d["code_reserve_bytes"]));
     // A reservation given on the command line, or DORY's under its policy, is kept.
     for (args, from, bytes) in
         [(vec!["--code-reserve", "90000"], "given", 90_000), (vec!["--policy", "dory"], "target", 132_000)]
