@@ -31,6 +31,8 @@ pub fn measure(dir: &Path) -> Result<Option<CodeBytes>, String> {
     if !available(CC) || !available(SIZE) {
         return Ok(None);
     }
+    // The compiler runs in the folder, so every path it is given must not be relative to ours.
+    let dir = &dir.canonicalize().map_err(|e| format!("cannot resolve {}: {e}", dir.display()))?;
     let objects = dir.join(".code-size");
     std::fs::create_dir_all(&objects).map_err(|e| format!("cannot create {}: {e}", objects.display()))?;
     let mut paths = Vec::new();

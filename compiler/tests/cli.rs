@@ -555,3 +555,21 @@ fn emitting_c_reports_the_measured_rv32_code_size() {
     let needed = n(&d["code_reserve_bytes"]);
     assert!(stderr(&o).contains(&format!("pass --code-reserve {needed}")), "{}", stderr(&o));
 }
+
+/// `-o` with a relative folder, as the README writes it: the code-size step compiles in the folder,
+/// so it must not hand the compiler paths relative to ours.
+#[test]
+fn emitting_c_to_a_relative_folder_measures_the_code_and_succeeds() {
+    let dir = scratch("relative-out");
+    let model = root().join("examples/frontnet-80x32/model.json");
+    let o = bin()
+        .current_dir(&dir)
+        .args([model.to_str().unwrap(), "--target", "gap8", "--format", "json", "-o", "out"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(j["totals"]["code_bytes"]["text"].as_u64().is_some_and(|t| t > 1_000), "{j}");
+    assert!(dir.join("out/network.c").exists());
+    assert!(!dir.join("out/.code-size").exists(), "the measurement left its objects behind");
+}
