@@ -573,3 +573,22 @@ fn emitting_c_to_a_relative_folder_measures_the_code_and_succeeds() {
     assert!(dir.join("out/network.c").exists());
     assert!(!dir.join("out/.code-size").exists(), "the measurement left its objects behind");
 }
+
+/// A reader that stops early (`| head`) ends the report quietly: no panic, no backtrace.
+#[test]
+fn a_closed_standard_output_ends_the_run_quietly() {
+    let model = root().join("examples/frontnet-160x32/model.json");
+    let mut child = bin()
+        .args([model.to_str().unwrap(), "--target", "gap8"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the pipe at once: the model takes milliseconds to plan, so every write meets a
+    // closed pipe.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{err}");
+    assert!(o.status.success(), "{:?}: {err}", o.status);
+}
