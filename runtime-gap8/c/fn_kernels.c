@@ -163,21 +163,13 @@ FN_INLINE void zero_run(uint8_t *d, uint32_t n) {
 }
 
 /* Output pixel (oy, ox)'s receptive field as one column of n4 bytes, HWC order like a weight
- * row; taps in the padding and the column's tail past n taps are zeros. */
+ * row; taps in the padding and the column's tail past n taps are zeros. The general path: the
+ * conv loop copies windows wholly inside the tile itself (column_inside). */
 static void im2col(const fn_conv_args *a, const uint8_t *x, uint32_t oy, uint32_t ox, uint8_t *col, uint32_t n4) {
     uint32_t row = a->k_w * a->in_c;
     int32_t c0 = (int32_t)(ox * a->s_w) - (int32_t)a->pad_l, c1 = c0 + (int32_t)((a->k_w - 1) * a->d_w);
     int inside_w = a->d_w == 1 && c0 >= 0 && c1 < (int32_t)a->in_w;
-    int32_t r0 = (int32_t)(oy * a->s_h) - (int32_t)a->pad_t;
     uint8_t *start = col;
-    /* A window wholly inside the tile (most of them): k_h runs, no per-row tests. */
-    if (inside_w && r0 >= 0 && r0 + (int32_t)((a->k_h - 1) * a->d_h) < (int32_t)a->in_h) {
-        uint32_t stride = a->d_h * a->in_w * a->in_c;
-        const uint8_t *src = x + ((uint32_t)r0 * a->in_w + (uint32_t)c0) * a->in_c;
-        for (uint32_t ky = 0; ky < a->k_h; ky++, src += stride, col += row) copy_run(col, src, row);
-        zero_run(col, n4 - (uint32_t)(col - start));
-        return;
-    }
     for (uint32_t ky = 0; ky < a->k_h; ky++) {
         int32_t r = (int32_t)(oy * a->s_h + ky * a->d_h) - (int32_t)a->pad_t;
         int inside_h = r >= 0 && r < (int32_t)a->in_h;
