@@ -7,7 +7,7 @@ use frontnet_ir::Graph;
 use frontnet_ir::plan::DeployPlan;
 use serde::Serialize;
 
-use crate::error::Result;
+use crate::error::{CompileError, Result};
 use crate::estimate::estimate;
 use crate::operating_point::{max_mhz, operating_point};
 use crate::target::Target;
@@ -30,9 +30,23 @@ pub struct Sweep {
     pub min_power: SweepPoint,
 }
 
+/// At most this many operating points are estimated (each is a whole-plan estimate).
+const MAX_POINTS: f64 = 10_000.0;
+
 /// Every pair of `step`-MHz clocks from `step` up to the maxima at the highest VDD.
 pub fn sweep(plan: &DeployPlan, graph: &Graph, target: &Target, step: f64) -> Result<Sweep> {
     let (fc_max, cl_max) = max_mhz(target, target.int("vdd_max_mv")?)?;
+    let count = |s: f64| (fc_max / s + 1e-9).floor() * (cl_max / s + 1e-9).floor();
+    if !step.is_finite() || step <= 0.0 || step > fc_max.min(cl_max) + 1e-9 || count(step) > MAX_POINTS {
+        let smallest = ((fc_max * cl_max / MAX_POINTS).sqrt() * 10.0).ceil() / 10.0;
+        return Err(CompileError::file(
+            "--step",
+            format!(
+                "{step} MHz: must be between {smallest} and {} MHz (every pair of clocks up to FC {fc_max} / cluster {cl_max} MHz is estimated, at most {MAX_POINTS} pairs)",
+                fc_max.min(cl_max)
+            ),
+        ));
+    }
     let mut points = Vec::new();
     let mut fc = step;
     while fc <= fc_max + 1e-9 {

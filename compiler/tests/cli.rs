@@ -592,3 +592,16 @@ fn a_closed_standard_output_ends_the_run_quietly() {
     assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{err}");
     assert!(o.status.success(), "{:?}: {err}", o.status);
 }
+
+/// A sweep step above the clocks' range or so small that the sweep would not end is an error
+/// naming the option and the range, not a panic or a hang.
+#[test]
+fn a_sweep_step_out_of_range_is_named() {
+    let model = root().join("examples/frontnet-80x32/model.json");
+    for step in ["1000", "0.001"] {
+        let o = bin().args(["sweep", model.to_str().unwrap(), "--step", step]).output().unwrap();
+        assert_eq!(o.status.code(), Some(1), "{step}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.contains("--step") && err.contains("must be between"), "{step}: {err}");
+    }
+}
