@@ -605,3 +605,14 @@ fn a_sweep_step_out_of_range_is_named() {
         assert!(err.contains("--step") && err.contains("must be between"), "{step}: {err}");
     }
 }
+
+/// A node missing a required input (here the Conv's weights, turned into a doc string) is an
+/// error naming the node and the count, not an index panic.
+#[test]
+fn onnx_node_missing_a_required_input_is_named() {
+    let dir = scratch("missing-input");
+    let good = std::fs::read(reference("pulp-frontnet/frontnet-160x16.float.onnx")).unwrap();
+    // NodeProto field 1 (input) -> field 6 (doc_string), same wire type and length.
+    let f = write(&dir, "noweight.onnx", &replace(&good, b"\x0a\x0bconv.weight", b"\x32\x0bconv.weight"));
+    expect_failure(&[&f], &["Conv", "needs 2 input(s), has 1"]);
+}

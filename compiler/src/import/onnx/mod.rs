@@ -79,6 +79,34 @@ struct Importer<'m> {
 }
 
 /// Imports an ONNX model from its bytes.
+/// Inputs an operator needs at least (the ONNX operator spec's required ones), for those the
+/// importer reads by position.
+fn required_inputs(op: &str) -> usize {
+    match op {
+        "BatchNormalization" => 5,
+        "Conv" | "Gemm" | "MatMul" | "Add" | "Mul" | "Div" | "Sub" | "Gather" => 2,
+        "Relu" | "Clip" | "Sigmoid" | "Softmax" | "LogSoftmax" | "MaxPool" | "AveragePool" | "GlobalAveragePool"
+        | "Flatten" | "Reshape" | "Pad" | "Dropout" | "Identity" | "Squeeze" | "Unsqueeze" | "Shape" | "Cast"
+        | "Floor" | "Concat" => 1,
+        _ => 0,
+    }
+}
+
+/// A node with fewer inputs than its operator requires (or a required one left empty) is an
+/// error naming it, before anything reads them by position.
+fn check_arity(node: &NodeProto) -> Result<()> {
+    let need = required_inputs(&node.op_type);
+    let given = node.inputs.iter().take(need).filter(|n| !n.is_empty()).count();
+    if given < need {
+        return Err(CompileError::OnnxNode {
+            node: node.name.clone(),
+            op: node.op_type.clone(),
+            message: format!("needs {need} input(s), has {given}"),
+        });
+    }
+    Ok(())
+}
+
 pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph> {
     let model = proto::parse_model(bytes).map_err(|e| CompileError::Onnx(format!("{e} (is this an ONNX file?)")))?;
     let opset = model.opsets.iter().find(|(d, _)| d.is_empty() || d == "ai.onnx").map_or(1, |(_, v)| *v);
@@ -107,6 +135,7 @@ pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph
         imp.consts.insert(init.name.clone(), Const { dims: init.dims.iter().map(|&d| d as usize).collect(), nums });
     }
     for (i, node) in g.nodes.iter().enumerate() {
+        check_arity(node)?;
         for inp in &node.inputs {
             imp.consumers.entry(inp.clone()).or_default().push(i);
         }
