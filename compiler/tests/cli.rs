@@ -616,3 +616,27 @@ fn onnx_node_missing_a_required_input_is_named() {
     let f = write(&dir, "noweight.onnx", &replace(&good, b"\x0a\x0bconv.weight", b"\x32\x0bconv.weight"));
     expect_failure(&[&f], &["Conv", "needs 2 input(s), has 1"]);
 }
+
+/// A Gather fed its own output (a cycle) is an error, not an endless graph walk.
+#[test]
+fn onnx_gather_fed_its_own_output_ends_with_an_error() {
+    let dir = scratch("gather-cycle");
+    let good = std::fs::read(reference("pulp-frontnet/frontnet-80x32.nemo-id.onnx")).unwrap();
+    // Gather 129 = Gather(127, 128) becomes Gather(127, 129).
+    let old: &[u8] = b"\n\x03127\n\x03128\x12\x03129\"\x06Gather";
+    let new: &[u8] = b"\n\x03127\n\x03129\x12\x03129\"\x06Gather";
+    let f = write(&dir, "cycle.onnx", &replace(&good, old, new));
+    let mut child =
+        bin().arg(&f).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while child.try_wait().unwrap().is_none() {
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("the import of a cyclic Gather did not end within 60 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("'129'"), "{}", stderr(&o));
+}

@@ -122,7 +122,12 @@ impl Importer<'_> {
         let mut committed = chain.clone();
         let mut cur = start.to_string();
         let mut inexact_div = None;
+        // A malformed graph may loop back onto the chain: each value is followed once.
+        let mut seen = std::collections::BTreeSet::new();
         loop {
+            if !seen.insert(cur.clone()) {
+                break;
+            }
             let users = self.consumers.get(&cur).cloned().unwrap_or_default();
             let &[n] = users.as_slice() else { break };
             if self.absorbed.contains(&n) || self.output_names.contains(&cur) {

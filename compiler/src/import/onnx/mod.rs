@@ -653,7 +653,12 @@ impl<'m> Importer<'m> {
     /// Whether nothing but float post-processing and the output split follow this tensor.
     fn is_final_integer_layer(&self, onnx_out: &str) -> bool {
         let mut frontier = vec![onnx_out.to_string()];
+        // A malformed graph may feed a node its own output: visit each value once.
+        let mut seen = BTreeSet::new();
         while let Some(t) = frontier.pop() {
+            if !seen.insert(t.clone()) {
+                continue;
+            }
             for &c in self.consumers.get(&t).map(Vec::as_slice).unwrap_or(&[]) {
                 let n = &self.nodes[c];
                 if !matches!(
