@@ -13,6 +13,7 @@ pub fn validate(graph: &Graph) -> Result<()> {
     let order = graph.topological_order()?;
     for idx in order {
         let node = &graph.nodes[idx];
+        check_int8_weights(graph, node)?;
         let inferred = infer_node(graph, node)?;
         for (name, (dtype, shape)) in node.outputs.iter().zip(inferred) {
             let t = graph.tensor(name)?;
@@ -28,6 +29,25 @@ pub fn validate(graph: &Graph) -> Result<()> {
                 ));
             }
         }
+    }
+    Ok(())
+}
+
+/// The integer conv and linear layers run on int8 weights (the kernels store them as bytes): a
+/// value outside [-128, 127] would be truncated by every deployment while the golden
+/// interpreter used it whole.
+fn check_int8_weights(graph: &Graph, node: &crate::graph::Node) -> Result<()> {
+    if !matches!(node.op, crate::op::Op::QConv { .. } | crate::op::Op::QLinear { .. }) {
+        return Ok(());
+    }
+    let Some(name) = node.inputs.get(1) else { return Ok(()) };
+    let Ok(t) = graph.tensor(name) else { return Ok(()) };
+    let Some(values) = t.data.as_ref().and_then(|d| d.as_int()) else { return Ok(()) };
+    if let Some((i, v)) = values.iter().enumerate().find(|(_, v)| i8::try_from(**v).is_err()) {
+        return Err(IrError::node(
+            &node.name,
+            format!("weight '{name}'[{i}] = {v} is outside int8 [-128, 127], which the integer kernels store"),
+        ));
     }
     Ok(())
 }

@@ -135,3 +135,21 @@ fn a_kernel_larger_than_the_input_is_named() {
     g.nodes[2].op = Op::MaxPool(PoolAttrs { kernel: [5, 5], stride: [1, 1], pads: [0; 4] });
     assert!(err(&g).contains("does not fit"));
 }
+
+/// Integer weights outside int8 (a NEMO weight of 1000, an i32 weight tensor) are rejected with
+/// the node, tensor and value: every deployment stores them as bytes.
+#[test]
+fn integer_weights_outside_int8_are_named() {
+    for (tensor, dtype) in [("pw.w", DType::I8), ("fc.w", DType::I32)] {
+        let mut g = integer_graph();
+        let t = g.tensors.get_mut(tensor).unwrap();
+        t.dtype = dtype;
+        if let Some(frontnet_ir::TensorData::Int(v)) = &mut t.data {
+            v[3] = 1000;
+        }
+        let e = validate(&g).unwrap_err().to_string();
+        // An i8 tensor's own range check names it first; an i32 one is caught at its layer.
+        let named = e.contains(&format!("'{tensor}'")) && e.contains("1000");
+        assert!(named && (e.contains("int8") || e.contains("i8 range")), "{e}");
+    }
+}
