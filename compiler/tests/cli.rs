@@ -640,3 +640,27 @@ fn onnx_gather_fed_its_own_output_ends_with_an_error() {
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("'129'"), "{}", stderr(&o));
 }
+
+/// Shapes too large to address, or to place in the target's memories, are named at once: no
+/// overflow to "0 B", no 4 GB allocation, no minutes in the tiler.
+#[test]
+fn oversized_shapes_are_named_before_any_work() {
+    let dir = scratch("oversized");
+    let model = |x: &str, y: &str| {
+        format!(
+            r#"{{"format":"frontnet-compile/model","version":1,"name":"big","inputs":["x"],"outputs":["y"],
+ "tensors":[{{"name":"x","dtype":"u8","shape":{x}}},{{"name":"y","dtype":"u8","shape":{y}}}],
+ "nodes":[{{"name":"pool","op":"MaxPool","kernel":[2,2],"stride":[2,2],"pads":[0,0,0,0],"inputs":["x"],"outputs":["y"]}}]}}"#
+        )
+    };
+    for (name, x, y, needles) in [
+        ("huge", "[2,2,1000000000]", "[1,1,1000000000]", vec!["tensor 'x'", "larger than"]),
+        ("wrap", "[4294967296,4294967296,4294967296]", "[1,1,1]", vec!["tensor 'x'", "larger than"]),
+        ("l3", "[1000,1000,1000]", "[500,500,1000]", vec!["pool", "tensor 'x'", "L2 and L3"]),
+    ] {
+        let f = write(&dir, &format!("{name}.json"), model(x, y).as_bytes());
+        let started = std::time::Instant::now();
+        expect_failure(&[&f, "--target", "gap8"], &needles);
+        assert!(started.elapsed() < std::time::Duration::from_secs(20), "{name} took {:?}", started.elapsed());
+    }
+}

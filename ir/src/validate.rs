@@ -52,6 +52,9 @@ fn check_int8_weights(graph: &Graph, node: &crate::graph::Node) -> Result<()> {
     Ok(())
 }
 
+/// The largest tensor a graph may hold (2^31 B): plans address bytes in 32 bits.
+pub const MAX_TENSOR_BYTES: u64 = 1 << 31;
+
 fn check_tensors(graph: &Graph) -> Result<()> {
     for (key, t) in &graph.tensors {
         if key != &t.name {
@@ -59,6 +62,15 @@ fn check_tensors(graph: &Graph) -> Result<()> {
         }
         if key.is_empty() {
             return Err(IrError::Graph("a tensor has an empty name".into()));
+        }
+        // Sizes are counted in usize and addressed in u32: a shape past 2^31 bytes is refused
+        // before anything multiplies it out.
+        let bytes = t.shape.iter().try_fold(t.dtype.size_bytes() as u64, |n, &d| n.checked_mul(d as u64));
+        if bytes.is_none_or(|b| b > MAX_TENSOR_BYTES) {
+            return Err(IrError::tensor(
+                key,
+                format!("shape {:?} is larger than the {MAX_TENSOR_BYTES} B a tensor may take", t.shape),
+            ));
         }
         t.check_data()?;
     }

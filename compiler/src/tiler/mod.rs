@@ -281,6 +281,21 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     if specs.is_empty() {
         return Err(err(&graph.name, "has no deployable layer"));
     }
+    // A tensor larger than L2 and L3 together cannot be placed: say so before tiling it.
+    for s in &specs {
+        for t in s.inputs.iter().chain(std::iter::once(&s.output)) {
+            let bytes = graph.tensor(t)?.size_bytes() as u64;
+            if bytes > u64::from(b.l2) + u64::from(b.l3) {
+                return Err(err(
+                    &s.name,
+                    format!(
+                        "tensor '{t}' takes {bytes} B, more than the L2 and L3 budgets together ({} B)",
+                        u64::from(b.l2) + u64::from(b.l3)
+                    ),
+                ));
+            }
+        }
+    }
     let n = specs.len() as i64;
     // κ, λ and bias widths per layer.
     let mut param_bytes = Vec::new();
