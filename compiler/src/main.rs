@@ -228,10 +228,10 @@ struct DeployArgs {
     #[arg(long, value_name = "BYTES")]
     code_reserve: Option<u32>,
     /// FC (SoC) clock for the estimate, MHz (default: the target's, 250).
-    #[arg(long, value_name = "MHZ")]
+    #[arg(long, value_name = "MHZ", allow_negative_numbers = true)]
     fc_mhz: Option<f64>,
     /// Cluster clock for the estimate, MHz (default: the target's, 175).
-    #[arg(long, value_name = "MHZ")]
+    #[arg(long, value_name = "MHZ", allow_negative_numbers = true)]
     cl_mhz: Option<f64>,
 }
 

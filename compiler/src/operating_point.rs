@@ -22,11 +22,21 @@ pub fn max_mhz(t: &Target, mv: u32) -> Result<(f64, f64)> {
 }
 
 /// The operating point of two frequencies: the lowest VDD step that allows both.
+/// A number as a user typed it, or in exponent form when that would run to hundreds of digits.
+fn short(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e9).contains(&v.abs()) || !v.is_finite() { format!("{v}") } else { format!("{v:e}") }
+}
+
 pub fn operating_point(t: &Target, fc_mhz: f64, cl_mhz: f64) -> Result<OperatingPoint> {
-    if !(fc_mhz > 0.0 && cl_mhz > 0.0 && fc_mhz.is_finite() && cl_mhz.is_finite()) {
+    let min = t.get("clock_min_mhz")?;
+    if !(fc_mhz >= min && cl_mhz >= min && fc_mhz.is_finite() && cl_mhz.is_finite()) {
         return Err(CompileError::file(
             &t.name,
-            format!("frequencies FC {fc_mhz} MHz / cluster {cl_mhz} MHz must be positive"),
+            format!(
+                "frequencies FC {} MHz / cluster {} MHz: the clocks run from {min} MHz up",
+                short(fc_mhz),
+                short(cl_mhz)
+            ),
         ));
     }
     let (lo, hi, step) = (t.int("vdd_min_mv")?, t.int("vdd_max_mv")?, t.int("vdd_step_mv")?.max(1));
@@ -42,7 +52,9 @@ pub fn operating_point(t: &Target, fc_mhz: f64, cl_mhz: f64) -> Result<Operating
     Err(CompileError::file(
         &t.name,
         format!(
-            "FC {fc_mhz} MHz / cluster {cl_mhz} MHz need more than {hi} mV (at {hi} mV: FC ≤ {fc_max} MHz, cluster ≤ {cl_max} MHz)"
+            "FC {} MHz / cluster {} MHz need more than {hi} mV (at {hi} mV: FC ≤ {fc_max} MHz, cluster ≤ {cl_max} MHz)",
+            short(fc_mhz),
+            short(cl_mhz)
         ),
     ))
 }

@@ -106,7 +106,7 @@ impl Target {
 }
 
 /// Parameters the tiler and the cost estimate read.
-const REQUIRED: [&str; 41] = [
+const REQUIRED: [&str; 42] = [
     "l1_base_bytes",
     "master_stack_bytes",
     "slave_stack_bytes",
@@ -127,6 +127,7 @@ const REQUIRED: [&str; 41] = [
     "udma_setup_fc_cycles",
     "fc_mhz",
     "cluster_mhz",
+    "clock_min_mhz",
     "kernel_cout_block",
     "requant_window_bytes_per_channel",
     "requant_window_max_taps",

@@ -664,3 +664,14 @@ fn oversized_shapes_are_named_before_any_work() {
         assert!(started.elapsed() < std::time::Duration::from_secs(20), "{name} took {:?}", started.elapsed());
     }
 }
+
+/// Clocks out of range, negative ones included, get a range message (not clap's "unexpected
+/// argument", not a 300-digit latency).
+#[test]
+fn clocks_out_of_range_are_named() {
+    let model = root().join("examples/frontnet-80x32/model.json");
+    for clock in ["1e-300", "-5", "0.5"] {
+        expect_failure(&[model.to_str().unwrap(), "--target", "gap8", "--cl-mhz", clock], &["run from 1 MHz up"]);
+    }
+    expect_failure(&[model.to_str().unwrap(), "--target", "gap8", "--fc-mhz", "1e300"], &["need more than"]);
+}
