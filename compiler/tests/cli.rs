@@ -675,3 +675,13 @@ fn clocks_out_of_range_are_named() {
     }
     expect_failure(&[model.to_str().unwrap(), "--target", "gap8", "--fc-mhz", "1e300"], &["need more than"]);
 }
+
+/// A code reserve that leaves no L2 names the option and the L2 there is.
+#[test]
+fn a_code_reserve_larger_than_l2_is_named() {
+    let model = root().join("examples/frontnet-80x32/model.json");
+    expect_failure(
+        &[model.to_str().unwrap(), "--target", "gap8", "--code-reserve", "600000"],
+        &["--code-reserve", "600000 B leaves no L2"],
+    );
+}

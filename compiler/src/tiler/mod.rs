@@ -66,6 +66,12 @@ pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
         ),
     };
     let code = o.code_reserve.unwrap_or(code);
+    if o.l2_budget.is_none() && code >= l2_base {
+        return Err(CompileError::file(
+            "--code-reserve",
+            format!("{code} B leaves no L2 for the network: the L2 the policy plans in is {l2_base} B"),
+        ));
+    }
     let l2 = o.l2_budget.unwrap_or(l2_base.saturating_sub(code));
     Ok(Budgets { l1: o.l1_budget.unwrap_or(l1), l2, l3: t.int("l3_bytes")?, code_reserve: code })
 }
