@@ -4,24 +4,46 @@
 
 #include "fn_io.h"
 
+/* A decimal header field of a PGM after whitespace and comments; -1 when there is none. */
+static long pgm_field(const uint8_t *buf, size_t n, size_t *at) {
+    for (;;) {
+        while (*at < n && (buf[*at] == ' ' || buf[*at] == '\t' || buf[*at] == '\r' || buf[*at] == '\n')) (*at)++;
+        if (*at < n && buf[*at] == '#') {
+            while (*at < n && buf[*at] != '\n') (*at)++;
+            continue;
+        }
+        break;
+    }
+    if (*at >= n || buf[*at] < '0' || buf[*at] > '9') return -1;
+    long v = 0;
+    while (*at < n && buf[*at] >= '0' && buf[*at] <= '9' && v < 100000000L) v = v * 10 + (buf[(*at)++] - '0');
+    return v;
+}
+
 int fn_parse_frame(const uint8_t *buf, size_t n, uint8_t *input) {
-    size_t at = 0;
-    if (n > 2 && buf[0] == 'P' && buf[1] == '5') {
-        int fields = 0;
-        at = 2;
-        while (fields < 3 && at < n) {
-            while (at < n && (buf[at] == ' ' || buf[at] == '\t' || buf[at] == '\r' || buf[at] == '\n')) at++;
-            if (at < n && buf[at] == '#') { while (at < n && buf[at] != '\n') at++; continue; }
-            while (at < n && buf[at] >= '0' && buf[at] <= '9') at++;
-            fields++;
+    if (n >= 2 && buf[0] == 'P' && buf[1] == '5') {
+        size_t at = 2;
+        long w = pgm_field(buf, n, &at), h = pgm_field(buf, n, &at), maxval = pgm_field(buf, n, &at);
+        if (w <= 0 || h <= 0 || maxval <= 0 || maxval > 255 || at >= n) {
+            printf("error: not a binary 8-bit PGM (P5 width height maxval<=255, then the pixels)\n");
+            return 1;
         }
         at++; /* the single whitespace after maxval */
+        if ((unsigned long)w * (unsigned long)h != NETWORK_INPUT_BYTES || n - at < NETWORK_INPUT_BYTES) {
+            printf("error: the PGM is %ldx%ld with %lu pixel bytes, the network needs %u pixels\n", w, h,
+                   (unsigned long)(n - at), NETWORK_INPUT_BYTES);
+            return 1;
+        }
+        memcpy(input, buf + at, NETWORK_INPUT_BYTES);
+        return 0;
     }
-    if (at > n || n - at < NETWORK_INPUT_BYTES) {
-        printf("error: the frame holds %lu pixel bytes, the network needs %u\n", (unsigned long)(at > n ? 0 : n - at), NETWORK_INPUT_BYTES);
+    /* Anything else must be the raw frame itself (uint8, HWC), byte for byte. */
+    if (n != NETWORK_INPUT_BYTES) {
+        printf("error: not a P5 PGM, and %lu bytes are not a raw frame of %u bytes (uint8, HWC)\n", (unsigned long)n,
+               NETWORK_INPUT_BYTES);
         return 1;
     }
-    memcpy(input, buf + at, NETWORK_INPUT_BYTES);
+    memcpy(input, buf, NETWORK_INPUT_BYTES);
     return 0;
 }
 

@@ -7,8 +7,9 @@
 
 #include "network.h"
 
-/* A binary PGM (P5, comments allowed) or raw bytes; the first NETWORK_INPUT_BYTES pixels go
- * to `input`. Non-zero (and a message) when the frame is too small. */
+/* A binary 8-bit PGM (P5, comments allowed) of exactly the network's pixels, or exactly
+ * NETWORK_INPUT_BYTES raw bytes (uint8, HWC), into `input`. Non-zero (and a message naming what
+ * was expected) for anything else: a wrong size, a text file, a DORY input.txt. */
 int fn_parse_frame(const uint8_t *buf, size_t n, uint8_t *input);
 
 /* The output and the per-layer checksums as `frontnet-compile run --format json` prints them,

@@ -79,9 +79,14 @@ int main(int argc, char **argv) {
         fprintf(stderr, "error: cannot open %s\n", argv[1]);
         return 1;
     }
-    static uint8_t buf[NETWORK_INPUT_BYTES + 4096];
+    /* Room for the frame and a PGM header; one byte more tells a longer file from an exact one. */
+    static uint8_t buf[NETWORK_INPUT_BYTES + 4097];
     size_t n = fread(buf, 1, sizeof buf, f);
     fclose(f);
+    if (n == sizeof buf) {
+        fprintf(stderr, "error: %s is longer than a frame of %u bytes with a PGM header\n", argv[1], NETWORK_INPUT_BYTES);
+        return 1;
+    }
     if (fn_parse_frame(buf, n, input)) return 1;
     print_crc_header = argc == 3;
     return pmsis_kickoff((void *)start);

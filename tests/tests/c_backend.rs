@@ -333,3 +333,36 @@ fn the_cores_run_as_threads_without_races_and_the_simd_path_is_bit_exact() {
     check_on(&graph, &input, &PlanOptions::default(), "threads integer_ops", Build::HostWith(THREADS));
     check_on(&graph, &input, &PlanOptions::default(), "simd integer_ops", Build::HostWith(SIMD));
 }
+
+/// The emitted app reads its frame as `run` does: a PGM of the network's size or the raw frame
+/// byte for byte; a PGM of another size, a text file (DORY's input.txt) or a file of another length
+/// is an error naming what was expected, never a confident result.
+#[test]
+fn the_emitted_app_takes_a_right_sized_frame_and_names_anything_else() {
+    let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
+    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
+    let dir = scratch("frame-inputs");
+    emit(&plan, &dir);
+    let pgm = std::fs::read(image("80x32", "sample-87")).unwrap();
+    let from_pgm = build_and_run(&dir, &pgm);
+    // The same pixels as a raw frame give the same result.
+    let raw = pgm[pgm.len() - 3840..].to_vec();
+    assert_eq!(build_and_run(&dir, &raw)["output_int"], from_pgm["output_int"]);
+    let wrong: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("a PGM of the 160x96 model", std::fs::read(image("160x32", "sample-87")).unwrap(), "longer than a frame"),
+        ("DORY's input.txt", std::fs::read(reference("dory-penguinet32/input.txt")).unwrap(), "longer than a frame"),
+        ("a short raw frame", raw[..3000].to_vec(), "not a raw frame of 3840 bytes"),
+        (
+            "a PGM header with other sizes",
+            b"P5\n40 24\n255\n".iter().copied().chain(raw.iter().copied()).collect(),
+            "the PGM is 40x24",
+        ),
+    ];
+    for (what, bytes, needle) in wrong {
+        std::fs::write(dir.join("input.bin"), &bytes).unwrap();
+        let run = Command::new(dir.join("network_host")).arg(dir.join("input.bin")).output().unwrap();
+        let said = format!("{}{}", String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
+        assert_eq!(run.status.code(), Some(1), "{what}: {said}");
+        assert!(said.contains(needle), "{what}: {said}");
+    }
+}
