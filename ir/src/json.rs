@@ -188,6 +188,10 @@ pub fn from_json(text: &str) -> Result<Graph> {
     for (i, value) in file.nodes.into_iter().enumerate() {
         let label =
             value.get("name").and_then(|n| n.as_str()).map_or(format!("node #{i}"), |n| format!("node #{i} '{n}'"));
+        // serde would take a number as an enum variant's index ("op": 4 as the fifth operator).
+        if !value.get("op").is_some_and(serde_json::Value::is_string) {
+            return Err(IrError::Json(format!("{label}: 'op' must be an operator name (a string, e.g. \"QConv\")")));
+        }
         let n: NodeEntry = serde_json::from_value(value).map_err(|e| IrError::Json(format!("{label}: {e}")))?;
         nodes.push(Node { name: n.name, op: n.op, inputs: n.inputs, outputs: n.outputs });
     }

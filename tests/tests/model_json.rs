@@ -47,3 +47,14 @@ fn imported_model_json_runs_like_the_onnx() {
     let img = image("80x32", "sample-87");
     assert_eq!(run(&graph, &img).output_int, run(&back, &img).output_int);
 }
+
+/// An operator given as a number is refused with the node named (serde would take it as the
+/// index of an enum variant: `"op": 4` became the fifth operator).
+#[test]
+fn an_operator_given_as_a_number_is_named() {
+    let text = std::fs::read_to_string(project_root().join("examples/frontnet-80x32/model.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["nodes"][0]["op"] = serde_json::json!(4);
+    let e = frontnet_ir::json::from_json(&v.to_string()).unwrap_err().to_string();
+    assert!(e.contains("node #0 'conv'") && e.contains("'op' must be an operator name"), "{e}");
+}
