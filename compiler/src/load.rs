@@ -58,6 +58,14 @@ pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
             import_onnx(&bytes, &name, &onnx_opts).map_err(|e| CompileError::file(path.display(), e.to_string()))
         }
         "json" => {
+            // A model.json or bundle carries its own dequantization: the ONNX-only options would be
+            // silently ignored.
+            if opts.dequant_file.is_some() || opts.nemo_fc_bias {
+                return Err(CompileError::file(
+                    path.display(),
+                    "--dequant and --nemo-fc-bias apply to NEMO ONNX imports; a model.json or DORY bundle carries its own dequantization",
+                ));
+            }
             let text = String::from_utf8(bytes).map_err(|_| CompileError::file(path.display(), "is not UTF-8 text"))?;
             if frontnet_ir::json::looks_like_model_json(&text) {
                 return frontnet_ir::json::from_json(&text)
@@ -76,7 +84,10 @@ pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
         }
         _ => Err(CompileError::file(
             path.display(),
-            format!("unknown model format '.{ext}': expected .onnx, model.json or a DORY manifest.json"),
+            match ext.as_str() {
+                "" => "has no extension: expected .onnx, model.json or a DORY manifest.json".to_string(),
+                _ => format!("unknown model format '.{ext}': expected .onnx, model.json or a DORY manifest.json"),
+            },
         )),
     }
 }

@@ -685,3 +685,15 @@ fn a_code_reserve_larger_than_l2_is_named() {
         &["--code-reserve", "600000 B leaves no L2"],
     );
 }
+
+/// ONNX-only import options on a model.json are refused, not silently ignored; a file without
+/// an extension says so.
+#[test]
+fn onnx_options_on_a_model_json_and_a_missing_extension_are_named() {
+    let model = root().join("examples/frontnet-80x32/model.json");
+    let dequant = reference("pulp-frontnet/frontnet-80x32.nemo-id.onnx");
+    expect_failure(&[model.to_str().unwrap(), "--dequant", dequant.to_str().unwrap()], &["--dequant", "NEMO ONNX"]);
+    let dir = scratch("no-extension");
+    let f = write(&dir, "model", &std::fs::read(&model).unwrap());
+    expect_failure(&[&f], &["has no extension"]);
+}
