@@ -142,22 +142,33 @@ pub fn fit_power(target: &Target, calibration: &str, examples: &Path) -> Result<
 
 /// The target file text with the fitted coefficients written in (each with its provenance).
 pub fn with_coefficients(target_json: &str, fit: &FitResult) -> Result<String> {
+    let source = "fitted by `frontnet-compile fit-power` (faer least squares, relative residuals) to compiler/targets/gap8-calibration.json under --policy dory; see docs/cost-model.md";
+    edit_parameters(target_json, |params| {
+        for (key, value, unit) in [
+            ("fc_dynamic_mw_per_mhz_v2", fit.fc_dynamic, "mW/(MHz*V^2)"),
+            ("fc_leakage_mw_at_1v", fit.fc_leakage, "mW at 1 V, scaled by V^leakage_voltage_exponent"),
+            ("cl_dynamic_mw_per_mhz_v2", fit.cl_dynamic, "mW/(MHz*V^2)"),
+            ("cl_leakage_mw_at_1v", fit.cl_leakage, "mW at 1 V, scaled by V^leakage_voltage_exponent"),
+        ] {
+            let rounded = (value * 1e6).round() / 1e6;
+            params.insert(key.into(), serde_json::json!({"value": rounded, "unit": unit, "source": source}));
+        }
+        Ok(())
+    })
+}
+
+/// A target file's text with its `parameters` object changed by `edit`, pretty-printed.
+pub(crate) fn edit_parameters(
+    target_json: &str,
+    edit: impl FnOnce(&mut serde_json::Map<String, serde_json::Value>) -> Result<()>,
+) -> Result<String> {
     let mut v: serde_json::Value =
         serde_json::from_str(target_json).map_err(|e| CompileError::file("target", e.to_string()))?;
     let params = v
         .get_mut("parameters")
         .and_then(|p| p.as_object_mut())
         .ok_or_else(|| CompileError::file("target", "no parameters"))?;
-    let source = "fitted by `frontnet-compile fit-power` (faer least squares, relative residuals) to compiler/targets/gap8-calibration.json under --policy dory; see docs/cost-model.md";
-    for (key, value, unit) in [
-        ("fc_dynamic_mw_per_mhz_v2", fit.fc_dynamic, "mW/(MHz*V^2)"),
-        ("fc_leakage_mw_at_1v", fit.fc_leakage, "mW at 1 V, scaled by V^leakage_voltage_exponent"),
-        ("cl_dynamic_mw_per_mhz_v2", fit.cl_dynamic, "mW/(MHz*V^2)"),
-        ("cl_leakage_mw_at_1v", fit.cl_leakage, "mW at 1 V, scaled by V^leakage_voltage_exponent"),
-    ] {
-        let rounded = (value * 1e6).round() / 1e6;
-        params.insert(key.into(), serde_json::json!({"value": rounded, "unit": unit, "source": source}));
-    }
+    edit(params)?;
     let mut text = serde_json::to_string_pretty(&v).map_err(|e| CompileError::file("target", e.to_string()))?;
     text.push('\n');
     Ok(text)

@@ -313,24 +313,18 @@ fn round(v: f64) -> f64 {
     (v * 1e4).round() / 1e4
 }
 
-/// The target file text with the fitted values written in (each with its provenance).
+/// The target file text with the fitted values written in (their units and sources kept).
 pub fn with_values(target_json: &str, fit: &CycleFit) -> Result<String> {
-    let mut v: serde_json::Value =
-        serde_json::from_str(target_json).map_err(|e| CompileError::file("target", e.to_string()))?;
-    let params = v
-        .get_mut("parameters")
-        .and_then(|p| p.as_object_mut())
-        .ok_or_else(|| CompileError::file("target", "no parameters"))?;
-    for (key, value) in &fit.values {
-        let entry = params
-            .get_mut(key)
-            .and_then(|e| e.as_object_mut())
-            .ok_or_else(|| CompileError::file("target", format!("no parameter '{key}'")))?;
-        entry.insert("value".into(), serde_json::json!(round(*value)));
-    }
-    let mut text = serde_json::to_string_pretty(&v).map_err(|e| CompileError::file("target", e.to_string()))?;
-    text.push('\n');
-    Ok(text)
+    crate::fit::edit_parameters(target_json, |params| {
+        for (key, value) in &fit.values {
+            let entry = params
+                .get_mut(key)
+                .and_then(|e| e.as_object_mut())
+                .ok_or_else(|| CompileError::file("target", format!("no parameter '{key}'")))?;
+            entry.insert("value".into(), serde_json::json!(round(*value)));
+        }
+        Ok(())
+    })
 }
 
 /// The residual tables: every layer, every frame, and the worst of each.

@@ -295,6 +295,14 @@ fn write_atomically(path: &std::path::Path, text: &str) -> Result<(), CompileErr
     std::fs::rename(&tmp, path).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))
 }
 
+/// The text of `file`, or the built-in `default` when none is given.
+fn file_or(file: &Option<PathBuf>, default: &str) -> Result<String, CompileError> {
+    match file {
+        Some(f) => std::fs::read_to_string(f).map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}"))),
+        None => Ok(default.to_string()),
+    }
+}
+
 fn main_inner(cli: Cli) -> Result<(), CompileError> {
     match cli.command {
         Some(Command::Import { input, output, import }) => {
@@ -367,18 +375,9 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
         }
         Some(Command::FitPower { examples, calibration, target_file, write }) => {
             use frontnet_compiler::{fit, target::Target};
-            let read = |f: &PathBuf| {
-                std::fs::read_to_string(f).map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}")))
-            };
-            let target_text = match &target_file {
-                Some(f) => read(f)?,
-                None => frontnet_compiler::target::GAP8_JSON.to_string(),
-            };
+            let target_text = file_or(&target_file, frontnet_compiler::target::GAP8_JSON)?;
             let target = Target::parse(&target_text, "target")?;
-            let cal = match &calibration {
-                Some(f) => read(f)?,
-                None => fit::GAP8_CALIBRATION.to_string(),
-            };
+            let cal = file_or(&calibration, fit::GAP8_CALIBRATION)?;
             let r = fit::fit_power(&target, &cal, &examples)?;
             println!("power model P = k*f*V^2 + L*V^gamma per domain, least squares on relative residuals:");
             println!("  FC      k = {:.6} mW/(MHz*V^2)   L = {:.4} mW at 1 V", r.fc_dynamic, r.fc_leakage);
@@ -394,18 +393,9 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
         }
         Some(Command::FitCycles { measurements, root, target_file, write }) => {
             use frontnet_compiler::{fit_cycles, target::Target};
-            let read = |f: &PathBuf| {
-                std::fs::read_to_string(f).map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}")))
-            };
-            let target_text = match &target_file {
-                Some(f) => read(f)?,
-                None => frontnet_compiler::target::GAP8_JSON.to_string(),
-            };
+            let target_text = file_or(&target_file, frontnet_compiler::target::GAP8_JSON)?;
             let target = Target::parse(&target_text, "target")?;
-            let text = match &measurements {
-                Some(f) => read(f)?,
-                None => fit_cycles::GAP8_GVSOC_CYCLES.to_string(),
-            };
+            let text = file_or(&measurements, fit_cycles::GAP8_GVSOC_CYCLES)?;
             let r = fit_cycles::fit_cycles(&target, &text, &root)?;
             println!("cycle model, least squares on relative residuals (cluster cycles):");
             for (k, v) in &r.values {

@@ -49,7 +49,8 @@ impl Target {
             }
         }
         let t = Target { name: f.name, description: f.description, params: f.parameters };
-        for key in REQUIRED {
+        // The cycle model's terms are listed once, with the model (cost::KERNEL_TERMS).
+        for key in REQUIRED.iter().chain(&crate::cost::KERNEL_TERMS) {
             t.get(key).map_err(|e| CompileError::file(origin, e.to_string()))?;
         }
         Ok(t)
@@ -106,7 +107,7 @@ impl Target {
 }
 
 /// Parameters the tiler and the cost estimate read.
-const REQUIRED: [&str; 42] = [
+const REQUIRED: [&str; 29] = [
     "l1_base_bytes",
     "master_stack_bytes",
     "slave_stack_bytes",
@@ -134,19 +135,6 @@ const REQUIRED: [&str; 42] = [
     "im2col_bytes_per_core_per_tap",
     "cluster_dma_start_sw_cycles",
     "cluster_dma_wait_sw_cycles",
-    "conv_cycles_per_mac_word",
-    "conv_cycles_per_group",
-    "conv_cycles_per_split_group",
-    "conv_cycles_per_wide_group",
-    "conv_cycles_per_pair",
-    "conv_cycles_per_column_row",
-    "conv_cycles_per_column_word",
-    "conv_cycles_per_direct_mac",
-    "conv_prepare_cycles_per_channel",
-    "pool_cycles_per_tap",
-    "linear_cycles_per_word",
-    "elementwise_cycles_per_byte",
-    "kernel_call_cycles",
     "frame_cycles",
     "frame_cycles_per_io_byte",
 ];
