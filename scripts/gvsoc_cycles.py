@@ -16,14 +16,6 @@ import json
 import re
 import sys
 
-FITTED = [
-    "conv_cycles_per_mac_word", "conv_cycles_per_group", "conv_cycles_per_split_group", "conv_cycles_per_wide_group", "conv_cycles_per_pair",
-    "conv_cycles_per_column_row", "conv_cycles_per_column_word", "conv_cycles_per_direct_mac",
-    "conv_prepare_cycles_per_channel", "pool_cycles_per_tap", "linear_cycles_per_word",
-    "elementwise_cycles_per_byte", "kernel_call_cycles", "cluster_dma_start_sw_cycles",
-    "cluster_dma_wait_sw_cycles",
-]
-
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -32,7 +24,8 @@ def main():
     ap.add_argument("runs", nargs="+", help="MODEL:POLICY[:L1_BUDGET]=FOLDER")
     a = ap.parse_args()
     params = json.load(open(a.planned_with))["parameters"]
-    planned_with = {k: params[k]["value"] for k in FITTED}
+    # The parameters fit-cycles sets (their source names it): what planning read of the cost model.
+    planned_with = {k: p["value"] for k, p in params.items() if "fit-cycles" in p["source"]}
     runs = []
     for spec in a.runs:
         what, folder = spec.split("=", 1)

@@ -30,6 +30,12 @@ pub struct PlanEstimate {
     pub udma_wait_cycles: f64,
 }
 
+/// Bytes `network_run` moves besides its layers: the frame in and the result out.
+pub fn frame_io_bytes(plan: &DeployPlan, graph: &Graph) -> u64 {
+    let input: u64 = graph.inputs.iter().filter_map(|i| graph.tensors.get(i)).map(|t| t.size_bytes() as u64).sum();
+    input + u64::from(plan.output_bytes)
+}
+
 pub fn estimate(plan: &DeployPlan, graph: &Graph, target: &Target, op: &OperatingPoint) -> Result<PlanEstimate> {
     let cost = CostParams::from_target(target)?.at(op);
     let power = PowerModel::from_target(target)?;
@@ -49,9 +55,7 @@ pub fn estimate(plan: &DeployPlan, graph: &Graph, target: &Target, op: &Operatin
         layers.push(LayerEstimate { timeline: t, energy: e });
     }
     // network_run itself: the frame in and the result out (through L1 by DMA), the calls.
-    let input_bytes: u64 =
-        graph.inputs.iter().filter_map(|i| graph.tensors.get(i)).map(|t| t.size_bytes() as u64).sum();
-    cycles += cost.frame_overhead(input_bytes + u64::from(plan.output_bytes));
+    cycles += cost.frame_overhead(frame_io_bytes(plan, graph));
     let latency_ms = cycles / op.cl_mhz / 1000.0;
     Ok(PlanEstimate {
         op: *op,

@@ -28,23 +28,16 @@ use crate::tiler::{PlanOptions, Policy, build_plan};
 pub const GAP8_GVSOC_CYCLES: &str = include_str!("../targets/gap8-gvsoc-cycles.json");
 
 /// The fitted parameters: the kernel terms, then the DMA calls' core time.
-pub const FITTED: [&str; 15] = [
-    KERNEL_TERMS[0],
-    KERNEL_TERMS[1],
-    KERNEL_TERMS[2],
-    KERNEL_TERMS[3],
-    KERNEL_TERMS[4],
-    KERNEL_TERMS[5],
-    KERNEL_TERMS[6],
-    KERNEL_TERMS[7],
-    KERNEL_TERMS[8],
-    KERNEL_TERMS[9],
-    KERNEL_TERMS[10],
-    KERNEL_TERMS[11],
-    KERNEL_TERMS[12],
-    "cluster_dma_start_sw_cycles",
-    "cluster_dma_wait_sw_cycles",
-];
+pub const FITTED: [&str; 15] = {
+    let mut all = ["cluster_dma_start_sw_cycles"; 15];
+    let mut i = 0;
+    while i < KERNEL_TERMS.len() {
+        all[i] = KERNEL_TERMS[i];
+        i += 1;
+    }
+    all[14] = "cluster_dma_wait_sw_cycles";
+    all
+};
 
 #[derive(Deserialize)]
 struct Measurements {
@@ -127,8 +120,7 @@ fn plan_runs(target: &Target, text: &str, root: &Path) -> Result<(Vec<Planned>, 
                 format!("{}: {} layers measured, the plan has {}", run.label(), run.layers.len(), plan.layers.len()),
             ));
         }
-        let input: u64 = graph.inputs.iter().filter_map(|i| graph.tensors.get(i)).map(|t| t.size_bytes() as u64).sum();
-        let io_bytes = input + u64::from(plan.output_bytes);
+        let io_bytes = crate::estimate::frame_io_bytes(&plan, &graph);
         planned.push(Planned { run, graph, plan, io_bytes });
     }
     Ok((planned, m.fc_mhz, m.cl_mhz))
