@@ -2,6 +2,7 @@
 
 pub mod code_size;
 pub mod cost;
+pub mod csv;
 pub mod emit_c;
 pub mod energy;
 pub mod error;

@@ -29,9 +29,10 @@ struct ReportArgs {
     /// Target chip.
     #[arg(long, default_value = "gap8", value_parser = ["gap8"])]
     target: String,
-    /// Output format.
-    #[arg(long, value_enum, default_value_t = Format::Text)]
-    format: Format,
+    /// Output format: the text tables, the report as JSON, or one CSV row per layer (a header
+    /// row of the JSON's key names; nested keys as `l2_bytes.weights`).
+    #[arg(long, value_enum, default_value_t = TableFormat::Text)]
+    format: TableFormat,
     /// Emit the deployment as C into this folder: network.h/.c, the runtime (kernels, PMSIS layer),
     /// an example main.c, network.mk for gap_sdk, network_l3.bin (the L3 constants, a flash file)
     /// and a Makefile that builds the same sources against a PMSIS shim (`make host`,
@@ -73,6 +74,14 @@ enum CalibrationMethod {
 enum Format {
     Text,
     Json,
+}
+
+/// The formats of commands whose output is a table.
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum TableFormat {
+    Text,
+    Json,
+    Csv,
 }
 
 #[derive(Subcommand)]
@@ -133,8 +142,9 @@ enum Command {
     Sweep {
         /// An integer model (model.json, NEMO ONNX or a DORY bundle).
         model: PathBuf,
-        #[arg(long, value_enum, default_value_t = Format::Text)]
-        format: Format,
+        /// Text, JSON, or CSV (one row per operating point).
+        #[arg(long, value_enum, default_value_t = TableFormat::Text)]
+        format: TableFormat,
         /// Clock step, MHz.
         #[arg(long, default_value_t = 25.0)]
         step: f64,
@@ -369,8 +379,9 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             let plan = frontnet_compiler::tiler::build_plan(&graph, &target, &deploy.options())?;
             let s = frontnet_compiler::sweep::sweep(&plan, &graph, &target, step)?;
             match format {
-                Format::Json => println!("{}", to_json(&s)?),
-                Format::Text => print!("{}", frontnet_compiler::sweep::render_text(&s, &graph.name)),
+                TableFormat::Json => println!("{}", to_json(&s)?),
+                TableFormat::Csv => print!("{}", frontnet_compiler::csv::to_csv(&s.points)?),
+                TableFormat::Text => print!("{}", frontnet_compiler::sweep::render_text(&s, &graph.name)),
             }
         }
         Some(Command::FitPower { examples, calibration, target_file, write }) => {
@@ -474,8 +485,9 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                 d.code_bytes = e.code;
             }
             match args.format {
-                Format::Json => println!("{}", to_json(&r)?),
-                Format::Text => print!("{}", report::render_text(&r)),
+                TableFormat::Json => println!("{}", to_json(&r)?),
+                TableFormat::Csv => print!("{}", frontnet_compiler::csv::to_csv(&r.layers)?),
+                TableFormat::Text => print!("{}", report::render_text(&r)),
             }
         }
     }

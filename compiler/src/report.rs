@@ -415,7 +415,6 @@ pub fn render_text(r: &Report) -> String {
         .collect();
     let mut out = String::new();
     let _ = writeln!(out, "model {}  target {}", r.model, r.target);
-    let rows: Vec<Vec<String>> = rows.into_iter().map(Vec::from).collect();
     table(&headers, &rows, 4, &mut out);
     if r.layers.iter().any(|l| l.deploy.is_some()) {
         render_deployment(r, &mut out);
@@ -439,14 +438,28 @@ pub fn render_text(r: &Report) -> String {
 }
 
 fn render_deployment(r: &Report, out: &mut String) {
-    let headers =
-        ["layer", "tile HxWxC", "tiles", "cores", "L1 B", "L2 W/in/out B", "L3 B", "DMA in/out B", "home", "cycles"];
-    let rows: Vec<Vec<String>> = r
+    let headers = [
+        "layer",
+        "tile HxWxC",
+        "tiles",
+        "cores",
+        "L1 B",
+        "L2 W/in/out B",
+        "L3 B",
+        "DMA in/out B",
+        "home",
+        "cycles",
+        "ms",
+        "MAC/cyc",
+        "bound",
+        "energy µJ",
+    ];
+    let rows: Vec<[String; 14]> = r
         .layers
         .iter()
         .filter_map(|l| {
             let d = l.deploy.as_ref()?;
-            Some(vec![
+            Some([
                 l.name.clone(),
                 format!("{}x{}x{}", d.tile[0], d.tile[1], d.tile[2]),
                 d.tiles.to_string(),
@@ -529,8 +542,9 @@ fn render_deployment(r: &Report, out: &mut String) {
     }
 }
 
-/// A text table: the first `left` columns left-aligned, the rest right-aligned.
-fn table(headers: &[&str], rows: &[Vec<String>], left: usize, out: &mut String) {
+/// A text table: the first `left` columns left-aligned, the rest right-aligned. Headers and
+/// rows have one length `N`, so a cell without a header cannot be dropped.
+fn table<const N: usize>(headers: &[&str; N], rows: &[[String; N]], left: usize, out: &mut String) {
     let mut widths: Vec<usize> = headers.iter().map(|h| h.len()).collect();
     for row in rows {
         for (w, cell) in widths.iter_mut().zip(row) {

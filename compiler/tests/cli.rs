@@ -697,3 +697,57 @@ fn onnx_options_on_a_model_json_and_a_missing_extension_are_named() {
     let f = write(&dir, "model", &std::fs::read(&model).unwrap());
     expect_failure(&[&f], &["has no extension"]);
 }
+
+fn stdout_of(args: &[&str]) -> String {
+    let o = bin().args(args).output().unwrap();
+    assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// The main job's text report shows every per-layer figure a reader needs, not only cycles.
+#[test]
+fn text_report_shows_latency_throughput_bound_and_energy() {
+    let model = root().join("examples/frontnet-160x32/model.json");
+    let text = stdout_of(&[model.to_str().unwrap(), "--target", "gap8"]);
+    let json: serde_json::Value =
+        serde_json::from_str(&stdout_of(&[model.to_str().unwrap(), "--format", "json"])).unwrap();
+    let header = text.lines().find(|l| l.starts_with("layer") && l.contains("tile HxWxC")).unwrap();
+    for column in ["cycles", "ms", "MAC/cyc", "bound", "energy µJ"] {
+        assert!(header.contains(column), "no '{column}' column: {header}");
+    }
+    // Each layer's row carries its JSON figures as the table prints them.
+    for layer in json["layers"].as_array().unwrap() {
+        let name = layer["name"].as_str().unwrap();
+        let row = text.lines().filter(|l| l.split_whitespace().next() == Some(name)).nth(1).unwrap();
+        let cells: Vec<&str> = row.split_whitespace().collect();
+        let n = cells.len();
+        assert_eq!(cells[n - 4], format!("{:.3}", layer["latency_ms"].as_f64().unwrap()), "{row}");
+        assert_eq!(cells[n - 3], format!("{:.2}", layer["mac_per_cycle"].as_f64().unwrap()), "{row}");
+        assert_eq!(cells[n - 2], layer["bound"].as_str().unwrap(), "{row}");
+        assert_eq!(cells[n - 1], format!("{:.1}", layer["energy_uj"].as_f64().unwrap()), "{row}");
+    }
+}
+
+/// `--format csv`: a header row of the JSON key names, one row per layer with the JSON's values.
+#[test]
+fn csv_report_has_the_json_keys_and_values() {
+    let model = root().join("examples/frontnet-80x32/model.json");
+    let csv = stdout_of(&[model.to_str().unwrap(), "--format", "csv"]);
+    let json: serde_json::Value =
+        serde_json::from_str(&stdout_of(&[model.to_str().unwrap(), "--format", "json"])).unwrap();
+    let lines: Vec<&str> = csv.split("\r\n").filter(|l| !l.is_empty()).collect();
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let layers = json["layers"].as_array().unwrap();
+    assert_eq!(lines.len(), layers.len() + 1);
+    for (line, layer) in lines[1..].iter().zip(layers) {
+        let cells: Vec<&str> = line.split(',').collect();
+        assert_eq!(cells.len(), header.len(), "{line}");
+        let cell = |key: &str| cells[header.iter().position(|h| *h == key).unwrap()];
+        assert_eq!(cell("name"), layer["name"].as_str().unwrap());
+        assert_eq!(cell("cycles"), layer["cycles"].to_string());
+        assert_eq!(cell("energy_uj"), layer["energy_uj"].to_string());
+        assert_eq!(cell("l2_bytes.weights"), layer["l2_bytes"]["weights"].to_string());
+        let shape: Vec<String> = layer["output_shape"].as_array().unwrap().iter().map(|v| v.to_string()).collect();
+        assert_eq!(cell("output_shape"), shape.join("x"));
+    }
+}
