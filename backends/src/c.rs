@@ -5,8 +5,9 @@
 
 use std::fmt::Write;
 
-use frontnet_ir::plan::{DeployPlan, KernelCall, LayerKind, LayerPlan, Level, RequantMode, Step, WorkSplit};
-use frontnet_ir::{Graph, Op, TensorData};
+use frontnet_ir::plan::{
+    Affine, DeployPlan, Kernel, KernelCall, LayerPlan, Level, PoolWindow, PostOp, RequantMode, Step, WorkSplit,
+};
 
 use crate::{BackendError, Result};
 
@@ -53,13 +54,12 @@ pub const L3_FILE: &str = "network_l3.bin";
 
 /// The emitted files: (relative path, contents), in a fixed order.
 pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
-    let g = &plan.graph;
     // The Makefiles take the network's sources and the RV32 flags from the one list here.
     let (sources, rv32) = (NETWORK_SOURCES.join(" "), RV32_FLAGS.join(" "));
     let fill = |t: &str| t.replace("@NETWORK_SOURCES@", &sources).replace("@RV32_FLAGS@", &rv32).into_bytes();
     let mut files: Vec<(String, Vec<u8>)> = FIXED_FILES.iter().map(|(p, t)| ((*p).into(), fill(t))).collect();
-    let images = constant_images(plan, g)?;
-    let post = post_ops(g)?;
+    let images = constant_images(plan);
+    let post = &plan.io.post;
     if !post.is_empty() {
         // The post-processing calls exp/log: link the maths library.
         for (name, text) in &mut files {
@@ -68,8 +68,8 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
             }
         }
     }
-    files.push(("network.h".into(), network_h(plan, g, &images)?.into_bytes()));
-    files.push(("network.c".into(), network_c(plan, g, &images, &post)?.into_bytes()));
+    files.push(("network.h".into(), network_h(plan, &images)?.into_bytes()));
+    files.push(("network.c".into(), network_c(plan, &images, post)?.into_bytes()));
     files.push(("README.md".into(), readme(plan).into_bytes()));
     if !images.l3.is_empty() {
         files.push((L3_FILE.into(), images.l3));
@@ -92,22 +92,16 @@ fn place(image: &mut Vec<u8>, at: usize, bytes: &[u8]) {
     image[at..at + bytes.len()].copy_from_slice(bytes);
 }
 
-fn constant_images(plan: &DeployPlan, g: &Graph) -> Result<ConstantImages> {
+fn constant_images(plan: &DeployPlan) -> ConstantImages {
     let mut images = ConstantImages { l2: Vec::new(), l3: Vec::new(), l1: Vec::new() };
     for p in &plan.preloads {
-        let t =
-            g.tensors.get(&p.tensor).ok_or_else(|| BackendError::Plan(format!("preload '{}' missing", p.tensor)))?;
-        let Some(TensorData::Int(v)) = &t.data else {
-            return Err(BackendError::Plan(format!("'{}' has no integer data", p.tensor)));
-        };
-        let bytes: Vec<u8> = v.iter().flat_map(|&x| le(x, p.elem_bytes)).collect();
         match p.addr.level {
-            Level::L2 => place(&mut images.l2, p.addr.offset as usize, &bytes),
-            Level::L3 => place(&mut images.l3, p.addr.offset as usize, &bytes),
-            Level::L1 => images.l1.push((p.tensor.clone(), p.addr.offset, bytes)),
+            Level::L2 => place(&mut images.l2, p.addr.offset as usize, &p.bytes),
+            Level::L3 => place(&mut images.l3, p.addr.offset as usize, &p.bytes),
+            Level::L1 => images.l1.push((p.tensor.clone(), p.addr.offset, p.bytes.clone())),
         }
     }
-    Ok(images)
+    images
 }
 
 fn level(l: Level) -> &'static str {
@@ -134,60 +128,12 @@ fn c_string(s: &str) -> String {
     out
 }
 
-fn node<'g>(g: &'g Graph, name: &str) -> Result<&'g Op> {
-    g.nodes
-        .iter()
-        .find(|n| n.name == name)
-        .map(|n| &n.op)
-        .ok_or_else(|| BackendError::Plan(format!("node '{name}' is not in the graph")))
-}
-
-/// The node whose output a layer writes, for checksums and names.
-fn output_node(g: &Graph, lp: &LayerPlan) -> String {
-    g.nodes.iter().find(|n| n.outputs.contains(&lp.l2.output_tensor)).map_or(lp.name.clone(), |n| n.name.clone())
-}
-
 /// The dequantization of the integer output (scale, offset per element).
-fn dequant(g: &Graph, out: &frontnet_ir::Tensor) -> (Vec<f32>, Vec<f32>) {
-    let (n, last) = (out.elements(), out.shape.last().copied().unwrap_or(1));
+fn dequant(plan: &DeployPlan) -> (Vec<f32>, Vec<f32>) {
+    let io = &plan.io;
+    let (n, last) = (io.output_count as usize, io.output_shape.last().copied().unwrap_or(1) as usize);
     let pick = |v: &[f32], i: usize| frontnet_ir::op::dequant_param(v, i, last);
-    match g.nodes.iter().find_map(|x| match &x.op {
-        Op::Dequantize { scale, offset } => Some((scale, offset)),
-        _ => None,
-    }) {
-        Some((s, o)) => ((0..n).map(|i| pick(s, i)).collect(), (0..n).map(|i| pick(o, i)).collect()),
-        None => (vec![1.0; n], vec![0.0; n]),
-    }
-}
-
-/// The float operations the model applies after dequantizing (host post-processing in the
-/// golden interpreter), in order.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum PostOp {
-    Sigmoid,
-    Softmax,
-    LogSoftmax,
-}
-
-fn post_ops(g: &Graph) -> Result<Vec<PostOp>> {
-    let Some(mut at) = g.nodes.iter().find(|n| matches!(n.op, Op::Dequantize { .. })) else { return Ok(Vec::new()) };
-    let mut ops = Vec::new();
-    while let Some(next) = g.nodes.iter().find(|n| n.inputs.first() == at.outputs.first()) {
-        ops.push(match next.op {
-            Op::Sigmoid => PostOp::Sigmoid,
-            Op::Softmax => PostOp::Softmax,
-            Op::LogSoftmax => PostOp::LogSoftmax,
-            ref other => {
-                return Err(BackendError::Plan(format!(
-                    "'{}' ({}) after the output's dequantization is not emitted (Sigmoid, Softmax, LogSoftmax are)",
-                    next.name,
-                    other.name()
-                )));
-            }
-        });
-        at = next;
-    }
-    Ok(ops)
+    ((0..n).map(|i| pick(&io.scale, i)).collect(), (0..n).map(|i| pick(&io.offset, i)).collect())
 }
 
 /// C statements applying the post-processing to `values`, and the helpers they call.
@@ -232,22 +178,24 @@ static void fn_softmax(float *v, unsigned n, unsigned row, int take_log) {
     (helpers, calls)
 }
 
-fn network_h(plan: &DeployPlan, g: &Graph, images: &ConstantImages) -> Result<String> {
-    let last = plan.layers.last().ok_or_else(|| BackendError::Plan("the plan has no layers".into()))?;
-    let out_t =
-        g.tensors.get(&last.l2.output_tensor).ok_or_else(|| BackendError::Plan("output tensor missing".into()))?;
-    let in_t = g.tensors.get(&g.inputs[0]).ok_or_else(|| BackendError::Plan("input tensor missing".into()))?;
+fn network_h(plan: &DeployPlan, images: &ConstantImages) -> Result<String> {
+    if plan.layers.is_empty() {
+        return Err(BackendError::Plan("the plan has no layers".into()));
+    }
+    let io = &plan.io;
+    let out_elem = io.output_dtype.size_bytes() as u32;
     let mut s = String::new();
     let _ = writeln!(
         s,
         "/* {} deployed by frontnet-compile (policy {}). Generated: do not edit. */",
-        plan.model, plan.policy
+        plan.model,
+        plan.policy.name()
     );
     let _ = writeln!(s, "#ifndef NETWORK_H\n#define NETWORK_H\n\n#include <stdint.h>\n");
-    let _ = writeln!(s, "#define NETWORK_INPUT_BYTES {}u", in_t.size_bytes());
-    let _ = writeln!(s, "#define NETWORK_OUTPUT_COUNT {}u", out_t.elements());
-    let _ = writeln!(s, "#define NETWORK_OUTPUT_BYTES {}u", out_t.size_bytes());
-    let _ = writeln!(s, "#define NETWORK_OUTPUT_INT32 {}", u8::from(out_t.dtype.size_bytes() == 4));
+    let _ = writeln!(s, "#define NETWORK_INPUT_BYTES {}u", io.input_bytes);
+    let _ = writeln!(s, "#define NETWORK_OUTPUT_COUNT {}u", io.output_count);
+    let _ = writeln!(s, "#define NETWORK_OUTPUT_BYTES {}u", io.output_count * out_elem);
+    let _ = writeln!(s, "#define NETWORK_OUTPUT_INT32 {}", u8::from(out_elem == 4));
     let _ = writeln!(
         s,
         "#define NETWORK_L1_BYTES {}u /* used of the {} B budget */",
@@ -320,25 +268,16 @@ fn call(ty: &str, f: &str, fields: &[(&str, String)]) -> String {
 }
 
 /// The C statement of one kernel call.
-fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
+fn kernel_c(lp: &LayerPlan, k: &KernelCall) -> Result<String> {
     let err = |m: &str| BackendError::Layer { layer: lp.name.clone(), message: m.into() };
     let addr = |a: Option<u32>| u(a.unwrap_or(0));
     let (i, o) = (&k.input, &k.out);
     let [pad_t, pad_l, pad_b, pad_r] = k.pads.map(u);
     let ll = |v: i64| format!("{v}LL");
-    let dim = |v: usize| u(v as u32);
     let flag = |b: bool| u(u32::from(b));
-    Ok(match &lp.kind {
-        LayerKind::Conv { conv, pool } => {
-            let Op::QConv { conv: a, requant } = node(g, conv)? else { return Err(err("not a QConv")) };
-            let cin_g = lp.in_shape[2] / a.group as u32;
-            let cout = lp.out_shape[2];
-            let depthwise = a.group > 1 && cin_g == 1 && cout == a.group as u32;
-            let (pk, ps) = match pool.as_deref().map(|p| node(g, p)).transpose()? {
-                Some(Op::MaxPool(p)) => (p.kernel, p.stride),
-                Some(_) => return Err(err("fused pool is not a MaxPool")),
-                None => ([0, 0], [0, 0]),
-            };
+    Ok(match &lp.kernel {
+        Kernel::Conv(a) => {
+            let (pk, ps) = a.pool.map_or(([0, 0], [0, 0]), |p| (p.kernel, p.stride));
             let f = [
                 ("in", u(k.in_addr[0])),
                 ("out", u(k.out_addr)),
@@ -355,37 +294,36 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
                 ("pad_l", pad_l),
                 ("pad_b", pad_b),
                 ("pad_r", pad_r),
-                ("k_h", dim(a.kernel[0])),
-                ("k_w", dim(a.kernel[1])),
-                ("s_h", dim(a.stride[0])),
-                ("s_w", dim(a.stride[1])),
-                ("d_h", dim(a.dilation[0])),
-                ("d_w", dim(a.dilation[1])),
-                ("cin_g", u(cin_g)),
-                ("cout_g", u((cout / a.group as u32).max(1))),
-                ("depthwise", flag(depthwise)),
+                ("k_h", u(a.kernel[0])),
+                ("k_w", u(a.kernel[1])),
+                ("s_h", u(a.stride[0])),
+                ("s_w", u(a.stride[1])),
+                ("d_h", u(a.dilation[0])),
+                ("d_w", u(a.dilation[1])),
+                ("cin_g", u(a.cin_per_group)),
+                ("cout_g", u(a.cout_per_group)),
+                ("depthwise", flag(a.depthwise)),
                 ("out_c0", u(o.c0)),
                 ("out_c", u(o.c)),
                 ("param_bytes", u(lp.param_bytes)),
-                ("rq", requant_c(requant)),
+                ("rq", requant_c(&a.requant)),
                 ("requant_mode", requant_mode_c(lp.requant).into()),
                 ("split_channels", flag(k.split == WorkSplit::Channels)),
-                ("pool", flag(pool.is_some())),
-                ("pool_k_h", dim(pk[0])),
-                ("pool_k_w", dim(pk[1])),
-                ("pool_s_h", dim(ps[0])),
-                ("pool_s_w", dim(ps[1])),
+                ("pool", flag(a.pool.is_some())),
+                ("pool_k_h", u(pk[0])),
+                ("pool_k_w", u(pk[1])),
+                ("pool_s_h", u(ps[0])),
+                ("pool_s_w", u(ps[1])),
                 ("out_h", u(o.h)),
                 ("out_w", u(o.w)),
             ];
             call("fn_conv_args", "fn_conv", &f)
         }
-        LayerKind::MaxPool { node: n } | LayerKind::AvgPool { node: n } => {
-            let (p, avg, cip, mul, add, rq) = match node(g, n)? {
-                Op::MaxPool(p) => (p, false, false, 1, 0, frontnet_ir::Requant { shift: 0, min: 0, max: 255 }),
-                Op::QAvgPool { pool, count_include_pad, mul, add, requant } => {
-                    (pool, true, *count_include_pad, *mul, *add, requant.clone())
-                }
+        Kernel::MaxPool(_) | Kernel::AvgPool(_) => {
+            let max_rq = frontnet_ir::Requant { shift: 0, min: 0, max: 255 };
+            let (p, avg, cip, mul, add, rq): (&PoolWindow, _, _, _, _, _) = match &lp.kernel {
+                Kernel::AvgPool(a) => (&a.window, true, a.count_include_pad, a.mul, a.add, a.requant.clone()),
+                Kernel::MaxPool(p) => (p, false, false, 1, 0, max_rq),
                 _ => return Err(err("not a pool")),
             };
             let f = [
@@ -400,10 +338,10 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
                 ("pad_l", pad_l),
                 ("pad_b", pad_b),
                 ("pad_r", pad_r),
-                ("k_h", dim(p.kernel[0])),
-                ("k_w", dim(p.kernel[1])),
-                ("s_h", dim(p.stride[0])),
-                ("s_w", dim(p.stride[1])),
+                ("k_h", u(p.kernel[0])),
+                ("k_w", u(p.kernel[1])),
+                ("s_h", u(p.stride[0])),
+                ("s_w", u(p.stride[1])),
                 ("average", flag(avg)),
                 ("count_include_pad", flag(cip)),
                 ("mul", ll(mul)),
@@ -412,38 +350,36 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
             ];
             call("fn_pool_args", "fn_pool", &f)
         }
-        LayerKind::Add { node: n } => {
-            let Op::QAdd { mul_a, mul_b, requant } = node(g, n)? else { return Err(err("not a QAdd")) };
+        Kernel::Add(a) => {
+            let in_b = k.in_addr.get(1).copied().ok_or_else(|| err("an add kernel call with one input"))?;
             let f = [
                 ("a", u(k.in_addr[0])),
-                ("b", u(k.in_addr[1])),
+                ("b", u(in_b)),
                 ("out", u(k.out_addr)),
                 ("n", u(o.bytes())),
-                ("mul_a", ll(*mul_a)),
-                ("mul_b", ll(*mul_b)),
-                ("rq", requant_c(requant)),
+                ("mul_a", ll(a.mul_a)),
+                ("mul_b", ll(a.mul_b)),
+                ("rq", requant_c(&a.requant)),
             ];
             call("fn_add_args", "fn_add", &f)
         }
-        LayerKind::Requant { node: n } => {
-            let Op::QRequant { mul, add, requant } = node(g, n)? else { return Err(err("not a QRequant")) };
+        Kernel::Requant(r) => {
             let f = [
                 ("in", u(k.in_addr[0])),
                 ("out", u(k.out_addr)),
                 ("n", u(o.bytes())),
-                ("mul", ll(*mul)),
-                ("add", ll(*add)),
-                ("rq", requant_c(requant)),
+                ("mul", ll(r.mul)),
+                ("add", ll(r.add)),
+                ("rq", requant_c(&r.requant)),
             ];
             call("fn_requant_args", "fn_requantize", &f)
         }
-        LayerKind::Linear { node: n, requant } => {
-            if !matches!(node(g, n)?, Op::QLinear { requant: None }) {
+        Kernel::Linear(l) => {
+            if l.own.is_some() {
                 return Err(err("a QLinear with its own requantization is not emitted"));
             }
-            let (on, mul, add, rq) = match requant.as_deref().map(|r| node(g, r)).transpose()? {
-                Some(Op::QRequant { mul, add, requant }) => (true, *mul, *add, requant.clone()),
-                Some(_) => return Err(err("fused requant is not a QRequant")),
+            let (on, mul, add, rq) = match &l.fused {
+                Some(Affine { mul, add, requant }) => (true, *mul, *add, requant.clone()),
                 None => (false, 1, 0, frontnet_ir::Requant { shift: 0, min: 0, max: 0 }),
             };
             let f = [
@@ -465,7 +401,7 @@ fn kernel_c(g: &Graph, lp: &LayerPlan, k: &KernelCall) -> Result<String> {
     })
 }
 
-fn steps_c(out: &mut String, g: &Graph, lp: Option<&LayerPlan>, steps: &[Step]) -> Result<()> {
+fn steps_c(out: &mut String, lp: Option<&LayerPlan>, steps: &[Step]) -> Result<()> {
     for s in steps {
         match s {
             Step::Start(t) => {
@@ -492,7 +428,7 @@ fn steps_c(out: &mut String, g: &Graph, lp: Option<&LayerPlan>, steps: &[Step]) 
             }
             Step::Kernel(k) => {
                 let lp = lp.ok_or_else(|| BackendError::Plan("a kernel call outside a layer".into()))?;
-                let _ = writeln!(out, "    {}", kernel_c(g, lp, k)?);
+                let _ = writeln!(out, "    {}", kernel_c(lp, k)?);
             }
         }
     }
@@ -509,20 +445,13 @@ fn byte_list(out: &mut String, bytes: &[u8]) {
     }
 }
 
-fn le(v: i64, width: u32) -> Vec<u8> {
-    match width {
-        1 => vec![v as u8],
-        4 => (v as i32).to_le_bytes().to_vec(),
-        _ => v.to_le_bytes().to_vec(),
-    }
-}
-
-fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[PostOp]) -> Result<String> {
+fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Result<String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
         "/* {} deployed by frontnet-compile (policy {}). Generated: do not edit. */",
-        plan.model, plan.policy
+        plan.model,
+        plan.policy.name()
     );
     if !post.is_empty() {
         let _ = writeln!(s, "#include <math.h>");
@@ -555,7 +484,7 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[Post
             "/* layer {i}: {} ({} tiles of {}x{}x{}) */\nstatic void layer_{i}(void) {{\n    fn_set_cores({}u);",
             lp.name, lp.tiles, lp.tile.h, lp.tile.w, lp.tile.c, lp.cores
         );
-        steps_c(&mut s, g, Some(lp), &lp.steps)?;
+        steps_c(&mut s, Some(lp), &lp.steps)?;
         s.push_str("}\n\n");
     }
     // Layer outputs, for checksums.
@@ -569,11 +498,11 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[Post
             .find(|b| b.name == lp.l2.output_tensor)
             .ok_or_else(|| BackendError::Plan(format!("no buffer for '{}'", lp.l2.output_tensor)))?;
         let _ = write!(sums, "{{{}, {}u, {}u}}, ", level(b.addr.level), b.addr.offset, b.bytes);
-        let _ = write!(names, "{}, ", c_string(&output_node(g, lp)));
-        let t = g.tensors.get(&lp.l2.output_tensor).ok_or_else(|| BackendError::Plan("missing tensor".into()))?;
-        let mut dims: Vec<String> = t.shape.iter().map(|d| format!("{d}u")).collect();
+        let _ = write!(names, "{}, ", c_string(&lp.output.node));
+        let shape = &lp.output.shape;
+        let mut dims: Vec<String> = shape.iter().map(|d| format!("{d}u")).collect();
         dims.resize(4, "0u".into());
-        let _ = write!(shapes, "{{{}u, {}}}, ", t.shape.len(), dims[..3].join(", "));
+        let _ = write!(shapes, "{{{}u, {}}}, ", shape.len(), dims[..3].join(", "));
     }
     let _ = writeln!(
         s,
@@ -592,7 +521,7 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[Post
     let _ = writeln!(s, "void network_run(const uint8_t *input, uint8_t *output) {{\n    fn_check_cycles = 0;");
     let _ =
         writeln!(s, "    fn_store({}, {}u, input, NETWORK_INPUT_BYTES);", level(plan.input.level), plan.input.offset);
-    steps_c(&mut s, g, None, &plan.prologue)?;
+    steps_c(&mut s, None, &plan.prologue)?;
     let _ = writeln!(s, "    uint32_t t0;");
     for i in 0..plan.layers.len() {
         let _ = writeln!(
@@ -606,10 +535,8 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[Post
         level(plan.output.level),
         plan.output.offset
     );
-    let out_name = &plan.layers[plan.layers.len() - 1].l2.output_tensor;
-    let out = g.tensors.get(out_name).ok_or_else(|| BackendError::Plan(format!("output '{out_name}' missing")))?;
-    let (scale, offset) = dequant(g, out);
-    let (helpers, post) = post_ops_c(post, out.shape.last().copied().unwrap_or(1).max(1));
+    let (scale, offset) = dequant(plan);
+    let (helpers, post) = post_ops_c(post, plan.io.output_shape.last().copied().unwrap_or(1).max(1) as usize);
     s.push_str(&helpers);
     let list = |v: &[f32]| v.iter().map(|x| format!("{:e}", *x as f64)).collect::<Vec<_>>().join(", ");
     let _ = writeln!(s, "static const double fn_scale[NETWORK_OUTPUT_COUNT] = {{{}}};", list(&scale));
@@ -634,7 +561,7 @@ fn network_c(plan: &DeployPlan, g: &Graph, images: &ConstantImages, post: &[Post
 }
 
 fn readme(plan: &DeployPlan) -> String {
-    let input = plan.graph.tensors.get(&plan.graph.inputs[0]).map_or(0, |t| t.size_bytes());
+    let input = plan.io.input_bytes;
     let l3 = if plan.used[2] > 0 {
         format!(
             "This plan uses {} B of L3 (HyperRAM). Its L3-bound constants are `{L3_FILE}`, a file of\n\
@@ -675,6 +602,6 @@ fn readme(plan: &DeployPlan) -> String {
          make gap8-inputs INPUT=frame.pgm         # input_data.c + expected_crc.h for the chip\n\
          make -f Makefile.gap8 clean all run      # with the GAP SDK sourced: the same check on GAP8\n```\n",
         model = plan.model,
-        policy = plan.policy,
+        policy = plan.policy.name(),
     )
 }

@@ -5,8 +5,7 @@
 
 use std::collections::BTreeMap;
 
-use frontnet_ir::plan::{Copy3d, Engine, KernelCall, LayerKind, LayerPlan, RequantMode, Step, WorkSplit};
-use frontnet_ir::{Graph, Op};
+use frontnet_ir::plan::{Copy3d, Engine, Kernel, KernelCall, LayerPlan, RequantMode, Step, WorkSplit};
 
 use crate::error::Result;
 use crate::target::Target;
@@ -130,48 +129,30 @@ pub enum KernelClass {
     Linear,
 }
 
-/// The kernel shape of a planned layer, from the graph's nodes.
-pub fn kernel_shape(graph: &Graph, layer: &LayerPlan) -> KernelShape {
-    KernelShape { cores: layer.cores.max(1), requant: layer.requant, ..kernel_shape_of_op(graph, layer) }
+/// The kernel shape of a planned layer, from its lowered kernel.
+pub fn kernel_shape(layer: &LayerPlan) -> KernelShape {
+    shape_of_kernel(&layer.kernel, layer.in_shape, layer.cores, layer.requant)
 }
 
-fn kernel_shape_of_op(graph: &Graph, layer: &LayerPlan) -> KernelShape {
-    let node = |n: &str| graph.nodes.iter().find(|x| x.name == n);
-    let u = |a: [usize; 2]| [a[0] as u32, a[1] as u32];
-    match &layer.kind {
-        LayerKind::Conv { conv, pool } => {
-            let pool_kernel = pool.as_deref().and_then(node).and_then(|p| match &p.op {
-                Op::MaxPool(pa) => Some(u(pa.kernel)),
-                _ => None,
-            });
-            match node(conv).map(|n| &n.op) {
-                Some(Op::QConv { conv: a, .. }) => KernelShape {
-                    kind: if a.group == 1 { KernelClass::Conv } else { KernelClass::Grouped },
-                    kernel: u(a.kernel),
-                    stride: u(a.stride),
-                    dilation: u(a.dilation),
-                    cin_per_group: layer.in_shape[2] / a.group.max(1) as u32,
-                    pool_kernel,
-                    ..Default::default()
-                },
-                _ => KernelShape::default(),
-            }
-        }
-        LayerKind::MaxPool { node: n } | LayerKind::AvgPool { node: n } => {
-            let kernel = match node(n).map(|x| &x.op) {
-                Some(Op::MaxPool(p)) | Some(Op::QAvgPool { pool: p, .. }) => u(p.kernel),
-                _ => [1, 1],
-            };
-            KernelShape { kind: KernelClass::Pool, kernel, ..Default::default() }
-        }
-        LayerKind::Add { .. } | LayerKind::Requant { .. } => {
-            KernelShape { kind: KernelClass::Elementwise, ..Default::default() }
-        }
-        LayerKind::Linear { .. } => KernelShape {
-            kind: KernelClass::Linear,
-            cin_per_group: layer.in_shape.iter().product(),
-            ..Default::default()
+/// The kernel shape of `kernel` reading inputs of `in_shape` on `cores` cores.
+pub fn shape_of_kernel(kernel: &Kernel, in_shape: [u32; 3], cores: u32, requant: RequantMode) -> KernelShape {
+    let base = KernelShape { cores: cores.max(1), requant, ..Default::default() };
+    match kernel {
+        Kernel::Conv(c) => KernelShape {
+            kind: if c.im2col { KernelClass::Conv } else { KernelClass::Grouped },
+            kernel: c.kernel,
+            stride: c.stride,
+            dilation: c.dilation,
+            cin_per_group: c.cin_per_group,
+            pool_kernel: c.pool.map(|p| p.kernel),
+            ..base
         },
+        Kernel::MaxPool(w) => KernelShape { kind: KernelClass::Pool, kernel: w.kernel, ..base },
+        Kernel::AvgPool(a) => KernelShape { kind: KernelClass::Pool, kernel: a.window.kernel, ..base },
+        Kernel::Add(_) | Kernel::Requant(_) => KernelShape { kind: KernelClass::Elementwise, ..base },
+        Kernel::Linear(_) => {
+            KernelShape { kind: KernelClass::Linear, cin_per_group: in_shape.iter().product(), ..base }
+        }
     }
 }
 

@@ -1,7 +1,6 @@
 //! The estimate of a whole plan at an operating point: per-layer cycles (the cost simulation),
 //! latency, energy split FC / cluster, and the frame totals.
 
-use frontnet_ir::Graph;
 use frontnet_ir::plan::DeployPlan;
 
 use crate::cost::{CostParams, Simulator, Timeline, kernel_cycles, kernel_shape};
@@ -31,12 +30,11 @@ pub struct PlanEstimate {
 }
 
 /// Bytes `network_run` moves besides its layers: the frame in and the result out.
-pub fn frame_io_bytes(plan: &DeployPlan, graph: &Graph) -> u64 {
-    let input: u64 = graph.inputs.iter().filter_map(|i| graph.tensors.get(i)).map(|t| t.size_bytes() as u64).sum();
-    input + u64::from(plan.output_bytes)
+pub fn frame_io_bytes(plan: &DeployPlan) -> u64 {
+    u64::from(plan.io.input_bytes) + u64::from(plan.output_bytes)
 }
 
-pub fn estimate(plan: &DeployPlan, graph: &Graph, target: &Target, op: &OperatingPoint) -> Result<PlanEstimate> {
+pub fn estimate(plan: &DeployPlan, target: &Target, op: &OperatingPoint) -> Result<PlanEstimate> {
     let cost = CostParams::from_target(target)?.at(op);
     let power = PowerModel::from_target(target)?;
     let mut sim = Simulator::default();
@@ -45,7 +43,7 @@ pub fn estimate(plan: &DeployPlan, graph: &Graph, target: &Target, op: &Operatin
     let (mut cycles, mut udma_wait) = (prologue.cycles, prologue.udma_wait_cycles);
     let mut layers = Vec::new();
     for lp in &plan.layers {
-        let shape = kernel_shape(graph, lp);
+        let shape = kernel_shape(lp);
         let t = sim.run(&cost, &lp.steps, |call| kernel_cycles(&cost, &shape, call));
         let e = power.energy(op, &t);
         cycles += t.cycles;
@@ -55,7 +53,7 @@ pub fn estimate(plan: &DeployPlan, graph: &Graph, target: &Target, op: &Operatin
         layers.push(LayerEstimate { timeline: t, energy: e });
     }
     // network_run itself: the frame in and the result out (through L1 by DMA), the calls.
-    cycles += cost.frame_overhead(frame_io_bytes(plan, graph));
+    cycles += cost.frame_overhead(frame_io_bytes(plan));
     let latency_ms = cycles / op.cl_mhz / 1000.0;
     Ok(PlanEstimate {
         op: *op,

@@ -78,7 +78,7 @@ pub fn fit_power(target: &Target, calibration: &str, examples: &Path) -> Result<
         let graph = load_model(&path, &ImportOptions::default())?;
         let plan = build_plan(&graph, target, &PlanOptions { policy: Policy::Dory, ..Default::default() })?;
         let op = operating_point(target, p.fc_mhz, p.cl_mhz)?;
-        let est = estimate(&plan, &graph, target, &op)?;
+        let est = estimate(&plan, target, &op)?;
         let busy: f64 = est.layers.iter().map(|l| l.timeline.compute_cycles).sum::<f64>() / est.cycles.max(1.0);
         let busy = busy.min(1.0);
         let v = op.vdd_mv as f64 / 1000.0;

@@ -101,7 +101,6 @@ pub struct CycleFit {
 /// One measured run, planned as it was measured.
 struct Planned {
     run: Run,
-    graph: frontnet_ir::Graph,
     plan: frontnet_ir::plan::DeployPlan,
     io_bytes: u64,
 }
@@ -120,8 +119,8 @@ fn plan_runs(target: &Target, text: &str, root: &Path) -> Result<(Vec<Planned>, 
                 format!("{}: {} layers measured, the plan has {}", run.label(), run.layers.len(), plan.layers.len()),
             ));
         }
-        let io_bytes = crate::estimate::frame_io_bytes(&plan, &graph);
-        planned.push(Planned { run, graph, plan, io_bytes });
+        let io_bytes = crate::estimate::frame_io_bytes(&plan);
+        planned.push(Planned { run, plan, io_bytes });
     }
     Ok((planned, m.fc_mhz, m.cl_mhz))
 }
@@ -135,7 +134,7 @@ pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> 
     let mut rows: Vec<([f64; 15], f64, usize, usize)> = Vec::new();
     for (r, p) in planned.iter().enumerate() {
         for (l, (lp, m)) in p.plan.layers.iter().zip(&p.run.layers).enumerate() {
-            let shape = kernel_shape(&p.graph, lp);
+            let shape = kernel_shape(lp);
             let mut x = [0.0; 15];
             for step in &lp.steps {
                 match step {
@@ -208,7 +207,7 @@ fn residuals_with(
 ) -> Result<(Vec<Residual>, Vec<Residual>)> {
     let (mut layers, mut frames) = (Vec::new(), Vec::new());
     for p in planned {
-        let est = estimate(&p.plan, &p.graph, target, op)?;
+        let est = estimate(&p.plan, target, op)?;
         for (e, m) in est.layers.iter().zip(&p.run.layers) {
             layers.push(Residual {
                 what: format!("{} {}", p.run.label(), m.name),
@@ -239,7 +238,7 @@ fn timelines(planned: &[Planned], params: &CostParams) -> Vec<crate::cost::Timel
         let mut sim = Simulator::default();
         sim.run(params, &p.plan.prologue, |_| 0.0);
         for lp in &p.plan.layers {
-            let shape = kernel_shape(&p.graph, lp);
+            let shape = kernel_shape(lp);
             out.push(sim.run(params, &lp.steps, |call| crate::cost::kernel_cycles(params, &shape, call)));
         }
     }

@@ -377,7 +377,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             let graph = load_model(&model, &import.options())?;
             let target = deploy.target("gap8")?;
             let plan = frontnet_compiler::tiler::build_plan(&graph, &target, &deploy.options())?;
-            let s = frontnet_compiler::sweep::sweep(&plan, &graph, &target, step)?;
+            let s = frontnet_compiler::sweep::sweep(&plan, &target, step)?;
             match format {
                 TableFormat::Json => println!("{}", to_json(&s)?),
                 TableFormat::Csv => print!("{}", frontnet_compiler::csv::to_csv(&s.points)?),

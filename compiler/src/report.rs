@@ -6,12 +6,11 @@
 //! buffer of its own (deployment fuses them), and float post-processing after `Dequantize`
 //! runs on the host, so neither is counted.
 
-use std::collections::BTreeSet;
 use std::fmt::Write;
 
-use frontnet_ir::counts::node_counts;
-use frontnet_ir::plan::{DeployPlan, Engine, LayerKind, Step, WeightsHome};
-use frontnet_ir::{Graph, Op};
+use frontnet_ir::Graph;
+use frontnet_ir::counts::{model_totals, node_counts, unbuffered};
+use frontnet_ir::plan::{DeployPlan, Engine, ModelTotals, Policy, Step, WeightsHome};
 use serde::Serialize;
 
 use crate::error::Result;
@@ -138,28 +137,6 @@ pub struct Report {
 
 /// Nodes whose output is not a buffer of its own: fused epilogues' producers, and everything
 /// from `Dequantize` on.
-fn unbuffered(graph: &Graph) -> BTreeSet<usize> {
-    let consumers = graph.consumers();
-    let mut skip = BTreeSet::new();
-    let mut host_side: BTreeSet<&str> = BTreeSet::new();
-    for (i, node) in graph.nodes.iter().enumerate() {
-        let after_dequant =
-            matches!(node.op, Op::Dequantize { .. }) || node.inputs.iter().any(|t| host_side.contains(t.as_str()));
-        if after_dequant {
-            host_side.extend(node.outputs.iter().map(String::as_str));
-            skip.insert(i);
-            continue;
-        }
-        let users = consumers.get(node.outputs[0].as_str()).map(Vec::as_slice).unwrap_or(&[]);
-        let fused = matches!(users, [u] if matches!(graph.nodes[*u].op, Op::BatchNormalization { .. } | Op::Relu | Op::Clip { .. }))
-            && !graph.outputs.contains(&node.outputs[0]);
-        if fused || node.op.is_view() {
-            skip.insert(i);
-        }
-    }
-    skip
-}
-
 /// The report with the built-in target of that name and the default plan options.
 pub fn build(graph: &Graph, target: &str) -> Result<Report> {
     let t = Target::builtin(target)?;
@@ -174,31 +151,17 @@ pub fn build_with(
     opts: &PlanOptions,
     op: &crate::operating_point::OperatingPoint,
 ) -> Result<Report> {
-    let mut r = graph_report(graph, &target.name)?;
     let integer_input = graph.inputs.iter().all(|i| graph.tensors.get(i).is_some_and(|t| !t.dtype.is_float()));
     if graph.is_integer() || integer_input {
         let plan = build_plan(graph, target, opts)?;
-        add_deployment(&mut r, graph, &plan, target, op, opts.code_reserve.is_some())?;
+        return from_plan(&plan, target, op, opts.code_reserve.is_some());
     }
-    Ok(r)
+    graph_report(graph, &target.name)
 }
 
 fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
     let skip = unbuffered(graph);
     let mut layers = Vec::new();
-    let mut totals = Totals {
-        macs: 0,
-        params: 0,
-        memory_bytes: 0,
-        requant_bytes: 0,
-        input_bytes: 0,
-        activation_bytes: 0,
-        deploy: None,
-    };
-    for name in &graph.inputs {
-        let t = graph.tensor(name)?;
-        totals.input_bytes += t.elements() as u64;
-    }
     for idx in graph.topological_order()? {
         let node = &graph.nodes[idx];
         if node.op.is_view() {
@@ -207,86 +170,65 @@ fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
         let counts = node_counts(graph, node)?;
         let x = graph.activation_inputs(node).next().map(|n| graph.tensor(n)).transpose()?;
         let out = graph.tensor(&node.outputs[0])?;
-        let buffered = !skip.contains(&idx);
-        let row = LayerRow {
+        layers.push(LayerRow {
             name: node.name.clone(),
             op: node.op.name().to_string(),
             input_shape: x.map(|t| t.shape.clone()).unwrap_or_default(),
             output_shape: out.shape.clone(),
             macs: counts.macs,
             params: counts.params,
-            activation_bytes: if buffered { out.size_bytes() as u64 } else { 0 },
+            activation_bytes: if skip.contains(&idx) { 0 } else { out.size_bytes() as u64 },
             requant_bytes: counts.requant_bytes,
             deploy: None,
-        };
-        totals.macs += row.macs;
-        totals.params += row.params;
-        totals.requant_bytes += row.requant_bytes;
-        totals.activation_bytes += row.activation_bytes;
-        if buffered {
-            totals.memory_bytes += out.elements() as u64;
-        }
-        layers.push(row);
+        });
     }
-    totals.memory_bytes += totals.input_bytes + totals.params;
-    Ok(Report { model: graph.name.clone(), target: target.to_string(), totals, layers })
+    Ok(Report { model: graph.name.clone(), target: target.to_string(), totals: totals(&model_totals(graph)?), layers })
 }
 
-/// The graph nodes a planned layer fuses.
-fn fused_nodes(kind: &LayerKind) -> Vec<&str> {
-    match kind {
-        LayerKind::Conv { conv, pool } => std::iter::once(conv.as_str()).chain(pool.as_deref()).collect(),
-        LayerKind::Linear { node, requant } => std::iter::once(node.as_str()).chain(requant.as_deref()).collect(),
-        LayerKind::MaxPool { node }
-        | LayerKind::AvgPool { node }
-        | LayerKind::Add { node }
-        | LayerKind::Requant { node } => {
-            vec![node.as_str()]
-        }
+fn totals(t: &ModelTotals) -> Totals {
+    Totals {
+        macs: t.macs,
+        params: t.params,
+        memory_bytes: t.memory_bytes,
+        requant_bytes: t.requant_bytes,
+        input_bytes: t.input_bytes,
+        activation_bytes: t.activation_bytes,
+        deploy: None,
     }
 }
 
-/// Replaces the node rows of an integer graph by the plan's layers and adds the deployment.
-fn add_deployment(
-    r: &mut Report,
-    graph: &Graph,
+/// The report of a plan: one row per planned layer with its deployment, the model's totals and
+/// the plan's. `reserve_given`: the code reservation came from `--code-reserve`.
+pub fn from_plan(
     plan: &DeployPlan,
     target: &Target,
     op: &crate::operating_point::OperatingPoint,
-    opts_reserve_given: bool,
-) -> Result<()> {
-    let est = crate::estimate::estimate(plan, graph, target, op)?;
+    reserve_given: bool,
+) -> Result<Report> {
+    let mut r = Report {
+        model: plan.model.clone(),
+        target: target.name.clone(),
+        totals: totals(&plan.totals),
+        layers: Vec::new(),
+    };
+    let est = crate::estimate::estimate(plan, target, op)?;
     let code = plan.budgets.code_reserve as u64;
     let buffer_bytes =
         |tensor: &str| -> u64 { plan.buffers.iter().find(|b| b.name == tensor).map_or(0, |b| b.bytes as u64) };
     let mut rows = Vec::new();
     let (mut l1_tiles, mut l3_traffic) = (0u64, 0u64);
     for (i, lp) in plan.layers.iter().enumerate() {
-        let names = fused_nodes(&lp.kind);
         let mut row = LayerRow {
             name: lp.name.clone(),
-            op: names
-                .iter()
-                .filter_map(|n| graph.nodes.iter().find(|x| &x.name == n))
-                .map(|n| n.op.name())
-                .collect::<Vec<_>>()
-                .join("+"),
+            op: lp.op.clone(),
             input_shape: lp.in_shape.iter().map(|&d| d as usize).collect(),
             output_shape: lp.out_shape.iter().map(|&d| d as usize).collect(),
-            macs: 0,
-            params: 0,
+            macs: lp.macs,
+            params: lp.params,
             activation_bytes: 0,
-            requant_bytes: 0,
+            requant_bytes: lp.requant_bytes,
             deploy: None,
         };
-        for n in &names {
-            if let Some(node) = graph.nodes.iter().find(|x| &x.name == n) {
-                let c = node_counts(graph, node)?;
-                row.macs += c.macs;
-                row.params += c.params;
-                row.requant_bytes += c.requant_bytes;
-            }
-        }
         row.activation_bytes = buffer_bytes(&lp.l2.output_tensor);
         let (mut din, mut dout, mut udma) = (0u64, 0u64, 0u64);
         for s in &lp.steps {
@@ -300,7 +242,7 @@ fn add_deployment(
         }
         let timeline = &est.layers[i].timeline;
         let next_weights = match lp.weights_home {
-            Some(WeightsHome::L3) if plan.policy == "default" => {
+            Some(WeightsHome::L3) if plan.policy == Policy::Default => {
                 plan.layers[i + 1..].iter().find(|l| l.weight_bytes > 0).map_or(0, |l| l.weight_bytes as u64)
             }
             _ => 0,
@@ -339,7 +281,7 @@ fn add_deployment(
     r.layers = rows;
     let b = plan.budgets;
     r.totals.deploy = Some(DeployTotals {
-        policy: plan.policy.clone(),
+        policy: plan.policy.name().to_string(),
         peak_l2_bytes: code + plan.used[1] as u64,
         l3_traffic_bytes: l3_traffic,
         flash_bytes: plan.l3_constant_bytes(),
@@ -348,7 +290,7 @@ fn add_deployment(
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
         l3: Level { given: b.l3 as u64, used: plan.used[2] as u64 },
         code_reserve_bytes: code,
-        code_reserve_from: if opts_reserve_given { ReserveSource::Given } else { ReserveSource::Target },
+        code_reserve_from: if reserve_given { ReserveSource::Given } else { ReserveSource::Target },
         code_bytes: None,
         cycles: est.cycles.round() as u64,
         latency_ms: est.latency_ms,
@@ -360,7 +302,7 @@ fn add_deployment(
         udma_wait_ms: est.udma_wait_cycles / op.cl_mhz / 1000.0,
         operating_point: *op,
     });
-    Ok(())
+    Ok(r)
 }
 
 fn shape(s: &[usize]) -> String {

@@ -3,7 +3,6 @@
 
 use std::fmt::Write;
 
-use frontnet_ir::Graph;
 use frontnet_ir::plan::DeployPlan;
 use serde::Serialize;
 
@@ -34,7 +33,7 @@ pub struct Sweep {
 const MAX_POINTS: f64 = 10_000.0;
 
 /// Every pair of `step`-MHz clocks from `step` up to the maxima at the highest VDD.
-pub fn sweep(plan: &DeployPlan, graph: &Graph, target: &Target, step: f64) -> Result<Sweep> {
+pub fn sweep(plan: &DeployPlan, target: &Target, step: f64) -> Result<Sweep> {
     let (fc_max, cl_max) = max_mhz(target, target.int("vdd_max_mv")?)?;
     let count = |s: f64| (fc_max / s + 1e-9).floor() * (cl_max / s + 1e-9).floor();
     if !step.is_finite() || step <= 0.0 || step > fc_max.min(cl_max) + 1e-9 || count(step) > MAX_POINTS {
@@ -53,7 +52,7 @@ pub fn sweep(plan: &DeployPlan, graph: &Graph, target: &Target, step: f64) -> Re
         let mut cl = step;
         while cl <= cl_max + 1e-9 {
             let op = operating_point(target, fc, cl)?;
-            let e = estimate(plan, graph, target, &op)?;
+            let e = estimate(plan, target, &op)?;
             points.push(SweepPoint {
                 fc_mhz: fc,
                 cl_mhz: cl,

@@ -3,21 +3,21 @@
 
 use std::collections::BTreeMap;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{CompileError, Result};
 
 /// The built-in GAP8 description.
 pub const GAP8_JSON: &str = include_str!("../targets/gap8.json");
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct Parameter {
     value: f64,
     unit: String,
     source: String,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct TargetFile {
     name: String,
     #[serde(default)]
@@ -54,6 +54,16 @@ impl Target {
             t.get(key).map_err(|e| CompileError::file(origin, e.to_string()))?;
         }
         Ok(t)
+    }
+
+    /// The description as a target file's JSON (what `parse` reads back).
+    pub fn to_json(&self) -> serde_json::Value {
+        let f = TargetFile {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            parameters: self.params.clone(),
+        };
+        serde_json::to_value(f).unwrap_or(serde_json::Value::Null)
     }
 
     /// The built-in target of that name.

@@ -9,7 +9,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::graph::Graph;
+use crate::DType;
+use crate::op::Requant;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum Level {
@@ -172,31 +173,108 @@ pub enum Step {
     Kernel(KernelCall),
 }
 
-/// What a layer computes, with the graph nodes it fuses.
+/// A pooling window: kernel, stride and the layer's zero padding `[top, left, bottom, right]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PoolWindow {
+    pub kernel: [u32; 2],
+    pub stride: [u32; 2],
+    pub pads: [u32; 4],
+}
+
+/// `clamp((mul·x + add) >> shift, min, max)` on each element.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum LayerKind {
-    /// `QConv`, optionally followed by a fused `MaxPool` (then `pool` is its node).
-    Conv {
-        conv: String,
-        pool: Option<String>,
-    },
-    MaxPool {
-        node: String,
-    },
-    AvgPool {
-        node: String,
-    },
-    Add {
-        node: String,
-    },
-    /// `QLinear`, optionally followed by a fused `QRequant`.
-    Linear {
-        node: String,
-        requant: Option<String>,
-    },
-    Requant {
-        node: String,
-    },
+pub struct Affine {
+    pub mul: i64,
+    pub add: i64,
+    pub requant: Requant,
+}
+
+/// A convolution, every attribute decided: `out = clamp((κ[c]·acc + λ[c]) >> shift, min, max)`
+/// with κ and λ per output channel (`param_bytes` each, in L1 at the call's addresses), then the
+/// fused max-pool if any.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ConvKernel {
+    pub kernel: [u32; 2],
+    pub stride: [u32; 2],
+    pub dilation: [u32; 2],
+    /// The layer's zero padding `[top, left, bottom, right]` (each call has its tile's own).
+    pub pads: [u32; 4],
+    pub groups: u32,
+    pub cin_per_group: u32,
+    pub cout_per_group: u32,
+    /// One input channel per group and one output channel per input channel.
+    pub depthwise: bool,
+    /// Whether the dense im2col + 4x2 kernel runs (one group), or the direct loops.
+    pub im2col: bool,
+    /// Weight bytes of one output channel (`k_h·k_w·cin_per_group`, OHWI).
+    pub weights_per_channel: u32,
+    pub requant: Requant,
+    pub pool: Option<PoolWindow>,
+}
+
+/// An average pool: `clamp((floor(Σ window · mul / count) + add) >> shift, min, max)`, `count`
+/// the taps inside the input unless `count_include_pad`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AvgPoolKernel {
+    pub window: PoolWindow,
+    pub count_include_pad: bool,
+    pub mul: i64,
+    pub add: i64,
+    pub requant: Requant,
+}
+
+/// `clamp((mul_a·a + mul_b·b) >> shift, min, max)` element by element.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AddKernel {
+    pub mul_a: i64,
+    pub mul_b: i64,
+    pub requant: Requant,
+}
+
+/// A linear layer over the HWC-flattened input: `acc = W·x + bias` (bias `param_bytes` each
+/// when the call has one), then the fused requantization, else `acc` as int32.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LinearKernel {
+    pub inputs: u32,
+    /// A following `QRequant` fused into the layer (on the int32 accumulator).
+    pub fused: Option<Affine>,
+    /// The linear node's own requantization of its 64-bit accumulator (the plan executor runs
+    /// it; the C backend refuses it).
+    pub own: Option<Requant>,
+}
+
+/// What a layer computes: its kernel, lowered from the graph once by the compiler.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Kernel {
+    Conv(ConvKernel),
+    MaxPool(PoolWindow),
+    AvgPool(AvgPoolKernel),
+    Add(AddKernel),
+    Requant(Affine),
+    Linear(LinearKernel),
+}
+
+impl Kernel {
+    /// The extent of a conv's own output (before a fused pool) over `n` input rows or columns
+    /// with `pad` padding in total, along axis 0 (H) or 1 (W); 0 when the window does not fit.
+    pub fn conv_extent(&self, axis: usize, n: u32, pad: u32) -> u32 {
+        match self {
+            Kernel::Conv(c) => {
+                let span = (c.kernel[axis].max(1) - 1) * c.dilation[axis].max(1) + 1;
+                (n + pad).checked_sub(span).map_or(0, |x| x / c.stride[axis].max(1) + 1)
+            }
+            _ => n,
+        }
+    }
+}
+
+/// The layer's output as the graph names and types it (for checksums, names and decoding).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LayerOutput {
+    /// The graph node that produces it (DORY's and the golden interpreter's layer name).
+    pub node: String,
+    pub shape: Vec<u32>,
+    pub dtype: DType,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -233,7 +311,14 @@ pub struct LayerL2 {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct LayerPlan {
     pub name: String,
-    pub kind: LayerKind,
+    /// The graph operators the layer runs, e.g. `QConv+MaxPool`.
+    pub op: String,
+    pub kernel: Kernel,
+    pub output: LayerOutput,
+    /// MACs, parameters (weights and biases) and requantization bytes of the fused nodes.
+    pub macs: u64,
+    pub params: u64,
+    pub requant_bytes: u64,
     /// Shapes of the (first) input and of the output, HWC (`[1, 1, N]` for vectors).
     pub in_shape: [u32; 3],
     pub out_shape: [u32; 3],
@@ -259,14 +344,105 @@ pub struct LayerPlan {
     pub steps: Vec<Step>,
 }
 
-/// Data placed in a memory before the network runs (weights, κ, λ).
+/// Data placed in a memory before the network runs (weights, κ, λ): its bytes as stored.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Preload {
     pub addr: Addr,
-    /// Tensor of the graph.
+    /// The graph tensor it holds (a label).
     pub tensor: String,
-    /// Bytes per element as stored (1 for int8 weights, 4 or 8 for κ/λ).
+    /// Bytes per element as stored (1 for int8 weights, 4 or 8 for κ/λ, little endian).
     pub elem_bytes: u32,
+    #[serde(with = "hex_bytes")]
+    pub bytes: Vec<u8>,
+}
+
+/// Byte images as lowercase hex strings in JSON.
+mod hex_bytes {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        let mut text = String::with_capacity(bytes.len() * 2);
+        for b in bytes {
+            text.push(char::from(b"0123456789abcdef"[(b >> 4) as usize]));
+            text.push(char::from(b"0123456789abcdef"[(b & 15) as usize]));
+        }
+        s.serialize_str(&text)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        let text = String::deserialize(d)?;
+        let digit = |c: u8| match c {
+            b'0'..=b'9' => Ok(c - b'0'),
+            b'a'..=b'f' => Ok(c - b'a' + 10),
+            b'A'..=b'F' => Ok(c - b'A' + 10),
+            _ => Err(serde::de::Error::custom(format!("'{}' is not a hex digit", c as char))),
+        };
+        if text.len() % 2 != 0 {
+            return Err(serde::de::Error::custom("a hex byte string has an odd number of digits"));
+        }
+        text.as_bytes().chunks_exact(2).map(|p| Ok(digit(p[0])? << 4 | digit(p[1])?)).collect()
+    }
+}
+
+/// The deployment policy a plan was made under.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Policy {
+    /// Conv+pool fusion, weights resident in L2 when they fit, double-buffered asynchronous DMA.
+    #[default]
+    Default,
+    /// DORY's GAP8 board deployment: every layer's weights in L3 copied to L2 before the layer,
+    /// single-buffered blocking L1 DMA, no conv+pool fusion, DORY's stacks and code reserve.
+    Dory,
+}
+
+impl Policy {
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::Default => "default",
+            Policy::Dory => "dory",
+        }
+    }
+}
+
+/// Float operations the model applies on the host after dequantizing its output.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PostOp {
+    Sigmoid,
+    /// Over rows of the output's last dimension.
+    Softmax,
+    LogSoftmax,
+}
+
+/// The network's input and output as a caller sees them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Io {
+    /// The graph's input tensor: name, shape (HWC, or `[N]`), dtype; uint8 HWC bytes in memory.
+    pub input_name: String,
+    pub input_shape: Vec<u32>,
+    pub input_dtype: DType,
+    pub input_bytes: u32,
+    /// The integer output: its shape, dtype (uint8 or int32 little endian) and element count.
+    pub output_name: String,
+    pub output_shape: Vec<u32>,
+    pub output_dtype: DType,
+    pub output_count: u32,
+    /// `value[i] = output[i]·scale[i] + offset[i]`, then `post` in order.
+    pub scale: Vec<f32>,
+    pub offset: Vec<f32>,
+    pub post: Vec<PostOp>,
+}
+
+/// The model's own totals (all nodes, before fusion), as the report prints them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ModelTotals {
+    pub macs: u64,
+    pub params: u64,
+    /// The Frontnet paper's footprint: input, weights, every activation buffer, 1 B per element.
+    pub memory_bytes: u64,
+    pub requant_bytes: u64,
+    pub input_bytes: u64,
+    pub activation_bytes: u64,
 }
 
 /// A named region of a memory, for reports and emitted code.
@@ -290,12 +466,10 @@ pub struct Budgets {
 pub struct DeployPlan {
     pub model: String,
     pub target: String,
-    /// "default" or "dory".
-    pub policy: String,
+    pub policy: Policy,
     pub budgets: Budgets,
-    /// The integer graph the plan runs (kernel attributes and constants come from it).
-    #[serde(skip)]
-    pub graph: Graph,
+    pub io: Io,
+    pub totals: ModelTotals,
     /// Where the network's input is written and its (integer) output read.
     pub input: Addr,
     pub output: Addr,
@@ -310,6 +484,9 @@ pub struct DeployPlan {
     /// The most bytes one DMA or RAM command may move (the target's); a platform layer splits
     /// longer rows.
     pub max_command_bytes: u32,
+    /// The target description the plan was made for (the target file as JSON: parameters with
+    /// units and sources), so that its consumers need nothing else.
+    pub target_file: serde_json::Value,
 }
 
 impl DeployPlan {
@@ -337,10 +514,7 @@ impl DeployPlan {
         self.preloads
             .iter()
             .filter(|p| p.addr.level == Level::L3)
-            .map(|p| {
-                let n = self.graph.tensors.get(&p.tensor).map_or(0, |t| t.elements() as u64);
-                u64::from(p.addr.offset) + n * u64::from(p.elem_bytes)
-            })
+            .map(|p| u64::from(p.addr.offset) + p.bytes.len() as u64)
             .max()
             .unwrap_or(0)
     }

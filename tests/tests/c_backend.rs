@@ -9,7 +9,7 @@ use std::process::Command;
 use frontnet_compiler::load::ImportOptions;
 use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
-use frontnet_ir::plan::{LayerKind, Level};
+use frontnet_ir::plan::{ConvKernel, Kernel, Level};
 use frontnet_tests::*;
 
 fn scratch(name: &str) -> PathBuf {
@@ -140,8 +140,8 @@ fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, w
     for (l, lp) in layers.iter().zip(&plan.layers) {
         let Some(g) = golden.layers.iter().find(|g| l["name"] == g.name.as_str()) else {
             let numbered_apart = matches!(
-                lp.kind,
-                LayerKind::Conv { pool: Some(_), .. } | LayerKind::AvgPool { .. } | LayerKind::MaxPool { .. }
+                lp.kernel,
+                Kernel::Conv(ConvKernel { pool: Some(_), .. }) | Kernel::AvgPool(_) | Kernel::MaxPool(_)
             );
             assert!(numbered_apart, "{what}: layer {} is not among the golden layers", l["name"]);
             continue;

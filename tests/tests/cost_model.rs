@@ -110,8 +110,8 @@ fn halving_the_cluster_clock_never_speeds_up_a_compute_bound_layer() {
         let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
         for policy in [Policy::Default, Policy::Dory] {
             let plan = build_plan(&graph, &target, &PlanOptions { policy, ..Default::default() }).unwrap();
-            let full = estimate(&plan, &graph, &target, &operating_point(&target, 250.0, 175.0).unwrap()).unwrap();
-            let half = estimate(&plan, &graph, &target, &operating_point(&target, 250.0, 87.5).unwrap()).unwrap();
+            let full = estimate(&plan, &target, &operating_point(&target, 250.0, 175.0).unwrap()).unwrap();
+            let half = estimate(&plan, &target, &operating_point(&target, 250.0, 87.5).unwrap()).unwrap();
             for (a, b) in full.layers.iter().zip(&half.layers) {
                 if a.timeline.compute_cycles >= a.timeline.wait_cycles {
                     assert!(b.timeline.cycles / 87.5 >= a.timeline.cycles / 175.0 - 1e-9);
@@ -128,7 +128,7 @@ fn the_sweep_covers_the_grid_and_marks_its_points() {
     let target = Target::builtin("gap8").unwrap();
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
     let plan = build_plan(&graph, &target, &PlanOptions { policy: Policy::Dory, ..Default::default() }).unwrap();
-    let s = sweep(&plan, &graph, &target, 25.0).unwrap();
+    let s = sweep(&plan, &target, 25.0).unwrap();
     assert_eq!(s.points.len(), 10 * 7, "FC 25..=250, cluster 25..=175");
     assert!(s.points.iter().all(|p| p.vdd_mv >= 1000 && p.vdd_mv <= 1200 && p.vdd_mv % 50 == 0));
     assert_eq!((s.peak_throughput.fc_mhz, s.peak_throughput.cl_mhz), (250.0, 175.0));

@@ -5,8 +5,8 @@
 
 use std::collections::BTreeMap;
 
-use frontnet_ir::plan::LayerKind;
-use frontnet_ir::{ConvAttrs, Graph, Node, Op, PoolAttrs};
+use frontnet_ir::plan::{AddKernel, Affine, AvgPoolKernel, ConvKernel, Kernel, LayerOutput, LinearKernel, PoolWindow};
+use frontnet_ir::{ConvAttrs, Graph, Node, Op, PoolAttrs, Requant};
 
 use crate::error::{CompileError, Result};
 
@@ -14,7 +14,10 @@ use crate::error::{CompileError, Result};
 #[derive(Clone, Debug)]
 pub struct LayerSpec {
     pub name: String,
-    pub kind: LayerKind,
+    /// The graph nodes the layer runs, in order (a conv and its fused pool, ...).
+    pub nodes: Vec<String>,
+    /// The lowered kernel: every attribute the backends and the executor read.
+    pub kernel: Kernel,
     /// Activation tensors read (after resolving views) and written.
     pub inputs: Vec<String>,
     pub output: String,
@@ -38,6 +41,43 @@ pub enum LayerOp {
     Pool(PoolAttrs),
     Elementwise,
     Linear,
+}
+
+fn window(p: &PoolAttrs) -> PoolWindow {
+    let u = |v: usize| v as u32;
+    PoolWindow { kernel: p.kernel.map(u), stride: p.stride.map(u), pads: p.pads.map(u) }
+}
+
+/// A conv lowered: the group split and the kernel that runs it decided here, once.
+fn conv_kernel(a: &ConvAttrs, requant: &Requant, cin: u32, cout: u32, pool: Option<&PoolAttrs>) -> ConvKernel {
+    let u = |v: usize| v as u32;
+    let groups = a.group.max(1) as u32;
+    let (cin_per_group, cout_per_group) = (cin / groups, (cout / groups).max(1));
+    ConvKernel {
+        kernel: a.kernel.map(u),
+        stride: a.stride.map(u),
+        dilation: a.dilation.map(u),
+        pads: a.pads.map(u),
+        groups,
+        cin_per_group,
+        cout_per_group,
+        depthwise: groups > 1 && cin_per_group == 1 && cout == groups,
+        im2col: groups == 1,
+        weights_per_channel: u(a.kernel[0] * a.kernel[1]) * cin_per_group,
+        requant: requant.clone(),
+        pool: pool.map(window),
+    }
+}
+
+fn identity_requant() -> Requant {
+    Requant { shift: 0, min: 0, max: 0 }
+}
+
+/// The layer's output as the graph names and types it.
+pub fn layer_output(graph: &Graph, tensor: &str) -> Result<LayerOutput> {
+    let t = graph.tensor(tensor)?;
+    let node = graph.nodes.iter().find(|n| n.outputs.iter().any(|o| o == tensor)).map_or(tensor, |n| n.name.as_str());
+    Ok(LayerOutput { node: node.to_string(), shape: t.shape.iter().map(|&d| d as u32).collect(), dtype: t.dtype })
 }
 
 fn shape3(s: &[usize]) -> [u32; 3] {
@@ -84,7 +124,8 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
         let input = node.inputs.first().map(|t| resolve(&alias, t)).unwrap_or_default();
         let mut spec = LayerSpec {
             name: node.name.clone(),
-            kind: LayerKind::Requant { node: node.name.clone() },
+            nodes: vec![node.name.clone()],
+            kernel: Kernel::Requant(Affine { mul: 1, add: 0, requant: identity_requant() }),
             inputs: vec![input.clone()],
             output: node.outputs[0].clone(),
             in_shape: [0; 3],
@@ -107,53 +148,66 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
                 continue;
             }
             Op::Dequantize { .. } | Op::Sigmoid | Op::Softmax | Op::LogSoftmax => continue,
-            Op::QConv { conv, .. } => {
+            Op::QConv { conv, requant } => {
                 let mut pool = None;
-                let mut kind_pool = None;
                 if fuse_pool
                     && let Some(r) = sole_reader(node)
                     && let Op::MaxPool(p) = &graph.nodes[r].op
                     && p.pads == [0; 4]
                 {
                     pool = Some(p.clone());
-                    kind_pool = Some(graph.nodes[r].name.clone());
+                    spec.nodes.push(graph.nodes[r].name.clone());
                     fused[r] = true;
                     spec.output = graph.nodes[r].outputs[0].clone();
                     spec.out_shape = shape(&spec.output)?;
                 }
-                spec.kind = LayerKind::Conv { conv: node.name.clone(), pool: kind_pool };
+                spec.kernel =
+                    Kernel::Conv(conv_kernel(conv, requant, spec.in_shape[2], spec.mid_shape[2], pool.as_ref()));
                 spec.op = LayerOp::Conv { conv: conv.clone(), pool };
                 spec.weights = Some(node.inputs[1].clone());
                 spec.kappa = Some(node.inputs[2].clone());
                 spec.lambda = Some(node.inputs[3].clone());
             }
             Op::MaxPool(p) => {
-                spec.kind = LayerKind::MaxPool { node: node.name.clone() };
+                spec.kernel = Kernel::MaxPool(window(p));
                 spec.op = LayerOp::Pool(p.clone());
             }
-            Op::QAvgPool { pool, .. } => {
-                spec.kind = LayerKind::AvgPool { node: node.name.clone() };
+            Op::QAvgPool { pool, count_include_pad, mul, add, requant } => {
+                spec.kernel = Kernel::AvgPool(AvgPoolKernel {
+                    window: window(pool),
+                    count_include_pad: *count_include_pad,
+                    mul: *mul,
+                    add: *add,
+                    requant: requant.clone(),
+                });
                 spec.op = LayerOp::Pool(pool.clone());
             }
-            Op::QAdd { .. } => {
-                spec.kind = LayerKind::Add { node: node.name.clone() };
+            Op::QAdd { mul_a, mul_b, requant } => {
+                spec.kernel = Kernel::Add(AddKernel { mul_a: *mul_a, mul_b: *mul_b, requant: requant.clone() });
                 spec.inputs.push(resolve(&alias, &node.inputs[1]));
             }
             Op::QRequant { .. } if node.inputs.len() > 1 => return Err(unsupported("a per-channel QRequant")),
-            Op::QRequant { .. } => {}
-            Op::QLinear { .. } => {
-                let mut requant = None;
+            Op::QRequant { mul, add, requant } => {
+                spec.kernel = Kernel::Requant(Affine { mul: *mul, add: *add, requant: requant.clone() });
+            }
+            Op::QLinear { requant: own } => {
+                let mut fused_requant = None;
                 if let Some(r) = sole_reader(node)
-                    && matches!(graph.nodes[r].op, Op::QRequant { .. })
+                    && let Op::QRequant { mul, add, requant } = &graph.nodes[r].op
                     && graph.nodes[r].inputs.len() == 1
                 {
-                    requant = Some(graph.nodes[r].name.clone());
+                    fused_requant = Some(Affine { mul: *mul, add: *add, requant: requant.clone() });
+                    spec.nodes.push(graph.nodes[r].name.clone());
                     fused[r] = true;
                     spec.output = graph.nodes[r].outputs[0].clone();
                     spec.out_shape = shape(&spec.output)?;
                     spec.out_elem = graph.tensor(&spec.output)?.dtype.size_bytes() as u32;
                 }
-                spec.kind = LayerKind::Linear { node: node.name.clone(), requant };
+                spec.kernel = Kernel::Linear(LinearKernel {
+                    inputs: spec.in_shape.iter().product(),
+                    fused: fused_requant,
+                    own: own.clone(),
+                });
                 spec.op = LayerOp::Linear;
                 spec.in_shape = [1, 1, spec.in_shape.iter().product()];
                 spec.weights = Some(node.inputs[1].clone());

@@ -5,6 +5,7 @@
 pub mod arena;
 pub mod geometry;
 pub mod layers;
+pub mod lower;
 pub mod requant_mode;
 pub mod schedule;
 
@@ -14,30 +15,13 @@ use frontnet_ir::plan::{
 };
 use frontnet_ir::{Graph, Op};
 
-use crate::cost::{CostParams, kernel_cycles, kernel_shape, simulate};
+use crate::cost::{CostParams, kernel_cycles, simulate};
 use crate::error::{CompileError, Result};
 use crate::target::Target;
 use layers::{LayerOp, LayerSpec, layers_of};
 use schedule::{CoreUse, Ids, L1Layout, L2Side, has_weights, l1_layout, layer_steps};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum Policy {
-    /// Conv+pool fusion, weights resident in L2 when they fit, double-buffered asynchronous DMA.
-    #[default]
-    Default,
-    /// DORY's GAP8 board deployment: every layer's weights in L3 copied to L2 before the layer,
-    /// single-buffered blocking L1 DMA, no conv+pool fusion, DORY's stacks and code reserve.
-    Dory,
-}
-
-impl Policy {
-    pub fn name(self) -> &'static str {
-        match self {
-            Policy::Default => "default",
-            Policy::Dory => "dory",
-        }
-    }
-}
+pub use frontnet_ir::plan::Policy;
 
 #[derive(Clone, Debug, Default)]
 pub struct PlanOptions {
@@ -129,7 +113,6 @@ fn choose_tile(
     windows: bool,
     target: &Target,
     cost: &CostParams,
-    graph: &Graph,
 ) -> Result<Chosen> {
     let slots = if double { 2 } else { 1 };
     let all_cores = target.int("cores")?;
@@ -159,7 +142,7 @@ fn choose_tile(
         }
         let mut ids = Ids::default();
         let steps = layer_steps(spec, index, t, &layout, side, param_bytes, double, &mut ids);
-        let shape = kernel_shape_of(spec, graph, t, cores);
+        let shape = kernel_shape_of(spec, cores);
         let cycles = simulate(cost, &steps, |call| kernel_cycles(cost, &shape, call)).cycles;
         let n = geometry::tiles(spec, t).len() as u32;
         let key = (cycles, n, std::cmp::Reverse((cores, t.c, t.h, t.w)));
@@ -196,34 +179,9 @@ fn choose_tile(
     }
 }
 
-/// The cost estimate's view of a layer being planned.
-fn kernel_shape_of(spec: &LayerSpec, graph: &Graph, t: TileShape, cores: u32) -> crate::cost::KernelShape {
-    let probe = LayerPlan {
-        name: spec.name.clone(),
-        kind: spec.kind.clone(),
-        in_shape: spec.in_shape,
-        out_shape: spec.out_shape,
-        tile: t,
-        tiles: 0,
-        buffering: 0,
-        cores,
-        weights_home: None,
-        weight_bytes: 0,
-        param_bytes: 0,
-        requant: Default::default(),
-        l2: LayerL2 {
-            input_tensors: vec![],
-            output_tensor: String::new(),
-            inputs: vec![],
-            output: 0,
-            weights: None,
-            kappa: None,
-            lambda: None,
-        },
-        l1_bytes: 0,
-        steps: vec![],
-    };
-    kernel_shape(graph, &probe)
+/// The cost estimate's view of a layer being planned (its requantization mode not yet chosen).
+fn kernel_shape_of(spec: &LayerSpec, cores: u32) -> crate::cost::KernelShape {
+    crate::cost::shape_of_kernel(&spec.kernel, spec.in_shape, cores, Default::default())
 }
 
 /// Bytes a κ / λ / bias constant is stored in: its dtype's, narrowed to 4 when every value fits
@@ -331,7 +289,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             ..Default::default()
         };
         let windows = modes[i] == frontnet_ir::plan::RequantMode::Window;
-        chosen.push(choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], windows, target, &cost, graph)?);
+        chosen.push(choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], windows, target, &cost)?);
     }
 
     // Activations: the network input and every layer's output, placed by lifetime.
@@ -430,6 +388,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
                 addr: Addr { level, offset: at + off },
                 tensor: tensor.clone(),
                 elem_bytes: *elem,
+                bytes: lower::constant_bytes(graph, tensor, *elem)?,
             });
         }
         buffers.push(BufferInfo {
@@ -560,9 +519,15 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         }
         steps.extend(layer_steps(spec, i as u32, chosen.tile, &chosen.layout, &side, pb, double, &mut ids));
         l1_used = l1_used.max(chosen.layout.total);
+        let counts = lower::layer_counts(graph, &spec.nodes)?;
         layers.push(LayerPlan {
             name: spec.name.clone(),
-            kind: spec.kind.clone(),
+            op: lower::op_label(graph, &spec.nodes),
+            kernel: spec.kernel.clone(),
+            output: layers::layer_output(graph, &spec.output)?,
+            macs: counts[0],
+            params: counts[1],
+            requant_bytes: counts[2],
             in_shape: spec.in_shape,
             out_shape: spec.out_shape,
             tile: chosen.tile,
@@ -590,9 +555,10 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     Ok(DeployPlan {
         model: graph.name.clone(),
         target: target.name.clone(),
-        policy: opts.policy.name().into(),
+        policy: opts.policy,
         budgets: b,
-        graph: graph.clone(),
+        io: lower::io_of(graph, &last.output)?,
+        totals: frontnet_ir::counts::model_totals(graph)?,
         input: match l3_addr.get(&input_name) {
             Some(&a) => Addr { level: Level::L3, offset: a },
             None => Addr { level: Level::L2, offset: arena_base + act_addr(&input_name) },
@@ -608,5 +574,6 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         layers,
         prologue,
         max_command_bytes: target.int("cluster_dma_max_command_bytes")?,
+        target_file: target.to_json(),
     })
 }

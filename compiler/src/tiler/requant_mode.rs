@@ -8,8 +8,8 @@
 //!   wrap-around arithmetic and one logical shift are exact;
 //! - `Split` (64-bit value in 32-bit halves) for shifts of 1 to 31, else `Wide`.
 
-use frontnet_ir::plan::{LayerKind, RequantMode};
-use frontnet_ir::{Graph, Op};
+use frontnet_ir::Graph;
+use frontnet_ir::plan::{ConvKernel, Kernel, RequantMode};
 
 use super::layers::{LayerOp, LayerSpec};
 use crate::error::Result;
@@ -22,10 +22,7 @@ pub fn requant_mode(graph: &Graph, spec: &LayerSpec, param_bytes: u32, window_ma
         return Ok(RequantMode::Wide);
     };
     let Some(input) = spec.inputs.first() else { return Ok(RequantMode::Wide) };
-    let LayerKind::Conv { conv: name, .. } = &spec.kind else { return Ok(RequantMode::Wide) };
-    let Some(Op::QConv { requant, .. }) = graph.nodes.iter().find(|n| &n.name == name).map(|n| &n.op) else {
-        return Ok(RequantMode::Wide);
-    };
+    let Kernel::Conv(ConvKernel { requant, .. }) = &spec.kernel else { return Ok(RequantMode::Wide) };
     if param_bytes != 4 {
         return Ok(RequantMode::Wide);
     }

@@ -1,20 +1,10 @@
 //! Tile kernels on L1 bytes, with the same integer semantics as the golden interpreter:
 //! they read the dense tile buffers the plan's transfers filled and write the output tile.
 
-use frontnet_ir::plan::{KernelCall, LayerKind};
-use frontnet_ir::{ConvAttrs, Graph, Op, PoolAttrs, Requant};
+use frontnet_ir::plan::{ConvKernel, Kernel, KernelCall, PoolWindow};
 
 /// A tile kernel's failure, to be reported with layer and tile.
 pub type KResult<T> = std::result::Result<T, String>;
-
-fn node<'g>(graph: &'g Graph, name: &str) -> KResult<&'g Op> {
-    graph
-        .nodes
-        .iter()
-        .find(|n| n.name == name)
-        .map(|n| &n.op)
-        .ok_or_else(|| format!("node '{name}' is not in the graph"))
-}
 
 /// Reads `n` little-endian signed integers of `width` bytes.
 fn read_ints(mem: &[u8], at: u32, n: u32, width: u32) -> KResult<Vec<i64>> {
@@ -67,14 +57,6 @@ impl PaddedTile<'_> {
         let b = self.data[((r as u32 * self.w + c as u32) * self.c + ch) as usize];
         Some(if self.signed { b as i8 as i64 } else { b as i64 })
     }
-
-    fn padded_h(&self) -> u32 {
-        self.h + self.pads[0] + self.pads[2]
-    }
-
-    fn padded_w(&self) -> u32 {
-        self.w + self.pads[1] + self.pads[3]
-    }
 }
 
 /// The call's (first) input tile with its padding.
@@ -90,30 +72,25 @@ fn input_tile<'a>(l1: &'a [u8], call: &KernelCall) -> KResult<PaddedTile<'a>> {
     })
 }
 
-#[allow(clippy::too_many_arguments)]
 fn conv_tile(
     l1: &[u8],
     call: &KernelCall,
-    a: &ConvAttrs,
-    req: &Requant,
-    cin_g: u32,
-    cout: u32,
+    a: &ConvKernel,
     param_bytes: u32,
     narrow: bool,
 ) -> KResult<(Vec<i64>, [u32; 2])> {
     let x = input_tile(l1, call)?;
-    let [kh, kw] = [a.kernel[0] as u32, a.kernel[1] as u32];
-    let [sh, sw] = [a.stride[0] as i64, a.stride[1] as i64];
-    let [dh, dw] = [a.dilation[0] as i64, a.dilation[1] as i64];
-    let ho = (x.padded_h() - ((kh - 1) * a.dilation[0] as u32 + 1)) / sh as u32 + 1;
-    let wo = (x.padded_w() - ((kw - 1) * a.dilation[1] as u32 + 1)) / sw as u32 + 1;
-    let tc = call.out.c;
-    let cout_g = (cout / a.group as u32).max(1);
+    let [kh, kw] = a.kernel;
+    let [sh, sw] = a.stride.map(i64::from);
+    let [dh, dw] = a.dilation.map(i64::from);
+    let k = Kernel::Conv(a.clone());
+    let (ho, wo) = (k.conv_extent(0, x.h, x.pads[0] + x.pads[2]), k.conv_extent(1, x.w, x.pads[1] + x.pads[3]));
+    let (tc, cin_g, cout_g, req) = (call.out.c, a.cin_per_group, a.cout_per_group, &a.requant);
     let weights = read_ints(l1, call.weights_addr.ok_or("conv without weights")?, tc * kh * kw * cin_g, 1)?;
     let kappa = read_ints(l1, call.kappa_addr.ok_or("conv without kappa")?, tc, param_bytes)?;
     let lambda = read_ints(l1, call.lambda_addr.ok_or("conv without lambda")?, tc, param_bytes)?;
     // Depthwise tiles carry only their own channels; other grouped convs carry all of them.
-    let depthwise = a.group > 1 && cin_g == 1 && cout == a.group as u32;
+    let depthwise = a.depthwise;
     let mut out = Vec::with_capacity((ho * wo * tc) as usize);
     for oy in 0..ho as i64 {
         for ox in 0..wo as i64 {
@@ -148,7 +125,7 @@ fn conv_tile(
 }
 
 /// Pooling over an HWC buffer of `[h, w, c]` (padding `pads`), window `p`.
-fn pool_values(x: &PaddedTile, p: &PoolAttrs, oh: u32, ow: u32, reduce: impl Fn(&[i64], u32) -> i64) -> Vec<i64> {
+fn pool_values(x: &PaddedTile, p: &PoolWindow, oh: u32, ow: u32, reduce: impl Fn(&[i64], u32) -> i64) -> Vec<i64> {
     let mut out = Vec::with_capacity((oh * ow * x.c) as usize);
     let mut win = Vec::new();
     for oy in 0..oh as i64 {
@@ -162,20 +139,16 @@ fn pool_values(x: &PaddedTile, p: &PoolAttrs, oh: u32, ow: u32, reduce: impl Fn(
                         }
                     }
                 }
-                out.push(reduce(&win, (p.kernel[0] * p.kernel[1]) as u32));
+                out.push(reduce(&win, p.kernel[0] * p.kernel[1]));
             }
         }
     }
     out
 }
 
-/// Runs one kernel call; writes its output tile into `l1`.
-#[allow(clippy::too_many_arguments)]
+/// Runs one kernel call of a layer running `kernel`; writes its output tile into `l1`.
 pub fn run_kernel(
-    graph: &Graph,
-    kind: &LayerKind,
-    in_shape: [u32; 3],
-    out_shape_c: u32,
+    kernel: &Kernel,
     param_bytes: u32,
     narrow: bool,
     out_elem: u32,
@@ -183,17 +156,12 @@ pub fn run_kernel(
     call: &KernelCall,
 ) -> KResult<()> {
     let out = call.out;
-    let values = match kind {
-        LayerKind::Conv { conv, pool } => {
-            let Op::QConv { conv: a, requant } = node(graph, conv)? else {
-                return Err(format!("'{conv}' is not a QConv"));
-            };
-            let cin_g = in_shape[2] / a.group as u32;
-            let (conv_out, [ho, wo]) = conv_tile(l1, call, a, requant, cin_g, out_shape_c, param_bytes, narrow)?;
-            match pool {
+    let values = match kernel {
+        Kernel::Conv(a) => {
+            let (conv_out, [ho, wo]) = conv_tile(l1, call, a, param_bytes, narrow)?;
+            match &a.pool {
                 None => conv_out,
-                Some(p) => {
-                    let Op::MaxPool(pa) = node(graph, p)? else { return Err(format!("'{p}' is not a MaxPool")) };
+                Some(pa) => {
                     // The conv tile lands in the scratch buffer, the pool reads it there.
                     let scratch = call.scratch_addr.ok_or("fused pool without scratch")?;
                     write_out(l1, scratch, &conv_out, 1)?;
@@ -203,53 +171,37 @@ pub fn run_kernel(
                 }
             }
         }
-        LayerKind::MaxPool { node: n } | LayerKind::AvgPool { node: n } => {
+        Kernel::MaxPool(p) => {
             let x = input_tile(l1, call)?;
-            match node(graph, n)? {
-                Op::MaxPool(p) => pool_values(&x, p, out.h, out.w, |win, _| win.iter().copied().max().unwrap_or(0)),
-                Op::QAvgPool { pool, count_include_pad, mul, add, requant } => {
-                    pool_values(&x, pool, out.h, out.w, |win, full| {
-                        let count = if *count_include_pad { full } else { win.len() as u32 }.max(1) as i128;
-                        let sum: i128 = win.iter().map(|&v| v as i128).sum();
-                        requant.apply((sum * *mul as i128).div_euclid(count) + *add as i128)
-                    })
-                }
-                other => return Err(format!("'{n}' is a {}, not a pool", other.name())),
-            }
+            pool_values(&x, p, out.h, out.w, |win, _| win.iter().copied().max().unwrap_or(0))
         }
-        LayerKind::Add { node: n } => {
-            let Op::QAdd { mul_a, mul_b, requant } = node(graph, n)? else {
-                return Err(format!("'{n}' is not a QAdd"));
-            };
+        Kernel::AvgPool(a) => {
+            let x = input_tile(l1, call)?;
+            pool_values(&x, &a.window, out.h, out.w, |win, full| {
+                let count = if a.count_include_pad { full } else { win.len() as u32 }.max(1) as i128;
+                let sum: i128 = win.iter().map(|&v| v as i128).sum();
+                a.requant.apply((sum * a.mul as i128).div_euclid(count) + a.add as i128)
+            })
+        }
+        Kernel::Add(k) => {
             let a = read_u8(l1, call.in_addr[0], out.bytes())?.to_vec();
-            let b = read_u8(l1, call.in_addr[1], out.bytes())?;
+            let b = read_u8(l1, call.in_addr.get(1).copied().ok_or("an add with one input")?, out.bytes())?;
             a.iter()
                 .zip(b)
-                .map(|(&x, &y)| requant.apply(x as i128 * *mul_a as i128 + y as i128 * *mul_b as i128))
+                .map(|(&x, &y)| k.requant.apply(x as i128 * k.mul_a as i128 + y as i128 * k.mul_b as i128))
                 .collect()
         }
-        LayerKind::Requant { node: n } => {
-            let Op::QRequant { mul, add, requant } = node(graph, n)? else {
-                return Err(format!("'{n}' is not a QRequant"));
-            };
+        Kernel::Requant(r) => {
             let x = read_u8(l1, call.in_addr[0], out.bytes())?;
-            x.iter().map(|&v| requant.apply(v as i128 * *mul as i128 + *add as i128)).collect()
+            x.iter().map(|&v| r.requant.apply(v as i128 * r.mul as i128 + r.add as i128)).collect()
         }
-        LayerKind::Linear { node: n, requant } => {
-            let Op::QLinear { requant: own } = node(graph, n)? else { return Err(format!("'{n}' is not a QLinear")) };
+        Kernel::Linear(k) => {
             let n_in = call.input.c;
             let x = read_u8(l1, call.in_addr[0], n_in)?.to_vec();
             let w = read_ints(l1, call.weights_addr.ok_or("linear without weights")?, out.c * n_in, 1)?;
             let bias = match call.lambda_addr {
                 Some(at) => read_ints(l1, at, out.c, param_bytes)?,
                 None => vec![0; out.c as usize],
-            };
-            let fused = match requant {
-                Some(r) => match node(graph, r)? {
-                    Op::QRequant { mul, add, requant } => Some((*mul, *add, requant.clone())),
-                    _ => return Err(format!("'{r}' is not a QRequant")),
-                },
-                None => None,
             };
             let mut vals = Vec::with_capacity(out.c as usize);
             for o in 0..out.c as usize {
@@ -259,10 +211,10 @@ pub fn run_kernel(
                     .map(|(&a, &b)| a as i128 * b as i128)
                     .sum();
                 let acc = dot + bias[o] as i128;
-                let v = match (&fused, own) {
-                    (Some((mul, add, r)), _) => {
+                let v = match (&k.fused, &k.own) {
+                    (Some(f), _) => {
                         let acc = i32::try_from(acc).map_err(|_| format!("accumulator {acc} overflows int32"))? as i128;
-                        r.apply(acc * *mul as i128 + *add as i128)
+                        f.requant.apply(acc * f.mul as i128 + f.add as i128)
                     }
                     (None, Some(r)) => r.apply(acc),
                     (None, None) => {

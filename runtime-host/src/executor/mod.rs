@@ -8,8 +8,8 @@ mod memory;
 
 use std::collections::BTreeMap;
 
-use frontnet_ir::plan::{Addr, DeployPlan, Engine, Level, Step};
-use frontnet_ir::{DType, TensorData};
+use frontnet_ir::DType;
+use frontnet_ir::plan::{Addr, DeployPlan, Engine, Kernel, KernelCall, LayerPlan, Level, Step};
 
 use crate::activation::{Activation, Values};
 use crate::error::{Result, RuntimeError};
@@ -128,7 +128,7 @@ impl Exec<'_> {
 
     fn kernel(&mut self, layer_index: usize, call: &frontnet_ir::plan::KernelCall) -> Result<()> {
         let lp = &self.plan.layers[layer_index];
-        let out_elem = lp_out_elem(self.plan, layer_index);
+        let out_elem = lp.output.dtype.size_bytes() as u32;
         // What the kernel reads and writes in L1.
         let span = |at: u32, n: u32| Ranges::new(Level::L1, vec![(at as u64, at as u64 + n as u64)]);
         let mut reads = Vec::new();
@@ -137,7 +137,7 @@ impl Exec<'_> {
             reads.push(span(a, in_bytes));
         }
         let wpc = match call.weights_addr {
-            Some(_) => weights_per_channel(self.plan, lp),
+            Some(_) => weights_per_channel(lp),
             None => 0,
         };
         if let Some(a) = call.weights_addr {
@@ -148,7 +148,7 @@ impl Exec<'_> {
         }
         let mut writes = vec![span(call.out_addr, call.out.bytes() * out_elem)];
         if let Some(a) = call.scratch_addr {
-            writes.push(span(a, scratch_bytes(self.plan, lp, call)));
+            writes.push(span(a, scratch_bytes(lp, call)));
         }
         if let Some(a) = call.im2col_addr {
             writes.push(span(a, call.im2col_bytes));
@@ -176,12 +176,8 @@ impl Exec<'_> {
                 }
             }
         }
-        let graph = &self.plan.graph;
         kernels::run_kernel(
-            graph,
-            &lp.kind,
-            lp.in_shape,
-            lp.out_shape[2],
+            &lp.kernel,
             lp.param_bytes,
             lp.requant == frontnet_ir::plan::RequantMode::Narrow,
             out_elem,
@@ -229,67 +225,21 @@ fn ordered_runs(offset: u32, c: &frontnet_ir::plan::Copy3d, src: bool) -> Vec<(u
     v
 }
 
-fn output_tensor(plan: &DeployPlan, layer_index: usize) -> Option<&str> {
-    let lp = &plan.layers[layer_index];
-    let name = match &lp.kind {
-        frontnet_ir::plan::LayerKind::Conv { conv, pool } => pool.as_deref().unwrap_or(conv),
-        frontnet_ir::plan::LayerKind::Linear { node, requant } => requant.as_deref().unwrap_or(node),
-        frontnet_ir::plan::LayerKind::MaxPool { node }
-        | frontnet_ir::plan::LayerKind::AvgPool { node }
-        | frontnet_ir::plan::LayerKind::Add { node }
-        | frontnet_ir::plan::LayerKind::Requant { node } => node,
-    };
-    plan.graph.nodes.iter().find(|n| n.name == name).map(|n| n.outputs[0].as_str())
-}
-
-fn producer_name(plan: &DeployPlan, tensor: &str) -> String {
-    plan.graph
-        .nodes
-        .iter()
-        .find(|n| n.outputs.iter().any(|o| o == tensor))
-        .map_or(tensor.to_string(), |n| n.name.clone())
-}
-
-fn lp_out_elem(plan: &DeployPlan, layer_index: usize) -> u32 {
-    output_tensor(plan, layer_index).and_then(|t| plan.graph.tensors.get(t)).map_or(1, |t| t.dtype.size_bytes() as u32)
-}
-
-fn weights_per_channel(plan: &DeployPlan, lp: &frontnet_ir::plan::LayerPlan) -> u32 {
-    match &lp.kind {
-        frontnet_ir::plan::LayerKind::Conv { conv, .. } => plan
-            .graph
-            .nodes
-            .iter()
-            .find(|n| &n.name == conv)
-            .and_then(|n| plan.graph.tensors.get(&n.inputs[1]))
-            .map_or(0, |w| w.shape[1..].iter().product::<usize>() as u32),
-        frontnet_ir::plan::LayerKind::Linear { .. } => lp.in_shape.iter().product(),
+/// Weight bytes of one output channel.
+fn weights_per_channel(lp: &LayerPlan) -> u32 {
+    match &lp.kernel {
+        Kernel::Conv(c) => c.weights_per_channel,
+        Kernel::Linear(l) => l.inputs,
         _ => 0,
     }
 }
 
 /// Bytes of a fused pool's conv tile: the conv output of the call's padded input.
-fn scratch_bytes(plan: &DeployPlan, lp: &frontnet_ir::plan::LayerPlan, call: &frontnet_ir::plan::KernelCall) -> u32 {
-    let frontnet_ir::plan::LayerKind::Conv { conv, .. } = &lp.kind else { return 0 };
-    let Some(frontnet_ir::Op::QConv { conv: a, .. }) = plan.graph.nodes.iter().find(|n| &n.name == conv).map(|n| &n.op)
-    else {
-        return 0;
-    };
-    let extent = |n: u32, p0: u32, p1: u32, k: usize, s: usize, d: usize| {
-        let span = (k as u32 - 1) * d as u32 + 1;
-        (n + p0 + p1).checked_sub(span).map_or(0, |x| x / s as u32 + 1)
-    };
-    let ho = extent(call.input.h, call.pads[0], call.pads[2], a.kernel[0], a.stride[0], a.dilation[0]);
-    let wo = extent(call.input.w, call.pads[1], call.pads[3], a.kernel[1], a.stride[1], a.dilation[1]);
-    ho * wo * call.out.c
-}
-
-fn le_bytes(v: i64, width: u32) -> Vec<u8> {
-    match width {
-        1 => vec![v as u8],
-        4 => (v as i32).to_le_bytes().to_vec(),
-        _ => v.to_le_bytes().to_vec(),
-    }
+fn scratch_bytes(lp: &LayerPlan, call: &KernelCall) -> u32 {
+    let k = &lp.kernel;
+    k.conv_extent(0, call.input.h, call.pads[0] + call.pads[2])
+        * k.conv_extent(1, call.input.w, call.pads[1] + call.pads[3])
+        * call.out.c
 }
 
 /// Runs `plan` on `input` (the network's uint8 input, HWC).
@@ -308,11 +258,7 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
     };
     // Constants where the plan put them.
     for p in &plan.preloads {
-        let t = plan.graph.tensor(&p.tensor)?;
-        let Some(TensorData::Int(v)) = &t.data else {
-            return Err(RuntimeError::node(&p.tensor, "preloaded tensor has no integer data"));
-        };
-        let bytes: Vec<u8> = v.iter().flat_map(|&x| le_bytes(x, p.elem_bytes)).collect();
+        let bytes = &p.bytes;
         let m = ex.mem.level_mut(p.addr.level);
         let end = p.addr.offset as usize + bytes.len();
         if end > m.len() {
@@ -321,7 +267,7 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
                 format!("preload reaches {}[{end}] beyond its {} B", level_name(p.addr.level), m.len()),
             ));
         }
-        m[p.addr.offset as usize..end].copy_from_slice(&bytes);
+        m[p.addr.offset as usize..end].copy_from_slice(bytes);
     }
     let Values::Int(x) = &input.values else {
         return Err(RuntimeError::input("<input>", "the plan takes an integer input"));
@@ -344,12 +290,16 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
         plan.buffers.iter().map(|b| (b.name.as_str(), b)).collect();
     for (i, lp) in plan.layers.iter().enumerate() {
         ex.steps(&lp.name, Some(i), &lp.steps)?;
-        let tensor = output_tensor(plan, i).ok_or_else(|| RuntimeError::node(&lp.name, "output tensor not found"))?;
-        let t = plan.graph.tensor(tensor)?;
+        let tensor = lp.l2.output_tensor.as_str();
         let buf =
             buffers.get(tensor).ok_or_else(|| RuntimeError::node(&lp.name, format!("no L2 buffer for '{tensor}'")))?;
-        let bytes = &ex.mem.level(buf.addr.level)[buf.addr.offset as usize..(buf.addr.offset + buf.bytes) as usize];
-        layers.push((producer_name(plan, tensor), decode(bytes, t.dtype, t.shape.clone())));
+        let m = ex.mem.level(buf.addr.level);
+        let bytes =
+            m.get(buf.addr.offset as usize..(buf.addr.offset as usize + buf.bytes as usize)).ok_or_else(|| {
+                RuntimeError::node(&lp.name, format!("buffer '{tensor}' lies beyond {}", level_name(buf.addr.level)))
+            })?;
+        let shape = lp.output.shape.iter().map(|&d| d as usize).collect();
+        layers.push((lp.output.node.clone(), decode(bytes, lp.output.dtype, shape)));
     }
     if let Some(f) = ex.inflight.first() {
         return Err(RuntimeError::node("plan end", format!("transfer {} was started but never waited for", f.id)));

@@ -1,0 +1,104 @@
+//! What the plan carries of the graph, lowered once: each layer's operator label and counts,
+//! the constants' bytes as stored, and the network's I/O block (input, integer output, its
+//! dequantization and the host post-processing). After this nothing reads the graph.
+
+use frontnet_ir::counts::node_counts;
+use frontnet_ir::plan::{Io, PostOp};
+use frontnet_ir::{Graph, Op, TensorData};
+
+use crate::error::{CompileError, Result};
+
+/// `QConv+MaxPool`: the operators of the nodes a layer runs.
+pub fn op_label(graph: &Graph, nodes: &[String]) -> String {
+    nodes
+        .iter()
+        .filter_map(|n| graph.nodes.iter().find(|x| &x.name == n))
+        .map(|n| n.op.name())
+        .collect::<Vec<_>>()
+        .join("+")
+}
+
+/// MACs, parameters and requantization bytes of the nodes a layer runs.
+pub fn layer_counts(graph: &Graph, nodes: &[String]) -> Result<[u64; 3]> {
+    let mut c = [0u64; 3];
+    for n in nodes {
+        if let Some(node) = graph.nodes.iter().find(|x| &x.name == n) {
+            let k = node_counts(graph, node)?;
+            c[0] += k.macs;
+            c[1] += k.params;
+            c[2] += k.requant_bytes;
+        }
+    }
+    Ok(c)
+}
+
+/// A constant's values as stored: `elem_bytes` little-endian bytes each.
+pub fn constant_bytes(graph: &Graph, tensor: &str, elem_bytes: u32) -> Result<Vec<u8>> {
+    let t = graph.tensor(tensor)?;
+    let Some(TensorData::Int(v)) = &t.data else {
+        return Err(CompileError::Plan { layer: tensor.into(), message: "a constant without integer data".into() });
+    };
+    Ok(v.iter()
+        .flat_map(|&x| match elem_bytes {
+            1 => vec![x as u8],
+            4 => (x as i32).to_le_bytes().to_vec(),
+            _ => x.to_le_bytes().to_vec(),
+        })
+        .collect())
+}
+
+/// The float operations after the output's `Dequantize`, in order.
+fn post_ops(graph: &Graph) -> Result<Vec<PostOp>> {
+    let Some(mut at) = graph.nodes.iter().find(|n| matches!(n.op, Op::Dequantize { .. })) else {
+        return Ok(Vec::new());
+    };
+    let mut ops = Vec::new();
+    while let Some(next) = graph.nodes.iter().find(|n| n.inputs.first() == at.outputs.first()) {
+        ops.push(match next.op {
+            Op::Sigmoid => PostOp::Sigmoid,
+            Op::Softmax => PostOp::Softmax,
+            Op::LogSoftmax => PostOp::LogSoftmax,
+            ref other => {
+                return Err(CompileError::Plan {
+                    layer: next.name.clone(),
+                    message: format!(
+                        "{} after the output's dequantization is not deployed (Sigmoid, Softmax, LogSoftmax are)",
+                        other.name()
+                    ),
+                });
+            }
+        });
+        at = next;
+    }
+    Ok(ops)
+}
+
+/// The network's I/O block; `output` is the tensor the last layer writes.
+pub fn io_of(graph: &Graph, output: &str) -> Result<Io> {
+    let input_name = graph
+        .inputs
+        .first()
+        .ok_or_else(|| CompileError::Plan { layer: graph.name.clone(), message: "the graph has no input".into() })?;
+    let (x, y) = (graph.tensor(input_name)?, graph.tensor(output)?);
+    let dims = |s: &[usize]| s.iter().map(|&d| d as u32).collect::<Vec<u32>>();
+    let (scale, offset) = match graph.nodes.iter().find_map(|n| match &n.op {
+        Op::Dequantize { scale, offset } => Some((scale.clone(), offset.clone())),
+        _ => None,
+    }) {
+        Some(p) => p,
+        None => (vec![1.0], vec![0.0]),
+    };
+    Ok(Io {
+        input_name: input_name.clone(),
+        input_shape: dims(&x.shape),
+        input_dtype: x.dtype,
+        input_bytes: x.size_bytes() as u32,
+        output_name: output.to_string(),
+        output_shape: dims(&y.shape),
+        output_dtype: y.dtype,
+        output_count: y.elements() as u32,
+        scale,
+        offset,
+        post: post_ops(graph)?,
+    })
+}
