@@ -9,7 +9,49 @@ use frontnet_ir::plan::{
     Affine, DeployPlan, Kernel, KernelCall, LayerPlan, Level, PoolWindow, PostOp, RequantMode, Step, WorkSplit,
 };
 
-use crate::{BackendError, Result};
+use crate::{Backend, BackendError, Result};
+
+mod code_size;
+
+/// The C backend; it keeps the sizes of objects it compiled, so that a re-plan's measurement
+/// recompiles only the sources that changed.
+#[derive(Default)]
+pub struct CBackend {
+    objects: std::sync::Mutex<code_size::ObjectCache>,
+}
+
+impl Backend for CBackend {
+    fn name(&self) -> &'static str {
+        "c"
+    }
+
+    fn emit(&self, plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
+        emit(plan)
+    }
+
+    fn measure_code(&self, plan: &DeployPlan) -> Result<Option<frontnet_ir::plan::CodeBytes>> {
+        let files = emit(plan)?;
+        // One folder per measurement: measurements may run at once (tests, threads).
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("frontnet-code-size-{}-{n}", std::process::id()));
+        let mut cache = self.objects.lock().map_err(|_| BackendError::CodeSize("a measurement panicked".into()))?;
+        let result = code_size::measure(&files, &dir, &mut cache).map_err(BackendError::CodeSize);
+        let _ = std::fs::remove_dir_all(&dir);
+        result
+    }
+
+    /// The network objects' code and data as measured, less the L2 array (the plan's own), plus
+    /// the rest of a PMSIS application. (L1 is allocated at run time, so it takes no L2.)
+    fn code_reserve(&self, code: &frontnet_ir::plan::CodeBytes, plan: &DeployPlan, app_runtime_bytes: u64) -> u64 {
+        let arrays = u64::from(array_bytes(plan)[1]);
+        (code.text + code.data + code.bss).saturating_sub(arrays) + app_runtime_bytes
+    }
+
+    fn optional_files(&self) -> &'static [&'static str] {
+        &[L3_FILE]
+    }
+}
 
 /// The files copied as they are: (path in the folder, contents).
 const FIXED_FILES: &[(&str, &str)] = &[
@@ -35,8 +77,8 @@ const FIXED_FILES: &[(&str, &str)] = &[
     ("pmsis_shim/bsp/fs/readfs.h", include_str!("../c/pmsis_shim/bsp/fs/readfs.h")),
 ];
 
-/// The network's sources of a GAP8 application (network.mk's `APP_SRCS`), for tools that build
-/// the folder themselves (the code-size measurement).
+/// The network's sources of a GAP8 application (network.mk's `APP_SRCS`), for the code-size
+/// measurement.
 pub const NETWORK_SOURCES: [&str; 5] = ["network.c", "network_gap8.c", "fn_kernels.c", "fn_pmsis.c", "fn_io.c"];
 
 /// How the off-chip RV32 build compiles (the Makefile's `RV_FLAGS` start with these), for the
@@ -133,7 +175,10 @@ fn dequant(plan: &DeployPlan) -> (Vec<f32>, Vec<f32>) {
     let io = &plan.io;
     let (n, last) = (io.output_count as usize, io.output_shape.last().copied().unwrap_or(1) as usize);
     let pick = |v: &[f32], i: usize| frontnet_ir::op::dequant_param(v, i, last);
-    ((0..n).map(|i| pick(&io.scale, i)).collect(), (0..n).map(|i| pick(&io.offset, i)).collect())
+    match &io.dequantize {
+        Some(d) => ((0..n).map(|i| pick(&d.scale, i)).collect(), (0..n).map(|i| pick(&d.offset, i)).collect()),
+        None => (vec![1.0; n], vec![0.0; n]),
+    }
 }
 
 /// C statements applying the post-processing to `values`, and the helpers they call.

@@ -1,12 +1,14 @@
 //! Code emitters of frontnet-compile.
 //!
-//! Each backend is a plain module that walks a [`DeployPlan`](frontnet_ir::plan::DeployPlan)
-//! and writes sources; adding a backend never touches another. `c` emits C that runs the plan
-//! (its transfers and kernel calls, in order) on the runtime-gap8 C kernels over PMSIS: with the
-//! GAP SDK on the chip, and against its own PMSIS shim on the host and under QEMU.
+//! A backend turns a [`DeployPlan`] into the files of a deployment and knows how its own code
+//! is measured; every lowering decision is already in the plan, so a backend writes syntax
+//! only, and adding one never touches another. `c` emits C that runs the plan (its transfers
+//! and kernel calls, in order) on the runtime-gap8 C kernels over PMSIS: with the GAP SDK on
+//! the chip, and against its own PMSIS shim on the host and under QEMU.
 
 pub mod c;
 
+use frontnet_ir::plan::{CodeBytes, DeployPlan};
 use thiserror::Error;
 
 #[derive(Debug, Error)]
@@ -15,6 +17,25 @@ pub enum BackendError {
     Layer { layer: String, message: String },
     #[error("C backend: {0}")]
     Plan(String),
+    #[error("code size: {0}")]
+    CodeSize(String),
 }
 
 pub type Result<T> = std::result::Result<T, BackendError>;
+
+/// What the compile driver needs of a backend.
+pub trait Backend {
+    /// The name `--backend` takes.
+    fn name(&self) -> &'static str;
+    /// The deployment's files: (path relative to the output folder, contents), in a fixed order.
+    fn emit(&self, plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>>;
+    /// The emitted code's sections as the chip's toolchain builds them; `Ok(None)` when that
+    /// toolchain (or a stand-in for its sizes) is not installed.
+    fn measure_code(&self, plan: &DeployPlan) -> Result<Option<CodeBytes>>;
+    /// L2 bytes the application takes besides the plan's arrays, given the measured code and
+    /// the target's figure for the rest of a firmware (`app_runtime_bytes`).
+    fn code_reserve(&self, code: &CodeBytes, plan: &DeployPlan, app_runtime_bytes: u64) -> u64;
+    /// Files an earlier emission into the same folder may hold that a plan may not write
+    /// (removed when this one does not).
+    fn optional_files(&self) -> &'static [&'static str];
+}

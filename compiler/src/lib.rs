@@ -1,9 +1,9 @@
 //! frontnet-compile: importers, passes, the quantizer and reports over the frontnet IR.
 
-pub mod code_size;
+pub mod compile;
 pub mod cost;
 pub mod csv;
-pub mod emit_c;
+pub mod emit;
 pub mod energy;
 pub mod error;
 pub mod estimate;

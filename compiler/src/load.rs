@@ -74,6 +74,12 @@ pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
             if text.contains("\"layers\"") && text.contains("\"layouts\"") {
                 return import_dory_bundle(path, &text);
             }
+            if frontnet_ir::plan::is_plan_json(&text) {
+                return Err(CompileError::file(
+                    path.display(),
+                    "is a plan file (plan.json): this command takes a model (.onnx, model.json or a DORY manifest)",
+                ));
+            }
             Err(CompileError::file(
                 path.display(),
                 format!(
@@ -90,4 +96,32 @@ pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
             },
         )),
     }
+}
+
+/// A file a command after the tiler takes: a model, or a plan file made by `frontnet-compile plan`.
+pub enum Loaded {
+    Model(Graph),
+    Plan(Box<frontnet_ir::plan::DeployPlan>),
+}
+
+/// Reads a model or a plan file; a plan file is validated before it is returned.
+pub fn load_model_or_plan(path: &Path, opts: &ImportOptions) -> Result<Loaded> {
+    let is_json = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    if is_json {
+        let bytes = read(path)?;
+        if let Ok(text) = std::str::from_utf8(&bytes)
+            && frontnet_ir::plan::is_plan_json(text)
+        {
+            if opts.dequant_file.is_some() || opts.nemo_fc_bias {
+                return Err(CompileError::file(
+                    path.display(),
+                    "--dequant and --nemo-fc-bias apply to NEMO ONNX imports, not to a plan file",
+                ));
+            }
+            let plan = frontnet_ir::plan::from_plan_json(text).map_err(|e| CompileError::file(path.display(), e))?;
+            frontnet_ir::plan_valid::validate(&plan).map_err(|e| CompileError::file(path.display(), e))?;
+            return Ok(Loaded::Plan(Box::new(plan)));
+        }
+    }
+    load_model(path, opts).map(Loaded::Model)
 }

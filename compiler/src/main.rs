@@ -4,8 +4,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use frontnet_compiler::load::{ImportOptions, load_model};
+use frontnet_compiler::load::{ImportOptions, Loaded, load_model, load_model_or_plan};
 use frontnet_compiler::{CompileError, report, run};
+use frontnet_ir::plan::DeployPlan;
 
 /// Compile a trained CNN (ONNX, NEMO integer ONNX, DORY bundle or model.json) for the GAP8.
 ///
@@ -192,9 +193,28 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         write: Option<PathBuf>,
     },
-    /// Run one inference on the golden host interpreter.
+    /// Write the deployment plan as a plan file (JSON): every layer's lowered kernel, tiles,
+    /// transfers and addresses, the constants' bytes, the I/O block and the target. Every
+    /// command after the tiler takes it in place of the model (the report, run, sweep, -o), and
+    /// gives what it gives for the model. The format: docs/plan-format.md.
+    ///
+    ///   frontnet-compile plan examples/frontnet-160x32/model.json -o plan.json
+    ///   frontnet-compile plan.json -o out/
+    Plan {
+        /// .onnx (NEMO integer), model.json or DORY bundle manifest.json
+        model: PathBuf,
+        /// Where to write plan.json.
+        #[arg(short, long)]
+        output: PathBuf,
+        #[command(flatten)]
+        import: ImportArgs,
+        #[command(flatten)]
+        deploy: DeployArgs,
+    },
+    /// Run one inference on the golden host interpreter (a plan file: on the plan executor).
     ///
     ///   frontnet-compile run model.json --input image.pgm --dump-dir out/
+    ///   frontnet-compile run plan.json --input image.pgm
     Run {
         /// .onnx, model.json or DORY bundle manifest.json
         model: PathBuf,
@@ -294,6 +314,72 @@ impl DeployArgs {
     }
 }
 
+/// The plan of a loaded model (the compile driver, code measured by the C backend when its
+/// toolchain is installed) or the plan file itself, with the target it was made for.
+fn planned(
+    loaded: Loaded,
+    deploy: &DeployArgs,
+    target_name: &str,
+) -> Result<(DeployPlan, frontnet_compiler::target::Target), CompileError> {
+    match loaded {
+        Loaded::Model(graph) => {
+            let target = deploy.target(target_name)?;
+            let backend = frontnet_backends::c::CBackend::default();
+            let plan = frontnet_compiler::compile::compile(&graph, &target, &deploy.options(), Some(&backend))?;
+            Ok((plan, target))
+        }
+        Loaded::Plan(plan) => {
+            let planning = deploy.target_file.is_some()
+                || deploy.policy != PolicyArg::Default
+                || deploy.l1_budget.is_some()
+                || deploy.l2_budget.is_some()
+                || deploy.code_reserve.is_some();
+            if planning {
+                return Err(CompileError::file(
+                    "plan file",
+                    "is already planned: --target-file, --policy, --l1-budget, --l2-budget and --code-reserve apply to models",
+                ));
+            }
+            let text = serde_json::to_string(&plan.target_file).unwrap_or_default();
+            let target = frontnet_compiler::target::Target::parse(&text, "the plan's target_file")?;
+            Ok((*plan, target))
+        }
+    }
+}
+
+/// `run` on the golden interpreter.
+fn run_golden(
+    graph: &frontnet_ir::Graph,
+    input: &std::path::Path,
+    dump_dir: Option<&std::path::Path>,
+    format: Format,
+) -> Result<(), CompileError> {
+    let trace = run::run_file(graph, input)?;
+    let summary = run::summarize(graph, &trace);
+    if let Some(dir) = dump_dir {
+        let input_value = frontnet_runtime_host::input::load_input(input, graph.tensor(&graph.inputs[0])?)?;
+        let files = run::dump(graph, &trace, Some(&input_value), dir)?;
+        eprintln!("wrote {} files to {}", files.len(), dir.display());
+    }
+    match format {
+        Format::Json => println!("{}", to_json(&summary)?),
+        Format::Text => print!("{}", run::render_text(&summary)),
+    }
+    Ok(())
+}
+
+/// The measured code needs more L2 than the user reserved: say so.
+fn warn_reserve(plan: &DeployPlan) {
+    if let Some(needed) = plan.code.needed_reserve.filter(|&n| n > plan.budgets.code_reserve) {
+        eprintln!(
+            "warning: the emitted network needs {needed} B of L2 besides the plan's arrays (its measured \
+             rv32imac objects plus the target's app_runtime_bytes), more than the {} B reserved for code; \
+             pass --code-reserve {needed} (or more) to plan with it",
+            plan.budgets.code_reserve
+        );
+    }
+}
+
 fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CompileError> {
     serde_json::to_string_pretty(v).map_err(|e| CompileError::Onnx(format!("cannot serialise output: {e}")))
 }
@@ -374,14 +460,13 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             if !(step > 0.0 && step.is_finite()) {
                 return Err(CompileError::file("--step", format!("{step} must be a positive number of MHz")));
             }
-            let graph = load_model(&model, &import.options())?;
-            let target = deploy.target("gap8")?;
-            let plan = frontnet_compiler::tiler::build_plan(&graph, &target, &deploy.options())?;
+            let loaded = load_model_or_plan(&model, &import.options())?;
+            let (plan, target) = planned(loaded, &deploy, "gap8")?;
             let s = frontnet_compiler::sweep::sweep(&plan, &target, step)?;
             match format {
                 TableFormat::Json => println!("{}", to_json(&s)?),
                 TableFormat::Csv => print!("{}", frontnet_compiler::csv::to_csv(&s.points)?),
-                TableFormat::Text => print!("{}", frontnet_compiler::sweep::render_text(&s, &graph.name)),
+                TableFormat::Text => print!("{}", frontnet_compiler::sweep::render_text(&s, &plan.model)),
             }
         }
         Some(Command::FitPower { examples, calibration, target_file, write }) => {
@@ -418,14 +503,27 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                 eprintln!("wrote {}", out.display());
             }
         }
-        Some(Command::Run { model, input, dump_dir, format, plan: true, import, deploy }) => {
-            let graph = load_model(&model, &import.options())?;
-            let target = deploy.target("gap8")?;
-            let planned = run::run_planned(&graph, &input, &target, &deploy.options())?;
-            let summary = run::summarize_planned(&graph, &planned);
-            if let Some(dir) = dump_dir {
+        Some(Command::Run { model, input, dump_dir, format, plan: on_plan, import, deploy }) => {
+            let loaded = load_model_or_plan(&model, &import.options())?;
+            if let (false, Loaded::Model(graph)) = (on_plan, &loaded) {
+                return run_golden(graph, &input, dump_dir.as_deref(), format);
+            }
+            let graph = match &loaded {
+                Loaded::Model(g) => Some(g.clone()),
+                Loaded::Plan(_) if dump_dir.is_some() => {
+                    return Err(CompileError::file(
+                        model.display(),
+                        "--dump-dir numbers layers as the golden interpreter does, which needs the model, not a plan file",
+                    ));
+                }
+                Loaded::Plan(_) => None,
+            };
+            let (plan, _) = planned(loaded, &deploy, "gap8")?;
+            let planned = run::run_plan(plan, &input)?;
+            let summary = run::summarize_planned(&planned);
+            if let (Some(dir), Some(graph)) = (dump_dir, &graph) {
                 let input_value = frontnet_runtime_host::input::load_input(&input, graph.tensor(&graph.inputs[0])?)?;
-                let files = run::dump_planned(&graph, &planned, &input_value, &dir)?;
+                let files = run::dump_planned(graph, &planned, &input_value, &dir)?;
                 eprintln!("wrote {} files to {}", files.len(), dir.display());
             }
             eprintln!(
@@ -439,51 +537,39 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                 Format::Text => print!("{}", run::render_text(&summary)),
             }
         }
-        Some(Command::Run { model, input, dump_dir, format, plan: false, import, deploy: _ }) => {
-            let graph = load_model(&model, &import.options())?;
-            let trace = run::run_file(&graph, &input)?;
-            let summary = run::summarize(&graph, &trace);
-            if let Some(dir) = dump_dir {
-                let input_value = frontnet_runtime_host::input::load_input(&input, graph.tensor(&graph.inputs[0])?)?;
-                let files = run::dump(&graph, &trace, Some(&input_value), &dir)?;
-                eprintln!("wrote {} files to {}", files.len(), dir.display());
-            }
-            match format {
-                Format::Json => println!("{}", to_json(&summary)?),
-                Format::Text => print!("{}", run::render_text(&summary)),
-            }
+        Some(Command::Plan { model, output, import, deploy }) => {
+            let loaded = load_model_or_plan(&model, &import.options())?;
+            let (plan, _) = planned(loaded, &deploy, "gap8")?;
+            warn_reserve(&plan);
+            write_atomically(&output, &frontnet_ir::plan::to_plan_json(&plan))?;
+            eprintln!("wrote {} ({} layers, policy {})", output.display(), plan.layers.len(), plan.policy.name());
         }
         None => {
             let args = cli.report;
             let model = args.model.ok_or_else(|| CompileError::Onnx("no model given".into()))?;
-            let graph = load_model(&model, &args.import.options())?;
-            let target = args.deploy.target(&args.target)?;
-            let op = args.deploy.operating_point(&target)?;
-            let mut opts = args.deploy.options();
-            let emitted = match &args.output {
-                Some(dir) => {
-                    let e = frontnet_compiler::emit_c::emit_measured(&graph, &target, &opts, dir)?;
-                    eprintln!("wrote {} files to {}", e.files, dir.display());
-                    opts = e.options.clone();
-                    Some(e)
+            let loaded = load_model_or_plan(&model, &args.import.options())?;
+            let r = match loaded {
+                Loaded::Model(graph) if !report::deployable(&graph) => {
+                    if let Some(dir) = &args.output {
+                        return Err(CompileError::file(
+                            dir.display(),
+                            "the model is a float network: quantize it first (frontnet-compile quantize)",
+                        ));
+                    }
+                    let target = args.deploy.target(&args.target)?;
+                    report::build_with(&graph, &target, &args.deploy.options(), &args.deploy.operating_point(&target)?)?
                 }
-                None => None,
+                loaded => {
+                    let (plan, target) = planned(loaded, &args.deploy, &args.target)?;
+                    if let Some(dir) = &args.output {
+                        let backend = frontnet_backends::c::CBackend::default();
+                        let n = frontnet_compiler::emit::write_folder(&backend, &plan, dir)?;
+                        eprintln!("wrote {n} files to {}", dir.display());
+                    }
+                    warn_reserve(&plan);
+                    report::from_plan(&plan, &target, &args.deploy.operating_point(&target)?)?
+                }
             };
-            let mut r = report::build_with(&graph, &target, &opts, &op)?;
-            if let (Some(e), Some(d)) = (emitted, r.totals.deploy.as_mut()) {
-                if e.measured_reserve {
-                    d.code_reserve_from = report::ReserveSource::Measured;
-                }
-                if let Some(needed) = e.needed_reserve.filter(|&n| u64::from(n) > d.code_reserve_bytes) {
-                    eprintln!(
-                        "warning: the emitted network needs {needed} B of L2 besides the plan's arrays (its measured \
-                         rv32imac objects plus the target's app_runtime_bytes), more than the {} B reserved for code; \
-                         pass --code-reserve {needed} (or more) to plan with it",
-                        d.code_reserve_bytes
-                    );
-                }
-                d.code_bytes = e.code;
-            }
             match args.format {
                 TableFormat::Json => println!("{}", to_json(&r)?),
                 TableFormat::Csv => print!("{}", frontnet_compiler::csv::to_csv(&r.layers)?),

@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use crate::error::Result;
 use crate::target::Target;
-use crate::tiler::{PlanOptions, build_plan};
+use crate::tiler::PlanOptions;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct LayerRow {
@@ -75,17 +75,7 @@ pub struct Level {
     pub used: u64,
 }
 
-/// Where the plan's L2 code reservation came from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ReserveSource {
-    /// The target file's figure (or DORY's configuration under `--policy dory`).
-    Target,
-    /// `--code-reserve`.
-    Given,
-    /// The emitted objects' measured size plus the target's `app_runtime_bytes`.
-    Measured,
-}
+pub use frontnet_ir::plan::{CodeBytes, ReserveSource};
 
 #[derive(Clone, Debug, Serialize)]
 pub struct DeployTotals {
@@ -103,7 +93,7 @@ pub struct DeployTotals {
     pub code_reserve_from: ReserveSource,
     /// The emitted C's sections on RV32, when `-o` emitted it and the cross compiler measured it.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub code_bytes: Option<crate::code_size::CodeBytes>,
+    pub code_bytes: Option<CodeBytes>,
     pub cycles: u64,
     pub latency_ms: f64,
     pub fps: f64,
@@ -144,17 +134,22 @@ pub fn build(graph: &Graph, target: &str) -> Result<Report> {
     build_with(graph, &t, &PlanOptions::default(), &op)
 }
 
-/// The report; integer graphs are planned for `target` and get the deployment columns.
+/// Whether the graph is an integer network the tiler deploys (else its report has no plan).
+pub fn deployable(graph: &Graph) -> bool {
+    graph.is_integer() || graph.inputs.iter().all(|i| graph.tensors.get(i).is_some_and(|t| !t.dtype.is_float()))
+}
+
+/// The report; integer graphs are planned for `target` (without measuring their code) and get
+/// the deployment columns.
 pub fn build_with(
     graph: &Graph,
     target: &Target,
     opts: &PlanOptions,
     op: &crate::operating_point::OperatingPoint,
 ) -> Result<Report> {
-    let integer_input = graph.inputs.iter().all(|i| graph.tensors.get(i).is_some_and(|t| !t.dtype.is_float()));
-    if graph.is_integer() || integer_input {
-        let plan = build_plan(graph, target, opts)?;
-        return from_plan(&plan, target, op, opts.code_reserve.is_some());
+    if deployable(graph) {
+        let plan = crate::compile::compile(graph, target, opts, None)?;
+        return from_plan(&plan, target, op);
     }
     graph_report(graph, &target.name)
 }
@@ -198,13 +193,8 @@ fn totals(t: &ModelTotals) -> Totals {
 }
 
 /// The report of a plan: one row per planned layer with its deployment, the model's totals and
-/// the plan's. `reserve_given`: the code reservation came from `--code-reserve`.
-pub fn from_plan(
-    plan: &DeployPlan,
-    target: &Target,
-    op: &crate::operating_point::OperatingPoint,
-    reserve_given: bool,
-) -> Result<Report> {
+/// the plan's.
+pub fn from_plan(plan: &DeployPlan, target: &Target, op: &crate::operating_point::OperatingPoint) -> Result<Report> {
     let mut r = Report {
         model: plan.model.clone(),
         target: target.name.clone(),
@@ -290,8 +280,8 @@ pub fn from_plan(
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
         l3: Level { given: b.l3 as u64, used: plan.used[2] as u64 },
         code_reserve_bytes: code,
-        code_reserve_from: if reserve_given { ReserveSource::Given } else { ReserveSource::Target },
-        code_bytes: None,
+        code_reserve_from: plan.code.reserve_from,
+        code_bytes: plan.code.measured,
         cycles: est.cycles.round() as u64,
         latency_ms: est.latency_ms,
         fps: est.fps,

@@ -5,6 +5,7 @@ use std::fmt::Write;
 use std::path::Path;
 
 use frontnet_ir::Graph;
+use frontnet_ir::plan::DeployPlan;
 use frontnet_runtime_host::dump::dory_txt;
 use frontnet_runtime_host::input::load_input;
 use frontnet_runtime_host::{Trace, run};
@@ -137,58 +138,68 @@ pub struct PlannedRun {
     pub outputs: Vec<frontnet_runtime_host::Activation>,
 }
 
-/// The host-side tail of an integer graph (Dequantize and float post-processing) as a graph of
-/// its own whose input is the integer output.
-fn host_tail(graph: &Graph) -> Option<Graph> {
-    let int_out = graph.integer_output()?.to_string();
-    let mut tail = Graph {
-        name: format!("{}-host", graph.name),
-        inputs: vec![int_out.clone()],
-        outputs: graph.outputs.clone(),
-        ..Default::default()
-    };
-    let mut live = std::collections::BTreeSet::from([int_out.clone()]);
-    for idx in graph.topological_order().ok()? {
-        let n = &graph.nodes[idx];
-        if n.inputs.iter().any(|i| live.contains(i)) {
-            live.extend(n.outputs.iter().cloned());
-            tail.nodes.push(n.clone());
-        }
+/// The host side of a plan's output — its dequantization and float post-processing — as a
+/// graph whose input is the integer output, so that the golden interpreter's arithmetic runs it.
+fn host_tail(plan: &DeployPlan) -> Option<Graph> {
+    use frontnet_ir::{DType, Node, Op, Tensor, plan::PostOp};
+    let io = &plan.io;
+    let d = io.dequantize.as_ref()?;
+    let shape: Vec<usize> = io.output_shape.iter().map(|&v| v as usize).collect();
+    let mut tail = Graph { name: format!("{}-host", plan.model), ..Default::default() };
+    tail.add_tensor(Tensor::activation(&io.output_name, io.output_dtype, shape.clone()));
+    tail.inputs.push(io.output_name.clone());
+    let mut at = io.output_name.clone();
+    let steps = std::iter::once(Op::Dequantize { scale: d.scale.clone(), offset: d.offset.clone() }).chain(
+        io.post.iter().map(|p| match p {
+            PostOp::Sigmoid => Op::Sigmoid,
+            PostOp::Softmax => Op::Softmax,
+            PostOp::LogSoftmax => Op::LogSoftmax,
+        }),
+    );
+    for (i, op) in steps.enumerate() {
+        let out = format!("{}.host{i}", io.output_name);
+        tail.add_tensor(Tensor::activation(&out, DType::F32, shape.clone()));
+        tail.nodes.push(Node { name: format!("host{i}"), op, inputs: vec![at.clone()], outputs: vec![out.clone()] });
+        at = out;
     }
-    let names: Vec<String> =
-        live.iter().cloned().chain(tail.nodes.iter().flat_map(|n| n.inputs.iter().cloned())).collect();
-    for name in names {
-        if let Some(t) = graph.tensors.get(&name) {
-            tail.add_tensor(t.clone());
-        }
-    }
-    if let Some(t) = tail.tensors.get_mut(&int_out) {
-        t.data = None;
-    }
+    tail.outputs.push(at);
     Some(tail)
 }
 
-/// Plans `graph` for `target` and runs the plan on the executor.
+/// Plans `graph` for `target` (the compile driver, code measured by the C backend when its
+/// toolchain is installed) and runs the plan on the executor.
 pub fn run_planned(
     graph: &Graph,
     input: &Path,
     target: &crate::target::Target,
     opts: &crate::tiler::PlanOptions,
 ) -> Result<PlannedRun> {
-    let plan = crate::tiler::build_plan(graph, target, opts)?;
-    let name = graph.inputs.first().ok_or_else(|| CompileError::file(input.display(), "the model has no input"))?;
-    let value = load_input(input, graph.tensor(name)?)?;
+    let backend = frontnet_backends::c::CBackend::default();
+    let plan = crate::compile::compile(graph, target, opts, Some(&backend))?;
+    run_plan(plan, input)
+}
+
+/// Runs a plan on the executor: the input file read as the plan's input tensor, the integer
+/// output dequantized and post-processed as the plan says.
+pub fn run_plan(plan: DeployPlan, input: &Path) -> Result<PlannedRun> {
+    let io = &plan.io;
+    let x = frontnet_ir::Tensor::activation(
+        &io.input_name,
+        io.input_dtype,
+        io.input_shape.iter().map(|&v| v as usize).collect(),
+    );
+    let value = load_input(input, &x)?;
     let trace = frontnet_runtime_host::executor::execute(&plan, &value)?;
-    let outputs = match host_tail(graph) {
-        Some(tail) if !tail.nodes.is_empty() => run(&tail, std::slice::from_ref(&trace.output))?.outputs,
-        _ => vec![trace.output.clone()],
+    let outputs = match host_tail(&plan) {
+        Some(tail) => run(&tail, std::slice::from_ref(&trace.output))?.outputs,
+        None => vec![trace.output.clone()],
     };
     Ok(PlannedRun { plan, trace, outputs })
 }
 
-pub fn summarize_planned(graph: &Graph, p: &PlannedRun) -> RunSummary {
+pub fn summarize_planned(p: &PlannedRun) -> RunSummary {
     RunSummary {
-        model: graph.name.clone(),
+        model: p.plan.model.clone(),
         output_int: p.trace.output.as_int().map(<[i64]>::to_vec),
         output: p.outputs.iter().flat_map(|a| a.to_f64()).collect(),
         layers: p

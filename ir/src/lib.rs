@@ -15,6 +15,8 @@ pub mod graph;
 pub mod json;
 pub mod op;
 pub mod plan;
+pub mod plan_valid;
+pub mod ranges;
 pub mod shape;
 pub mod tensor;
 pub mod validate;

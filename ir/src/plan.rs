@@ -21,6 +21,7 @@ pub enum Level {
 
 /// A byte address in one memory level.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Addr {
     pub level: Level,
     pub offset: u32,
@@ -29,6 +30,7 @@ pub struct Addr {
 /// A strided 3-D copy: `n2` blocks of `n1` runs of `len` contiguous bytes. Run `i`, block `j`
 /// starts at `offset + j·stride2 + i·stride1` on each side (DORY's 3-D DMA shape).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Copy3d {
     pub len: u32,
     pub n1: u32,
@@ -64,6 +66,7 @@ pub enum Engine {
 }
 
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Transfer {
     /// Unique within the plan; `Wait` names it.
     pub id: u32,
@@ -75,6 +78,7 @@ pub struct Transfer {
 
 /// A region of a tensor: origin and extent, HWC.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Region {
     pub h0: u32,
     pub w0: u32,
@@ -92,6 +96,7 @@ impl Region {
 
 /// One kernel call on L1 data.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct KernelCall {
     /// Index into `DeployPlan::layers`.
     pub layer: u32,
@@ -112,12 +117,9 @@ pub struct KernelCall {
     /// L1 buffer for a fused pool's conv output.
     pub scratch_addr: Option<u32>,
     /// L1 buffer for a conv's im2col columns (two output pixels per core), and its bytes.
-    #[serde(default)]
     pub im2col_addr: Option<u32>,
-    #[serde(default)]
     pub im2col_bytes: u32,
     /// How a convolution's work is shared by the cores.
-    #[serde(default)]
     pub split: WorkSplit,
 }
 
@@ -175,6 +177,7 @@ pub enum Step {
 
 /// A pooling window: kernel, stride and the layer's zero padding `[top, left, bottom, right]`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PoolWindow {
     pub kernel: [u32; 2],
     pub stride: [u32; 2],
@@ -183,6 +186,7 @@ pub struct PoolWindow {
 
 /// `clamp((mul·x + add) >> shift, min, max)` on each element.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Affine {
     pub mul: i64,
     pub add: i64,
@@ -193,6 +197,7 @@ pub struct Affine {
 /// with κ and λ per output channel (`param_bytes` each, in L1 at the call's addresses), then the
 /// fused max-pool if any.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ConvKernel {
     pub kernel: [u32; 2],
     pub stride: [u32; 2],
@@ -215,6 +220,7 @@ pub struct ConvKernel {
 /// An average pool: `clamp((floor(Σ window · mul / count) + add) >> shift, min, max)`, `count`
 /// the taps inside the input unless `count_include_pad`.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AvgPoolKernel {
     pub window: PoolWindow,
     pub count_include_pad: bool,
@@ -225,6 +231,7 @@ pub struct AvgPoolKernel {
 
 /// `clamp((mul_a·a + mul_b·b) >> shift, min, max)` element by element.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AddKernel {
     pub mul_a: i64,
     pub mul_b: i64,
@@ -234,6 +241,7 @@ pub struct AddKernel {
 /// A linear layer over the HWC-flattened input: `acc = W·x + bias` (bias `param_bytes` each
 /// when the call has one), then the fused requantization, else `acc` as int32.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LinearKernel {
     pub inputs: u32,
     /// A following `QRequant` fused into the layer (on the int32 accumulator).
@@ -270,6 +278,7 @@ impl Kernel {
 
 /// The layer's output as the graph names and types it (for checksums, names and decoding).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LayerOutput {
     /// The graph node that produces it (DORY's and the golden interpreter's layer name).
     pub node: String,
@@ -287,6 +296,7 @@ pub enum WeightsHome {
 
 /// Tile sizes of a layer's output.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TileShape {
     pub h: u32,
     pub w: u32,
@@ -295,6 +305,7 @@ pub struct TileShape {
 
 /// The L2 side of a layer.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LayerL2 {
     /// Tensors read (two for an add) and written.
     pub input_tensors: Vec<String>,
@@ -309,6 +320,7 @@ pub struct LayerL2 {
 }
 
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LayerPlan {
     pub name: String,
     /// The graph operators the layer runs, e.g. `QConv+MaxPool`.
@@ -335,7 +347,6 @@ pub struct LayerPlan {
     pub param_bytes: u32,
     /// How a conv's requantization runs on the target (the compiler's choice; see
     /// `compiler/src/tiler/requant_mode.rs`).
-    #[serde(default)]
     pub requant: RequantMode,
     pub l2: LayerL2,
     /// L1 bytes the layer's buffers occupy at most.
@@ -346,6 +357,7 @@ pub struct LayerPlan {
 
 /// Data placed in a memory before the network runs (weights, κ, λ): its bytes as stored.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Preload {
     pub addr: Addr,
     /// The graph tensor it holds (a label).
@@ -416,6 +428,7 @@ pub enum PostOp {
 
 /// The network's input and output as a caller sees them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Io {
     /// The graph's input tensor: name, shape (HWC, or `[N]`), dtype; uint8 HWC bytes in memory.
     pub input_name: String,
@@ -427,14 +440,59 @@ pub struct Io {
     pub output_shape: Vec<u32>,
     pub output_dtype: DType,
     pub output_count: u32,
-    /// `value[i] = output[i]·scale[i] + offset[i]`, then `post` in order.
+    /// The model's `Dequantize` of the output, if it has one; then `post` in order.
+    pub dequantize: Option<Dequantize>,
+    pub post: Vec<PostOp>,
+}
+
+/// `value[i] = output[i]·scale[i] + offset[i]` (f32): one value for all elements, or one per
+/// position on the output's last axis.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Dequantize {
     pub scale: Vec<f32>,
     pub offset: Vec<f32>,
-    pub post: Vec<PostOp>,
+}
+
+/// Where a plan's L2 code reservation came from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReserveSource {
+    /// The target file's figure (or DORY's configuration under `--policy dory`).
+    #[default]
+    Target,
+    /// `--code-reserve`.
+    Given,
+    /// The emitted objects' measured size plus the target's `app_runtime_bytes`.
+    Measured,
+}
+
+/// Sections of the emitted network's objects as the backend measured them, bytes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CodeBytes {
+    /// Code and read-only data.
+    pub text: u64,
+    /// Initialised data: mostly the L2 array's image (the L2-resident weights).
+    pub data: u64,
+    /// Zeroed data: the runtime's state.
+    pub bss: u64,
+}
+
+/// The code the plan reserved L2 for: where the figure came from, the measured sections if
+/// they were measured, and the reservation the measured code needs (it may exceed the figure
+/// when the user gave one).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CodeInfo {
+    pub reserve_from: ReserveSource,
+    pub measured: Option<CodeBytes>,
+    pub needed_reserve: Option<u32>,
 }
 
 /// The model's own totals (all nodes, before fusion), as the report prints them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ModelTotals {
     pub macs: u64,
     pub params: u64,
@@ -447,6 +505,7 @@ pub struct ModelTotals {
 
 /// A named region of a memory, for reports and emitted code.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct BufferInfo {
     pub name: String,
     pub addr: Addr,
@@ -454,6 +513,7 @@ pub struct BufferInfo {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Budgets {
     pub l1: u32,
     pub l2: u32,
@@ -463,11 +523,13 @@ pub struct Budgets {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DeployPlan {
     pub model: String,
     pub target: String,
     pub policy: Policy,
     pub budgets: Budgets,
+    pub code: CodeInfo,
     pub io: Io,
     pub totals: ModelTotals,
     /// Where the network's input is written and its (integer) output read.
@@ -518,4 +580,56 @@ impl DeployPlan {
             .max()
             .unwrap_or(0)
     }
+}
+
+/// The `format` of a plan file.
+pub const PLAN_FORMAT: &str = "frontnet-plan";
+/// The plan file version this build reads and writes.
+pub const PLAN_VERSION: u32 = 1;
+
+#[derive(Serialize)]
+struct PlanFileOut<'a> {
+    format: &'static str,
+    version: u32,
+    #[serde(flatten)]
+    plan: &'a DeployPlan,
+}
+
+/// The plan as a plan file (`plan.json`): `{"format": "frontnet-plan", "version": 1, ...}`,
+/// deterministic (fields in declaration order, maps sorted).
+pub fn to_plan_json(plan: &DeployPlan) -> String {
+    let out = PlanFileOut { format: PLAN_FORMAT, version: PLAN_VERSION, plan };
+    let mut text = serde_json::to_string_pretty(&out).unwrap_or_default();
+    text.push('\n');
+    text
+}
+
+/// Whether `text` is a plan file (its top level says `"format": "frontnet-plan"`).
+pub fn is_plan_json(text: &str) -> bool {
+    #[derive(Deserialize)]
+    struct Head {
+        format: Option<String>,
+    }
+    serde_json::from_str::<Head>(text).is_ok_and(|h| h.format.as_deref() == Some(PLAN_FORMAT))
+}
+
+/// Reads a plan file: its format and version first, then the plan (no consistency checks:
+/// see the validator).
+pub fn from_plan_json(text: &str) -> Result<DeployPlan, String> {
+    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| format!("not JSON: {e}"))?;
+    let obj = v.as_object().ok_or("a plan file is a JSON object")?;
+    match obj.get("format").and_then(|f| f.as_str()) {
+        Some(PLAN_FORMAT) => {}
+        Some(other) => return Err(format!("\"format\" is \"{other}\", expected \"{PLAN_FORMAT}\"")),
+        None => return Err(format!("no \"format\": \"{PLAN_FORMAT}\" field: not a plan file")),
+    }
+    match obj.get("version").and_then(|f| f.as_u64()) {
+        Some(v) if v == u64::from(PLAN_VERSION) => {}
+        Some(v) => return Err(format!("\"version\" is {v}; this frontnet-compile reads version {PLAN_VERSION}")),
+        None => return Err("no \"version\" number".into()),
+    }
+    let mut rest = obj.clone();
+    rest.remove("format");
+    rest.remove("version");
+    serde_json::from_value(serde_json::Value::Object(rest)).map_err(|e| format!("invalid plan: {e}"))
 }

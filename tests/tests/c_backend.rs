@@ -20,7 +20,7 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn emit(plan: &frontnet_ir::plan::DeployPlan, dir: &Path) {
-    frontnet_compiler::emit_c::write_folder(plan, dir).unwrap();
+    frontnet_compiler::emit::write_folder(&frontnet_backends::c::CBackend::default(), plan, dir).unwrap();
 }
 
 /// Builds the emitted folder and runs it on `input` (raw uint8 bytes).

@@ -3,7 +3,7 @@
 //! dequantization and the host post-processing). After this nothing reads the graph.
 
 use frontnet_ir::counts::node_counts;
-use frontnet_ir::plan::{Io, PostOp};
+use frontnet_ir::plan::{Dequantize, Io, PostOp};
 use frontnet_ir::{Graph, Op, TensorData};
 
 use crate::error::{CompileError, Result};
@@ -81,13 +81,10 @@ pub fn io_of(graph: &Graph, output: &str) -> Result<Io> {
         .ok_or_else(|| CompileError::Plan { layer: graph.name.clone(), message: "the graph has no input".into() })?;
     let (x, y) = (graph.tensor(input_name)?, graph.tensor(output)?);
     let dims = |s: &[usize]| s.iter().map(|&d| d as u32).collect::<Vec<u32>>();
-    let (scale, offset) = match graph.nodes.iter().find_map(|n| match &n.op {
-        Op::Dequantize { scale, offset } => Some((scale.clone(), offset.clone())),
+    let dequantize = graph.nodes.iter().find_map(|n| match &n.op {
+        Op::Dequantize { scale, offset } => Some(Dequantize { scale: scale.clone(), offset: offset.clone() }),
         _ => None,
-    }) {
-        Some(p) => p,
-        None => (vec![1.0], vec![0.0]),
-    };
+    });
     Ok(Io {
         input_name: input_name.clone(),
         input_shape: dims(&x.shape),
@@ -97,8 +94,7 @@ pub fn io_of(graph: &Graph, output: &str) -> Result<Io> {
         output_shape: dims(&y.shape),
         output_dtype: y.dtype,
         output_count: y.elements() as u32,
-        scale,
-        offset,
+        dequantize,
         post: post_ops(graph)?,
     })
 }

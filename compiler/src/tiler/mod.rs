@@ -10,8 +10,8 @@ pub mod requant_mode;
 pub mod schedule;
 
 use frontnet_ir::plan::{
-    Addr, Budgets, BufferInfo, Copy3d, DeployPlan, Engine, LayerL2, LayerPlan, Level, Preload, Step, TileShape,
-    Transfer, WeightsHome,
+    Addr, Budgets, BufferInfo, Copy3d, DeployPlan, Engine, LayerL2, LayerPlan, Level, Preload, ReserveSource, Step,
+    TileShape, Transfer, WeightsHome,
 };
 use frontnet_ir::{Graph, Op};
 
@@ -557,6 +557,11 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         target: target.name.clone(),
         policy: opts.policy,
         budgets: b,
+        code: frontnet_ir::plan::CodeInfo {
+            reserve_from: if opts.code_reserve.is_some() { ReserveSource::Given } else { ReserveSource::Target },
+            measured: None,
+            needed_reserve: None,
+        },
         io: lower::io_of(graph, &last.output)?,
         totals: frontnet_ir::counts::model_totals(graph)?,
         input: match l3_addr.get(&input_name) {

@@ -13,7 +13,8 @@ use frontnet_ir::plan::{Addr, DeployPlan, Engine, Kernel, KernelCall, LayerPlan,
 
 use crate::activation::{Activation, Values};
 use crate::error::{Result, RuntimeError};
-use memory::{Memories, Ranges};
+use frontnet_ir::ranges::Ranges;
+use memory::Memories;
 
 /// The outputs of a plan run.
 #[derive(Clone, Debug)]

@@ -1,0 +1,61 @@
+//! The compile driver, the one caller of the tiler: from an integer graph, a target and the
+//! options to the final DeployPlan. With a backend it measures the emitted code and, when the
+//! user gave no reservation and the policy is ours (`--policy dory` keeps DORY's configured
+//! figure), plans again with that measured size reserved for code in L2 instead of the target
+//! file's guess. Report, sweep, `run --plan`, `plan` and `-o` all take the plan from here, so
+//! they describe one deployment.
+
+use frontnet_backends::Backend;
+use frontnet_ir::Graph;
+use frontnet_ir::plan::{CodeBytes, DeployPlan, ReserveSource};
+
+use crate::error::{CompileError, Result};
+use crate::target::Target;
+use crate::tiler::{PlanOptions, Policy, build_plan};
+
+/// A re-plan can change the code a little (other constants); a few rounds settle it.
+const MAX_ROUNDS: usize = 3;
+
+/// The plan of `graph`; `backend` measures its code (None: the target's figure stands).
+pub fn compile(
+    graph: &Graph,
+    target: &Target,
+    opts: &PlanOptions,
+    backend: Option<&dyn Backend>,
+) -> Result<DeployPlan> {
+    let mut plan = build_plan(graph, target, opts)?;
+    let Some(backend) = backend else { return Ok(plan) };
+    let measure =
+        |plan: &DeployPlan| backend.measure_code(plan).map_err(|e| CompileError::file("code size", e.to_string()));
+    let app = u64::from(target.int("app_runtime_bytes")?);
+    let needed = |code: &CodeBytes, plan: &DeployPlan| -> Result<u32> {
+        let n = backend.code_reserve(code, plan, app);
+        u32::try_from(n).map_err(|_| CompileError::file("code size", format!("{n} B does not fit 32 bits")))
+    };
+    let mut code = measure(&plan)?;
+    let replan = opts.code_reserve.is_none() && opts.policy != Policy::Dory;
+    let mut measured_reserve = false;
+    for _ in 0..if replan { MAX_ROUNDS } else { 0 } {
+        let Some(c) = code else { break };
+        let reserve = needed(&c, &plan)?;
+        if measured_reserve && reserve <= plan.budgets.code_reserve {
+            break;
+        }
+        let options = PlanOptions { code_reserve: Some(reserve), ..opts.clone() };
+        plan = build_plan(graph, target, &options).map_err(|e| match e {
+            CompileError::Plan { layer, message } => CompileError::Plan {
+                layer,
+                message: format!("{message} (with the measured {reserve} B reserved for code in L2)"),
+            },
+            other => other,
+        })?;
+        code = measure(&plan)?;
+        measured_reserve = true;
+    }
+    plan.code.measured = code;
+    plan.code.needed_reserve = code.as_ref().map(|c| needed(c, &plan)).transpose()?;
+    if measured_reserve {
+        plan.code.reserve_from = ReserveSource::Measured;
+    }
+    Ok(plan)
+}

@@ -1,0 +1,31 @@
+//! `-o DIR`: a plan's deployment written by a backend into a folder.
+
+use std::path::Path;
+
+use frontnet_backends::Backend;
+use frontnet_ir::plan::DeployPlan;
+
+use crate::error::{CompileError, Result};
+
+/// Writes the backend's files for `plan` into `dir` (and removes an optional file an earlier
+/// emission left that this plan has not); how many were written.
+pub fn write_folder(backend: &dyn Backend, plan: &DeployPlan, dir: &Path) -> Result<usize> {
+    let files = backend.emit(plan).map_err(|e| CompileError::file(dir.display(), e.to_string()))?;
+    std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
+    for (name, bytes) in &files {
+        let path = dir.join(name);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)
+                .map_err(|e| CompileError::file(parent.display(), format!("cannot create: {e}")))?;
+        }
+        std::fs::write(&path, bytes).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
+    }
+    for optional in backend.optional_files() {
+        let stale = dir.join(optional);
+        if !files.iter().any(|(n, _)| n == optional) && stale.exists() {
+            std::fs::remove_file(&stale)
+                .map_err(|e| CompileError::file(stale.display(), format!("cannot remove the stale file: {e}")))?;
+        }
+    }
+    Ok(files.len())
+}

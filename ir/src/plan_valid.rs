@@ -1,0 +1,491 @@
+//! The plan validator: whether a DeployPlan (typically read from a plan file) can run as it
+//! says, checked without running it. Every address lies inside its level; the I/O block,
+//! constants and buffers agree in size; live buffers do not overlap; and the steps, followed
+//! in order, start only known transfers of bytes that were written, wait only for transfers in
+//! flight, never touch bytes a transfer in flight uses, and give each kernel call inputs that
+//! were written, inside L1, with the geometry its layer's kernel computes. An error names the
+//! place (layer, step, buffer) and the address.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use crate::plan::{Addr, DeployPlan, Engine, Kernel, KernelCall, LayerPlan, Level, Region, Step, Transfer};
+use crate::ranges::Ranges;
+
+/// Checks `plan`; the first inconsistency found, as a sentence naming its place.
+pub fn validate(plan: &DeployPlan) -> Result<(), String> {
+    let mut c = Checker::new(plan)?;
+    c.io()?;
+    c.preloads()?;
+    c.buffers()?;
+    for (i, lp) in plan.layers.iter().enumerate() {
+        layer(lp).map_err(|e| format!("layer {i} '{}': {e}", lp.name))?;
+    }
+    c.steps("prologue", None, &plan.prologue)?;
+    for (i, lp) in plan.layers.iter().enumerate() {
+        c.steps(&format!("layer {i} '{}'", lp.name), Some(i), &lp.steps)?;
+    }
+    if let Some(f) = c.inflight.first() {
+        return Err(format!("transfer {} is started but never waited for", f.id));
+    }
+    let out = c.span(plan.output, u64::from(plan.output_bytes));
+    if let Some(a) = c.written_level(plan.output.level).first_uncovered(&out) {
+        return Err(format!("the output at {} is not written by any layer (byte {a})", at(plan.output)));
+    }
+    Ok(())
+}
+
+fn level_name(l: Level) -> &'static str {
+    match l {
+        Level::L1 => "L1",
+        Level::L2 => "L2",
+        Level::L3 => "L3",
+    }
+}
+
+fn at(a: Addr) -> String {
+    format!("{}[{}]", level_name(a.level), a.offset)
+}
+
+struct InFlight {
+    id: u32,
+    src: Ranges,
+    dst: Ranges,
+}
+
+struct Checker<'p> {
+    plan: &'p DeployPlan,
+    /// Bytes of L1, L2, L3 a plan may address.
+    sizes: [u64; 3],
+    written: [Ranges; 3],
+    inflight: Vec<InFlight>,
+    started: BTreeSet<u32>,
+}
+
+fn index(l: Level) -> usize {
+    match l {
+        Level::L1 => 0,
+        Level::L2 => 1,
+        Level::L3 => 2,
+    }
+}
+
+impl<'p> Checker<'p> {
+    fn new(plan: &'p DeployPlan) -> Result<Checker<'p>, String> {
+        let b = plan.budgets;
+        if plan.layers.is_empty() {
+            return Err("the plan has no layers".into());
+        }
+        if plan.max_command_bytes == 0 {
+            return Err("max_command_bytes is 0".into());
+        }
+        let sizes = [u64::from(b.l1), u64::from(b.l2), u64::from(plan.used[2])];
+        for (k, (used, budget)) in plan.used.iter().zip([b.l1, b.l2, b.l3]).enumerate() {
+            if *used > budget {
+                return Err(format!("uses {used} B of {}, more than its {budget} B budget", ["L1", "L2", "L3"][k]));
+            }
+        }
+        let empty = |l| Ranges::new(l, Vec::new());
+        Ok(Checker {
+            plan,
+            sizes,
+            written: [empty(Level::L1), empty(Level::L2), empty(Level::L3)],
+            inflight: Vec::new(),
+            started: BTreeSet::new(),
+        })
+    }
+
+    fn span(&self, a: Addr, bytes: u64) -> Ranges {
+        let start = u64::from(a.offset);
+        Ranges::new(a.level, vec![(start, start + bytes)])
+    }
+
+    fn inside(&self, r: &Ranges, what: &str) -> Result<(), String> {
+        let level = r.level.unwrap_or(Level::L1);
+        let size = self.sizes[index(level)];
+        if r.end() > size {
+            return Err(format!("{what} reaches {}[{}], beyond the level's {size} B", level_name(level), r.end() - 1));
+        }
+        Ok(())
+    }
+
+    fn written_level(&self, l: Level) -> &Ranges {
+        &self.written[index(l)]
+    }
+
+    fn write(&mut self, r: &Ranges) {
+        let k = index(r.level.unwrap_or(Level::L1));
+        self.written[k] = self.written[k].union(r);
+    }
+
+    fn io(&mut self) -> Result<(), String> {
+        let (p, io) = (self.plan, &self.plan.io);
+        let count = |s: &[u32]| s.iter().map(|&d| u64::from(d)).product::<u64>();
+        if io.input_dtype.size_bytes() != 1 || u64::from(io.input_bytes) != count(&io.input_shape) {
+            return Err(format!(
+                "io: the input is {} B of {}, its shape {:?} holds {} one-byte values",
+                io.input_bytes,
+                io.input_dtype,
+                io.input_shape,
+                count(&io.input_shape)
+            ));
+        }
+        let elem = io.output_dtype.size_bytes() as u64;
+        if !matches!(elem, 1 | 4) || u64::from(io.output_count) != count(&io.output_shape) {
+            return Err(format!(
+                "io: {} outputs of {} do not fit shape {:?}",
+                io.output_count, io.output_dtype, io.output_shape
+            ));
+        }
+        if u64::from(p.output_bytes) != u64::from(io.output_count) * elem {
+            return Err(format!("output_bytes {} is not {} outputs of {elem} B", p.output_bytes, io.output_count));
+        }
+        if let Some(d) = &io.dequantize {
+            let last = io.output_shape.last().copied().unwrap_or(1) as usize;
+            for (name, v) in [("scale", &d.scale), ("offset", &d.offset)] {
+                if !(v.len() == 1 || v.len() == last) || v.iter().any(|x| !x.is_finite()) {
+                    return Err(format!("io: dequantize {name} needs 1 or {last} finite values, has {}", v.len()));
+                }
+            }
+        }
+        for (what, a, bytes) in [("input", p.input, io.input_bytes), ("output", p.output, p.output_bytes)] {
+            if a.level == Level::L1 {
+                return Err(format!("io: the {what} is in L1; it must be in L2 or L3"));
+            }
+            self.inside(&self.span(a, u64::from(bytes)), &format!("io: the {what} at {}", at(a)))?;
+        }
+        let input = self.span(p.input, u64::from(io.input_bytes));
+        self.write(&input);
+        Ok(())
+    }
+
+    fn preloads(&mut self) -> Result<(), String> {
+        let mut placed: Vec<(Ranges, &str)> = Vec::new();
+        for pre in &self.plan.preloads {
+            let what = format!("preload '{}' at {}", pre.tensor, at(pre.addr));
+            if !matches!(pre.elem_bytes, 1 | 4 | 8) || pre.bytes.len() % pre.elem_bytes as usize != 0 {
+                return Err(format!("{what}: {} B are not whole {}-byte elements", pre.bytes.len(), pre.elem_bytes));
+            }
+            let r = self.span(pre.addr, pre.bytes.len() as u64);
+            self.inside(&r, &what)?;
+            if let Some((_, other)) = placed.iter().find(|(o, _)| o.overlap(&r).is_some()) {
+                return Err(format!("{what} overlaps preload '{other}'"));
+            }
+            self.write(&r);
+            placed.push((r, &pre.tensor));
+        }
+        Ok(())
+    }
+
+    /// Buffers lie inside their level, and two that are live at once do not share a byte.
+    fn buffers(&self) -> Result<(), String> {
+        let plan = self.plan;
+        let n = plan.layers.len();
+        // Live layers of an activation: from the layer writing it (the input: before the first)
+        // to the last reading it (the output: to the end). Weight blocks: always.
+        let mut live: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+        for (i, lp) in plan.layers.iter().enumerate() {
+            for t in &lp.l2.input_tensors {
+                live.entry(t).and_modify(|r| r.1 = r.1.max(i + 1)).or_insert((0, i + 1));
+            }
+            live.entry(&lp.l2.output_tensor).and_modify(|r| r.1 = r.1.max(i + 1)).or_insert((i + 1, i + 1));
+        }
+        if let Some(last) = plan.layers.last() {
+            live.entry(&last.l2.output_tensor).and_modify(|r| r.1 = n + 1);
+        }
+        let mut names = BTreeSet::new();
+        let mut spans = Vec::new();
+        for b in &plan.buffers {
+            if !names.insert(b.name.as_str()) {
+                return Err(format!("buffer '{}' is listed twice", b.name));
+            }
+            let r = self.span(b.addr, u64::from(b.bytes));
+            self.inside(&r, &format!("buffer '{}' at {}", b.name, at(b.addr)))?;
+            spans.push((b, r, live.get(b.name.as_str()).copied().unwrap_or((0, n + 1))));
+        }
+        for (i, (a, ra, la)) in spans.iter().enumerate() {
+            for (b, rb, lb) in &spans[i + 1..] {
+                if la.0 <= lb.1
+                    && lb.0 <= la.1
+                    && let Some(x) = ra.overlap(rb)
+                {
+                    return Err(format!(
+                        "buffers '{}' and '{}' share {}[{x}] while both are live",
+                        a.name,
+                        b.name,
+                        level_name(a.addr.level)
+                    ));
+                }
+            }
+        }
+        for lp in &plan.layers {
+            for t in lp.l2.input_tensors.iter().chain(std::iter::once(&lp.l2.output_tensor)) {
+                if !names.contains(t.as_str()) {
+                    return Err(format!("layer '{}' uses tensor '{t}', which has no buffer", lp.name));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn steps(&mut self, place: &str, layer: Option<usize>, steps: &[Step]) -> Result<(), String> {
+        for (k, s) in steps.iter().enumerate() {
+            let r = match s {
+                Step::Start(t) => self.start(t),
+                Step::Wait(id) => self.wait(*id),
+                Step::Kernel(call) => match layer {
+                    Some(i) => self.kernel(i, call),
+                    None => Err("a kernel call outside a layer".into()),
+                },
+            };
+            r.map_err(|e| format!("{place}, step {k}: {e}"))?;
+        }
+        Ok(())
+    }
+
+    fn start(&mut self, t: &Transfer) -> Result<(), String> {
+        let what = format!("transfer {}", t.id);
+        if !self.started.insert(t.id) {
+            return Err(format!("{what} is started twice (ids are unique within a plan)"));
+        }
+        match (t.engine, t.src.level, t.dst.level) {
+            (Engine::ClusterDma, Level::L2, Level::L1)
+            | (Engine::ClusterDma, Level::L1, Level::L2)
+            | (Engine::MicroDma, Level::L3, Level::L2)
+            | (Engine::MicroDma, Level::L2, Level::L3) => {}
+            (e, s, d) => return Err(format!("{what}: the {e:?} cannot copy {} to {}", level_name(s), level_name(d))),
+        }
+        let c = &t.copy;
+        if c.n1 == 0 || c.n2 == 0 {
+            return Err(format!("{what}: a copy of {} × {} runs", c.n1, c.n2));
+        }
+        let src = Ranges::of_copy(t.src, c, true);
+        let dst = Ranges::of_copy(t.dst, c, false);
+        self.inside(&src, &format!("{what} from {}", at(t.src)))?;
+        self.inside(&dst, &format!("{what} to {}", at(t.dst)))?;
+        if src.spans.iter().map(|s| s.1 - s.0).sum::<u64>() != c.bytes()
+            || dst.spans.iter().map(|s| s.1 - s.0).sum::<u64>() != c.bytes()
+        {
+            return Err(format!("{what}: its runs overlap each other"));
+        }
+        if let Some(a) = self.written_level(t.src.level).first_uncovered(&src) {
+            return Err(format!("{what} reads {}[{a}], which nothing has written", level_name(t.src.level)));
+        }
+        for f in &self.inflight {
+            if let Some(a) = dst.overlap(&f.dst).or(dst.overlap(&f.src)).or(src.overlap(&f.dst)) {
+                return Err(format!(
+                    "{what} touches {}[{a}] while transfer {} is in flight",
+                    level_name(dst.level.unwrap_or(Level::L1)),
+                    f.id
+                ));
+            }
+        }
+        self.inflight.push(InFlight { id: t.id, src, dst });
+        Ok(())
+    }
+
+    fn wait(&mut self, id: u32) -> Result<(), String> {
+        let pos = self
+            .inflight
+            .iter()
+            .position(|f| f.id == id)
+            .ok_or_else(|| format!("waits for transfer {id}, which is not in flight"))?;
+        let f = self.inflight.remove(pos);
+        self.write(&f.dst);
+        Ok(())
+    }
+
+    fn kernel(&mut self, i: usize, call: &KernelCall) -> Result<(), String> {
+        let lp = &self.plan.layers[i];
+        let tile = format!("tile {}", call.tile);
+        if call.layer as usize != i {
+            return Err(format!("{tile}: a kernel call of layer {} inside layer {i}", call.layer));
+        }
+        geometry(lp, call).map_err(|e| format!("{tile}: {e}"))?;
+        let span = |a: u32, n: u64| Ranges::new(Level::L1, vec![(u64::from(a), u64::from(a) + n)]);
+        let out_elem = lp.output.dtype.size_bytes() as u64;
+        let mut reads: Vec<(&str, Ranges)> =
+            call.in_addr.iter().map(|&a| ("input", span(a, u64::from(call.input.bytes())))).collect();
+        let wpc = match &lp.kernel {
+            Kernel::Conv(c) => c.weights_per_channel,
+            Kernel::Linear(l) => l.inputs,
+            _ => 0,
+        };
+        let params = u64::from(call.out.c) * u64::from(lp.param_bytes);
+        for (name, a, n) in [
+            ("weights", call.weights_addr, u64::from(call.out.c) * u64::from(wpc)),
+            ("kappa", call.kappa_addr, params),
+            ("lambda", call.lambda_addr, params),
+        ] {
+            if let Some(a) = a {
+                reads.push((name, span(a, n)));
+            }
+        }
+        let mut writes = vec![("output", span(call.out_addr, u64::from(call.out.bytes()) * out_elem))];
+        if let Some(a) = call.scratch_addr {
+            let k = &lp.kernel;
+            let (p, r) = (call.pads, call.input);
+            let bytes = k.conv_extent(0, r.h, p[0] + p[2]) * k.conv_extent(1, r.w, p[1] + p[3]) * call.out.c;
+            writes.push(("scratch", span(a, u64::from(bytes))));
+        }
+        if let Some(a) = call.im2col_addr {
+            writes.push(("im2col", span(a, u64::from(call.im2col_bytes))));
+        }
+        for (name, r) in reads.iter().chain(&writes) {
+            self.inside(r, &format!("{tile}: its {name}"))?;
+        }
+        for (name, r) in &reads {
+            if let Some(a) = self.written[0].first_uncovered(r) {
+                return Err(format!("{tile}: the kernel reads its {name} at L1[{a}], which nothing has written"));
+            }
+        }
+        for f in &self.inflight {
+            for (name, r) in &reads {
+                if let Some(a) = r.overlap(&f.dst) {
+                    return Err(format!(
+                        "{tile}: the kernel reads its {name} at L1[{a}] before transfer {} lands",
+                        f.id
+                    ));
+                }
+            }
+            for (name, w) in &writes {
+                if let Some(a) = w.overlap(&f.dst).or(w.overlap(&f.src)) {
+                    return Err(format!(
+                        "{tile}: the kernel writes its {name} at L1[{a}] while transfer {} uses it",
+                        f.id
+                    ));
+                }
+            }
+        }
+        for (_, w) in &writes {
+            self.write(w);
+        }
+        Ok(())
+    }
+}
+
+/// A layer's own consistency: its kernel's attributes against its shapes.
+fn layer(lp: &LayerPlan) -> Result<(), String> {
+    let [_, _, cin] = lp.in_shape;
+    let cout = lp.out_shape[2];
+    if lp.tiles == 0 || lp.cores == 0 || lp.tile.h == 0 || lp.tile.w == 0 || lp.tile.c == 0 {
+        return Err(format!("{} tiles of {:?} on {} cores", lp.tiles, lp.tile, lp.cores));
+    }
+    if !matches!(lp.param_bytes, 0 | 1 | 4 | 8) {
+        return Err(format!("param_bytes {} is not 0, 1, 4 or 8", lp.param_bytes));
+    }
+    let count: u64 = lp.output.shape.iter().map(|&d| u64::from(d)).product();
+    if count != lp.out_shape.iter().map(|&d| u64::from(d)).product::<u64>() {
+        return Err(format!(
+            "output shape {:?} does not hold the {:?} the layer writes",
+            lp.output.shape, lp.out_shape
+        ));
+    }
+    let inputs = if matches!(lp.kernel, Kernel::Add(_)) { 2 } else { 1 };
+    if lp.l2.input_tensors.len() != inputs || lp.l2.inputs.len() != inputs {
+        return Err(format!("{} input tensors for a kernel of {inputs}", lp.l2.input_tensors.len()));
+    }
+    let requants: Vec<&crate::Requant> = match &lp.kernel {
+        Kernel::Conv(c) => {
+            let dims = c.kernel.iter().chain(&c.stride).chain(&c.dilation);
+            if dims.clone().any(|&d| d == 0) || c.groups == 0 {
+                return Err(format!(
+                    "conv kernel {:?} stride {:?} dilation {:?} groups {}",
+                    c.kernel, c.stride, c.dilation, c.groups
+                ));
+            }
+            if c.cin_per_group * c.groups != cin || c.cout_per_group * c.groups != cout {
+                return Err(format!(
+                    "{} groups of {} → {} channels do not make {cin} → {cout}",
+                    c.groups, c.cin_per_group, c.cout_per_group
+                ));
+            }
+            if c.weights_per_channel != c.kernel[0] * c.kernel[1] * c.cin_per_group {
+                return Err(format!(
+                    "{} weights per channel for a {:?} window of {} channels",
+                    c.weights_per_channel, c.kernel, c.cin_per_group
+                ));
+            }
+            if c.depthwise && (c.cin_per_group != 1 || c.groups != cout) || c.im2col && c.groups != 1 {
+                return Err("a depthwise or im2col flag that its groups contradict".into());
+            }
+            if let Some(p) = &c.pool
+                && p.kernel.iter().chain(&p.stride).any(|&d| d == 0)
+            {
+                return Err(format!("fused pool window {:?} stride {:?}", p.kernel, p.stride));
+            }
+            vec![&c.requant]
+        }
+        Kernel::MaxPool(p) => {
+            if p.kernel.iter().chain(&p.stride).any(|&d| d == 0) || cin != cout {
+                return Err(format!("pool window {:?} stride {:?} over {cin} → {cout} channels", p.kernel, p.stride));
+            }
+            vec![]
+        }
+        Kernel::AvgPool(a) => {
+            let p = &a.window;
+            if p.kernel.iter().chain(&p.stride).any(|&d| d == 0) || cin != cout {
+                return Err(format!("pool window {:?} stride {:?} over {cin} → {cout} channels", p.kernel, p.stride));
+            }
+            vec![&a.requant]
+        }
+        Kernel::Add(a) => vec![&a.requant],
+        Kernel::Requant(r) => vec![&r.requant],
+        Kernel::Linear(l) => {
+            if l.inputs != lp.in_shape.iter().product::<u32>() {
+                return Err(format!("{} inputs for an input of {:?}", l.inputs, lp.in_shape));
+            }
+            l.fused.iter().map(|f| &f.requant).chain(l.own.as_ref()).collect()
+        }
+    };
+    for r in requants {
+        if r.shift > 63 || r.min > r.max {
+            return Err(format!("requantization shift {} to [{}, {}]", r.shift, r.min, r.max));
+        }
+    }
+    Ok(())
+}
+
+fn within(r: &Region, shape: [u32; 3]) -> bool {
+    let fits = |o: u32, n: u32, total: u32| u64::from(o) + u64::from(n) <= u64::from(total) && n > 0;
+    fits(r.h0, r.h, shape[0]) && fits(r.w0, r.w, shape[1]) && fits(r.c0, r.c, shape[2])
+}
+
+/// A kernel call's regions against the layer's shapes and what its kernel computes.
+fn geometry(lp: &LayerPlan, call: &KernelCall) -> Result<(), String> {
+    let (o, x, p) = (&call.out, &call.input, call.pads);
+    if !within(o, lp.out_shape) {
+        return Err(format!("output region {o:?} leaves the layer's {:?}", lp.out_shape));
+    }
+    if !within(x, lp.in_shape) {
+        return Err(format!("input region {x:?} leaves the layer's {:?}", lp.in_shape));
+    }
+    let inputs = if matches!(lp.kernel, Kernel::Add(_)) { 2 } else { 1 };
+    if call.in_addr.len() != inputs {
+        return Err(format!("{} input addresses for a kernel of {inputs}", call.in_addr.len()));
+    }
+    let window = |n: u32, pad: u32, k: u32, s: u32| (n + pad).checked_sub(k).map_or(0, |v| v / s.max(1) + 1);
+    let (h, w) = match &lp.kernel {
+        Kernel::Conv(c) => {
+            let (ho, wo) = (lp.kernel.conv_extent(0, x.h, p[0] + p[2]), lp.kernel.conv_extent(1, x.w, p[1] + p[3]));
+            match &c.pool {
+                Some(q) => (window(ho, 0, q.kernel[0], q.stride[0]), window(wo, 0, q.kernel[1], q.stride[1])),
+                None => (ho, wo),
+            }
+        }
+        Kernel::MaxPool(q) | Kernel::AvgPool(crate::plan::AvgPoolKernel { window: q, .. }) => {
+            (window(x.h, p[0] + p[2], q.kernel[0], q.stride[0]), window(x.w, p[1] + p[3], q.kernel[1], q.stride[1]))
+        }
+        Kernel::Add(_) | Kernel::Requant(_) => (x.h, x.w),
+        Kernel::Linear(_) => (1, 1),
+    };
+    if (h, w) != (o.h, o.w) {
+        return Err(format!(
+            "its input {}x{} (pads {p:?}) gives {h}x{w} outputs, the call writes {}x{}",
+            x.h, x.w, o.h, o.w
+        ));
+    }
+    if matches!(lp.kernel, Kernel::Add(_) | Kernel::Requant(_)) && x.c != o.c {
+        return Err(format!("an element-wise kernel reading {} channels writes {}", x.c, o.c));
+    }
+    Ok(())
+}
