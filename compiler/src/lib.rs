@@ -1,22 +1,16 @@
-//! frontnet-compile: importers, passes, the quantizer and reports over the frontnet IR.
+//! frontnet-compile, laid out by pipeline stage: the front end (importers and loading), passes,
+//! the quantizer, the tiler, the compile driver, cost (cycles, energy, estimate, fits, sweep),
+//! the report, the backends' folder writer and `run`; `main.rs` is the command line.
 
 pub mod compile;
 pub mod cost;
-pub mod csv;
 pub mod emit;
-pub mod energy;
 pub mod error;
-pub mod estimate;
-pub mod fit;
-pub mod fit_cycles;
-pub mod import;
-pub mod load;
-pub mod operating_point;
+pub mod front;
 pub mod passes;
 pub mod quantize;
 pub mod report;
 pub mod run;
-pub mod sweep;
 pub mod target;
 pub mod tiler;
 

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use frontnet_compiler::load::{ImportOptions, Loaded, load_model, load_model_or_plan};
+use frontnet_compiler::front::{ImportOptions, Loaded, load_model, load_model_or_plan};
 use frontnet_compiler::{CompileError, report, run};
 use frontnet_ir::plan::DeployPlan;
 
@@ -288,7 +288,7 @@ impl DeployArgs {
     fn operating_point(
         &self,
         t: &frontnet_compiler::target::Target,
-    ) -> Result<frontnet_compiler::operating_point::OperatingPoint, CompileError> {
+    ) -> Result<frontnet_compiler::cost::operating_point::OperatingPoint, CompileError> {
         let fc = match self.fc_mhz {
             Some(f) => f,
             None => t.get("fc_mhz")?,
@@ -297,7 +297,7 @@ impl DeployArgs {
             Some(f) => f,
             None => t.get("cluster_mhz")?,
         };
-        frontnet_compiler::operating_point::operating_point(t, fc, cl)
+        frontnet_compiler::cost::operating_point::operating_point(t, fc, cl)
     }
 
     fn options(&self) -> frontnet_compiler::tiler::PlanOptions {
@@ -462,15 +462,15 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             }
             let loaded = load_model_or_plan(&model, &import.options())?;
             let (plan, target) = planned(loaded, &deploy, "gap8")?;
-            let s = frontnet_compiler::sweep::sweep(&plan, &target, step)?;
+            let s = frontnet_compiler::cost::sweep::sweep(&plan, &target, step)?;
             match format {
                 TableFormat::Json => println!("{}", to_json(&s)?),
-                TableFormat::Csv => print!("{}", frontnet_compiler::csv::to_csv(&s.points)?),
-                TableFormat::Text => print!("{}", frontnet_compiler::sweep::render_text(&s, &plan.model)),
+                TableFormat::Csv => print!("{}", frontnet_compiler::report::csv::to_csv(&s.points)?),
+                TableFormat::Text => print!("{}", frontnet_compiler::cost::sweep::render_text(&s, &plan.model)),
             }
         }
         Some(Command::FitPower { examples, calibration, target_file, write }) => {
-            use frontnet_compiler::{fit, target::Target};
+            use frontnet_compiler::{cost::fit, target::Target};
             let target_text = file_or(&target_file, frontnet_compiler::target::GAP8_JSON)?;
             let target = Target::parse(&target_text, "target")?;
             let cal = file_or(&calibration, fit::GAP8_CALIBRATION)?;
@@ -488,7 +488,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             }
         }
         Some(Command::FitCycles { measurements, root, target_file, write }) => {
-            use frontnet_compiler::{fit_cycles, target::Target};
+            use frontnet_compiler::{cost::fit_cycles, target::Target};
             let target_text = file_or(&target_file, frontnet_compiler::target::GAP8_JSON)?;
             let target = Target::parse(&target_text, "target")?;
             let text = file_or(&measurements, fit_cycles::GAP8_GVSOC_CYCLES)?;
@@ -572,7 +572,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             };
             match args.format {
                 TableFormat::Json => println!("{}", to_json(&r)?),
-                TableFormat::Csv => print!("{}", frontnet_compiler::csv::to_csv(&r.layers)?),
+                TableFormat::Csv => print!("{}", frontnet_compiler::report::csv::to_csv(&r.layers)?),
                 TableFormat::Text => print!("{}", report::render_text(&r)),
             }
         }

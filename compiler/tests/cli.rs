@@ -751,3 +751,42 @@ fn csv_report_has_the_json_keys_and_values() {
         assert_eq!(cell("output_shape"), shape.join("x"));
     }
 }
+
+/// A plan file stands in for its model everywhere after the tiler: with the model gone, the
+/// report, `-o` and `run` give what they give for the model.
+#[test]
+fn a_plan_file_replaces_its_model() {
+    let dir = scratch("plan-file");
+    let model = dir.join("model.json");
+    std::fs::copy(root().join("examples/frontnet-80x32/model.json"), &model).unwrap();
+    let plan = dir.join("plan.json");
+    let (m, p) = (model.to_str().unwrap(), plan.to_str().unwrap());
+    stdout_of(&["plan", m, "-o", p]);
+    let report = stdout_of(&[m, "--format", "json"]);
+    let input = reference("pulp-frontnet/images/sample-87.80x48.pgm");
+    let golden = stdout_of(&["run", m, "--input", input.to_str().unwrap(), "--format", "json"]);
+    let out_model = dir.join("from-model");
+    stdout_of(&[m, "-o", out_model.to_str().unwrap()]);
+    std::fs::remove_file(&model).unwrap();
+    assert_eq!(stdout_of(&[p, "--format", "json"]), report, "report");
+    let out_plan = dir.join("from-plan");
+    stdout_of(&[p, "-o", out_plan.to_str().unwrap()]);
+    for entry in std::fs::read_dir(&out_model).unwrap() {
+        let name = entry.unwrap().file_name();
+        let (a, b) = (std::fs::read(out_model.join(&name)), std::fs::read(out_plan.join(&name)));
+        if let (Ok(a), Ok(b)) = (a, b) {
+            assert!(a == b, "{name:?} differs");
+        }
+    }
+    let ran: serde_json::Value =
+        serde_json::from_str(&stdout_of(&["run", p, "--input", input.to_str().unwrap(), "--format", "json"])).unwrap();
+    let golden: serde_json::Value = serde_json::from_str(&golden).unwrap();
+    assert_eq!(ran["output_int"], golden["output_int"]);
+    assert_eq!(ran["output"], golden["output"]);
+    // A plan file is planned already; a model-only command says what it takes.
+    expect_failure(&[p, "--policy", "dory"], &["already planned", "--policy"]);
+    expect_failure(&["import", p, "-o", dir.join("x.json").to_str().unwrap()], &["plan file", "takes a model"]);
+    let text = std::fs::read_to_string(&plan).unwrap().replacen("\"version\": 1", "\"version\": 7", 1);
+    let bad = write(&dir, "bad.plan.json", text.as_bytes());
+    expect_failure(&[&bad], &["bad.plan.json", "version"]);
+}

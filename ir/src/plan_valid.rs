@@ -173,6 +173,13 @@ impl<'p> Checker<'p> {
             self.write(&r);
             placed.push((r, &pre.tensor));
         }
+        // A buffer holding constants is an image (the gaps between them are its zero padding).
+        for buf in &self.plan.buffers {
+            let r = self.span(buf.addr, u64::from(buf.bytes));
+            if placed.iter().any(|(p, _)| p.overlap(&r).is_some()) {
+                self.write(&r);
+            }
+        }
         Ok(())
     }
 
@@ -333,11 +340,6 @@ impl<'p> Checker<'p> {
         for (name, r) in reads.iter().chain(&writes) {
             self.inside(r, &format!("{tile}: its {name}"))?;
         }
-        for (name, r) in &reads {
-            if let Some(a) = self.written[0].first_uncovered(r) {
-                return Err(format!("{tile}: the kernel reads its {name} at L1[{a}], which nothing has written"));
-            }
-        }
         for f in &self.inflight {
             for (name, r) in &reads {
                 if let Some(a) = r.overlap(&f.dst) {
@@ -354,6 +356,11 @@ impl<'p> Checker<'p> {
                         f.id
                     ));
                 }
+            }
+        }
+        for (name, r) in &reads {
+            if let Some(a) = self.written[0].first_uncovered(r) {
+                return Err(format!("{tile}: the kernel reads its {name} at L1[{a}], which nothing has written"));
             }
         }
         for (_, w) in &writes {

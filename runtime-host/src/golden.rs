@@ -6,6 +6,7 @@ use frontnet_ir::{Graph, Node, Op, TensorData};
 
 use crate::activation::{Activation, Values};
 use crate::error::{Result, RuntimeError};
+use crate::kernels_common::FloatKernels;
 use crate::{kernels_float, kernels_int};
 
 /// The value one node produced.
@@ -42,16 +43,6 @@ fn constant(graph: &Graph, name: &str) -> Option<Activation> {
         TensorData::Int(v) => Values::Int(v.clone()),
     };
     Some(Activation { dtype: t.dtype, shape: t.shape.clone(), values })
-}
-
-/// How float convolutions and linear layers are computed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum FloatKernels {
-    /// im2col + GEMM on faer (float32 accumulation): the fast reference.
-    #[default]
-    Gemm,
-    /// The plain loops (float64 accumulation): the oracle.
-    Naive,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -133,17 +124,5 @@ fn eval(node: &Node, ins: &[Option<Activation>], options: RunOptions) -> Result<
         Op::MaxPool(_) | Op::Pad { .. } if is_int => kernels_int::eval(node, ins),
         Op::Flatten | Op::Reshape { .. } | Op::Dropout => Ok(x.values.clone()),
         _ => kernels_float::eval(node, ins, options.float_kernels),
-    }
-}
-
-/// The `i`-th input, which validation guarantees exists.
-pub(crate) fn input<'a>(node: &Node, ins: &'a [Option<Activation>], i: usize) -> Result<&'a Activation> {
-    ins.get(i).and_then(Option::as_ref).ok_or_else(|| RuntimeError::node(&node.name, format!("missing input #{i}")))
-}
-
-pub(crate) fn spatial(node: &Node, a: &Activation) -> Result<[usize; 3]> {
-    match a.shape.as_slice() {
-        &[h, w, c] => Ok([h, w, c]),
-        s => Err(RuntimeError::node(&node.name, format!("expected an [H, W, C] input, found {s:?}"))),
     }
 }

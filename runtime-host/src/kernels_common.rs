@@ -1,10 +1,14 @@
-//! Loops shared by the float and integer kernels: convolution windows and pooling windows over
-//! HWC tensors. Written for clarity, not speed: this is the oracle.
+//! What the float and integer kernels share: convolution and pooling windows over HWC tensors,
+//! the node-input accessors, the choice of float kernels. Written for clarity, not speed: this
+//! is the oracle.
 
 use std::ops::AddAssign;
 
 use frontnet_ir::shape::window_out;
-use frontnet_ir::{ConvAttrs, PoolAttrs};
+use frontnet_ir::{ConvAttrs, Node, PoolAttrs};
+
+use crate::activation::Activation;
+use crate::error::{Result, RuntimeError};
 
 /// Output `[Ho, Wo, Cout]` of a convolution, accumulated with `mac(x, w)` in type `A`.
 /// Zero padding: taps outside the input contribute nothing.
@@ -112,4 +116,26 @@ pub fn global_pool<T: Copy, A: Copy + Default + AddAssign, R>(
             finish(sum, h * w)
         })
         .collect()
+}
+
+/// How float convolutions and linear layers are computed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FloatKernels {
+    /// im2col + GEMM on faer (float32 accumulation): the fast reference.
+    #[default]
+    Gemm,
+    /// The plain loops (float64 accumulation): the oracle.
+    Naive,
+}
+
+/// The `i`-th input, which validation guarantees exists.
+pub(crate) fn input<'a>(node: &Node, ins: &'a [Option<Activation>], i: usize) -> Result<&'a Activation> {
+    ins.get(i).and_then(Option::as_ref).ok_or_else(|| RuntimeError::node(&node.name, format!("missing input #{i}")))
+}
+
+pub(crate) fn spatial(node: &Node, a: &Activation) -> Result<[usize; 3]> {
+    match a.shape.as_slice() {
+        &[h, w, c] => Ok([h, w, c]),
+        s => Err(RuntimeError::node(&node.name, format!("expected an [H, W, C] input, found {s:?}"))),
+    }
 }

@@ -5,7 +5,7 @@ use frontnet_ir::{Node, Op};
 use crate::activation::{Activation, Values};
 use crate::error::{Result, RuntimeError};
 use crate::gemm;
-use crate::golden::{FloatKernels, input, spatial};
+use crate::kernels_common::{FloatKernels, input, spatial};
 use crate::kernels_common::{conv_accumulate, global_pool, pad, pool};
 
 fn floats<'a>(node: &Node, a: &'a Activation) -> Result<&'a [f32]> {

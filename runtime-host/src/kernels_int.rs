@@ -6,8 +6,8 @@ use frontnet_ir::{Node, Op};
 
 use crate::activation::{Activation, Values};
 use crate::error::{Result, RuntimeError};
-use crate::golden::{input, spatial};
 use crate::kernels_common::{conv_accumulate, pad, pool};
+use crate::kernels_common::{input, spatial};
 
 fn ints<'a>(node: &Node, a: &'a Activation) -> Result<&'a [i64]> {
     match &a.values {

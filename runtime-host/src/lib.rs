@@ -17,4 +17,5 @@ mod kernels_int;
 
 pub use activation::{Activation, Values};
 pub use error::RuntimeError;
-pub use golden::{FloatKernels, LayerResult, RunOptions, Trace, run, run_with};
+pub use golden::{LayerResult, RunOptions, Trace, run, run_with};
+pub use kernels_common::FloatKernels;

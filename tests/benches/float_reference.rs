@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use frontnet_compiler::load::{ImportOptions, load_model};
+use frontnet_compiler::front::{ImportOptions, load_model};
 use frontnet_runtime_host::input::load_input;
 use frontnet_runtime_host::{FloatKernels, RunOptions, run_with};
 

@@ -6,7 +6,7 @@ pub mod random_layers;
 
 use std::path::{Path, PathBuf};
 
-use frontnet_compiler::load::{ImportOptions, load_model};
+use frontnet_compiler::front::{ImportOptions, load_model};
 use frontnet_ir::Graph;
 use frontnet_runtime_host::Trace;
 

@@ -2,13 +2,13 @@
 //! the operating-point sweep, and a power fit that reproduces the stored coefficients.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
+use frontnet_compiler::cost::estimate::estimate;
+use frontnet_compiler::cost::fit::{GAP8_CALIBRATION, fit_power};
+use frontnet_compiler::cost::fit_cycles::{GAP8_GVSOC_CYCLES, fit_cycles, residuals};
+use frontnet_compiler::cost::operating_point::operating_point;
+use frontnet_compiler::cost::sweep::sweep;
 use frontnet_compiler::cost::{CostParams, KernelClass, KernelShape, kernel_cycles, simulate};
-use frontnet_compiler::estimate::estimate;
-use frontnet_compiler::fit::{GAP8_CALIBRATION, fit_power};
-use frontnet_compiler::fit_cycles::{GAP8_GVSOC_CYCLES, fit_cycles, residuals};
-use frontnet_compiler::load::ImportOptions;
-use frontnet_compiler::operating_point::operating_point;
-use frontnet_compiler::sweep::sweep;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_ir::plan::{Addr, Copy3d, Engine, KernelCall, Level, Region, Step, Transfer};
@@ -93,12 +93,13 @@ fn overlapped_transfers_cost_the_max_blocking_ones_add() {
     assert!(blocking.cycles > overlapped.cycles);
     assert!((blocking.wait_cycles - (dma - wait)).abs() < 1e-6);
     // The µDMA runs on the FC clock: a slower FC makes it longer in cluster cycles.
-    let fast = p.clone().at(&frontnet_compiler::operating_point::OperatingPoint {
+    let fast = p.clone().at(&frontnet_compiler::cost::operating_point::OperatingPoint {
         fc_mhz: 250.0,
         cl_mhz: 175.0,
         vdd_mv: 1200,
     });
-    let slow = p.at(&frontnet_compiler::operating_point::OperatingPoint { fc_mhz: 50.0, cl_mhz: 175.0, vdd_mv: 1200 });
+    let slow =
+        p.at(&frontnet_compiler::cost::operating_point::OperatingPoint { fc_mhz: 50.0, cl_mhz: 175.0, vdd_mv: 1200 });
     let copy = Copy3d::linear(100_000);
     assert!(slow.transfer_cycles(Engine::MicroDma, &copy) > 4.9 * fast.transfer_cycles(Engine::MicroDma, &copy));
 }

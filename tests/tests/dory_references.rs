@@ -2,7 +2,7 @@
 //! nanocockpit weight bundle (DORY's byte-sum checksums and the expected int32 output).
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_tests::*;
 
 #[test]

@@ -2,7 +2,7 @@
 //! and correct.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::quantize::{params::from_qat_file, quantize};
 use frontnet_tests::*;
 

@@ -1,7 +1,7 @@
 //! Float ONNX exports (as PyTorch writes them) against onnxruntime's outputs.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_tests::*;
 
 #[test]

@@ -1,7 +1,7 @@
 //! model.json: lossless round trip and byte-identical output, for every importer.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_ir::json::{from_json, to_json};
 use frontnet_tests::*;
 

@@ -2,7 +2,7 @@
 //! activations, bit for bit.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_tests::*;
 
 fn nemo_model(variant: &str) -> std::path::PathBuf {

@@ -3,7 +3,7 @@
 //! and they are what the issue asks of them (L2 residency, fewer tiles than DORY, determinism).
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::report;
 use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
@@ -133,7 +133,7 @@ fn same_input_gives_byte_identical_plans_and_reports() {
             let a = serde_json::to_string(&build_plan(&graph, &target, &opts).unwrap()).unwrap();
             let b = serde_json::to_string(&build_plan(&graph, &target, &opts).unwrap()).unwrap();
             assert_eq!(a, b, "{v} {policy:?}");
-            let op = frontnet_compiler::operating_point::default_point(&target).unwrap();
+            let op = frontnet_compiler::cost::operating_point::default_point(&target).unwrap();
             let ra = report::render_text(&report::build_with(&graph, &target, &opts, &op).unwrap());
             let rb = report::render_text(&report::build_with(&graph, &target, &opts, &op).unwrap());
             assert_eq!(ra, rb);

@@ -3,7 +3,7 @@
 //! integers and within ±1 / ±2 with the formula), and its dequantized outputs.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::quantize::calibrate::{Method, calibrate};
 use frontnet_compiler::quantize::params::from_qat_file;
 use frontnet_compiler::quantize::{Quantized, error_table, quantize};

@@ -1,7 +1,7 @@
 //! The report's totals against the Frontnet paper's table and the exact counts.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::report;
 use frontnet_tests::*;
 

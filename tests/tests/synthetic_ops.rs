@@ -4,7 +4,7 @@
 //! (fixtures made by scripts/make_synthetic_fixtures.py).
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::load::ImportOptions;
+use frontnet_compiler::front::ImportOptions;
 use frontnet_ir::Op;
 use frontnet_tests::*;
 

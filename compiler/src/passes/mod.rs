@@ -1,4 +1,32 @@
-//! Graph-to-graph passes, one per file.
+//! Graph-to-graph passes, one per file, each keeping the graph's semantics exactly; drivers run
+//! them in named pipelines (as Cranelift runs its passes) rather than inside the importers and
+//! the tiler.
 
 pub mod fold_pad;
 pub mod requant_shift;
+
+use frontnet_ir::Graph;
+
+use crate::error::Result;
+
+/// A named graph rewrite.
+pub struct Pass {
+    pub name: &'static str,
+    pub run: fn(&mut Graph) -> Result<()>,
+}
+
+/// After an ONNX import: explicit `Pad` nodes folded into the convolutions and pools reading them.
+pub const AFTER_IMPORT: &[Pass] = &[Pass { name: "fold_pad", run: fold_pad::run }];
+
+/// Before tiling: requantization shifts reduced where that is exact (narrower kernel arithmetic).
+pub const BEFORE_TILING: &[Pass] = &[Pass { name: "requant_shift", run: requant_shift::run }];
+
+/// Runs `passes` in order, then drops the tensors nothing uses and validates the result.
+pub fn run(graph: &mut Graph, passes: &[Pass]) -> Result<()> {
+    for p in passes {
+        (p.run)(graph)?;
+    }
+    graph.remove_unused_tensors();
+    frontnet_ir::validate::validate(graph)?;
+    Ok(())
+}

@@ -230,7 +230,7 @@ fn staging_bytes(spec: &LayerSpec, layout: &L1Layout, spilled: &std::collections
 pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<DeployPlan> {
     // The plan runs the graph with its requantization shifts reduced (exact; see the pass).
     let mut reduced = graph.clone();
-    crate::passes::requant_shift::run(&mut reduced)?;
+    crate::passes::run(&mut reduced, crate::passes::BEFORE_TILING)?;
     let graph = &reduced;
     let float_input = graph.inputs.iter().any(|i| graph.tensors.get(i).is_none_or(|t| t.dtype.is_float()));
     if float_input

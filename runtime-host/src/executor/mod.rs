@@ -1,7 +1,8 @@
 //! The plan executor: runs a DeployPlan on simulated L1/L2/L3 byte arrays exactly as the chip
-//! would — each transfer a copy that lands when it is waited for, each kernel on L1 tiles — and
-//! checks that every access is in bounds and that nothing touches bytes a transfer in flight is
-//! still reading or writing. A violation is an error naming the layer, the tile and the address.
+//! would — each transfer a copy that lands when it is waited for, each kernel on L1 tiles. The
+//! plan validator runs first (every access in bounds, nothing read before it is written or
+//! while a transfer in flight uses it); a violation is an error naming the layer, the step and
+//! the address.
 
 mod kernels;
 mod memory;
@@ -9,11 +10,10 @@ mod memory;
 use std::collections::BTreeMap;
 
 use frontnet_ir::DType;
-use frontnet_ir::plan::{Addr, DeployPlan, Engine, Kernel, KernelCall, LayerPlan, Level, Step};
+use frontnet_ir::plan::{Addr, DeployPlan, Level, Step};
 
 use crate::activation::{Activation, Values};
 use crate::error::{Result, RuntimeError};
-use frontnet_ir::ranges::Ranges;
 use memory::Memories;
 
 /// The outputs of a plan run.
@@ -29,8 +29,6 @@ pub struct PlanTrace {
 
 struct InFlight {
     id: u32,
-    src: Ranges,
-    dst: Ranges,
     dst_addr: Addr,
     copy: frontnet_ir::plan::Copy3d,
     data: Vec<u8>,
@@ -58,64 +56,20 @@ impl Exec<'_> {
         RuntimeError::node(format!("{layer}{at}"), msg)
     }
 
-    fn check_bounds(&self, layer: &str, tile: Option<u32>, r: &Ranges, what: &str) -> Result<()> {
-        let level = r.level.unwrap_or(Level::L1);
-        let size = self.mem.level(level).len() as u64;
-        if r.end() > size {
-            return Err(self.fail(
-                layer,
-                tile,
-                format!("{what} reaches {}[{}] beyond its {size} B", level_name(level), r.end() - 1),
-            ));
-        }
-        Ok(())
-    }
-
-    fn start(&mut self, layer: &str, t: &frontnet_ir::plan::Transfer) -> Result<()> {
-        let src = Ranges::of_copy(t.src, &t.copy, true);
-        let dst = Ranges::of_copy(t.dst, &t.copy, false);
-        let what = format!("transfer {}", t.id);
-        self.check_bounds(layer, None, &src, &what)?;
-        self.check_bounds(layer, None, &dst, &what)?;
-        match (t.engine, t.src.level, t.dst.level) {
-            (Engine::ClusterDma, Level::L2, Level::L1) | (Engine::ClusterDma, Level::L1, Level::L2) => {}
-            (Engine::MicroDma, Level::L3, Level::L2) | (Engine::MicroDma, Level::L2, Level::L3) => {}
-            (e, s, d) => {
-                return Err(self.fail(
-                    layer,
-                    None,
-                    format!("{what}: {e:?} cannot copy {} → {}", level_name(s), level_name(d)),
-                ));
-            }
-        }
-        for f in &self.inflight {
-            let hit = dst.overlap(&f.dst).or(dst.overlap(&f.src)).or(src.overlap(&f.dst));
-            if let Some(a) = hit {
-                let level = level_name(dst.level.unwrap_or(Level::L1));
-                return Err(self.fail(
-                    layer,
-                    None,
-                    format!("hazard: {what} touches {level}[{a}] while transfer {} is in flight", f.id),
-                ));
-            }
-        }
-        // The data is read now (nobody may write the source until the wait: checked).
+    /// A transfer reads its source when it starts (the validator proved nothing writes it before
+    /// the wait) and lands at its wait.
+    fn start(&mut self, t: &frontnet_ir::plan::Transfer) {
         let m = self.mem.level(t.src.level);
         let mut data = Vec::with_capacity(t.copy.bytes() as usize);
         for (s, e) in ordered_runs(t.src.offset, &t.copy, true) {
             data.extend_from_slice(&m[s as usize..e as usize]);
         }
-        self.inflight.push(InFlight { id: t.id, src, dst, dst_addr: t.dst, copy: t.copy, data });
+        self.inflight.push(InFlight { id: t.id, dst_addr: t.dst, copy: t.copy, data });
         self.transfers += 1;
-        Ok(())
     }
 
-    fn wait(&mut self, layer: &str, id: u32) -> Result<()> {
-        let pos = self
-            .inflight
-            .iter()
-            .position(|f| f.id == id)
-            .ok_or_else(|| self.fail(layer, None, format!("waits for transfer {id}, which is not in flight")))?;
+    fn wait(&mut self, id: u32) {
+        let Some(pos) = self.inflight.iter().position(|f| f.id == id) else { return };
         let f = self.inflight.remove(pos);
         let m = self.mem.level_mut(f.dst_addr.level);
         let mut at = 0usize;
@@ -124,64 +78,15 @@ impl Exec<'_> {
             m[s as usize..e as usize].copy_from_slice(&f.data[at..at + n]);
             at += n;
         }
-        Ok(())
     }
 
     fn kernel(&mut self, layer_index: usize, call: &frontnet_ir::plan::KernelCall) -> Result<()> {
         let lp = &self.plan.layers[layer_index];
-        let out_elem = lp.output.dtype.size_bytes() as u32;
-        // What the kernel reads and writes in L1.
-        let span = |at: u32, n: u32| Ranges::new(Level::L1, vec![(at as u64, at as u64 + n as u64)]);
-        let mut reads = Vec::new();
-        let in_bytes = call.input.bytes();
-        for &a in &call.in_addr {
-            reads.push(span(a, in_bytes));
-        }
-        let wpc = match call.weights_addr {
-            Some(_) => weights_per_channel(lp),
-            None => 0,
-        };
-        if let Some(a) = call.weights_addr {
-            reads.push(span(a, call.out.c * wpc));
-        }
-        for a in [call.kappa_addr, call.lambda_addr].into_iter().flatten() {
-            reads.push(span(a, call.out.c * lp.param_bytes));
-        }
-        let mut writes = vec![span(call.out_addr, call.out.bytes() * out_elem)];
-        if let Some(a) = call.scratch_addr {
-            writes.push(span(a, scratch_bytes(lp, call)));
-        }
-        if let Some(a) = call.im2col_addr {
-            writes.push(span(a, call.im2col_bytes));
-        }
-        for r in reads.iter().chain(&writes) {
-            self.check_bounds(&lp.name, Some(call.tile), r, "kernel access")?;
-        }
-        for f in &self.inflight {
-            for r in &reads {
-                if let Some(a) = r.overlap(&f.dst) {
-                    return Err(self.fail(
-                        &lp.name,
-                        Some(call.tile),
-                        format!("hazard: the kernel reads L1[{a}] before transfer {} has landed", f.id),
-                    ));
-                }
-            }
-            for w in &writes {
-                if let Some(a) = w.overlap(&f.dst).or(w.overlap(&f.src)) {
-                    return Err(self.fail(
-                        &lp.name,
-                        Some(call.tile),
-                        format!("hazard: the kernel writes L1[{a}] while transfer {} uses it", f.id),
-                    ));
-                }
-            }
-        }
         kernels::run_kernel(
             &lp.kernel,
             lp.param_bytes,
             lp.requant == frontnet_ir::plan::RequantMode::Narrow,
-            out_elem,
+            lp.output.dtype.size_bytes() as u32,
             &mut self.mem.l1,
             call,
         )
@@ -190,22 +95,15 @@ impl Exec<'_> {
         Ok(())
     }
 
-    fn steps(&mut self, layer: &str, layer_index: Option<usize>, steps: &[Step]) -> Result<()> {
+    fn steps(&mut self, layer_index: Option<usize>, steps: &[Step]) -> Result<()> {
         for s in steps {
             match s {
-                Step::Start(t) => self.start(layer, t)?,
-                Step::Wait(id) => self.wait(layer, *id)?,
+                Step::Start(t) => self.start(t),
+                Step::Wait(id) => self.wait(*id),
                 Step::Kernel(call) => {
-                    let li =
-                        layer_index.ok_or_else(|| self.fail(layer, None, "a kernel call outside a layer".into()))?;
-                    if call.layer as usize != li {
-                        return Err(self.fail(
-                            layer,
-                            Some(call.tile),
-                            format!("kernel call of layer {} inside layer {li}", call.layer),
-                        ));
+                    if let Some(i) = layer_index {
+                        self.kernel(i, call)?;
                     }
-                    self.kernel(li, call)?;
                 }
             }
         }
@@ -226,25 +124,9 @@ fn ordered_runs(offset: u32, c: &frontnet_ir::plan::Copy3d, src: bool) -> Vec<(u
     v
 }
 
-/// Weight bytes of one output channel.
-fn weights_per_channel(lp: &LayerPlan) -> u32 {
-    match &lp.kernel {
-        Kernel::Conv(c) => c.weights_per_channel,
-        Kernel::Linear(l) => l.inputs,
-        _ => 0,
-    }
-}
-
-/// Bytes of a fused pool's conv tile: the conv output of the call's padded input.
-fn scratch_bytes(lp: &LayerPlan, call: &KernelCall) -> u32 {
-    let k = &lp.kernel;
-    k.conv_extent(0, call.input.h, call.pads[0] + call.pads[2])
-        * k.conv_extent(1, call.input.w, call.pads[1] + call.pads[3])
-        * call.out.c
-}
-
 /// Runs `plan` on `input` (the network's uint8 input, HWC).
 pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
+    frontnet_ir::plan_valid::validate(plan).map_err(|e| RuntimeError::node("plan", e))?;
     let b = plan.budgets;
     let mut ex = Exec {
         plan,
@@ -285,12 +167,12 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
     }
     m[at..end].copy_from_slice(&input_bytes);
 
-    ex.steps("prologue", None, &plan.prologue)?;
+    ex.steps(None, &plan.prologue)?;
     let mut layers = Vec::new();
     let buffers: BTreeMap<&str, &frontnet_ir::plan::BufferInfo> =
         plan.buffers.iter().map(|b| (b.name.as_str(), b)).collect();
     for (i, lp) in plan.layers.iter().enumerate() {
-        ex.steps(&lp.name, Some(i), &lp.steps)?;
+        ex.steps(Some(i), &lp.steps)?;
         let tensor = lp.l2.output_tensor.as_str();
         let buf =
             buffers.get(tensor).ok_or_else(|| RuntimeError::node(&lp.name, format!("no L2 buffer for '{tensor}'")))?;
@@ -301,9 +183,6 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
             })?;
         let shape = lp.output.shape.iter().map(|&d| d as usize).collect();
         layers.push((lp.output.node.clone(), decode(bytes, lp.output.dtype, shape)));
-    }
-    if let Some(f) = ex.inflight.first() {
-        return Err(RuntimeError::node("plan end", format!("transfer {} was started but never waited for", f.id)));
     }
     let output = layers.last().map(|l| l.1.clone()).ok_or_else(|| RuntimeError::node("plan", "has no layers"))?;
     Ok(PlanTrace { layers, output, transfers: ex.transfers, kernel_calls: ex.kernels })

@@ -74,7 +74,7 @@ impl CostParams {
     }
 
     /// The parameters at an operating point (µDMA time depends on the FC clock).
-    pub fn at(mut self, op: &crate::operating_point::OperatingPoint) -> Self {
+    pub fn at(mut self, op: &crate::cost::operating_point::OperatingPoint) -> Self {
         self.fc_mhz = op.fc_mhz.max(1e-9);
         self.cluster_mhz = op.cl_mhz.max(1e-9);
         self

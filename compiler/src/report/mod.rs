@@ -6,6 +6,8 @@
 //! buffer of its own (deployment fuses them), and float post-processing after `Dequantize`
 //! runs on the host, so neither is counted.
 
+pub mod csv;
+
 use std::fmt::Write;
 
 use frontnet_ir::Graph;
@@ -102,7 +104,7 @@ pub struct DeployTotals {
     pub energy_fc_mj: f64,
     pub energy_cl_mj: f64,
     pub udma_wait_ms: f64,
-    pub operating_point: crate::operating_point::OperatingPoint,
+    pub operating_point: crate::cost::operating_point::OperatingPoint,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -130,7 +132,7 @@ pub struct Report {
 /// The report with the built-in target of that name and the default plan options.
 pub fn build(graph: &Graph, target: &str) -> Result<Report> {
     let t = Target::builtin(target)?;
-    let op = crate::operating_point::default_point(&t)?;
+    let op = crate::cost::operating_point::default_point(&t)?;
     build_with(graph, &t, &PlanOptions::default(), &op)
 }
 
@@ -145,7 +147,7 @@ pub fn build_with(
     graph: &Graph,
     target: &Target,
     opts: &PlanOptions,
-    op: &crate::operating_point::OperatingPoint,
+    op: &crate::cost::operating_point::OperatingPoint,
 ) -> Result<Report> {
     if deployable(graph) {
         let plan = crate::compile::compile(graph, target, opts, None)?;
@@ -194,14 +196,18 @@ fn totals(t: &ModelTotals) -> Totals {
 
 /// The report of a plan: one row per planned layer with its deployment, the model's totals and
 /// the plan's.
-pub fn from_plan(plan: &DeployPlan, target: &Target, op: &crate::operating_point::OperatingPoint) -> Result<Report> {
+pub fn from_plan(
+    plan: &DeployPlan,
+    target: &Target,
+    op: &crate::cost::operating_point::OperatingPoint,
+) -> Result<Report> {
     let mut r = Report {
         model: plan.model.clone(),
         target: target.name.clone(),
         totals: totals(&plan.totals),
         layers: Vec::new(),
     };
-    let est = crate::estimate::estimate(plan, target, op)?;
+    let est = crate::cost::estimate::estimate(plan, target, op)?;
     let code = plan.budgets.code_reserve as u64;
     let buffer_bytes =
         |tensor: &str| -> u64 { plan.buffers.iter().find(|b| b.name == tensor).map_or(0, |b| b.bytes as u64) };

@@ -9,15 +9,15 @@ use faer::Mat;
 use faer::linalg::solvers::SolveLstsq;
 use serde::Deserialize;
 
+use crate::cost::estimate::estimate;
+use crate::cost::operating_point::operating_point;
 use crate::error::{CompileError, Result};
-use crate::estimate::estimate;
-use crate::load::{ImportOptions, load_model};
-use crate::operating_point::operating_point;
+use crate::front::{ImportOptions, load_model};
 use crate::target::Target;
 use crate::tiler::{PlanOptions, Policy, build_plan};
 
 /// The built-in GAP8 calibration points.
-pub const GAP8_CALIBRATION: &str = include_str!("../targets/gap8-calibration.json");
+pub const GAP8_CALIBRATION: &str = include_str!("../../targets/gap8-calibration.json");
 
 #[derive(Deserialize)]
 struct Calibration {

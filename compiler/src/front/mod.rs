@@ -1,13 +1,19 @@
-//! Loading a model from any supported file: model.json, ONNX, or a DORY weight bundle manifest.
+//! The front end: loading a model from any supported file — model.json, ONNX (float or NEMO
+//! integer), a DORY weight bundle manifest — or a plan file; one module per input format, each
+//! producing an `ir::Graph`.
+
+pub mod dequant;
+pub mod dory_bundle;
+pub mod onnx;
 
 use std::path::Path;
 
 use frontnet_ir::Graph;
 
 use crate::error::{CompileError, Result};
-use crate::import::dequant::parse_output_dequant;
-use crate::import::dory_bundle::import_dory_bundle;
-use crate::import::onnx::{OnnxOptions, import_onnx};
+use dequant::parse_output_dequant;
+use dory_bundle::import_dory_bundle;
+use onnx::{OnnxOptions, import_onnx};
 
 /// Import settings that the CLI exposes as flags.
 #[derive(Clone, Debug, Default)]
@@ -55,7 +61,11 @@ pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
                 ));
             }
             let onnx_opts = OnnxOptions { dequant, drop_final_gemm_bias: opts.nemo_fc_bias };
-            import_onnx(&bytes, &name, &onnx_opts).map_err(|e| CompileError::file(path.display(), e.to_string()))
+            let mut g = import_onnx(&bytes, &name, &onnx_opts)
+                .map_err(|e| CompileError::file(path.display(), e.to_string()))?;
+            crate::passes::run(&mut g, crate::passes::AFTER_IMPORT)
+                .map_err(|e| CompileError::file(path.display(), e.to_string()))?;
+            Ok(g)
         }
         "json" => {
             // A model.json or bundle carries its own dequantization: the ONNX-only options would be
@@ -72,7 +82,7 @@ pub fn load_model(path: &Path, opts: &ImportOptions) -> Result<Graph> {
                     .map_err(|e| CompileError::file(path.display(), e.to_string()));
             }
             if text.contains("\"layers\"") && text.contains("\"layouts\"") {
-                return import_dory_bundle(path, &text);
+                return import_dory_bundle(path, &text, name);
             }
             if frontnet_ir::plan::is_plan_json(&text) {
                 return Err(CompileError::file(

@@ -1115,7 +1115,6 @@ impl<'m> Importer<'m> {
         if !self.notes.is_empty() {
             g.metadata.insert("import_notes".into(), self.notes.join("; "));
         }
-        crate::passes::fold_pad::run(g)?;
         g.remove_unused_tensors();
         frontnet_ir::validate::validate(g)?;
         Ok(self.graph)

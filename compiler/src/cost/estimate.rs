@@ -3,10 +3,10 @@
 
 use frontnet_ir::plan::DeployPlan;
 
+use crate::cost::energy::{Energy, PowerModel};
+use crate::cost::operating_point::OperatingPoint;
 use crate::cost::{CostParams, Simulator, Timeline, kernel_cycles, kernel_shape};
-use crate::energy::{Energy, PowerModel};
 use crate::error::Result;
-use crate::operating_point::OperatingPoint;
 use crate::target::Target;
 
 #[derive(Clone, Debug)]

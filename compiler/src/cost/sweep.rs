@@ -6,9 +6,9 @@ use std::fmt::Write;
 use frontnet_ir::plan::DeployPlan;
 use serde::Serialize;
 
+use crate::cost::estimate::estimate;
+use crate::cost::operating_point::{max_mhz, operating_point};
 use crate::error::{CompileError, Result};
-use crate::estimate::estimate;
-use crate::operating_point::{max_mhz, operating_point};
 use crate::target::Target;
 
 #[derive(Clone, Copy, Debug, Serialize, PartialEq)]

@@ -6,8 +6,8 @@
 use serde::Serialize;
 
 use crate::cost::Timeline;
+use crate::cost::operating_point::OperatingPoint;
 use crate::error::Result;
-use crate::operating_point::OperatingPoint;
 use crate::target::Target;
 
 #[derive(Clone, Copy, Debug, PartialEq)]

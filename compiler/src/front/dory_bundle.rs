@@ -82,7 +82,8 @@ fn le_i32(b: &[u8]) -> i64 {
     i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as i64
 }
 
-pub fn import_dory_bundle(path: &Path, text: &str) -> Result<Graph> {
+/// The graph of the bundle whose manifest at `path` reads `text`, named `name`.
+pub fn import_dory_bundle(path: &Path, text: &str, name: String) -> Result<Graph> {
     let cx = Ctx { path };
     let m: Value = serde_json::from_str(text).map_err(|e| cx.err(format!("invalid JSON: {e}")))?;
     let input = cx.field(&m, "manifest", "input")?;
@@ -90,7 +91,7 @@ pub fn import_dory_bundle(path: &Path, text: &str) -> Result<Graph> {
     if in_shape.len() != 3 {
         return Err(cx.err(format!("input: shape_hwc {in_shape:?} must be [H, W, C]")));
     }
-    let mut g = Graph { name: crate::load::model_name(path), ..Default::default() };
+    let mut g = Graph { name, ..Default::default() };
     g.metadata.insert("importer".into(), "dory-bundle".into());
     g.add_tensor(Tensor::activation("input", DType::U8, in_shape.clone()));
     g.inputs.push("input".into());

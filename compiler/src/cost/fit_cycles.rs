@@ -15,17 +15,17 @@ use faer::linalg::solvers::SolveLstsq;
 use frontnet_ir::plan::{Engine, Step};
 use serde::Deserialize;
 
+use crate::cost::estimate::estimate;
+use crate::cost::fit::Residual;
+use crate::cost::operating_point::operating_point;
 use crate::cost::{CostParams, KERNEL_TERMS, Simulator, kernel_features, kernel_shape};
 use crate::error::{CompileError, Result};
-use crate::estimate::estimate;
-use crate::fit::Residual;
-use crate::load::{ImportOptions, load_model};
-use crate::operating_point::operating_point;
+use crate::front::{ImportOptions, load_model};
 use crate::target::Target;
 use crate::tiler::{PlanOptions, Policy, build_plan};
 
 /// The built-in GVSoC measurements of the GAP8 target.
-pub const GAP8_GVSOC_CYCLES: &str = include_str!("../targets/gap8-gvsoc-cycles.json");
+pub const GAP8_GVSOC_CYCLES: &str = include_str!("../../targets/gap8-gvsoc-cycles.json");
 
 /// The fitted parameters: the kernel terms, then the DMA calls' core time.
 pub const FITTED: [&str; 15] = {
@@ -119,7 +119,7 @@ fn plan_runs(target: &Target, text: &str, root: &Path) -> Result<(Vec<Planned>, 
                 format!("{}: {} layers measured, the plan has {}", run.label(), run.layers.len(), plan.layers.len()),
             ));
         }
-        let io_bytes = crate::estimate::frame_io_bytes(&plan);
+        let io_bytes = crate::cost::estimate::frame_io_bytes(&plan);
         planned.push(Planned { run, plan, io_bytes });
     }
     Ok((planned, m.fc_mhz, m.cl_mhz))
@@ -203,7 +203,7 @@ pub fn residuals(target: &Target, text: &str, root: &Path) -> Result<(Vec<Residu
 fn residuals_with(
     target: &Target,
     planned: &[Planned],
-    op: &crate::operating_point::OperatingPoint,
+    op: &crate::cost::operating_point::OperatingPoint,
 ) -> Result<(Vec<Residual>, Vec<Residual>)> {
     let (mut layers, mut frames) = (Vec::new(), Vec::new());
     for p in planned {
@@ -306,7 +306,7 @@ fn round(v: f64) -> f64 {
 
 /// The target file text with the fitted values written in (their units and sources kept).
 pub fn with_values(target_json: &str, fit: &CycleFit) -> Result<String> {
-    crate::fit::edit_parameters(target_json, |params| {
+    crate::cost::fit::edit_parameters(target_json, |params| {
         for (key, value) in &fit.values {
             let entry = params
                 .get_mut(key)
