@@ -106,7 +106,7 @@ int network_run_async(struct pi_device *cluster, network_job *job, struct pi_clu
             printf("error: cannot allocate the network's %u B of cluster L1\n", NETWORK_L1_BYTES);
             return -1;
         }
-        fn_pmsis_use_l1(l1);
+        fn_pmsis_use_l1(l1, NETWORK_L1_BYTES);
     }
     pi_cluster_task(task, network_cluster_entry, job);
     return pi_cluster_send_task_to_cl_async(cluster, task, done);

@@ -67,14 +67,14 @@ const FIXED_FILES: &[(&str, &str)] = &[
     ("Makefile", include_str!("../c/Makefile")),
     ("Makefile.gap8", include_str!("../c/Makefile.gap8")),
     ("network.mk", include_str!("../c/network.mk")),
-    ("pmsis_shim/pmsis.h", include_str!("../c/pmsis_shim/pmsis.h")),
-    ("pmsis_shim/pmsis_shim.c", include_str!("../c/pmsis_shim/pmsis_shim.c")),
-    ("pmsis_shim/qemu_virt.c", include_str!("../c/pmsis_shim/qemu_virt.c")),
-    ("pmsis_shim/bsp/ram.h", include_str!("../c/pmsis_shim/bsp/ram.h")),
-    ("pmsis_shim/bsp/ram/hyperram.h", include_str!("../c/pmsis_shim/bsp/ram/hyperram.h")),
-    ("pmsis_shim/bsp/flash/hyperflash.h", include_str!("../c/pmsis_shim/bsp/flash/hyperflash.h")),
-    ("pmsis_shim/bsp/fs.h", include_str!("../c/pmsis_shim/bsp/fs.h")),
-    ("pmsis_shim/bsp/fs/readfs.h", include_str!("../c/pmsis_shim/bsp/fs/readfs.h")),
+    ("pmsis_shim/pmsis.h", include_str!("../../runtime-gap8/pmsis_shim/pmsis.h")),
+    ("pmsis_shim/pmsis_shim.c", include_str!("../../runtime-gap8/pmsis_shim/pmsis_shim.c")),
+    ("pmsis_shim/qemu_virt.c", include_str!("../../runtime-gap8/pmsis_shim/qemu_virt.c")),
+    ("pmsis_shim/bsp/ram.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/ram.h")),
+    ("pmsis_shim/bsp/ram/hyperram.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/ram/hyperram.h")),
+    ("pmsis_shim/bsp/flash/hyperflash.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/flash/hyperflash.h")),
+    ("pmsis_shim/bsp/fs.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/fs.h")),
+    ("pmsis_shim/bsp/fs/readfs.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/fs/readfs.h")),
 ];
 
 /// The network's sources of a GAP8 application (network.mk's `APP_SRCS`), for the code-size
@@ -95,7 +95,17 @@ pub fn array_bytes(plan: &DeployPlan) -> [u32; 2] {
 pub const L3_FILE: &str = "network_l3.bin";
 
 /// The emitted files: (relative path, contents), in a fixed order.
+/// fn_runtime.h's `FN_MAX_IN_FLIGHT`: the platform layer's transfer slots (network.c checks the
+/// two agree when it compiles).
+pub const RUNTIME_MAX_IN_FLIGHT: usize = 8;
+
 pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
+    if plan.max_in_flight() > RUNTIME_MAX_IN_FLIGHT {
+        return Err(BackendError::Plan(format!(
+            "the plan keeps {} transfers in flight at once; the runtime holds {RUNTIME_MAX_IN_FLIGHT}",
+            plan.max_in_flight()
+        )));
+    }
     // The Makefiles take the network's sources and the RV32 flags from the one list here.
     let (sources, rv32) = (NETWORK_SOURCES.join(" "), RV32_FLAGS.join(" "));
     let fill = |t: &str| t.replace("@NETWORK_SOURCES@", &sources).replace("@RV32_FLAGS@", &rv32).into_bytes();
@@ -502,7 +512,12 @@ fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Res
         let _ = writeln!(s, "#include <math.h>");
     }
     let _ = writeln!(s, "#include \"fn_runtime.h\"\n#include \"network.h\"\n");
-    let _ = writeln!(s, "const char *const NETWORK_MODEL = {};\n", c_string(&plan.model));
+    let _ = writeln!(s, "const char *const NETWORK_MODEL = {};", c_string(&plan.model));
+    let _ = writeln!(s, "const uint32_t fn_max_command_bytes = NETWORK_MAX_COMMAND_BYTES;");
+    let _ = writeln!(
+        s,
+        "/* The platform layer's transfer slots hold the plan's. */\ntypedef char fn_in_flight_fits[NETWORK_MAX_IN_FLIGHT <= FN_MAX_IN_FLIGHT ? 1 : -1];\n"
+    );
     // Constants bound for L2 are the initial image of the L2 array itself, so the chip holds
     // them once (its L2 is 512 KB); L3's are a flash file (network_gap8.c), L1's are blobs
     // network_init stores. L1 itself is allocated when the cluster is open (network_gap8.c):

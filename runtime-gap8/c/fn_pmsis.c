@@ -11,20 +11,19 @@
 
 #include "fn_runtime.h"
 #include "bsp/ram.h"
-#include "network.h"
-
-extern uint8_t fn_l2[];
 
 /* The cluster L1 area the plan uses, allocated when the cluster is open (network_gap8.c); word
  * aligned, as the kernels' word loads need. */
 static uint8_t *l1_area;
+static uint32_t l1_bytes;
 
-void fn_pmsis_use_l1(void *base) {
+void fn_pmsis_use_l1(void *base, uint32_t bytes) {
     l1_area = base;
+    l1_bytes = bytes;
 }
 
-/* The plan (network.h) bounds both the transfers in flight at once (one slot each) and the
- * bytes one engine command may move (NETWORK_MAX_COMMAND_BYTES, the target's). */
+/* One slot per transfer in flight (the plan needs at most FN_MAX_IN_FLIGHT); commands move at
+ * most fn_max_command_bytes (the plan's). */
 enum engine { ENGINE_DMA, ENGINE_RAM_READ, ENGINE_RAM_WRITE };
 
 typedef struct {
@@ -36,7 +35,7 @@ typedef struct {
 static struct {
     uint32_t id, busy;
     request req;
-} slots[NETWORK_MAX_IN_FLIGHT];
+} slots[FN_MAX_IN_FLIGHT];
 
 static struct pi_device *ram;
 static uint32_t ram_base;
@@ -97,8 +96,8 @@ static void finish(request *r) {
 
 static request *free_slot(uint32_t id, int engine) {
     uint32_t at = 0;
-    while (at < NETWORK_MAX_IN_FLIGHT && slots[at].busy) at++;
-    if (at == NETWORK_MAX_IN_FLIGHT) fail("more transfers in flight than the plan has");
+    while (at < FN_MAX_IN_FLIGHT && slots[at].busy) at++;
+    if (at == FN_MAX_IN_FLIGHT) fail("more transfers in flight than the plan has");
     slots[at].busy = 1;
     slots[at].id = id;
     slots[at].req.engine = engine;
@@ -134,9 +133,9 @@ void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint3
     uint32_t far1 = near_is_dst ? c->src_stride1 : c->dst_stride1, far2 = near_is_dst ? c->src_stride2 : c->dst_stride2;
     uint32_t near1 = near_is_dst ? c->dst_stride1 : c->src_stride1, near2 = near_is_dst ? c->dst_stride2 : c->src_stride2;
     /* Rows per command: a whole block when its rows are contiguous near and fit one command. */
-    uint32_t rows = (near1 == c->len && c->len * c->n1 <= NETWORK_MAX_COMMAND_BYTES) ? c->n1 : 1;
+    uint32_t rows = (near1 == c->len && c->len * c->n1 <= fn_max_command_bytes) ? c->n1 : 1;
     /* A row longer than one command moves goes as pieces (rows is then 1). */
-    uint32_t piece = c->len < NETWORK_MAX_COMMAND_BYTES ? c->len : NETWORK_MAX_COMMAND_BYTES;
+    uint32_t piece = c->len < fn_max_command_bytes ? c->len : fn_max_command_bytes;
     request now;
     now.engine = engine;
     for (uint32_t j = 0; j < c->n2; j++)
@@ -154,7 +153,7 @@ void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint3
 }
 
 void fn_dma_wait(uint32_t id) {
-    for (uint32_t i = 0; i < NETWORK_MAX_IN_FLIGHT; i++)
+    for (uint32_t i = 0; i < FN_MAX_IN_FLIGHT; i++)
         if (slots[i].busy && slots[i].id == id) {
             finish(&slots[i].req);
             slots[i].busy = 0;
@@ -166,8 +165,8 @@ static void ram_copy(int engine, uint32_t offset, uint8_t *buf, uint32_t bytes) 
     if (!ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
     request r;
     r.engine = engine;
-    for (uint32_t at = 0; at < bytes; at += NETWORK_MAX_COMMAND_BYTES) {
-        uint32_t len = bytes - at < NETWORK_MAX_COMMAND_BYTES ? bytes - at : NETWORK_MAX_COMMAND_BYTES;
+    for (uint32_t at = 0; at < bytes; at += fn_max_command_bytes) {
+        uint32_t len = bytes - at < fn_max_command_bytes ? bytes - at : fn_max_command_bytes;
         issue(&r, ram_base + offset + at, len, address(buf + at), len, 1, PI_CL_DMA_DIR_EXT2LOC);
         finish(&r);
     }
@@ -177,7 +176,7 @@ static void ram_copy(int engine, uint32_t offset, uint8_t *buf, uint32_t bytes) 
  * L2 at several cycles a byte, the DMA at several bytes a cycle. Only for network_run's frame
  * and result, when no layer holds L1; byte-wise when there is no L1 area. */
 static void l2_copy(uint8_t *dst, const uint8_t *src, uint32_t bytes) {
-    uint32_t room = NETWORK_L1_BYTES < NETWORK_MAX_COMMAND_BYTES ? NETWORK_L1_BYTES : NETWORK_MAX_COMMAND_BYTES;
+    uint32_t room = l1_bytes < fn_max_command_bytes ? l1_bytes : fn_max_command_bytes;
     if (!l1_area || room < 4) {
         memcpy(dst, src, bytes);
         return;

@@ -7,6 +7,17 @@
 #include <stddef.h>
 #include <stdint.h>
 
+/* Transfers the platform layer keeps in flight at once, at most (the C backend refuses a plan
+ * needing more). */
+#define FN_MAX_IN_FLIGHT 8u
+
+/* The most bytes one DMA or RAM command may move: the plan's (the target's) figure, defined
+ * by the generated network.c. */
+extern const uint32_t fn_max_command_bytes;
+
+/* The L2 array the plan addresses, defined by the generated network.c. */
+extern uint8_t fn_l2[];
+
 /* Memory levels of the DeployPlan. */
 enum fn_level { FN_L1 = 0, FN_L2 = 1, FN_L3 = 2 };
 
@@ -23,7 +34,7 @@ void fn_load(int level, uint32_t offset, void *dst, uint32_t bytes);
  * host and under QEMU). */
 #include "pmsis.h"
 #define FN_L2_DATA PI_L2
-void fn_pmsis_use_l1(void *base);
+void fn_pmsis_use_l1(void *base, uint32_t bytes);
 /* The HyperRAM device and the base of the network's L3 area in it (before network_init). */
 void fn_pmsis_use_ram(struct pi_device *ram, uint32_t base);
 
