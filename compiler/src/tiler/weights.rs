@@ -1,0 +1,120 @@
+//! Weights: each weighted layer's constants as one block (weights, κ, λ, bias, each 4-byte
+//! aligned), their widths, and where the blocks live — resident in L2 when everything fits,
+//! else in L3 streamed through one or two L2 slots.
+
+use frontnet_ir::Graph;
+use frontnet_ir::plan::{Addr, BufferInfo, Level, Preload, WeightsHome};
+
+use super::layers::LayerSpec;
+use super::lower;
+use super::schedule::has_weights;
+use crate::error::Result;
+use crate::tiler::Policy;
+
+/// Bytes a κ / λ / bias constant is stored in: its dtype's, narrowed to 4 when every value fits
+/// an `i32` (DORY bundles carry int64 parameters that seldom need it, and word parameters take the
+/// kernels' 32-bit requantization paths).
+pub fn elem_bytes(graph: &Graph, t: &Option<String>) -> Result<u32> {
+    let Some(n) = t else { return Ok(0) };
+    let tensor = graph.tensor(n)?;
+    let bytes = tensor.dtype.size_bytes() as u32;
+    let fits_word = || tensor.int_data().is_ok_and(|d| d.iter().all(|v| i32::try_from(*v).is_ok()));
+    Ok(if bytes > 4 && fits_word() { 4 } else { bytes })
+}
+
+/// A constant of a weight block: tensor, element bytes, offset in the block.
+pub type BlockPart = (String, u32, u32);
+
+/// A weighted layer's constants as stored, and the block's size.
+pub fn weight_block(graph: &Graph, spec: &LayerSpec, param_bytes: u32) -> Result<(Vec<BlockPart>, u32)> {
+    let mut parts = Vec::new();
+    let mut at = 0u32;
+    let mut add = |name: &Option<String>, elem: u32| -> Result<()> {
+        if let Some(n) = name {
+            let count = graph.tensor(n)?.elements() as u32;
+            parts.push((n.clone(), elem, at));
+            at += (count * elem).div_ceil(4) * 4;
+        }
+        Ok(())
+    };
+    add(&spec.weights, 1)?;
+    add(&spec.kappa, param_bytes)?;
+    add(&spec.lambda, param_bytes)?;
+    add(&spec.bias, param_bytes)?;
+    Ok((parts, at))
+}
+
+/// Where the weight blocks live and what they take of L2.
+pub struct WeightPlacement {
+    /// Each layer's block (its parts, bytes), if it has weights.
+    pub blocks: Vec<Option<(Vec<BlockPart>, u32)>>,
+    pub home: WeightsHome,
+    /// L2 slots streamed blocks pass through (0 when resident).
+    pub staging_slots: u32,
+    pub max_block: u32,
+    /// L2 bytes the weights take: the resident blocks, or the staging slots.
+    pub l2_bytes: u32,
+}
+
+/// The blocks, and their home: L2 when they fit beside the activations (`arena` B) under the
+/// default policy, else L3 with two L2 slots (the next layer's block arrives during this one)
+/// when they fit beside the smallest activation footprint (`min_arena`), else one.
+pub fn place_weights(
+    graph: &Graph,
+    specs: &[LayerSpec],
+    param_bytes: &[u32],
+    policy: Policy,
+    l2: u32,
+    arena: u32,
+    min_arena: u32,
+) -> Result<WeightPlacement> {
+    let mut blocks = Vec::new();
+    for (i, s) in specs.iter().enumerate() {
+        blocks.push(if has_weights(s) { Some(weight_block(graph, s, param_bytes[i])?) } else { None });
+    }
+    let resident: u32 = blocks.iter().flatten().map(|(_, size)| size).sum();
+    let max_block: u32 = blocks.iter().flatten().map(|(_, size)| *size).max().unwrap_or(0);
+    let home = match policy {
+        Policy::Default if resident + arena <= l2 => WeightsHome::L2,
+        _ => WeightsHome::L3,
+    };
+    let staging_slots = match (home, policy) {
+        (WeightsHome::L2, _) => 0,
+        (WeightsHome::L3, Policy::Default) if 2 * max_block + min_arena <= l2 => 2,
+        (WeightsHome::L3, _) => 1,
+    };
+    let l2_bytes = if home == WeightsHome::L2 { resident } else { staging_slots * max_block };
+    Ok(WeightPlacement { blocks, home, staging_slots, max_block, l2_bytes })
+}
+
+/// The blocks laid out from offset 0 of their level: the constants' preloads, the blocks'
+/// buffers, each block's offset, and the bytes they span.
+pub fn lay_out_blocks(
+    graph: &Graph,
+    specs: &[LayerSpec],
+    w: &WeightPlacement,
+) -> Result<(Vec<Preload>, Vec<BufferInfo>, Vec<Option<u32>>, u32)> {
+    let (mut preloads, mut buffers) = (Vec::new(), Vec::new());
+    let mut block_addr: Vec<Option<u32>> = vec![None; specs.len()];
+    let mut at = 0u32;
+    let level = if w.home == WeightsHome::L2 { Level::L2 } else { Level::L3 };
+    for (i, blk) in w.blocks.iter().enumerate() {
+        let Some((parts, size)) = blk else { continue };
+        for (tensor, elem, off) in parts {
+            preloads.push(Preload {
+                addr: Addr { level, offset: at + off },
+                tensor: tensor.clone(),
+                elem_bytes: *elem,
+                bytes: lower::constant_bytes(graph, tensor, *elem)?,
+            });
+        }
+        buffers.push(BufferInfo {
+            name: format!("{}.weights", specs[i].name),
+            addr: Addr { level, offset: at },
+            bytes: *size,
+        });
+        block_addr[i] = Some(at);
+        at += size;
+    }
+    Ok((preloads, buffers, block_addr, at))
+}
