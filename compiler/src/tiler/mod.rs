@@ -156,7 +156,8 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     )?;
     let l2_used = w.l2_bytes + acts.staging + acts.arena_bytes;
     let (staging_base, arena_base) = (w.l2_bytes, w.l2_bytes + acts.staging);
-    let (preloads, mut buffers, block_addr, block_bytes) = weights::lay_out_blocks(graph, &specs, &w)?;
+    let weights::BlockLayout { preloads, mut buffers, offsets: block_addr, bytes: block_bytes } =
+        weights::lay_out_blocks(graph, &specs, &w)?;
     let weights_l3 = if home == WeightsHome::L3 { block_bytes } else { 0 };
     let (act_buffers, l3_addr, l3_used) = activations::lay_out(&requests, &acts, weights_l3, arena_base);
     buffers.extend(act_buffers);

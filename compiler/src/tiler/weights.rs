@@ -87,13 +87,17 @@ pub fn place_weights(
     Ok(WeightPlacement { blocks, home, staging_slots, max_block, l2_bytes })
 }
 
-/// The blocks laid out from offset 0 of their level: the constants' preloads, the blocks'
-/// buffers, each block's offset, and the bytes they span.
-pub fn lay_out_blocks(
-    graph: &Graph,
-    specs: &[LayerSpec],
-    w: &WeightPlacement,
-) -> Result<(Vec<Preload>, Vec<BufferInfo>, Vec<Option<u32>>, u32)> {
+/// The blocks laid out from offset 0 of their level.
+pub struct BlockLayout {
+    pub preloads: Vec<Preload>,
+    pub buffers: Vec<BufferInfo>,
+    /// Each layer's block offset, if it has one.
+    pub offsets: Vec<Option<u32>>,
+    /// The bytes the blocks span.
+    pub bytes: u32,
+}
+
+pub fn lay_out_blocks(graph: &Graph, specs: &[LayerSpec], w: &WeightPlacement) -> Result<BlockLayout> {
     let (mut preloads, mut buffers) = (Vec::new(), Vec::new());
     let mut block_addr: Vec<Option<u32>> = vec![None; specs.len()];
     let mut at = 0u32;
@@ -116,5 +120,5 @@ pub fn lay_out_blocks(
         block_addr[i] = Some(at);
         at += size;
     }
-    Ok((preloads, buffers, block_addr, at))
+    Ok(BlockLayout { preloads, buffers, offsets: block_addr, bytes: at })
 }
