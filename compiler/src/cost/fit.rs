@@ -14,7 +14,7 @@ use crate::cost::operating_point::operating_point;
 use crate::error::{CompileError, Result};
 use crate::front::{ImportOptions, load_model};
 use crate::target::Target;
-use crate::tiler::{PlanOptions, Policy, build_plan};
+use crate::tiler::{PlanOptions, Policy};
 
 /// The built-in GAP8 calibration points.
 pub const GAP8_CALIBRATION: &str = include_str!("../../targets/gap8-calibration.json");
@@ -76,7 +76,8 @@ pub fn fit_power(target: &Target, calibration: &str, examples: &Path) -> Result<
     for p in &cal.points {
         let path = examples.join(&p.model).join("model.json");
         let graph = load_model(&path, &ImportOptions::default())?;
-        let plan = build_plan(&graph, target, &PlanOptions { policy: Policy::Dory, ..Default::default() })?;
+        let opts = PlanOptions { policy: Policy::Dory, ..Default::default() };
+        let plan = crate::compile::compile(&graph, target, &opts, None)?;
         let op = operating_point(target, p.fc_mhz, p.cl_mhz)?;
         let est = estimate(&plan, target, &op)?;
         let busy: f64 = est.layers.iter().map(|l| l.timeline.compute_cycles).sum::<f64>() / est.cycles.max(1.0);

@@ -22,7 +22,7 @@ use crate::cost::{CostParams, KERNEL_TERMS, Simulator, kernel_features, kernel_s
 use crate::error::{CompileError, Result};
 use crate::front::{ImportOptions, load_model};
 use crate::target::Target;
-use crate::tiler::{PlanOptions, Policy, build_plan};
+use crate::tiler::{PlanOptions, Policy};
 
 /// The built-in GVSoC measurements of the GAP8 target.
 pub const GAP8_GVSOC_CYCLES: &str = include_str!("../../targets/gap8-gvsoc-cycles.json");
@@ -112,7 +112,7 @@ fn plan_runs(target: &Target, text: &str, root: &Path) -> Result<(Vec<Planned>, 
     for run in m.runs {
         let graph = load_model(&root.join(&run.model), &ImportOptions::default())?;
         let with = target.with_values(run.planned_with.iter().map(|(k, v)| (k.as_str(), *v)))?;
-        let plan = build_plan(&graph, &with, &run.options()?)?;
+        let plan = crate::compile::compile(&graph, &with, &run.options()?, None)?;
         if plan.layers.len() != run.layers.len() {
             return Err(CompileError::file(
                 "cycle measurements",

@@ -97,7 +97,8 @@ fn deployable_layers(graph: &Graph, opts: &PlanOptions, b: &Budgets) -> Result<V
     Ok(specs)
 }
 
-/// Builds the deployment plan of an integer graph: layers, their tiles, the weights' and the
+/// Builds the deployment plan of an integer graph (the compile driver, `compile::compile`, is
+/// the product's one caller; tests call it directly): layers, their tiles, the weights' and the
 /// activations' places, then the steps.
 pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<DeployPlan> {
     // The plan runs the graph with its requantization shifts reduced (exact; see the pass).
