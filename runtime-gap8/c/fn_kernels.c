@@ -2,7 +2,10 @@
  * runs as PULP-NN does: each core gathers two output pixels' receptive fields into its im2col
  * columns, then a 4x2 kernel dots them with four output channels' weight rows at a time, four
  * bytes per step. The 4-byte dot product is XpulpV2's sdotusp4 when built with FN_XPULPV2 (the
- * GAP8 toolchain; network.mk sets it), portable C otherwise: the same loops either way. */
+ * GAP8 toolchain; network.mk sets it), portable C otherwise. Cores without SIMD (the host,
+ * rv32imac) also pool a fused 2x2/2 max-pool on the accumulators (one requantization per pooled
+ * output) with a direct 4-pixel x 4-channel kernel for one-channel 5x5/2 first layers, and take
+ * a lone last pixel with a 4x1 kernel; every path gives the same bits. */
 #include <string.h>
 
 #include "fn_runtime.h"
@@ -159,7 +162,10 @@ FN_INLINE void copy_run(uint8_t *restrict d, const uint8_t *restrict s, uint32_t
 }
 
 FN_INLINE void zero_run(uint8_t *d, uint32_t n) {
-    for (uint32_t i = 0; i < n; i++) d[i] = 0;
+    uint32_t i = 0;
+    if ((((uintptr_t)d | n) & 3u) == 0)
+        for (; i < n; i += 4) *(fn_word *)(void *)(d + i) = 0;
+    for (; i < n; i++) d[i] = 0;
 }
 
 /* Output pixel (oy, ox)'s receptive field as one column of n4 bytes, HWC order like a weight
@@ -310,7 +316,25 @@ FN_INLINE void dot_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint
     /* An empty asm between the bytes keeps the compiler from hoisting all 24 loads (and spilling
      * the accumulators to make room for them). */
 #define FN_NEXT_BYTE() __asm__ volatile("" ::: "memory")
-    for (; p < end; p += 4, q += 4, w0 += 4, w1 += 4, w2 += 4, w3 += 4) {
+    /* Two words a pass (the pointer steps shared by 64 MACs), then the odd word. */
+    for (; p + 8 <= end; p += 8, q += 8, w0 += 8, w1 += 8, w2 += 8, w3 += 8) {
+        FN_BYTE_4X2(0);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(1);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(2);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(3);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(4);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(5);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(6);
+        FN_NEXT_BYTE();
+        FN_BYTE_4X2(7);
+    }
+    if (p < end) {
         FN_BYTE_4X2(0);
         FN_NEXT_BYTE();
         FN_BYTE_4X2(1);
@@ -324,6 +348,22 @@ FN_INLINE void dot_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint
 #endif
     acc[0] = s0, acc[1] = s1, acc[2] = s2, acc[3] = s3, acc[4] = t0, acc[5] = t1, acc[6] = t2, acc[7] = t3;
 }
+
+#ifndef FN_XPULPV2
+/* A pair's lone last pixel (an odd pixel count) on cores without SIMD: one column against four
+ * weight rows, instead of the 4x2 kernel computing it twice. acc[0..3]. */
+FN_INLINE void dot_4x1(const uint8_t *p, const int8_t *w, uint32_t stride, uint32_t n4, int32_t acc[8]) {
+    const int8_t *w0 = w, *w1 = w + stride, *w2 = w1 + stride, *w3 = w2 + stride;
+    const uint8_t *end = p + n4;
+    int32_t s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    for (; p < end; p += 4, w0 += 4, w1 += 4, w2 += 4, w3 += 4)
+        for (uint32_t b = 0; b < 4; b++) {
+            int32_t x = p[b];
+            s0 += x * w0[b], s1 += x * w1[b], s2 += x * w2[b], s3 += x * w3[b];
+        }
+    acc[0] = s0, acc[1] = s1, acc[2] = s2, acc[3] = s3;
+}
+#endif
 
 FN_INLINE uint32_t conv_taps(const fn_conv_args *a);
 static int conv_mode(const fn_conv_args *a);
@@ -513,7 +553,12 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
                 int32_t acc[8];
                 uint32_t group = c_hi - co < 4 ? c_hi - co : 4;
                 if (group == 4) {
-                    dot_4x2(p, second, w + co * n4, n4, n4, acc);
+#ifndef FN_XPULPV2
+                    if (!two) {
+                        dot_4x1(p, w + co * n4, n4, n4, acc);
+                    } else
+#endif
+                        dot_4x2(p, second, w + co * n4, n4, n4, acc);
                 } else {
                     for (uint32_t j = 0; j < group; j++) {
                         acc[j] = dot(p, w + (co + j) * n4, n4);
@@ -530,6 +575,160 @@ static void conv_im2col_body(void *arg) {
     const fn_conv_args *a = arg;
     conv_im2col(a, conv_mode(a));
 }
+
+#ifndef FN_XPULPV2
+/* A conv with a fused 2x2/2 max-pool on cores without SIMD (host, rv32imac): each pool window's
+ * four conv pixels accumulate together and only the pooled accumulator is requantized — the
+ * requantization is monotonic in the accumulator (non-decreasing for kappa >= 0, else
+ * non-increasing), so requantizing the window's largest (smallest) accumulator gives the
+ * largest output, bit for bit, with a quarter of the requantizations and no scratch tile.
+ * One-channel 5x5 and 3x3 windows inside the tile read the input directly, four pixels by four
+ * channels a tap (16 accumulators, 8 loads per 16 MACs); other windows go through the im2col
+ * columns. */
+
+/* Tap (ky, kx) for the quad of a 5x5, stride-2, one-channel conv, read from the quad's 7x7
+ * input patch: conv pixel (0, 0)'s window starts at the patch's corner, (0, 1)'s two bytes on,
+ * (1, 0)'s two rows down; four channels' weights 25 apart. The kernel is unrolled whole, so
+ * every offset is a constant: 16 accumulators, two pointers and four weights in registers. */
+#define FN_QUAD_PIXEL(off, a0, a1, a2, a3)                                                          \
+    do {                                                                                            \
+        int32_t v = x[off];                                                                         \
+        a0 += v * w0, a1 += v * w1, a2 += v * w2, a3 += v * w3;                                     \
+        __asm__ volatile("" ::: "memory");                                                         \
+    } while (0)
+#define FN_QUAD_TAP(ky, kx)                                                                         \
+    do {                                                                                            \
+        int32_t w0 = w[(ky) * 5 + (kx)], w1 = w[25 + (ky) * 5 + (kx)];                              \
+        int32_t w2 = w[50 + (ky) * 5 + (kx)], w3 = w[75 + (ky) * 5 + (kx)];                         \
+        FN_QUAD_PIXEL((ky) * 7 + (kx), a00, a10, a20, a30);                                         \
+        FN_QUAD_PIXEL((ky) * 7 + (kx) + 2, a01, a11, a21, a31);                                     \
+        FN_QUAD_PIXEL((ky) * 7 + (kx) + 14, a02, a12, a22, a32);                                    \
+        FN_QUAD_PIXEL((ky) * 7 + (kx) + 16, a03, a13, a23, a33);                                    \
+    } while (0)
+#define FN_QUAD_ROW(ky)                                                                             \
+    do {                                                                                            \
+        FN_QUAD_TAP(ky, 0);                                                                         \
+        FN_QUAD_TAP(ky, 1);                                                                         \
+        FN_QUAD_TAP(ky, 2);                                                                         \
+        FN_QUAD_TAP(ky, 3);                                                                         \
+        FN_QUAD_TAP(ky, 4);                                                                         \
+    } while (0)
+
+/* acc[4 * c + j]: channel c of the quad's pixel j (00, 01, 10, 11). */
+static void quad_5x5s2(const uint8_t *x, const int8_t *w, int32_t acc[16]) {
+    int32_t a00 = 0, a01 = 0, a02 = 0, a03 = 0, a10 = 0, a11 = 0, a12 = 0, a13 = 0;
+    int32_t a20 = 0, a21 = 0, a22 = 0, a23 = 0, a30 = 0, a31 = 0, a32 = 0, a33 = 0;
+    FN_QUAD_ROW(0);
+    FN_QUAD_ROW(1);
+    FN_QUAD_ROW(2);
+    FN_QUAD_ROW(3);
+    FN_QUAD_ROW(4);
+    acc[0] = a00, acc[1] = a01, acc[2] = a02, acc[3] = a03, acc[4] = a10, acc[5] = a11;
+    acc[6] = a12, acc[7] = a13, acc[8] = a20, acc[9] = a21, acc[10] = a22, acc[11] = a23;
+    acc[12] = a30, acc[13] = a31, acc[14] = a32, acc[15] = a33;
+}
+#undef FN_QUAD_ROW
+#undef FN_QUAD_TAP
+#undef FN_QUAD_PIXEL
+
+/* The quad's 7x7 input patch (rows oy*s_h - pad_t .., columns ox*s_w - pad_l ..; the stride
+ * is 2) with zeros where it leaves the tile. */
+static void quad_patch(const fn_conv_args *a, const uint8_t *x, uint32_t oy, uint32_t ox, int inside, uint8_t patch[49]) {
+    int32_t r0 = (int32_t)(oy * 2) - (int32_t)a->pad_t, c0 = (int32_t)(ox * 2) - (int32_t)a->pad_l;
+    if (inside) {
+        const uint8_t *src = x + (uint32_t)r0 * a->in_w + (uint32_t)c0;
+        for (uint32_t r = 0; r < 7; r++, src += a->in_w, patch += 7)
+            for (uint32_t c = 0; c < 7; c++) patch[c] = src[c];
+        return;
+    }
+    for (int32_t r = 0; r < 7; r++)
+        for (int32_t c = 0; c < 7; c++) {
+            int32_t y = r0 + r, z = c0 + c;
+            int in = y >= 0 && y < (int32_t)a->in_h && z >= 0 && z < (int32_t)a->in_w;
+            patch[r * 7 + c] = in ? x[(uint32_t)y * a->in_w + (uint32_t)z] : 0;
+        }
+}
+
+/* Whether channel c's requantization decreases with its accumulator (kappa < 0). */
+FN_INLINE int falls(const conv_rq *q, uint32_t c) {
+    return read_int(q->kappa + c * q->param_bytes, q->param_bytes) < 0;
+}
+
+/* The pooled accumulator of channel c over `n` candidates. */
+FN_INLINE int32_t pool_acc(const conv_rq *q, uint32_t c, const int32_t *v, uint32_t n) {
+    int32_t m = v[0];
+    if (falls(q, c)) {
+        for (uint32_t i = 1; i < n; i++) m = v[i] < m ? v[i] : m;
+    } else {
+        for (uint32_t i = 1; i < n; i++) m = v[i] > m ? v[i] : m;
+    }
+    return m;
+}
+
+/* Whether the portable fused path applies: a 2x2/2 pool over a dense conv with short columns
+ * (rebuilt per 4-channel group at the tile's borders). */
+static int fused_pool_fits(const fn_conv_args *a) {
+    return a->pool && a->pool_k_h == 2 && a->pool_k_w == 2 && a->pool_s_h == 2 && a->pool_s_w == 2 &&
+           conv_taps(a) <= 64u;
+}
+
+static void conv_pool_body(void *arg) {
+    const fn_conv_args a = *(const fn_conv_args *)arg;
+    int mode = conv_mode(&a);
+    uint8_t *l1 = fn_memory(FN_L1);
+    const uint8_t *x = l1 + a.in;
+    uint32_t n = conv_taps(&a), n4 = round4(n), oc = a.out_c, lo, hi;
+    const int8_t *w_raw = (const int8_t *)(l1 + a.weights);
+    const int8_t *w = (const int8_t *)(l1 + (n == n4 ? a.weights : packed_weights(&a, n4)));
+    uint8_t *p = l1 + a.im2col + fn_core_id() * 2 * n4, *q = p + n4;
+    conv_rq rq = conv_rq_of(&a, l1, window_table(&a, n, n4), mode);
+    window_geometry g = geometry_of(&a);
+    /* The one-channel 5x5/2 quad (edges from a 7x7 patch in this core's columns). */
+    int direct = a.in_c == 1 && a.k_h == 5 && a.k_w == 5 && a.s_h == 2 && a.s_w == 2 && a.d_h == 1 && a.d_w == 1 &&
+                 2 * n4 >= 49;
+    share(a.out_h * a.out_w, &lo, &hi);
+    for (uint32_t i = lo; i < hi; i++) {
+        uint32_t py = i / a.out_w, px = i % a.out_w, oy = 2 * py, ox = 2 * px;
+        uint8_t *out = l1 + a.out + i * oc;
+        int inside_all = inside(&g, oy, ox) && inside(&g, oy + 1, ox + 1);
+        if (direct) quad_patch(&a, x, oy, ox, inside_all, p);
+        for (uint32_t co = 0; co < oc; co += 4) {
+            uint32_t group = oc - co < 4 ? oc - co : 4;
+            int32_t acc[16], pooled[8];
+            if (direct && group == 4) {
+                quad_5x5s2(p, w_raw + co * n, acc);
+            } else {
+                /* The four pixels through the columns, two at a time (pixel j in row j / 2). */
+                for (uint32_t j = 0; j < 4; j += 2) {
+                    uint32_t y = oy + j / 2;
+                    if (inside(&g, y, ox))
+                        column_inside(p, x + (y * a.s_h - a.pad_t) * g.in_row + (ox * a.s_w - a.pad_l) * a.in_c,
+                                      a.k_h, g.row, g.stride, n4);
+                    else
+                        im2col(&a, x, y, ox, p, n4);
+                    if (inside(&g, y, ox + 1))
+                        column_inside(q, x + (y * a.s_h - a.pad_t) * g.in_row + ((ox + 1) * a.s_w - a.pad_l) * a.in_c,
+                                      a.k_h, g.row, g.stride, n4);
+                    else
+                        im2col(&a, x, y, ox + 1, q, n4);
+                    int32_t pair[8];
+                    if (group == 4) {
+                        dot_4x2(p, q, w + co * n4, n4, n4, pair);
+                    } else {
+                        for (uint32_t c = 0; c < group; c++) {
+                            pair[c] = dot(p, w + (co + c) * n4, n4);
+                            pair[4 + c] = dot(q, w + (co + c) * n4, n4);
+                        }
+                    }
+                    for (uint32_t c = 0; c < group; c++) acc[4 * c + j] = pair[c], acc[4 * c + j + 1] = pair[4 + c];
+                }
+            }
+            for (uint32_t c = 0; c < group; c++) pooled[c] = pool_acc(&rq, co + c, acc + 4 * c, 4);
+            store_group(&rq, out + co, 0, co, group, pooled);
+        }
+    }
+}
+#endif
 
 /* Bytes of the im2col buffer the call needs: the columns, the padded weights, and `windows`
  * the window table. */
@@ -671,6 +870,14 @@ void fn_pool(const fn_pool_args *a) {
  * It reads conv rows other cores wrote, so it runs as a second fork after the first has joined;
  * so does the im2col kernel after the cores have prepared its weights and windows. */
 void fn_conv(const fn_conv_args *a) {
+#ifndef FN_XPULPV2
+    if (im2col_fits(a) && fused_pool_fits(a)) {
+        uint32_t n = conv_taps(a);
+        if (n != round4(n) || conv_mode(a) == FN_RQ_WINDOW) fork_team(conv_prepare, a);
+        fork_team(conv_pool_body, a);
+        return;
+    }
+#endif
     if (im2col_fits(a)) {
         uint32_t n = conv_taps(a);
         if (n != round4(n) || conv_mode(a) == FN_RQ_WINDOW) fork_team(conv_prepare, a);
@@ -765,12 +972,20 @@ static uint32_t add_bytes(uint32_t acc, const uint8_t *p, uint32_t n) {
     return acc + fn_byte_sum(p, n);
 }
 
-/* Bitwise CRC-32 on the reflected polynomial: no table, the checksum is off the hot path. */
+/* CRC-32 (zlib's: the reflected polynomial) a byte at a time from a 256-entry table, built on
+ * the first call (by core 0, which runs the checks). */
 static uint32_t crc_bytes(uint32_t crc, const uint8_t *p, uint32_t n) {
-    for (uint32_t i = 0; i < n; i++) {
-        crc ^= p[i];
-        for (int b = 0; b < 8; b++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    static uint32_t table[256];
+    static int built;
+    if (!built) {
+        for (uint32_t i = 0; i < 256; i++) {
+            uint32_t c = i;
+            for (int b = 0; b < 8; b++) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+            table[i] = c;
+        }
+        built = 1;
     }
+    for (uint32_t i = 0; i < n; i++) crc = (crc >> 8) ^ table[(crc ^ p[i]) & 0xFFu];
     return crc;
 }
 
