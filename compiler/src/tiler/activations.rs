@@ -9,7 +9,7 @@ use frontnet_ir::plan::{Addr, BufferInfo, Level};
 
 use super::arena::{self, Request};
 use super::layers::LayerSpec;
-use super::schedule::L1Layout;
+use super::schedule::{L1Layout, L2Side};
 use super::tiles::Chosen;
 use crate::error::{CompileError, Result};
 
@@ -124,4 +124,41 @@ pub fn lay_out(
         });
     }
     (buffers, l3_addr, l3_at)
+}
+
+/// What a layer's steps address in L2 and L3: its activations (spilled ones through staging
+/// slots from `staging_base`, two per tile slot), and its constants (`part` of a constant's name).
+pub fn l2_side(
+    spec: &LayerSpec,
+    layout: &L1Layout,
+    acts: &ActivationMap,
+    arena_base: u32,
+    staging_base: u32,
+    l3_addr: &BTreeMap<String, u32>,
+    part: impl Fn(&Option<String>) -> Option<u32>,
+) -> L2Side {
+    let mut stage_at = staging_base;
+    let mut stage = |bytes: u32| -> Vec<u32> {
+        (0..layout.slots)
+            .map(|_| {
+                let a = stage_at;
+                stage_at += bytes.div_ceil(4) * 4;
+                a
+            })
+            .collect()
+    };
+    let in_stage: Vec<Vec<u32>> =
+        spec.inputs.iter().map(|t| if acts.spilled.contains(t) { stage(layout.in_bytes) } else { vec![] }).collect();
+    let out_stage = if acts.spilled.contains(&spec.output) { stage(layout.out_bytes) } else { vec![] };
+    L2Side {
+        inputs: spec.inputs.iter().map(|t| arena_base + acts.offset(t)).collect(),
+        output: arena_base + acts.offset(&spec.output),
+        weights: part(&spec.weights),
+        kappa: part(&spec.kappa),
+        lambda: part(&spec.lambda).or(part(&spec.bias)),
+        inputs_l3: spec.inputs.iter().map(|t| l3_addr.get(t).copied()).collect(),
+        output_l3: l3_addr.get(&spec.output).copied(),
+        in_stage,
+        out_stage,
+    }
 }

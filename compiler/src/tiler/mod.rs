@@ -12,9 +12,7 @@ pub mod schedule;
 pub mod tiles;
 pub mod weights;
 
-use frontnet_ir::plan::{
-    Addr, Budgets, Copy3d, DeployPlan, Engine, LayerL2, LayerPlan, Level, ReserveSource, Step, Transfer, WeightsHome,
-};
+use frontnet_ir::plan::{Addr, Budgets, DeployPlan, LayerL2, LayerPlan, Level, ReserveSource, WeightsHome};
 use frontnet_ir::{Graph, Op};
 
 use crate::cost::CostParams;
@@ -165,105 +163,19 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     if l3_used > b.l3 {
         return Err(err(&graph.name, format!("needs {l3_used} B of L3, which has {} B", b.l3)));
     }
-    let act_addr = |name: &str| acts.offset(name);
-    let spilled = &acts.spilled;
-    let (blocks, staging_slots, max_block) = (&w.blocks, w.staging_slots, w.max_block);
     let input_name = specs[0].inputs[0].clone();
-
     let mut ids = Ids::default();
-    let mut prologue = Vec::new();
-    let weighted: Vec<usize> = (0..specs.len()).filter(|&i| blocks[i].is_some()).collect();
-    let slot_of =
-        |i: usize| -> u32 { weighted.iter().position(|&w| w == i).unwrap_or(0) as u32 % staging_slots.max(1) };
-    let udma = |ids: &mut Ids, i: usize| -> Step {
-        let (_, size) = blocks[i].as_ref().map(|b| (0, b.1)).unwrap_or((0, 0));
-        Step::Start(Transfer {
-            id: ids.fresh(),
-            engine: Engine::MicroDma,
-            src: Addr { level: Level::L3, offset: block_addr[i].unwrap_or(0) },
-            dst: Addr { level: Level::L2, offset: slot_of(i) * max_block },
-            copy: Copy3d::linear(size),
-        })
-    };
-    let mut inflight_weights: Option<u32> = None;
-    if home == WeightsHome::L3
-        && staging_slots == 2
-        && let Some(&first) = weighted.first()
-    {
-        let s = udma(&mut ids, first);
-        if let Step::Start(t) = &s {
-            inflight_weights = Some(t.id);
-        }
-        prologue.push(s);
-    }
-
+    let mut stream = weights::WeightStream::new(&w, &block_addr, opts.policy);
+    let prologue = stream.prologue(&mut ids);
     let mut layers = Vec::new();
     let mut l1_used = 0u32;
     for (i, spec) in specs.iter().enumerate() {
         let pb = param_bytes[i];
-        let wbase = match (home, blocks[i].as_ref()) {
-            (_, None) => None,
-            (WeightsHome::L2, Some(_)) => block_addr[i],
-            (WeightsHome::L3, Some(_)) => Some(slot_of(i) * max_block),
-        };
-        let part = |name: &Option<String>| -> Option<u32> {
-            let (parts, _) = blocks[i].as_ref()?;
-            let n = name.as_ref()?;
-            parts.iter().find(|p| &p.0 == n).map(|p| wbase.unwrap_or(0) + p.2)
-        };
         let chosen = &chosen[i];
-        // Staging slots in L2 for tiles of spilled activations.
-        let mut stage_at = staging_base;
-        let mut stage = |bytes: u32| -> Vec<u32> {
-            (0..chosen.layout.slots)
-                .map(|_| {
-                    let a = stage_at;
-                    stage_at += bytes.div_ceil(4) * 4;
-                    a
-                })
-                .collect()
-        };
-        let in_stage: Vec<Vec<u32>> = spec
-            .inputs
-            .iter()
-            .map(|t| if spilled.contains(t) { stage(chosen.layout.in_bytes) } else { vec![] })
-            .collect();
-        let out_stage = if spilled.contains(&spec.output) { stage(chosen.layout.out_bytes) } else { vec![] };
-        let side = L2Side {
-            inputs: spec.inputs.iter().map(|t| arena_base + act_addr(t)).collect(),
-            output: arena_base + act_addr(&spec.output),
-            weights: part(&spec.weights),
-            kappa: part(&spec.kappa),
-            lambda: part(&spec.lambda).or(part(&spec.bias)),
-            inputs_l3: spec.inputs.iter().map(|t| l3_addr.get(t).copied()).collect(),
-            output_l3: l3_addr.get(&spec.output).copied(),
-            in_stage,
-            out_stage,
-        };
-        let mut steps = Vec::new();
-        if home == WeightsHome::L3 && blocks[i].is_some() {
-            match (opts.policy, staging_slots) {
-                (Policy::Dory, _) | (_, 1) => {
-                    let s = udma(&mut ids, i);
-                    let id = if let Step::Start(t) = &s { t.id } else { 0 };
-                    steps.push(s);
-                    steps.push(Step::Wait(id));
-                }
-                _ => {
-                    if let Some(id) = inflight_weights.take() {
-                        steps.push(Step::Wait(id));
-                    }
-                    // Prefetch the next weighted layer's block into the other slot.
-                    if let Some(&next) = weighted.iter().find(|&&w| w > i) {
-                        let s = udma(&mut ids, next);
-                        if let Step::Start(t) = &s {
-                            inflight_weights = Some(t.id);
-                        }
-                        steps.push(s);
-                    }
-                }
-            }
-        }
+        let side = activations::l2_side(spec, &chosen.layout, &acts, arena_base, staging_base, &l3_addr, |name| {
+            stream.part(i, name)
+        });
+        let mut steps = stream.before_layer(&mut ids, i);
         steps.extend(layer_steps(spec, i as u32, chosen.tile, &chosen.layout, &side, pb, double, &mut ids));
         l1_used = l1_used.max(chosen.layout.total);
         let counts = lower::layer_counts(graph, &spec.nodes)?;
@@ -281,8 +193,8 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             tiles: geometry::tiles(spec, chosen.tile).len() as u32,
             buffering: chosen.layout.slots,
             cores: chosen.cores,
-            weights_home: blocks[i].as_ref().map(|_| home),
-            weight_bytes: blocks[i].as_ref().map_or(0, |b| b.1),
+            weights_home: w.blocks[i].as_ref().map(|_| home),
+            weight_bytes: w.blocks[i].as_ref().map_or(0, |b| b.1),
             param_bytes: pb,
             requant: modes[i],
             l2: LayerL2 {
@@ -313,11 +225,11 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         totals: frontnet_ir::counts::model_totals(graph)?,
         input: match l3_addr.get(&input_name) {
             Some(&a) => Addr { level: Level::L3, offset: a },
-            None => Addr { level: Level::L2, offset: arena_base + act_addr(&input_name) },
+            None => Addr { level: Level::L2, offset: arena_base + acts.offset(&input_name) },
         },
         output: match l3_addr.get(&last.output) {
             Some(&a) => Addr { level: Level::L3, offset: a },
-            None => Addr { level: Level::L2, offset: arena_base + act_addr(&last.output) },
+            None => Addr { level: Level::L2, offset: arena_base + acts.offset(&last.output) },
         },
         output_bytes: graph.tensor(&last.output)?.size_bytes() as u32,
         used: [l1_used, l2_used, l3_used],

@@ -3,11 +3,11 @@
 //! else in L3 streamed through one or two L2 slots.
 
 use frontnet_ir::Graph;
-use frontnet_ir::plan::{Addr, BufferInfo, Level, Preload, WeightsHome};
+use frontnet_ir::plan::{Addr, BufferInfo, Copy3d, Engine, Level, Preload, Step, Transfer, WeightsHome};
 
 use super::layers::LayerSpec;
 use super::lower;
-use super::schedule::has_weights;
+use super::schedule::{Ids, has_weights};
 use crate::error::Result;
 use crate::tiler::Policy;
 
@@ -121,4 +121,91 @@ pub fn lay_out_blocks(graph: &Graph, specs: &[LayerSpec], w: &WeightPlacement) -
         at += size;
     }
     Ok(BlockLayout { preloads, buffers, offsets: block_addr, bytes: at })
+}
+
+/// Where each layer reads its weights in L2, and the µDMA copies that bring streamed blocks from
+/// L3 into their slots: before the layer and waited for (one slot, or DORY's policy), or — two
+/// slots — the next weighted layer's block prefetched while this one runs.
+pub struct WeightStream<'a> {
+    w: &'a WeightPlacement,
+    offsets: &'a [Option<u32>],
+    policy: Policy,
+    weighted: Vec<usize>,
+    inflight: Option<u32>,
+}
+
+impl<'a> WeightStream<'a> {
+    pub fn new(w: &'a WeightPlacement, offsets: &'a [Option<u32>], policy: Policy) -> Self {
+        let weighted = (0..w.blocks.len()).filter(|&i| w.blocks[i].is_some()).collect();
+        WeightStream { w, offsets, policy, weighted, inflight: None }
+    }
+
+    fn slot(&self, i: usize) -> u32 {
+        self.weighted.iter().position(|&k| k == i).unwrap_or(0) as u32 % self.w.staging_slots.max(1)
+    }
+
+    /// The L2 address of constant `name` of layer `i` while the layer runs.
+    pub fn part(&self, i: usize, name: &Option<String>) -> Option<u32> {
+        let (parts, _) = self.w.blocks[i].as_ref()?;
+        let base = match self.w.home {
+            WeightsHome::L2 => self.offsets[i].unwrap_or(0),
+            WeightsHome::L3 => self.slot(i) * self.w.max_block,
+        };
+        let n = name.as_ref()?;
+        parts.iter().find(|p| &p.0 == n).map(|p| base + p.2)
+    }
+
+    fn copy(&self, ids: &mut Ids, i: usize) -> Step {
+        let size = self.w.blocks[i].as_ref().map_or(0, |b| b.1);
+        Step::Start(Transfer {
+            id: ids.fresh(),
+            engine: Engine::MicroDma,
+            src: Addr { level: Level::L3, offset: self.offsets[i].unwrap_or(0) },
+            dst: Addr { level: Level::L2, offset: self.slot(i) * self.w.max_block },
+            copy: Copy3d::linear(size),
+        })
+    }
+
+    /// Steps before the first layer: the first block's prefetch, with two slots.
+    pub fn prologue(&mut self, ids: &mut Ids) -> Vec<Step> {
+        if self.w.home != WeightsHome::L3 || self.w.staging_slots != 2 {
+            return Vec::new();
+        }
+        let Some(&first) = self.weighted.first() else { return Vec::new() };
+        let s = self.copy(ids, first);
+        if let Step::Start(t) = &s {
+            self.inflight = Some(t.id);
+        }
+        vec![s]
+    }
+
+    /// Steps at the start of layer `i`: its block's copy and wait, or the wait for its prefetch
+    /// and the next weighted layer's prefetch.
+    pub fn before_layer(&mut self, ids: &mut Ids, i: usize) -> Vec<Step> {
+        let mut steps = Vec::new();
+        if self.w.home != WeightsHome::L3 || self.w.blocks[i].is_none() {
+            return steps;
+        }
+        match (self.policy, self.w.staging_slots) {
+            (Policy::Dory, _) | (_, 1) => {
+                let s = self.copy(ids, i);
+                let id = if let Step::Start(t) = &s { t.id } else { 0 };
+                steps.push(s);
+                steps.push(Step::Wait(id));
+            }
+            _ => {
+                if let Some(id) = self.inflight.take() {
+                    steps.push(Step::Wait(id));
+                }
+                if let Some(&next) = self.weighted.iter().find(|&&k| k > i) {
+                    let s = self.copy(ids, next);
+                    if let Step::Start(t) = &s {
+                        self.inflight = Some(t.id);
+                    }
+                    steps.push(s);
+                }
+            }
+        }
+        steps
+    }
 }
