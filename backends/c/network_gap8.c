@@ -109,6 +109,9 @@ int network_run_async(struct pi_device *cluster, network_job *job, struct pi_clu
         fn_pmsis_use_l1(l1, NETWORK_L1_BYTES);
     }
     pi_cluster_task(task, network_cluster_entry, job);
+    /* The stacks the plan's L1 budget left room for, not the SDK's defaults. */
+    task->stack_size = NETWORK_MASTER_STACK_BYTES;
+    pi_cluster_task_stacks(task, NULL, NETWORK_SLAVE_STACK_BYTES);
     return pi_cluster_send_task_to_cl_async(cluster, task, done);
 }
 

@@ -83,7 +83,8 @@ pub const NETWORK_SOURCES: [&str; 5] = ["network.c", "network_gap8.c", "fn_kerne
 
 /// How the off-chip RV32 build compiles (the Makefile's `RV_FLAGS` start with these), for the
 /// code-size measurement.
-pub const RV32_FLAGS: [&str; 5] = ["-march=rv32imac", "-mabi=ilp32", "-O3", "-std=c99", "--specs=picolibc.specs"];
+/// rv32imc: GAP8's cores have no A extension, so the off-chip build must not use it either.
+pub const RV32_FLAGS: [&str; 5] = ["-march=rv32imc", "-mabi=ilp32", "-O3", "-std=c99", "--specs=picolibc.specs"];
 
 /// The bytes of the L1 area (allocated at run time) and of the emitted L2 array (`fn_l2`): what
 /// the plan uses of each (at least a word, so an unused level still has a valid area).
@@ -271,7 +272,11 @@ fn network_h(plan: &DeployPlan, images: &ConstantImages) -> Result<String> {
     let _ = writeln!(s, "#define NETWORK_LAYERS {}u", plan.layers.len());
     let _ = writeln!(s, "/* Transfers in flight at once, at most; the bytes one engine command may move. */");
     let _ = writeln!(s, "#define NETWORK_MAX_IN_FLIGHT {}u", plan.max_in_flight().max(1));
-    let _ = writeln!(s, "#define NETWORK_MAX_COMMAND_BYTES {}u\n", plan.max_command_bytes);
+    let _ = writeln!(s, "#define NETWORK_MAX_COMMAND_BYTES {}u", plan.max_command_bytes);
+    let _ = writeln!(s, "#define NETWORK_RAM_MAX_COMMAND_BYTES {}u", plan.ram_max_command_bytes);
+    let _ = writeln!(s, "/* The cluster stacks the plan's L1 budget leaves room for: master core, each worker. */");
+    let _ = writeln!(s, "#define NETWORK_MASTER_STACK_BYTES {}u", plan.budgets.master_stack);
+    let _ = writeln!(s, "#define NETWORK_SLAVE_STACK_BYTES {}u\n", plan.budgets.slave_stack);
     let _ = writeln!(
         s,
         "/* Copies the constants to their memories; once before the first run. */\nvoid network_init(void);"
@@ -514,6 +519,7 @@ fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Res
     let _ = writeln!(s, "#include \"fn_runtime.h\"\n#include \"network.h\"\n");
     let _ = writeln!(s, "const char *const NETWORK_MODEL = {};", c_string(&plan.model));
     let _ = writeln!(s, "const uint32_t fn_max_command_bytes = NETWORK_MAX_COMMAND_BYTES;");
+    let _ = writeln!(s, "const uint32_t fn_ram_max_command_bytes = NETWORK_RAM_MAX_COMMAND_BYTES;");
     let _ = writeln!(
         s,
         "/* The platform layer's transfer slots hold the plan's. */\ntypedef char fn_in_flight_fits[NETWORK_MAX_IN_FLIGHT <= FN_MAX_IN_FLIGHT ? 1 : -1];\n"
@@ -658,7 +664,7 @@ fn readme(plan: &DeployPlan) -> String {
          `main.c` does exactly that.\n\n\
          ## Try it\n\n\
          ```\nmake host && ./network_host frame.pgm   # or a raw .bin of {input} B; prints the result as JSON\n\
-         make qemu INPUT=frame.pgm                # rv32imac under QEMU, CRC-32s checked against the host\n\
+         make qemu INPUT=frame.pgm                # rv32imc under QEMU, CRC-32s checked against the host\n\
          make gap8-inputs INPUT=frame.pgm         # input_data.c + expected_crc.h for the chip\n\
          make -f Makefile.gap8 clean all run      # with the GAP SDK sourced: the same check on GAP8\n```\n",
         model = plan.model,

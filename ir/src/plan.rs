@@ -55,6 +55,40 @@ impl Copy3d {
     pub fn runs(&self) -> u64 {
         self.n1 as u64 * self.n2 as u64
     }
+
+    /// The engine commands a platform layer issues for this copy when one command moves at most
+    /// `max` bytes (runtime-gap8's rule): a block's rows in one 2-D command when they are
+    /// contiguous on the near side (`near_stride1`) and fit, else a command per row, a row
+    /// longer than `max` in pieces. Their sizes, in issue order.
+    pub fn command_sizes(&self, max: u32, near_stride1: u32) -> Vec<u32> {
+        let max = max.max(1);
+        if self.len == 0 {
+            return Vec::new();
+        }
+        let whole_block = near_stride1 == self.len && u64::from(self.len) * u64::from(self.n1) <= u64::from(max);
+        let mut sizes = Vec::new();
+        for _ in 0..self.n2 {
+            if whole_block {
+                sizes.push(self.len * self.n1);
+                continue;
+            }
+            for _ in 0..self.n1 {
+                let mut left = self.len;
+                while left > 0 {
+                    let piece = left.min(max);
+                    sizes.push(piece);
+                    left -= piece;
+                }
+            }
+        }
+        sizes
+    }
+
+    /// Contiguous runs once rows longer than `max` are split into pieces (the DMA's per-run
+    /// cost counts pieces).
+    pub fn pieces(&self, max: u32) -> u64 {
+        self.runs() * u64::from(self.len.div_ceil(max.max(1)).max(1))
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -520,6 +554,10 @@ pub struct Budgets {
     pub l3: u32,
     /// L2 bytes kept for code (not part of `l2`).
     pub code_reserve: u32,
+    /// The cluster stacks the L1 budget leaves room for: the master core's and each worker's
+    /// (the emitted application asks the runtime for exactly these).
+    pub master_stack: u32,
+    pub slave_stack: u32,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -543,9 +581,10 @@ pub struct DeployPlan {
     pub layers: Vec<LayerPlan>,
     /// Transfers before the first layer (e.g. the first layer's weights from L3).
     pub prologue: Vec<Step>,
-    /// The most bytes one DMA or RAM command may move (the target's); a platform layer splits
-    /// longer rows.
+    /// The most bytes one cluster-DMA command may move, and one HyperRAM request (the target's,
+    /// 4-byte multiples); a platform layer splits longer rows.
     pub max_command_bytes: u32,
+    pub ram_max_command_bytes: u32,
     /// The target description the plan was made for (the target file as JSON: parameters with
     /// units and sources), so that its consumers need nothing else.
     pub target_file: serde_json::Value,

@@ -75,8 +75,12 @@ impl<'p> Checker<'p> {
         if plan.layers.is_empty() {
             return Err("the plan has no layers".into());
         }
-        if plan.max_command_bytes == 0 {
-            return Err("max_command_bytes is 0".into());
+        for (name, v) in
+            [("max_command_bytes", plan.max_command_bytes), ("ram_max_command_bytes", plan.ram_max_command_bytes)]
+        {
+            if v == 0 || v % 4 != 0 {
+                return Err(format!("{name} {v} is not a positive multiple of 4"));
+            }
         }
         let sizes = [u64::from(b.l1), u64::from(b.l2), u64::from(plan.used[2])];
         for (k, (used, budget)) in plan.used.iter().zip([b.l1, b.l2, b.l3]).enumerate() {

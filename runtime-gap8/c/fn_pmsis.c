@@ -23,7 +23,7 @@ void fn_pmsis_use_l1(void *base, uint32_t bytes) {
 }
 
 /* One slot per transfer in flight (the plan needs at most FN_MAX_IN_FLIGHT); commands move at
- * most fn_max_command_bytes (the plan's). */
+ * most fn_max_command_bytes (DMA) or fn_ram_max_command_bytes (HyperRAM), the plan's. */
 enum engine { ENGINE_DMA, ENGINE_RAM_READ, ENGINE_RAM_WRITE };
 
 typedef struct {
@@ -133,9 +133,10 @@ void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint3
     uint32_t far1 = near_is_dst ? c->src_stride1 : c->dst_stride1, far2 = near_is_dst ? c->src_stride2 : c->dst_stride2;
     uint32_t near1 = near_is_dst ? c->dst_stride1 : c->src_stride1, near2 = near_is_dst ? c->dst_stride2 : c->src_stride2;
     /* Rows per command: a whole block when its rows are contiguous near and fit one command. */
-    uint32_t rows = (near1 == c->len && c->len * c->n1 <= fn_max_command_bytes) ? c->n1 : 1;
+    uint32_t most = with_l3 ? fn_ram_max_command_bytes : fn_max_command_bytes;
+    uint32_t rows = (near1 == c->len && c->len * c->n1 <= most) ? c->n1 : 1;
     /* A row longer than one command moves goes as pieces (rows is then 1). */
-    uint32_t piece = c->len < fn_max_command_bytes ? c->len : fn_max_command_bytes;
+    uint32_t piece = c->len < most ? c->len : most;
     request now;
     now.engine = engine;
     for (uint32_t j = 0; j < c->n2; j++)
@@ -165,8 +166,8 @@ static void ram_copy(int engine, uint32_t offset, uint8_t *buf, uint32_t bytes) 
     if (!ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
     request r;
     r.engine = engine;
-    for (uint32_t at = 0; at < bytes; at += fn_max_command_bytes) {
-        uint32_t len = bytes - at < fn_max_command_bytes ? bytes - at : fn_max_command_bytes;
+    for (uint32_t at = 0; at < bytes; at += fn_ram_max_command_bytes) {
+        uint32_t len = bytes - at < fn_ram_max_command_bytes ? bytes - at : fn_ram_max_command_bytes;
         issue(&r, ram_base + offset + at, len, address(buf + at), len, 1, PI_CL_DMA_DIR_EXT2LOC);
         finish(&r);
     }

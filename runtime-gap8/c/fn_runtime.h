@@ -11,9 +11,9 @@
  * needing more). */
 #define FN_MAX_IN_FLIGHT 8u
 
-/* The most bytes one DMA or RAM command may move: the plan's (the target's) figure, defined
- * by the generated network.c. */
-extern const uint32_t fn_max_command_bytes;
+/* The most bytes one cluster-DMA command and one HyperRAM request may move: the plan's (the
+ * target's) figures, defined by the generated network.c. */
+extern const uint32_t fn_max_command_bytes, fn_ram_max_command_bytes;
 
 /* The L2 array the plan addresses, defined by the generated network.c. */
 extern uint8_t fn_l2[];

@@ -310,7 +310,12 @@ static inline void pi_cl_team_fork(int nb_cores, void (*entry)(void *), void *ar
 
 /* Cluster device and tasks, run to completion when sent. */
 struct pi_cluster_conf { int id; };
-struct pi_cluster_task { void (*entry)(void *); void *arg; };
+struct pi_cluster_task {
+    void (*entry)(void *);
+    void *arg;
+    void *stacks;
+    uint32_t stack_size, slave_stack_size; /* the master core's, each worker's; 0: the SDK's defaults */
+};
 
 static inline void pi_cluster_conf_init(struct pi_cluster_conf *conf) { conf->id = 0; }
 static inline void pi_open_from_conf(struct pi_device *device, void *conf) { device->config = conf; }
@@ -326,6 +331,13 @@ static inline void *pi_cl_l1_malloc(struct pi_device *device, uint32_t size) {
 
 static inline struct pi_cluster_task *pi_cluster_task(struct pi_cluster_task *task, void (*entry)(void *), void *arg) {
     task->entry = entry, task->arg = arg;
+    task->stacks = NULL, task->stack_size = 0, task->slave_stack_size = 0;
+    return task;
+}
+
+/* The workers' stack size (and caller-allocated stacks, or NULL for the runtime's), as the SDK's. */
+static inline struct pi_cluster_task *pi_cluster_task_stacks(struct pi_cluster_task *task, void *stacks, int stack_size) {
+    task->stacks = stacks, task->slave_stack_size = (uint32_t)stack_size;
     return task;
 }
 
@@ -341,8 +353,17 @@ static inline void pi_task_wait_on(pi_task_t *task) {
     if (!task->blocked || !task->pushed) { printf("pmsis shim: waited on a task that was never pushed\n"); exit(3); }
 }
 
+/* A task must say its stacks (the shim insists, so the emitted code cannot forget them). */
+static inline void pi_shim_check_stacks(const struct pi_cluster_task *task) {
+    if (!task->stack_size || !task->slave_stack_size) {
+        printf("pmsis shim: a cluster task sent without its stack sizes\n");
+        exit(3);
+    }
+}
+
 static inline int pi_cluster_send_task_to_cl_async(struct pi_device *device, struct pi_cluster_task *task, pi_task_t *done) {
     (void)device;
+    pi_shim_check_stacks(task);
     task->entry(task->arg);
     done->pushed = 1;
     return 0;
@@ -350,6 +371,7 @@ static inline int pi_cluster_send_task_to_cl_async(struct pi_device *device, str
 
 static inline int pi_cluster_send_task_to_cl(struct pi_device *device, struct pi_cluster_task *task) {
     (void)device;
+    pi_shim_check_stacks(task);
     task->entry(task->arg);
     return 0;
 }

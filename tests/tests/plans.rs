@@ -165,3 +165,57 @@ fn activations_spill_to_l3_when_l2_is_short_and_stay_bit_exact() {
         }
     }
 }
+
+/// Every engine command the shipped plans imply (runtime-gap8's splitting rule over the plan's
+/// transfers and limits) stays off the SDK's slow paths: cluster-DMA commands under 32 KiB,
+/// HyperRAM requests whole 4-byte multiples.
+#[test]
+fn engine_commands_stay_off_the_sdk_slow_paths() {
+    use frontnet_ir::plan::{Engine, Level, Step};
+    let target = Target::builtin("gap8").unwrap();
+    for v in VARIANTS {
+        let graph = shipped(v);
+        for policy in [Policy::Default, Policy::Dory] {
+            let plan = build_plan(&graph, &target, &PlanOptions { policy, ..Default::default() }).unwrap();
+            let (mut dma, mut ram) = (0, 0);
+            for step in plan.prologue.iter().chain(plan.layers.iter().flat_map(|l| &l.steps)) {
+                let Step::Start(t) = step else { continue };
+                // The near side is L1 for the DMA, L2 for the HyperRAM.
+                let near_is_dst =
+                    matches!((t.engine, t.dst.level), (Engine::ClusterDma, Level::L1) | (Engine::MicroDma, Level::L2));
+                let near1 = if near_is_dst { t.copy.dst_stride1 } else { t.copy.src_stride1 };
+                let max =
+                    if t.engine == Engine::ClusterDma { plan.max_command_bytes } else { plan.ram_max_command_bytes };
+                for size in t.copy.command_sizes(max, near1) {
+                    match t.engine {
+                        Engine::ClusterDma => {
+                            assert!(
+                                size < 32 * 1024,
+                                "{v} {policy:?}: transfer {} issues a {size} B DMA command",
+                                t.id
+                            );
+                            dma += 1;
+                        }
+                        Engine::MicroDma => {
+                            assert!(size % 4 == 0, "{v} {policy:?}: transfer {} issues a {size} B RAM request", t.id);
+                            ram += 1;
+                        }
+                    }
+                }
+            }
+            assert!(dma > 0 && (policy == Policy::Default || ram > 0), "{v} {policy:?}: {dma} DMA, {ram} RAM commands");
+        }
+    }
+}
+
+#[test]
+fn command_sizes_follow_the_platform_rule() {
+    use frontnet_ir::plan::Copy3d;
+    // One contiguous 36,864 B row: two commands under a 32,764 B limit.
+    assert_eq!(Copy3d::linear(36_864).command_sizes(32_764, 0), vec![32_764, 4_100]);
+    // Rows contiguous on the near side that fit: one 2-D command per block.
+    let c = Copy3d { len: 96, n1: 10, src_stride1: 160, dst_stride1: 96, n2: 2, src_stride2: 4000, dst_stride2: 960 };
+    assert_eq!(c.command_sizes(32_764, 96), vec![960, 960]);
+    // Not contiguous near: a command per row.
+    assert_eq!(c.command_sizes(32_764, 100).len(), 20);
+}

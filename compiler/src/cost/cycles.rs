@@ -35,6 +35,8 @@ pub struct CostParams {
     pub dma_bytes_per_cycle: f64,
     pub dma_fixed_cycles: f64,
     pub dma_cycles_per_run: f64,
+    /// The most bytes one cluster-DMA command moves: longer rows go in pieces, each a run.
+    pub dma_max_command_bytes: u32,
     pub udma_bytes_per_fc_cycle: f64,
     pub udma_setup_fc_cycles: f64,
     pub fc_mhz: f64,
@@ -61,6 +63,7 @@ impl CostParams {
             dma_bytes_per_cycle: t.get("cluster_dma_bytes_per_cycle")?.max(1e-9),
             dma_fixed_cycles: t.get("cluster_dma_fixed_cycles")?,
             dma_cycles_per_run: t.get("cluster_dma_cycles_per_run")?,
+            dma_max_command_bytes: t.int("cluster_dma_max_command_bytes")?,
             udma_bytes_per_fc_cycle: t.get("udma_bytes_per_fc_cycle")?.max(1e-9),
             udma_setup_fc_cycles: t.get("udma_setup_fc_cycles")?,
             fc_mhz: t.get("fc_mhz")?.max(1e-9),
@@ -85,7 +88,7 @@ impl CostParams {
         match engine {
             Engine::ClusterDma => {
                 self.dma_fixed_cycles
-                    + self.dma_cycles_per_run * copy.runs() as f64
+                    + self.dma_cycles_per_run * copy.pieces(self.dma_max_command_bytes) as f64
                     + copy.bytes() as f64 / self.dma_bytes_per_cycle
             }
             // µDMA time is in FC cycles: a slow FC starves a fast cluster.

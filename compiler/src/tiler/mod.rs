@@ -36,20 +36,18 @@ pub struct PlanOptions {
 /// The memory budgets for a policy, with the user's overrides.
 pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
     let cores = t.int("cores")?;
-    let (l1, code, l2_base) = match o.policy {
+    let stacks = match o.policy {
+        Policy::Default => [t.int("master_stack_bytes")?, t.int("slave_stack_bytes")?],
+        Policy::Dory => [t.int("dory_master_stack_bytes")?, t.int("dory_slave_stack_bytes")?],
+    };
+    let l1 = t.int("l1_base_bytes")?.saturating_sub(stacks[0] + (cores - 1) * stacks[1]);
+    let (code, l2_base) = match o.policy {
         Policy::Default => (
-            t.int("l1_base_bytes")?
-                .saturating_sub(t.int("master_stack_bytes")? + (cores - 1) * t.int("slave_stack_bytes")?),
             t.int("code_reserve_bytes")?,
             // A flash-booted image must leave the boot ROM's top of L2 free.
             t.int("l2_bytes")?.saturating_sub(t.int("l2_boot_rom_bytes")?),
         ),
-        Policy::Dory => (
-            t.int("l1_base_bytes")?
-                .saturating_sub(t.int("dory_master_stack_bytes")? + (cores - 1) * t.int("dory_slave_stack_bytes")?),
-            t.int("dory_code_reserve_bytes")?,
-            t.int("dory_l2_base_bytes")?,
-        ),
+        Policy::Dory => (t.int("dory_code_reserve_bytes")?, t.int("dory_l2_base_bytes")?),
     };
     let code = o.code_reserve.unwrap_or(code);
     if o.l2_budget.is_none() && code >= l2_base {
@@ -59,7 +57,14 @@ pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
         ));
     }
     let l2 = o.l2_budget.unwrap_or(l2_base.saturating_sub(code));
-    Ok(Budgets { l1: o.l1_budget.unwrap_or(l1), l2, l3: t.int("l3_bytes")?, code_reserve: code })
+    Ok(Budgets {
+        l1: o.l1_budget.unwrap_or(l1),
+        l2,
+        l3: t.int("l3_bytes")?,
+        code_reserve: code,
+        master_stack: stacks[0],
+        slave_stack: stacks[1],
+    })
 }
 
 pub(crate) fn err(layer: &str, message: impl Into<String>) -> CompileError {
@@ -238,6 +243,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         layers,
         prologue,
         max_command_bytes: target.int("cluster_dma_max_command_bytes")?,
+        ram_max_command_bytes: target.int("ram_max_command_bytes")?,
         target_file: target.to_json(),
     })
 }
