@@ -15,7 +15,14 @@ pub fn load_input(path: &Path, tensor: &Tensor) -> Result<Activation> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     let (hwc, values) = match ext.as_str() {
         "pgm" => read_pgm(&bytes).map_err(err)?,
-        "txt" => read_dory_txt(&String::from_utf8_lossy(&bytes)).map(|v| (None, v)).map_err(err)?,
+        "txt" => {
+            let text = String::from_utf8_lossy(&bytes);
+            let values = read_dory_txt(&text).map_err(err)?;
+            match dory_txt_shape(&text) {
+                Some(shape) => (Some(tensor.shape.clone()), to_hwc(&shape, &tensor.shape, values).map_err(err)?),
+                None => (None, values),
+            }
+        }
         "npy" => read_npy(&bytes, &tensor.shape).map_err(err)?,
         "bin" | "raw" => (None, bytes.iter().map(|&b| b as f64).collect()),
         _ => {
@@ -101,8 +108,9 @@ fn read_pgm(bytes: &[u8]) -> std::result::Result<(Option<Vec<usize>>, Vec<f64>),
     Ok((Some(vec![height, width, 1]), data[..width * height].iter().map(|&b| b as f64).collect()))
 }
 
-/// DORY golden text: an optional `# name (shape [...]),` line, then one value per line, each
-/// followed by a comma (`9.000,`).
+/// DORY golden text: an optional `# name (shape [...]),` line, then the values, each followed by
+/// a comma — one per line (`9.000,`) or several, a line possibly continued with a trailing `\`
+/// (`1.000, 2.000,\`), written as integers or floats.
 pub fn read_dory_txt(text: &str) -> std::result::Result<Vec<f64>, String> {
     let mut values = Vec::new();
     for (lineno, line) in text.lines().enumerate() {
@@ -110,12 +118,42 @@ pub fn read_dory_txt(text: &str) -> std::result::Result<Vec<f64>, String> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
+        let line = line.strip_suffix('\\').unwrap_or(line);
         for field in line.split(',').map(str::trim).filter(|f| !f.is_empty()) {
             let v: f64 = field.parse().map_err(|_| format!("line {}: '{field}' is not a number", lineno + 1))?;
             values.push(v);
         }
     }
     Ok(values)
+}
+
+/// The shape in a DORY text's header comment (`# input (shape [3, 96, 160]),`), if it has one.
+pub fn dory_txt_shape(text: &str) -> Option<Vec<usize>> {
+    let header = text.lines().map(str::trim).find(|l| !l.is_empty())?.strip_prefix('#')?;
+    let inner = header.split("shape").nth(1)?.split('[').nth(1)?.split(']').next()?;
+    inner.split(',').map(|d| d.trim().parse::<usize>().ok()).collect()
+}
+
+/// `values` laid out as the header `shape` says, in the model's HWC order `want`: as they are when
+/// the header is the model's shape (or its `[1, ...]`), transposed when it is the channel-first
+/// `[C, H, W]` (or `[1, C, H, W]`) NEMO writes for multi-channel inputs.
+fn to_hwc(shape: &[usize], want: &[usize], values: Vec<f64>) -> std::result::Result<Vec<f64>, String> {
+    let shape = match shape {
+        [1, rest @ ..] if rest.len() == want.len() => rest,
+        s => s,
+    };
+    if shape == want {
+        return Ok(values);
+    }
+    if let (&[c, h, w], &[wh, ww, wc]) = (shape, want)
+        && (h, w, c) == (wh, ww, wc)
+    {
+        if values.len() != c * h * w {
+            return Err(format!("holds {} values, its header shape {shape:?} needs {}", values.len(), c * h * w));
+        }
+        return Ok(chw_to_hwc(&values, c, h * w));
+    }
+    Err(format!("its header shape {shape:?} is neither the model's input {want:?} (H, W, C) nor its [C, H, W]"))
 }
 
 /// NumPy `.npy` (version 1–3, little endian, C order). `[C, H, W]` / `[1, C, H, W]` arrays are
@@ -180,13 +218,55 @@ fn read_npy(bytes: &[u8], want: &[usize]) -> std::result::Result<(Option<Vec<usi
         _ => None,
     };
     if let Some((c, h, w)) = chw {
-        let mut hwc = vec![0.0; count];
-        for ch in 0..c {
-            for i in 0..h * w {
-                hwc[i * c + ch] = values[ch * h * w + i];
-            }
-        }
-        return Ok((Some(vec![h, w, c]), hwc));
+        return Ok((Some(vec![h, w, c]), chw_to_hwc(&values, c, h * w)));
     }
     Ok((None, values))
+}
+
+/// Channel-first values (`c` planes of `pixels`) in channel-last order.
+fn chw_to_hwc(values: &[f64], c: usize, pixels: usize) -> Vec<f64> {
+    let mut hwc = vec![0.0; values.len()];
+    for ch in 0..c {
+        for i in 0..pixels {
+            hwc[i * c + ch] = values[ch * pixels + i];
+        }
+    }
+    hwc
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tensor(shape: Vec<usize>) -> Tensor {
+        Tensor::activation("x", DType::U8, shape)
+    }
+
+    fn load_text(text: &str, shape: Vec<usize>) -> Result<Activation> {
+        let path = std::env::temp_dir().join(format!("frontnet-input-{}-{}.txt", std::process::id(), text.len()));
+        std::fs::write(&path, text).unwrap_or_default();
+        let r = load_input(&path, &tensor(shape));
+        let _ = std::fs::remove_file(&path);
+        r
+    }
+
+    #[test]
+    fn dory_text_in_its_forms() {
+        // Floats, several values a line, a `,\` continuation, no header.
+        let a = load_text("1.000, 2.000,\\\n3.000,\n4,\n", vec![2, 2, 1]).unwrap();
+        assert_eq!(a.values, Values::Int(vec![1, 2, 3, 4]));
+        // A channel-first header is transposed to the model's HWC.
+        let chw = "# input (shape [2, 1, 3]),\n1.0,\n2.0,\n3.0,\n10.0,\n20.0,\n30.0,\n";
+        let a = load_text(chw, vec![1, 3, 2]).unwrap();
+        assert_eq!(a.values, Values::Int(vec![1, 10, 2, 20, 3, 30]));
+        let a = load_text(&chw.replace("[2, 1, 3]", "[1, 2, 1, 3]"), vec![1, 3, 2]).unwrap();
+        assert_eq!(a.values, Values::Int(vec![1, 10, 2, 20, 3, 30]));
+        // The model's own HWC header: as written.
+        let a = load_text(&chw.replace("[2, 1, 3]", "[1, 3, 2]"), vec![1, 3, 2]).unwrap();
+        assert_eq!(a.values, Values::Int(vec![1, 2, 3, 10, 20, 30]));
+        // A header that fits neither is named.
+        let e = load_text(&chw.replace("[2, 1, 3]", "[3, 2, 1]"), vec![1, 3, 2]).unwrap_err().to_string();
+        assert!(e.contains("[3, 2, 1]") && e.contains("[1, 3, 2]"), "{e}");
+        assert!(load_text("1.0,\nx,\n", vec![2, 1, 1]).unwrap_err().to_string().contains("line 2"));
+    }
 }

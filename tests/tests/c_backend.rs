@@ -80,7 +80,13 @@ fn build_and_run_qemu(dir: &Path, input: &[u8]) -> serde_json::Value {
     assert!(text.contains("crc32 check: all"), "the RV32 build's CRC-32 self-check did not pass: {text}");
     let start = text.find('{').unwrap_or_else(|| panic!("no JSON from QEMU: {text}"));
     let end = text.rfind('}').unwrap_or_else(|| panic!("no JSON from QEMU: {text}")) + 1;
-    serde_json::from_str(&text[start..end]).unwrap_or_else(|e| panic!("{e}: {text}"))
+    let v: serde_json::Value = serde_json::from_str(&text[start..end]).unwrap_or_else(|e| panic!("{e}: {text}"));
+    // The checksums run outside every timed region: the layers' cycles add up to at most the
+    // network's, which is the run's less the (counted) checksum work.
+    let (cluster, network) = (v["cluster_cycles"].as_u64().unwrap(), v["network_cycles"].as_u64().unwrap());
+    let layers: u64 = v["layers"].as_array().unwrap().iter().map(|l| l["cycles"].as_u64().unwrap()).sum();
+    assert!(layers <= network && network < cluster, "layers {layers}, network {network}, run {cluster}: {text}");
+    v
 }
 
 /// CRC-32 as zlib computes it (reflected 0xEDB88320), written here independently of the C.

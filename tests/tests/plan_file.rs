@@ -180,6 +180,16 @@ fn corrupted_plan_files_are_rejected_by_name() {
             vec!["layer 1", "before transfer", "lands"],
         ),
         (
+            "two transfers in flight into the same bytes",
+            Box::new(move |v| {
+                let first = v["layers"][1]["steps"][start].clone();
+                let mut twin = first.clone();
+                twin["Start"]["id"] = json!(88_888);
+                v["layers"][1]["steps"].as_array_mut().unwrap().insert(start + 1, twin);
+            }),
+            vec!["layer 1", "transfer 88888", "while transfer", "in flight"],
+        ),
+        (
             "the output's transfer never waited for",
             Box::new(|v| {
                 let steps = v["layers"].as_array_mut().unwrap().last_mut().unwrap()["steps"].as_array_mut().unwrap();
