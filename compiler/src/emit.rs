@@ -8,7 +8,9 @@ use frontnet_ir::plan::DeployPlan;
 use crate::error::{CompileError, Result};
 
 /// Writes the backend's files for `plan` into `dir` (and removes an optional file an earlier
-/// emission left that this plan has not); how many were written.
+/// emission left that this plan has not); how many were written. Nothing is written unless the
+/// whole emission succeeded, and each file is written to a temporary sibling first and renamed,
+/// so a failure never leaves a half-written file.
 pub fn write_folder(backend: &dyn Backend, plan: &DeployPlan, dir: &Path) -> Result<usize> {
     let files = backend.emit(plan).map_err(|e| CompileError::file(dir.display(), e.to_string()))?;
     std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
@@ -18,7 +20,11 @@ pub fn write_folder(backend: &dyn Backend, plan: &DeployPlan, dir: &Path) -> Res
             std::fs::create_dir_all(parent)
                 .map_err(|e| CompileError::file(parent.display(), format!("cannot create: {e}")))?;
         }
-        std::fs::write(&path, bytes).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
+        let mut tmp = path.clone().into_os_string();
+        tmp.push(".partial");
+        let tmp = std::path::PathBuf::from(tmp);
+        std::fs::write(&tmp, bytes).map_err(|e| CompileError::file(tmp.display(), format!("cannot write: {e}")))?;
+        std::fs::rename(&tmp, &path).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
     }
     for optional in backend.optional_files() {
         let stale = dir.join(optional);

@@ -773,6 +773,7 @@ fn a_plan_file_replaces_its_model() {
     stdout_of(&[p, "-o", out_plan.to_str().unwrap()]);
     for entry in std::fs::read_dir(&out_model).unwrap() {
         let name = entry.unwrap().file_name();
+        assert!(!name.to_string_lossy().ends_with(".partial"), "{name:?}: a temporary file left behind");
         let (a, b) = (std::fs::read(out_model.join(&name)), std::fs::read(out_plan.join(&name)));
         if let (Ok(a), Ok(b)) = (a, b) {
             assert!(a == b, "{name:?} differs");
@@ -789,4 +790,43 @@ fn a_plan_file_replaces_its_model() {
     let text = std::fs::read_to_string(&plan).unwrap().replacen("\"version\": 1", "\"version\": 7", 1);
     let bad = write(&dir, "bad.plan.json", text.as_bytes());
     expect_failure(&[&bad], &["bad.plan.json", "version"]);
+}
+
+/// Base64 (RFC 4648, with padding), for writing model.json constants.
+fn base64(bytes: &[u8]) -> String {
+    const ABC: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::new();
+    for chunk in bytes.chunks(3) {
+        let n = chunk.iter().enumerate().fold(0u32, |n, (i, &b)| n | u32::from(b) << (16 - 8 * i));
+        for k in 0..4 {
+            out.push(if k <= chunk.len() { ABC[(n >> (18 - 6 * k) & 63) as usize] as char } else { '=' });
+        }
+    }
+    out
+}
+
+/// A float model whose weights overflow f32 is an error naming the node, not `"output": [null]`.
+#[test]
+fn a_float_overflow_is_named_not_printed_as_null() {
+    let dir = scratch("float-overflow");
+    let model = dir.join("model.json");
+    let onnx = fixture("synthetic/float_ops_opset13.onnx");
+    stdout_of(&["import", onnx.to_str().unwrap(), "-o", model.to_str().unwrap()]);
+    let mut m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    let huge: Vec<u8> = (0..36).flat_map(|_| 3.0e38f32.to_le_bytes()).collect();
+    for t in m["tensors"].as_array_mut().unwrap() {
+        if t["name"] == "c_3" {
+            t["data"] = serde_json::json!(base64(&huge));
+        }
+    }
+    let bad = write(&dir, "overflow.json", serde_json::to_string(&m).unwrap().as_bytes());
+    let input = fixture("synthetic/float_ops_opset13.input.npy");
+    expect_failure(&["run", &bad, "--input", input.to_str().unwrap(), "--format", "json"], &["overflows", "f32"]);
+}
+
+#[test]
+fn base64_matches_rfc_4648() {
+    assert_eq!(base64(b"foobar"), "Zm9vYmFy");
+    assert_eq!(base64(b"fooba"), "Zm9vYmE=");
+    assert_eq!(base64(b"f"), "Zg==");
 }

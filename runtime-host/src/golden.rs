@@ -92,6 +92,19 @@ pub fn run_with(graph: &Graph, inputs: &[Activation], options: RunOptions) -> Re
         let out_name = node.outputs.first().ok_or_else(|| RuntimeError::node(&node.name, "has no output"))?;
         let out_t = graph.tensor(out_name)?;
         let values_out = eval(node, &ins, options)?;
+        // A float overflow (a weight or input beyond f32's range) would print as `null`: name it.
+        if let Values::Float(v) = &values_out
+            && let Some(i) = v.iter().position(|x| !x.is_finite())
+        {
+            return Err(RuntimeError::node(
+                &node.name,
+                format!(
+                    "{} computes {} at element {i}: the float arithmetic overflows (a weight or input too large for f32)",
+                    node.op.name(),
+                    v[i]
+                ),
+            ));
+        }
         let value = Activation { dtype: out_t.dtype, shape: out_t.shape.clone(), values: values_out };
         if value.len() != out_t.elements() {
             return Err(RuntimeError::node(

@@ -999,8 +999,13 @@ impl<'m> Importer<'m> {
                 _ => false,
             };
             if !ok {
-                return Err(self
-                    .err(i, format!("Reshape to {target:?} is not supported: only flattening to [1, -1] / [1, {n}]")));
+                return Err(self.err(
+                    i,
+                    format!(
+                        "Reshape to {} is not supported: only flattening to [1, -1] / [1, {n}]",
+                        short_list(&target)
+                    ),
+                ));
             }
         }
         let layout = match (x.layout, dims.as_slice()) {
@@ -1121,6 +1126,15 @@ impl<'m> Importer<'m> {
     }
 }
 
+/// A value list for an error message: whole when short, else its start and its length (a
+/// malformed model's shape input may be a whole tensor).
+fn short_list(v: &[f64]) -> String {
+    match v.len() {
+        0..=8 => format!("{v:?}"),
+        len => format!("{:?} … ({len} values)", &v[..8]),
+    }
+}
+
 fn to_f32(n: &Numbers) -> Vec<f32> {
     n.to_f64().iter().map(|&v| v as f32).collect()
 }
@@ -1149,5 +1163,18 @@ fn integers(n: &Numbers) -> std::result::Result<Vec<i64>, String> {
                 }
             })
             .collect(),
+    }
+}
+
+#[cfg(test)]
+mod message_tests {
+    use super::short_list;
+
+    #[test]
+    fn long_lists_are_cut_in_messages() {
+        assert_eq!(short_list(&[1.0, -1.0]), "[1.0, -1.0]");
+        let long: Vec<f64> = (0..100_000).map(f64::from).collect();
+        let m = short_list(&long);
+        assert!(m.len() < 80 && m.contains("(100000 values)"), "{m}");
     }
 }
