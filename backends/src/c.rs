@@ -181,14 +181,12 @@ fn c_string(s: &str) -> String {
     out
 }
 
-/// The dequantization of the integer output (scale, offset per element).
+/// The dequantization of the integer output: scales and offsets as the model gives them — one
+/// value, or one per position on the output's last axis (element i takes entry i % len).
 fn dequant(plan: &DeployPlan) -> (Vec<f32>, Vec<f32>) {
-    let io = &plan.io;
-    let (n, last) = (io.output_count as usize, io.output_shape.last().copied().unwrap_or(1) as usize);
-    let pick = |v: &[f32], i: usize| frontnet_ir::op::dequant_param(v, i, last);
-    match &io.dequantize {
-        Some(d) => ((0..n).map(|i| pick(&d.scale, i)).collect(), (0..n).map(|i| pick(&d.offset, i)).collect()),
-        None => (vec![1.0; n], vec![0.0; n]),
+    match &plan.io.dequantize {
+        Some(d) => (d.scale.clone(), d.offset.clone()),
+        None => (vec![1.0], vec![0.0]),
     }
 }
 
@@ -605,11 +603,14 @@ fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Res
     let (helpers, post) = post_ops_c(post, plan.io.output_shape.last().copied().unwrap_or(1).max(1) as usize);
     s.push_str(&helpers);
     let list = |v: &[f32]| v.iter().map(|x| format!("{:e}", *x as f64)).collect::<Vec<_>>().join(", ");
-    let _ = writeln!(s, "static const double fn_scale[NETWORK_OUTPUT_COUNT] = {{{}}};", list(&scale));
-    let _ = writeln!(s, "static const double fn_offset[NETWORK_OUTPUT_COUNT] = {{{}}};", list(&offset));
+    let _ = writeln!(s, "/* Per position on the output's last axis (or one for all). */");
+    let _ = writeln!(s, "static const double fn_scale[{}] = {{{}}};", scale.len().max(1), list(&scale));
+    let _ = writeln!(s, "static const double fn_offset[{}] = {{{}}};", offset.len().max(1), list(&offset));
     let _ = writeln!(
         s,
-        "void network_dequantize(const uint8_t *out, float *values) {{\n    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {{\n#if NETWORK_OUTPUT_INT32\n        int32_t v = (int32_t)((uint32_t)out[4 * i] | (uint32_t)out[4 * i + 1] << 8 | (uint32_t)out[4 * i + 2] << 16 | (uint32_t)out[4 * i + 3] << 24);\n#else\n        int32_t v = out[i];\n#endif\n        values[i] = (float)((double)v * (double)(float)fn_scale[i] + (double)(float)fn_offset[i]);\n    }}\n{post}}}\n"
+        "void network_dequantize(const uint8_t *out, float *values) {{\n    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {{\n#if NETWORK_OUTPUT_INT32\n        int32_t v = (int32_t)((uint32_t)out[4 * i] | (uint32_t)out[4 * i + 1] << 8 | (uint32_t)out[4 * i + 2] << 16 | (uint32_t)out[4 * i + 3] << 24);\n#else\n        int32_t v = out[i];\n#endif\n        double scale = fn_scale[i % (sizeof fn_scale / sizeof fn_scale[0])];
+        double offset = fn_offset[i % (sizeof fn_offset / sizeof fn_offset[0])];
+        values[i] = (float)((double)v * (double)(float)scale + (double)(float)offset);\n    }}\n{post}}}\n"
     );
     let _ =
         writeln!(s, "uint32_t network_layer_byte_sum(unsigned i) {{ return i < NETWORK_LAYERS ? fn_sums[i] : 0; }}");

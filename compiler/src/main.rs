@@ -373,7 +373,7 @@ fn warn_reserve(plan: &DeployPlan) {
     if let Some(needed) = plan.code.needed_reserve.filter(|&n| n > plan.budgets.code_reserve) {
         eprintln!(
             "warning: the emitted network needs {needed} B of L2 besides the plan's arrays (its measured \
-             rv32imac objects plus the target's app_runtime_bytes), more than the {} B reserved for code; \
+             rv32imc objects plus the target's app_runtime_bytes), more than the {} B reserved for code; \
              pass --code-reserve {needed} (or more) to plan with it",
             plan.budgets.code_reserve
         );

@@ -1,5 +1,5 @@
 //! The emitted C's size on the chip, measured: the network sources compiled for 32-bit RISC-V
-//! (rv32imac, -O3 as the chip build, against the folder's PMSIS shim headers) and summed from
+//! (rv32imc, -O3 as the chip build, against the folder's PMSIS shim headers) and summed from
 //! `size`. Known only where the cross compiler is installed; a guess is never reported as a
 //! measurement. Objects are cached by their sources' contents, so a re-plan recompiles only
 //! what changed, and the sources compile in parallel.

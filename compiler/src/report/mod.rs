@@ -464,7 +464,7 @@ fn render_deployment(r: &Report, out: &mut String) {
         if let Some(c) = d.code_bytes {
             let _ = writeln!(
                 out,
-                "code  text {} B  data {} B  bss {} B  (the emitted C on rv32imac -O3, measured)",
+                "code  text {} B  data {} B  bss {} B  (the emitted C on rv32imc -O3, measured)",
                 thousands(c.text),
                 thousands(c.data),
                 thousands(c.bss)

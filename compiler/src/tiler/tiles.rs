@@ -12,14 +12,49 @@ use crate::cost::{CostParams, kernel_cycles, simulate};
 use crate::error::Result;
 use crate::target::Target;
 
-/// Distinct values of `ceil(n / k)`: the tile sizes that split `n` into `k` balanced parts.
+/// The search's bounds: every axis of up to `EXHAUSTIVE_AXIS` elements is split every balanced way;
+/// longer axes into 1..=32 parts and then part counts growing by a quarter (about 55 values up to
+/// 2^32); at most `MAX_CANDIDATES` tile sizes per layer (each axis thinned evenly beyond that), and no
+/// tile size that needs more than `MAX_TILES` tiles. So the search is bounded whatever the shapes.
+pub const EXHAUSTIVE_AXIS: u32 = 1024;
+pub const MAX_CANDIDATES: usize = 2048;
+pub const MAX_TILES: u64 = 8_192;
+
+/// Distinct values of `ceil(n / k)`: the tile sizes that split `n` into `k` balanced parts (for
+/// every `k` up to `EXHAUSTIVE_AXIS` elements, else a geometric sample of `k`), largest first.
 fn balanced(n: u32) -> Vec<u32> {
-    let mut v: Vec<u32> = (1..=n).map(|k| n.div_ceil(k)).collect();
+    let mut parts: Vec<u32> = if n <= EXHAUSTIVE_AXIS {
+        (1..=n).collect()
+    } else {
+        let mut p: Vec<u32> = (1..=32).collect();
+        let mut k = 32u64;
+        while k < u64::from(n) {
+            k = (k + k / 4).min(u64::from(n));
+            p.push(k as u32);
+        }
+        p
+    };
+    parts.dedup();
+    let mut v: Vec<u32> = parts.into_iter().map(|k| n.div_ceil(k.max(1))).collect();
     v.dedup();
     v
 }
 
-/// Candidate tile sizes of a layer.
+/// Every `step`-th value (and the last), so that `v` has at most `keep` values.
+fn thin(v: Vec<u32>, keep: usize) -> Vec<u32> {
+    if v.len() <= keep {
+        return v;
+    }
+    let step = v.len().div_ceil(keep.max(1));
+    let last = v[v.len() - 1];
+    let mut out: Vec<u32> = v.into_iter().step_by(step).collect();
+    if out.last() != Some(&last) {
+        out.push(last);
+    }
+    out
+}
+
+/// Candidate tile sizes of a layer (within the search's bounds, above).
 fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
     let [oh, ow, oc] = spec.out_shape;
     let cs: Vec<u32> = match &spec.op {
@@ -33,11 +68,30 @@ fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
         }
         _ => balanced(oc),
     };
+    let (mut hs, mut ws, mut cs) = (balanced(oh), balanced(ow), cs);
+    // Thin the longest axis list until the product is within bounds.
+    while hs.len() * ws.len() * cs.len() > MAX_CANDIDATES {
+        let longest = [hs.len(), ws.len(), cs.len()].into_iter().max().unwrap_or(1);
+        let keep = (longest * 3 / 4).max(1);
+        if hs.len() == longest {
+            hs = thin(hs, keep);
+        } else if ws.len() == longest {
+            ws = thin(ws, keep);
+        } else {
+            cs = thin(cs, keep);
+        }
+    }
+    let tiles = |t: &TileShape| {
+        u64::from(oh.div_ceil(t.h.max(1))) * u64::from(ow.div_ceil(t.w.max(1))) * u64::from(oc.div_ceil(t.c.max(1)))
+    };
     let mut out = Vec::new();
     for &c in &cs {
-        for &h in &balanced(oh) {
-            for &w in &balanced(ow) {
-                out.push(TileShape { h, w, c });
+        for &h in &hs {
+            for &w in &ws {
+                let t = TileShape { h, w, c };
+                if tiles(&t) <= MAX_TILES {
+                    out.push(t);
+                }
             }
         }
     }
@@ -132,4 +186,24 @@ pub fn choose_tile(
 /// The cost estimate's view of a layer being planned (its requantization mode not yet chosen).
 fn kernel_shape_of(spec: &LayerSpec, cores: u32) -> crate::cost::KernelShape {
     crate::cost::shape_of_kernel(&spec.kernel, spec.in_shape, cores, Default::default())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_search_is_bounded_whatever_the_shapes() {
+        // Axes up to EXHAUSTIVE_AXIS: every balanced split.
+        assert_eq!(balanced(6), vec![6, 3, 2, 1]);
+        assert_eq!(balanced(80).len(), 17);
+        // Longer axes: a geometric sample, always including the whole axis and single rows.
+        let big = balanced(u32::MAX);
+        assert!(big.len() < 130 && big[0] == u32::MAX, "{} values", big.len());
+        let mid = balanced(1_000_000);
+        assert!(mid.len() < 100 && mid.contains(&1), "{mid:?}");
+        // Thinning keeps the ends and at most `keep` (+ the last) values.
+        let t = thin((1..=1000).rev().collect(), 10);
+        assert!(t.len() <= 11 && t[0] == 1000 && *t.last().unwrap() == 1, "{t:?}");
+    }
 }
