@@ -42,11 +42,10 @@ pub fn compile(
             break;
         }
         let options = PlanOptions { code_reserve: Some(reserve), ..opts.clone() };
+        let why = |message: String| format!("{message} (with the measured {reserve} B reserved for code in L2)");
         plan = build_plan(graph, target, &options).map_err(|e| match e {
-            CompileError::Plan { layer, message } => CompileError::Plan {
-                layer,
-                message: format!("{message} (with the measured {reserve} B reserved for code in L2)"),
-            },
+            CompileError::Plan { layer, message } => CompileError::Plan { layer, message: why(message) },
+            CompileError::PlanModel { model, message } => CompileError::PlanModel { model, message: why(message) },
             other => other,
         })?;
         code = measure(&plan)?;

@@ -16,6 +16,9 @@ pub enum CompileError {
     Quantize { layer: String, message: String },
     #[error("plan, layer '{layer}': {message}")]
     Plan { layer: String, message: String },
+    /// A planning error of the whole model, not of one layer.
+    #[error("plan of model '{model}': {message}")]
+    PlanModel { model: String, message: String },
     #[error(transparent)]
     Ir(#[from] frontnet_ir::IrError),
     #[error(transparent)]

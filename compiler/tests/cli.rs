@@ -830,3 +830,18 @@ fn base64_matches_rfc_4648() {
     assert_eq!(base64(b"fooba"), "Zm9vYmE=");
     assert_eq!(base64(b"f"), "Zg==");
 }
+
+/// An error of the whole model is headed by the model, not posing as a layer.
+#[test]
+fn model_wide_plan_errors_name_the_model() {
+    let onnx = fixture("synthetic/float_ops_opset13.onnx");
+    expect_failure(
+        &[onnx.to_str().unwrap(), "-o", scratch("float-o").join("out").to_str().unwrap()],
+        &["float network"],
+    );
+    let model = root().join("examples/frontnet-160x32/model.json");
+    let o = bin().args([model.to_str().unwrap(), "--l2-budget", "1000", "--l1-budget", "52736"]).output().unwrap();
+    let err = stderr(&o);
+    assert!(!o.status.success() && !err.contains("panicked"), "{err}");
+    assert!(!err.contains("layer 'frontnet-160x32'"), "a model-wide error posing as a layer: {err}");
+}

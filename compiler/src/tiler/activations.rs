@@ -83,8 +83,8 @@ pub fn place_activations(
             return Ok(ActivationMap { l2: kept, offsets, arena_bytes, staging, spilled });
         }
         let Some(next) = kept.iter().max_by(|a, b| a.bytes.cmp(&b.bytes).then_with(|| b.name.cmp(&a.name))) else {
-            return Err(CompileError::Plan {
-                layer: model.to_string(),
+            return Err(CompileError::PlanModel {
+                model: model.to_string(),
                 message: format!(
                     "needs {weights_l2} B of L2 for weights{} and {staging} B of staging even with every activation in L3, but the L2 budget is {l2} B",
                     if weights_streamed { " staging" } else { "" },

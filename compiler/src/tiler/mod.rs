@@ -67,6 +67,10 @@ pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
     })
 }
 
+pub(crate) fn model_err(model: &str, message: impl Into<String>) -> CompileError {
+    CompileError::PlanModel { model: model.to_string(), message: message.into() }
+}
+
 pub(crate) fn err(layer: &str, message: impl Into<String>) -> CompileError {
     CompileError::Plan { layer: layer.to_string(), message: message.into() }
 }
@@ -78,11 +82,14 @@ fn deployable_layers(graph: &Graph, opts: &PlanOptions, b: &Budgets) -> Result<V
     if float_input
         || graph.nodes.iter().any(|n| matches!(n.op, Op::Conv(_) | Op::Linear | Op::BatchNormalization { .. }))
     {
-        return Err(err(&graph.name, "the model is a float network: quantize it first (frontnet-compile quantize)"));
+        return Err(model_err(
+            &graph.name,
+            "the model is a float network: quantize it first (frontnet-compile quantize)",
+        ));
     }
     let specs = layers_of(graph, opts.policy == Policy::Default)?;
     if specs.is_empty() {
-        return Err(err(&graph.name, "has no deployable layer"));
+        return Err(model_err(&graph.name, "it has no deployable layer"));
     }
     // A tensor larger than L2 and L3 together cannot be placed: say so before tiling it.
     let room = u64::from(b.l2) + u64::from(b.l3);
@@ -166,7 +173,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     let (act_buffers, l3_addr, l3_used) = activations::lay_out(&requests, &acts, weights_l3, arena_base);
     buffers.extend(act_buffers);
     if l3_used > b.l3 {
-        return Err(err(&graph.name, format!("needs {l3_used} B of L3, which has {} B", b.l3)));
+        return Err(model_err(&graph.name, format!("it needs {l3_used} B of L3, which has {} B", b.l3)));
     }
     let input_name = specs[0].inputs[0].clone();
     let mut ids = Ids::default();
