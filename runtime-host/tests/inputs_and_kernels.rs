@@ -139,7 +139,7 @@ fn gemm_convolutions_agree_with_the_loops_on_random_layers() {
             kernel: [kh, kw],
             stride: [1 + rng.next(2), 1 + rng.next(2)],
             pads: [rng.next(kh), rng.next(kw), rng.next(kh), rng.next(kw)],
-            dilation: [1, 1],
+            dilation,
             group,
         };
         let mut g =

@@ -40,7 +40,9 @@ fn gemm_float_kernels_agree_with_the_naive_oracle() {
         let fast =
             run_with(&graph, std::slice::from_ref(&input), RunOptions { float_kernels: FloatKernels::Gemm }).unwrap();
         let slow = run_with(&graph, &[input], RunOptions { float_kernels: FloatKernels::Naive }).unwrap();
+        assert_eq!(fast.layers.len(), slow.layers.len(), "{variant}");
         for (a, b) in fast.layers.iter().zip(&slow.layers) {
+            assert_eq!(a.value.len(), b.value.len(), "{variant} {}", a.node);
             let worst = a.value.to_f64().iter().zip(b.value.to_f64()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
             assert!(worst < 1e-3, "{variant} {}: GEMM and naive differ by {worst}", a.node);
         }

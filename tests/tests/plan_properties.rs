@@ -35,8 +35,30 @@ fn check(
         Ok(p) => p,
         Err(e) => {
             let msg = e.to_string();
-            if l2.is_some() && msg.contains("the L2 budget is") {
-                return Ok(()); // a deliberately tiny L2: refused with the bytes it needs
+            if let Some(l2) = l2
+                && msg.contains("the L2 budget is")
+            {
+                // A deliberately tiny L2, refused with the bytes it needs: the claim must hold.
+                // "needs W B of L2 for weights ... and S B of staging ... the L2 budget is L B"
+                let after = |key: &str| -> Option<u64> {
+                    let rest = &msg[msg.find(key)? + key.len()..];
+                    rest.split_whitespace().next()?.parse().ok()
+                };
+                let (Some(weights), Some(staging), Some(budget)) =
+                    (after("needs "), after("and "), after("the L2 budget is "))
+                else {
+                    return Err(TestCaseError::fail(format!("no byte counts in: {msg}")));
+                };
+                prop_assert_eq!(budget, u64::from(l2), "{}", msg);
+                prop_assert!(
+                    weights + staging > u64::from(l2),
+                    "refused although {} + {} B fit {} B: {}",
+                    weights,
+                    staging,
+                    l2,
+                    msg
+                );
+                return Ok(());
             }
             prop_assert!(msg.contains("smallest L1 budget that fits is"), "{layer:?} {shape:?} L1 {l1}: {msg}");
             let smallest: u32 = msg.rsplit("fits is ").next().unwrap().trim_end_matches(" B").parse().unwrap();
