@@ -316,33 +316,25 @@ FN_INLINE void dot_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint
     /* An empty asm between the bytes keeps the compiler from hoisting all 24 loads (and spilling
      * the accumulators to make room for them). */
 #define FN_NEXT_BYTE() __asm__ volatile("" ::: "memory")
+    /* One word's four bytes at offset o of every pointer. */
+#define FN_WORD_4X2(o)                                                                                 \
+    do {                                                                                                \
+        FN_BYTE_4X2(o);                                                                                 \
+        FN_NEXT_BYTE();                                                                                 \
+        FN_BYTE_4X2((o) + 1);                                                                           \
+        FN_NEXT_BYTE();                                                                                 \
+        FN_BYTE_4X2((o) + 2);                                                                           \
+        FN_NEXT_BYTE();                                                                                 \
+        FN_BYTE_4X2((o) + 3);                                                                           \
+    } while (0)
     /* Two words a pass (the pointer steps shared by 64 MACs), then the odd word. */
     for (; p + 8 <= end; p += 8, q += 8, w0 += 8, w1 += 8, w2 += 8, w3 += 8) {
-        FN_BYTE_4X2(0);
+        FN_WORD_4X2(0);
         FN_NEXT_BYTE();
-        FN_BYTE_4X2(1);
-        FN_NEXT_BYTE();
-        FN_BYTE_4X2(2);
-        FN_NEXT_BYTE();
-        FN_BYTE_4X2(3);
-        FN_NEXT_BYTE();
-        FN_BYTE_4X2(4);
-        FN_NEXT_BYTE();
-        FN_BYTE_4X2(5);
-        FN_NEXT_BYTE();
-        FN_BYTE_4X2(6);
-        FN_NEXT_BYTE();
-        FN_BYTE_4X2(7);
+        FN_WORD_4X2(4);
     }
-    if (p < end) {
-        FN_BYTE_4X2(0);
-        FN_NEXT_BYTE();
-        FN_BYTE_4X2(1);
-        FN_NEXT_BYTE();
-        FN_BYTE_4X2(2);
-        FN_NEXT_BYTE();
-        FN_BYTE_4X2(3);
-    }
+    if (p < end) FN_WORD_4X2(0);
+#undef FN_WORD_4X2
 #undef FN_NEXT_BYTE
 #undef FN_BYTE_4X2
 #endif
