@@ -96,14 +96,22 @@ pub fn array_bytes(plan: &DeployPlan) -> [u32; 2] {
 pub const L3_FILE: &str = "network_l3.bin";
 
 /// The emitted files: (relative path, contents), in a fixed order.
-/// fn_runtime.h's `FN_MAX_IN_FLIGHT`: the platform layer's transfer slots (network.c checks the
-/// two agree when it compiles).
-pub const RUNTIME_MAX_IN_FLIGHT: usize = 8;
+/// The platform layer's transfer slots: `FN_MAX_IN_FLIGHT` as fn_runtime.h defines it (the one
+/// place the number is written; network.c also checks it when it compiles).
+pub fn runtime_max_in_flight() -> Result<usize> {
+    let header = FIXED_FILES.iter().find(|(p, _)| *p == "fn_runtime.h").map_or("", |(_, t)| t);
+    header
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("#define FN_MAX_IN_FLIGHT "))
+        .and_then(|v| v.trim().trim_end_matches('u').parse().ok())
+        .ok_or_else(|| BackendError::Plan("fn_runtime.h defines no FN_MAX_IN_FLIGHT".into()))
+}
 
 pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
-    if plan.max_in_flight() > RUNTIME_MAX_IN_FLIGHT {
+    let slots = runtime_max_in_flight()?;
+    if plan.max_in_flight() > slots {
         return Err(BackendError::Plan(format!(
-            "the plan keeps {} transfers in flight at once; the runtime holds {RUNTIME_MAX_IN_FLIGHT}",
+            "the plan keeps {} transfers in flight at once; the runtime holds {slots}",
             plan.max_in_flight()
         )));
     }
@@ -671,4 +679,12 @@ fn readme(plan: &DeployPlan) -> String {
         model = plan.model,
         policy = plan.policy.name(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_slot_count_is_read_from_the_runtime_header() {
+        assert!(super::runtime_max_in_flight().unwrap() >= 2);
+    }
 }
