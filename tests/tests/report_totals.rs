@@ -17,10 +17,14 @@ fn totals_match_the_paper_for_float_and_integer_imports() {
             let graph =
                 load(&reference(&format!("pulp-frontnet/frontnet-{variant}.{kind}.onnx")), &ImportOptions::default());
             let r = report::build(&graph, "gap8").unwrap();
-            assert_eq!(r.totals.macs, MACS[v], "{variant} {kind} MACs");
-            assert_eq!(r.totals.params, PARAMS[v], "{variant} {kind} parameters");
-            assert_eq!((r.totals.memory_bytes as f64 / 1000.0).round() as u64, MEMORY_KB[v], "{variant} {kind} memory");
-            assert!(r.totals.requant_bytes > 0);
+            assert_eq!(r.totals.model.macs, MACS[v], "{variant} {kind} MACs");
+            assert_eq!(r.totals.model.params, PARAMS[v], "{variant} {kind} parameters");
+            assert_eq!(
+                (r.totals.model.memory_bytes as f64 / 1000.0).round() as u64,
+                MEMORY_KB[v],
+                "{variant} {kind} memory"
+            );
+            assert!(r.totals.model.requant_bytes > 0);
             let json = serde_json::to_value(&r).unwrap();
             for key in ["model", "target", "totals", "layers"] {
                 assert!(json.get(key).is_some(), "report JSON lacks '{key}'");
@@ -45,7 +49,7 @@ fn shipped_models_reproduce_the_papers_table() {
             let path = project_root().join(format!("examples/frontnet-{variant}/{file}"));
             let text = report::render_text(&report::build(&load(&path, &ImportOptions::default()), "gap8").unwrap());
             let r = report::build(&load(&path, &ImportOptions::default()), "gap8").unwrap();
-            assert_eq!((r.totals.macs, r.totals.params), (MACS[v], PARAMS[v]), "{variant} {file}");
+            assert_eq!((r.totals.model.macs, r.totals.model.params), (MACS[v], PARAMS[v]), "{variant} {file}");
             for needle in [MMAC[v], KB[v], PAPER_PARAMS[v]] {
                 assert!(text.contains(needle), "{variant} {file}: report lacks '{needle}':\n{text}");
             }

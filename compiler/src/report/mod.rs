@@ -110,12 +110,9 @@ pub struct DeployTotals {
 
 #[derive(Clone, Debug, Serialize)]
 pub struct Totals {
-    pub macs: u64,
-    pub params: u64,
-    pub memory_bytes: u64,
-    pub requant_bytes: u64,
-    pub input_bytes: u64,
-    pub activation_bytes: u64,
+    /// The model's own totals (the plan's `totals`): MACs, parameters, memory, ...
+    #[serde(flatten)]
+    pub model: ModelTotals,
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub deploy: Option<DeployTotals>,
 }
@@ -180,19 +177,12 @@ fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
             deploy: None,
         });
     }
-    Ok(Report { model: graph.name.clone(), target: target.to_string(), totals: totals(&model_totals(graph)?), layers })
-}
-
-fn totals(t: &ModelTotals) -> Totals {
-    Totals {
-        macs: t.macs,
-        params: t.params,
-        memory_bytes: t.memory_bytes,
-        requant_bytes: t.requant_bytes,
-        input_bytes: t.input_bytes,
-        activation_bytes: t.activation_bytes,
-        deploy: None,
-    }
+    Ok(Report {
+        model: graph.name.clone(),
+        target: target.to_string(),
+        totals: Totals { model: model_totals(graph)?, deploy: None },
+        layers,
+    })
 }
 
 /// The report of a plan: one row per planned layer with its deployment, the model's totals and
@@ -205,7 +195,7 @@ pub fn from_plan(
     let mut r = Report {
         model: plan.model.clone(),
         target: target.name.clone(),
-        totals: totals(&plan.totals),
+        totals: Totals { model: plan.totals, deploy: None },
         layers: Vec::new(),
     };
     let est = crate::cost::estimate::estimate(plan, target, op)?;
@@ -358,7 +348,7 @@ pub fn render_text(r: &Report) -> String {
     if r.layers.iter().any(|l| l.deploy.is_some()) {
         render_deployment(r, &mut out);
     }
-    let t = &r.totals;
+    let t = &r.totals.model;
     let _ = writeln!(out);
     let _ = writeln!(out, "operations   {:>12} MAC  ({:.1} MMAC)", thousands(t.macs), t.macs as f64 / 1e6);
     let _ = writeln!(out, "parameters   {:>12}      ({})", thousands(t.params), scientific(t.params));
