@@ -1,7 +1,7 @@
 //! Tile geometry: which output region a tile produces, which input region it reads, and the
 //! zero padding at its borders.
 
-use frontnet_ir::plan::{Region, TileShape};
+use frontnet_ir::plan::{Kernel, Region, TileShape};
 
 use super::layers::{LayerOp, LayerSpec};
 
@@ -42,12 +42,10 @@ fn window(spec: &LayerSpec) -> Option<Window> {
 
 /// Whether input channels follow output channels one to one (depthwise conv, pools, adds).
 pub fn channelwise(spec: &LayerSpec) -> bool {
-    match &spec.op {
-        LayerOp::Conv { conv, .. } => {
-            conv.group > 1 && conv.group == spec.in_shape[2] as usize && spec.in_shape[2] == spec.out_shape[2]
-        }
-        LayerOp::Pool(_) | LayerOp::Elementwise => true,
-        LayerOp::Linear => false,
+    match &spec.kernel {
+        Kernel::Conv(c) => c.depthwise,
+        Kernel::Linear(_) => false,
+        Kernel::MaxPool(_) | Kernel::AvgPool(_) | Kernel::Add(_) | Kernel::Requant(_) => true,
     }
 }
 

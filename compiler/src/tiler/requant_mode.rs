@@ -9,20 +9,20 @@
 //! - `Split` (64-bit value in 32-bit halves) for shifts of 1 to 31, else `Wide`.
 
 use frontnet_ir::Graph;
-use frontnet_ir::plan::{ConvKernel, Kernel, RequantMode};
+use frontnet_ir::plan::{Kernel, RequantMode};
 
-use super::layers::{LayerOp, LayerSpec};
+use super::layers::LayerSpec;
 use crate::error::Result;
 
 /// The mode of `spec`'s requantization; `param_bytes` is the width of its κ/λ as planned and
 /// `window_max_taps` the target's bound on taps per output for the window mode.
 pub fn requant_mode(graph: &Graph, spec: &LayerSpec, param_bytes: u32, window_max_taps: u32) -> Result<RequantMode> {
-    let LayerOp::Conv { conv, .. } = &spec.op else { return Ok(RequantMode::Wide) };
+    let Kernel::Conv(c) = &spec.kernel else { return Ok(RequantMode::Wide) };
     let (Some(w), Some(k), Some(l)) = (&spec.weights, &spec.kappa, &spec.lambda) else {
         return Ok(RequantMode::Wide);
     };
     let Some(input) = spec.inputs.first() else { return Ok(RequantMode::Wide) };
-    let Kernel::Conv(ConvKernel { requant, .. }) = &spec.kernel else { return Ok(RequantMode::Wide) };
+    let requant = &c.requant;
     if param_bytes != 4 {
         return Ok(RequantMode::Wide);
     }
@@ -47,8 +47,7 @@ pub fn requant_mode(graph: &Graph, spec: &LayerSpec, param_bytes: u32, window_ma
     if !(1..=31).contains(&d) {
         return Ok(RequantMode::Wide);
     }
-    let taps = (conv.kernel[0] * conv.kernel[1]) as u64 * (spec.in_shape[2] as u64 / conv.group.max(1) as u64);
-    if conv.group == 1 && taps <= window_max_taps as u64 && window_fits(kappa, lambda, requant.min, requant.max, d) {
+    if c.im2col && c.weights_per_channel <= window_max_taps && window_fits(kappa, lambda, requant.min, requant.max, d) {
         return Ok(RequantMode::Window);
     }
     Ok(RequantMode::Split)

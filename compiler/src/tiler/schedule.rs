@@ -2,7 +2,9 @@
 //! tile, double-buffered (transfers for tile t+1 run during tile t's kernel, output t is
 //! written back while t+1 computes) or single-buffered and blocking (DORY's GAP8 target).
 
-use frontnet_ir::plan::{Addr, Copy3d, Engine, KernelCall, Level, Region, Step, TileShape, Transfer, WorkSplit};
+use frontnet_ir::plan::{
+    Addr, Copy3d, Engine, Kernel, KernelCall, Level, Region, Step, TileShape, Transfer, WorkSplit,
+};
 
 use super::geometry::{Tile, channelwise, fused_conv_extent, max_input_extent, tiles};
 use super::layers::{LayerOp, LayerSpec};
@@ -56,9 +58,9 @@ fn align4(x: u32) -> u32 {
 
 /// Weight bytes per output channel.
 pub fn weights_per_channel(spec: &LayerSpec) -> u32 {
-    match &spec.op {
-        LayerOp::Conv { conv, .. } => (conv.kernel[0] * conv.kernel[1]) as u32 * (spec.in_shape[2] / conv.group as u32),
-        LayerOp::Linear => spec.in_shape.iter().product(),
+    match &spec.kernel {
+        Kernel::Conv(c) => c.weights_per_channel,
+        Kernel::Linear(l) => l.inputs,
         _ => 0,
     }
 }
@@ -118,13 +120,13 @@ pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, c
         l.scratch_bytes = r * c * t.c;
         l.scratch = Some(take(l.scratch_bytes));
     }
-    if let LayerOp::Conv { conv, .. } = &spec.op
-        && conv.group == 1
+    if let Kernel::Conv(c) = &spec.kernel
+        && c.im2col
     {
         // Each core's columns are padded to whole words; rows that are not whole words are
         // read from a word-padded copy of the tile's weights after them; then the channels'
         // requantization windows.
-        let taps = (conv.kernel[0] * conv.kernel[1]) as u32 * spec.in_shape[2];
+        let taps = c.weights_per_channel;
         let padded = align4(taps);
         let weight_copy = if padded == taps { 0 } else { t.c * padded };
         let windows = t.c * window_bytes;
@@ -138,8 +140,8 @@ pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, c
 /// How the cores share a conv tile: the im2col kernel's channel blocks or the conv's own
 /// pixels (before a fused pool).
 fn work_split(spec: &LayerSpec, out: &Region, layout: &L1Layout) -> WorkSplit {
-    match &spec.op {
-        LayerOp::Conv { conv, .. } if conv.group == 1 => {
+    match &spec.kernel {
+        Kernel::Conv(c) if c.im2col => {
             let [rows, cols] =
                 fused_conv_extent(spec, TileShape { h: out.h, w: out.w, c: out.c }).unwrap_or([out.h, out.w]);
             WorkSplit::for_conv(rows * cols, out.c, layout.cores, layout.cout_block)

@@ -2,7 +2,7 @@
 //! whose L1 layout fits the budget. The estimate of a candidate does not depend on where its
 //! buffers live in L2, so tiles are chosen before any placement.
 
-use frontnet_ir::plan::{Budgets, TileShape};
+use frontnet_ir::plan::{Budgets, Kernel, TileShape};
 
 use super::err;
 use super::geometry;
@@ -57,9 +57,9 @@ fn thin(v: Vec<u32>, keep: usize) -> Vec<u32> {
 /// Candidate tile sizes of a layer (within the search's bounds, above).
 fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
     let [oh, ow, oc] = spec.out_shape;
-    let cs: Vec<u32> = match &spec.op {
-        LayerOp::Conv { conv, .. } if conv.group > 1 && !geometry::channelwise(spec) => vec![oc],
-        LayerOp::Conv { .. } | LayerOp::Linear => {
+    let cs: Vec<u32> = match &spec.kernel {
+        Kernel::Conv(c) if c.groups > 1 && !c.depthwise => vec![oc],
+        Kernel::Conv(_) | Kernel::Linear(_) => {
             let mut v: Vec<u32> =
                 balanced(oc).into_iter().map(|c| (c.div_ceil(cout_block) * cout_block).min(oc)).collect();
             v.sort_unstable_by(|a, b| b.cmp(a));
