@@ -441,9 +441,6 @@ fn kernel_c(lp: &LayerPlan, k: &KernelCall) -> Result<String> {
             call("fn_requant_args", "fn_requantize", &f)
         }
         Kernel::Linear(l) => {
-            if l.own.is_some() {
-                return Err(err("a QLinear with its own requantization is not emitted"));
-            }
             let (on, mul, add, rq) = match &l.fused {
                 Some(Affine { mul, add, requant }) => (true, *mul, *add, requant.clone()),
                 None => (false, 1, 0, frontnet_ir::Requant { shift: 0, min: 0, max: 0 }),

@@ -278,11 +278,9 @@ pub struct AddKernel {
 #[serde(deny_unknown_fields)]
 pub struct LinearKernel {
     pub inputs: u32,
-    /// A following `QRequant` fused into the layer (on the int32 accumulator).
+    /// The requantization of the accumulator: the linear node's own (as `mul` 1, `add` 0) or a
+    /// following `QRequant` fused into the layer; `None` for an int32 output.
     pub fused: Option<Affine>,
-    /// The linear node's own requantization of its 64-bit accumulator (the plan executor runs
-    /// it; the C backend refuses it).
-    pub own: Option<Requant>,
 }
 
 /// What a layer computes: its kernel, lowered from the graph once by the compiler.

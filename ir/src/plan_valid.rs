@@ -445,7 +445,7 @@ fn layer(lp: &LayerPlan) -> Result<(), String> {
             if l.inputs != lp.in_shape.iter().product::<u32>() {
                 return Err(format!("{} inputs for an input of {:?}", l.inputs, lp.in_shape));
             }
-            l.fused.iter().map(|f| &f.requant).chain(l.own.as_ref()).collect()
+            l.fused.iter().map(|f| &f.requant).collect()
         }
     };
     for r in requants {

@@ -191,8 +191,11 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
                 spec.kernel = Kernel::Requant(Affine { mul: *mul, add: *add, requant: requant.clone() });
             }
             Op::QLinear { requant: own } => {
-                let mut fused_requant = None;
-                if let Some(r) = sole_reader(node)
+                // The node's own requantization is the kernel's with `mul` 1 and `add` 0; only
+                // an int32 accumulator takes a following QRequant into the layer.
+                let mut fused_requant = own.clone().map(|requant| Affine { mul: 1, add: 0, requant });
+                if own.is_none()
+                    && let Some(r) = sole_reader(node)
                     && let Op::QRequant { mul, add, requant } = &graph.nodes[r].op
                     && graph.nodes[r].inputs.len() == 1
                 {
@@ -203,11 +206,8 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
                     spec.out_shape = shape(&spec.output)?;
                     spec.out_elem = graph.tensor(&spec.output)?.dtype.size_bytes() as u32;
                 }
-                spec.kernel = Kernel::Linear(LinearKernel {
-                    inputs: spec.in_shape.iter().product(),
-                    fused: fused_requant,
-                    own: own.clone(),
-                });
+                spec.kernel =
+                    Kernel::Linear(LinearKernel { inputs: spec.in_shape.iter().product(), fused: fused_requant });
                 spec.op = LayerOp::Linear;
                 spec.in_shape = [1, 1, spec.in_shape.iter().product()];
                 spec.weights = Some(node.inputs[1].clone());

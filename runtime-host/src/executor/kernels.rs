@@ -211,15 +211,10 @@ pub fn run_kernel(
                     .map(|(&a, &b)| a as i128 * b as i128)
                     .sum();
                 let acc = dot + bias[o] as i128;
-                let v = match (&k.fused, &k.own) {
-                    (Some(f), _) => {
-                        let acc = i32::try_from(acc).map_err(|_| format!("accumulator {acc} overflows int32"))? as i128;
-                        f.requant.apply(acc * f.mul as i128 + f.add as i128)
-                    }
-                    (None, Some(r)) => r.apply(acc),
-                    (None, None) => {
-                        i32::try_from(acc).map_err(|_| format!("accumulator {acc} overflows int32"))? as i64
-                    }
+                let acc = i32::try_from(acc).map_err(|_| format!("accumulator {acc} overflows int32"))?;
+                let v = match &k.fused {
+                    Some(f) => f.requant.apply(acc as i128 * f.mul as i128 + f.add as i128),
+                    None => acc as i64,
                 };
                 vals.push(v);
             }

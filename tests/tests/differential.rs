@@ -1,0 +1,289 @@
+//! Differential testing at scale: random valid integer networks (chains and residual adds of
+//! convolutions of every grouping, pools, requantizations and linear layers; random shapes,
+//! strides, pads, L1 budgets and both policies) give the same bits on the golden interpreter,
+//! the plan executor and the emitted C on the host, and on a sample under QEMU. A failing case
+//! is shrunk to a smallest failing network and printed as a model.json.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock};
+
+use frontnet_compiler::target::Target;
+use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
+use frontnet_ir::DType;
+use frontnet_ir::plan::DeployPlan;
+use frontnet_runtime_host::executor::execute;
+use frontnet_runtime_host::{Activation, Values, run};
+use frontnet_tests::random_graphs::Spec;
+use frontnet_tests::random_layers::Lcg;
+
+/// Where a case runs besides the golden interpreter and the plan executor.
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum Emitted {
+    None,
+    Host,
+    Qemu,
+}
+
+/// The planning options of case `seed`: either policy, the default L1 or a random smaller one.
+fn options(seed: u64) -> PlanOptions {
+    let mut r = Lcg(seed ^ 0xB0D6E7);
+    let policy = if r.int(0, 1) == 0 { Policy::Default } else { Policy::Dory };
+    let l1_budget = (r.int(0, 2) > 0).then(|| r.int(1_500, 40_000) as u32);
+    PlanOptions { policy, l1_budget, ..Default::default() }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("frontnet-diff-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Plans `spec` under `opts` (raised to the smallest L1 budget that fits when the tiler names one).
+fn plan(spec: &Spec, opts: &PlanOptions) -> Result<DeployPlan, String> {
+    let graph = spec.graph().ok_or("the spec gives no valid graph")?;
+    let target = Target::builtin("gap8").unwrap();
+    match build_plan(&graph, &target, opts) {
+        Ok(p) => Ok(p),
+        Err(e) => {
+            let msg = e.to_string();
+            let smallest = msg.rsplit_once("fits is ").and_then(|(_, b)| b.trim_end_matches(" B").parse::<u32>().ok());
+            match (smallest, opts.l1_budget) {
+                (Some(s), Some(l1)) if s > l1 => {
+                    build_plan(&graph, &target, &PlanOptions { l1_budget: Some(s), ..opts.clone() })
+                        .map_err(|e| format!("the smallest L1 budget named, {s} B, does not fit: {e}"))
+                }
+                _ => Err(format!("not deployed: {msg}")),
+            }
+        }
+    }
+}
+
+/// Runs one case on every path; `Err` says which path disagreed and how.
+fn check(spec: &Spec, opts: &PlanOptions, emitted: Emitted) -> Result<(), String> {
+    let graph = spec.graph().ok_or("the spec gives no valid graph")?;
+    let frame = spec.frame();
+    let x = Activation { dtype: DType::U8, shape: spec.input.to_vec(), values: Values::Int(frame.clone()) };
+    let golden = run(&graph, std::slice::from_ref(&x)).map_err(|e| format!("golden interpreter: {e}"))?;
+    let expected = golden.outputs[0].values.clone();
+    let plan = plan(spec, opts)?;
+    let trace = execute(&plan, &x).map_err(|e| format!("plan executor: {e}"))?;
+    if trace.output.values != expected {
+        return Err(format!("plan executor output {:?} != golden {:?}", trace.output.values, expected));
+    }
+    for (name, v) in &trace.layers {
+        let g =
+            golden.layers.iter().find(|l| &l.node == name).ok_or(format!("layer {name} not in the golden trace"))?;
+        if v.values != g.value.values {
+            return Err(format!("plan executor layer {name} differs from the golden interpreter"));
+        }
+    }
+    if emitted == Emitted::None {
+        return Ok(());
+    }
+    let dir = scratch(&format!("{}-{:?}", spec.seed, opts.policy));
+    frontnet_compiler::emit::write_folder(&frontnet_backends::c::CBackend::default(), &plan, &dir)
+        .map_err(|e| format!("emit: {e}"))?;
+    let bytes: Vec<u8> = frame.iter().map(|&v| v as u8).collect();
+    std::fs::write(dir.join("input.bin"), &bytes).unwrap();
+    let c_output = match emitted {
+        Emitted::Host => {
+            build_host(&dir)?;
+            let out = Command::new(dir.join("network_host")).arg(dir.join("input.bin")).output().unwrap();
+            if !out.status.success() {
+                return Err(format!("emitted C failed: {}", String::from_utf8_lossy(&out.stderr)));
+            }
+            String::from_utf8_lossy(&out.stdout).into_owned()
+        }
+        _ => {
+            let out = Command::new("make").args(["-s", "qemu", "INPUT=input.bin"]).current_dir(&dir).output().unwrap();
+            let text = String::from_utf8_lossy(&out.stdout).into_owned();
+            if !out.status.success() || !text.contains("crc32 check: all") {
+                return Err(format!("QEMU run failed: {text}{}", String::from_utf8_lossy(&out.stderr)));
+            }
+            text[text.find('{').unwrap_or(0)..text.rfind('}').map_or(0, |e| e + 1)].to_string()
+        }
+    };
+    let v: serde_json::Value =
+        serde_json::from_str(&c_output).map_err(|e| format!("emitted C printed no JSON ({e}): {c_output}"))?;
+    let Values::Int(ints) = &expected else { return Err("a float golden output".into()) };
+    if v["output_int"] != serde_json::json!(ints) {
+        return Err(format!("emitted C ({emitted:?}) output {} != golden {ints:?}", v["output_int"]));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+const CFLAGS: [&str; 5] = ["-O1", "-std=c99", "-Wall", "-Wextra", "-Werror"];
+/// The runtime sources every folder copies unchanged (checked), compiled once per test run.
+const SHARED_SOURCES: [&str; 2] = ["fn_kernels.c", "fn_pmsis.c"];
+
+/// The folder holding the objects of [`SHARED_SOURCES`], and their source texts.
+type SharedObjects = Result<(PathBuf, Vec<Vec<u8>>), String>;
+/// Compiled from the first folder that asks.
+static SHARED_OBJECTS: OnceLock<SharedObjects> = OnceLock::new();
+
+/// Builds the folder's `network_host` as its Makefile's `host` target does (the same sources and
+/// flags), with the runtime objects shared between cases to keep a thousand builds fast.
+fn build_host(dir: &Path) -> Result<(), String> {
+    let compile = |args: &[&str], cwd: &Path| -> Result<(), String> {
+        let out =
+            Command::new("cc").args(CFLAGS).args(args).current_dir(cwd).output().map_err(|e| format!("cc: {e}"))?;
+        out.status
+            .success()
+            .then_some(())
+            .ok_or_else(|| format!("emitted C does not build: {}", String::from_utf8_lossy(&out.stderr)))
+    };
+    let shared = SHARED_OBJECTS.get_or_init(|| {
+        let objects = scratch("shared-objects");
+        let copied = Command::new("cp").arg("-r").arg(dir.join(".")).arg(&objects).status();
+        copied.map_err(|e| e.to_string())?.success().then_some(()).ok_or("cannot copy the folder")?;
+        let mut texts = Vec::new();
+        for src in SHARED_SOURCES {
+            compile(&["-Ipmsis_shim", "-c", src], &objects)?;
+            texts.push(std::fs::read(dir.join(src)).unwrap());
+        }
+        Ok((objects, texts))
+    });
+    let (objects, texts) = shared.as_ref().map_err(Clone::clone)?;
+    for (src, text) in SHARED_SOURCES.iter().zip(texts) {
+        if &std::fs::read(dir.join(src)).unwrap() != text {
+            return Err(format!("{src} differs between emitted folders"));
+        }
+    }
+    let makefile = std::fs::read_to_string(dir.join("Makefile")).unwrap();
+    let sources_line =
+        makefile.lines().find_map(|l| l.strip_prefix("SOURCES = ")).ok_or("no SOURCES in the Makefile")?;
+    let flash_dir = format!("-DPI_SHIM_FLASH_DIR=\"{}\"", dir.display());
+    let mut args: Vec<String> = vec!["-Ipmsis_shim".into(), flash_dir, "-o".into(), "network_host".into()];
+    for src in sources_line.split_whitespace() {
+        match SHARED_SOURCES.iter().position(|s| s == &src) {
+            Some(i) => args.push(objects.join(SHARED_SOURCES[i].replace(".c", ".o")).display().to_string()),
+            None => args.push(src.into()),
+        }
+    }
+    args.push("-lm".into());
+    compile(&args.iter().map(String::as_str).collect::<Vec<_>>(), dir)
+}
+
+/// The smallest variant of a failing `spec` that still fails, with its failure.
+fn shrink(mut spec: Spec, opts: &PlanOptions, emitted: Emitted, mut why: String) -> (Spec, String) {
+    'smaller: loop {
+        for candidate in spec.shrunk() {
+            if let Err(e) = check(&candidate, opts, emitted) {
+                (spec, why) = (candidate, e);
+                continue 'smaller;
+            }
+        }
+        return (spec, why);
+    }
+}
+
+/// The first case's seed: 0, or `FRONTNET_DIFF_SEED` to explore other cases.
+fn first_seed() -> u64 {
+    std::env::var("FRONTNET_DIFF_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(0)
+}
+
+/// Runs cases `0..count` on all cores; every `host_every`-th on the emitted C on the host and
+/// every `qemu_every`-th under QEMU. Panics with the shrunk failures.
+fn run_cases(count: usize, host_every: usize, qemu_every: usize) {
+    if qemu_every > 0 {
+        for tool in ["riscv64-unknown-elf-gcc", "qemu-system-riscv32"] {
+            let found = Command::new("sh")
+                .arg("-c")
+                .arg(format!("command -v {tool}"))
+                .output()
+                .is_ok_and(|o| o.status.success());
+            assert!(found, "{tool} is missing: scripts/test.sh installs it");
+        }
+    }
+    let next = AtomicUsize::new(0);
+    let failures = Mutex::new(Vec::<String>::new());
+    let (deployed, emitted_runs) = (AtomicUsize::new(0), AtomicUsize::new(0));
+    let workers = std::thread::available_parallelism().map_or(2, |n| n.get());
+    std::thread::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= count {
+                        return;
+                    }
+                    let seed = first_seed() + i as u64;
+                    let spec = Spec::random(seed, 6, 20);
+                    let opts = options(seed);
+                    let emitted = if qemu_every > 0 && i.is_multiple_of(qemu_every) {
+                        Emitted::Qemu
+                    } else if host_every > 0 && i.is_multiple_of(host_every) {
+                        Emitted::Host
+                    } else {
+                        Emitted::None
+                    };
+                    match check(&spec, &opts, emitted) {
+                        Ok(()) => {
+                            deployed.fetch_add(1, Ordering::Relaxed);
+                            if emitted != Emitted::None {
+                                emitted_runs.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                        Err(first) => {
+                            let (small, why) = shrink(spec, &opts, emitted, first.clone());
+                            let model = small.graph().map(|g| frontnet_ir::json::to_json(&g).unwrap()).unwrap_or_default();
+                            failures.lock().unwrap().push(format!(
+                                "case {i} ({opts:?}, {emitted:?}), failing with\n  {}\nshrunk to {small:?}:\n  {why}\nmodel.json:\n{model}",
+                                first.chars().take(2_000).collect::<String>()
+                            ));
+                        }
+                    }
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap();
+    let shown: String = failures.iter().take(3).map(|f| f.chars().take(20_000).collect::<String>() + "\n\n").collect();
+    assert!(failures.is_empty(), "{} of {count} random networks disagree:\n{shown}", failures.len());
+    eprintln!(
+        "{count} random networks agree on every path ({} through the emitted C)",
+        emitted_runs.load(Ordering::Relaxed)
+    );
+}
+
+#[test]
+fn a_thousand_random_networks_agree_on_every_path() {
+    run_cases(1_000, 1, 100);
+}
+
+/// Ten thousand, the emitted C on every fifth and QEMU on every 500th:
+/// `cargo test --release -p frontnet-tests --test differential -- --ignored`.
+#[test]
+#[ignore]
+fn ten_thousand_random_networks_agree_on_every_path() {
+    run_cases(10_000, 5, 500);
+}
+
+/// The generator covers what it claims: every kind of step occurs in the first thousand cases.
+#[test]
+fn the_generator_covers_every_kind_of_layer() {
+    use frontnet_tests::random_graphs::{Grouping, Step};
+    let mut seen = [false; 9];
+    for seed in 0..1_000 {
+        for step in Spec::random(seed, 6, 20).steps {
+            let kind = match step {
+                Step::Conv { grouping: Grouping::Dense, pool: None, .. } => 0,
+                Step::Conv { grouping: Grouping::Depthwise, .. } => 1,
+                Step::Conv { grouping: Grouping::Groups(_), .. } => 2,
+                Step::Conv { pool: Some(_), .. } => 3,
+                Step::MaxPool(_) => 4,
+                Step::AvgPool { .. } | Step::GlobalAvgPool => 5,
+                Step::Residual { .. } => 6,
+                Step::Requant => 7,
+                Step::Linear { .. } => 8,
+            };
+            seen[kind] = true;
+        }
+    }
+    assert_eq!(seen, [true; 9]);
+}
