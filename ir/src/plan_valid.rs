@@ -266,8 +266,29 @@ impl<'p> Checker<'p> {
             (e, s, d) => return Err(format!("{what}: the {e:?} cannot copy {} to {}", level_name(s), level_name(d))),
         }
         let c = &t.copy;
-        if c.n1 == 0 || c.n2 == 0 {
-            return Err(format!("{what}: a copy of {} × {} runs", c.n1, c.n2));
+        if c.n1 == 0 || c.n2 == 0 || c.len == 0 {
+            return Err(format!("{what}: a copy of {} × {} runs of {} B", c.n1, c.n2, c.len));
+        }
+        // Bounds first, in arithmetic: the runs' list is only built for a copy that fits.
+        for (a, side) in [(t.src, true), (t.dst, false)] {
+            let (s1, s2) = if side { (c.src_stride1, c.src_stride2) } else { (c.dst_stride1, c.dst_stride2) };
+            let last = u64::from(a.offset)
+                + u64::from(c.n2 - 1) * u64::from(s2)
+                + u64::from(c.n1 - 1) * u64::from(s1)
+                + u64::from(c.len);
+            let size = self.sizes[index(a.level)];
+            if last > size || c.bytes() > size {
+                let dir = if side { "from" } else { "to" };
+                return Err(format!(
+                    "{what} {dir} {}: {} B in {} × {} runs reach {}[{}], beyond the level's {size} B",
+                    at(a),
+                    c.bytes(),
+                    c.n1,
+                    c.n2,
+                    level_name(a.level),
+                    last.max(c.bytes()) - 1
+                ));
+            }
         }
         let src = Ranges::of_copy(t.src, c, true);
         let dst = Ranges::of_copy(t.dst, c, false);
@@ -495,8 +516,27 @@ fn geometry(lp: &LayerPlan, call: &KernelCall) -> Result<(), String> {
             x.h, x.w, o.h, o.w
         ));
     }
-    if matches!(lp.kernel, Kernel::Add(_) | Kernel::Requant(_)) && x.c != o.c {
-        return Err(format!("an element-wise kernel reading {} channels writes {}", x.c, o.c));
+    // The input channels each output channel reads: its own (element-wise, pools, depthwise),
+    // its groups' (a grouped conv), or all of them (a dense conv, a linear layer).
+    let (c0, c) = match &lp.kernel {
+        Kernel::Add(_) | Kernel::Requant(_) | Kernel::MaxPool(_) | Kernel::AvgPool(_) => (o.c0, o.c),
+        Kernel::Conv(k) if k.depthwise => (o.c0, o.c),
+        Kernel::Conv(k) => {
+            let per = k.cout_per_group.max(1);
+            let (g0, g1) = (o.c0 / per, (o.c0 + o.c).div_ceil(per));
+            (g0 * k.cin_per_group, (g1 - g0) * k.cin_per_group)
+        }
+        Kernel::Linear(_) => (0, lp.in_shape[2]),
+    };
+    if (x.c0, x.c) != (c0, c) {
+        return Err(format!(
+            "output channels {}..{} read input channels {c0}..{}, the call reads {}..{}",
+            o.c0,
+            o.c0 + o.c,
+            c0 + c,
+            x.c0,
+            x.c0 + x.c
+        ));
     }
     Ok(())
 }

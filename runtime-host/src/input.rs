@@ -10,20 +10,27 @@ use crate::error::{Result, RuntimeError};
 /// Reads `path` as a value for the graph input `tensor` (its shape and dtype decide how).
 pub fn load_input(path: &Path, tensor: &Tensor) -> Result<Activation> {
     let shown = path.display().to_string();
-    let err = |m: String| RuntimeError::input(&shown, m);
-    let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let bytes = std::fs::read(path).map_err(|e| RuntimeError::input(&shown, format!("cannot read: {e}")))?;
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    parse_input(&bytes, ext, &shown, tensor)
+}
+
+/// Reads the bytes of an input file with extension `ext` (named `shown` in errors) as a value
+/// for the graph input `tensor`. A value it returns has the tensor's shape and dtype range.
+pub fn parse_input(bytes: &[u8], ext: &str, shown: &str, tensor: &Tensor) -> Result<Activation> {
+    let err = |m: String| RuntimeError::input(shown, m);
+    let ext = ext.to_ascii_lowercase();
     let (hwc, values) = match ext.as_str() {
-        "pgm" => read_pgm(&bytes).map_err(err)?,
+        "pgm" => read_pgm(bytes).map_err(err)?,
         "txt" => {
-            let text = String::from_utf8_lossy(&bytes);
+            let text = String::from_utf8_lossy(bytes);
             let values = read_dory_txt(&text).map_err(err)?;
             match dory_txt_shape(&text) {
                 Some(shape) => (Some(tensor.shape.clone()), to_hwc(&shape, &tensor.shape, values).map_err(err)?),
                 None => (None, values),
             }
         }
-        "npy" => read_npy(&bytes, &tensor.shape).map_err(err)?,
+        "npy" => read_npy(bytes, &tensor.shape).map_err(err)?,
         "bin" | "raw" => (None, bytes.iter().map(|&b| b as f64).collect()),
         _ => {
             return Err(err(format!(

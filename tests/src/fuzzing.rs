@@ -1,0 +1,176 @@
+//! What the fuzz targets in `fuzz/` and the stable corpus and mutation tests check on one input:
+//! the loaders never panic, and whatever loads keeps validation's promises — a model that loads
+//! is a valid graph that round-trips through model.json and runs on the golden interpreter; a
+//! model that plans gives a plan the plan validator accepts, that round-trips through plan.json,
+//! and that the plan executor runs to the golden interpreter's result; a plan file that loads
+//! runs on the executor; an input that loads has the model input's shape and range.
+//!
+//! A broken promise is an `Err` naming it; a panic is left to propagate (libFuzzer and the tests
+//! report it).
+
+use frontnet_compiler::front::onnx::{OnnxOptions, import_onnx};
+use frontnet_compiler::target::Target;
+use frontnet_compiler::tiler::{PlanOptions, build_plan};
+use frontnet_ir::plan::{DeployPlan, from_plan_json, to_plan_json};
+use frontnet_ir::{DType, Graph, Tensor};
+use frontnet_runtime_host::executor::execute;
+use frontnet_runtime_host::input::parse_input;
+use frontnet_runtime_host::{Activation, Values, run};
+
+use crate::random_layers::Lcg;
+
+/// The formats the fuzz targets read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Onnx,
+    ModelJson,
+    PlanJson,
+    /// An input file, its format chosen by the first byte (PGM, DORY text, `.npy`, raw).
+    Input,
+}
+
+impl Format {
+    pub const ALL: [Format; 4] = [Format::Onnx, Format::ModelJson, Format::PlanJson, Format::Input];
+
+    /// The folder name of its corpus and the name of its fuzz target.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Onnx => "onnx",
+            Format::ModelJson => "model_json",
+            Format::PlanJson => "plan_json",
+            Format::Input => "input",
+        }
+    }
+}
+
+/// Work above this many multiply-accumulates is not executed (a valid graph may be large; the
+/// fuzzer looks for wrong answers and panics, not for slow ones).
+const MAX_EXECUTED_MACS: u64 = 2_000_000;
+/// Nor are tensors above this many elements materialised as inputs.
+const MAX_EXECUTED_ELEMENTS: usize = 1 << 20;
+
+/// Checks one input of `format`; `Err` names the promise that does not hold.
+pub fn exercise(format: Format, bytes: &[u8]) -> Result<(), String> {
+    match format {
+        Format::Onnx => match import_onnx(bytes, "fuzz", &OnnxOptions::default()) {
+            Ok(mut graph) => {
+                if frontnet_compiler::passes::run(&mut graph, frontnet_compiler::passes::AFTER_IMPORT).is_ok() {
+                    exercise_graph(&graph)?;
+                }
+                Ok(())
+            }
+            Err(_) => Ok(()),
+        },
+        Format::ModelJson => match std::str::from_utf8(bytes).map(frontnet_ir::json::from_json) {
+            Ok(Ok(graph)) => exercise_graph(&graph),
+            _ => Ok(()),
+        },
+        // A plan file loads when it parses and validates (as `load_model_or_plan` reads it).
+        Format::PlanJson => match std::str::from_utf8(bytes).map(from_plan_json) {
+            Ok(Ok(plan)) if frontnet_ir::plan_valid::validate(&plan).is_ok() => exercise_plan(&plan, None),
+            _ => Ok(()),
+        },
+        Format::Input => exercise_input(bytes),
+    }
+}
+
+/// A loaded model: valid, round-trips, runs, and plans to something the executor agrees with.
+fn exercise_graph(graph: &Graph) -> Result<(), String> {
+    frontnet_ir::validate::validate(graph).map_err(|e| format!("a loaded model fails validation: {e}"))?;
+    let text = frontnet_ir::json::to_json(graph).map_err(|e| format!("a loaded model cannot be written: {e}"))?;
+    let again = frontnet_ir::json::from_json(&text).map_err(|e| format!("a written model.json does not load: {e}"))?;
+    if frontnet_ir::json::to_json(&again).ok().as_deref() != Some(text.as_str()) {
+        return Err("model.json does not round-trip".into());
+    }
+    let Ok(totals) = frontnet_ir::counts::model_totals(graph) else { return Ok(()) };
+    let [input] = graph.inputs.as_slice() else { return Ok(()) };
+    let tensor = graph.tensor(input).map_err(|e| e.to_string())?;
+    if totals.macs > MAX_EXECUTED_MACS || tensor.elements() > MAX_EXECUTED_ELEMENTS {
+        return Ok(());
+    }
+    let x = frame_for(tensor.dtype, tensor.shape.clone());
+    // The interpreter may refuse (an int32 overflow, say) but must not panic.
+    let golden = run(graph, std::slice::from_ref(&x)).ok();
+    if !graph.is_integer() {
+        return Ok(());
+    }
+    let target = Target::builtin("gap8").map_err(|e| e.to_string())?;
+    for l1_budget in [None, Some(8_000)] {
+        let Ok(plan) = build_plan(graph, &target, &PlanOptions { l1_budget, ..Default::default() }) else { continue };
+        frontnet_ir::plan_valid::validate(&plan).map_err(|e| format!("the tiler's plan fails validation: {e}"))?;
+        let expected = golden.as_ref().and_then(|t| t.output_int.as_ref()).map(|o| &o.values);
+        exercise_plan(&plan, expected)?;
+    }
+    Ok(())
+}
+
+/// A plan that loads: round-trips and runs; with `expected`, to that output.
+fn exercise_plan(plan: &DeployPlan, expected: Option<&Values>) -> Result<(), String> {
+    let text = to_plan_json(plan);
+    let again = from_plan_json(&text).map_err(|e| format!("a written plan.json does not load: {e}"))?;
+    if to_plan_json(&again) != text {
+        return Err("plan.json does not round-trip".into());
+    }
+    let shape: Vec<usize> = plan.io.input_shape.iter().map(|&d| d as usize).collect();
+    let macs: u64 = plan.layers.iter().map(|l| l.macs).sum();
+    if macs > MAX_EXECUTED_MACS || shape.iter().product::<usize>() > MAX_EXECUTED_ELEMENTS {
+        return Ok(());
+    }
+    match execute(plan, &frame_for(plan.io.input_dtype, shape)) {
+        Ok(trace) => match expected {
+            Some(v) if &trace.output.values != v => {
+                Err("the plan executor disagrees with the golden interpreter".into())
+            }
+            _ => Ok(()),
+        },
+        // Arithmetic on the constants' values, which the validator does not re-derive (an int32
+        // accumulator overflowing, a 32-bit requantization chosen for constants edited since):
+        // refused by the executor, never a wrong answer. Anything else is a promise the plan
+        // validator made and the executor found broken.
+        Err(e) if ["overflows", "requantizes in 32 bits"].iter().any(|m| e.to_string().contains(m)) => Ok(()),
+        Err(e) => Err(format!("a validated plan does not execute: {e}")),
+    }
+}
+
+/// An input file read for a few model inputs: what loads has the input's shape and range.
+fn exercise_input(bytes: &[u8]) -> Result<(), String> {
+    let ext = match bytes.first() {
+        Some(b'P') => "pgm",
+        Some(0x93) => "npy",
+        Some(b'#' | b'0'..=b'9' | b'-' | b' ') => "txt",
+        _ => "bin",
+    };
+    let inputs = [
+        Tensor::activation("x", DType::U8, vec![96, 160, 1]),
+        Tensor::activation("x", DType::U8, vec![3, 4, 2]),
+        Tensor::activation("x", DType::I8, vec![6]),
+        Tensor::activation("x", DType::F32, vec![2, 2, 3]),
+    ];
+    for tensor in &inputs {
+        let Ok(a) = parse_input(bytes, ext, "fuzz", tensor) else { continue };
+        let len = match &a.values {
+            Values::Int(v) => {
+                let (lo, hi) = tensor.dtype.int_range().unwrap_or((i64::MIN, i64::MAX));
+                if v.iter().any(|&x| x < lo || x > hi) {
+                    return Err(format!("an input value lies outside {}", tensor.dtype));
+                }
+                v.len()
+            }
+            Values::Float(v) => v.len(),
+        };
+        if a.shape != tensor.shape || len != tensor.elements() || a.dtype != tensor.dtype {
+            return Err(format!("an input loaded as {:?} ({len} values) for {:?}", a.shape, tensor.shape));
+        }
+    }
+    Ok(())
+}
+
+/// A deterministic frame of `shape` in the range of `dtype`.
+fn frame_for(dtype: DType, shape: Vec<usize>) -> Activation {
+    let n = shape.iter().product();
+    let values = match dtype.int_range() {
+        Some((lo, hi)) => Values::Int(Lcg(7).vec(n, lo.max(-1000), hi.min(1000))),
+        None => Values::Float(Lcg(7).vec(n, -100, 100).iter().map(|&v| v as f32 / 50.0).collect()),
+    };
+    Activation { dtype, shape, values }
+}
