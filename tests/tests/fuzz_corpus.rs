@@ -30,13 +30,13 @@ fn corpus(format: Format) -> Vec<(PathBuf, Vec<u8>)> {
 /// Runs `cases` (name, bytes) through `format`'s checks on a worker thread under a watchdog.
 /// Returns the failures: name, what went wrong, and where the input was saved.
 fn run_all(format: Format, cases: Vec<(String, Vec<u8>)>) -> Vec<String> {
-    let (tx, rx) = mpsc::channel::<(usize, Option<String>)>();
+    let (tx, rx) = mpsc::channel::<Option<String>>();
     let inputs = cases.clone();
     // An abort (an allocation failure) ends the process: the case it was on stays here.
     let current = project_root().join("target/fuzz-failures").join(format!("{}-in-progress", format.name()));
     std::fs::create_dir_all(current.parent().unwrap()).unwrap();
     std::thread::spawn(move || {
-        for (i, (name, bytes)) in inputs.iter().enumerate() {
+        for (name, bytes) in &inputs {
             std::fs::write(&current, [name.as_bytes(), b"\n", bytes].concat()).unwrap();
             let outcome = match catch_unwind(AssertUnwindSafe(|| exercise(format, bytes))) {
                 Ok(Ok(())) => None,
@@ -50,20 +50,20 @@ fn run_all(format: Format, cases: Vec<(String, Vec<u8>)>) -> Vec<String> {
                         .unwrap_or_default()
                 )),
             };
-            if tx.send((i, outcome)).is_err() {
+            if tx.send(outcome).is_err() {
                 return;
             }
         }
     });
     let mut failures = Vec::new();
-    for i in 0..cases.len() {
+    for (name, bytes) in &cases {
         let what = match rx.recv_timeout(HANG) {
-            Ok((_, None)) => continue,
-            Ok((_, Some(why))) => why,
+            Ok(None) => continue,
+            Ok(Some(why)) => why,
             Err(_) => format!("still running after {} s", HANG.as_secs()),
         };
-        let saved = save_failure(format, &cases[i].0, &cases[i].1);
-        failures.push(format!("{} ({}): {what}", cases[i].0, saved.display()));
+        let saved = save_failure(format, name, bytes);
+        failures.push(format!("{name} ({}): {what}", saved.display()));
         if what.starts_with("still running") {
             break;
         }
