@@ -163,6 +163,20 @@ fn unknown_op_in_model_json_is_named() {
     expect_failure(&[&f], &["node #2", "Frobnicate"]);
 }
 
+/// A malformed tensor entry names the tensor, not only a byte column.
+#[test]
+fn a_malformed_tensor_entry_is_named() {
+    let dir = scratch("json-tensor");
+    let mut name = String::new();
+    let f = mutate(&dir, "dtype.json", |v| {
+        name = v["tensors"][1]["name"].as_str().unwrap().to_string();
+        v["tensors"][1]["dtype"] = "i9".into();
+    });
+    expect_failure(&[&f], &["tensor #1", &format!("'{name}'"), "unknown variant `i9`"]);
+    let f = mutate(&dir, "shape.json", |v| v["tensors"][0]["shape"] = serde_json::json!([2, "x"]));
+    expect_failure(&[&f], &["tensor #0", "expected usize"]);
+}
+
 #[test]
 fn inconsistent_shape_is_named() {
     let dir = scratch("json-shape");
@@ -844,4 +858,25 @@ fn model_wide_plan_errors_name_the_model() {
     let err = stderr(&o);
     assert!(!o.status.success() && !err.contains("panicked"), "{err}");
     assert!(!err.contains("layer 'frontnet-160x32'"), "a model-wide error posing as a layer: {err}");
+}
+
+/// A non-integer weight or requantization constant in a NEMO integer export names the
+/// initializer and says it is not an integer (not "Mul is not supported in a float graph").
+#[test]
+fn a_non_integer_nemo_constant_is_named() {
+    let dir = scratch("nemo-non-integer");
+    let good = std::fs::read(reference("pulp-frontnet/frontnet-80x32.nemo-id.onnx")).unwrap();
+    // TensorProto: name (field 8), then raw_data (field 9, tag 0x4a) with a 2-byte length.
+    let patched = |name: &str, element: usize| -> Vec<u8> {
+        let key: Vec<u8> = [&[0x42, name.len() as u8][..], name.as_bytes(), &[0x4a]].concat();
+        let at = good.windows(key.len()).position(|w| w == key).expect("initializer") + key.len() + 2 + 4 * element;
+        let mut bytes = good.clone();
+        let v = f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap());
+        bytes[at..at + 4].copy_from_slice(&(v + 0.25).to_le_bytes());
+        bytes
+    };
+    let f = write(&dir, "weight.onnx", &patched("conv.weight", 3));
+    expect_failure(&[&f], &["weight.onnx", "'conv.weight'", "element 3", "is not an integer"]);
+    let f = write(&dir, "kappa.onnx", &patched("bn.kappa", 0));
+    expect_failure(&[&f], &["kappa.onnx", "'bn.kappa'", "is not an integer"]);
 }

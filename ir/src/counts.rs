@@ -39,10 +39,14 @@ pub fn node_counts(graph: &Graph, node: &Node) -> Result<NodeCounts> {
         Op::Conv(_) | Op::QConv { .. } => {
             let w = graph.tensor(&node.inputs[1])?;
             // Each output element takes Kh·Kw·Cin/group MACs.
-            let per_output: u64 = w.shape[1..].iter().product::<usize>() as u64;
+            let per_output = crate::tensor::element_count(&w.shape[1..]) as u64;
             let bias = if matches!(node.op, Op::Conv(_)) { elements(2)? } else { 0 };
             let requant = if matches!(node.op, Op::QConv { .. }) { bytes(2)? + bytes(3)? } else { 0 };
-            NodeCounts { macs: out_elements * per_output, params: elements(1)? + bias, requant_bytes: requant }
+            NodeCounts {
+                macs: out_elements.saturating_mul(per_output),
+                params: elements(1)? + bias,
+                requant_bytes: requant,
+            }
         }
         Op::Linear | Op::QLinear { .. } => {
             NodeCounts { macs: elements(1)?, params: elements(1)? + elements(2)?, requant_bytes: 0 }

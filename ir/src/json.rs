@@ -25,7 +25,7 @@ pub const FORMAT_VERSION: u32 = 1;
 /// a bad node can be named in the error.
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ModelFile<N> {
+struct ModelFile<N, T = TensorEntry> {
     format: String,
     version: u32,
     name: String,
@@ -33,7 +33,7 @@ struct ModelFile<N> {
     metadata: BTreeMap<String, String>,
     inputs: Vec<String>,
     outputs: Vec<String>,
-    tensors: Vec<TensorEntry>,
+    tensors: Vec<T>,
     nodes: Vec<N>,
 }
 
@@ -73,7 +73,7 @@ fn encode(dtype: DType, data: &TensorData) -> String {
 fn decode(t: &TensorEntry, text: &str) -> Result<TensorData> {
     let bytes = BASE64.decode(text).map_err(|e| IrError::tensor(&t.name, format!("data is not valid base64: {e}")))?;
     let width = t.dtype.size_bytes();
-    let expected = t.shape.iter().product::<usize>() * width;
+    let expected = crate::tensor::element_count(&t.shape).saturating_mul(width);
     if bytes.len() != expected {
         return Err(IrError::tensor(
             &t.name,
@@ -166,7 +166,8 @@ pub fn looks_like_model_json(text: &str) -> bool {
 
 /// Parses and validates model.json text.
 pub fn from_json(text: &str) -> Result<Graph> {
-    let file: ModelFile<serde_json::Value> = serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
+    let file: ModelFile<serde_json::Value, serde_json::Value> =
+        serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
     if file.format != FORMAT_ID {
         return Err(IrError::Json(format!("key 'format' is '{}', expected '{FORMAT_ID}'", file.format)));
     }
@@ -177,7 +178,12 @@ pub fn from_json(text: &str) -> Result<Graph> {
         )));
     }
     let mut tensors = BTreeMap::new();
-    for entry in &file.tensors {
+    for (i, value) in file.tensors.into_iter().enumerate() {
+        // Entry by entry, so that an error names the tensor, not only a byte column.
+        let label =
+            value.get("name").and_then(|n| n.as_str()).map_or(format!("tensor #{i}"), |n| format!("tensor #{i} '{n}'"));
+        let entry: TensorEntry = serde_json::from_value(value).map_err(|e| IrError::Json(format!("{label}: {e}")))?;
+        let entry = &entry;
         let data = entry.data.as_deref().map(|d| decode(entry, d)).transpose()?;
         let t = Tensor { name: entry.name.clone(), dtype: entry.dtype, shape: entry.shape.clone(), data };
         if tensors.insert(entry.name.clone(), t).is_some() {

@@ -123,7 +123,7 @@ impl<'p> Checker<'p> {
 
     fn io(&mut self) -> Result<(), String> {
         let (p, io) = (self.plan, &self.plan.io);
-        let count = |s: &[u32]| s.iter().map(|&d| u64::from(d)).product::<u64>();
+        let count = |s: &[u32]| s.iter().fold(1u64, |n, &d| n.saturating_mul(u64::from(d)));
         if io.input_dtype.size_bytes() != 1 || u64::from(io.input_bytes) != count(&io.input_shape) {
             return Err(format!(
                 "io: the input is {} B of {}, its shape {:?} holds {} one-byte values",
@@ -405,8 +405,8 @@ fn layer(lp: &LayerPlan) -> Result<(), String> {
     if !matches!(lp.param_bytes, 0 | 1 | 4 | 8) {
         return Err(format!("param_bytes {} is not 0, 1, 4 or 8", lp.param_bytes));
     }
-    let count: u64 = lp.output.shape.iter().map(|&d| u64::from(d)).product();
-    if count != lp.out_shape.iter().map(|&d| u64::from(d)).product::<u64>() {
+    let count = |s: &[u32]| s.iter().fold(1u64, |n, &d| n.saturating_mul(u64::from(d)));
+    if count(&lp.output.shape) != count(&lp.out_shape) {
         return Err(format!(
             "output shape {:?} does not hold the {:?} the layer writes",
             lp.output.shape, lp.out_shape
@@ -463,7 +463,7 @@ fn layer(lp: &LayerPlan) -> Result<(), String> {
         Kernel::Add(a) => vec![&a.requant],
         Kernel::Requant(r) => vec![&r.requant],
         Kernel::Linear(l) => {
-            if l.inputs != lp.in_shape.iter().product::<u32>() {
+            if Some(l.inputs) != lp.in_shape.iter().try_fold(1u32, |n, &d| n.checked_mul(d)) {
                 return Err(format!("{} inputs for an input of {:?}", l.inputs, lp.in_shape));
             }
             l.fused.iter().map(|f| &f.requant).collect()

@@ -288,7 +288,7 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
         }
         Op::Reshape { shape } => {
             let x = cx.input(0)?;
-            if shape.iter().product::<usize>() != x.elements() {
+            if crate::tensor::element_count(shape) != x.elements() {
                 return Err(cx.err(format!(
                     "shape {shape:?} does not hold the {} elements of {:?}",
                     x.elements(),

@@ -61,11 +61,11 @@ impl Tensor {
     }
 
     pub fn elements(&self) -> usize {
-        self.shape.iter().product()
+        element_count(&self.shape)
     }
 
     pub fn size_bytes(&self) -> usize {
-        self.elements() * self.dtype.size_bytes()
+        self.elements().saturating_mul(self.dtype.size_bytes())
     }
 
     pub fn is_constant(&self) -> bool {
@@ -140,4 +140,10 @@ impl Tensor {
         }
         Ok(())
     }
+}
+
+/// The number of elements of `shape`, saturating at `usize::MAX`: shapes come from files, and a
+/// count that overflows is then simply too large for every limit checked against it.
+pub fn element_count(shape: &[usize]) -> usize {
+    shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d)).unwrap_or(usize::MAX)
 }

@@ -212,7 +212,7 @@ fn read_npy(bytes: &[u8], want: &[usize]) -> std::result::Result<(Option<Vec<usi
             ));
         }
     };
-    let count: usize = shape.iter().product();
+    let count = frontnet_ir::tensor::element_count(&shape);
     if values.len() < count {
         return Err(format!(".npy shape {shape:?} needs {count} values, the file holds {}", values.len()));
     }

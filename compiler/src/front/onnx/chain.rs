@@ -98,7 +98,7 @@ fn channel_values(c: &Const, channels: usize) -> std::result::Result<Vec<i128>, 
             if v.fract() == 0.0 && v.abs() < 9.0e15 {
                 Ok(v as i128)
             } else {
-                Err(format!("constant value {v} is not an integer"))
+                Err(format!("value {v} is not an integer"))
             }
         })
         .collect()
@@ -144,7 +144,8 @@ impl Importer<'_> {
                     if chain.shift.is_some() {
                         break; // a second affine stage belongs to the next layer
                     }
-                    let v = channel_values(c, channels).map_err(|m| self.err(n, m))?;
+                    let name = node.inputs.iter().find(|x| **x != cur).map_or("", String::as_str);
+                    let v = channel_values(c, channels).map_err(|m| self.err(n, format!("constant '{name}': {m}")))?;
                     let overflow = || self.err(n, "requantization constants overflow 128 bits");
                     match op {
                         "Mul" => {

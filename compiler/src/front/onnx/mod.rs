@@ -143,7 +143,7 @@ pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph
             imp.constant_node(i)?;
         }
     }
-    imp.integer = imp.detect_integer();
+    imp.integer = imp.detect_integer()?;
     let inputs: Vec<_> = g.inputs.iter().filter(|v| !imp.consts.contains_key(&v.name)).collect();
     if inputs.len() != 1 {
         return Err(CompileError::Onnx(format!(
@@ -218,7 +218,7 @@ impl<'m> Importer<'m> {
         let s = self.ir_shape(v);
         match (v.layout, s.as_slice()) {
             (Layout::Spatial, &[h, w, c]) => vec![1, c, h, w],
-            _ => vec![1, s.iter().product()],
+            _ => vec![1, frontnet_ir::tensor::element_count(&s)],
         }
     }
 
@@ -291,24 +291,40 @@ impl<'m> Importer<'m> {
 
     /// Integer-deployable (NEMO) when no BatchNormalization is left and every conv/linear weight
     /// holds integers.
-    fn detect_integer(&self) -> bool {
+    /// Whether the graph is integer-deployable (NEMO's integer export: every Conv/Gemm/MatMul
+    /// weight an integer, no batch-norm). Integer chains (`Floor`, `Cast`) around a weight that
+    /// is not an integer are an error naming that weight.
+    fn detect_integer(&self) -> Result<bool> {
         let mut weights = 0;
-        for node in self.nodes {
+        let mut fractional = None;
+        for (i, node) in self.nodes.iter().enumerate() {
             match node.op_type.as_str() {
-                "BatchNormalization" => return false,
+                "BatchNormalization" => return Ok(false),
                 "Conv" | "Gemm" | "MatMul" => {
-                    let Some(c) = node.inputs.get(1).and_then(|w| self.consts.get(w)) else {
+                    let Some((name, c)) = node.inputs.get(1).and_then(|w| self.consts.get(w).map(|c| (w, c))) else {
                         continue;
                     };
                     weights += 1;
-                    if c.nums.to_f64().iter().any(|v| v.fract() != 0.0) {
-                        return false;
+                    let values = c.nums.to_f64();
+                    if let Some(k) = values.iter().position(|v| v.fract() != 0.0) {
+                        fractional.get_or_insert((i, name.clone(), k, values[k]));
                     }
                 }
                 _ => {}
             }
         }
-        weights > 0
+        let chains = self.nodes.iter().any(|n| matches!(n.op_type.as_str(), "Floor" | "Cast"));
+        match fractional {
+            Some((i, name, k, v)) if chains => Err(self.err(
+                i,
+                format!(
+                    "weight initializer '{name}' element {k} = {v} is not an integer, in a graph with NEMO's integer \
+                     requantization chains (Floor/Cast): an integer-deployable export has integer weights"
+                ),
+            )),
+            Some(_) => Ok(false),
+            None => Ok(weights > 0),
+        }
     }
 
     fn graph_input(&mut self, v: &proto::ValueInfoProto) -> Result<()> {
@@ -598,7 +614,7 @@ impl<'m> Importer<'m> {
         } else {
             (c, r, layout::transpose(&w.nums.to_f64(), r, c))
         };
-        let x_elems: usize = self.ir_shape(&x).iter().product();
+        let x_elems = frontnet_ir::tensor::element_count(&self.ir_shape(&x));
         if ins != x_elems {
             return Err(self.err(i, format!("weight '{w_name}' takes {ins} inputs, the input has {x_elems} elements")));
         }
@@ -990,7 +1006,7 @@ impl<'m> Importer<'m> {
         } else {
             let shape_name = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing shape input"))?;
             let target = self.constant(i, shape_name)?.nums.to_f64();
-            let n: usize = dims.iter().product();
+            let n = frontnet_ir::tensor::element_count(&dims);
             // [1, -1], [1, n], [-1, n], [0, -1] (0 keeps the batch) or [n], [-1]: a flatten.
             let whole = |v: f64| v == -1.0 || v == n as f64;
             let ok = match target.as_slice() {
@@ -1087,7 +1103,7 @@ impl<'m> Importer<'m> {
                 .get(&src)
                 .cloned()
                 .ok_or_else(|| CompileError::Onnx(format!("split source '{src}' is not an activation")))?;
-            let n: usize = self.ir_shape(&v).iter().product();
+            let n = frontnet_ir::tensor::element_count(&self.ir_shape(&v));
             if !result.is_empty() || idx != (0..n).collect::<Vec<_>>() {
                 return Err(CompileError::Onnx(format!(
                     "outputs pick elements {idx:?} of '{src}': only a full split in order is supported"

@@ -469,7 +469,7 @@ impl TensorProto {
                 return Err(what(&format!("data type {t} is not supported (float, double and integer types are)")));
             }
         };
-        let expected: i64 = self.dims.iter().product();
+        let expected = self.dims.iter().try_fold(1i64, |n, &d| n.checked_mul(d)).unwrap_or(i64::MAX);
         if self.dims.iter().any(|&d| d < 0) || out.len() as i64 != expected {
             return Err(what(&format!("dims {:?} need {expected} values, found {}", self.dims, out.len())));
         }
