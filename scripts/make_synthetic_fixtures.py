@@ -186,6 +186,16 @@ def integer_mlp():
     g.save("integer_mlp", [1, 2, 3, 4], out, [1, 3], 9, x)
 
 
+def float_clip_bounds():
+    """Clip with only a lower bound (ReLU-like, opset 13): the missing max is no bound."""
+    g = G()
+    x = rng.uniform(-1, 1, (1, 2, 4, 4)).astype(np.float32)
+    c = g.op("Conv", ["x", g.const(rng.normal(0, 1, (3, 2, 1, 1)).astype(np.float32))], kernel_shape=[1, 1])
+    clip = g.op("Clip", [c, g.const(np.array(-0.25, np.float32))])
+    out = g.op("Flatten", [g.op("GlobalAveragePool", [clip])], axis=1)
+    g.save("float_clip_min_only", [1, 2, 4, 4], out, [1, 3], 13, x)
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
     float_ops(13)
@@ -194,3 +204,4 @@ if __name__ == "__main__":
     integer_gap()
     integer_pool_requant()
     integer_mlp()
+    float_clip_bounds()

@@ -300,8 +300,12 @@ impl Kernel {
     pub fn conv_extent(&self, axis: usize, n: u32, pad: u32) -> u32 {
         match self {
             Kernel::Conv(c) => {
-                let span = (c.kernel[axis].max(1) - 1) * c.dilation[axis].max(1) + 1;
-                (n + pad).checked_sub(span).map_or(0, |x| x / c.stride[axis].max(1) + 1)
+                // In 64 bits: a plan file's attributes are any u32.
+                let span = u64::from(c.kernel[axis].max(1) - 1) * u64::from(c.dilation[axis].max(1)) + 1;
+                let extent = (u64::from(n) + u64::from(pad))
+                    .checked_sub(span)
+                    .map_or(0, |x| x / u64::from(c.stride[axis].max(1)) + 1);
+                u32::try_from(extent).unwrap_or(u32::MAX)
             }
             _ => n,
         }

@@ -99,7 +99,7 @@ impl<'a> Ctx<'a> {
         let (_, [h, w, cin]) = self.spatial(0)?;
         let wt = self.input(1)?;
         self.expect_constant(wt, "weight")?;
-        check_geometry(self, &a.kernel, &a.stride, &a.dilation)?;
+        check_geometry(self, &a.kernel, &a.stride, &a.dilation, &a.pads)?;
         if a.group == 0 || cin % a.group != 0 {
             return Err(self.err(format!("group {} must divide the {cin} input channels", a.group)));
         }
@@ -127,7 +127,7 @@ impl<'a> Ctx<'a> {
 
     fn pool(&self, p: &PoolAttrs) -> Result<Vec<usize>> {
         let (_, [h, w, c]) = self.spatial(0)?;
-        check_geometry(self, &p.kernel, &p.stride, &[1, 1])?;
+        check_geometry(self, &p.kernel, &p.stride, &[1, 1], &p.pads)?;
         if p.pads[0] >= p.kernel[0] || p.pads[2] >= p.kernel[0] || p.pads[1] >= p.kernel[1] || p.pads[3] >= p.kernel[1]
         {
             return Err(self.err(format!("pads {:?} must be smaller than the kernel {:?}", p.pads, p.kernel)));
@@ -157,9 +157,24 @@ impl<'a> Ctx<'a> {
     }
 }
 
-fn check_geometry(cx: &Ctx, kernel: &[usize; 2], stride: &[usize; 2], dilation: &[usize; 2]) -> Result<()> {
+/// The largest kernel, stride, dilation or pad a window may have (the deployed kernels take
+/// them as 16-bit and 32-bit values; no real network comes near).
+pub const MAX_WINDOW: usize = 65_535;
+
+fn check_geometry(
+    cx: &Ctx,
+    kernel: &[usize; 2],
+    stride: &[usize; 2],
+    dilation: &[usize; 2],
+    pads: &[usize; 4],
+) -> Result<()> {
     if kernel.contains(&0) || stride.contains(&0) || dilation.contains(&0) {
         return Err(cx.err(format!("kernel {kernel:?}, stride {stride:?} and dilation {dilation:?} must be positive")));
+    }
+    if kernel.iter().chain(stride).chain(dilation).chain(pads).any(|&v| v > MAX_WINDOW) {
+        return Err(cx.err(format!(
+            "kernel {kernel:?}, stride {stride:?}, dilation {dilation:?} and pads {pads:?} must each be at most {MAX_WINDOW}"
+        )));
     }
     Ok(())
 }
@@ -210,6 +225,9 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
         Op::Clip { min, max } => {
             let x = cx.input(0)?;
             cx.expect_float(x)?;
+            if !(min.is_finite() && max.is_finite()) {
+                return Err(cx.err(format!("bounds [{min}, {max}] must be finite (±3.4e38 for none)")));
+            }
             if min > max {
                 return Err(cx.err(format!("min {min} is greater than max {max}")));
             }
@@ -299,8 +317,11 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
         }
         Op::Pad { pads, value } => {
             let (x, [h, w, c]) = cx.spatial(0)?;
-            if !x.dtype.is_float() && value.fract() != 0.0 {
+            if !value.is_finite() || (!x.dtype.is_float() && value.fract() != 0.0) {
                 return Err(cx.err(format!("pad value {value} must be an integer on a {} tensor", x.dtype)));
+            }
+            if pads.iter().any(|&p| p > MAX_WINDOW) {
+                return Err(cx.err(format!("pads {pads:?} must each be at most {MAX_WINDOW}")));
             }
             (x.dtype, vec![h + pads[0] + pads[2], w + pads[1] + pads[3], c])
         }

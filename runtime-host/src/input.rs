@@ -109,10 +109,11 @@ fn read_pgm(bytes: &[u8]) -> std::result::Result<(Option<Vec<usize>>, Vec<f64>),
         return Err(format!("PGM maxval {maxval}: only 8-bit images (maxval 1..=255) are supported"));
     }
     let data = &bytes[(pos + 1).min(bytes.len())..];
-    if data.len() < width * height {
-        return Err(format!("PGM {width}x{height} needs {} pixel bytes, file has {}", width * height, data.len()));
+    let pixels = width.checked_mul(height).ok_or(format!("PGM {width}x{height} is too large"))?;
+    if data.len() < pixels {
+        return Err(format!("PGM {width}x{height} needs {} pixel bytes, file has {}", pixels, data.len()));
     }
-    Ok((Some(vec![height, width, 1]), data[..width * height].iter().map(|&b| b as f64).collect()))
+    Ok((Some(vec![height, width, 1]), data[..pixels].iter().map(|&b| b as f64).collect()))
 }
 
 /// DORY golden text: an optional `# name (shape [...]),` line, then the values, each followed by

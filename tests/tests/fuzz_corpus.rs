@@ -91,7 +91,7 @@ fn the_fuzz_corpus_keeps_every_promise() {
 
 /// Mutants per format in CI; `FRONTNET_MUTANTS` raises it (e.g. 100000 for an overnight run).
 fn mutants() -> usize {
-    std::env::var("FRONTNET_MUTANTS").ok().and_then(|s| s.parse().ok()).unwrap_or(1_500)
+    std::env::var("FRONTNET_MUTANTS").ok().and_then(|s| s.parse().ok()).unwrap_or(5_000)
 }
 
 #[test]

@@ -85,3 +85,18 @@ fn integer_linear_layers_with_per_channel_requantization() {
     let layers = numbered_layers(&g, &trace);
     assert_eq!(layers.len(), 2);
 }
+
+/// A Clip with only a lower bound imports with the largest float as its upper bound (a missing
+/// bound is no bound), matches onnxruntime, and survives model.json (which holds no infinity).
+#[test]
+fn a_clip_without_an_upper_bound_round_trips_through_model_json() {
+    let g = check("float_clip_min_only", 1e-6);
+    let text = frontnet_ir::json::to_json(&g).unwrap();
+    let again = frontnet_ir::json::from_json(&text).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(frontnet_ir::json::to_json(&again).unwrap(), text);
+    let clip = g.nodes.iter().find_map(|n| match n.op {
+        Op::Clip { min, max } => Some((min, max)),
+        _ => None,
+    });
+    assert_eq!(clip, Some((-0.25, f32::MAX)));
+}

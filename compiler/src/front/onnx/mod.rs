@@ -932,7 +932,12 @@ impl<'m> Importer<'m> {
             }
             _ => {
                 let (min, max) = self.clip_bounds(i)?;
-                Op::Clip { min: min as f32, max: max as f32 }
+                if min.is_nan() || max.is_nan() {
+                    return Err(self.err(i, format!("Clip bounds [{min}, {max}]: a bound is NaN")));
+                }
+                // An infinite bound is no bound: the largest float, which model.json can hold.
+                let bound = |v: f64| (v as f32).clamp(f32::MIN, f32::MAX);
+                Op::Clip { min: bound(min), max: bound(max) }
             }
         };
         if is_int {
