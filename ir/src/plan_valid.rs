@@ -402,8 +402,9 @@ fn layer(lp: &LayerPlan) -> Result<(), String> {
     if lp.tiles == 0 || lp.cores == 0 || lp.tile.h == 0 || lp.tile.w == 0 || lp.tile.c == 0 {
         return Err(format!("{} tiles of {:?} on {} cores", lp.tiles, lp.tile, lp.cores));
     }
-    if !matches!(lp.param_bytes, 0 | 1 | 4 | 8) {
-        return Err(format!("param_bytes {} is not 0, 1, 4 or 8", lp.param_bytes));
+    // κ, λ and biases are int32 or int64 (the tiler never plans narrower ones).
+    if !matches!(lp.param_bytes, 4 | 8) {
+        return Err(format!("param_bytes {} is not 4 or 8", lp.param_bytes));
     }
     let count = |s: &[u32]| s.iter().fold(1u64, |n, &d| n.saturating_mul(u64::from(d)));
     if count(&lp.output.shape) != count(&lp.out_shape) {

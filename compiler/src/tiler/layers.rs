@@ -215,6 +215,20 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
             }
             other => return Err(unsupported(other.name())),
         }
+        // Requantized outputs are 8-bit: only a linear layer without requantization writes its
+        // int32 accumulator.
+        let out_dtype = graph.tensor(&spec.output)?.dtype;
+        let wide_accumulator = matches!(&spec.kernel, Kernel::Linear(l) if l.fused.is_none());
+        if out_dtype.size_bytes() != 1 && !wide_accumulator {
+            return Err(CompileError::Plan {
+                layer: node.name.clone(),
+                message: format!(
+                    "writes a {out_dtype} tensor '{}': a requantized layer writes 8-bit activations (its clamp range \
+                     must fit 8 bits)",
+                    spec.output
+                ),
+            });
+        }
         let in_dtype = graph.tensor(&spec.inputs[0])?.dtype;
         if in_dtype.size_bytes() != 1 {
             return Err(CompileError::Plan {

@@ -79,6 +79,19 @@ pub fn io_of(graph: &Graph, output: &str) -> Result<Io> {
         .inputs
         .first()
         .ok_or_else(|| CompileError::Plan { layer: graph.name.clone(), message: "the graph has no input".into() })?;
+    // The layers run to the tensor the last one writes: that must be what the graph returns
+    // (a graph returning its input, or a tensor beside the chain, is not this network).
+    if let Some(declared) = graph.integer_output()
+        && declared != output
+    {
+        return Err(CompileError::Plan {
+            layer: graph.name.clone(),
+            message: format!(
+                "the graph's integer output is '{declared}', but the deployed layers end with '{output}' \
+                 (every node must lead to the output)"
+            ),
+        });
+    }
     let (x, y) = (graph.tensor(input_name)?, graph.tensor(output)?);
     let dims = |s: &[usize]| s.iter().map(|&d| d as u32).collect::<Vec<u32>>();
     let dequantize = graph.nodes.iter().find_map(|n| match &n.op {

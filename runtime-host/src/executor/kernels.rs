@@ -8,8 +8,11 @@ pub type KResult<T> = std::result::Result<T, String>;
 
 /// Reads `n` little-endian signed integers of `width` bytes.
 fn read_ints(mem: &[u8], at: u32, n: u32, width: u32) -> KResult<Vec<i64>> {
+    if !matches!(width, 1 | 4 | 8) {
+        return Err(format!("integers of {width} bytes"));
+    }
     let start = at as usize;
-    let end = start + (n * width) as usize;
+    let end = start + n as usize * width as usize;
     let bytes = mem.get(start..end).ok_or_else(|| format!("read L1[{start}..{end}) is out of bounds"))?;
     Ok(bytes
         .chunks_exact(width as usize)
@@ -22,7 +25,8 @@ fn read_ints(mem: &[u8], at: u32, n: u32, width: u32) -> KResult<Vec<i64>> {
 }
 
 fn read_u8(mem: &[u8], at: u32, n: u32) -> KResult<&[u8]> {
-    mem.get(at as usize..(at + n) as usize).ok_or_else(|| format!("read L1[{at}..{}) is out of bounds", at + n))
+    let end = at as usize + n as usize;
+    mem.get(at as usize..end).ok_or_else(|| format!("read L1[{at}..{end}) is out of bounds"))
 }
 
 fn write_out(mem: &mut [u8], at: u32, values: &[i64], elem: u32) -> KResult<()> {
