@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 
 use frontnet_ir::plan::{AddKernel, Affine, AvgPoolKernel, ConvKernel, Kernel, LayerOutput, LinearKernel, PoolWindow};
-use frontnet_ir::{ConvAttrs, Graph, Node, Op, PoolAttrs, Requant};
+use frontnet_ir::{ConvAttrs, DType, Graph, Node, Op, PoolAttrs, Requant};
 
 use crate::error::{CompileError, Result};
 
@@ -149,6 +149,20 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
             }
             Op::Dequantize { .. } | Op::Sigmoid | Op::Softmax | Op::LogSoftmax => continue,
             Op::QConv { conv, requant } => {
+                // A pad as wide as the window leaves outputs that read nothing but padding: the
+                // tiles' input regions would be empty, which the kernels do not take.
+                let span = |axis: usize| (conv.kernel[axis] - 1) * conv.dilation[axis] + 1;
+                if conv.pads.iter().enumerate().any(|(i, &p)| p >= span(i % 2)) {
+                    return Err(CompileError::Plan {
+                        layer: node.name.clone(),
+                        message: format!(
+                            "pads {:?} as wide as the {}x{} window are not deployed (outputs of padding alone)",
+                            conv.pads,
+                            span(0),
+                            span(1)
+                        ),
+                    });
+                }
                 let mut pool = None;
                 if fuse_pool
                     && let Some(r) = sole_reader(node)
@@ -219,22 +233,25 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
         // int32 accumulator.
         let out_dtype = graph.tensor(&spec.output)?.dtype;
         let wide_accumulator = matches!(&spec.kernel, Kernel::Linear(l) if l.fused.is_none());
-        if out_dtype.size_bytes() != 1 && !wide_accumulator {
+        if out_dtype != DType::U8 && !(wide_accumulator && out_dtype == DType::I32) {
             return Err(CompileError::Plan {
                 layer: node.name.clone(),
                 message: format!(
-                    "writes a {out_dtype} tensor '{}': a requantized layer writes 8-bit activations (its clamp range \
-                     must fit 8 bits)",
+                    "writes a {out_dtype} tensor '{}': a requantized layer writes uint8 activations (its clamp range \
+                     must lie in 0..=255)",
                     spec.output
                 ),
             });
         }
-        let in_dtype = graph.tensor(&spec.inputs[0])?.dtype;
-        if in_dtype.size_bytes() != 1 {
-            return Err(CompileError::Plan {
-                layer: node.name.clone(),
-                message: format!("reads a {in_dtype} tensor: deployed layers read 8-bit activations"),
-            });
+        // The kernels read unsigned bytes: a signed or wider input would be misread.
+        for input in &spec.inputs {
+            let in_dtype = graph.tensor(input)?.dtype;
+            if in_dtype != DType::U8 {
+                return Err(CompileError::Plan {
+                    layer: node.name.clone(),
+                    message: format!("reads a {in_dtype} tensor '{input}': deployed layers read uint8 activations"),
+                });
+            }
         }
         out.push(spec);
     }
