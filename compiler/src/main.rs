@@ -384,7 +384,7 @@ fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CompileError> {
     serde_json::to_string_pretty(v).map_err(|e| CompileError::Onnx(format!("cannot serialise output: {e}")))
 }
 
-/// Writes to a temporary file first: a failure never leaves a half-written model.
+/// Writes to a temporary sibling first and renames it: a failure never leaves a half-written file.
 fn write_atomically(path: &std::path::Path, text: &str) -> Result<(), CompileError> {
     let tmp = path.with_extension("json.partial");
     std::fs::write(&tmp, text).map_err(|e| CompileError::file(tmp.display(), format!("cannot write: {e}")))?;
@@ -403,12 +403,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
     match cli.command {
         Some(Command::Import { input, output, import }) => {
             let graph = load_model(&input, &import.options())?;
-            let text = frontnet_ir::json::to_json(&graph)?;
-            // Write to a temporary file first: a failure never leaves a half-written model.
-            let tmp = output.with_extension("json.partial");
-            std::fs::write(&tmp, text).map_err(|e| CompileError::file(tmp.display(), format!("cannot write: {e}")))?;
-            std::fs::rename(&tmp, &output)
-                .map_err(|e| CompileError::file(output.display(), format!("cannot write: {e}")))?;
+            write_atomically(&output, &frontnet_ir::json::to_json(&graph)?)?;
             eprintln!("wrote {} ({} nodes, {} tensors)", output.display(), graph.nodes.len(), graph.tensors.len());
         }
         Some(Command::Quantize {
