@@ -48,6 +48,16 @@ impl Chain {
         channels: usize,
         bias: Option<&[i64]>,
     ) -> std::result::Result<(Vec<i64>, Vec<i64>), String> {
+        if let Some(b) = bias
+            && b.len() != channels
+        {
+            return Err(format!("the bias has {} values for {channels} channels", b.len()));
+        }
+        for (what, v) in [("multiplier", &self.mul), ("offset", &self.add)] {
+            if v.len() != 1 && v.len() != channels {
+                return Err(format!("the requantization {what} has {} values for {channels} channels", v.len()));
+            }
+        }
         let pick = |v: &[i128], c: usize| if v.len() == 1 { v[0] } else { v[c] };
         let mut kappa = Vec::with_capacity(channels);
         let mut lambda = Vec::with_capacity(channels);
