@@ -63,3 +63,6 @@ clean:
 	rm -f network_host fn_embed input_data.c flash_data.c expected_crc.h network_qemu.elf
 
 .PHONY: host run-host qemu gap8-inputs clean
+
+# With --app aideck: the AI-deck application's targets (aideck-host, aideck-qemu).
+-include aideck.mk

@@ -11,13 +11,22 @@ use frontnet_ir::plan::{
 
 use crate::{Backend, BackendError, Result};
 
+pub mod aideck;
 mod code_size;
 
 /// The C backend; it keeps the sizes of objects it compiled, so that a re-plan's measurement
-/// recompiles only the sources that changed.
+/// recompiles only the sources that changed. With an application (`--app aideck`) the folder
+/// also holds it, and its buffers count in the L2 reservation.
 #[derive(Default)]
 pub struct CBackend {
     objects: std::sync::Mutex<code_size::ObjectCache>,
+    app: Option<aideck::AideckApp>,
+}
+
+impl CBackend {
+    pub fn with_app(app: aideck::AideckApp) -> Self {
+        CBackend { objects: Default::default(), app: Some(app) }
+    }
 }
 
 impl Backend for CBackend {
@@ -26,7 +35,11 @@ impl Backend for CBackend {
     }
 
     fn emit(&self, plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
-        emit(plan)
+        let mut files = emit(plan)?;
+        if let Some(app) = &self.app {
+            files.extend(aideck::files(plan, app)?);
+        }
+        Ok(files)
     }
 
     fn measure_code(&self, plan: &DeployPlan) -> Result<Option<frontnet_ir::plan::CodeBytes>> {
@@ -45,11 +58,12 @@ impl Backend for CBackend {
     /// the rest of a PMSIS application. (L1 is allocated at run time, so it takes no L2.)
     fn code_reserve(&self, code: &frontnet_ir::plan::CodeBytes, plan: &DeployPlan, app_runtime_bytes: u64) -> u64 {
         let arrays = u64::from(array_bytes(plan)[1]);
-        (code.text + code.data + code.bss).saturating_sub(arrays) + app_runtime_bytes
+        let app = if self.app.is_some() { aideck::l2_bytes(plan) } else { 0 };
+        (code.text + code.data + code.bss).saturating_sub(arrays) + app_runtime_bytes + app
     }
 
     fn optional_files(&self) -> &'static [&'static str] {
-        &[L3_FILE]
+        &[L3_FILE, "aideck.h", "aideck_app.c", "aideck.mk", "Makefile.aideck"]
     }
 }
 
@@ -75,6 +89,8 @@ const FIXED_FILES: &[(&str, &str)] = &[
     ("pmsis_shim/bsp/flash/hyperflash.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/flash/hyperflash.h")),
     ("pmsis_shim/bsp/fs.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/fs.h")),
     ("pmsis_shim/bsp/fs/readfs.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/fs/readfs.h")),
+    ("pmsis_shim/bsp/camera.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/camera.h")),
+    ("pmsis_shim/bsp/camera/himax.h", include_str!("../../runtime-gap8/pmsis_shim/bsp/camera/himax.h")),
 ];
 
 /// The network's sources of a GAP8 application (network.mk's `APP_SRCS`), for the code-size

@@ -13,5 +13,6 @@ pub mod report;
 pub mod run;
 pub mod target;
 pub mod tiler;
+pub mod uart;
 
 pub use error::{CompileError, Result};

@@ -41,10 +41,34 @@ struct ReportArgs {
     /// With the RV32 cross compiler installed the report adds the measured code size.
     #[arg(short, long, value_name = "DIR", verbatim_doc_comment)]
     output: Option<PathBuf>,
+    /// With -o: add an application to the folder. aideck: the AI-deck demonstrator loop (HM01B0
+    /// camera in half mode, the frame cropped to the input, the network on the cluster while the
+    /// next frame is captured, the pose to the STM32 over the UART), with the clocks and voltage
+    /// of --fc-mhz/--cl-mhz; `make aideck-host FRAMES=...` runs it off the chip (see aideck.mk).
+    #[arg(long, value_enum, requires = "output")]
+    app: Option<AppArg>,
+    /// The AI-deck application's UART baud rate.
+    #[arg(long, default_value_t = 115200, value_parser = clap::value_parser!(u32).range(1200..=4_000_000))]
+    uart_baud: u32,
+    /// The AI-deck application's pose message: v2 (24 bytes: 90 19 08 32, u32 timestamp in µs,
+    /// f32 x y z phi) or v1 (20 bytes: 90 19 08 31, f32 x y z phi).
+    #[arg(long, value_enum, default_value_t = UartFormat::V2)]
+    uart_format: UartFormat,
     #[command(flatten)]
     import: ImportArgs,
     #[command(flatten)]
     deploy: DeployArgs,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum AppArg {
+    Aideck,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum UartFormat {
+    V2,
+    V1,
 }
 
 #[derive(Args, Clone)]
@@ -234,6 +258,19 @@ enum Command {
         import: ImportArgs,
         #[command(flatten)]
         deploy: DeployArgs,
+    },
+    /// Decode a UART byte stream captured from the AI-deck application (--app aideck) into
+    /// poses: one line per message (x, y, z in m, phi in rad, and the v2 timestamp in µs).
+    /// Garbage between messages is skipped and counted; a message cut short at the end is
+    /// counted as truncated (on stderr).
+    ///
+    ///   frontnet-compile uart-decode uart.bin --format json
+    UartDecode {
+        /// The captured bytes.
+        file: PathBuf,
+        /// text: a table; json: one JSON object per message.
+        #[arg(long, value_enum, default_value_t = Format::Text)]
+        format: Format,
     },
 }
 
@@ -532,6 +569,35 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                 Format::Text => print!("{}", run::render_text(&summary)),
             }
         }
+        Some(Command::UartDecode { file, format }) => {
+            let bytes =
+                std::fs::read(&file).map_err(|e| CompileError::file(file.display(), format!("cannot read: {e}")))?;
+            let d = frontnet_compiler::uart::decode(&bytes);
+            for p in &d.poses {
+                match format {
+                    Format::Json => {
+                        println!("{}", serde_json::to_string(p).map_err(|e| CompileError::Onnx(e.to_string()))?)
+                    }
+                    Format::Text => println!(
+                        "{:>8}  v{}  {:>12}  x {:>10.4}  y {:>10.4}  z {:>10.4}  phi {:>8.4}",
+                        p.offset,
+                        p.version,
+                        p.timestamp_us.map_or("-".to_string(), |t| format!("{t} us")),
+                        p.x,
+                        p.y,
+                        p.z,
+                        p.phi
+                    ),
+                }
+            }
+            eprintln!(
+                "{}: {} messages, {} bytes skipped, {} truncated",
+                file.display(),
+                d.poses.len(),
+                d.skipped_bytes,
+                d.truncated
+            );
+        }
         Some(Command::Plan { model, output, import, deploy }) => {
             let loaded = load_model_or_plan(&model, &import.options())?;
             let (plan, _) = planned(loaded, &deploy, "gap8")?;
@@ -557,7 +623,20 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                 loaded => {
                     let (plan, target) = planned(loaded, &args.deploy, &args.target)?;
                     if let Some(dir) = &args.output {
-                        let backend = frontnet_backends::c::CBackend::default();
+                        let backend = match args.app {
+                            Some(AppArg::Aideck) => {
+                                let point = args.deploy.operating_point(&target)?;
+                                let hz = |mhz: f64| (mhz * 1e6).round() as u32;
+                                frontnet_backends::c::CBackend::with_app(frontnet_backends::c::aideck::AideckApp {
+                                    fc_hz: hz(point.fc_mhz),
+                                    cl_hz: hz(point.cl_mhz),
+                                    vdd_mv: point.vdd_mv,
+                                    uart_baud: args.uart_baud,
+                                    uart_v2: args.uart_format == UartFormat::V2,
+                                })
+                            }
+                            None => frontnet_backends::c::CBackend::default(),
+                        };
                         let n = frontnet_compiler::emit::write_folder(&backend, &plan, dir)?;
                         eprintln!("wrote {n} files to {}", dir.display());
                     }

@@ -123,8 +123,9 @@ pub struct Region {
 }
 
 impl Region {
+    /// Saturating: a region from a plan file may claim any size (and then fails the bounds).
     pub fn bytes(&self) -> u32 {
-        self.h * self.w * self.c
+        self.h.saturating_mul(self.w).saturating_mul(self.c)
     }
 }
 

@@ -356,7 +356,10 @@ impl<'p> Checker<'p> {
         if let Some(a) = call.scratch_addr {
             let k = &lp.kernel;
             let (p, r) = (call.pads, call.input);
-            let bytes = k.conv_extent(0, r.h, p[0] + p[2]) * k.conv_extent(1, r.w, p[1] + p[3]) * call.out.c;
+            let bytes = k
+                .conv_extent(0, r.h, p[0].saturating_add(p[2]))
+                .saturating_mul(k.conv_extent(1, r.w, p[1].saturating_add(p[3])))
+                .saturating_mul(call.out.c);
             writes.push(("scratch", span(a, u64::from(bytes))));
         }
         if let Some(a) = call.im2col_addr {
@@ -426,13 +429,15 @@ fn layer(lp: &LayerPlan) -> Result<(), String> {
                     c.kernel, c.stride, c.dilation, c.groups
                 ));
             }
-            if c.cin_per_group * c.groups != cin || c.cout_per_group * c.groups != cout {
+            let wide = |a: u32, b: u32| u64::from(a) * u64::from(b);
+            if wide(c.cin_per_group, c.groups) != u64::from(cin) || wide(c.cout_per_group, c.groups) != u64::from(cout)
+            {
                 return Err(format!(
                     "{} groups of {} → {} channels do not make {cin} → {cout}",
                     c.groups, c.cin_per_group, c.cout_per_group
                 ));
             }
-            if c.weights_per_channel != c.kernel[0] * c.kernel[1] * c.cin_per_group {
+            if u64::from(c.weights_per_channel) != wide(c.kernel[0], c.kernel[1]) * u64::from(c.cin_per_group) {
                 return Err(format!(
                     "{} weights per channel for a {:?} window of {} channels",
                     c.weights_per_channel, c.kernel, c.cin_per_group
@@ -496,18 +501,23 @@ fn geometry(lp: &LayerPlan, call: &KernelCall) -> Result<(), String> {
     if call.in_addr.len() != inputs {
         return Err(format!("{} input addresses for a kernel of {inputs}", call.in_addr.len()));
     }
-    let window = |n: u32, pad: u32, k: u32, s: u32| (n + pad).checked_sub(k).map_or(0, |v| v / s.max(1) + 1);
+    let window =
+        |n: u32, pad: u32, k: u32, s: u32| n.saturating_add(pad).checked_sub(k).map_or(0, |v| v / s.max(1) + 1);
     let (h, w) = match &lp.kernel {
         Kernel::Conv(c) => {
-            let (ho, wo) = (lp.kernel.conv_extent(0, x.h, p[0] + p[2]), lp.kernel.conv_extent(1, x.w, p[1] + p[3]));
+            let (ho, wo) = (
+                lp.kernel.conv_extent(0, x.h, p[0].saturating_add(p[2])),
+                lp.kernel.conv_extent(1, x.w, p[1].saturating_add(p[3])),
+            );
             match &c.pool {
                 Some(q) => (window(ho, 0, q.kernel[0], q.stride[0]), window(wo, 0, q.kernel[1], q.stride[1])),
                 None => (ho, wo),
             }
         }
-        Kernel::MaxPool(q) | Kernel::AvgPool(crate::plan::AvgPoolKernel { window: q, .. }) => {
-            (window(x.h, p[0] + p[2], q.kernel[0], q.stride[0]), window(x.w, p[1] + p[3], q.kernel[1], q.stride[1]))
-        }
+        Kernel::MaxPool(q) | Kernel::AvgPool(crate::plan::AvgPoolKernel { window: q, .. }) => (
+            window(x.h, p[0].saturating_add(p[2]), q.kernel[0], q.stride[0]),
+            window(x.w, p[1].saturating_add(p[3]), q.kernel[1], q.stride[1]),
+        ),
         Kernel::Add(_) | Kernel::Requant(_) => (x.h, x.w),
         Kernel::Linear(_) => (1, 1),
     };
@@ -524,8 +534,8 @@ fn geometry(lp: &LayerPlan, call: &KernelCall) -> Result<(), String> {
         Kernel::Conv(k) if k.depthwise => (o.c0, o.c),
         Kernel::Conv(k) => {
             let per = k.cout_per_group.max(1);
-            let (g0, g1) = (o.c0 / per, (o.c0 + o.c).div_ceil(per));
-            (g0 * k.cin_per_group, (g1 - g0) * k.cin_per_group)
+            let (g0, g1) = (o.c0 / per, o.c0.saturating_add(o.c).div_ceil(per));
+            (g0.saturating_mul(k.cin_per_group), (g1 - g0).saturating_mul(k.cin_per_group))
         }
         Kernel::Linear(_) => (0, lp.in_shape[2]),
     };
@@ -533,10 +543,10 @@ fn geometry(lp: &LayerPlan, call: &KernelCall) -> Result<(), String> {
         return Err(format!(
             "output channels {}..{} read input channels {c0}..{}, the call reads {}..{}",
             o.c0,
-            o.c0 + o.c,
-            c0 + c,
+            o.c0.saturating_add(o.c),
+            c0.saturating_add(c),
             x.c0,
-            x.c0 + x.c
+            x.c0.saturating_add(x.c)
         ));
     }
     Ok(())

@@ -22,6 +22,33 @@
 
 struct pi_device { void *config; };
 
+/* Clocks, supply voltage and time. The shim keeps a virtual clock in microseconds: it advances
+ * only as the camera delivers frames (bsp/camera/himax.h) and, on RV32, by a cluster task's
+ * instructions retired at the cluster clock set here -- so a run's timeline is repeatable. */
+typedef enum { PI_FREQ_DOMAIN_FC = 0, PI_FREQ_DOMAIN_CL = 1, PI_FREQ_DOMAIN_PERIPH = 2 } pi_freq_domain_e;
+typedef enum { PI_PMU_DOMAIN_FC = 0, PI_PMU_DOMAIN_CL = 1 } pi_pmu_domain_e;
+extern uint64_t pi_shim_time_us;
+extern uint32_t pi_shim_freq_hz[3];
+extern uint32_t pi_shim_voltage_mv;
+static inline int32_t pi_freq_set(pi_freq_domain_e domain, uint32_t freq) {
+    if ((unsigned)domain > 2 || freq == 0) return -1;
+    pi_shim_freq_hz[domain] = freq;
+    return 0;
+}
+static inline uint32_t pi_freq_get(pi_freq_domain_e domain) { return (unsigned)domain > 2 ? 0 : pi_shim_freq_hz[domain]; }
+/* GAP8 runs from 1.0 to 1.2 V: a voltage outside is refused, as the SDK's PMU driver does. */
+static inline int pi_pmu_voltage_set(pi_pmu_domain_e domain, uint32_t voltage) {
+    if (domain != PI_PMU_DOMAIN_FC || voltage < 1000 || voltage > 1200) return -1;
+    pi_shim_voltage_mv = voltage;
+    return 0;
+}
+static inline unsigned int pi_time_get_us(void) { return (unsigned int)pi_shim_time_us; }
+/* Writes one line of the run's timeline (the virtual clock and what happened) to stderr. */
+static inline void pi_shim_event(const char *what, int frame) {
+    fprintf(stderr, "timeline %10lu us: %s %d\n", (unsigned long)pi_shim_time_us, what, frame);
+}
+
+
 /* What a 2-D command does: `size` bytes in rows of `length`, `stride` apart on the far side and
  * back to back on the near side, copied far → near when `to_near`, else near → far. */
 static inline void pi_shim_copy_rows(uint8_t *far, uint8_t *near, uint32_t size, uint32_t stride, uint32_t length,
@@ -342,14 +369,17 @@ static inline struct pi_cluster_task *pi_cluster_task_stacks(struct pi_cluster_t
 }
 
 /* Fabric-controller tasks: the asynchronous send runs the cluster task, then pushes `done`. */
-typedef struct { int blocked, pushed; } pi_task_t;
+/* `capture`: a camera capture this task ends (its frame lands when the task is waited for). */
+typedef struct { int blocked, pushed, capture; } pi_task_t;
 
 static inline pi_task_t *pi_task_block(pi_task_t *task) {
-    task->blocked = 1, task->pushed = 0;
+    task->blocked = 1, task->pushed = 0, task->capture = 0;
     return task;
 }
 
+void pi_shim_camera_land(pi_task_t *task);
 static inline void pi_task_wait_on(pi_task_t *task) {
+    if (task->blocked && task->capture) pi_shim_camera_land(task);
     if (!task->blocked || !task->pushed) { printf("pmsis shim: waited on a task that was never pushed\n"); exit(3); }
 }
 
@@ -361,18 +391,34 @@ static inline void pi_shim_check_stacks(const struct pi_cluster_task *task) {
     }
 }
 
+static inline unsigned int pi_perf_read(int event);
+/* Runs a cluster task; under PI_SHIM_TIMELINE it is logged and, on RV32, the virtual clock
+ * advances by its instructions retired at the cluster clock. */
+static inline void pi_shim_run_task(struct pi_cluster_task *task) {
+    pi_shim_check_stacks(task);
+#ifdef PI_SHIM_TIMELINE
+    static int tasks;
+    pi_shim_event("cluster: task started, frame", tasks);
+    unsigned int before = pi_perf_read(0);
+    task->entry(task->arg);
+    uint32_t mhz = pi_shim_freq_hz[PI_FREQ_DOMAIN_CL] / 1000000u;
+    pi_shim_time_us += (pi_perf_read(0) - before) / (mhz ? mhz : 1u);
+    pi_shim_event("cluster: task done, frame", tasks++);
+#else
+    task->entry(task->arg);
+#endif
+}
+
 static inline int pi_cluster_send_task_to_cl_async(struct pi_device *device, struct pi_cluster_task *task, pi_task_t *done) {
     (void)device;
-    pi_shim_check_stacks(task);
-    task->entry(task->arg);
+    pi_shim_run_task(task);
     done->pushed = 1;
     return 0;
 }
 
 static inline int pi_cluster_send_task_to_cl(struct pi_device *device, struct pi_cluster_task *task) {
     (void)device;
-    pi_shim_check_stacks(task);
-    task->entry(task->arg);
+    pi_shim_run_task(task);
     return 0;
 }
 
@@ -395,6 +441,22 @@ static inline unsigned int pi_perf_read(int event) {
     return 0;
 #endif
 }
+
+/* UART. On the host the bytes go to the file PI_SHIM_UART_FILE names (default uart.bin); on bare
+ * metal to the console, one `uart <hex>` line per write (`fn_embed --uart-bytes` turns a log
+ * back into the byte stream). */
+struct pi_uart_conf {
+    uint32_t baudrate_bps;
+    uint8_t stop_bit_count, parity_mode, word_size, enable_rx, enable_tx, uart_id;
+};
+static inline void pi_uart_conf_init(struct pi_uart_conf *conf) {
+    conf->baudrate_bps = 115200, conf->stop_bit_count = 1, conf->parity_mode = 0, conf->word_size = 8;
+    conf->enable_rx = 0, conf->enable_tx = 1, conf->uart_id = 0;
+}
+extern FILE *pi_shim_uart;
+int pi_uart_open(struct pi_device *device);
+int pi_uart_write(struct pi_device *device, void *buffer, uint32_t size);
+void pi_uart_close(struct pi_device *device);
 
 /* Start-up and exit. */
 static inline int pmsis_kickoff(void *entry) {

@@ -112,11 +112,9 @@ fn too_small_a_budget_names_the_binding_buffer_and_the_smallest_budget() {
     assert!(e.contains("does not fit the L1 budget of 6000 B") && e.contains("smallest L1 budget that fits is"), "{e}");
     let smallest: u32 = e.rsplit("fits is ").next().unwrap().trim_end_matches(" B").parse().unwrap();
     let layer = e.split('\'').nth(1).unwrap().to_string();
-    // That budget is enough for the named layer (another layer may then bind).
+    // That budget is enough for every layer (it is the largest of their smallest).
     let r = build_plan(&graph, &target, &PlanOptions { l1_budget: Some(smallest), ..Default::default() });
-    if let Err(e2) = r {
-        assert!(!e2.to_string().contains(&format!("'{layer}'")), "{e2}");
-    }
+    assert!(r.is_ok(), "{layer}: {:?}", r.err().map(|e| e.to_string()));
     let e = build_plan(&graph, &target, &PlanOptions { l2_budget: Some(100_000), ..Default::default() })
         .unwrap_err()
         .to_string();

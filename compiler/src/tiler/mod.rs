@@ -135,6 +135,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         .collect::<Result<Vec<_>>>()?;
     let cost = CostParams::from_target(target)?;
     let mut chosen = Vec::new();
+    let mut misses = Vec::new();
     for (i, spec) in specs.iter().enumerate() {
         let has = |t: &Option<String>| t.as_ref().map(|_| 0u32);
         let probe = L2Side {
@@ -146,7 +147,14 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             ..Default::default()
         };
         let windows = modes[i] == frontnet_ir::plan::RequantMode::Window;
-        chosen.push(choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], windows, target, &cost)?);
+        // Every layer is tried, so that a refusal names the budget all of them fit in.
+        match choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], windows, target, &cost)? {
+            Ok(c) => chosen.push(c),
+            Err(miss) => misses.push(miss),
+        }
+    }
+    if let Some(e) = tiles::L1Miss::error(&misses) {
+        return Err(e);
     }
 
     // Weights resident in L2 if they fit beside every activation, else streamed from L3; then

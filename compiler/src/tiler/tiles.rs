@@ -9,7 +9,7 @@ use super::geometry;
 use super::layers::{LayerOp, LayerSpec};
 use super::schedule::{CoreUse, Ids, L1Layout, L2Side, l1_layout, layer_steps};
 use crate::cost::{CostParams, kernel_cycles, simulate};
-use crate::error::Result;
+use crate::error::{CompileError, Result};
 use crate::target::Target;
 
 /// The search's bounds: every axis of up to `EXHAUSTIVE_AXIS` elements is split every balanced way;
@@ -117,7 +117,7 @@ pub fn choose_tile(
     windows: bool,
     target: &Target,
     cost: &CostParams,
-) -> Result<Chosen> {
+) -> Result<std::result::Result<Chosen, L1Miss>> {
     let slots = if double { 2 } else { 1 };
     let all_cores = target.int("cores")?;
     let per_tap = target.int("im2col_bytes_per_core_per_tap")?;
@@ -159,7 +159,7 @@ pub fn choose_tile(
         }
     }
     match best {
-        Some((_, _, tile, cores, layout)) => Ok(Chosen { tile, cores, layout }),
+        Some((_, _, tile, cores, layout)) => Ok(Ok(Chosen { tile, cores, layout })),
         None => {
             let s = smallest.unwrap_or_default();
             let parts = [
@@ -171,15 +171,39 @@ pub fn choose_tile(
                 ("fused-pool scratch", s.scratch_bytes),
             ];
             let (what, bytes) = parts.iter().max_by_key(|p| p.1).copied().unwrap_or(("buffers", 0));
-            Err(err(
-                &spec.name,
-                format!(
-                    "does not fit the L1 budget of {} B: the smallest tiling needs {} B, most of it {what} ({bytes} B); \
-                     the smallest L1 budget that fits is {} B",
-                    budgets.l1, s.total, s.total
-                ),
-            ))
+            Ok(Err(L1Miss { layer: spec.name.clone(), budget: budgets.l1, needed: s.total, what, bytes }))
         }
+    }
+}
+
+/// A layer whose smallest tiling exceeds the L1 budget.
+#[derive(Clone, Debug)]
+pub struct L1Miss {
+    pub layer: String,
+    pub budget: u32,
+    pub needed: u32,
+    what: &'static str,
+    bytes: u32,
+}
+
+impl L1Miss {
+    /// The error for the first layer that misses, naming the budget every layer fits in.
+    pub fn error(misses: &[L1Miss]) -> Option<CompileError> {
+        let first = misses.first()?;
+        let widest = misses.iter().max_by_key(|m| m.needed).unwrap_or(first);
+        let whose = if widest.layer == first.layer {
+            String::new()
+        } else {
+            format!("layer '{}' needs the most: ", widest.layer)
+        };
+        Some(err(
+            &first.layer,
+            format!(
+                "does not fit the L1 budget of {} B: the smallest tiling needs {} B, most of it {} ({} B); \
+                 {whose}the smallest L1 budget that fits is {} B",
+                first.budget, first.needed, first.what, first.bytes, widest.needed
+            ),
+        ))
     }
 }
 
