@@ -16,6 +16,11 @@
 #include "network_gap8.h"
 #include "aideck.h"
 
+#ifndef FN_PMSIS_SHIM_H
+/* The SDK's PulpOS build defines it but its pmsis headers leave the declaration commented out. */
+int pi_pmu_voltage_set(pi_pmu_domain_e domain, uint32_t voltage);
+#endif
+
 #if NETWORK_OUTPUT_COUNT != 4
 #error "the pose message carries the network's 4 outputs: x, y, z, phi"
 #endif

@@ -63,7 +63,7 @@ impl Backend for CBackend {
     }
 
     fn optional_files(&self) -> &'static [&'static str] {
-        &[L3_FILE, "aideck.h", "aideck_app.c", "aideck.mk", "Makefile.aideck"]
+        &[L3_FILE, "aideck.h", "aideck_app.c", "aideck.mk", "Makefile.aideck", "AIDECK.md"]
     }
 }
 

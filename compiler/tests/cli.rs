@@ -880,3 +880,30 @@ fn a_non_integer_nemo_constant_is_named() {
     let f = write(&dir, "kappa.onnx", &patched("bn.kappa", 0));
     expect_failure(&[&f], &["kappa.onnx", "'bn.kappa'", "is not an integer"]);
 }
+
+/// uart-decode prints one JSON object per message and counts garbage and a truncated tail;
+/// --app needs -o.
+#[test]
+fn uart_decode_reads_a_captured_stream() {
+    let dir = scratch("uart-decode");
+    let mut bytes = b"noise".to_vec();
+    for (t, x) in [(1000u32, 1.5f32), (2000, -0.25)] {
+        bytes.extend([0x90, 0x19, 0x08, 0x32]);
+        bytes.extend(t.to_le_bytes());
+        for v in [x, 0.0, 0.5, -1.0] {
+            bytes.extend(v.to_le_bytes());
+        }
+    }
+    bytes.extend([0x90, 0x19, 0x08, 0x32, 1, 2]);
+    let f = write(&dir, "uart.bin", &bytes);
+    let o = bin().args(["uart-decode", &f, "--format", "json"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!((lines[0]["timestamp_us"].as_u64(), lines[0]["x"].as_f64()), (Some(1000), Some(1.5)));
+    assert_eq!((lines[1]["timestamp_us"].as_u64(), lines[1]["x"].as_f64()), (Some(2000), Some(-0.25)));
+    assert!(stderr(&o).contains("2 messages, 5 bytes skipped, 1 truncated"), "{}", stderr(&o));
+    let model = root().join("examples/frontnet-80x32/model.json");
+    expect_failure(&[model.to_str().unwrap(), "--app", "aideck"], &["--output"]);
+}

@@ -94,5 +94,6 @@ pub fn files(plan: &DeployPlan, app: &AideckApp) -> Result<Vec<(String, Vec<u8>)
         ("aideck_app.c".into(), include_str!("../../c/aideck_app.c").as_bytes().to_vec()),
         ("aideck.mk".into(), include_str!("../../c/aideck.mk").replace("@NETWORK_SOURCES@", &sources).into_bytes()),
         ("Makefile.aideck".into(), include_str!("../../c/Makefile.aideck").as_bytes().to_vec()),
+        ("AIDECK.md".into(), include_str!("../../c/AIDECK.md").as_bytes().to_vec()),
     ])
 }
