@@ -196,6 +196,29 @@ def float_clip_bounds():
     g.save("float_clip_min_only", [1, 2, 4, 4], out, [1, 3], 13, x)
 
 
+def integer_residual_no_clip(name, branch_max):
+    """NEMO's residual add feeding a conv directly: Add(a, b) with no clip after it. With
+    branch_max 127 the sum stays in uint8 (onnxruntime and DORY's saturating add agree); with 255
+    it overflows for some values, where DORY's add kernel saturates and onnxruntime does not."""
+    g = G()
+    x = ints(0, 255, (1, 2, 6, 6))
+
+    def chain(c, cout, m, d):
+        a = g.op("Mul", [g.const(ints(1, 4, (1, cout, 1, 1))), c])
+        b = g.op("Add", [a, g.const(ints(-200, 600, (1, cout, 1, 1)))])
+        e = g.op("Cast", [b], to=TensorProto.INT64)
+        f = g.op("Div", [g.op("Mul", [e, g.const(np.array([m], np.int64))]), g.const(np.array([d], np.int64))])
+        return g.op("Clip", [g.op("Cast", [f], to=TensorProto.FLOAT)], min=0.0, max=float(branch_max))
+
+    a = chain(g.op("Conv", ["x", g.const(ints(-6, 6, (4, 2, 3, 3)))], kernel_shape=[3, 3], pads=[1, 1, 1, 1]), 4, 3, 64)
+    b = chain(g.op("Conv", [a, g.const(ints(-6, 6, (4, 4, 1, 1)))], kernel_shape=[1, 1]), 4, 5, 64)
+    s = g.op("Add", [a, b])
+    c = chain(g.op("Conv", [s, g.const(ints(-6, 6, (3, 4, 1, 1)))], kernel_shape=[1, 1]), 3, 1, 16)
+    f = g.op("Flatten", [c], axis=1)
+    out = g.op("Gemm", [f, g.const(ints(-9, 9, (5, 3 * 6 * 6))), g.const(ints(-20, 20, (5,)))], transB=1)
+    g.save(name, [1, 2, 6, 6], out, [1, 5], 9, x)
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
     float_ops(13)
@@ -205,3 +228,5 @@ if __name__ == "__main__":
     integer_pool_requant()
     integer_mlp()
     float_clip_bounds()
+    integer_residual_no_clip("integer_residual_in_range", 127)
+    integer_residual_no_clip("integer_residual_saturating", 255)

@@ -392,6 +392,9 @@ fn run_golden(
     format: Format,
 ) -> Result<(), CompileError> {
     let trace = run::run_file(graph, input)?;
+    for w in &trace.warnings {
+        eprintln!("warning: {w}");
+    }
     let summary = run::summarize(graph, &trace);
     if let Some(dir) = dump_dir {
         let input_value = frontnet_runtime_host::input::load_input(input, graph.tensor(&graph.inputs[0])?)?;

@@ -138,10 +138,15 @@ pub enum Op {
         requant: Requant,
     },
     /// Integer residual add: `y = clamp((a·mul_a + b·mul_b) >> shift, min, max)`.
+    /// `saturate`: the source graph has no clip after the add (NEMO's residual add feeding a
+    /// conv); the clamp to the activation's range is DORY's add kernel saturating, and a run
+    /// reports the values it changed.
     QAdd {
         mul_a: i64,
         mul_b: i64,
         requant: Requant,
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        saturate: bool,
     },
     /// Integer → float: `y[i] = x[i]·scale[i] + offset[i]` (one value each, or one per element
     /// of the last axis).

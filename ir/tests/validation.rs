@@ -33,7 +33,12 @@ fn integer_graph() -> Graph {
         node("dw", Op::QConv { conv: conv(4, 3, 2, 1), requant: req.clone() }, &["x", "dw.w", "dw.k", "dw.l"], "a"),
         node("pw", Op::QConv { conv: conv(1, 1, 1, 0), requant: req.clone() }, &["a", "pw.w", "pw.k", "pw.l"], "b"),
         node("pool", Op::MaxPool(PoolAttrs { kernel: [2, 2], stride: [2, 2], pads: [0; 4] }), &["b"], "c"),
-        node("add", Op::QAdd { mul_a: 1, mul_b: 1, requant: Requant { shift: 1, min: 0, max: 255 } }, &["c", "c"], "d"),
+        node(
+            "add",
+            Op::QAdd { mul_a: 1, mul_b: 1, requant: Requant { shift: 1, min: 0, max: 255 }, saturate: false },
+            &["c", "c"],
+            "d",
+        ),
         node("flat", Op::Flatten, &["d"], "e"),
         node("fc", Op::QLinear { requant: None }, &["e", "fc.w"], "y"),
     ];

@@ -26,6 +26,8 @@ pub struct Trace {
     pub outputs: Vec<Activation>,
     /// The last integer tensor before float post-processing, for integer graphs.
     pub output_int: Option<Activation>,
+    /// What the run should tell its user: saturating adds whose clamp changed values.
+    pub warnings: Vec<String>,
 }
 
 impl Trace {
@@ -75,6 +77,7 @@ pub fn run_with(graph: &Graph, inputs: &[Activation], options: RunOptions) -> Re
         values.insert(name.clone(), Activation { dtype: t.dtype, ..value.clone() });
     }
     let mut layers = Vec::with_capacity(graph.nodes.len());
+    let mut warnings = Vec::new();
     for idx in graph.topological_order()? {
         let node = &graph.nodes[idx];
         let ins = node
@@ -92,6 +95,15 @@ pub fn run_with(graph: &Graph, inputs: &[Activation], options: RunOptions) -> Re
         let out_name = node.outputs.first().ok_or_else(|| RuntimeError::node(&node.name, "has no output"))?;
         let out_t = graph.tensor(out_name)?;
         let values_out = eval(node, &ins, options)?;
+        let changed = kernels_int::saturated(node, &ins)?;
+        if changed > 0 {
+            warnings.push(format!(
+                "layer '{}': the integer Add has no clip after it; saturating to the activations' range (as DORY's \
+                 add kernel does) changed {changed} of {} values for this input",
+                node.name,
+                out_t.elements()
+            ));
+        }
         // A float overflow (a weight or input beyond f32's range) would print as `null`: name it.
         if let Values::Float(v) = &values_out
             && let Some(i) = v.iter().position(|x| !x.is_finite())
@@ -126,7 +138,7 @@ pub fn run_with(graph: &Graph, inputs: &[Activation], options: RunOptions) -> Re
         .map(|o| values.get(o).cloned().ok_or_else(|| RuntimeError::node(o, "graph output was never computed")))
         .collect::<Result<Vec<_>>>()?;
     let output_int = graph.integer_output().and_then(|n| values.get(n).cloned());
-    Ok(Trace { layers, outputs, output_int })
+    Ok(Trace { layers, outputs, output_int, warnings })
 }
 
 fn eval(node: &Node, ins: &[Option<Activation>], options: RunOptions) -> Result<Values> {

@@ -19,6 +19,19 @@ fn ints<'a>(node: &Node, a: &'a Activation) -> Result<&'a [i64]> {
 }
 
 /// `clamp(v >> shift, min, max)`, the shift arithmetic (floor).
+/// How many outputs of a saturating `QAdd` the clamp changed (0 for every other node).
+pub fn saturated(node: &Node, ins: &[Option<Activation>]) -> Result<usize> {
+    let Op::QAdd { mul_a, mul_b, requant, saturate: true } = &node.op else { return Ok(0) };
+    let (a, b) = (ints(node, input(node, ins, 0)?)?, ints(node, input(node, ins, 1)?)?);
+    Ok(a.iter()
+        .zip(b)
+        .filter(|&(&p, &q)| {
+            let v = (p as i128 * *mul_a as i128 + q as i128 * *mul_b as i128) >> requant.shift;
+            v < requant.min as i128 || v > requant.max as i128
+        })
+        .count())
+}
+
 pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
     let x = input(node, ins, 0)?;
     let xv = ints(node, x)?;
@@ -70,7 +83,7 @@ pub fn eval(node: &Node, ins: &[Option<Activation>]) -> Result<Values> {
                 _ => Values::Int(xv.iter().map(|&v| requant.apply(affine(v))).collect()),
             }
         }
-        Op::QAdd { mul_a, mul_b, requant } => {
+        Op::QAdd { mul_a, mul_b, requant, .. } => {
             let b = ints(node, input(node, ins, 1)?)?;
             Values::Int(
                 xv.iter()

@@ -216,7 +216,17 @@ impl Spec {
                     let attrs =
                         ConvAttrs { kernel: [*k; 2], stride: [1, 1], pads: [k / 2; 4], dilation: [1, 1], group: 1 };
                     let branch = conv(&mut g, &mut r, &format!("{name}_conv"), &cur, c, c, attrs);
-                    let op = Op::QAdd { mul_a: r.int(1, 9), mul_b: r.int(1, 9), requant: requant(r.int(2, 4)) };
+                    // Now and then NEMO's add with no clip after it: DORY's saturating add.
+                    let op = if r.int(0, 3) == 0 {
+                        Op::QAdd { mul_a: 1, mul_b: 1, requant: requant(0), saturate: true }
+                    } else {
+                        Op::QAdd {
+                            mul_a: r.int(1, 9),
+                            mul_b: r.int(1, 9),
+                            requant: requant(r.int(2, 4)),
+                            saturate: false,
+                        }
+                    };
                     push(&mut g, &format!("{name}_add"), op, &[&cur, &branch])
                 }
                 Step::Requant => {

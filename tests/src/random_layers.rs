@@ -95,7 +95,7 @@ pub fn graph_of(layer: &Layer, [h, w, c]: [usize; 3], seed: u64) -> Option<Graph
             conv(&mut g, &mut r, "conv", "x", c, c, a);
             g.nodes.push(node(
                 "add",
-                Op::QAdd { mul_a: r.int(1, 9), mul_b: r.int(1, 9), requant: req(3) },
+                Op::QAdd { mul_a: r.int(1, 9), mul_b: r.int(1, 9), requant: req(3), saturate: false },
                 &["x", "conv_out"],
             ));
             "add_out"

@@ -100,3 +100,30 @@ fn a_clip_without_an_upper_bound_round_trips_through_model_json() {
     });
     assert_eq!(clip, Some((-0.25, f32::MAX)));
 }
+
+/// NEMO's residual add feeding a conv with no clip after it: imported as DORY's saturating add.
+/// In range it equals onnxruntime exactly and warns of nothing; out of range the plan executor
+/// agrees with the interpreter's saturation, which is reported naming the layer.
+#[test]
+fn an_integer_add_without_a_clip_saturates_as_dorys_add_kernel() {
+    use frontnet_compiler::target::Target;
+    use frontnet_compiler::tiler::{PlanOptions, build_plan};
+    let g = check("integer_residual_in_range", 0.0);
+    let add = g.nodes.iter().find(|n| matches!(n.op, Op::QAdd { .. })).unwrap();
+    assert!(matches!(&add.op, Op::QAdd { saturate: true, requant, .. } if (requant.min, requant.max) == (0, 255)));
+    let input = fixture("synthetic/integer_residual_in_range.input.npy");
+    assert!(run(&g, &input).warnings.is_empty());
+
+    let g = load(&fixture("synthetic/integer_residual_saturating.onnx"), &ImportOptions::default());
+    let input = fixture("synthetic/integer_residual_saturating.input.npy");
+    let trace = run(&g, &input);
+    assert_eq!(trace.warnings.len(), 1, "{:?}", trace.warnings);
+    assert!(trace.warnings[0].contains(&format!("'{}'", add.name)) && trace.warnings[0].contains("changed"));
+    let x = frontnet_runtime_host::input::load_input(&input, g.tensor(&g.inputs[0]).unwrap()).unwrap();
+    for l1 in [None, Some(4_000)] {
+        let opts = PlanOptions { l1_budget: l1, ..Default::default() };
+        let plan = build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+        let planned = frontnet_runtime_host::executor::execute(&plan, &x).unwrap();
+        assert_eq!(Some(&planned.output.values), trace.output_int.as_ref().map(|o| &o.values), "L1 {l1:?}");
+    }
+}

@@ -438,7 +438,7 @@ impl<'a> Quantizer<'a> {
         let requant = Requant { shift: r.log2_d, min: 0, max: (1 << act.bits) - 1 };
         self.absorbed.insert(ri);
         let relu_out = relu.outputs[0].clone();
-        let op = Op::QAdd { mul_a: mul(a.eps), mul_b: mul(b.eps), requant };
+        let op = Op::QAdd { mul_a: mul(a.eps), mul_b: mul(b.eps), requant, saturate: false };
         let module = module_of(self.float, node);
         let out = self.emit(&module, op, vec![a.ir, b.ir], &relu_out)?;
         self.record(&module, &out, &relu_out, eps_out);

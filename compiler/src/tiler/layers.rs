@@ -196,7 +196,7 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
                 });
                 spec.op = LayerOp::Pool(pool.clone());
             }
-            Op::QAdd { mul_a, mul_b, requant } => {
+            Op::QAdd { mul_a, mul_b, requant, .. } => {
                 spec.kernel = Kernel::Add(AddKernel { mul_a: *mul_a, mul_b: *mul_b, requant: requant.clone() });
                 spec.inputs.push(resolve(&alias, &node.inputs[1]));
             }

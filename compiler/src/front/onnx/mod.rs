@@ -879,16 +879,16 @@ impl<'m> Importer<'m> {
         if cadd != 0 {
             return Err(self.err(i, "an offset after an integer Add is not supported"));
         }
-        let requant = if chain.is_requant() {
-            chain.requant()
-        } else {
-            Requant { shift: 0, min: i32::MIN as i64, max: i32::MAX as i64 }
-        };
+        // With no requantization after it (NEMO's residual add feeding a conv), the sum
+        // saturates to the activations' uint8 range, as DORY's add kernel computes it.
+        let saturate = !chain.is_requant();
+        let requant = if saturate { Requant { shift: 0, min: 0, max: 255 } } else { chain.requant() };
         self.absorb(&chain);
         let end = if chain.is_requant() { chain.end.clone() } else { out.to_string() };
         let (a, b) = (operands[0].clone(), operands[1].clone());
         let layout = a.0.layout;
-        self.emit(i, Op::QAdd { mul_a: a.1 * cmul, mul_b: b.1 * cmul, requant }, vec![a.0.ir, b.0.ir], &end, layout)?;
+        let op = Op::QAdd { mul_a: a.1 * cmul, mul_b: b.1 * cmul, requant, saturate };
+        self.emit(i, op, vec![a.0.ir, b.0.ir], &end, layout)?;
         Ok(())
     }
 
