@@ -219,6 +219,31 @@ def integer_residual_no_clip(name, branch_max):
     g.save(name, [1, 2, 6, 6], out, [1, 5], 9, x)
 
 
+def integer_temporal():
+    """A 1-D integer network as NEMO exports temporal convolutions: input [1, C, L], Conv with
+    kernel_shape [K], a dilated causal conv (left pad only), a strided conv, a 1-D max-pool."""
+    g = G()
+    x = ints(0, 255, (1, 3, 32))
+
+    def chain(c, cout, m, d):
+        a = g.op("Mul", [g.const(ints(1, 4, (1, cout, 1))), c])
+        b = g.op("Add", [a, g.const(ints(-200, 600, (1, cout, 1)))])
+        e = g.op("Cast", [b], to=TensorProto.INT64)
+        f = g.op("Div", [g.op("Mul", [e, g.const(np.array([m], np.int64))]), g.const(np.array([d], np.int64))])
+        return g.op("Clip", [g.op("Cast", [f], to=TensorProto.FLOAT)], min=0.0, max=255.0)
+
+    c0 = g.op("Conv", ["x", g.const(ints(-6, 6, (8, 3, 3)))], kernel_shape=[3], pads=[1, 1])
+    y0 = chain(c0, 8, 3, 128)
+    c1 = g.op("Conv", [y0, g.const(ints(-6, 6, (8, 8, 3)))], kernel_shape=[3], dilations=[2], pads=[4, 0])
+    y1 = chain(c1, 8, 1, 128)
+    c2 = g.op("Conv", [y1, g.const(ints(-6, 6, (6, 8, 5)))], kernel_shape=[5], strides=[2], pads=[2, 2])
+    y2 = chain(c2, 6, 1, 128)
+    mp = g.op("MaxPool", [y2], kernel_shape=[2], strides=[2])
+    f = g.op("Flatten", [mp], axis=1)
+    out = g.op("Gemm", [f, g.const(ints(-9, 9, (4, 6 * 8))), g.const(ints(-20, 20, (4,)))], transB=1)
+    g.save("integer_temporal", [1, 3, 32], out, [1, 4], 9, x)
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
     float_ops(13)
@@ -230,3 +255,4 @@ if __name__ == "__main__":
     float_clip_bounds()
     integer_residual_no_clip("integer_residual_in_range", 127)
     integer_residual_no_clip("integer_residual_saturating", 255)
+    integer_temporal()

@@ -309,7 +309,9 @@ fn kernels_edge_cases_run_bit_exactly_from_the_emitted_c() {
             check_on(&graph, &input_path, &opts, &format!("qemu {what}"), Build::Qemu);
         }
     }
-    for name in ["integer_ops", "integer_gap", "integer_pool_requant", "integer_residual_saturating"] {
+    for name in
+        ["integer_ops", "integer_gap", "integer_pool_requant", "integer_residual_saturating", "integer_temporal"]
+    {
         let graph = load(&fixture(&format!("synthetic/{name}.onnx")), &ImportOptions::default());
         check_on(&graph, &fixture(&format!("synthetic/{name}.input.npy")), &PlanOptions::default(), name, Build::Host);
     }

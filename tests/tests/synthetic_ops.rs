@@ -127,3 +127,28 @@ fn an_integer_add_without_a_clip_saturates_as_dorys_add_kernel() {
         assert_eq!(Some(&planned.output.values), trace.output_int.as_ref().map(|o| &o.values), "L1 {l1:?}");
     }
 }
+
+/// A 1-D network (input [1, C, L]; Conv with kernel_shape [K], a dilated causal conv, a strided
+/// conv, a 1-D max-pool) runs as one row: equal to onnxruntime, and the plan executor equal to the
+/// interpreter under both policies and a small L1 budget.
+#[test]
+fn a_one_dimensional_temporal_network_runs_as_one_row() {
+    use frontnet_compiler::target::Target;
+    use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
+    let g = check("integer_temporal", 0.0);
+    assert_eq!(g.tensor(&g.inputs[0]).unwrap().shape, vec![1, 32, 3]);
+    let dilated = g.nodes.iter().find_map(|n| match &n.op {
+        Op::QConv { conv, .. } if conv.dilation != [1, 1] => Some((conv.dilation, conv.pads)),
+        _ => None,
+    });
+    assert_eq!(dilated, Some(([1, 2], [0, 4, 0, 0])), "the causal dilated conv pads only on the left");
+    let input = fixture("synthetic/integer_temporal.input.npy");
+    let golden = run(&g, &input).output_int.unwrap();
+    let x = frontnet_runtime_host::input::load_input(&input, g.tensor(&g.inputs[0]).unwrap()).unwrap();
+    for (policy, l1) in [(Policy::Default, None), (Policy::Dory, Some(2_500)), (Policy::Default, Some(2_000))] {
+        let opts = PlanOptions { policy, l1_budget: l1, ..Default::default() };
+        let plan = build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+        let out = frontnet_runtime_host::executor::execute(&plan, &x).unwrap().output;
+        assert_eq!(out.values, golden.values, "{policy:?} L1 {l1:?}");
+    }
+}

@@ -45,7 +45,9 @@ pub fn pair(node: &NodeProto, name: &str, default: usize) -> Result<[usize; 2], 
     match ints(node, name)? {
         None => Ok([default, default]),
         Some(v) if v.len() == 2 && v.iter().all(|&x| x > 0) => Ok([v[0] as usize, v[1] as usize]),
-        Some(v) => Err(format!("attribute '{name}' = {v:?}: expected two positive values (2-D only)")),
+        // A 1-D op runs as 2-D with H = 1: its one value is the W axis'.
+        Some(v) if v.len() == 1 && v[0] > 0 => Ok([1, v[0] as usize]),
+        Some(v) => Err(format!("attribute '{name}' = {v:?}: expected one or two positive values (1-D or 2-D)")),
     }
 }
 
@@ -62,6 +64,8 @@ pub fn pads(node: &NodeProto) -> Result<[usize; 4], String> {
         Some(v) if v.len() == 4 && v.iter().all(|&x| x >= 0) => {
             Ok([v[0] as usize, v[1] as usize, v[2] as usize, v[3] as usize])
         }
-        Some(v) => Err(format!("attribute 'pads' = {v:?}: expected four non-negative values (2-D only)")),
+        // 1-D [begin, end] on the W axis (H = 1).
+        Some(v) if v.len() == 2 && v.iter().all(|&x| x >= 0) => Ok([0, v[0] as usize, 0, v[1] as usize]),
+        Some(v) => Err(format!("attribute 'pads' = {v:?}: expected two (1-D) or four (2-D) non-negative values")),
     }
 }

@@ -96,7 +96,9 @@ fn combine(a: &[i128], b: &[i128], f: impl Fn(i128, i128) -> Option<i128>) -> Op
 /// A constant as one value or one value per channel, all integers.
 fn channel_values(c: &Const, channels: usize) -> std::result::Result<Vec<i128>, String> {
     let vals = c.nums.to_f64();
-    let per_channel_dims = matches!(c.dims.as_slice(), [n] | [1, n] | [n, 1, 1] | [1, n, 1, 1] if *n == channels);
+    // One per channel of NC (vectors), NCL (1-D) or NCHW (2-D) activations.
+    let per_channel_dims =
+        matches!(c.dims.as_slice(), [n] | [1, n] | [n, 1] | [1, n, 1] | [n, 1, 1] | [1, n, 1, 1] if *n == channels);
     if vals.len() != 1 && !(vals.len() == channels && per_channel_dims) {
         return Err(format!(
             "constant of dims {:?} is neither a scalar nor one value per channel ({channels})",

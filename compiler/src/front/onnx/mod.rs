@@ -331,10 +331,12 @@ impl<'m> Importer<'m> {
         let dims: Vec<usize> = v.dims.iter().map(|d| d.unwrap_or(1).max(1) as usize).collect();
         let (shape, layout) = match dims.as_slice() {
             &[1, c, h, w] => (vec![h, w, c], Layout::Spatial),
+            // A 1-D signal [1, C, L] runs as an image of one row.
+            &[1, c, l] => (vec![1, l, c], Layout::Spatial),
             &[1, n] => (vec![n], Layout::Vector),
             other => {
                 return Err(CompileError::Onnx(format!(
-                    "graph input '{}' has dims {other:?}: expected [1, C, H, W] or [1, N] (batch 1)",
+                    "graph input '{}' has dims {other:?}: expected [1, C, H, W], [1, C, L] or [1, N] (batch 1)",
                     v.name
                 )));
             }
@@ -525,12 +527,16 @@ impl<'m> Importer<'m> {
             return Err(self.err(i, "Conv input must be a [1, C, H, W] activation"));
         }
         let w_name = self.input_name(i, 1).ok_or_else(|| self.err(i, "missing weight input"))?;
-        let w = self.constant(i, w_name)?.clone();
+        let mut w = self.constant(i, w_name)?.clone();
+        // A 1-D conv's [O, I, K] weights are a 2-D conv's of one row.
+        if let &[o, ci, k] = w.dims.as_slice() {
+            w.dims = vec![o, ci, 1, k];
+        }
         let &[o, ci, kh, kw] = w.dims.as_slice() else {
             return Err(self.err(
                 i,
                 format!(
-                    "weight '{w_name}' has dims {:?}: only 2-D convolutions ([O, I, Kh, Kw]) are supported",
+                    "weight '{w_name}' has dims {:?}: only 1-D and 2-D convolutions ([O, I, K], [O, I, Kh, Kw]) are supported",
                     w.dims
                 ),
             ));
