@@ -38,9 +38,11 @@ impl Window {
 /// One layer of a chain.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Step {
+    /// `dilation` spreads the window's taps (its span is `(k − 1)·dilation + 1`).
     Conv {
         cout: usize,
         window: Window,
+        dilation: usize,
         grouping: Grouping,
         pool: Option<Window>,
     },
@@ -185,7 +187,7 @@ impl Spec {
             let [h, w, c] = shapes[i]?;
             let name = format!("l{i}");
             cur = match step {
-                Step::Conv { cout, window, grouping, pool } => {
+                Step::Conv { cout, window, dilation, grouping, pool } => {
                     let group = match grouping {
                         Grouping::Dense => 1,
                         Grouping::Depthwise => c,
@@ -195,7 +197,7 @@ impl Spec {
                         kernel: [window.k; 2],
                         stride: [window.stride; 2],
                         pads: window.pads,
-                        dilation: [1, 1],
+                        dilation: [*dilation; 2],
                         group,
                     };
                     let out = conv(&mut g, &mut r, &format!("{name}_conv"), &cur, c, *cout, attrs);
@@ -291,7 +293,8 @@ fn random_step(r: &mut Lcg, [h, w, c]: [usize; 3]) -> Option<Step> {
             };
             let k = [1, 1, 3, 3, 3, 5][r.int(0, 5) as usize];
             let window = window(r, k, hw)?;
-            let after = window.output(hw)?;
+            let dilation = if k > 1 && r.int(0, 3) == 0 { 2 } else { 1 };
+            let after = spread(&window, dilation).output(hw)?;
             let pool = if r.int(0, 3) == 0 {
                 let k = r.int(2, 3) as usize;
                 Some(Window { k, stride: r.int(1, 2).min(k as i64) as usize, pads: [0; 4] })
@@ -299,7 +302,7 @@ fn random_step(r: &mut Lcg, [h, w, c]: [usize; 3]) -> Option<Step> {
             } else {
                 None
             };
-            Step::Conv { cout, window, grouping, pool }
+            Step::Conv { cout, window, dilation, grouping, pool }
         }
         4 => {
             let k = r.int(2, 3) as usize;
@@ -319,13 +322,13 @@ fn random_step(r: &mut Lcg, [h, w, c]: [usize; 3]) -> Option<Step> {
 fn step_output(step: &Step, [h, w, c]: [usize; 3], flat: bool) -> Option<[usize; 3]> {
     let spatial = |win: &Window| win.output([h, w]);
     match step {
-        Step::Conv { cout, window, grouping, pool } => {
+        Step::Conv { cout, window, dilation, grouping, pool } => {
             let groups_fit = match grouping {
                 Grouping::Dense => true,
                 Grouping::Depthwise => *cout == c,
                 Grouping::Groups(n) => *n > 1 && c % n == 0 && cout % n == 0,
             };
-            let [ho, wo] = spatial(window).filter(|_| groups_fit && *cout >= 1)?;
+            let [ho, wo] = spatial(&spread(window, *dilation)).filter(|_| groups_fit && *cout >= 1)?;
             let [ho, wo] = match pool {
                 Some(p) => p.output([ho, wo])?,
                 None => [ho, wo],
@@ -338,6 +341,11 @@ fn step_output(step: &Step, [h, w, c]: [usize; 3], flat: bool) -> Option<[usize;
         Step::Requant => Some([h, w, c]),
         Step::Linear { outs, .. } => (*outs >= 1).then_some([1, 1, *outs]),
     }
+}
+
+/// The window a dilated conv's taps span.
+fn spread(w: &Window, dilation: usize) -> Window {
+    Window { k: (w.k - 1) * dilation + 1, ..*w }
 }
 
 fn requant(shift: i64) -> Requant {

@@ -1,6 +1,6 @@
 //! Differential testing at scale: random valid integer networks (chains and residual adds of
-//! convolutions of every grouping, pools, requantizations and linear layers; random shapes,
-//! strides, pads, L1 budgets and both policies) give the same bits on the golden interpreter,
+//! convolutions of every grouping and dilations 1 and 2, pools, requantizations, saturating adds
+//! and linear layers; random shapes, strides, pads, L1 budgets and both policies) give the same bits on the golden interpreter,
 //! the plan executor and the emitted C on the host, and on a sample under QEMU. A failing case
 //! is shrunk to a smallest failing network and printed as a model.json.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
@@ -268,10 +268,11 @@ fn ten_thousand_random_networks_agree_on_every_path() {
 #[test]
 fn the_generator_covers_every_kind_of_layer() {
     use frontnet_tests::random_graphs::{Grouping, Step};
-    let mut seen = [false; 9];
+    let mut seen = [false; 10];
     for seed in 0..1_000 {
         for step in Spec::random(seed, 6, 20).steps {
             let kind = match step {
+                Step::Conv { dilation: 2.., .. } => 9,
                 Step::Conv { grouping: Grouping::Dense, pool: None, .. } => 0,
                 Step::Conv { grouping: Grouping::Depthwise, .. } => 1,
                 Step::Conv { grouping: Grouping::Groups(_), .. } => 2,
@@ -285,5 +286,5 @@ fn the_generator_covers_every_kind_of_layer() {
             seen[kind] = true;
         }
     }
-    assert_eq!(seen, [true; 9]);
+    assert_eq!(seen, [true; 10]);
 }
