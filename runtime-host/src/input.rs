@@ -223,8 +223,9 @@ fn read_npy(bytes: &[u8], want: &[usize]) -> std::result::Result<(Option<Vec<usi
         (&[1, c, h, w], &[wh, ww, wc]) | (&[c, h, w], &[wh, ww, wc]) if (h, w, c) == (wh, ww, wc) && c > 1 => {
             Some((c, h, w))
         }
-        // A 1-D signal [1, C, L] for an input of one row [1, L, C].
-        (&[1, c, l], &[1, wl, wc]) if (l, c) == (wl, wc) && c > 1 => Some((c, 1, l)),
+        // A 1-D signal [1, C, L] for an input of one row [1, L, C] (an array already of the
+        // input's shape is taken as it is).
+        (&[1, c, l], &[1, wl, wc]) if (l, c) == (wl, wc) && c > 1 && c != l => Some((c, 1, l)),
         _ => None,
     };
     if let Some((c, h, w)) = chw {

@@ -173,3 +173,12 @@ fn gemm_convolutions_agree_with_the_loops_on_random_layers() {
         }
     }
 }
+
+/// A 1-D signal as PyTorch writes it, `[1, C, L]`, for an input of one row `[1, L, C]`.
+#[test]
+fn npy_signal_channel_first_is_transposed_to_one_row() {
+    let t = Tensor::activation("x", DType::U8, vec![1, 3, 2]); // one row, L=3, C=2
+    // [1, C=2, L=3]: c0 = (1, 2, 3), c1 = (4, 5, 6) → HWC (1, 4, 2, 5, 3, 6)
+    let p = tmp("sig.npy", &npy("|u1", "(1, 2, 3)", &[1, 2, 3, 4, 5, 6]));
+    assert_eq!(load_input(&p, &t).unwrap().values, Values::Int(vec![1, 4, 2, 5, 3, 6]));
+}
