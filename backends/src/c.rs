@@ -58,8 +58,12 @@ impl Backend for CBackend {
     /// the rest of a PMSIS application. (L1 is allocated at run time, so it takes no L2.)
     fn code_reserve(&self, code: &frontnet_ir::plan::CodeBytes, plan: &DeployPlan, app_runtime_bytes: u64) -> u64 {
         let arrays = u64::from(array_bytes(plan)[1]);
-        let app = if self.app.is_some() { aideck::l2_bytes(plan) } else { 0 };
-        (code.text + code.data + code.bss).saturating_sub(arrays) + app_runtime_bytes + app
+        // An application takes the example main's place: its buffers instead of that share.
+        let runtime = match &self.app {
+            Some(a) => app_runtime_bytes.saturating_sub(u64::from(a.replaces_bytes)) + aideck::buffer_bytes(plan, a),
+            None => app_runtime_bytes,
+        };
+        (code.text + code.data + code.bss).saturating_sub(arrays) + runtime
     }
 
     fn optional_files(&self) -> &'static [&'static str] {

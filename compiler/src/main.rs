@@ -353,17 +353,50 @@ impl DeployArgs {
 
 /// The plan of a loaded model (the compile driver, code measured by the C backend when its
 /// toolchain is installed) or the plan file itself, with the target it was made for.
+/// The C backend, with the application `-o` adds (if any): its camera and field of view from
+/// the target file, its clocks and voltage from the operating point, its UART from the options.
+fn c_backend(
+    args: &ReportArgs,
+    target: &frontnet_compiler::target::Target,
+) -> Result<frontnet_backends::c::CBackend, CompileError> {
+    let Some(AppArg::Aideck) = args.app else { return Ok(frontnet_backends::c::CBackend::default()) };
+    let point = args.deploy.operating_point(target)?;
+    let hz = |mhz: f64| (mhz * 1e6).round() as u32;
+    Ok(frontnet_backends::c::CBackend::with_app(frontnet_backends::c::aideck::AideckApp {
+        camera_px: target.int("aideck_camera_px")?,
+        field_origin_px: target.int("aideck_field_origin_px")?,
+        field_side_px: target.int("aideck_field_side_px")?,
+        replaces_bytes: target.int("app_example_main_bytes")?,
+        fc_hz: hz(point.fc_mhz),
+        cl_hz: hz(point.cl_mhz),
+        vdd_mv: point.vdd_mv,
+        uart_baud: args.uart_baud,
+        uart_v2: args.uart_format == UartFormat::V2,
+    }))
+}
+
+/// The plan of a model through the compile driver, `backend` measuring the code it emits (so that
+/// the L2 reservation is that folder's), or a plan file as it is; with the target it was made for.
 fn planned(
     loaded: Loaded,
     deploy: &DeployArgs,
     target_name: &str,
 ) -> Result<(DeployPlan, frontnet_compiler::target::Target), CompileError> {
+    planned_for(loaded, deploy, target_name, |_| Ok(frontnet_backends::c::CBackend::default())).map(|(p, t, _)| (p, t))
+}
+
+fn planned_for(
+    loaded: Loaded,
+    deploy: &DeployArgs,
+    target_name: &str,
+    backend: impl Fn(&frontnet_compiler::target::Target) -> Result<frontnet_backends::c::CBackend, CompileError>,
+) -> Result<(DeployPlan, frontnet_compiler::target::Target, frontnet_backends::c::CBackend), CompileError> {
     match loaded {
         Loaded::Model(graph) => {
             let target = deploy.target(target_name)?;
-            let backend = frontnet_backends::c::CBackend::default();
+            let backend = backend(&target)?;
             let plan = frontnet_compiler::compile::compile(&graph, &target, &deploy.options(), Some(&backend))?;
-            Ok((plan, target))
+            Ok((plan, target, backend))
         }
         Loaded::Plan(plan) => {
             let planning = deploy.target_file.is_some()
@@ -379,7 +412,8 @@ fn planned(
             }
             let text = serde_json::to_string(&plan.target_file).unwrap_or_default();
             let target = frontnet_compiler::target::Target::parse(&text, "the plan's target_file")?;
-            Ok((*plan, target))
+            let backend = backend(&target)?;
+            Ok((*plan, target, backend))
         }
     }
 }
@@ -610,7 +644,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
         }
         None => {
             let args = cli.report;
-            let model = args.model.ok_or_else(|| CompileError::Onnx("no model given".into()))?;
+            let model = args.model.clone().ok_or_else(|| CompileError::Onnx("no model given".into()))?;
             let loaded = load_model_or_plan(&model, &args.import.options())?;
             let r = match loaded {
                 Loaded::Model(graph) if !report::deployable(&graph) => {
@@ -624,22 +658,11 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                     report::build_with(&graph, &target, &args.deploy.options(), &args.deploy.operating_point(&target)?)?
                 }
                 loaded => {
-                    let (plan, target) = planned(loaded, &args.deploy, &args.target)?;
+                    // The backend that writes the folder also measures it: the plan reserves L2
+                    // for what that folder holds (the application's buffers too).
+                    let (plan, target, backend) =
+                        planned_for(loaded, &args.deploy, &args.target, |t| c_backend(&args, t))?;
                     if let Some(dir) = &args.output {
-                        let backend = match args.app {
-                            Some(AppArg::Aideck) => {
-                                let point = args.deploy.operating_point(&target)?;
-                                let hz = |mhz: f64| (mhz * 1e6).round() as u32;
-                                frontnet_backends::c::CBackend::with_app(frontnet_backends::c::aideck::AideckApp {
-                                    fc_hz: hz(point.fc_mhz),
-                                    cl_hz: hz(point.cl_mhz),
-                                    vdd_mv: point.vdd_mv,
-                                    uart_baud: args.uart_baud,
-                                    uart_v2: args.uart_format == UartFormat::V2,
-                                })
-                            }
-                            None => frontnet_backends::c::CBackend::default(),
-                        };
                         let n = frontnet_compiler::emit::write_folder(&backend, &plan, dir)?;
                         eprintln!("wrote {n} files to {}", dir.display());
                     }

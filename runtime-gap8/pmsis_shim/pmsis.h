@@ -36,9 +36,9 @@ static inline int32_t pi_freq_set(pi_freq_domain_e domain, uint32_t freq) {
     return 0;
 }
 static inline uint32_t pi_freq_get(pi_freq_domain_e domain) { return (unsigned)domain > 2 ? 0 : pi_shim_freq_hz[domain]; }
-/* GAP8 runs from 1.0 to 1.2 V: a voltage outside is refused, as the SDK's PMU driver does. */
+/* The voltage is kept, not checked: the compiler picks it from the target file's operating points. */
 static inline int pi_pmu_voltage_set(pi_pmu_domain_e domain, uint32_t voltage) {
-    if (domain != PI_PMU_DOMAIN_FC || voltage < 1000 || voltage > 1200) return -1;
+    if (domain != PI_PMU_DOMAIN_FC || voltage == 0) return -1;
     pi_shim_voltage_mv = voltage;
     return 0;
 }
@@ -402,7 +402,7 @@ static inline void pi_shim_run_task(struct pi_cluster_task *task) {
     unsigned int before = pi_perf_read(0);
     task->entry(task->arg);
     uint32_t mhz = pi_shim_freq_hz[PI_FREQ_DOMAIN_CL] / 1000000u;
-    pi_shim_time_us += (pi_perf_read(0) - before) / (mhz ? mhz : 1u);
+    if (mhz) pi_shim_time_us += (pi_perf_read(0) - before) / mhz; /* no clock set: no time */
     pi_shim_event("cluster: task done, frame", tasks++);
 #else
     task->entry(task->arg);

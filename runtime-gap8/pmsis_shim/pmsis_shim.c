@@ -13,8 +13,8 @@ uint32_t pi_shim_core;
 #endif
 pi_fs_file_t pi_shim_open_file;
 uint64_t pi_shim_time_us;
-uint32_t pi_shim_freq_hz[3] = {50000000u, 50000000u, 50000000u}; /* GAP8's clocks at boot */
-uint32_t pi_shim_voltage_mv = 1200;
+uint32_t pi_shim_freq_hz[3]; /* 0 until pi_freq_set */
+uint32_t pi_shim_voltage_mv;
 
 /* ---- UART ------------------------------------------------------------------------------- */
 FILE *pi_shim_uart;

@@ -10,10 +10,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use frontnet_backends::c::CBackend;
-use frontnet_backends::c::aideck::{AideckApp, CAMERA};
+use frontnet_backends::c::aideck::AideckApp;
 use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::target::Target;
-use frontnet_compiler::tiler::{PlanOptions, build_plan};
+use frontnet_compiler::tiler::PlanOptions;
 use frontnet_tests::*;
 
 fn scratch(name: &str) -> PathBuf {
@@ -33,9 +33,42 @@ fn reference_pixels(name: &str) -> Vec<u8> {
     bytes[bytes.len() - 160 * 96..].to_vec()
 }
 
+/// The camera's side, pixels (the target file's `aideck_camera_px`).
+fn camera_side() -> usize {
+    Target::builtin("gap8").unwrap().int("aideck_camera_px").unwrap() as usize
+}
+
+/// The application as `--app aideck` configures it from the target file, with these clocks,
+/// voltage and UART.
+fn app(fc_hz: u32, cl_hz: u32, vdd_mv: u32, uart_baud: u32, uart_v2: bool) -> AideckApp {
+    let t = Target::builtin("gap8").unwrap();
+    let int = |k: &str| t.int(k).unwrap();
+    AideckApp {
+        camera_px: int("aideck_camera_px"),
+        field_origin_px: int("aideck_field_origin_px"),
+        field_side_px: int("aideck_field_side_px"),
+        replaces_bytes: int("app_example_main_bytes"),
+        fc_hz,
+        cl_hz,
+        vdd_mv,
+        uart_baud,
+        uart_v2,
+    }
+}
+
+/// The folder `-o DIR --app aideck` writes: planned by the compile driver with the app's backend
+/// (so its L2 reservation holds the app's buffers), then emitted.
+fn emit_app(graph: &frontnet_ir::Graph, app: AideckApp, dir: &Path) -> Result<(), String> {
+    let backend = CBackend::with_app(app);
+    let target = Target::builtin("gap8").unwrap();
+    let plan = frontnet_compiler::compile::compile(graph, &target, &PlanOptions::default(), Some(&backend))
+        .map_err(|e| e.to_string())?;
+    frontnet_compiler::emit::write_folder(&backend, &plan, dir).map(|_| ()).map_err(|e| e.to_string())
+}
+
 /// A 162x162 camera frame holding `image` (160x96) at (1, 1), the rest a pattern.
 fn camera_frame(image: &[u8], k: usize) -> Vec<u8> {
-    let [w, h] = [CAMERA[0] as usize, CAMERA[1] as usize];
+    let [w, h] = [camera_side(), camera_side()];
     let mut f: Vec<u8> = (0..w * h).map(|i| ((i * 7 + k * 31) % 256) as u8).collect();
     for y in 0..96 {
         f[(y + 1) * w + 1..(y + 1) * w + 161].copy_from_slice(&image[y * 160..(y + 1) * 160]);
@@ -46,7 +79,7 @@ fn camera_frame(image: &[u8], k: usize) -> Vec<u8> {
 /// The network input of a camera frame as the preset defines it: the 160-wide field from (1, 1),
 /// `scale`x`scale` blocks averaged (rounding down).
 fn preprocess(frame: &[u8], [h, w]: [usize; 2], scale: usize) -> Vec<u8> {
-    let stride = CAMERA[0] as usize;
+    let stride = camera_side();
     let mut out = Vec::with_capacity(h * w);
     for y in 0..h {
         for x in 0..w {
@@ -77,16 +110,14 @@ fn make(dir: &Path, target: &str, frames: &[PathBuf], uart: &Path) -> String {
 #[test]
 fn the_aideck_application_sends_runs_poses_frame_by_frame_on_host_and_qemu() {
     let images = ["sample-87", "himax-test0", "himax-test13", "himax-test5000", "sample-87"];
-    let target = Target::builtin("gap8").unwrap();
-    let app = AideckApp { fc_hz: 250_000_000, cl_hz: 175_000_000, vdd_mv: 1200, uart_baud: 115_200, uart_v2: true };
+    let app = app(250_000_000, 175_000_000, 1200, 115_200, true);
     for v in VARIANTS {
         let model = project_root().join(format!("examples/frontnet-{v}/model.json"));
         let graph = load(&model, &ImportOptions::default());
         let input = graph.tensor(&graph.inputs[0]).unwrap();
         let (hw, scale) = ([input.shape[0], input.shape[1]], 160 / input.shape[1]);
-        let plan = build_plan(&graph, &target, &PlanOptions::default()).unwrap();
         let dir = scratch(v);
-        frontnet_compiler::emit::write_folder(&CBackend::with_app(app.clone()), &plan, &dir).unwrap();
+        emit_app(&graph, app.clone(), &dir).unwrap();
         let mut frames = Vec::new();
         let mut expected = Vec::new();
         for (k, name) in images.iter().enumerate() {
@@ -97,7 +128,7 @@ fn the_aideck_application_sends_runs_poses_frame_by_frame_on_host_and_qemu() {
             }
             let frame = camera_frame(&pixels, k);
             let path = dir.join(format!("camera{k}.pgm"));
-            std::fs::write(&path, pgm(CAMERA[0] as usize, CAMERA[1] as usize, &frame)).unwrap();
+            std::fs::write(&path, pgm(camera_side(), camera_side(), &frame)).unwrap();
             frames.push(path);
             let net_in = dir.join(format!("input{k}.pgm"));
             std::fs::write(&net_in, pgm(hw[1], hw[0], &preprocess(&frame, hw, scale))).unwrap();
@@ -140,15 +171,13 @@ fn the_aideck_application_sends_runs_poses_frame_by_frame_on_host_and_qemu() {
 /// grey network with a dequantized 4-value output, can be: it is Frontnet's predecessor).
 #[test]
 fn the_v1_message_and_an_unfit_model_are_handled() {
-    let target = Target::builtin("gap8").unwrap();
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
-    let plan = build_plan(&graph, &target, &PlanOptions::default()).unwrap();
-    let app = AideckApp { fc_hz: 100_000_000, cl_hz: 100_000_000, vdd_mv: 1000, uart_baud: 9600, uart_v2: false };
+    let app = app(100_000_000, 100_000_000, 1000, 9600, false);
     let dir = scratch("v1");
-    frontnet_compiler::emit::write_folder(&CBackend::with_app(app.clone()), &plan, &dir).unwrap();
+    emit_app(&graph, app.clone(), &dir).unwrap();
     let frame = camera_frame(&reference_pixels("himax-test13"), 0);
     let path = dir.join("camera.pgm");
-    std::fs::write(&path, pgm(162, 162, &frame)).unwrap();
+    std::fs::write(&path, pgm(camera_side(), camera_side(), &frame)).unwrap();
     let uart = dir.join("uart.bin");
     make(&dir, "aideck-host", &[path.clone(), path], &uart);
     let bytes = std::fs::read(&uart).unwrap();
@@ -159,7 +188,6 @@ fn the_v1_message_and_an_unfit_model_are_handled() {
 
     // A 3-channel 9x9 input: not a crop of the grey camera frame.
     let other = load(&fixture("synthetic/integer_ops.onnx"), &ImportOptions::default());
-    let plan = build_plan(&other, &target, &PlanOptions::default()).unwrap();
-    let err = frontnet_compiler::emit::write_folder(&CBackend::with_app(app), &plan, &scratch("unfit")).unwrap_err();
-    assert!(err.to_string().contains("--app aideck"), "{err}");
+    let err = emit_app(&other, app, &scratch("unfit")).unwrap_err();
+    assert!(err.contains("--app aideck"), "{err}");
 }

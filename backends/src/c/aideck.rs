@@ -8,15 +8,19 @@ use frontnet_ir::plan::DeployPlan;
 
 use crate::{BackendError, Result};
 
-/// The HM01B0's half-mode frame (2×2 binning of its 324×324 array) and the field of view the
-/// network sees: the frame less a one-pixel border (160×160), from its top.
-pub const CAMERA: [u32; 2] = [162, 162];
-const FIELD_ORIGIN: [u32; 2] = [1, 1];
-const FIELD_SIDE: u32 = 160;
-
-/// The application's settings, from the command line.
+/// The application's settings: the camera and field of view from the target file, the rest
+/// from the command line.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AideckApp {
+    /// The HM01B0's half-mode frame, pixels per side (square).
+    pub camera_px: u32,
+    /// Where the network's square field of view starts (both axes) and its side: the network
+    /// reads its top rows, at full width or halved.
+    pub field_origin_px: u32,
+    pub field_side_px: u32,
+    /// The example main's share of the target's application figure, which this application
+    /// replaces (its own buffers are counted instead).
+    pub replaces_bytes: u32,
     pub fc_hz: u32,
     pub cl_hz: u32,
     pub vdd_mv: u32,
@@ -26,12 +30,15 @@ pub struct AideckApp {
 }
 
 /// The network input's `[height, width]` and the downscale factor from the field of view.
-fn input_geometry(plan: &DeployPlan) -> Result<([u32; 2], u32)> {
+fn input_geometry(plan: &DeployPlan, app: &AideckApp) -> Result<([u32; 2], u32)> {
     let io = &plan.io;
     let wrong = |why: String| {
         BackendError::Plan(format!(
-            "--app aideck: {why}; the AI-deck preset feeds a one-channel uint8 input of width 160 (the \
-             camera's 162x162 half frame less its border, from the top) or 80 (the same halved)"
+            "--app aideck: {why}; the AI-deck preset feeds a one-channel uint8 input of width {side} (the \
+             camera's {cam}x{cam} half frame less its border, from the top) or {half} (the same halved)",
+            side = app.field_side_px,
+            cam = app.camera_px,
+            half = app.field_side_px / 2
         ))
     };
     let &[h, w, c] = io.input_shape.as_slice() else {
@@ -40,8 +47,10 @@ fn input_geometry(plan: &DeployPlan) -> Result<([u32; 2], u32)> {
     if c != 1 || io.input_dtype != DType::U8 {
         return Err(wrong(format!("the input is {:?} of {}", io.input_shape, io.input_dtype)));
     }
-    let scale = FIELD_SIDE.checked_div(w).unwrap_or(0);
-    if !(scale == 1 || scale == 2) || w * scale != FIELD_SIDE || h == 0 || h * scale > FIELD_SIDE {
+    let side = app.field_side_px;
+    let scale = side.checked_div(w).unwrap_or(0);
+    let fits = app.field_origin_px.saturating_add(side) <= app.camera_px;
+    if !fits || !(scale == 1 || scale == 2) || w * scale != side || h == 0 || h * scale > side {
         return Err(wrong(format!("the input is {h}x{w}")));
     }
     if io.output_count != 4 || io.dequantize.is_none() {
@@ -55,13 +64,13 @@ fn input_geometry(plan: &DeployPlan) -> Result<([u32; 2], u32)> {
 }
 
 /// L2 the application takes besides the network: two camera frames, the input and the output.
-pub fn l2_bytes(plan: &DeployPlan) -> u64 {
-    2 * u64::from(CAMERA[0] * CAMERA[1]) + u64::from(plan.io.input_bytes) + u64::from(plan.io.output_count) * 4
+pub fn buffer_bytes(plan: &DeployPlan, app: &AideckApp) -> u64 {
+    2 * u64::from(app.camera_px).pow(2) + u64::from(plan.io.input_bytes) + u64::from(plan.io.output_count) * 4
 }
 
 /// The application's files.
 pub fn files(plan: &DeployPlan, app: &AideckApp) -> Result<Vec<(String, Vec<u8>)>> {
-    let ([h, w], scale) = input_geometry(plan)?;
+    let ([h, w], scale) = input_geometry(plan, app)?;
     let header = format!(
         "/* The AI-deck application's settings, written by frontnet-compile --app aideck. */\n\
          #ifndef AIDECK_H\n#define AIDECK_H\n\
@@ -78,10 +87,10 @@ pub fn files(plan: &DeployPlan, app: &AideckApp) -> Result<Vec<(String, Vec<u8>)
          #ifndef AIDECK_FRAMES\n#define AIDECK_FRAMES 0u\n#endif\n\
          /* 1: print each frame's cluster cycles (on the chip's console). */\n\
          #ifndef AIDECK_LOG_CYCLES\n#define AIDECK_LOG_CYCLES 0\n#endif\n#endif\n",
-        cw = CAMERA[0],
-        ch = CAMERA[1],
-        ox = FIELD_ORIGIN[0],
-        oy = FIELD_ORIGIN[1],
+        cw = app.camera_px,
+        ch = app.camera_px,
+        ox = app.field_origin_px,
+        oy = app.field_origin_px,
         fc = app.fc_hz,
         cl = app.cl_hz,
         mv = app.vdd_mv,
