@@ -81,3 +81,32 @@ pub fn assert_same_text(ours: &str, theirs: &str, what: &str) {
     let cut = |s: Option<&&str>| s.map_or("<end>".to_string(), |s| s.chars().take(200).collect());
     panic!("{what}: line {} differs:\n ours:   {}\n theirs: {}", line + 1, cut(a.get(line)), cut(b.get(line)));
 }
+
+/// A fresh scratch folder `frontnet-<prefix>-<pid>-<name>` in the system's temporary folder.
+pub fn scratch(prefix: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("frontnet-{prefix}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The budget a refused L1 budget's error names ("... the smallest L1 budget that fits is N B").
+pub fn smallest_l1_budget(message: &str) -> Option<u32> {
+    let (_, rest) = message.rsplit_once("the smallest L1 budget that fits is ")?;
+    rest.trim_end_matches(" B").parse().ok()
+}
+
+/// Fails naming what to install when the RV32 cross compiler or QEMU is missing.
+pub fn require_cross_tools() {
+    for tool in ["riscv64-unknown-elf-gcc", "qemu-system-riscv32"] {
+        let found = std::process::Command::new("sh")
+            .arg("-c")
+            .arg(format!("command -v {tool}"))
+            .output()
+            .is_ok_and(|o| o.status.success());
+        assert!(
+            found,
+            "{tool} is missing: install gcc-riscv64-unknown-elf picolibc-riscv64-unknown-elf qemu-system-misc (scripts/test.sh does)"
+        );
+    }
+}

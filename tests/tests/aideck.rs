@@ -17,10 +17,7 @@ use frontnet_compiler::tiler::PlanOptions;
 use frontnet_tests::*;
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("frontnet-aideck-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    frontnet_tests::scratch("aideck", name)
 }
 
 fn pgm(w: usize, h: usize, pixels: &[u8]) -> Vec<u8> {

@@ -13,10 +13,7 @@ use frontnet_ir::plan::{ConvKernel, Kernel, Level};
 use frontnet_tests::*;
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("frontnet-c-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    frontnet_tests::scratch("c", name)
 }
 
 fn emit(plan: &frontnet_ir::plan::DeployPlan, dir: &Path) {
@@ -51,17 +48,6 @@ fn build_and_run_with(dir: &Path, input: &[u8], cflags: Option<&str>) -> serde_j
     }
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     serde_json::from_slice(&run.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&run.stdout)))
-}
-
-fn require_cross_tools() {
-    for tool in ["riscv64-unknown-elf-gcc", "qemu-system-riscv32"] {
-        let found =
-            Command::new("sh").arg("-c").arg(format!("command -v {tool}")).output().is_ok_and(|o| o.status.success());
-        assert!(
-            found,
-            "{tool} is missing: install gcc-riscv64-unknown-elf picolibc-riscv64-unknown-elf qemu-system-misc (scripts/test.sh does)"
-        );
-    }
 }
 
 /// Builds the bare-metal RV32 image (the GAP8 sources against the PMSIS shim) with `input`
@@ -300,8 +286,7 @@ fn kernels_edge_cases_run_bit_exactly_from_the_emitted_c() {
         let mut opts = PlanOptions { l1_budget: Some(2_000), ..Default::default() };
         if let Err(e) = build_plan(&graph, &target, &opts) {
             let msg = e.to_string();
-            let smallest = msg.rsplit("fits is ").next().unwrap().trim_end_matches(" B").parse::<u32>();
-            opts.l1_budget = Some(smallest.unwrap_or_else(|_| panic!("case {i}: {msg}")));
+            opts.l1_budget = Some(smallest_l1_budget(&msg).unwrap_or_else(|| panic!("case {i}: {msg}")));
         }
         let what = format!("edge {i} {layer:?} {shape:?}");
         check_on(&graph, &input_path, &opts, &what, Build::Host);

@@ -36,10 +36,7 @@ fn options(seed: u64) -> PlanOptions {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("frontnet-diff-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    frontnet_tests::scratch("diff", name)
 }
 
 /// Plans `spec` under `opts` (raised to the smallest L1 budget that fits when the tiler names one).
@@ -50,7 +47,7 @@ fn plan(spec: &Spec, opts: &PlanOptions) -> Result<DeployPlan, String> {
         Ok(p) => Ok(p),
         Err(e) => {
             let msg = e.to_string();
-            let smallest = msg.rsplit_once("fits is ").and_then(|(_, b)| b.trim_end_matches(" B").parse::<u32>().ok());
+            let smallest = frontnet_tests::smallest_l1_budget(&msg);
             match (smallest, opts.l1_budget) {
                 (Some(s), Some(l1)) if s > l1 => {
                     build_plan(&graph, &target, &PlanOptions { l1_budget: Some(s), ..opts.clone() })
@@ -191,14 +188,7 @@ fn first_seed() -> u64 {
 /// every `qemu_every`-th under QEMU. Panics with the shrunk failures.
 fn run_cases(count: usize, host_every: usize, qemu_every: usize) {
     if qemu_every > 0 {
-        for tool in ["riscv64-unknown-elf-gcc", "qemu-system-riscv32"] {
-            let found = Command::new("sh")
-                .arg("-c")
-                .arg(format!("command -v {tool}"))
-                .output()
-                .is_ok_and(|o| o.status.success());
-            assert!(found, "{tool} is missing: scripts/test.sh installs it");
-        }
+        frontnet_tests::require_cross_tools();
     }
     let next = AtomicUsize::new(0);
     let failures = Mutex::new(Vec::<String>::new());

@@ -61,7 +61,7 @@ fn check(
                 return Ok(());
             }
             prop_assert!(msg.contains("smallest L1 budget that fits is"), "{layer:?} {shape:?} L1 {l1}: {msg}");
-            let smallest: u32 = msg.rsplit("fits is ").next().unwrap().trim_end_matches(" B").parse().unwrap();
+            let smallest = frontnet_tests::smallest_l1_budget(&msg).unwrap();
             prop_assert!(smallest > l1);
             // The budget the error names really is enough.
             return check(layer, shape, smallest.max(l1 + 1), l2, policy, seed);

@@ -110,7 +110,7 @@ fn too_small_a_budget_names_the_binding_buffer_and_the_smallest_budget() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("does not fit the L1 budget of 6000 B") && e.contains("smallest L1 budget that fits is"), "{e}");
-    let smallest: u32 = e.rsplit("fits is ").next().unwrap().trim_end_matches(" B").parse().unwrap();
+    let smallest = frontnet_tests::smallest_l1_budget(&e).unwrap();
     let layer = e.split('\'').nth(1).unwrap().to_string();
     // That budget is enough for every layer (it is the largest of their smallest).
     let r = build_plan(&graph, &target, &PlanOptions { l1_budget: Some(smallest), ..Default::default() });
