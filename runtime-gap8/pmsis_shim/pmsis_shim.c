@@ -161,9 +161,13 @@ static const uint8_t *pgm_pixels(const uint8_t *file, uint32_t bytes, uint32_t s
     unsigned w = 0, h = 0, maxval = 0;
     int at = 0;
     if (bytes < 2 || file[0] != 'P' || file[1] != '5' ||
-        sscanf((const char *)file + 2, "%u %u %u%n", &w, &h, &maxval, &at) != 3 || maxval != 255 ||
-        w * h != size || 2u + (unsigned)at + 1u + size > bytes) {
-        printf("pmsis shim: camera frame %d is not a binary PGM of %u pixels (8-bit)\n", index, (unsigned)size);
+        sscanf((const char *)file + 2, "%u %u %u%n", &w, &h, &maxval, &at) != 3 || maxval != 255) {
+        printf("pmsis shim: camera frame %d is not an 8-bit binary PGM (P5, maxval 255)\n", index);
+        exit(3);
+    }
+    if (w * h != size || 2u + (unsigned)at + 1u + size > bytes) {
+        printf("pmsis shim: camera frame %d is a %ux%u PGM (or short); the camera delivers frames of %u pixels\n",
+               index, w, h, (unsigned)size);
         exit(3);
     }
     return file + 2 + at + 1;
