@@ -39,20 +39,26 @@ class G:
         self.nodes.append(helper.make_node(op_type, inputs, [out], name=f"/{out}", **attrs))
         return out
 
-    def save(self, fname, x_shape, out, out_shape, opset, x):
+    def save(self, fname, x_shape, out, out_shape, opset, x, heads=None):
+        """heads: [(name, shape)] when the graph has several outputs (out, out_shape unused)."""
+        outs = heads or [(out, out_shape)]
         graph = helper.make_graph(
             self.nodes, fname, [helper.make_tensor_value_info("x", TensorProto.FLOAT, x_shape)],
-            [helper.make_tensor_value_info(out, TensorProto.FLOAT, out_shape)], self.inits)
+            [helper.make_tensor_value_info(o, TensorProto.FLOAT, sh) for o, sh in outs], self.inits)
         model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)], producer_name="fixtures")
         model.ir_version = 7 if opset >= 13 else 4
         onnx.checker.check_model(model)
         path = os.path.join(OUT, fname + ".onnx")
         onnx.save(model, path)
-        y = ort.InferenceSession(path, providers=["CPUExecutionProvider"]).run(None, {"x": x})[0]
+        ys = ort.InferenceSession(path, providers=["CPUExecutionProvider"]).run(None, {"x": x})
         np.save(os.path.join(OUT, fname + ".input.npy"), x)
+        expected = {"source": "onnxruntime " + ort.__version__,
+                    "output": [float(v) for y in ys for v in y.flatten()]}
+        if heads:
+            expected["outputs"] = {o: [float(v) for v in y.flatten()] for (o, _), y in zip(outs, ys)}
         with open(os.path.join(OUT, fname + ".expected.json"), "w") as f:
-            json.dump({"source": "onnxruntime " + ort.__version__, "output": [float(v) for v in y.flatten()]}, f, indent=1)
-        print(fname, y.flatten()[:6])
+            json.dump(expected, f, indent=1)
+        print(fname, expected["output"][:6])
 
 
 def float_ops(opset):
@@ -85,7 +91,7 @@ def float_ops(opset):
     g.save(f"float_ops_opset{opset}", [1, 4, 9, 9], out, [1, 3], opset, x)
 
 
-def requant(g, x, kappa, lamda, m, d):
+def requant(g, x, kappa, lamda, m, d, opset=9):
     """NEMO's chain: Mul(κ) → Add(λ) → Cast → Mul(M) → Div(D) → Cast → Clip(0, 255)."""
     a = g.op("Mul", [g.const(kappa), x])
     b = g.op("Add", [a, g.const(lamda)])
@@ -93,6 +99,8 @@ def requant(g, x, kappa, lamda, m, d):
     e = g.op("Mul", [c, g.const(np.array([m], np.int64))])
     f = g.op("Div", [e, g.const(np.array([d], np.int64))])
     h = g.op("Cast", [f], to=TensorProto.FLOAT)
+    if opset >= 11:
+        return g.op("Clip", [h, g.const(np.array(0, np.float32)), g.const(np.array(255, np.float32))])
     return g.op("Clip", [h], min=0.0, max=255.0)
 
 
@@ -244,6 +252,77 @@ def integer_temporal():
     g.save("integer_temporal", [1, 3, 32], out, [1, 4], 9, x)
 
 
+def integer_requant_anywhere():
+    """Requantizations that follow another integer op rather than closing a layer: a per-channel
+    batch-norm after a max-pool and after a conv's own clip, NEMO's two-stage residual add
+    (Add → Div(2^k) → Floor → Cast → Mul(M) → Div(2^d) → Cast → Clip, its first stage wider than
+    uint8), and a batch-norm after a hidden linear layer."""
+    g = G()
+    x = ints(0, 255, (1, 3, 8, 8))
+
+    def bn(t, cout, d):
+        a = g.op("Mul", [t, g.const(ints(-3, 6, (1, cout, 1, 1)))])
+        b = g.op("Add", [a, g.const(ints(-300, 600, (1, cout, 1, 1)))])
+        return g.op("Clip", [g.op("Floor", [g.op("Div", [b, g.const(np.array([d], np.float32))])])], min=0.0, max=255.0)
+
+    c0 = g.op("Conv", ["x", g.const(ints(-6, 6, (8, 3, 3, 3)))], kernel_shape=[3, 3], pads=[1, 1, 1, 1])
+    y0 = requant(g, c0, ints(1, 4, (1, 8, 1, 1)), ints(-300, 300, (1, 8, 1, 1)), 3, 256)
+    mp = g.op("MaxPool", [y0], kernel_shape=[2, 2], strides=[2, 2])
+    y1 = bn(mp, 8, 4)
+    c1 = g.op("Conv", [y1, g.const(ints(-6, 6, (8, 8, 1, 1)))], kernel_shape=[1, 1])
+    y2 = requant(g, c1, ints(1, 4, (1, 8, 1, 1)), ints(-300, 300, (1, 8, 1, 1)), 5, 512)
+    s = g.op("Add", [g.op("Mul", [y1, g.const(np.array([3], np.float32))]),
+                     g.op("Mul", [y2, g.const(np.array([5], np.float32))])])
+    st = g.op("Cast", [g.op("Floor", [g.op("Div", [s, g.const(np.array([2], np.float32))])])], to=TensorProto.INT64)
+    sm = g.op("Div", [g.op("Mul", [st, g.const(np.array([3], np.int64))]), g.const(np.array([16], np.int64))])
+    y3 = g.op("Clip", [g.op("Cast", [sm], to=TensorProto.FLOAT)], min=0.0, max=255.0)
+    c2 = g.op("Conv", [y3, g.const(ints(-6, 6, (6, 8, 3, 3)))], kernel_shape=[3, 3], pads=[1, 1, 1, 1])
+    y4 = requant(g, c2, ints(1, 4, (1, 6, 1, 1)), ints(-300, 300, (1, 6, 1, 1)), 3, 1024)
+    y5 = bn(y4, 6, 8)
+    f = g.op("Flatten", [y5], axis=1)
+    h = g.op("Gemm", [f, g.const(ints(-6, 6, (10, 96))), g.const(ints(-90, 90, (10,)))], transB=1)
+    y6 = requant(g, h, ints(-5, 7, (1, 10)), ints(-3000, 3000, (1, 10)), 13, 8192)
+    out = g.op("Gemm", [y6, g.const(ints(-9, 9, (3, 10))), g.const(ints(-20, 20, (3,)))], transB=1)
+    g.save("integer_requant_anywhere", [1, 3, 8, 8], out, [1, 3], 9, x)
+
+
+def heads_trunk(g, x_shape, opset):
+    """A small NEMO-style drone-navigation trunk: conv, max-pool, a strided conv, a residual
+    add, and a final linear layer with 5 integer outputs, kept small for the output heads."""
+    x = ints(0, 255, x_shape)
+    c0 = g.op("Conv", ["x", g.const(ints(-6, 6, (6, x_shape[1], 3, 3)))], kernel_shape=[3, 3], pads=[1, 1, 1, 1])
+    y0 = requant(g, c0, ints(1, 4, (1, 6, 1, 1)), ints(-300, 300, (1, 6, 1, 1)), 3, 256, opset)
+    mp = g.op("MaxPool", [y0], kernel_shape=[2, 2], strides=[2, 2])
+    c1 = g.op("Conv", [mp, g.const(ints(-6, 6, (6, 6, 3, 3)))], kernel_shape=[3, 3], strides=[2, 2], pads=[1, 1, 1, 1])
+    y1 = requant(g, c1, ints(1, 4, (1, 6, 1, 1)), ints(-300, 300, (1, 6, 1, 1)), 1, 512, opset)
+    f = g.op("Flatten", [y1], axis=1)
+    fc = g.op("Gemm", [f, g.const(ints(-2, 2, (5, 6 * 2 * 2))), g.const(ints(-20, 20, (5,)))], transB=1)
+    return x, fc
+
+
+def integer_two_heads():
+    """PULP-DroNet's two heads on one linear layer, as PyTorch exports `x[:, 0]` and
+    `sigmoid(x[:, 1])` (opset 9): Gather with a scalar index, one output per head."""
+    g = G()
+    x, fc = heads_trunk(g, [1, 1, 8, 8], 9)
+    steer = g.op("Gather", [fc, g.const(np.array(0, np.int64))], axis=1)
+    coll = g.op("Sigmoid", [g.op("Gather", [fc, g.const(np.array(3, np.int64))], axis=1)])
+    g.save("integer_two_heads", [1, 1, 8, 8], None, None, 9, x, heads=[(steer, [1]), (coll, [1])])
+
+
+def integer_heads_slice_split():
+    """Output heads cut by Slice (opset 13: starts/ends/axes as inputs) and by Split (its sizes
+    as an input): a Softmax over two classes, a Sigmoid over three, and the split's raw parts."""
+    g = G()
+    x, fc = heads_trunk(g, [1, 2, 8, 8], 13)
+    cls = g.op("Softmax", [g.op("Slice", [fc] + [g.const(np.array([v], np.int64)) for v in (0, 2, 1)])], axis=1)
+    tail = g.op("Sigmoid", [g.op("Slice", [fc] + [g.const(np.array([v], np.int64)) for v in (2, 2**62, -1)])])
+    a, b = g.name("split_a"), g.name("split_b")
+    g.nodes.append(helper.make_node("Split", [fc, g.const(np.array([4, 1], np.int64))], [a, b], name="/split", axis=1))
+    g.save("integer_heads_slice_split", [1, 2, 8, 8], None, None, 13, x,
+           heads=[(cls, [1, 2]), (tail, [1, 3]), (a, [1, 4]), (b, [1, 1])])
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
     float_ops(13)
@@ -256,3 +335,6 @@ if __name__ == "__main__":
     integer_residual_no_clip("integer_residual_in_range", 127)
     integer_residual_no_clip("integer_residual_saturating", 255)
     integer_temporal()
+    integer_requant_anywhere()
+    integer_two_heads()
+    integer_heads_slice_split()

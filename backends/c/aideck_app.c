@@ -21,7 +21,7 @@
 int pi_pmu_voltage_set(pi_pmu_domain_e domain, uint32_t voltage);
 #endif
 
-#if NETWORK_OUTPUT_COUNT != 4
+#if NETWORK_VALUE_COUNT != 4
 #error "the pose message carries the network's 4 outputs: x, y, z, phi"
 #endif
 

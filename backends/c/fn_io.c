@@ -48,7 +48,7 @@ int fn_parse_frame(const uint8_t *buf, size_t n, uint8_t *input) {
 }
 
 void fn_print_result(const uint8_t *output, uint32_t cluster_cycles) {
-    float values[NETWORK_OUTPUT_COUNT];
+    float values[NETWORK_VALUE_COUNT];
     network_dequantize(output, values);
     printf("{\n  \"model\": \"%s\",\n  \"output_int\": [", NETWORK_MODEL);
     for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {
@@ -60,8 +60,20 @@ void fn_print_result(const uint8_t *output, uint32_t cluster_cycles) {
         printf("%s%ld", i ? ", " : "", (long)v);
     }
     printf("],\n  \"output\": [");
-    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) printf("%s%.9g", i ? ", " : "", (double)values[i]);
+    for (unsigned i = 0; i < NETWORK_VALUE_COUNT; i++) printf("%s%.9g", i ? ", " : "", (double)values[i]);
+#ifdef NETWORK_OUTPUTS
+    /* Each of the model's outputs by name. */
+    printf("],\n  \"outputs\": {");
+    for (unsigned o = 0; o < NETWORK_OUTPUTS; o++) {
+        printf("%s\n    \"%s\": [", o ? "," : "", network_output_names[o]);
+        for (unsigned j = 0; j < network_output_counts[o]; j++)
+            printf("%s%.9g", j ? ", " : "", (double)values[network_output_offsets[o] + j]);
+        printf("]");
+    }
+    printf("\n  },\n  \"layers\": [");
+#else
     printf("],\n  \"layers\": [");
+#endif
     for (unsigned i = 0; i < NETWORK_LAYERS; i++) {
         const uint32_t *s = network_layer_shape(i);
         printf("%s\n    {\"name\": \"%s\", \"shape\": [", i ? "," : "", network_layer_name(i));

@@ -140,7 +140,8 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
     let fill = |t: &str| t.replace("@NETWORK_SOURCES@", &sources).replace("@RV32_FLAGS@", &rv32).into_bytes();
     let mut files: Vec<(String, Vec<u8>)> = FIXED_FILES.iter().map(|(p, t)| ((*p).into(), fill(t))).collect();
     let images = constant_images(plan);
-    let post = &plan.io.post;
+    // Every post-processing step, of the whole output or of its heads.
+    let post: Vec<PostOp> = plan.io.post.iter().chain(plan.io.heads.iter().flat_map(|h| &h.post)).copied().collect();
     if !post.is_empty() {
         // The post-processing calls exp/log: link the maths library.
         for (name, text) in &mut files {
@@ -150,7 +151,7 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
         }
     }
     files.push(("network.h".into(), network_h(plan, &images)?.into_bytes()));
-    files.push(("network.c".into(), network_c(plan, &images, post)?.into_bytes()));
+    files.push(("network.c".into(), network_c(plan, &images, &post)?.into_bytes()));
     files.push(("README.md".into(), readme(plan).into_bytes()));
     if !images.l3.is_empty() {
         files.push((L3_FILE.into(), images.l3));
@@ -193,6 +194,11 @@ fn level(l: Level) -> &'static str {
     }
 }
 
+/// `name` as the upper-case tail of a C identifier (other characters as `_`).
+fn c_identifier(name: &str) -> String {
+    name.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_uppercase() } else { '_' }).collect()
+}
+
 fn c_string(s: &str) -> String {
     let mut out = String::from("\"");
     for ch in s.chars() {
@@ -218,8 +224,14 @@ fn dequant(plan: &DeployPlan) -> (Vec<f32>, Vec<f32>) {
     }
 }
 
-/// C statements applying the post-processing to `values`, and the helpers they call.
-fn post_ops_c(ops: &[PostOp], row: usize) -> (String, String) {
+/// The helpers the post-processing steps `ops` call.
+fn post_helpers_c(ops: &[PostOp]) -> String {
+    post_ops_c(ops, 1, "values", "NETWORK_OUTPUT_COUNT").0
+}
+
+/// C statements applying the post-processing to the `count` floats at `values`, and the helpers
+/// they call.
+fn post_ops_c(ops: &[PostOp], row: usize, values: &str, count: &str) -> (String, String) {
     let (mut helpers, mut calls) = (String::new(), String::new());
     if ops.contains(&PostOp::Sigmoid) {
         helpers.push_str(
@@ -251,9 +263,9 @@ static void fn_softmax(float *v, unsigned n, unsigned row, int take_log) {
             calls,
             "    {}",
             match op {
-                PostOp::Sigmoid => "fn_sigmoid(values, NETWORK_OUTPUT_COUNT);".to_string(),
-                PostOp::Softmax => format!("fn_softmax(values, NETWORK_OUTPUT_COUNT, {row}u, 0);"),
-                PostOp::LogSoftmax => format!("fn_softmax(values, NETWORK_OUTPUT_COUNT, {row}u, 1);"),
+                PostOp::Sigmoid => format!("fn_sigmoid({values}, {count});"),
+                PostOp::Softmax => format!("fn_softmax({values}, {count}, {row}u, 0);"),
+                PostOp::LogSoftmax => format!("fn_softmax({values}, {count}, {row}u, 1);"),
             }
         );
     }
@@ -278,6 +290,29 @@ fn network_h(plan: &DeployPlan, images: &ConstantImages) -> Result<String> {
     let _ = writeln!(s, "#define NETWORK_OUTPUT_COUNT {}u", io.output_count);
     let _ = writeln!(s, "#define NETWORK_OUTPUT_BYTES {}u", io.output_count * out_elem);
     let _ = writeln!(s, "#define NETWORK_OUTPUT_INT32 {}", u8::from(out_elem == 4));
+    let values: u32 = if io.heads.is_empty() { io.output_count } else { io.heads.iter().map(|h| h.count).sum() };
+    let _ = writeln!(s, "/* The floats network_dequantize writes. */\n#define NETWORK_VALUE_COUNT {values}u");
+    if !io.heads.is_empty() {
+        let _ = writeln!(s, "/* The model's outputs: runs of those floats, in order. */");
+        let _ = writeln!(s, "#define NETWORK_OUTPUTS {}u", io.heads.len());
+        let mut at = 0u32;
+        let mut seen = std::collections::BTreeSet::new();
+        for (i, h) in io.heads.iter().enumerate() {
+            let id = c_identifier(&h.name);
+            let _ = writeln!(s, "#define NETWORK_OUTPUT_{i}_OFFSET {at}u /* {} */", h.name.replace("*/", "* /"));
+            let _ = writeln!(s, "#define NETWORK_OUTPUT_{i}_COUNT {}u", h.count);
+            // By name too, where the name makes a distinct identifier.
+            if seen.insert(id.clone()) {
+                let _ = writeln!(s, "#define NETWORK_OUTPUT_{id}_OFFSET {at}u");
+                let _ = writeln!(s, "#define NETWORK_OUTPUT_{id}_COUNT {}u", h.count);
+            }
+            at += h.count;
+        }
+        let _ = writeln!(
+            s,
+            "extern const char *const network_output_names[NETWORK_OUTPUTS];\nextern const uint32_t network_output_offsets[NETWORK_OUTPUTS];\nextern const uint32_t network_output_counts[NETWORK_OUTPUTS];"
+        );
+    }
     let _ = writeln!(
         s,
         "#define NETWORK_L1_BYTES {}u /* used of the {} B budget */",
@@ -311,7 +346,7 @@ fn network_h(plan: &DeployPlan, images: &ConstantImages) -> Result<String> {
     let _ = writeln!(s, "void network_run(const uint8_t *input, uint8_t *output);");
     let _ = writeln!(
         s,
-        "/* The float outputs: output[i] * scale[i] + offset[i], then the model's trailing Sigmoid /\n * Softmax / LogSoftmax if it has them. */\nvoid network_dequantize(const uint8_t *output, float *values);"
+        "/* The NETWORK_VALUE_COUNT float outputs: output[i] * scale[i] + offset[i], then the model's\n * trailing Sigmoid / Softmax / LogSoftmax if it has them (per output when it has several). */\nvoid network_dequantize(const uint8_t *output, float *values);"
     );
     let _ = writeln!(
         s,
@@ -447,6 +482,10 @@ fn kernel_c(lp: &LayerPlan, k: &KernelCall) -> Result<String> {
                 ("mul_b", ll(a.mul_b)),
                 ("rq", requant_c(&a.requant)),
             ];
+            let mut f = f.to_vec();
+            if let Some(t) = &a.then {
+                f.extend([("second", u(1)), ("mul", ll(t.mul)), ("add", ll(t.add)), ("rq2", requant_c(&t.requant))]);
+            }
             call("fn_add_args", "fn_add", &f)
         }
         Kernel::Requant(r) => {
@@ -526,6 +565,50 @@ fn byte_list(out: &mut String, bytes: &[u8]) {
         }
         let _ = write!(out, "{b},");
     }
+}
+
+/// The dequantization's destination and the statements after it: without heads the values in
+/// place and the output's post-processing; with heads a local array, each head's run copied to
+/// its place in `values` and post-processed there (their tables appended to `s`).
+fn heads_c(plan: &DeployPlan, s: &mut String) -> (String, String) {
+    let io = &plan.io;
+    if io.heads.is_empty() {
+        let row = io.output_shape.last().copied().unwrap_or(1).max(1) as usize;
+        return (
+            "    float *dequantized = values;\n".into(),
+            post_ops_c(&io.post, row, "values", "NETWORK_OUTPUT_COUNT").1,
+        );
+    }
+    let names: Vec<String> = io.heads.iter().map(|h| c_string(&h.name)).collect();
+    let list = |f: &dyn Fn(&frontnet_ir::plan::Head, u32) -> u32| {
+        io.heads
+            .iter()
+            .scan(0u32, |at, h| {
+                let v = f(h, *at);
+                *at += h.count;
+                Some(format!("{v}u"))
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let _ = writeln!(s, "const char *const network_output_names[NETWORK_OUTPUTS] = {{{}}};", names.join(", "));
+    let _ = writeln!(s, "const uint32_t network_output_offsets[NETWORK_OUTPUTS] = {{{}}};", list(&|_, at| at));
+    let _ = writeln!(s, "const uint32_t network_output_counts[NETWORK_OUTPUTS] = {{{}}};", list(&|h, _| h.count));
+    let mut after = String::new();
+    let mut at = 0u32;
+    for h in &io.heads {
+        let _ = writeln!(
+            after,
+            "    for (unsigned j = 0; j < {}u; j++) values[{at}u + j] = dequantized[{}u + j]; /* {} */",
+            h.count,
+            h.start,
+            h.name.replace("*/", "* /")
+        );
+        let values = format!("values + {at}");
+        after.push_str(&post_ops_c(&h.post, h.count as usize, &values, &format!("{}u", h.count)).1);
+        at += h.count;
+    }
+    ("    float dequantized[NETWORK_OUTPUT_COUNT];\n".into(), after)
 }
 
 fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Result<String> {
@@ -625,17 +708,17 @@ fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Res
         plan.output.offset
     );
     let (scale, offset) = dequant(plan);
-    let (helpers, post) = post_ops_c(post, plan.io.output_shape.last().copied().unwrap_or(1).max(1) as usize);
-    s.push_str(&helpers);
+    s.push_str(&post_helpers_c(post));
+    let (into, post) = heads_c(plan, &mut s);
     let list = |v: &[f32]| v.iter().map(|x| format!("{:e}", *x as f64)).collect::<Vec<_>>().join(", ");
     let _ = writeln!(s, "/* Per position on the output's last axis (or one for all). */");
     let _ = writeln!(s, "static const double fn_scale[{}] = {{{}}};", scale.len().max(1), list(&scale));
     let _ = writeln!(s, "static const double fn_offset[{}] = {{{}}};", offset.len().max(1), list(&offset));
     let _ = writeln!(
         s,
-        "void network_dequantize(const uint8_t *out, float *values) {{\n    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {{\n#if NETWORK_OUTPUT_INT32\n        int32_t v = (int32_t)((uint32_t)out[4 * i] | (uint32_t)out[4 * i + 1] << 8 | (uint32_t)out[4 * i + 2] << 16 | (uint32_t)out[4 * i + 3] << 24);\n#else\n        int32_t v = out[i];\n#endif\n        double scale = fn_scale[i % (sizeof fn_scale / sizeof fn_scale[0])];
+        "void network_dequantize(const uint8_t *out, float *values) {{\n{into}    for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {{\n#if NETWORK_OUTPUT_INT32\n        int32_t v = (int32_t)((uint32_t)out[4 * i] | (uint32_t)out[4 * i + 1] << 8 | (uint32_t)out[4 * i + 2] << 16 | (uint32_t)out[4 * i + 3] << 24);\n#else\n        int32_t v = out[i];\n#endif\n        double scale = fn_scale[i % (sizeof fn_scale / sizeof fn_scale[0])];
         double offset = fn_offset[i % (sizeof fn_offset / sizeof fn_offset[0])];
-        values[i] = (float)((double)v * (double)(float)scale + (double)(float)offset);\n    }}\n{post}}}\n"
+        dequantized[i] = (float)((double)v * (double)(float)scale + (double)(float)offset);\n    }}\n{post}}}\n"
     );
     let _ =
         writeln!(s, "uint32_t network_layer_byte_sum(unsigned i) {{ return i < NETWORK_LAYERS ? fn_sums[i] : 0; }}");

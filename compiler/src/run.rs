@@ -25,8 +25,30 @@ pub struct RunSummary {
     pub model: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub output_int: Option<Vec<i64>>,
+    /// Every output's values, in order.
     pub output: Vec<f64>,
+    /// Each output by name, when the model has several (or a slice of its output).
+    #[serde(skip_serializing_if = "Vec::is_empty", serialize_with = "named_map")]
+    pub outputs: Vec<(String, Vec<f64>)>,
     pub layers: Vec<LayerSummary>,
+}
+
+/// Named outputs as a JSON object in the model's order.
+fn named_map<S: serde::Serializer>(outputs: &[(String, Vec<f64>)], s: S) -> std::result::Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let mut map = s.serialize_map(Some(outputs.len()))?;
+    for (name, values) in outputs {
+        map.serialize_entry(name, values)?;
+    }
+    map.end()
+}
+
+/// The outputs by name, if the model reports them so.
+fn named(names: &[String], values: &[frontnet_runtime_host::Activation], always: bool) -> Vec<(String, Vec<f64>)> {
+    if names.len() < 2 && !always {
+        return Vec::new();
+    }
+    names.iter().cloned().zip(values.iter().map(|a| a.to_f64())).collect()
 }
 
 /// Runs the graph on the input file.
@@ -39,7 +61,8 @@ pub fn run_file(graph: &Graph, input: &Path) -> Result<Trace> {
 /// Layers as DORY numbers them: compute nodes up to the integer output (views and host-side
 /// float post-processing excluded for integer graphs). A requantization that only a pooling or
 /// linear layer feeds is part of that layer, as in DORY (its "Pooling"/"FullyConnected" with the
-/// following ReLU): the numbered value is the requantized one.
+/// following ReLU), and so is an add's second stage: the numbered value is the requantized one.
+/// After a conv (which closes with its own requantization) a requantization is a layer.
 pub fn numbered_layers(graph: &Graph, trace: &Trace) -> Vec<(String, frontnet_runtime_host::Activation)> {
     let int_out = graph.integer_output().map(str::to_string);
     let consumers = graph.consumers();
@@ -47,6 +70,7 @@ pub fn numbered_layers(graph: &Graph, trace: &Trace) -> Vec<(String, frontnet_ru
     let folded_into_next = |k: usize| -> bool {
         let (l, Some(next)) = (layers[k], layers.get(k + 1)) else { return false };
         next.op == "QRequant"
+            && matches!(l.op, "MaxPool" | "QAvgPool" | "QLinear" | "QAdd")
             && graph.nodes.iter().any(|n| n.name == next.node && n.inputs.first() == Some(&l.output))
             && consumers.get(l.output.as_str()).is_some_and(|c| c.len() == 1)
             && !graph.outputs.contains(&l.output)
@@ -72,6 +96,11 @@ pub fn summarize(graph: &Graph, trace: &Trace) -> RunSummary {
         model: graph.name.clone(),
         output_int: trace.output_int.as_ref().and_then(|a| a.as_int().map(<[i64]>::to_vec)),
         output: trace.outputs.iter().flat_map(|a| a.to_f64()).collect(),
+        outputs: named(
+            &graph.outputs,
+            &trace.outputs,
+            graph.nodes.iter().any(|n| matches!(n.op, frontnet_ir::Op::Slice { .. })),
+        ),
         layers: numbered_layers(graph, trace)
             .into_iter()
             .map(|(name, v)| LayerSummary { byte_sum: v.byte_sum(), shape: v.shape.clone(), name })
@@ -121,6 +150,10 @@ pub fn render_text(s: &RunSummary) -> String {
     }
     let floats: Vec<String> = s.output.iter().map(|v| format!("{v:.6}")).collect();
     let _ = writeln!(out, "output      [{}]", floats.join(", "));
+    for (name, values) in &s.outputs {
+        let floats: Vec<String> = values.iter().map(|v| format!("{v:.6}")).collect();
+        let _ = writeln!(out, "  {name} = [{}]", floats.join(", "));
+    }
     let dequantized = s.output_int.as_ref().is_none_or(|ints| ints.iter().zip(&s.output).any(|(&i, &f)| i as f64 != f));
     if s.output.len() == 4 && dequantized {
         let p = &s.output;
@@ -143,7 +176,13 @@ pub struct PlannedRun {
 fn host_tail(plan: &DeployPlan) -> Option<Graph> {
     use frontnet_ir::{DType, Node, Op, Tensor, plan::PostOp};
     let io = &plan.io;
-    let d = io.dequantize.as_ref()?;
+    // Heads of an integer output split it as they are (the golden values' floats).
+    let unit = frontnet_ir::plan::Dequantize { scale: vec![1.0], offset: vec![0.0] };
+    let d = match &io.dequantize {
+        Some(d) => d,
+        None if !io.heads.is_empty() => &unit,
+        None => return None,
+    };
     let shape: Vec<usize> = io.output_shape.iter().map(|&v| v as usize).collect();
     let mut tail = Graph { name: format!("{}-host", plan.model), ..Default::default() };
     tail.add_tensor(Tensor::activation(&io.output_name, io.output_dtype, shape.clone()));
@@ -162,7 +201,27 @@ fn host_tail(plan: &DeployPlan) -> Option<Graph> {
         tail.nodes.push(Node { name: format!("host{i}"), op, inputs: vec![at.clone()], outputs: vec![out.clone()] });
         at = out;
     }
-    tail.outputs.push(at);
+    if io.heads.is_empty() {
+        tail.outputs.push(at.clone());
+    }
+    // Each head: its run of the dequantized vector, then its own steps.
+    for (h, head) in io.heads.iter().enumerate() {
+        let mut from = at.clone();
+        let slice = Op::Slice { start: head.start as usize, len: head.count as usize };
+        let posts = head.post.iter().map(|p| match p {
+            PostOp::Sigmoid => Op::Sigmoid,
+            PostOp::Softmax => Op::Softmax,
+            PostOp::LogSoftmax => Op::LogSoftmax,
+        });
+        for (i, op) in std::iter::once(slice).chain(posts).enumerate() {
+            let out = format!("{}.head{h}.{i}", io.output_name);
+            tail.add_tensor(Tensor::activation(&out, DType::F32, vec![head.count as usize]));
+            let name = format!("head{h}.{i}");
+            tail.nodes.push(Node { name, op, inputs: vec![from.clone()], outputs: vec![out.clone()] });
+            from = out;
+        }
+        tail.outputs.push(from);
+    }
     Some(tail)
 }
 
@@ -202,6 +261,10 @@ pub fn summarize_planned(p: &PlannedRun) -> RunSummary {
         model: p.plan.model.clone(),
         output_int: p.trace.output.as_int().map(<[i64]>::to_vec),
         output: p.outputs.iter().flat_map(|a| a.to_f64()).collect(),
+        outputs: {
+            let names: Vec<String> = p.plan.io.heads.iter().map(|h| h.name.clone()).collect();
+            named(&names, &p.outputs, !names.is_empty())
+        },
         layers: p
             .trace
             .layers

@@ -56,6 +56,7 @@ pub fn node_counts(graph: &Graph, node: &Node) -> Result<NodeCounts> {
         Op::Dequantize { offset, .. } if offset.iter().any(|&o| o != 0.0) && !fed_by_biased_linear(graph, node) => {
             NodeCounts { params: offset.len() as u64, ..Default::default() }
         }
+        Op::QRequant { .. } => NodeCounts { requant_bytes: bytes(1)? + bytes(2)?, ..Default::default() },
         Op::BatchNormalization { .. } => {
             NodeCounts { requant_bytes: (1..=4).map(bytes).sum::<Result<u64>>()?, ..Default::default() }
         }

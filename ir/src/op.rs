@@ -93,6 +93,12 @@ pub enum Op {
     },
     /// Identity at inference.
     Dropout,
+    /// Elements `start..start + len` of the last axis (an output head of a shared linear layer:
+    /// ONNX `Gather`, `Slice` or `Split` along it). Any dtype.
+    Slice {
+        start: usize,
+        len: usize,
+    },
     Sigmoid,
     /// Over the last axis.
     Softmax,
@@ -179,6 +185,7 @@ impl Op {
             Op::Reshape { .. } => "Reshape",
             Op::Pad { .. } => "Pad",
             Op::Dropout => "Dropout",
+            Op::Slice { .. } => "Slice",
             Op::Sigmoid => "Sigmoid",
             Op::Softmax => "Softmax",
             Op::LogSoftmax => "LogSoftmax",

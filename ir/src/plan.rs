@@ -264,13 +264,28 @@ pub struct AvgPoolKernel {
     pub requant: Requant,
 }
 
-/// `clamp((mul_a·a + mul_b·b) >> shift, min, max)` element by element.
+/// `s = clamp((mul_a·a + mul_b·b) >> shift, min, max)` element by element, then `then` on `s`
+/// if the layer has a second requantization (NEMO's residual add: `Add → Div(2^k) → Floor`,
+/// then `Mul(M) → Div(2^d) → Clip`, two floors that one shift cannot replace).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AddKernel {
     pub mul_a: i64,
     pub mul_b: i64,
     pub requant: Requant,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub then: Option<Affine>,
+}
+
+impl AddKernel {
+    /// One output value from two input bytes.
+    pub fn apply(&self, a: u8, b: u8) -> i64 {
+        let s = self.requant.apply(i128::from(a) * i128::from(self.mul_a) + i128::from(b) * i128::from(self.mul_b));
+        match &self.then {
+            Some(t) => t.requant.apply(i128::from(s) * i128::from(t.mul) + i128::from(t.add)),
+            None => s,
+        }
+    }
 }
 
 /// A linear layer over the HWC-flattened input: `acc = W·x + bias` (bias `param_bytes` each
@@ -479,6 +494,22 @@ pub struct Io {
     pub output_count: u32,
     /// The model's `Dequantize` of the output, if it has one; then `post` in order.
     pub dequantize: Option<Dequantize>,
+    pub post: Vec<PostOp>,
+    /// The graph's outputs when it has several (heads of one linear layer: steering and
+    /// collision): each a run of the dequantized output vector and its own post-processing
+    /// (`post` is then empty). Empty: the one output is the whole vector.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub heads: Vec<Head>,
+}
+
+/// One named output: values `start..start + count` of the dequantized output vector, then
+/// `post` in order over that run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Head {
+    pub name: String,
+    pub start: u32,
+    pub count: u32,
     pub post: Vec<PostOp>,
 }
 

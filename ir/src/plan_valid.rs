@@ -151,6 +151,30 @@ impl<'p> Checker<'p> {
                 }
             }
         }
+        if !io.heads.is_empty() {
+            if !io.post.is_empty() || io.output_shape.len() != 1 {
+                return Err(format!(
+                    "io: output heads split a vector output (shape {:?}) and carry the post-processing ({} whole-output steps)",
+                    io.output_shape,
+                    io.post.len()
+                ));
+            }
+            let mut names = BTreeSet::new();
+            for h in &io.heads {
+                if h.count == 0 || u64::from(h.start) + u64::from(h.count) > u64::from(io.output_count) {
+                    return Err(format!(
+                        "io: output '{}' takes values {}..{} of {}",
+                        h.name,
+                        h.start,
+                        u64::from(h.start) + u64::from(h.count),
+                        io.output_count
+                    ));
+                }
+                if !names.insert(h.name.as_str()) {
+                    return Err(format!("io: two outputs are named '{}'", h.name));
+                }
+            }
+        }
         for (what, a, bytes) in [("input", p.input, io.input_bytes), ("output", p.output, p.output_bytes)] {
             if a.level == Level::L1 {
                 return Err(format!("io: the {what} is in L1; it must be in L2 or L3"));
@@ -466,8 +490,25 @@ fn layer(lp: &LayerPlan) -> Result<(), String> {
             }
             vec![&a.requant]
         }
-        Kernel::Add(a) => vec![&a.requant],
-        Kernel::Requant(r) => vec![&r.requant],
+        Kernel::Add(a) => {
+            // The kernels compute in 64 bits: each stage's extremes must fit.
+            let sum = 255 * (i128::from(a.mul_a).abs() + i128::from(a.mul_b).abs());
+            let first = i128::from(a.requant.min).abs().max(i128::from(a.requant.max).abs());
+            let second = a.then.as_ref().map_or(0, |t| first * i128::from(t.mul).abs() + i128::from(t.add).abs());
+            if sum > i128::from(i64::MAX) || second > i128::from(i64::MAX) {
+                return Err(format!(
+                    "add multipliers {} and {} (then {:?}) overflow 64 bits",
+                    a.mul_a, a.mul_b, a.then
+                ));
+            }
+            std::iter::once(&a.requant).chain(a.then.iter().map(|t| &t.requant)).collect()
+        }
+        Kernel::Requant(r) => {
+            if 255 * i128::from(r.mul).abs() + i128::from(r.add).abs() > i128::from(i64::MAX) {
+                return Err(format!("requantization mul {} add {} overflows 64 bits", r.mul, r.add));
+            }
+            vec![&r.requant]
+        }
         Kernel::Linear(l) => {
             if Some(l.inputs) != lp.in_shape.iter().try_fold(1u32, |n, &d| n.checked_mul(d)) {
                 return Err(format!("{} inputs for an input of {:?}", l.inputs, lp.in_shape));

@@ -237,6 +237,20 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
             let x = cx.input(0)?;
             (x.dtype, x.shape.clone())
         }
+        Op::Slice { start, len } => {
+            let x = cx.input(0)?;
+            let mut shape = x.shape.clone();
+            let last = shape.last_mut().ok_or_else(|| cx.err("cannot slice a scalar"))?;
+            if *len == 0 || start.checked_add(*len).is_none_or(|end| end > *last) {
+                return Err(cx.err(format!(
+                    "elements {start}..{} of a last axis of {}",
+                    start.saturating_add(*len),
+                    last
+                )));
+            }
+            *last = *len;
+            (x.dtype, shape)
+        }
         Op::MaxPool(p) => (cx.input(0)?.dtype, cx.pool(p)?),
         Op::AveragePool { pool, .. } => {
             cx.expect_float(cx.input(0)?)?;

@@ -892,7 +892,14 @@ static void add_body(void *arg) {
     uint8_t *out = l1 + a.out;
     uint32_t lo, hi;
     share(a.n, &lo, &hi);
-    for (uint32_t i = lo; i < hi; i++) out[i] = (uint8_t)requantize((int64_t)x[i] * a.mul_a + (int64_t)y[i] * a.mul_b, &a.rq);
+    if (!a.second) {
+        for (uint32_t i = lo; i < hi; i++) out[i] = (uint8_t)requantize((int64_t)x[i] * a.mul_a + (int64_t)y[i] * a.mul_b, &a.rq);
+        return;
+    }
+    for (uint32_t i = lo; i < hi; i++) {
+        int64_t s = requantize((int64_t)x[i] * a.mul_a + (int64_t)y[i] * a.mul_b, &a.rq);
+        out[i] = (uint8_t)requantize(s * a.mul + a.add, &a.rq2);
+    }
 }
 
 void fn_add(const fn_add_args *a) {

@@ -97,6 +97,9 @@ typedef struct {
     uint32_t a, b, out, n;
     int64_t mul_a, mul_b;
     fn_requant rq;
+    uint32_t second;   /* 1: the sum requantized again, clamp((s·mul + add) >> shift2) (rq2) */
+    int64_t mul, add;
+    fn_requant rq2;
 } fn_add_args;
 
 typedef struct {

@@ -148,6 +148,19 @@ fn eval(node: &Node, ins: &[Option<Activation>], options: RunOptions) -> Result<
         op if op.is_integer() || matches!(op, Op::Dequantize { .. }) => kernels_int::eval(node, ins),
         Op::MaxPool(_) | Op::Pad { .. } if is_int => kernels_int::eval(node, ins),
         Op::Flatten | Op::Reshape { .. } | Op::Dropout => Ok(x.values.clone()),
+        Op::Slice { start, len } => {
+            let last = x.shape.last().copied().unwrap_or(1).max(1);
+            Ok(match &x.values {
+                Values::Int(v) => Values::Int(slice_rows(v, last, *start, *len)),
+                Values::Float(v) => Values::Float(slice_rows(v, last, *start, *len)),
+            })
+        }
         _ => kernels_float::eval(node, ins, options.float_kernels),
     }
+}
+
+/// Elements `start..start + len` of every row of `last` values (fewer where a row is short: the
+/// caller's shape check names the mismatch).
+fn slice_rows<T: Copy>(v: &[T], last: usize, start: usize, len: usize) -> Vec<T> {
+    v.chunks(last).flat_map(|row| row.iter().skip(start).take(len).copied()).collect()
 }

@@ -58,6 +58,20 @@ pub fn run(graph: &Graph, input: &Path) -> Trace {
 }
 
 pub const VARIANTS: [&str; 3] = ["160x32", "160x16", "80x32"];
+/// The integer networks of tests/fixtures/synthetic (scripts/make_synthetic_fixtures.py), one
+/// per class of NEMO-exported network DORY deploys.
+pub const SYNTHETIC_INTEGER: [&str; 10] = [
+    "integer_ops",
+    "integer_gap",
+    "integer_pool_requant",
+    "integer_mlp",
+    "integer_residual_in_range",
+    "integer_residual_saturating",
+    "integer_temporal",
+    "integer_requant_anywhere",
+    "integer_two_heads",
+    "integer_heads_slice_split",
+];
 pub const IMAGES: [&str; 4] = ["sample-87", "himax-test0", "himax-test13", "himax-test5000"];
 
 /// The sample image of `image` at the input size of `variant`.

@@ -109,8 +109,20 @@ fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, w
     };
     let golden = frontnet_compiler::run::summarize(graph, &run(graph, input_path));
     assert_eq!(c["output_int"], serde_json::json!(golden.output_int), "{what}");
+    let close = |o: &serde_json::Value, e: f64| (o.as_f64().unwrap() - e).abs() <= 1e-6 * e.abs().max(1.0);
+    assert_eq!(c["output"].as_array().unwrap().len(), golden.output.len(), "{what}");
     for (o, e) in c["output"].as_array().unwrap().iter().zip(&golden.output) {
-        assert!((o.as_f64().unwrap() - e).abs() <= 1e-6 * e.abs().max(1.0), "{what}: {o} vs {e}");
+        assert!(close(o, *e), "{what}: {o} vs {e}");
+    }
+    // Several outputs: each by name.
+    let named = c["outputs"].as_object().map_or(0, |m| m.len());
+    assert_eq!(named, golden.outputs.len(), "{what}: named outputs {:?}", c["outputs"]);
+    for (name, expected) in &golden.outputs {
+        let values = c["outputs"][name].as_array().unwrap_or_else(|| panic!("{what}: no output '{name}'"));
+        assert!(
+            values.len() == expected.len() && values.iter().zip(expected).all(|(o, e)| close(o, *e)),
+            "{what}: {name}"
+        );
     }
     let layers = c["layers"].as_array().unwrap();
     let ints = golden.output_int.as_ref().expect("an integer output");
@@ -357,5 +369,27 @@ fn the_emitted_app_takes_a_right_sized_frame_and_names_anything_else() {
         let said = format!("{}{}", String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
         assert_eq!(run.status.code(), Some(1), "{what}: {said}");
         assert!(said.contains(needle), "{what}: {said}");
+    }
+}
+
+/// The NEMO/DORY family's synthetic networks (depthwise and grouped convs, pooling, residual
+/// adds with and without clip or a second stage, per-channel requantization anywhere, 1-D
+/// temporal convs, linear heads): the emitted C equals the golden interpreter on the host under
+/// both policies and L1 36,700 / 20,000 B, and under QEMU at the default plan.
+#[test]
+fn the_nemo_family_fixtures_run_bit_exactly_in_c_on_the_host_and_under_qemu() {
+    let configs = [
+        ("default", PlanOptions::default()),
+        ("dory", PlanOptions { policy: Policy::Dory, ..Default::default() }),
+        ("l1 36700", PlanOptions { l1_budget: Some(36_700), ..Default::default() }),
+        ("l1 20000", PlanOptions { l1_budget: Some(20_000), ..Default::default() }),
+    ];
+    for name in SYNTHETIC_INTEGER {
+        let graph = load(&fixture(&format!("synthetic/{name}.onnx")), &ImportOptions::default());
+        let input = fixture(&format!("synthetic/{name}.input.npy"));
+        for (config, opts) in &configs {
+            check_on(&graph, &input, opts, &format!("host {name} {config}"), Build::Host);
+        }
+        check_on(&graph, &input, &PlanOptions::default(), &format!("qemu {name}"), Build::Qemu);
     }
 }

@@ -15,7 +15,7 @@ fn check(name: &str, tolerance: f64) -> frontnet_ir::Graph {
         serde_json::from_str(&std::fs::read_to_string(fixture(&format!("synthetic/{name}.expected.json"))).unwrap())
             .unwrap();
     let expected: Vec<f64> = expected["output"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-    let out = trace.outputs[0].to_f64();
+    let out: Vec<f64> = trace.outputs.iter().flat_map(|o| o.to_f64()).collect();
     assert_eq!(out.len(), expected.len(), "{name}");
     for (k, (o, e)) in out.iter().zip(&expected).enumerate() {
         assert!((o - e).abs() <= tolerance, "{name} output {k}: {o} vs onnxruntime {e}");
@@ -150,5 +150,81 @@ fn a_one_dimensional_temporal_network_runs_as_one_row() {
         let plan = build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
         let out = frontnet_runtime_host::executor::execute(&plan, &x).unwrap().output;
         assert_eq!(out.values, golden.values, "{policy:?} L1 {l1:?}");
+    }
+}
+
+/// Requantizations after any integer op, found by dataflow: a per-channel batch-norm after a
+/// max-pool (a depthwise 1×1 conv of unit weights on the target) and after a conv's clip, NEMO's
+/// two-stage residual add (its first stage up to 1,020, wider than uint8: one add kernel with a
+/// second requantization) and a batch-norm after a hidden linear layer (a 1×1 conv with the bias
+/// folded into λ). Equal to onnxruntime, and every plan equal to the interpreter.
+#[test]
+fn requantizations_after_any_integer_op_deploy_bit_exactly() {
+    use frontnet_compiler::target::Target;
+    use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
+    use frontnet_ir::plan::Kernel;
+    let g = check("integer_requant_anywhere", 0.0);
+    let ops = op_names(&g);
+    assert_eq!(ops.iter().filter(|o| **o == "QRequant").count(), 4, "{ops:?}");
+    let add = g.nodes.iter().find_map(|n| match &n.op {
+        Op::QAdd { requant, saturate, .. } => Some((requant.shift, requant.min, requant.max, *saturate)),
+        _ => None,
+    });
+    assert_eq!(add, Some((1, 0, 1020, false)), "the first stage's clamp is the sum's own range");
+    let input = fixture("synthetic/integer_requant_anywhere.input.npy");
+    let golden = run(&g, &input).output_int.unwrap();
+    let x = frontnet_runtime_host::input::load_input(&input, g.tensor(&g.inputs[0]).unwrap()).unwrap();
+    for policy in [Policy::Default, Policy::Dory] {
+        for l1 in [None, Some(36_700), Some(20_000), Some(2_500)] {
+            let opts = PlanOptions { policy, l1_budget: l1, ..Default::default() };
+            let plan = build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+            frontnet_ir::plan_valid::validate(&plan).unwrap();
+            let kinds: Vec<&str> = plan.layers.iter().map(|l| l.op.as_str()).collect();
+            assert!(kinds.contains(&"QAdd+QRequant") && kinds.contains(&"QLinear+QRequant"), "{kinds:?}");
+            assert!(plan.layers.iter().any(|l| matches!(&l.kernel, Kernel::Add(a) if a.then.is_some())));
+            let out = frontnet_runtime_host::executor::execute(&plan, &x).unwrap().output;
+            assert_eq!(out.values, golden.values, "{policy:?} L1 {l1:?}");
+        }
+    }
+}
+
+/// Output heads of one linear layer (PULP-DroNet's steering and collision as `Gather`s with a
+/// Sigmoid on one; `Slice` and `Split` heads with Softmax and Sigmoid): each graph output named in
+/// `run`'s JSON and equal to onnxruntime's, on the interpreter and on every plan.
+#[test]
+fn output_heads_are_named_and_equal_onnxruntime_on_every_path() {
+    use frontnet_compiler::target::Target;
+    use frontnet_compiler::tiler::{PlanOptions, Policy};
+    for name in ["integer_two_heads", "integer_heads_slice_split"] {
+        let g = check(name, 1e-6);
+        let expected: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(fixture(&format!("synthetic/{name}.expected.json"))).unwrap(),
+        )
+        .unwrap();
+        let expected = expected["outputs"].as_object().unwrap();
+        let input = fixture(&format!("synthetic/{name}.input.npy"));
+        let golden = frontnet_compiler::run::summarize(&g, &run(&g, &input));
+        let mut names: Vec<&String> = golden.outputs.iter().map(|(n, _)| n).collect();
+        names.sort();
+        assert_eq!(names, expected.keys().collect::<Vec<_>>(), "{name}");
+        for policy in [Policy::Default, Policy::Dory] {
+            for l1 in [None, Some(36_700), Some(20_000)] {
+                let opts = PlanOptions { policy, l1_budget: l1, ..Default::default() };
+                let plan = frontnet_compiler::tiler::build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+                let planned = frontnet_compiler::run::run_plan(plan, &input).unwrap();
+                frontnet_ir::plan_valid::validate(&planned.plan).unwrap();
+                assert_eq!(planned.plan.io.heads.len(), expected.len(), "{name}");
+                let summary = frontnet_compiler::run::summarize_planned(&planned);
+                assert_eq!(summary.output_int, golden.output_int, "{name} {policy:?} {l1:?}");
+                for ((n, v), (gn, gv)) in summary.outputs.iter().zip(&golden.outputs) {
+                    assert_eq!((n, v), (gn, gv), "{name} {policy:?} {l1:?}");
+                    let e: Vec<f64> = expected[n].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+                    assert!(
+                        v.len() == e.len() && v.iter().zip(&e).all(|(a, b)| (a - b).abs() <= 1e-6),
+                        "{n}: {v:?} vs onnxruntime {e:?}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -2,6 +2,7 @@
 //! them in named pipelines (as Cranelift runs its passes) rather than inside the importers and
 //! the tiler.
 
+pub mod channel_requant;
 pub mod fold_pad;
 pub mod requant_shift;
 
@@ -18,8 +19,12 @@ pub struct Pass {
 /// After an ONNX import: explicit `Pad` nodes folded into the convolutions and pools reading them.
 pub const AFTER_IMPORT: &[Pass] = &[Pass { name: "fold_pad", run: fold_pad::run }];
 
-/// Before tiling: requantization shifts reduced where that is exact (narrower kernel arithmetic).
-pub const BEFORE_TILING: &[Pass] = &[Pass { name: "requant_shift", run: requant_shift::run }];
+/// Before tiling: per-channel requantizations in the conv form the kernels run, then
+/// requantization shifts reduced where that is exact (narrower kernel arithmetic).
+pub const BEFORE_TILING: &[Pass] = &[
+    Pass { name: "channel_requant", run: channel_requant::run },
+    Pass { name: "requant_shift", run: requant_shift::run },
+];
 
 /// Runs `passes` in order, then drops the tensors nothing uses and validates the result.
 pub fn run(graph: &mut Graph, passes: &[Pass]) -> Result<()> {

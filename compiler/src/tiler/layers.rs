@@ -148,6 +148,8 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
                 continue;
             }
             Op::Dequantize { .. } | Op::Sigmoid | Op::Softmax | Op::LogSoftmax => continue,
+            // Output heads of the dequantized output (the host's post-processing).
+            Op::Slice { .. } if graph.tensor(&node.inputs[0])?.dtype.is_float() => continue,
             Op::QConv { conv, requant } => {
                 // A pad as wide as the window leaves outputs that read nothing but padding: the
                 // tiles' input regions would be empty, which the kernels do not take.
@@ -197,12 +199,57 @@ pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
                 spec.op = LayerOp::Pool(pool.clone());
             }
             Op::QAdd { mul_a, mul_b, requant, .. } => {
-                spec.kernel = Kernel::Add(AddKernel { mul_a: *mul_a, mul_b: *mul_b, requant: requant.clone() });
+                // A requantization the add alone feeds is its second stage.
+                let mut then = None;
+                if let Some(r) = sole_reader(node)
+                    && let Op::QRequant { mul, add, requant } = &graph.nodes[r].op
+                    && graph.nodes[r].inputs.len() == 1
+                {
+                    then = Some(Affine { mul: *mul, add: *add, requant: requant.clone() });
+                    spec.nodes.push(graph.nodes[r].name.clone());
+                    fused[r] = true;
+                    spec.output = graph.nodes[r].outputs[0].clone();
+                    spec.out_elem = graph.tensor(&spec.output)?.dtype.size_bytes() as u32;
+                }
+                spec.kernel = Kernel::Add(AddKernel { mul_a: *mul_a, mul_b: *mul_b, requant: requant.clone(), then });
                 spec.inputs.push(resolve(&alias, &node.inputs[1]));
             }
-            Op::QRequant { .. } if node.inputs.len() > 1 => return Err(unsupported("a per-channel QRequant")),
+            Op::QRequant { .. } if node.inputs.len() > 1 => {
+                return Err(CompileError::Plan {
+                    layer: node.name.clone(),
+                    message: format!(
+                        "a per-channel QRequant of the {} {:?} tensor '{input}' cannot be deployed: it runs after an \
+                         int32 QLinear it alone reads, or on a uint8 [H, W, C] activation, with κ and λ within 64 bits",
+                        graph.tensor(&input)?.dtype,
+                        graph.tensor(&input)?.shape
+                    ),
+                });
+            }
             Op::QRequant { mul, add, requant } => {
                 spec.kernel = Kernel::Requant(Affine { mul: *mul, add: *add, requant: requant.clone() });
+            }
+            // An int32 linear layer and the per-channel requantization it alone feeds (folded by
+            // the `channel_requant` pass: no bias, mul 1, add 0) are a 1×1 convolution.
+            Op::QLinear { requant: None }
+                if node.inputs.len() == 2
+                    && let Some(r) = sole_reader(node)
+                    && let Op::QRequant { mul: 1, add: 0, requant } = &graph.nodes[r].op
+                    && graph.nodes[r].inputs.len() == 3 =>
+            {
+                let reader = &graph.nodes[r];
+                spec.nodes.push(reader.name.clone());
+                fused[r] = true;
+                spec.output = reader.outputs[0].clone();
+                spec.in_shape = [1, 1, spec.in_shape.iter().product()];
+                spec.out_shape = shape(&spec.output)?;
+                spec.mid_shape = spec.out_shape;
+                spec.out_elem = graph.tensor(&spec.output)?.dtype.size_bytes() as u32;
+                let conv = ConvAttrs { kernel: [1, 1], stride: [1, 1], pads: [0; 4], dilation: [1, 1], group: 1 };
+                spec.kernel = Kernel::Conv(conv_kernel(&conv, requant, spec.in_shape[2], spec.out_shape[2], None));
+                spec.op = LayerOp::Conv { conv, pool: None };
+                spec.weights = Some(node.inputs[1].clone());
+                spec.kappa = Some(reader.inputs[1].clone());
+                spec.lambda = Some(reader.inputs[2].clone());
             }
             Op::QLinear { requant: own } => {
                 // The node's own requantization is the kernel's with `mul` 1 and `add` 0; only

@@ -3,7 +3,7 @@
 //! dequantization and the host post-processing). After this nothing reads the graph.
 
 use frontnet_ir::counts::node_counts;
-use frontnet_ir::plan::{Dequantize, Io, PostOp};
+use frontnet_ir::plan::{Dequantize, Head, Io, PostOp};
 use frontnet_ir::{Graph, Op, TensorData};
 
 use crate::error::{CompileError, Result};
@@ -98,6 +98,7 @@ pub fn io_of(graph: &Graph, output: &str) -> Result<Io> {
         Op::Dequantize { scale, offset } => Some(Dequantize { scale: scale.clone(), offset: offset.clone() }),
         _ => None,
     });
+    let heads = heads_of(graph, output)?;
     Ok(Io {
         input_name: input_name.clone(),
         input_shape: dims(&x.shape),
@@ -108,6 +109,61 @@ pub fn io_of(graph: &Graph, output: &str) -> Result<Io> {
         output_dtype: y.dtype,
         output_count: y.elements() as u32,
         dequantize,
-        post: post_ops(graph)?,
+        post: if heads.is_empty() { post_ops(graph)? } else { Vec::new() },
+        heads,
     })
+}
+
+/// The graph's outputs as heads of the integer output `output` when there are several or one is
+/// a slice: each `[Dequantize →] [Slice →] (Sigmoid | Softmax | LogSoftmax)*`. None otherwise.
+fn heads_of(graph: &Graph, output: &str) -> Result<Vec<Head>> {
+    let producers = graph.producers();
+    let sliced = graph.nodes.iter().any(|n| matches!(n.op, Op::Slice { .. }));
+    if graph.outputs.len() < 2 && !sliced {
+        return Ok(Vec::new());
+    }
+    let count = graph.tensor(output)?.elements();
+    if graph.tensor(output)?.shape.len() != 1 {
+        return Err(CompileError::Plan {
+            layer: graph.name.clone(),
+            message: format!("several outputs split the integer output '{output}', which must then be a vector"),
+        });
+    }
+    let mut heads = Vec::new();
+    for name in &graph.outputs {
+        let (mut post, mut at, mut range) = (Vec::new(), name.as_str(), (0, count));
+        // Walking back from the output: post-processing, then at most one slice, then the one
+        // dequantization (the plan's), each at most once and in that order.
+        let (mut seen_slice, mut seen_dequantize) = (false, false);
+        while at != output {
+            let Some(&i) = producers.get(at) else { break };
+            let node = &graph.nodes[i];
+            let first_dequantize = graph.nodes.iter().position(|n| matches!(n.op, Op::Dequantize { .. }));
+            match node.op {
+                Op::Sigmoid if !seen_slice && !seen_dequantize => post.push(PostOp::Sigmoid),
+                Op::Softmax if !seen_slice && !seen_dequantize => post.push(PostOp::Softmax),
+                Op::LogSoftmax if !seen_slice && !seen_dequantize => post.push(PostOp::LogSoftmax),
+                Op::Slice { start, len } if !seen_slice && !seen_dequantize => {
+                    seen_slice = true;
+                    range = (start, len);
+                }
+                Op::Dequantize { .. } if !seen_dequantize && first_dequantize == Some(i) => seen_dequantize = true,
+                _ => break,
+            }
+            at = node.inputs.first().map_or("", String::as_str);
+        }
+        let dequantized = graph.nodes.iter().any(|n| matches!(n.op, Op::Dequantize { .. }));
+        if at != output || dequantized != seen_dequantize {
+            return Err(CompileError::Plan {
+                layer: name.clone(),
+                message: format!(
+                    "graph output '{name}' is not the integer output '{output}' dequantized, sliced and post-processed \
+                     (Dequantize → Slice → Sigmoid/Softmax/LogSoftmax): only those run after the deployed layers"
+                ),
+            });
+        }
+        post.reverse();
+        heads.push(Head { name: name.clone(), start: range.0 as u32, count: range.1 as u32, post });
+    }
+    Ok(heads)
 }

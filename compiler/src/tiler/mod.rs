@@ -111,7 +111,9 @@ fn deployable_layers(graph: &Graph, opts: &PlanOptions, b: &Budgets) -> Result<V
 /// the product's one caller; tests call it directly): layers, their tiles, the weights' and the
 /// activations' places, then the steps.
 pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<DeployPlan> {
-    // The plan runs the graph with its requantization shifts reduced (exact; see the pass).
+    // The plan runs the graph in the kernels' form (exact; see the passes); counts and labels
+    // describe the graph as given.
+    let given = graph;
     let mut reduced = graph.clone();
     crate::passes::run(&mut reduced, crate::passes::BEFORE_TILING)?;
     let graph = &reduced;
@@ -198,10 +200,10 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         let mut steps = stream.before_layer(&mut ids, i);
         steps.extend(layer_steps(spec, i as u32, chosen.tile, &chosen.layout, &side, pb, double, &mut ids));
         l1_used = l1_used.max(chosen.layout.total);
-        let counts = lower::layer_counts(graph, &spec.nodes)?;
+        let counts = lower::layer_counts(given, &spec.nodes)?;
         layers.push(LayerPlan {
             name: spec.name.clone(),
-            op: lower::op_label(graph, &spec.nodes),
+            op: lower::op_label(given, &spec.nodes),
             kernel: spec.kernel.clone(),
             output: layers::layer_output(graph, &spec.output)?,
             macs: counts[0],
@@ -242,7 +244,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             needed_reserve: None,
         },
         io: lower::io_of(graph, &last.output)?,
-        totals: frontnet_ir::counts::model_totals(graph)?,
+        totals: frontnet_ir::counts::model_totals(given)?,
         input: match l3_addr.get(&input_name) {
             Some(&a) => Addr { level: Level::L3, offset: a },
             None => Addr { level: Level::L2, offset: arena_base + acts.offset(&input_name) },

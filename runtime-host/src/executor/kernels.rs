@@ -190,10 +190,7 @@ pub fn run_kernel(
         Kernel::Add(k) => {
             let a = read_u8(l1, call.in_addr[0], out.bytes())?.to_vec();
             let b = read_u8(l1, call.in_addr.get(1).copied().ok_or("an add with one input")?, out.bytes())?;
-            a.iter()
-                .zip(b)
-                .map(|(&x, &y)| k.requant.apply(x as i128 * k.mul_a as i128 + y as i128 * k.mul_b as i128))
-                .collect()
+            a.iter().zip(b).map(|(&x, &y)| k.apply(x, y)).collect()
         }
         Kernel::Requant(r) => {
             let x = read_u8(l1, call.in_addr[0], out.bytes())?;

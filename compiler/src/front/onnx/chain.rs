@@ -129,6 +129,12 @@ impl Importer<'_> {
 
     /// Follows the requantization chain that starts at ONNX value `start`.
     pub(super) fn fold_chain(&mut self, start: &str, channels: usize) -> Result<Chain> {
+        self.fold_chain_at(start, channels, None)
+    }
+
+    /// The chain from `start` whose first node is `first` (a value with other readers, such as a
+    /// residual branch, may still start a chain in one of them), or `start`'s only reader.
+    pub(super) fn fold_chain_at(&mut self, start: &str, channels: usize, first: Option<usize>) -> Result<Chain> {
         let mut chain =
             Chain { nodes: vec![], mul: vec![1], add: vec![0], shift: None, clip: None, end: start.to_string() };
         let mut committed = chain.clone();
@@ -141,7 +147,11 @@ impl Importer<'_> {
                 break;
             }
             let users = self.consumers.get(&cur).cloned().unwrap_or_default();
-            let &[n] = users.as_slice() else { break };
+            let n = match (first.filter(|_| cur == start), users.as_slice()) {
+                (Some(n), _) => n,
+                (None, &[n]) => n,
+                _ => break,
+            };
             if self.absorbed.contains(&n) || self.output_names.contains(&cur) {
                 break;
             }

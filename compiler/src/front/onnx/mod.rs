@@ -59,6 +59,15 @@ struct Value {
     layout: Layout,
 }
 
+/// Part of a `[1, N]` activation along axis 1, cut by ONNX node `node`.
+#[derive(Clone, Debug)]
+struct Pick {
+    src: String,
+    start: usize,
+    len: usize,
+    node: usize,
+}
+
 struct Importer<'m> {
     nodes: &'m [NodeProto],
     opset: i64,
@@ -68,11 +77,14 @@ struct Importer<'m> {
     values: BTreeMap<String, Value>,
     consumers: BTreeMap<String, Vec<usize>>,
     absorbed: BTreeSet<usize>,
-    /// `Gather(activation, i)` outputs: (source, index). Only legal to split the final output.
-    picks: BTreeMap<String, (String, usize)>,
+    /// `Gather`/`Slice`/`Split` outputs of a `[1, N]` activation: (source, start, length). A
+    /// full split in order that only the graph outputs read is the source itself; any other
+    /// becomes a `Slice` of the dequantized output when something reads it.
+    picks: BTreeMap<String, Pick>,
     graph: Graph,
     layer_index: usize,
-    dequantized: bool,
+    /// The integer value dequantized (ONNX name) and its float value: there is one switch.
+    dequantized: Option<(String, Value)>,
     notes: Vec<String>,
     /// ONNX graph outputs: a chain never folds past one.
     output_names: BTreeSet<String>,
@@ -87,7 +99,7 @@ fn required_inputs(op: &str) -> usize {
         "Conv" | "Gemm" | "MatMul" | "Add" | "Mul" | "Div" | "Sub" | "Gather" => 2,
         "Relu" | "Clip" | "Sigmoid" | "Softmax" | "LogSoftmax" | "MaxPool" | "AveragePool" | "GlobalAveragePool"
         | "Flatten" | "Reshape" | "Pad" | "Dropout" | "Identity" | "Squeeze" | "Unsqueeze" | "Shape" | "Cast"
-        | "Floor" | "Concat" => 1,
+        | "Floor" | "Concat" | "Slice" | "Split" => 1,
         _ => 0,
     }
 }
@@ -126,7 +138,7 @@ pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph
         picks: BTreeMap::new(),
         graph: Graph { name: name.to_string(), ..Default::default() },
         layer_index: 0,
-        dequantized: false,
+        dequantized: None,
         notes: Vec::new(),
         output_names: g.outputs.iter().map(|o| o.name.clone()).collect(),
     };
@@ -388,6 +400,8 @@ impl<'m> Importer<'m> {
                 Ok(())
             }
             "Gather" => self.gather_activation(i),
+            "Slice" => self.slice_activation(i),
+            "Split" => self.split_activation(i),
             "Unsqueeze" | "Squeeze" => {
                 let src = &node.inputs[0];
                 match self.picks.get(src).cloned() {
@@ -398,11 +412,7 @@ impl<'m> Importer<'m> {
                     None => Err(self.err(i, "Unsqueeze/Squeeze of an activation is only supported on the final output split")),
                 }
             }
-            "Cast" | "Floor" | "Div" | "Mul" if self.integer => Err(self.err(
-                i,
-                "is not part of a requantization chain this importer recognises: expected it after an integer Conv/Gemm/pool/Add \
-                 (Conv → Mul(κ) → Add(λ) → Cast → Mul(M) → Div(2^d) → Cast → Clip)",
-            )),
+            "Cast" | "Floor" | "Div" if self.integer => self.standalone_requant(i),
             other => Err(self.err(
                 i,
                 format!(
@@ -686,6 +696,8 @@ impl<'m> Importer<'m> {
                 if !matches!(
                     n.op_type.as_str(),
                     "Gather"
+                        | "Slice"
+                        | "Split"
                         | "Unsqueeze"
                         | "Squeeze"
                         | "Sigmoid"
@@ -712,17 +724,27 @@ impl<'m> Importer<'m> {
         if !chain.is_requant() {
             return Ok(());
         }
+        self.requant_chain(i, chain, v, channels)
+    }
+
+    /// The `QRequant` of a folded chain on value `v` (none for Cast/Floor alone).
+    fn requant_chain(&mut self, i: usize, chain: chain::Chain, v: Value, channels: usize) -> Result<()> {
         if chain.is_identity() {
             self.absorb(&chain);
             self.values.insert(chain.end.clone(), v);
             return Ok(());
         }
-        let requant = chain.requant();
+        let mut requant = chain.requant();
         self.absorb(&chain);
         let end = chain.end.clone();
         let layout = v.layout;
         let op_inputs = match chain.scalar_affine() {
-            Ok((mul, add)) => (Op::QRequant { mul, add, requant }, vec![v.ir]),
+            Ok((mul, add)) => {
+                if chain.clip.is_none() {
+                    requant = self.bounded(requant, &[(v.ir.clone(), mul)], add);
+                }
+                (Op::QRequant { mul, add, requant }, vec![v.ir])
+            }
             // Per-channel (a batch-norm after a linear layer): κ and λ as tensors.
             Err(_) => {
                 let (kappa, lambda) = chain.per_channel_affine(channels, None).map_err(|m| self.err(i, m))?;
@@ -827,7 +849,36 @@ impl<'m> Importer<'m> {
         if self.add_input_scale(i).is_some() {
             return Ok(()); // the Add that reads it folds it
         }
-        Err(self.err(i, "Mul is neither part of a requantization chain nor the input scaling of an integer Add"))
+        self.standalone_requant(i)
+    }
+
+    /// A requantization chain starting at node `i` itself, on an integer activation whose own
+    /// layer's chain has closed (a batch-norm after a conv's clip or after a pool, the second
+    /// stage after a residual add, a rescaling before a linear layer): found by dataflow, one
+    /// `QRequant`.
+    fn standalone_requant(&mut self, i: usize) -> Result<()> {
+        let node = &self.nodes[i];
+        let not_a_chain = |me: &Self| {
+            me.err(
+                i,
+                "is not part of a requantization chain this importer recognises: expected it after an integer \
+                 Conv/Gemm/pool/Add or on an integer activation (Mul(κ) → Add(λ) → Cast → Mul(M) → Div(2^d) → Cast → Clip)",
+            )
+        };
+        let data: Vec<&String> =
+            node.inputs.iter().filter(|n| !n.is_empty() && !self.consts.contains_key(*n)).collect();
+        let [data] = data.as_slice() else { return Err(not_a_chain(self)) };
+        let data = (*data).clone();
+        let Some(v) = self.values.get(&data).cloned() else { return Err(not_a_chain(self)) };
+        if self.graph.tensors.get(&v.ir).is_none_or(|t| t.dtype.is_float()) {
+            return Err(not_a_chain(self));
+        }
+        let channels = self.ir_shape(&v).last().copied().unwrap_or(1);
+        let chain = self.fold_chain_at(&data, channels, Some(i))?;
+        if !chain.is_requant() {
+            return Err(not_a_chain(self));
+        }
+        self.requant_chain(i, chain, v, channels)
     }
 
     /// If node `i` is `Mul(activation, scalar constant)` feeding only an Add of two activations:
@@ -858,7 +909,11 @@ impl<'m> Importer<'m> {
 
     fn add(&mut self, i: usize) -> Result<()> {
         let node = &self.nodes[i];
-        if node.inputs.len() != 2 || node.inputs.iter().any(|n| self.consts.contains_key(n)) {
+        let constant_operand = node.inputs.iter().any(|n| self.consts.contains_key(n));
+        if node.inputs.len() == 2 && constant_operand && self.integer {
+            return self.standalone_requant(i);
+        }
+        if node.inputs.len() != 2 || constant_operand {
             return Err(self.err(i, "Add with a constant operand is only supported inside a requantization chain (after an integer layer) or as a conv/linear bias"));
         }
         let out = self.single_output(i)?;
@@ -888,14 +943,40 @@ impl<'m> Importer<'m> {
         // With no requantization after it (NEMO's residual add feeding a conv), the sum
         // saturates to the activations' uint8 range, as DORY's add kernel computes it.
         let saturate = !chain.is_requant();
-        let requant = if saturate { Requant { shift: 0, min: 0, max: 255 } } else { chain.requant() };
+        let (a, b) = (operands[0].clone(), operands[1].clone());
+        let requant = match (saturate, chain.clip) {
+            (true, _) => Requant { shift: 0, min: 0, max: 255 },
+            // A shift with no clip (a first stage before a second requantization): the clamp is
+            // the sum's own range, so it changes nothing and the tensor gets its true width.
+            (false, None) => {
+                self.bounded(chain.requant(), &[(a.0.ir.clone(), a.1 * cmul), (b.0.ir.clone(), b.1 * cmul)], 0)
+            }
+            (false, Some(_)) => chain.requant(),
+        };
         self.absorb(&chain);
         let end = if chain.is_requant() { chain.end.clone() } else { out.to_string() };
-        let (a, b) = (operands[0].clone(), operands[1].clone());
         let layout = a.0.layout;
         let op = Op::QAdd { mul_a: a.1 * cmul, mul_b: b.1 * cmul, requant, saturate };
         self.emit(i, op, vec![a.0.ir, b.0.ir], &end, layout)?;
         Ok(())
+    }
+
+    /// `requant` with its clamp narrowed to the range `(Σ x·mul + add) >> shift` takes when
+    /// each `x` stays in its tensor's integer range (a clamp that can change nothing).
+    fn bounded(&self, requant: Requant, terms: &[(String, i64)], add: i64) -> Requant {
+        let mut lo = i128::from(add);
+        let mut hi = lo;
+        for (tensor, mul) in terms {
+            let Some((x_lo, x_hi)) = self.graph.tensors.get(tensor).and_then(|t| t.dtype.int_range()) else {
+                return requant;
+            };
+            let ends = [i128::from(x_lo) * i128::from(*mul), i128::from(x_hi) * i128::from(*mul)];
+            lo += ends[0].min(ends[1]);
+            hi += ends[0].max(ends[1]);
+        }
+        let (lo, hi) = (lo >> requant.shift, hi >> requant.shift);
+        let clamp = |v: i128| i64::try_from(v.clamp(requant.min.into(), requant.max.into())).unwrap_or(requant.max);
+        Requant { min: clamp(lo), max: clamp(hi), ..requant }
     }
 
     fn batch_norm(&mut self, i: usize) -> Result<()> {
@@ -921,7 +1002,8 @@ impl<'m> Importer<'m> {
 
     fn elementwise(&mut self, i: usize) -> Result<()> {
         let node = &self.nodes[i];
-        let mut x = self.value(i, &node.inputs[0])?;
+        let mut x = self.activation(i, &node.inputs[0])?;
+        let node = &self.nodes[i];
         let out = self.single_output(i)?;
         let is_int = self.graph.tensors.get(&x.ir).is_some_and(|t| !t.dtype.is_float());
         let op = match node.op_type.as_str() {
@@ -948,10 +1030,7 @@ impl<'m> Importer<'m> {
         };
         if is_int {
             if !matches!(op, Op::Sigmoid | Op::Softmax | Op::LogSoftmax) {
-                return Err(self.err(
-                    i,
-                    "on an integer tensor this op must be part of a requantization chain (Mul/Add → Div → Clip)",
-                ));
+                return self.standalone_requant(i);
             }
             x = self.dequantize(i, x)?;
         }
@@ -984,10 +1063,12 @@ impl<'m> Importer<'m> {
 
     /// Inserts the Dequantize node between the integer network and float post-processing.
     fn dequantize(&mut self, i: usize, x: Value) -> Result<Value> {
-        if self.dequantized {
-            return Err(self.err(i, "a second switch from integer to float values is not supported"));
+        match &self.dequantized {
+            Some((ir, v)) if *ir == x.ir => return Ok(v.clone()),
+            Some(_) => return Err(self.err(i, "a second switch from integer to float values is not supported")),
+            None => {}
         }
-        self.dequantized = true;
+        let source = x.ir.clone();
         let d = self.opts.dequant.clone().unwrap_or(Dequant { scale: vec![1.0], offset: vec![0.0] });
         let name = self.graph.fresh_name(&format!("{}_dequantized", x.ir));
         let layout = x.layout;
@@ -1001,7 +1082,9 @@ impl<'m> Importer<'m> {
         let (dtype, shape) = inferred.into_iter().next().ok_or_else(|| self.err(i, "no output inferred"))?;
         self.graph.add_tensor(Tensor::activation(&name, dtype, shape));
         self.graph.nodes.push(node);
-        Ok(Value { ir: name, layout })
+        let v = Value { ir: name, layout };
+        self.dequantized = Some((source, v.clone()));
+        Ok(v)
     }
 
     fn flatten(&mut self, i: usize) -> Result<()> {
@@ -1075,58 +1158,172 @@ impl<'m> Importer<'m> {
         Ok(())
     }
 
-    fn gather_activation(&mut self, i: usize) -> Result<()> {
+    /// The number of elements of the `[1, N]` activation a Gather/Slice/Split of node `i` cuts
+    /// along `axis`.
+    fn cut_source(&self, i: usize, axis: i64) -> Result<usize> {
         let node = &self.nodes[i];
         let x = self.value(i, &node.inputs[0])?;
-        let idx = self.constant(i, node.inputs.get(1).map_or("", String::as_str))?.nums.to_f64();
-        let axis = self.attr(i, attrs::int(node, "axis"))?.unwrap_or(0);
-        if x.layout != Layout::Vector || axis != 1 || idx.len() != 1 {
-            return Err(
-                self.err(i, "Gather on an activation is only supported to split a [1, N] output into its elements")
-            );
+        if x.layout != Layout::Vector || !(axis == 1 || axis == -1) {
+            return Err(self.err(
+                i,
+                format!(
+                    "{} on an activation is only supported along axis 1 of a [1, N] output (output heads), not axis \
+                     {axis} of {:?}",
+                    node.op_type,
+                    self.onnx_dims(&x)
+                ),
+            ));
         }
-        self.picks.insert(self.single_output(i)?.to_string(), (node.inputs[0].clone(), idx[0] as usize));
+        Ok(frontnet_ir::tensor::element_count(&self.ir_shape(&x)))
+    }
+
+    /// An index or bound along an axis of `n`: negative counts from the end; bounds clamp.
+    fn along(v: f64, n: usize) -> usize {
+        let v = if v < 0.0 { v + n as f64 } else { v };
+        v.clamp(0.0, n as f64) as usize
+    }
+
+    /// A constant input's values (`k`-th input, opset ≥ 10 style) or an ints attribute.
+    fn list(&self, i: usize, k: usize, attr: &str) -> Result<Option<Vec<f64>>> {
+        if let Some(name) = self.input_name(i, k) {
+            return Ok(Some(self.constant(i, name)?.nums.to_f64()));
+        }
+        Ok(self.attr(i, attrs::ints(&self.nodes[i], attr))?.map(|v| v.iter().map(|&a| a as f64).collect()))
+    }
+
+    fn pick(&mut self, i: usize, out: &str, start: usize, len: usize) {
+        let src = self.nodes[i].inputs[0].clone();
+        self.picks.insert(out.to_string(), Pick { src, start, len, node: i });
+    }
+
+    fn gather_activation(&mut self, i: usize) -> Result<()> {
+        let axis = self.attr(i, attrs::int(&self.nodes[i], "axis"))?.unwrap_or(0);
+        let n = self.cut_source(i, axis)?;
+        let idx = self.list(i, 1, "")?.unwrap_or_default();
+        let [k] = idx.as_slice() else {
+            return Err(self.err(i, format!("Gather of {} indices: one index per output head is supported", idx.len())));
+        };
+        if *k < -(n as f64) || *k >= n as f64 || k.fract() != 0.0 {
+            return Err(self.err(i, format!("index {k} is outside the {n} elements")));
+        }
+        let out = self.single_output(i)?;
+        self.pick(i, out, Self::along(*k, n), 1);
         Ok(())
     }
 
+    fn slice_activation(&mut self, i: usize) -> Result<()> {
+        let axes = self.list(i, 3, "axes")?.unwrap_or_else(|| vec![0.0]);
+        let [axis] = axes.as_slice() else {
+            return Err(self.err(i, format!("Slice along axes {axes:?}: one axis (1) is supported")));
+        };
+        let n = self.cut_source(i, *axis as i64)?;
+        let (starts, ends, steps) = (self.list(i, 1, "starts")?, self.list(i, 2, "ends")?, self.list(i, 4, "steps")?);
+        let (Some([start]), Some([end])) = (starts.as_deref(), ends.as_deref()) else {
+            return Err(self.err(i, "Slice of an output needs one start and one end (along axis 1)"));
+        };
+        if steps.as_deref().is_some_and(|s| s != [1.0]) {
+            return Err(self.err(i, format!("steps {steps:?}: only step 1 is supported")));
+        }
+        let (start, end) = (Self::along(*start, n), Self::along(*end, n));
+        if end <= start {
+            return Err(self.err(i, format!("elements {start}..{end} of {n}: an empty slice")));
+        }
+        let out = self.single_output(i)?;
+        self.pick(i, out, start, end - start);
+        Ok(())
+    }
+
+    fn split_activation(&mut self, i: usize) -> Result<()> {
+        let axis = self.attr(i, attrs::int(&self.nodes[i], "axis"))?.unwrap_or(0);
+        let n = self.cut_source(i, axis)?;
+        let outputs = self.nodes[i].outputs.clone();
+        let sizes: Vec<usize> = match self.list(i, 1, "split")? {
+            Some(v) => v.iter().map(|&v| v.max(0.0) as usize).collect(),
+            // Equal parts, the last one smaller (opset 18's num_outputs rule).
+            None => {
+                let part = n.div_ceil(outputs.len().max(1));
+                (0..outputs.len()).map(|k| part.min(n.saturating_sub(k * part))).collect()
+            }
+        };
+        if sizes.len() != outputs.len() || sizes.iter().sum::<usize>() != n || sizes.contains(&0) {
+            return Err(self.err(i, format!("split sizes {sizes:?} for {} outputs of {n} elements", outputs.len())));
+        }
+        let mut start = 0;
+        for (out, len) in outputs.iter().zip(sizes) {
+            self.pick(i, out, start, len);
+            start += len;
+        }
+        Ok(())
+    }
+
+    /// An activation, or a pick materialized as a `Slice` of the dequantized output.
+    fn activation(&mut self, i: usize, name: &str) -> Result<Value> {
+        let Some(Pick { src, start, len, node: cut }) = self.picks.get(name).cloned() else {
+            return self.value(i, name);
+        };
+        let mut v = self.value(cut, &src)?;
+        if self.graph.tensors.get(&v.ir).is_some_and(|t| !t.dtype.is_float()) {
+            v = self.dequantize(cut, v)?;
+        }
+        // The Gather, Slice or Split node names the slice.
+        let op = Op::Slice { start, len };
+        let node_name = self.node_name(cut, &op);
+        let out = self.graph.fresh_name(name);
+        let node = Node { name: node_name, op, inputs: vec![v.ir], outputs: vec![out.clone()] };
+        let inferred = frontnet_ir::shape::infer_node(&self.graph, &node).map_err(|e| self.err(i, e.to_string()))?;
+        let (dtype, shape) = inferred.into_iter().next().ok_or_else(|| self.err(i, "no output inferred"))?;
+        self.graph.add_tensor(Tensor::activation(&out, dtype, shape));
+        self.graph.nodes.push(node);
+        let v = Value { ir: out, layout: Layout::Vector };
+        self.values.insert(name.to_string(), v.clone());
+        self.picks.remove(name);
+        Ok(v)
+    }
+
     fn graph_outputs(&mut self, outputs: &[String]) -> Result<()> {
+        // Outputs that split one activation whole and in order, read by nothing else, are that
+        // activation (e.g. a pose [1, 4] returned as x, y, z, phi).
+        let picks: Vec<Option<&Pick>> = outputs.iter().map(|o| self.picks.get(o)).collect();
+        let whole = picks.iter().all(Option::is_some) && !picks.is_empty() && {
+            let src = picks[0].map(|p| p.src.clone()).unwrap_or_default();
+            let n = self.values.get(&src).map(|v| frontnet_ir::tensor::element_count(&self.ir_shape(v)));
+            let mut at = 0;
+            let in_order = picks.iter().flatten().all(|p| {
+                let ok = p.src == src && p.start == at;
+                at += p.len;
+                ok
+            });
+            in_order && Some(at) == n
+        };
         let mut result = Vec::new();
-        let mut split: Option<(String, Vec<usize>)> = None;
-        for o in outputs {
-            if let Some(v) = self.values.get(o) {
-                result.push(v.clone());
-            } else if let Some((src, k)) = self.picks.get(o) {
-                let entry = split.get_or_insert_with(|| (src.clone(), Vec::new()));
-                if &entry.0 != src {
+        if whole {
+            let src = picks[0].map(|p| p.src.clone()).unwrap_or_default();
+            result.push(
+                self.values
+                    .get(&src)
+                    .cloned()
+                    .ok_or_else(|| CompileError::Onnx(format!("split source '{src}' is not an activation")))?,
+            );
+        } else {
+            let last = self.nodes.len().saturating_sub(1);
+            for o in outputs {
+                if self.values.contains_key(o) || self.picks.contains_key(o) {
+                    result.push(self.activation(last, o)?);
+                } else {
                     return Err(CompileError::Onnx(format!(
-                        "outputs split different tensors ('{}' and '{src}'): not supported",
-                        entry.0
+                        "graph output '{o}' is not computed by any supported node"
                     )));
                 }
-                entry.1.push(*k);
-            } else {
-                return Err(CompileError::Onnx(format!("graph output '{o}' is not computed by any supported node")));
             }
-        }
-        if let Some((src, idx)) = split {
-            let v = self
-                .values
-                .get(&src)
-                .cloned()
-                .ok_or_else(|| CompileError::Onnx(format!("split source '{src}' is not an activation")))?;
-            let n = frontnet_ir::tensor::element_count(&self.ir_shape(&v));
-            if !result.is_empty() || idx != (0..n).collect::<Vec<_>>() {
-                return Err(CompileError::Onnx(format!(
-                    "outputs pick elements {idx:?} of '{src}': only a full split in order is supported"
-                )));
-            }
-            result.push(v);
         }
         for mut v in result {
             let is_int = self.graph.tensors.get(&v.ir).is_some_and(|t| !t.dtype.is_float());
-            if is_int && !self.dequantized {
+            if is_int {
                 let last = self.nodes.len() - 1;
                 v = self.dequantize(last, v)?;
+            }
+            if self.graph.outputs.contains(&v.ir) {
+                return Err(CompileError::Onnx(format!("graph output '{}' is listed twice", v.ir)));
             }
             self.graph.outputs.push(v.ir);
         }
