@@ -367,6 +367,15 @@ impl<'p> Checker<'p> {
             _ => 0,
         };
         let params = u64::from(call.out.c) * u64::from(lp.param_bytes);
+        // What the kernel reads must be there: a conv's weights, κ and λ, a linear layer's weights.
+        let needed: &[(&str, Option<u32>)] = match &lp.kernel {
+            Kernel::Conv(_) => &[("weights", call.weights_addr), ("kappa", call.kappa_addr), ("lambda", call.lambda_addr)],
+            Kernel::Linear(_) => &[("weights", call.weights_addr)],
+            _ => &[],
+        };
+        if let Some((name, _)) = needed.iter().find(|(_, a)| a.is_none()) {
+            return Err(format!("{tile}: the kernel reads its {name}, and the call gives it no L1 address"));
+        }
         for (name, a, n) in [
             ("weights", call.weights_addr, u64::from(call.out.c) * u64::from(wpc)),
             ("kappa", call.kappa_addr, params),

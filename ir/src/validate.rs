@@ -127,7 +127,10 @@ fn check_definitions(graph: &Graph) -> Result<()> {
             }
         }
     }
-    for out in &graph.outputs {
+    for (k, out) in graph.outputs.iter().enumerate() {
+        if graph.outputs[..k].contains(out) {
+            return Err(IrError::tensor(out, "is listed twice among the graph outputs"));
+        }
         graph.tensor(out)?;
         if !defined.contains_key(out.as_str()) {
             return Err(IrError::tensor(out, "is a graph output but nothing computes it"));

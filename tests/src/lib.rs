@@ -72,6 +72,10 @@ pub const SYNTHETIC_INTEGER: [&str; 10] = [
     "integer_two_heads",
     "integer_heads_slice_split",
 ];
+/// The QDQ networks of tests/fixtures/qdq (scripts/make_qdq_fixtures.py, onnxruntime's
+/// quantize_static).
+pub const QDQ_FIXTURES: [&str; 4] =
+    ["residual_per_channel_u8", "residual_per_tensor_s8", "mlp_per_channel_s8", "mlp_per_tensor_u8"];
 pub const IMAGES: [&str; 4] = ["sample-87", "himax-test0", "himax-test13", "himax-test5000"];
 
 /// The sample image of `image` at the input size of `variant`.

@@ -374,7 +374,7 @@ fn the_emitted_app_takes_a_right_sized_frame_and_names_anything_else() {
 
 /// The NEMO/DORY family's synthetic networks (depthwise and grouped convs, pooling, residual
 /// adds with and without clip or a second stage, per-channel requantization anywhere, 1-D
-/// temporal convs, linear heads): the emitted C equals the golden interpreter on the host under
+/// temporal convs, linear heads, output heads) and the QDQ fixtures: the emitted C equals the golden interpreter on the host under
 /// both policies and L1 36,700 / 20,000 B, and under QEMU at the default plan.
 #[test]
 fn the_nemo_family_fixtures_run_bit_exactly_in_c_on_the_host_and_under_qemu() {
@@ -384,9 +384,10 @@ fn the_nemo_family_fixtures_run_bit_exactly_in_c_on_the_host_and_under_qemu() {
         ("l1 36700", PlanOptions { l1_budget: Some(36_700), ..Default::default() }),
         ("l1 20000", PlanOptions { l1_budget: Some(20_000), ..Default::default() }),
     ];
-    for name in SYNTHETIC_INTEGER {
-        let graph = load(&fixture(&format!("synthetic/{name}.onnx")), &ImportOptions::default());
-        let input = fixture(&format!("synthetic/{name}.input.npy"));
+    let synthetic = SYNTHETIC_INTEGER.iter().map(|n| format!("synthetic/{n}"));
+    for name in synthetic.chain(QDQ_FIXTURES.iter().map(|n| format!("qdq/{n}"))) {
+        let graph = load(&fixture(&format!("{name}.onnx")), &ImportOptions::default());
+        let input = fixture(&format!("{name}.input.npy"));
         for (config, opts) in &configs {
             check_on(&graph, &input, opts, &format!("host {name} {config}"), Build::Host);
         }

@@ -1,5 +1,5 @@
-//! The front end: loading a model from any supported file — model.json, ONNX (float or NEMO
-//! integer), a DORY weight bundle manifest — or a plan file; one module per input format, each
+//! The front end: loading a model from any supported file — model.json, ONNX (float, NEMO
+//! integer or QDQ), a DORY weight bundle manifest — or a plan file; one module per input format, each
 //! producing an `ir::Graph`.
 
 pub mod dequant;

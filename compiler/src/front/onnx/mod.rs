@@ -10,6 +10,7 @@ mod attrs;
 mod chain;
 pub mod layout;
 pub mod proto;
+mod qdq;
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -122,6 +123,22 @@ fn check_arity(node: &NodeProto) -> Result<()> {
 pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph> {
     let model = proto::parse_model(bytes).map_err(|e| CompileError::Onnx(format!("{e} (is this an ONNX file?)")))?;
     let opset = model.opsets.iter().find(|(d, _)| d.is_empty() || d == "ai.onnx").map_or(1, |(_, v)| *v);
+    if qdq::is_qdq(&model) {
+        // QDQ form: rewritten into NEMO's integer form, read as such.
+        let lowered = qdq::lower(&model, opset)?;
+        let opts = OnnxOptions { dequant: lowered.dequant.or_else(|| opts.dequant.clone()), ..opts.clone() };
+        let mut graph = import_model(&lowered.model, name, &opts, opset)?;
+        graph.metadata.insert("importer".into(), "onnx (QDQ, lowered to NEMO's integer form)".into());
+        if !lowered.notes.is_empty() {
+            let notes = graph.metadata.get("import_notes").map(|n| format!("; {n}")).unwrap_or_default();
+            graph.metadata.insert("import_notes".into(), format!("{}{notes}", lowered.notes.join("; ")));
+        }
+        return Ok(graph);
+    }
+    import_model(&model, name, opts, opset)
+}
+
+fn import_model(model: &proto::ModelProto, name: &str, opts: &OnnxOptions, opset: i64) -> Result<Graph> {
     let g = &model.graph;
     if g.nodes.is_empty() {
         return Err(CompileError::Onnx("the graph has no nodes".into()));
@@ -937,9 +954,6 @@ impl<'m> Importer<'m> {
         let channels = self.ir_shape(&operands[0].0).last().copied().unwrap_or(1);
         let chain = self.fold_chain(out, channels)?;
         let (cmul, cadd) = if chain.is_requant() { chain.scalar_affine().map_err(|m| self.err(i, m))? } else { (1, 0) };
-        if cadd != 0 {
-            return Err(self.err(i, "an offset after an integer Add is not supported"));
-        }
         // With no requantization after it (NEMO's residual add feeding a conv), the sum
         // saturates to the activations' uint8 range, as DORY's add kernel computes it.
         let saturate = !chain.is_requant();
@@ -956,6 +970,17 @@ impl<'m> Importer<'m> {
         self.absorb(&chain);
         let end = if chain.is_requant() { chain.end.clone() } else { out.to_string() };
         let layout = a.0.layout;
+        if cadd != 0 {
+            // An offset before the shift (zero points): the sum exactly, then a second stage
+            // adding the offset and shifting (the add kernel's two stages).
+            let terms = [(a.0.ir.clone(), a.1 * cmul), (b.0.ir.clone(), b.1 * cmul)];
+            let sum = self.bounded(Requant { shift: 0, min: i32::MIN as i64, max: i32::MAX as i64 }, &terms, 0);
+            let op = Op::QAdd { mul_a: a.1 * cmul, mul_b: b.1 * cmul, requant: sum, saturate: false };
+            let mid = format!("{end}.sum");
+            let v = self.emit(i, op, vec![a.0.ir, b.0.ir], &mid, layout)?;
+            self.emit(i, Op::QRequant { mul: 1, add: cadd, requant }, vec![v.ir], &end, layout)?;
+            return Ok(());
+        }
         let op = Op::QAdd { mul_a: a.1 * cmul, mul_b: b.1 * cmul, requant, saturate };
         self.emit(i, op, vec![a.0.ir, b.0.ir], &end, layout)?;
         Ok(())
