@@ -369,7 +369,9 @@ impl<'p> Checker<'p> {
         let params = u64::from(call.out.c) * u64::from(lp.param_bytes);
         // What the kernel reads must be there: a conv's weights, κ and λ, a linear layer's weights.
         let needed: &[(&str, Option<u32>)] = match &lp.kernel {
-            Kernel::Conv(_) => &[("weights", call.weights_addr), ("kappa", call.kappa_addr), ("lambda", call.lambda_addr)],
+            Kernel::Conv(_) => {
+                &[("weights", call.weights_addr), ("kappa", call.kappa_addr), ("lambda", call.lambda_addr)]
+            }
             Kernel::Linear(_) => &[("weights", call.weights_addr)],
             _ => &[],
         };
