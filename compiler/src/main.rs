@@ -120,6 +120,11 @@ enum Command {
         /// Where to write model.json.
         #[arg(short, long)]
         output: PathBuf,
+        /// QDQ models: the frame (any `run` input) on which each quantized tensor of the integer
+        /// lowering is compared with the model as onnxruntime executes it. Default: a fixed
+        /// pseudo-random frame.
+        #[arg(long)]
+        compare_input: Option<PathBuf>,
         #[command(flatten)]
         import: ImportArgs,
     },
@@ -475,8 +480,22 @@ fn file_or(file: &Option<PathBuf>, default: &str) -> Result<String, CompileError
 
 fn main_inner(cli: Cli) -> Result<(), CompileError> {
     match cli.command {
-        Some(Command::Import { input, output, import }) => {
+        Some(Command::Import { input, output, compare_input, import }) => {
             let graph = load_model(&input, &import.options())?;
+            if let Some(reference) = frontnet_compiler::front::load_qdq_reference(&input)? {
+                use frontnet_compiler::front::qdq_compare;
+                let (frame, what) = match &compare_input {
+                    Some(f) => (
+                        frontnet_runtime_host::input::load_input(f, graph.tensor(&graph.inputs[0])?)?,
+                        f.display().to_string(),
+                    ),
+                    None => (qdq_compare::default_frame(&graph)?, "a fixed pseudo-random frame".to_string()),
+                };
+                let differences = qdq_compare::compare(&graph, &reference, &frame)?;
+                eprint!("{}", qdq_compare::render(&differences, &what));
+            } else if compare_input.is_some() {
+                return Err(CompileError::file(input.display(), "--compare-input is for QDQ models only"));
+            }
             write_atomically(&output, &frontnet_ir::json::to_json(&graph)?)?;
             eprintln!("wrote {} ({} nodes, {} tensors)", output.display(), graph.nodes.len(), graph.tensors.len());
         }

@@ -100,6 +100,13 @@ pub enum Op {
         len: usize,
     },
     Sigmoid,
+    /// A QDQ model's QuantizeLinear → DequantizeLinear on a float tensor (the reference its
+    /// integer lowering is compared with): `y = (clamp(round_half_even(x / scale) + zero, 0, 255)
+    /// − zero) · scale`, the zero point in uint8 steps (int8 ones + 128).
+    QuantDequant {
+        scale: f32,
+        zero: i64,
+    },
     /// Over the last axis.
     Softmax,
     /// Over the last axis.
@@ -187,6 +194,7 @@ impl Op {
             Op::Dropout => "Dropout",
             Op::Slice { .. } => "Slice",
             Op::Sigmoid => "Sigmoid",
+            Op::QuantDequant { .. } => "QuantDequant",
             Op::Softmax => "Softmax",
             Op::LogSoftmax => "LogSoftmax",
             Op::QConv { .. } => "QConv",

@@ -217,6 +217,16 @@ pub fn infer_node(graph: &Graph, node: &Node) -> Result<Vec<TypedShape>> {
             }
             (DType::F32, x.shape.clone())
         }
+        Op::QuantDequant { scale, zero } => {
+            let x = cx.input(0)?;
+            cx.expect_float(x)?;
+            if !(scale.is_finite() && *scale > 0.0 && (0..=255).contains(zero)) {
+                return Err(
+                    cx.err(format!("scale {scale} and zero point {zero}: a positive scale, a zero point in 0..=255"))
+                );
+            }
+            (DType::F32, x.shape.clone())
+        }
         Op::Relu | Op::Sigmoid | Op::Softmax | Op::LogSoftmax => {
             let x = cx.input(0)?;
             cx.expect_float(x)?;

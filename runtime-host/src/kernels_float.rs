@@ -54,6 +54,11 @@ pub fn eval(node: &Node, ins: &[Option<Activation>], kernels: FloatKernels) -> R
         Op::Relu => map(&|v| v.max(0.0)),
         Op::Clip { min, max } => map(&|v| v.clamp(*min, *max)),
         Op::Sigmoid => map(&|v| (1.0 / (1.0 + (-(v as f64)).exp())) as f32),
+        Op::QuantDequant { scale, zero } => map(&|v| {
+            let s = f64::from(*scale);
+            let q = (round_half_even(f64::from(v) / s) + *zero as f64).clamp(0.0, 255.0);
+            ((q - *zero as f64) * s) as f32
+        }),
         Op::Softmax | Op::LogSoftmax => {
             let last = x.shape.last().copied().unwrap_or(1).max(1);
             let mut out = Vec::with_capacity(xv.len());
@@ -104,4 +109,10 @@ pub fn eval(node: &Node, ins: &[Option<Activation>], kernels: FloatKernels) -> R
             return Err(RuntimeError::node(&node.name, format!("{} has no float implementation", other.name())));
         }
     })
+}
+
+/// Round half to even, as ONNX QuantizeLinear rounds.
+pub fn round_half_even(v: f64) -> f64 {
+    let r = v.round();
+    if (v - v.trunc()).abs() == 0.5 && r % 2.0 != 0.0 { r - v.signum() } else { r }
 }

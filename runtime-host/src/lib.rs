@@ -13,6 +13,7 @@ pub mod golden;
 pub mod input;
 mod kernels_common;
 mod kernels_float;
+pub use kernels_float::round_half_even;
 mod kernels_int;
 
 pub use activation::{Activation, Values};

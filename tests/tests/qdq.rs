@@ -81,3 +81,49 @@ fn qdq_plans_equal_the_interpreter() {
         }
     }
 }
+
+/// The reference `import` compares with (the QDQ model as onnxruntime executes it, in our float
+/// interpreter) equals onnxruntime on every quantized tensor; against it the lowering stays within
+/// one step on the fixtures' frames and on 25 random frames each.
+#[test]
+fn the_import_comparison_reference_is_onnxruntime_and_the_lowering_stays_within_a_step_of_it() {
+    use frontnet_compiler::front::qdq_compare::{compare, default_frame};
+    use frontnet_runtime_host::{Activation, Values};
+    for name in FIXTURES {
+        let path = fixture(&format!("qdq/{name}.onnx"));
+        let g = load(&path, &ImportOptions::default());
+        let reference = frontnet_compiler::front::load_qdq_reference(&path).unwrap().expect("a QDQ model");
+        let e = expected(name);
+        let frame = frontnet_runtime_host::input::load_input(
+            &fixture(&format!("qdq/{name}.input.npy")),
+            g.tensor(&g.inputs[0]).unwrap(),
+        )
+        .unwrap();
+        // Against onnxruntime's own tensors: the same names, no difference.
+        let differences = compare(&g, &reference, &frame).unwrap();
+        assert!(differences.len() >= 3, "{name}: {differences:?}");
+        for d in &differences {
+            assert!(e["layers"].get(&d.tensor).is_some(), "{name}: '{}' is not an onnxruntime tensor", d.tensor);
+            assert_eq!(d.worst_steps, 0, "{name}: {d:?}");
+        }
+        let mut frames = vec![default_frame(&g).unwrap()];
+        let mut state = 12_345u64;
+        for _ in 0..25 {
+            let values = (0..frame.len())
+                .map(|_| {
+                    state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                    (state >> 56) as i64
+                })
+                .collect();
+            frames.push(Activation { values: Values::Int(values), ..frame.clone() });
+        }
+        let mut worst = 0;
+        for f in &frames {
+            for d in compare(&g, &reference, f).unwrap() {
+                assert!(d.worst_steps <= MAX_STEPS, "{name}: {d:?}");
+                worst = worst.max(d.worst_steps);
+            }
+        }
+        eprintln!("{name}: worst difference over {} frames: {worst} step(s)", frames.len());
+    }
+}

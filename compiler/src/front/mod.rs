@@ -5,6 +5,7 @@
 pub mod dequant;
 pub mod dory_bundle;
 pub mod onnx;
+pub mod qdq_compare;
 
 use std::path::Path;
 
@@ -134,4 +135,15 @@ pub fn load_model_or_plan(path: &Path, opts: &ImportOptions) -> Result<Loaded> {
         }
     }
     load_model(path, opts).map(Loaded::Model)
+}
+
+/// A QDQ `.onnx`'s reference graph (the model as onnxruntime executes it), or None for any
+/// other model file.
+pub fn load_qdq_reference(path: &Path) -> Result<Option<Graph>> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if ext != "onnx" {
+        return Ok(None);
+    }
+    onnx::import_qdq_reference(&read(path)?, &model_name(path))
+        .map_err(|e| CompileError::file(path.display(), e.to_string()))
 }

@@ -89,6 +89,8 @@ struct Importer<'m> {
     notes: Vec<String>,
     /// ONNX graph outputs: a chain never folds past one.
     output_names: BTreeSet<String>,
+    /// Reading a QDQ model's float reference (its QuantDequant nodes).
+    reference: bool,
 }
 
 /// Imports an ONNX model from its bytes.
@@ -127,7 +129,7 @@ pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph
         // QDQ form: rewritten into NEMO's integer form, read as such.
         let lowered = qdq::lower(&model, opset)?;
         let opts = OnnxOptions { dequant: lowered.dequant.or_else(|| opts.dequant.clone()), ..opts.clone() };
-        let mut graph = import_model(&lowered.model, name, &opts, opset)?;
+        let mut graph = import_model(&lowered.model, name, &opts, opset, false)?;
         graph.metadata.insert("importer".into(), "onnx (QDQ, lowered to NEMO's integer form)".into());
         if !lowered.notes.is_empty() {
             let notes = graph.metadata.get("import_notes").map(|n| format!("; {n}")).unwrap_or_default();
@@ -135,10 +137,30 @@ pub fn import_onnx(bytes: &[u8], name: &str, opts: &OnnxOptions) -> Result<Graph
         }
         return Ok(graph);
     }
-    import_model(&model, name, opts, opset)
+    import_model(&model, name, opts, opset, false)
 }
 
-fn import_model(model: &proto::ModelProto, name: &str, opts: &OnnxOptions, opset: i64) -> Result<Graph> {
+/// A QDQ model as onnxruntime executes it (float ops between QuantizeLinear → DequantizeLinear,
+/// rounding half to even): the float graph its integer lowering is compared with. None for a
+/// model that is not in QDQ form.
+pub fn import_qdq_reference(bytes: &[u8], name: &str) -> Result<Option<Graph>> {
+    let model = proto::parse_model(bytes).map_err(|e| CompileError::Onnx(format!("{e} (is this an ONNX file?)")))?;
+    if !qdq::is_qdq(&model) {
+        return Ok(None);
+    }
+    let opset = model.opsets.iter().find(|(d, _)| d.is_empty() || d == "ai.onnx").map_or(1, |(_, v)| *v);
+    let reference = qdq::reference(&model)?;
+    import_model(&reference, name, &OnnxOptions::default(), opset, true).map(Some)
+}
+
+/// `reference`: the graph is [`qdq::reference`]'s, whose QuantDequant nodes only it may hold.
+fn import_model(
+    model: &proto::ModelProto,
+    name: &str,
+    opts: &OnnxOptions,
+    opset: i64,
+    reference: bool,
+) -> Result<Graph> {
     let g = &model.graph;
     if g.nodes.is_empty() {
         return Err(CompileError::Onnx("the graph has no nodes".into()));
@@ -158,6 +180,7 @@ fn import_model(model: &proto::ModelProto, name: &str, opts: &OnnxOptions, opset
         dequantized: None,
         notes: Vec::new(),
         output_names: g.outputs.iter().map(|o| o.name.clone()).collect(),
+        reference,
     };
     for init in &g.initializers {
         let nums = init.numbers().map_err(|e| CompileError::Onnx(e.to_string()))?;
@@ -382,6 +405,15 @@ impl<'m> Importer<'m> {
     fn node(&mut self, i: usize) -> Result<()> {
         let node = &self.nodes[i];
         let op = node.op_type.as_str();
+        if self.reference && node.domain == qdq::REFERENCE_DOMAIN && op == "QuantDequant" {
+            let x = self.value(i, &node.inputs[0])?;
+            let scale = self.attr(i, attrs::float(node, "scale"))?.unwrap_or(1.0);
+            let zero = self.attr(i, attrs::int(node, "zero"))?.unwrap_or(0);
+            let out = self.single_output(i)?;
+            let layout = x.layout;
+            self.emit(i, Op::QuantDequant { scale, zero }, vec![x.ir], out, layout)?;
+            return Ok(());
+        }
         if !node.domain.is_empty() && node.domain != "ai.onnx" {
             return Err(self
                 .err(i, format!("operator domain '{}' is not supported (only the default ONNX domain)", node.domain)));

@@ -16,6 +16,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use super::proto::{AttrValue, AttributeProto, ModelProto, NodeProto, Numbers, TensorProto};
 use super::{Dequant, attrs};
 use crate::error::{CompileError, Result};
+use frontnet_runtime_host::round_half_even;
 
 /// Significant bits of the largest fixed-point multiplier of a layer.
 const MULTIPLIER_BITS: i32 = 16;
@@ -664,8 +665,73 @@ impl Rewriter<'_> {
     }
 }
 
-/// Round half to even, as QuantizeLinear rounds.
-fn round_half_even(v: f64) -> f64 {
-    let r = v.round();
-    if (v - v.trunc()).abs() == 0.5 && r % 2.0 != 0.0 { r - v.signum() } else { r }
+/// The domain of the reference's QuantizeLinear → DequantizeLinear nodes: the importer takes it
+/// only from [`reference`], never from a user's file.
+pub(super) const REFERENCE_DOMAIN: &str = "frontnet.qdq-reference";
+
+/// The QDQ model as onnxruntime executes it, as a float model: dequantized constants folded to
+/// their real values, each activation's QuantizeLinear → DequantizeLinear one `QuantDequant`
+/// node (named by the QuantizeLinear's output, as the integer lowering names its tensors).
+pub(super) fn reference(model: &ModelProto) -> Result<ModelProto> {
+    let g = &model.graph;
+    let mut r = Rewriter {
+        model,
+        opset: 13,
+        consts: g.initializers.iter().map(|t| (t.name.clone(), t.clone())).collect(),
+        consumers: BTreeMap::new(),
+        qconsts: BTreeMap::new(),
+        qparams: BTreeMap::new(),
+        done: BTreeSet::new(),
+        nodes: Vec::new(),
+        inits: Vec::new(),
+        dequant: None,
+        notes: Vec::new(),
+    };
+    for n in &g.nodes {
+        if n.op_type == "Constant"
+            && let Some(AttrValue::Tensor(t)) = attrs::find(n, "value")
+            && let Some(out) = n.outputs.first()
+        {
+            r.consts.insert(out.clone(), TensorProto { name: out.clone(), ..t.clone() });
+        }
+    }
+    for node in &g.nodes {
+        match node.op_type.as_str() {
+            "DequantizeLinear" if node.inputs.first().is_some_and(|c| r.consts.contains_key(c)) => {
+                let c = r.dequantized_constant(node)?;
+                let real: Vec<f32> = (0..c.values.len()).map(|k| c.real(k) as f32).collect();
+                let out = node.outputs.first().cloned().unwrap_or_default();
+                r.inits.push(TensorProto {
+                    name: out,
+                    dims: c.dims.iter().map(|&d| d as i64).collect(),
+                    data_type: 1,
+                    raw_data: real.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                    ..Default::default()
+                });
+            }
+            "QuantizeLinear" if node.inputs.len() >= 2 && !node.outputs.is_empty() => {
+                let q = r.activation_params(node)?;
+                let attributes = vec![
+                    AttributeProto { name: "scale".into(), value: AttrValue::Float(q.scale as f32) },
+                    AttributeProto { name: "zero".into(), value: AttrValue::Int(q.zero) },
+                ];
+                r.nodes.push(NodeProto {
+                    inputs: vec![node.inputs[0].clone()],
+                    outputs: vec![node.outputs[0].clone()],
+                    name: node.name.clone(),
+                    op_type: "QuantDequant".into(),
+                    domain: REFERENCE_DOMAIN.into(),
+                    attributes,
+                });
+            }
+            "DequantizeLinear" if !node.inputs.is_empty() && !node.outputs.is_empty() => {
+                r.push_identity(&node.inputs[0], &node.outputs[0]);
+            }
+            _ => r.nodes.push(node.clone()),
+        }
+    }
+    let mut out = model.clone();
+    out.graph.nodes = r.nodes;
+    out.graph.initializers.extend(r.inits);
+    Ok(out)
 }
