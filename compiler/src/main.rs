@@ -111,11 +111,13 @@ enum TableFormat {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Convert a model to model.json (the IR, validated).
+    /// Convert a model to model.json (the IR, validated). A QDQ ONNX is lowered to the integer
+    /// form, and each of its quantized tensors compared with the model as onnxruntime runs it.
     ///
     ///   frontnet-compile import frontnet-160x32.nemo-id.onnx -o model.json
+    ///   frontnet-compile import resnet.qdq.onnx -o model.json --compare-input frame.npy
     Import {
-        /// .onnx, model.json or DORY bundle manifest.json
+        /// .onnx (float, NEMO integer or QDQ), model.json or DORY bundle manifest.json
         input: PathBuf,
         /// Where to write model.json.
         #[arg(short, long)]
