@@ -9,6 +9,7 @@ pub mod error;
 pub mod front;
 pub mod passes;
 pub mod quantize;
+pub mod replay;
 pub mod report;
 pub mod run;
 pub mod target;

@@ -279,6 +279,61 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Format::Text)]
         format: Format,
     },
+    /// Run the deployed integer network on every camera frame of a recording and write what it
+    /// saw and said as an MCAP file for Foxglove: /frontnet/input (foxglove.RawImage),
+    /// /frontnet/pose (foxglove.PoseInFrame), /tf (foxglove.FrameTransform), /frontnet/output
+    /// (run's JSON) and /frontnet/profile (the target's per-layer cycles, latency, energy), each
+    /// at its frame's log time. RECORDING: an .mcap with foxglove.RawImage or
+    /// foxglove.CompressedImage (protobuf or JSON; png, jpeg) or ROS 2 sensor_msgs/msg/Image or
+    /// CompressedImage (CDR) messages, or a folder of .pgm/.png images. Colour frames become grey
+    /// with BT.601 weights.
+    ///
+    ///   frontnet-compile replay examples/frontnet-160x32/model.json flight.mcap -o replay.mcap
+    ///   frontnet-compile replay plan.json flight.mcap -o replay.mcap --preset aideck --skip-bad
+    Replay {
+        /// Anything `run` takes: a model or a plan.json (run on the plan executor).
+        model: PathBuf,
+        /// An .mcap recording or a folder of images.
+        recording: PathBuf,
+        /// The MCAP file to write (written whole or not at all).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// The image topic (default: the recording's only one).
+        #[arg(long)]
+        topic: Option<String>,
+        /// Crop X,Y,W,H of each frame first.
+        #[arg(long, value_name = "X,Y,W,H", value_parser = parse_crop)]
+        crop: Option<[u32; 4]>,
+        /// Then average N×N blocks.
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+        scale: Option<u32>,
+        /// aideck: the AI-deck's own preprocessing (HM01B0 162×162 half-mode frame cropped to
+        /// 160×160 at (1, 1), scaled to the input width, the network reading the top rows).
+        #[arg(long, value_enum)]
+        preset: Option<Preset>,
+        /// Skip frames that cannot be decoded or do not fit, and count them.
+        #[arg(long)]
+        skip_bad: bool,
+        /// The pose's frame of reference.
+        #[arg(long, default_value = "drone")]
+        frame_id: String,
+        /// text: a sentence; json: {"frames", "skipped", "fps", "truth"}.
+        #[arg(long, value_enum, default_value_t = Format::Text)]
+        format: Format,
+        #[command(flatten)]
+        import: ImportArgs,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Preset {
+    Aideck,
+}
+
+fn parse_crop(s: &str) -> Result<[u32; 4], String> {
+    let v: Vec<u32> =
+        s.split(',').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|e| format!("{e}"))?;
+    <[u32; 4]>::try_from(v).map_err(|v| format!("expected X,Y,W,H (four numbers), got {}", v.len()))
 }
 
 /// Deployment options: the target and how to plan for it.
@@ -625,6 +680,36 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             match format {
                 Format::Json => println!("{}", to_json(&summary)?),
                 Format::Text => print!("{}", run::render_text(&summary)),
+            }
+        }
+        Some(Command::Replay {
+            model,
+            recording,
+            output,
+            topic,
+            crop,
+            scale,
+            preset,
+            skip_bad,
+            frame_id,
+            format,
+            import,
+        }) => {
+            use frontnet_compiler::replay::{ReplayOptions, replay};
+            let loaded = frontnet_compiler::front::load_model_or_plan(&model, &import.options())?;
+            let opts = ReplayOptions { topic, crop, scale, aideck: preset.is_some(), skip_bad, frame_id };
+            let target = frontnet_compiler::target::Target::builtin("gap8")?;
+            let s = replay(loaded, &recording, &output, &opts, &target)?;
+            match format {
+                Format::Json => println!("{}", s.to_json()),
+                Format::Text => println!(
+                    "replayed {} frames ({} skipped) in {:.2} s, {:.1} frames/s: {}",
+                    s.frames,
+                    s.skipped,
+                    s.seconds,
+                    s.fps(),
+                    output.display()
+                ),
             }
         }
         Some(Command::UartDecode { file, format }) => {

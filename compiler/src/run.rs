@@ -248,7 +248,12 @@ pub fn run_plan(plan: DeployPlan, input: &Path) -> Result<PlannedRun> {
         io.input_shape.iter().map(|&v| v as usize).collect(),
     );
     let value = load_input(input, &x)?;
-    let trace = frontnet_runtime_host::executor::execute(&plan, &value)?;
+    run_plan_on(plan, &value)
+}
+
+/// Runs a plan on the executor on an input value of the plan's input tensor.
+pub fn run_plan_on(plan: DeployPlan, value: &frontnet_runtime_host::Activation) -> Result<PlannedRun> {
+    let trace = frontnet_runtime_host::executor::execute(&plan, value)?;
     let outputs = match host_tail(&plan) {
         Some(tail) => run(&tail, std::slice::from_ref(&trace.output))?.outputs,
         None => vec![trace.output.clone()],

@@ -907,3 +907,31 @@ fn uart_decode_reads_a_captured_stream() {
     let model = root().join("examples/frontnet-80x32/model.json");
     expect_failure(&[model.to_str().unwrap(), "--app", "aideck"], &["--output"]);
 }
+
+/// `replay`: the summary as JSON on success; a recording that is not an MCAP, a bad --crop or a
+/// missing topic exits 1 (2 for a usage error) naming what is wrong, and writes nothing.
+#[test]
+fn replay_prints_its_summary_and_names_a_bad_recording() {
+    let dir = scratch("replay");
+    let out = dir.join("out.mcap");
+    let model = root().join("examples/frontnet-160x32/model.json");
+    let run = |recording: &Path, extra: &[&str]| -> Output {
+        bin().arg("replay").arg(&model).arg(recording).arg("-o").arg(&out).args(extra).output().unwrap()
+    };
+    let ok = run(&fixture("replay/foxglove_raw_protobuf.mcap"), &["--format", "json"]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    let s: serde_json::Value = serde_json::from_slice(&ok.stdout).unwrap();
+    assert_eq!((s["frames"].as_u64(), s["skipped"].as_u64()), (Some(3), Some(0)));
+    assert!(s["fps"].as_f64().unwrap() > 0.0 && s["truth"].is_null());
+    std::fs::remove_file(&out).unwrap();
+    let bad = run(&root().join("Cargo.toml"), &[]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(stderr(&bad).contains("Cargo.toml") && stderr(&bad).contains("MCAP"), "{}", stderr(&bad));
+    let usage = run(&fixture("replay/ros2_image.mcap"), &["--crop", "1,2,3"]);
+    assert_eq!(usage.status.code(), Some(2));
+    assert!(stderr(&usage).contains("X,Y,W,H"), "{}", stderr(&usage));
+    let topic = run(&fixture("replay/ros2_image.mcap"), &["--topic", "/none"]);
+    assert_eq!(topic.status.code(), Some(1));
+    assert!(stderr(&topic).contains("/camera/image_raw (sensor_msgs/msg/Image)"), "{}", stderr(&topic));
+    assert!(!out.exists());
+}

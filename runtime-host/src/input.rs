@@ -72,6 +72,13 @@ pub fn parse_input(bytes: &[u8], ext: &str, shown: &str, tensor: &Tensor) -> Res
     Ok(Activation { dtype: tensor.dtype, shape: tensor.shape.clone(), values })
 }
 
+/// A binary PGM's width, height and pixels.
+pub fn parse_pgm(bytes: &[u8]) -> std::result::Result<(usize, usize, Vec<u8>), String> {
+    let (shape, values) = read_pgm(bytes)?;
+    let (h, w) = shape.map_or((0, 0), |s| (s[0], s[1]));
+    Ok((w, h, values.iter().map(|&v| v as u8).collect()))
+}
+
 /// Binary PGM (P5), 8-bit, with `#` comment lines anywhere in the header.
 fn read_pgm(bytes: &[u8]) -> std::result::Result<(Option<Vec<usize>>, Vec<f64>), String> {
     let mut pos = 0;

@@ -27,10 +27,12 @@ pub enum Format {
     PlanJson,
     /// An input file, its format chosen by the first byte (PGM, DORY text, `.npy`, raw).
     Input,
+    /// A recording for `replay`: MCAP with image messages.
+    Mcap,
 }
 
 impl Format {
-    pub const ALL: [Format; 4] = [Format::Onnx, Format::ModelJson, Format::PlanJson, Format::Input];
+    pub const ALL: [Format; 5] = [Format::Onnx, Format::ModelJson, Format::PlanJson, Format::Input, Format::Mcap];
 
     /// The folder name of its corpus and the name of its fuzz target.
     pub fn name(self) -> &'static str {
@@ -39,6 +41,7 @@ impl Format {
             Format::ModelJson => "model_json",
             Format::PlanJson => "plan_json",
             Format::Input => "input",
+            Format::Mcap => "mcap",
         }
     }
 }
@@ -71,7 +74,27 @@ pub fn exercise(format: Format, bytes: &[u8]) -> Result<(), String> {
             _ => Ok(()),
         },
         Format::Input => exercise_input(bytes),
+        Format::Mcap => exercise_recording(bytes),
     }
+}
+
+/// A recording that reads: every decoded frame holds width × height pixels, and fitting it to
+/// the AI-deck's input keeps that promise (or says why not).
+fn exercise_recording(bytes: &[u8]) -> Result<(), String> {
+    use frontnet_compiler::replay::frames::{Fit, mcap_frames};
+    let Ok(frames) = mcap_frames(std::path::Path::new("fuzz.mcap"), bytes, None) else { return Ok(()) };
+    for f in frames {
+        let Ok(img) = f.image else { continue };
+        if img.pixels.len() as u64 != u64::from(img.width) * u64::from(img.height) {
+            return Err(format!("a {}x{} frame decoded to {} pixels", img.width, img.height, img.pixels.len()));
+        }
+        if let Ok(fitted) = Fit::aideck(80, 48).and_then(|fit| fit.apply(&img))
+            && fitted.pixels.len() as u64 != u64::from(fitted.width) * u64::from(fitted.height)
+        {
+            return Err("a fitted frame does not hold its pixels".into());
+        }
+    }
+    Ok(())
 }
 
 /// A loaded model: valid, round-trips, runs, and plans to something the executor agrees with.

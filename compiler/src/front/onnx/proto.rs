@@ -19,21 +19,22 @@ impl fmt::Display for ProtoError {
 type Result<T> = std::result::Result<T, ProtoError>;
 
 /// One field of a message: its number and payload.
-enum Field<'a> {
+pub(crate) enum Field<'a> {
     Varint(u64),
     Fixed64([u8; 8]),
     Bytes(&'a [u8]),
     Fixed32([u8; 4]),
 }
 
-struct Reader<'a> {
+/// A protobuf wire-format reader (also used for Foxglove's protobuf messages).
+pub(crate) struct Reader<'a> {
     buf: &'a [u8],
     pos: usize,
     what: &'static str,
 }
 
 impl<'a> Reader<'a> {
-    fn new(buf: &'a [u8], what: &'static str) -> Self {
+    pub(crate) fn new(buf: &'a [u8], what: &'static str) -> Self {
         Reader { buf, pos: 0, what }
     }
 
@@ -65,7 +66,7 @@ impl<'a> Reader<'a> {
         Ok(s)
     }
 
-    fn next(&mut self) -> Result<Option<(u32, Field<'a>)>> {
+    pub(crate) fn next(&mut self) -> Result<Option<(u32, Field<'a>)>> {
         if self.pos >= self.buf.len() {
             return Ok(None);
         }

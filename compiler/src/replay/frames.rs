@@ -1,0 +1,184 @@
+//! Camera frames from a recording: an MCAP file (the image topic's messages, in log-time
+//! order) or a folder of PGM/PNG images (file-name order, 30 frames a second from time 0), and
+//! the crop and area-average scaling that fit them to the network's input.
+
+use std::path::Path;
+
+use super::decode::{Image, compressed_to_grey, decode, is_image_schema};
+use crate::error::{CompileError, Result};
+
+/// One camera frame and where it came from.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub topic: String,
+    pub sequence: u32,
+    pub log_time: u64,
+    pub publish_time: u64,
+    /// The decoded image, or why it could not be decoded.
+    pub image: std::result::Result<Image, String>,
+}
+
+/// Frames of an MCAP recording on `topic` (default: its only image topic).
+pub fn mcap_frames(path: &Path, bytes: &[u8], topic: Option<&str>) -> Result<Vec<Frame>> {
+    let bad = |m: String| CompileError::file(path.display(), m);
+    let stream = || mcap::MessageStream::new(bytes).map_err(|e| bad(format!("not a readable MCAP file: {e}")));
+    // The image topics, in the order their channels appear.
+    let mut topics: Vec<(String, String)> = Vec::new();
+    for m in stream()? {
+        let m = m.map_err(|e| bad(format!("MCAP read error: {e}")))?;
+        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+        if is_image_schema(schema) && !topics.iter().any(|(t, _)| *t == m.channel.topic) {
+            topics.push((m.channel.topic.clone(), schema.to_string()));
+        }
+    }
+    let listed = || topics.iter().map(|(t, s)| format!("{t} ({s})")).collect::<Vec<_>>().join(", ");
+    let chosen = match topic {
+        Some(t) if topics.iter().any(|(x, _)| x == t) => t.to_string(),
+        Some(t) => return Err(bad(format!("no image topic '{t}' (image topics: {})", listed()))),
+        None => match topics.as_slice() {
+            [(t, _)] => t.clone(),
+            [] => {
+                return Err(bad(
+                    "no image topic (foxglove.RawImage, foxglove.CompressedImage, sensor_msgs/msg/Image, \
+                     sensor_msgs/msg/CompressedImage)"
+                        .into(),
+                ));
+            }
+            _ => return Err(bad(format!("several image topics, choose one with --topic: {}", listed()))),
+        },
+    };
+    let mut frames = Vec::new();
+    for m in stream()? {
+        let m = m.map_err(|e| bad(format!("MCAP read error: {e}")))?;
+        if m.channel.topic != chosen {
+            continue;
+        }
+        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+        frames.push(Frame {
+            topic: chosen.clone(),
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+            image: decode(schema, &m.channel.message_encoding, &m.data),
+        });
+    }
+    // Log-time order (chunks may overlap); ties keep file order.
+    frames.sort_by_key(|f| f.log_time);
+    Ok(frames)
+}
+
+/// Nanoseconds between a folder's frames.
+const FOLDER_FRAME_NS: u64 = 33_333_333;
+
+/// The PGM and PNG images of a folder, in file-name order.
+pub fn folder_frames(dir: &Path) -> Result<Vec<Frame>> {
+    let entries = std::fs::read_dir(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot read: {e}")))?;
+    let mut files: Vec<std::path::PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "pgm" | "png"))
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(CompileError::file(dir.display(), "no .pgm or .png images"));
+    }
+    let mut frames = Vec::new();
+    for (k, file) in files.iter().enumerate() {
+        let bytes = std::fs::read(file).map_err(|e| CompileError::file(file.display(), format!("cannot read: {e}")))?;
+        let is_png = file.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
+        let image = if is_png { compressed_to_grey("png", &bytes) } else { pgm(&bytes) };
+        let t = k as u64 * FOLDER_FRAME_NS;
+        let name = file.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();
+        frames.push(Frame { topic: name, sequence: k as u32, log_time: t, publish_time: t, image });
+    }
+    Ok(frames)
+}
+
+/// A binary PGM (P5, 8-bit) through the `run` input reader.
+fn pgm(bytes: &[u8]) -> std::result::Result<Image, String> {
+    let (w, h, pixels) = frontnet_runtime_host::input::parse_pgm(bytes).map_err(|e| e.to_string())?;
+    Ok(Image { width: w as u32, height: h as u32, pixels })
+}
+
+/// How frames are fitted to the network's input: a crop, then an area-average downscale, then
+/// the top rows.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Fit {
+    pub crop: Option<[u32; 4]>,
+    pub scale: u32,
+    pub top_rows: Option<u32>,
+}
+
+impl Fit {
+    /// The AI-deck's own preprocessing for an input `width` wide and `height` high: the
+    /// HM01B0's 162×162 half-mode frame cropped to 160×160 at (1, 1), scaled by 160 / width,
+    /// the network reading the top `height` rows.
+    pub fn aideck(width: u32, height: u32) -> std::result::Result<Fit, String> {
+        if width == 0 || 160 % width != 0 {
+            return Err(format!("the AI-deck preset needs an input width dividing 160, the network's is {width}"));
+        }
+        Ok(Fit { crop: Some([1, 1, 160, 160]), scale: 160 / width, top_rows: Some(height) })
+    }
+
+    pub fn apply(&self, img: &Image) -> std::result::Result<Image, String> {
+        let mut img = img.clone();
+        if let Some([x, y, w, h]) = self.crop {
+            if u64::from(x) + u64::from(w) > u64::from(img.width) || u64::from(y) + u64::from(h) > u64::from(img.height)
+            {
+                return Err(format!("the crop {x},{y},{w},{h} leaves the {}x{} frame", img.width, img.height));
+            }
+            let src = img.width as usize;
+            let pixels = (y..y + h)
+                .flat_map(|r| img.pixels[r as usize * src + x as usize..r as usize * src + (x + w) as usize].to_vec())
+                .collect();
+            img = Image { width: w, height: h, pixels };
+        }
+        if self.scale > 1 {
+            img = area_average(&img, self.scale);
+        }
+        if let Some(rows) = self.top_rows.filter(|&r| r < img.height) {
+            img.pixels.truncate(rows as usize * img.width as usize);
+            img.height = rows;
+        }
+        Ok(img)
+    }
+}
+
+/// Each `n`×`n` block's mean, rounded half up (a partial block at the edge is dropped).
+fn area_average(img: &Image, n: u32) -> Image {
+    let (w, h) = (img.width / n, img.height / n);
+    let (n, src) = (n as usize, img.width as usize);
+    let mut pixels = Vec::with_capacity(w as usize * h as usize);
+    for by in 0..h as usize {
+        for bx in 0..w as usize {
+            let sum: u32 = (0..n)
+                .flat_map(|dy| (0..n).map(move |dx| (dy, dx)))
+                .map(|(dy, dx)| u32::from(img.pixels[(by * n + dy) * src + bx * n + dx]))
+                .sum();
+            let count = (n * n) as u32;
+            pixels.push(((sum + count / 2) / count) as u8);
+        }
+    }
+    Image { width: w, height: h, pixels }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Fit, Image};
+
+    #[test]
+    fn the_aideck_preset_crops_scales_and_keeps_the_top_rows() {
+        let pixels = (0..162u32 * 162).map(|i| (i % 162) as u8).collect();
+        let frame = Image { width: 162, height: 162, pixels };
+        let half = Fit::aideck(80, 48).unwrap().apply(&frame).unwrap();
+        assert_eq!((half.width, half.height), (80, 48));
+        // Columns 1 and 2 average to 1.5, rounded to 2.
+        assert_eq!(half.pixels[0], 2);
+        let full = Fit::aideck(160, 96).unwrap().apply(&frame).unwrap();
+        assert_eq!((full.width, full.height, full.pixels[0]), (160, 96, 1));
+        assert!(Fit::aideck(70, 48).is_err());
+    }
+}

@@ -1,0 +1,238 @@
+//! `frontnet-compile replay`: the deployed integer network on every camera frame of a recording
+//! (MCAP, or a folder of images), written as an MCAP recording for Foxglove — the frame as the
+//! network saw it, the pose, `run`'s JSON result and the target's per-layer estimate, each with
+//! its frame's log time.
+
+pub mod decode;
+pub mod frames;
+pub mod write;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use frontnet_ir::DType;
+use frontnet_ir::plan::DeployPlan;
+use frontnet_runtime_host::{Activation, Values};
+use serde_json::json;
+
+use crate::error::{CompileError, Result};
+use crate::front::Loaded;
+use crate::run::{RunSummary, summarize, summarize_planned};
+use crate::target::Target;
+use frames::{Fit, Frame};
+use write::Recording;
+
+/// How frames reach the network.
+#[derive(Clone, Debug, Default)]
+pub struct ReplayOptions {
+    /// The image topic (default: the recording's only one).
+    pub topic: Option<String>,
+    /// `X,Y,W,H` cropped first.
+    pub crop: Option<[u32; 4]>,
+    /// Area-average downscale by this factor.
+    pub scale: Option<u32>,
+    /// The AI-deck's own preprocessing (see [`Fit::aideck`]).
+    pub aideck: bool,
+    /// Go on past a frame that does not fit, counting it.
+    pub skip_bad: bool,
+    /// The pose's frame of reference.
+    pub frame_id: String,
+}
+
+/// What a replay did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReplaySummary {
+    pub frames: usize,
+    pub skipped: usize,
+    pub seconds: f64,
+}
+
+impl ReplaySummary {
+    pub fn fps(&self) -> f64 {
+        if self.seconds > 0.0 { self.frames as f64 / self.seconds } else { 0.0 }
+    }
+
+    /// `{"frames", "skipped", "fps", "truth"}` (no ground truth is matched yet: `truth` is null).
+    pub fn to_json(&self) -> serde_json::Value {
+        json!({"frames": self.frames, "skipped": self.skipped, "fps": self.fps(), "truth": null})
+    }
+}
+
+/// The network a replay runs: the golden interpreter on a graph, or the plan executor.
+enum Runner {
+    Graph(frontnet_ir::Graph),
+    Plan(Box<DeployPlan>),
+}
+
+impl Runner {
+    fn input(&self) -> Result<(String, Vec<usize>)> {
+        Ok(match self {
+            Runner::Graph(g) => {
+                let name = g.inputs.first().ok_or_else(|| CompileError::file(&g.name, "the model has no input"))?;
+                (name.clone(), g.tensor(name)?.shape.clone())
+            }
+            Runner::Plan(p) => (p.io.input_name.clone(), p.io.input_shape.iter().map(|&d| d as usize).collect()),
+        })
+    }
+
+    fn run(&self, value: &Activation) -> Result<RunSummary> {
+        Ok(match self {
+            Runner::Graph(g) => summarize(g, &frontnet_runtime_host::run(g, std::slice::from_ref(value))?),
+            Runner::Plan(p) => summarize_planned(&crate::run::run_plan_on((**p).clone(), value)?),
+        })
+    }
+}
+
+/// Replays `recording` through the model into `out` (written whole or not at all).
+pub fn replay(
+    loaded: Loaded,
+    recording: &Path,
+    out: &Path,
+    opts: &ReplayOptions,
+    target: &Target,
+) -> Result<ReplaySummary> {
+    let (runner, plan, target) = match loaded {
+        Loaded::Model(g) => {
+            let plan = crate::compile::compile(&g, target, &crate::tiler::PlanOptions::default(), None)?;
+            (Runner::Graph(g), plan, target.clone())
+        }
+        Loaded::Plan(p) => {
+            let text = serde_json::to_string(&p.target_file).unwrap_or_default();
+            let t = Target::parse(&text, "the plan's target_file")?;
+            ((Runner::Plan(p.clone())), *p, t)
+        }
+    };
+    let (_, shape) = runner.input()?;
+    let [h, w, c] = <[usize; 3]>::try_from(shape.clone()).map_err(|_| {
+        CompileError::file(recording.display(), format!("replay feeds camera frames; the network's input is {shape:?}"))
+    })?;
+    if c != 1 {
+        return Err(CompileError::file(
+            recording.display(),
+            format!("replay feeds grey frames; the network's input has {c} channels"),
+        ));
+    }
+    let fit = if opts.aideck {
+        Some(Fit::aideck(w as u32, h as u32).map_err(|m| CompileError::file("--preset aideck", m))?)
+    } else if opts.crop.is_some() || opts.scale.is_some() {
+        Some(Fit { crop: opts.crop, scale: opts.scale.unwrap_or(1), top_rows: None })
+    } else {
+        None
+    };
+    let frames = if recording.is_dir() {
+        frames::folder_frames(recording)?
+    } else {
+        let bytes = std::fs::read(recording)
+            .map_err(|e| CompileError::file(recording.display(), format!("cannot read: {e}")))?;
+        frames::mcap_frames(recording, &bytes, opts.topic.as_deref())?
+    };
+    let profile = profile_message(&plan, &target)?;
+
+    let tmp = out.with_extension(format!("mcap.partial-{}", std::process::id()));
+    let result = write_replay(&runner, &frames, fit.as_ref(), (w, h), &profile, opts, &tmp, recording);
+    match result {
+        Ok(summary) => {
+            std::fs::rename(&tmp, out).map_err(|e| CompileError::file(out.display(), format!("cannot write: {e}")))?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_replay(
+    runner: &Runner,
+    frames: &[Frame],
+    fit: Option<&Fit>,
+    (w, h): (usize, usize),
+    profile: &serde_json::Value,
+    opts: &ReplayOptions,
+    tmp: &Path,
+    recording: &Path,
+) -> Result<ReplaySummary> {
+    let (input_name, shape) = runner.input()?;
+    let file =
+        std::fs::File::create(tmp).map_err(|e| CompileError::file(tmp.display(), format!("cannot create: {e}")))?;
+    let werr = |m: String| CompileError::file(tmp.display(), m);
+    let mut rec = Recording::new(file).map_err(werr)?;
+    let started = std::time::Instant::now();
+    let (mut done, mut skipped) = (0, 0);
+    for f in frames {
+        let fitted = f.image.clone().and_then(|img| match fit {
+            Some(fit) => fit.apply(&img),
+            None => Ok(img),
+        });
+        let img = match fitted {
+            Ok(img) if (img.width as usize, img.height as usize) == (w, h) => img,
+            other => {
+                let why = match other {
+                    Ok(img) => format!(
+                        "is {}x{}, the network's input '{input_name}' is {w}x{h} (fit it with --crop X,Y,W,H, --scale N or --preset aideck)",
+                        img.width, img.height
+                    ),
+                    Err(m) => m,
+                };
+                if opts.skip_bad {
+                    skipped += 1;
+                    continue;
+                }
+                return Err(CompileError::file(
+                    recording.display(),
+                    format!(
+                        "topic {} sequence {} (log time {} ns): the frame {why}; --skip-bad goes on",
+                        f.topic, f.sequence, f.log_time
+                    ),
+                ));
+            }
+        };
+        let value = Activation {
+            dtype: DType::U8,
+            shape: shape.clone(),
+            values: Values::Int(img.pixels.iter().map(|&p| i64::from(p)).collect()),
+        };
+        let result = runner.run(&value)?;
+        let t = f.log_time;
+        rec.write(write::INPUT_TOPIC, t, &write::raw_image(t, "camera", &img)).map_err(werr)?;
+        if let [x, y, z, phi] = result.output[..] {
+            let pose = json!({"timestamp": write::timestamp(t), "frame_id": opts.frame_id,
+                "pose": {"position": {"x": x, "y": y, "z": z}, "orientation": write::yaw_quaternion(phi)}});
+            rec.write(write::POSE_TOPIC, t, &pose).map_err(werr)?;
+            let tf = json!({"timestamp": write::timestamp(t), "parent_frame_id": opts.frame_id,
+                "child_frame_id": "frontnet_subject", "translation": {"x": x, "y": y, "z": z},
+                "rotation": write::yaw_quaternion(phi)});
+            rec.write(write::TF_TOPIC, t, &tf).map_err(werr)?;
+        }
+        let output = serde_json::to_value(&result).map_err(|e| werr(e.to_string()))?;
+        rec.write(write::OUTPUT_TOPIC, t, &output).map_err(werr)?;
+        rec.write(write::PROFILE_TOPIC, t, profile).map_err(werr)?;
+        done += 1;
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let mut metadata = BTreeMap::new();
+    metadata.insert("frames".to_string(), done.to_string());
+    metadata.insert("skipped".to_string(), skipped.to_string());
+    metadata.insert("source".to_string(), recording.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string());
+    rec.finish(metadata).map_err(werr)?;
+    Ok(ReplaySummary { frames: done, skipped, seconds })
+}
+
+/// The target's per-layer estimate (the report's cycles, latency and energy).
+fn profile_message(plan: &DeployPlan, target: &Target) -> Result<serde_json::Value> {
+    let op = crate::cost::operating_point::default_point(target)?;
+    let report = crate::report::from_plan(plan, target, &op)?;
+    let layers: Vec<serde_json::Value> = report
+        .layers
+        .iter()
+        .filter_map(|l| {
+            let d = l.deploy.as_ref()?;
+            Some(json!({"name": l.name, "cycles": d.cycles, "latency_ms": d.latency_ms, "energy_uj": d.energy_uj}))
+        })
+        .collect();
+    let sum = |f: &dyn Fn(&serde_json::Value) -> f64| layers.iter().map(f).sum::<f64>();
+    Ok(json!({"target": target.name, "cycles": sum(&|l| l["cycles"].as_f64().unwrap_or(0.0)),
+        "latency_ms": sum(&|l| l["latency_ms"].as_f64().unwrap_or(0.0)),
+        "energy_uj": sum(&|l| l["energy_uj"].as_f64().unwrap_or(0.0)), "layers": layers}))
+}

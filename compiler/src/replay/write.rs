@@ -1,0 +1,136 @@
+//! The replay's output recording: JSON-encoded messages with JSON Schemas named after the
+//! Foxglove types Foxglove's panels read (`foxglove.RawImage`, `foxglove.PoseInFrame`,
+//! `foxglove.FrameTransform`), chunked and zstd-compressed by the `mcap` crate.
+
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Seek, Write};
+
+use base64::Engine;
+use serde_json::{Value, json};
+
+use super::decode::Image;
+
+pub const INPUT_TOPIC: &str = "/frontnet/input";
+pub const POSE_TOPIC: &str = "/frontnet/pose";
+pub const OUTPUT_TOPIC: &str = "/frontnet/output";
+pub const PROFILE_TOPIC: &str = "/frontnet/profile";
+pub const TF_TOPIC: &str = "/tf";
+
+fn time_schema() -> Value {
+    json!({"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}}})
+}
+
+fn vector3() -> Value {
+    json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}})
+}
+
+fn quaternion() -> Value {
+    json!({"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}})
+}
+
+/// (topic, schema name, JSON Schema) of every channel.
+fn channels() -> Vec<(&'static str, &'static str, Value)> {
+    vec![
+        (
+            INPUT_TOPIC,
+            "foxglove.RawImage",
+            json!({"title": "foxglove.RawImage", "type": "object", "properties": {
+                "timestamp": time_schema(), "frame_id": {"type": "string"}, "width": {"type": "integer"},
+                "height": {"type": "integer"}, "encoding": {"type": "string"}, "step": {"type": "integer"},
+                "data": {"type": "string", "contentEncoding": "base64"}}}),
+        ),
+        (
+            POSE_TOPIC,
+            "foxglove.PoseInFrame",
+            json!({"title": "foxglove.PoseInFrame", "type": "object", "properties": {
+                "timestamp": time_schema(), "frame_id": {"type": "string"},
+                "pose": {"type": "object", "properties": {"position": vector3(), "orientation": quaternion()}}}}),
+        ),
+        (
+            TF_TOPIC,
+            "foxglove.FrameTransform",
+            json!({"title": "foxglove.FrameTransform", "type": "object", "properties": {
+                "timestamp": time_schema(), "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
+                "translation": vector3(), "rotation": quaternion()}}),
+        ),
+        (
+            OUTPUT_TOPIC,
+            "frontnet.RunResult",
+            json!({"title": "frontnet.RunResult", "description": "frontnet-compile run's JSON contract for one frame",
+                "type": "object", "properties": {"model": {"type": "string"},
+                "output_int": {"type": "array", "items": {"type": "integer"}},
+                "output": {"type": "array", "items": {"type": "number"}},
+                "layers": {"type": "array", "items": {"type": "object", "properties": {
+                    "name": {"type": "string"}, "shape": {"type": "array", "items": {"type": "integer"}},
+                    "byte_sum": {"type": "integer"}}}}}}),
+        ),
+        (
+            PROFILE_TOPIC,
+            "frontnet.LayerProfile",
+            json!({"title": "frontnet.LayerProfile", "description": "the cost estimate for the target, per layer",
+                "type": "object", "properties": {"target": {"type": "string"}, "cycles": {"type": "number"},
+                "latency_ms": {"type": "number"}, "energy_uj": {"type": "number"},
+                "layers": {"type": "array", "items": {"type": "object", "properties": {"name": {"type": "string"},
+                    "cycles": {"type": "number"}, "latency_ms": {"type": "number"}, "energy_uj": {"type": "number"}}}}}}),
+        ),
+    ]
+}
+
+pub fn timestamp(ns: u64) -> Value {
+    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
+/// The frame as the network saw it.
+pub fn raw_image(ns: u64, frame_id: &str, img: &Image) -> Value {
+    json!({"timestamp": timestamp(ns), "frame_id": frame_id, "width": img.width, "height": img.height,
+        "encoding": "mono8", "step": img.width,
+        "data": base64::engine::general_purpose::STANDARD.encode(&img.pixels)})
+}
+
+/// A yaw `phi` about z as a unit quaternion.
+pub fn yaw_quaternion(phi: f64) -> Value {
+    json!({"x": 0.0, "y": 0.0, "z": (phi / 2.0).sin(), "w": (phi / 2.0).cos()})
+}
+
+/// Messages to write, channel by channel, and the file's metadata.
+pub struct Recording<W: Write + Seek> {
+    writer: mcap::Writer<BufWriter<W>>,
+    ids: BTreeMap<&'static str, u16>,
+    sequence: u32,
+}
+
+impl<W: Write + Seek> Recording<W> {
+    pub fn new(out: W) -> Result<Self, String> {
+        let mcap_err = |e: mcap::McapError| format!("writing MCAP: {e}");
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library(format!("frontnet-compile {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(out))
+            .map_err(mcap_err)?;
+        let mut ids = BTreeMap::new();
+        for (topic, name, schema) in channels() {
+            let schema_id = writer.add_schema(name, "jsonschema", schema.to_string().as_bytes()).map_err(mcap_err)?;
+            let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
+            ids.insert(topic, id);
+        }
+        Ok(Recording { writer, ids, sequence: 0 })
+    }
+
+    pub fn write(&mut self, topic: &'static str, log_time: u64, message: &Value) -> Result<(), String> {
+        let channel_id = *self.ids.get(topic).ok_or_else(|| format!("no channel {topic}"))?;
+        let header =
+            mcap::records::MessageHeader { channel_id, sequence: self.sequence, log_time, publish_time: log_time };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(&header, message.to_string().as_bytes())
+            .map_err(|e| format!("writing MCAP: {e}"))
+    }
+
+    pub fn finish(mut self, metadata: BTreeMap<String, String>) -> Result<(), String> {
+        let err = |e: mcap::McapError| format!("writing MCAP: {e}");
+        self.writer.write_metadata(&mcap::records::Metadata { name: "frontnet".into(), metadata }).map_err(err)?;
+        self.writer.finish().map_err(err)?;
+        Ok(())
+    }
+}

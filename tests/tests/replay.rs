@@ -1,0 +1,160 @@
+//! `replay` on recordings written by independent tools (the Foxglove SDK's protobuf RawImage and
+//! CompressedImage, the mcap library's JSON RawImage with padded RGB rows, mcap-ros2-support's
+//! sensor_msgs/msg/Image beside another topic; scripts/make_replay_fixtures.py) and on a folder of
+//! PGMs: OUT.mcap read back holds one output per frame at the frame's log time, the frame the
+//! network saw, and `output_int` equal to `run` on that frame; bad recordings are named errors
+//! that leave nothing behind.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
+
+use std::path::{Path, PathBuf};
+
+use base64::Engine;
+use frontnet_compiler::front::ImportOptions;
+use frontnet_compiler::replay::{ReplayOptions, ReplaySummary};
+use frontnet_tests::*;
+
+const RECORDINGS: [&str; 4] =
+    ["foxglove_raw_protobuf", "foxglove_compressed_protobuf", "foxglove_raw_json", "ros2_image"];
+
+fn model() -> PathBuf {
+    project_root().join("examples/frontnet-160x32/model.json")
+}
+
+/// The frames the recordings hold, and their log times.
+fn expected_frames() -> (Vec<Vec<u8>>, Vec<u64>) {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("replay/frames.json")).unwrap()).unwrap();
+    let frames = v["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| base64::engine::general_purpose::STANDARD.decode(f.as_str().unwrap()).unwrap())
+        .collect();
+    let times = v["log_times"].as_array().unwrap().iter().map(|t| t.as_u64().unwrap()).collect();
+    (frames, times)
+}
+
+/// `run`'s `output_int` on one frame of the shipped 160x96 model.
+fn run_int(pixels: &[u8]) -> Vec<i64> {
+    let graph = load(&model(), &ImportOptions::default());
+    let x = frontnet_runtime_host::Activation {
+        dtype: frontnet_ir::DType::U8,
+        shape: vec![96, 160, 1],
+        values: frontnet_runtime_host::Values::Int(pixels.iter().map(|&p| i64::from(p)).collect()),
+    };
+    let trace = frontnet_runtime_host::run(&graph, &[x]).unwrap();
+    trace.output_int.unwrap().as_int().unwrap().to_vec()
+}
+
+/// A file in a fresh scratch folder of its own.
+fn out_file(name: &str) -> PathBuf {
+    scratch("replay", name).join("out.mcap")
+}
+
+/// `replay MODEL RECORDING -o OUT` with `opts`, as the CLI calls it.
+fn replay(recording: &Path, out: &Path, opts: &ReplayOptions) -> Result<ReplaySummary, String> {
+    let loaded = frontnet_compiler::front::load_model_or_plan(&model(), &ImportOptions::default()).unwrap();
+    let target = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+    frontnet_compiler::replay::replay(loaded, recording, out, opts, &target).map_err(|e| e.to_string())
+}
+
+fn defaults() -> ReplayOptions {
+    ReplayOptions { frame_id: "drone".into(), ..Default::default() }
+}
+
+/// Messages of `topic` in OUT.mcap: (log time, JSON payload).
+fn messages(out: &Path, topic: &str) -> Vec<(u64, serde_json::Value)> {
+    let bytes = std::fs::read(out).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == topic)
+        .map(|m| {
+            assert_eq!(m.channel.message_encoding, "json");
+            (m.log_time, serde_json::from_slice(&m.data).unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn every_recording_format_replays_to_one_output_per_frame_equal_to_run() {
+    let (frames, times) = expected_frames();
+    let expected: Vec<Vec<i64>> = frames.iter().map(|f| run_int(f)).collect();
+    for name in RECORDINGS {
+        let out = out_file(name);
+        let summary = replay(&fixture(&format!("replay/{name}.mcap")), &out, &defaults())
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!((summary.frames, summary.skipped), (3, 0), "{name}");
+        let outputs = messages(&out, "/frontnet/output");
+        assert_eq!(outputs.iter().map(|(t, _)| *t).collect::<Vec<_>>(), times, "{name}: log times kept");
+        for ((_, o), e) in outputs.iter().zip(&expected) {
+            assert_eq!(o["output_int"], serde_json::json!(e), "{name}");
+        }
+        let inputs = messages(&out, "/frontnet/input");
+        for ((t, img), (f, ft)) in inputs.iter().zip(frames.iter().zip(&times)) {
+            assert_eq!(t, ft);
+            assert_eq!(
+                (img["width"].as_u64(), img["height"].as_u64(), img["encoding"].as_str()),
+                (Some(160), Some(96), Some("mono8"))
+            );
+            let data = base64::engine::general_purpose::STANDARD.decode(img["data"].as_str().unwrap()).unwrap();
+            assert_eq!(&data, f, "{name}: the frame the network saw");
+        }
+        let poses = messages(&out, "/frontnet/pose");
+        assert_eq!(poses.len(), 3, "{name}");
+        let q = &poses[0].1["pose"]["orientation"];
+        let norm: f64 = ["x", "y", "z", "w"].iter().map(|k| q[k].as_f64().unwrap().powi(2)).sum();
+        assert!((norm - 1.0).abs() < 1e-9, "{name}: a unit quaternion");
+        assert_eq!(messages(&out, "/tf").len(), 3);
+        let profile = messages(&out, "/frontnet/profile");
+        assert!(profile[0].1["layers"].as_array().unwrap().len() > 3 && profile[0].1["cycles"].as_f64().unwrap() > 0.0);
+    }
+}
+
+#[test]
+fn replay_is_deterministic_and_reads_a_folder_of_images() {
+    let rec = fixture("replay/ros2_image.mcap");
+    let (a, b) = (out_file("same-a"), out_file("same-b"));
+    replay(&rec, &a, &defaults()).unwrap();
+    replay(&rec, &b, &defaults()).unwrap();
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "same input, same bytes");
+
+    let (frames, _) = expected_frames();
+    let dir = scratch("replay", "folder");
+    for (k, f) in frames.iter().enumerate() {
+        let mut pgm = b"P5\n160 96\n255\n".to_vec();
+        pgm.extend_from_slice(f);
+        std::fs::write(dir.join(format!("frame{k:03}.pgm")), pgm).unwrap();
+    }
+    let out = out_file("folder-out");
+    replay(&dir, &out, &defaults()).unwrap();
+    let outputs = messages(&out, "/frontnet/output");
+    assert_eq!(outputs.len(), 3);
+    assert_eq!(outputs[1].1["output_int"], serde_json::json!(run_int(&frames[1])));
+}
+
+#[test]
+fn bad_recordings_are_named_errors_and_leave_nothing_behind() {
+    let out = out_file("bad");
+    let check = |recording: &Path, opts: &ReplayOptions, says: &str| {
+        let err = replay(recording, &out, opts).expect_err("an error");
+        assert!(err.contains(says), "expected '{says}' in: {err}");
+        assert!(!out.exists(), "{err}: a half-written output");
+        let dir = out.parent().unwrap();
+        assert!(!std::fs::read_dir(dir).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().contains("partial")));
+    };
+    check(&project_root().join("Cargo.toml"), &defaults(), "MCAP");
+    let whole = std::fs::read(fixture("replay/ros2_image.mcap")).unwrap();
+    let cut = scratch("replay", "truncated").join("cut.mcap");
+    std::fs::write(&cut, &whole[..whole.len() / 2]).unwrap();
+    check(&cut, &defaults(), "MCAP");
+    let rec = fixture("replay/ros2_image.mcap");
+    check(&rec, &ReplayOptions { topic: Some("/status".into()), ..defaults() }, "no image topic '/status'");
+    // A frame that does not fit names the topic, the sequence and both sizes.
+    let crop = ReplayOptions { crop: Some([0, 0, 80, 48]), ..defaults() };
+    check(&rec, &crop, "topic /camera/image_raw sequence 0");
+    check(&rec, &crop, "80x48, the network's input 'image' is 160x96");
+    // --skip-bad goes on and counts them.
+    let s = replay(&rec, &out, &ReplayOptions { skip_bad: true, ..crop }).unwrap();
+    assert_eq!((s.frames, s.skipped), (0, 3));
+}
