@@ -9,7 +9,11 @@ brightened so they differ), in the formats `frontnet-compile replay` reads:
   `mcap` library, with the frame padded (step > 3·width);
 - ros2_image.mcap: sensor_msgs/msg/Image mono8 (CDR), written by mcap-ros2-support, with a
   second, non-image topic;
-- frames.json: the frames as the network sees them (grey bytes), their log times and topics;
+- ground truth beside the frames: foxglove.PoseInFrame (protobuf) on /truth in the Foxglove SDK
+  recording, PoseInFrame in JSON in the mcap library's, geometry_msgs/msg/PoseStamped (CDR) in the
+  ROS 2 one, each 5 ms after its frame;
+- frames.json: the frames as the network sees them (grey bytes), their log times and the true
+  poses (x, y, z, yaw);
 - fuzz/corpus/mcap/seed-*.mcap: tiny uncompressed recordings of each kind (16x12 frames), the
   seeds the MCAP fuzz check mutates (compressed chunks would hide the messages from it).
 Run once by a developer (`pip install mcap mcap-ros2-support foxglove-sdk`); the outputs are
@@ -69,6 +73,16 @@ def png(grey):
             + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b""))
 
 
+import math
+
+TRUTH = [(1.2, 0.1, -0.05, 0.3), (1.5, -0.2, 0.0, -0.4), (0.9, 0.3, 0.1, 2.9)]
+TRUTH_DELAY = 5_000_000
+
+
+def quat(yaw):
+    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+
+
 def stamp(k):
     t = T0 + k * 33_333_333
     return t, fm.Timestamp(sec=t // 10**9, nsec=t % 10**9)
@@ -84,6 +98,12 @@ def foxglove_sdk(path, compressed, grey, options=None):
             else:
                 msg = fm.RawImage(timestamp=ts, frame_id="camera", width=W, height=H, encoding="mono8", step=W, data=g)
                 foxglove.log("/camera/image", msg, log_time=t)
+                if W == 160:
+                    x, y, z, yaw = TRUTH[k]
+                    qx, qy, qz, qw = quat(yaw)
+                    pose = fm.PoseInFrame(timestamp=ts, frame_id="world", pose=fm.Pose(
+                        position=fm.Vector3(x=x, y=y, z=z), orientation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw)))
+                    foxglove.log("/truth", pose, log_time=t + TRUTH_DELAY)
 
 
 def json_raw(path, grey, compression=CompressionType.ZSTD, crcs=True):
@@ -97,6 +117,9 @@ def json_raw(path, grey, compression=CompressionType.ZSTD, crcs=True):
         w.start()
         sid = w.register_schema("foxglove.RawImage", "jsonschema", json.dumps(schema).encode())
         cid = w.register_channel("/camera/rgb", "json", sid)
+        pose_schema = {"type": "object", "title": "foxglove.PoseInFrame"}
+        psid = w.register_schema("foxglove.PoseInFrame", "jsonschema", json.dumps(pose_schema).encode())
+        tid = w.register_channel("/truth", "json", psid)
         step = 3 * W + 8
         for k, g in enumerate(grey):
             t, _ = stamp(k)
@@ -105,6 +128,13 @@ def json_raw(path, grey, compression=CompressionType.ZSTD, crcs=True):
             msg = {"timestamp": {"sec": t // 10**9, "nsec": t % 10**9}, "frame_id": "camera", "width": W, "height": H,
                    "encoding": "rgb8", "step": step, "data": base64.b64encode(b"".join(rows)).decode()}
             w.add_message(cid, log_time=t, data=json.dumps(msg).encode(), publish_time=t, sequence=k)
+            if W == 160:
+                x, y, z, yaw = TRUTH[k]
+                qx, qy, qz, qw = quat(yaw)
+                pose = {"timestamp": msg["timestamp"], "frame_id": "world", "pose": {
+                    "position": {"x": x, "y": y, "z": z}, "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}}
+                w.add_message(tid, log_time=t + TRUTH_DELAY, data=json.dumps(pose).encode(),
+                              publish_time=t + TRUTH_DELAY, sequence=k)
         w.finish()
 
 
@@ -125,17 +155,51 @@ int32 sec
 uint32 nanosec"""
 
 
+POSE_MSGDEF = """std_msgs/Header header
+geometry_msgs/Pose pose
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+================================================================================
+MSG: geometry_msgs/Pose
+Point position
+Quaternion orientation
+================================================================================
+MSG: geometry_msgs/Point
+float64 x
+float64 y
+float64 z
+================================================================================
+MSG: geometry_msgs/Quaternion
+float64 x
+float64 y
+float64 z
+float64 w"""
+
+
 def ros2(path, grey, compression=CompressionType.ZSTD, crcs=True):
     with open(path, "wb") as f:
         w = Ros2Writer(f, compression=compression, enable_crcs=crcs)
         image = w.register_msgdef("sensor_msgs/msg/Image", IMAGE_MSGDEF)
         text = w.register_msgdef("std_msgs/msg/String", "string data")
+        posedef = w.register_msgdef("geometry_msgs/msg/PoseStamped", POSE_MSGDEF)
         for k, g in enumerate(grey):
             t, _ = stamp(k)
             msg = {"header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": "camera"},
                    "height": H, "width": W, "encoding": "mono8", "is_bigendian": 0, "step": W, "data": g}
             w.write_message("/camera/image_raw", image, msg, log_time=t, publish_time=t, sequence=k)
             w.write_message("/status", text, {"data": f"frame {k}"}, log_time=t + 1, publish_time=t + 1)
+            if W == 160:
+                x, y, z, yaw = TRUTH[k]
+                qx, qy, qz, qw = quat(yaw)
+                pose = {"header": msg["header"], "pose": {"position": {"x": x, "y": y, "z": z},
+                                                          "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}}
+                w.write_message("/truth", posedef, pose, log_time=t + TRUTH_DELAY, publish_time=t + TRUTH_DELAY)
         w.finish()
 
 
@@ -166,6 +230,7 @@ if __name__ == "__main__":
     ros2(os.path.join(OUT, "ros2_image.mcap"), grey)
     with open(os.path.join(OUT, "frames.json"), "w") as f:
         json.dump({"width": W, "height": H, "log_times": [stamp(k)[0] for k in range(len(grey))],
+                   "truth_delay_ns": TRUTH_DELAY, "truth": TRUTH,
                    "frames": [base64.b64encode(g).decode() for g in grey]}, f, indent=1)
     for name in sorted(os.listdir(OUT)):
         print(name, os.path.getsize(os.path.join(OUT, name)))

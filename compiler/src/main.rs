@@ -317,6 +317,14 @@ enum Command {
         /// The pose's frame of reference.
         #[arg(long, default_value = "drone")]
         frame_id: String,
+        /// A topic with the true poses (foxglove.PoseInFrame, geometry_msgs/msg/PoseStamped),
+        /// matched to frames by log time: per-frame errors on /frontnet/error, MAE and R² of x,
+        /// y, z and phi printed and in the file's metadata.
+        #[arg(long, value_name = "TOPIC")]
+        truth: Option<String>,
+        /// The furthest a truth message may be from its frame.
+        #[arg(long, value_name = "MS", default_value_t = 50.0)]
+        truth_tolerance_ms: f64,
         /// text: a sentence; json: {"frames", "skipped", "fps", "truth"}.
         #[arg(long, value_enum, default_value_t = Format::Text)]
         format: Format,
@@ -692,24 +700,50 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             preset,
             skip_bad,
             frame_id,
+            truth,
+            truth_tolerance_ms,
             format,
             import,
         }) => {
             use frontnet_compiler::replay::{ReplayOptions, replay};
             let loaded = frontnet_compiler::front::load_model_or_plan(&model, &import.options())?;
-            let opts = ReplayOptions { topic, crop, scale, aideck: preset.is_some(), skip_bad, frame_id };
+            if !(truth_tolerance_ms.is_finite() && truth_tolerance_ms >= 0.0) {
+                return Err(CompileError::file(
+                    "--truth-tolerance-ms",
+                    format!("{truth_tolerance_ms} is not a duration"),
+                ));
+            }
+            let truth_tolerance_ns = (truth_tolerance_ms * 1e6) as u64;
+            let opts = ReplayOptions {
+                topic,
+                crop,
+                scale,
+                aideck: preset.is_some(),
+                skip_bad,
+                frame_id,
+                truth,
+                truth_tolerance_ns,
+            };
             let target = frontnet_compiler::target::Target::builtin("gap8")?;
             let s = replay(loaded, &recording, &output, &opts, &target)?;
             match format {
                 Format::Json => println!("{}", s.to_json()),
-                Format::Text => println!(
-                    "replayed {} frames ({} skipped) in {:.2} s, {:.1} frames/s: {}",
-                    s.frames,
-                    s.skipped,
-                    s.seconds,
-                    s.fps(),
-                    output.display()
-                ),
+                Format::Text => {
+                    println!(
+                        "replayed {} frames ({} skipped) in {:.2} s, {:.1} frames/s: {}",
+                        s.frames,
+                        s.skipped,
+                        s.seconds,
+                        s.fps(),
+                        output.display()
+                    );
+                    if let Some(t) = &s.truth {
+                        println!("against the truth ({} frames matched):", t.matched);
+                        for (k, axis) in ["x (m)", "y (m)", "z (m)", "phi (rad)"].iter().enumerate() {
+                            println!("  {axis:<10} MAE {:.4}  R2 {:.4}", t.mae[k], t.r2[k]);
+                        }
+                    }
+                }
             }
         }
         Some(Command::UartDecode { file, format }) => {

@@ -158,3 +158,69 @@ fn bad_recordings_are_named_errors_and_leave_nothing_behind() {
     let s = replay(&rec, &out, &ReplayOptions { skip_bad: true, ..crop }).unwrap();
     assert_eq!((s.frames, s.skipped), (0, 3));
 }
+
+/// Ground truth in the three pose formats (foxglove.PoseInFrame in protobuf from the Foxglove SDK
+/// and in JSON from the mcap library, geometry_msgs/msg/PoseStamped in CDR from
+/// mcap-ros2-support), 5 ms after each frame: every frame matched, one error message each, and
+/// MAE and R² as computed here from `run`'s poses and the true ones.
+#[test]
+fn ground_truth_in_every_pose_format_gives_the_papers_summary() {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("replay/frames.json")).unwrap()).unwrap();
+    let truth: Vec<Vec<f64>> = v["truth"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect())
+        .collect();
+    let (frames, _) = expected_frames();
+    let graph = load(&model(), &ImportOptions::default());
+    let predicted: Vec<Vec<f64>> = frames
+        .iter()
+        .map(|f| {
+            let x = frontnet_runtime_host::Activation {
+                dtype: frontnet_ir::DType::U8,
+                shape: vec![96, 160, 1],
+                values: frontnet_runtime_host::Values::Int(f.iter().map(|&p| i64::from(p)).collect()),
+            };
+            frontnet_runtime_host::run(&graph, &[x]).unwrap().outputs[0].to_f64()
+        })
+        .collect();
+    let wrap = |d: f64| (d + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    let mae: Vec<f64> = (0..4)
+        .map(|k| {
+            let e = |i: usize| predicted[i][k] - truth[i][k];
+            (0..3).map(|i| if k == 3 { wrap(e(i)).abs() } else { e(i).abs() }).sum::<f64>() / 3.0
+        })
+        .collect();
+    for (name, topic) in [
+        ("foxglove_raw_protobuf", "/camera/image"),
+        ("foxglove_raw_json", "/camera/rgb"),
+        ("ros2_image", "/camera/image_raw"),
+    ] {
+        let out = out_file(&format!("truth-{name}"));
+        let opts = ReplayOptions {
+            topic: Some(topic.into()),
+            truth: Some("/truth".into()),
+            truth_tolerance_ns: 10_000_000,
+            ..defaults()
+        };
+        let s = replay(&fixture(&format!("replay/{name}.mcap")), &out, &opts).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let t = s.truth.expect("a truth summary");
+        assert_eq!(t.matched, 3, "{name}");
+        for (k, (ours, here)) in t.mae.iter().zip(&mae).enumerate() {
+            assert!((ours - here).abs() < 1e-9, "{name} axis {k}: MAE {ours} vs {here}");
+        }
+        assert_eq!(messages(&out, "/frontnet/error").len(), 3, "{name}");
+        // 5 ms apart and a 1 ms tolerance: nothing matches.
+        let strict = ReplayOptions { truth_tolerance_ns: 1_000_000, ..opts };
+        assert_eq!(replay(&fixture(&format!("replay/{name}.mcap")), &out, &strict).unwrap().truth.unwrap().matched, 0);
+    }
+    let err = replay(
+        &fixture("replay/ros2_image.mcap"),
+        &out_file("truth-bad"),
+        &ReplayOptions { truth: Some("/status".into()), ..defaults() },
+    )
+    .unwrap_err();
+    assert!(err.contains("std_msgs/msg/String") && err.contains("/status"), "{err}");
+}

@@ -214,14 +214,14 @@ fn compressed_json(data: &[u8]) -> Result<Image, String> {
 
 /// A CDR (XCDR1) stream: the 4-byte encapsulation header, then fields aligned to their size
 /// from the end of that header.
-struct Cdr<'a> {
+pub(super) struct Cdr<'a> {
     buf: &'a [u8],
     pos: usize,
     little: bool,
 }
 
 impl<'a> Cdr<'a> {
-    fn new(buf: &'a [u8]) -> Result<Self, String> {
+    pub(super) fn new(buf: &'a [u8]) -> Result<Self, String> {
         let little = match buf.get(..2) {
             Some([0, 1]) | Some([0, 3]) => true,
             Some([0, 0]) | Some([0, 2]) => false,
@@ -237,11 +237,22 @@ impl<'a> Cdr<'a> {
         Ok(s)
     }
 
+    /// Skips to the next multiple of `n` from the end of the encapsulation header.
+    fn align(&mut self, n: usize) -> Result<(), String> {
+        let pad = (n - (self.pos - 4) % n) % n;
+        self.take(pad).map(|_| ())
+    }
+
     fn u32(&mut self) -> Result<u32, String> {
-        let pad = (4 - (self.pos - 4) % 4) % 4;
-        self.take(pad)?;
+        self.align(4)?;
         let b: [u8; 4] = self.take(4)?.try_into().map_err(|_| "short u32")?;
         Ok(if self.little { u32::from_le_bytes(b) } else { u32::from_be_bytes(b) })
+    }
+
+    pub(super) fn f64(&mut self) -> Result<f64, String> {
+        self.align(8)?;
+        let b: [u8; 8] = self.take(8)?.try_into().map_err(|_| "short f64")?;
+        Ok(if self.little { f64::from_le_bytes(b) } else { f64::from_be_bytes(b) })
     }
 
     fn u8(&mut self) -> Result<u8, String> {
@@ -261,7 +272,7 @@ impl<'a> Cdr<'a> {
     }
 
     /// std_msgs/Header: stamp (sec, nanosec), frame_id.
-    fn header(&mut self) -> Result<(), String> {
+    pub(super) fn header(&mut self) -> Result<(), String> {
         self.u32()?;
         self.u32()?;
         self.string()?;

@@ -5,6 +5,7 @@
 
 pub mod decode;
 pub mod frames;
+pub mod truth;
 pub mod write;
 
 use std::collections::BTreeMap;
@@ -37,6 +38,10 @@ pub struct ReplayOptions {
     pub skip_bad: bool,
     /// The pose's frame of reference.
     pub frame_id: String,
+    /// A topic of the recording with the true poses (matched by log time).
+    pub truth: Option<String>,
+    /// The furthest a truth message may be from its frame, ns.
+    pub truth_tolerance_ns: u64,
 }
 
 /// What a replay did.
@@ -45,6 +50,8 @@ pub struct ReplaySummary {
     pub frames: usize,
     pub skipped: usize,
     pub seconds: f64,
+    /// Against the ground truth, when a truth topic was given.
+    pub truth: Option<truth::Summary>,
 }
 
 impl ReplaySummary {
@@ -52,9 +59,15 @@ impl ReplaySummary {
         if self.seconds > 0.0 { self.frames as f64 / self.seconds } else { 0.0 }
     }
 
-    /// `{"frames", "skipped", "fps", "truth"}` (no ground truth is matched yet: `truth` is null).
+    /// `{"frames", "skipped", "fps", "truth": {"matched", "mae": [4], "r2": [4]}}` (`truth` null
+    /// without a truth topic; an R² over constant truth is null).
     pub fn to_json(&self) -> serde_json::Value {
-        json!({"frames": self.frames, "skipped": self.skipped, "fps": self.fps(), "truth": null})
+        let truth = self.truth.as_ref().map(|t| {
+            let finite =
+                |v: &[f64; 4]| v.iter().map(|x| if x.is_finite() { json!(x) } else { json!(null) }).collect::<Vec<_>>();
+            json!({"matched": t.matched, "mae": finite(&t.mae), "r2": finite(&t.r2)})
+        });
+        json!({"frames": self.frames, "skipped": self.skipped, "fps": self.fps(), "truth": truth})
     }
 }
 
@@ -119,17 +132,22 @@ pub fn replay(
     } else {
         None
     };
-    let frames = if recording.is_dir() {
-        frames::folder_frames(recording)?
+    let (frames, truth) = if recording.is_dir() {
+        if opts.truth.is_some() {
+            return Err(CompileError::file(recording.display(), "--truth needs an MCAP recording, not a folder"));
+        }
+        (frames::folder_frames(recording)?, None)
     } else {
         let bytes = std::fs::read(recording)
             .map_err(|e| CompileError::file(recording.display(), format!("cannot read: {e}")))?;
-        frames::mcap_frames(recording, &bytes, opts.topic.as_deref())?
+        let truth = opts.truth.as_deref().map(|t| truth::read(recording, &bytes, t)).transpose()?;
+        (frames::mcap_frames(recording, &bytes, opts.topic.as_deref())?, truth)
     };
     let profile = profile_message(&plan, &target)?;
 
     let tmp = out.with_extension(format!("mcap.partial-{}", std::process::id()));
-    let result = write_replay(&runner, &frames, fit.as_ref(), (w, h), &profile, opts, &tmp, recording);
+    let result =
+        write_replay(&runner, &frames, truth.as_deref(), fit.as_ref(), (w, h), &profile, opts, &tmp, recording);
     match result {
         Ok(summary) => {
             std::fs::rename(&tmp, out).map_err(|e| CompileError::file(out.display(), format!("cannot write: {e}")))?;
@@ -146,6 +164,7 @@ pub fn replay(
 fn write_replay(
     runner: &Runner,
     frames: &[Frame],
+    truth: Option<&[(u64, truth::Pose)]>,
     fit: Option<&Fit>,
     (w, h): (usize, usize),
     profile: &serde_json::Value,
@@ -160,6 +179,7 @@ fn write_replay(
     let mut rec = Recording::new(file).map_err(werr)?;
     let started = std::time::Instant::now();
     let (mut done, mut skipped) = (0, 0);
+    let mut pairs = Vec::new();
     for f in frames {
         let fitted = f.image.clone().and_then(|img| match fit {
             Some(fit) => fit.apply(&img),
@@ -204,6 +224,15 @@ fn write_replay(
                 "child_frame_id": "frontnet_subject", "translation": {"x": x, "y": y, "z": z},
                 "rotation": write::yaw_quaternion(phi)});
             rec.write(write::TF_TOPIC, t, &tf).map_err(werr)?;
+            let predicted = truth::Pose { xyz: [x, y, z], yaw: phi };
+            if let Some(real) = truth.and_then(|tr| truth::nearest(tr, t, opts.truth_tolerance_ns)) {
+                let e = truth::error(predicted, real);
+                let msg = json!({"timestamp": write::timestamp(t), "error": e,
+                    "abs_error": e.iter().map(|v| v.abs()).collect::<Vec<_>>(),
+                    "truth": [real.xyz[0], real.xyz[1], real.xyz[2], real.yaw]});
+                rec.write(write::ERROR_TOPIC, t, &msg).map_err(werr)?;
+                pairs.push((predicted, real));
+            }
         }
         let output = serde_json::to_value(&result).map_err(|e| werr(e.to_string()))?;
         rec.write(write::OUTPUT_TOPIC, t, &output).map_err(werr)?;
@@ -211,12 +240,20 @@ fn write_replay(
         done += 1;
     }
     let seconds = started.elapsed().as_secs_f64();
+    let summary = truth.map(|_| truth::summarize(&pairs));
     let mut metadata = BTreeMap::new();
+    if let Some(s) = &summary {
+        metadata.insert("truth_matched".to_string(), s.matched.to_string());
+        for (k, axis) in ["x", "y", "z", "phi"].iter().enumerate() {
+            metadata.insert(format!("mae_{axis}"), format!("{}", s.mae[k]));
+            metadata.insert(format!("r2_{axis}"), format!("{}", s.r2[k]));
+        }
+    }
     metadata.insert("frames".to_string(), done.to_string());
     metadata.insert("skipped".to_string(), skipped.to_string());
     metadata.insert("source".to_string(), recording.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string());
     rec.finish(metadata).map_err(werr)?;
-    Ok(ReplaySummary { frames: done, skipped, seconds })
+    Ok(ReplaySummary { frames: done, skipped, seconds, truth: summary })
 }
 
 /// The target's per-layer estimate (the report's cycles, latency and energy).

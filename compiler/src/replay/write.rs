@@ -15,6 +15,7 @@ pub const POSE_TOPIC: &str = "/frontnet/pose";
 pub const OUTPUT_TOPIC: &str = "/frontnet/output";
 pub const PROFILE_TOPIC: &str = "/frontnet/profile";
 pub const TF_TOPIC: &str = "/tf";
+pub const ERROR_TOPIC: &str = "/frontnet/error";
 
 fn time_schema() -> Value {
     json!({"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}}})
@@ -63,6 +64,15 @@ fn channels() -> Vec<(&'static str, &'static str, Value)> {
                 "layers": {"type": "array", "items": {"type": "object", "properties": {
                     "name": {"type": "string"}, "shape": {"type": "array", "items": {"type": "integer"}},
                     "byte_sum": {"type": "integer"}}}}}}),
+        ),
+        (
+            ERROR_TOPIC,
+            "frontnet.PoseError",
+            json!({"title": "frontnet.PoseError", "description": "predicted minus true x, y, z (m) and phi (rad, wrapped)",
+                "type": "object", "properties": {"timestamp": time_schema(),
+                "error": {"type": "array", "items": {"type": "number"}},
+                "abs_error": {"type": "array", "items": {"type": "number"}},
+                "truth": {"type": "array", "items": {"type": "number"}}}}),
         ),
         (
             PROFILE_TOPIC,

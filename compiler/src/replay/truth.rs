@@ -1,0 +1,163 @@
+//! Ground truth for a replay: poses on a topic of the recording (`foxglove.PoseInFrame` in
+//! protobuf or JSON, ROS 2 `geometry_msgs/msg/PoseStamped` in CDR), matched to frames by log
+//! time, and the paper's summary of the network against them: MAE and R² of x, y, z and φ.
+
+use std::path::Path;
+
+use super::decode::Cdr;
+use crate::error::{CompileError, Result};
+use crate::front::onnx::proto::{Field, Reader};
+
+/// A pose: position and yaw (rad).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    pub xyz: [f64; 3],
+    pub yaw: f64,
+}
+
+/// The yaw of a unit quaternion (x, y, z, w) about z.
+pub fn yaw_of([x, y, z, w]: [f64; 4]) -> f64 {
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+/// `(log time, pose)` of every message on `topic`, in log-time order.
+pub fn read(path: &Path, bytes: &[u8], topic: &str) -> Result<Vec<(u64, Pose)>> {
+    let bad = |m: String| CompileError::file(path.display(), m);
+    let stream = mcap::MessageStream::new(bytes).map_err(|e| bad(format!("not a readable MCAP file: {e}")))?;
+    let mut poses = Vec::new();
+    for m in stream {
+        let m = m.map_err(|e| bad(format!("MCAP read error: {e}")))?;
+        if m.channel.topic != topic {
+            continue;
+        }
+        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+        let pose = match (schema, m.channel.message_encoding.as_str()) {
+            ("foxglove.PoseInFrame", "protobuf") => pose_in_frame_protobuf(&m.data),
+            ("foxglove.PoseInFrame", "json") => pose_in_frame_json(&m.data),
+            ("geometry_msgs/msg/PoseStamped", "cdr") => pose_stamped_cdr(&m.data),
+            (s, e) => Err(format!(
+                "{s} in {e} encoding is not a pose this reads (foxglove.PoseInFrame in protobuf or json, \
+                 geometry_msgs/msg/PoseStamped in cdr)"
+            )),
+        }
+        .map_err(|e| bad(format!("truth topic {topic} sequence {}: {e}", m.sequence)))?;
+        poses.push((m.log_time, pose));
+    }
+    if poses.is_empty() {
+        return Err(bad(format!("no message on the truth topic '{topic}'")));
+    }
+    poses.sort_by_key(|p| p.0);
+    Ok(poses)
+}
+
+fn doubles(buf: &[u8], what: &'static str, n: usize) -> std::result::Result<Vec<f64>, String> {
+    let mut out = vec![0.0; n];
+    let mut r = Reader::new(buf, what);
+    while let Some((k, f)) = r.next().map_err(|e| e.0)? {
+        if let (Some(slot), Field::Fixed64(b)) = (out.get_mut((k as usize).wrapping_sub(1)), f) {
+            *slot = f64::from_le_bytes(b);
+        }
+    }
+    Ok(out)
+}
+
+/// foxglove.PoseInFrame: pose 3 → Pose: position 1 (x 1, y 2, z 3), orientation 2 (x, y, z, w).
+fn pose_in_frame_protobuf(data: &[u8]) -> std::result::Result<Pose, String> {
+    let (mut xyz, mut q) = ([0.0; 3], [0.0, 0.0, 0.0, 1.0]);
+    let mut r = Reader::new(data, "foxglove.PoseInFrame");
+    while let Some((k, f)) = r.next().map_err(|e| e.0)? {
+        let (3, Field::Bytes(pose)) = (k, f) else { continue };
+        let mut p = Reader::new(pose, "foxglove.Pose");
+        while let Some((k, f)) = p.next().map_err(|e| e.0)? {
+            match (k, f) {
+                (1, Field::Bytes(b)) => xyz.copy_from_slice(&doubles(b, "foxglove.Vector3", 3)?),
+                (2, Field::Bytes(b)) => q.copy_from_slice(&doubles(b, "foxglove.Quaternion", 4)?),
+                _ => {}
+            }
+        }
+    }
+    Ok(Pose { xyz, yaw: yaw_of(q) })
+}
+
+fn pose_in_frame_json(data: &[u8]) -> std::result::Result<Pose, String> {
+    let v: serde_json::Value = serde_json::from_slice(data).map_err(|e| format!("not JSON: {e}"))?;
+    let num = |o: &serde_json::Value, k: &str, d: f64| o.get(k).and_then(serde_json::Value::as_f64).unwrap_or(d);
+    let (p, q) = (&v["pose"]["position"], &v["pose"]["orientation"]);
+    let q = [num(q, "x", 0.0), num(q, "y", 0.0), num(q, "z", 0.0), num(q, "w", 1.0)];
+    Ok(Pose { xyz: [num(p, "x", 0.0), num(p, "y", 0.0), num(p, "z", 0.0)], yaw: yaw_of(q) })
+}
+
+/// geometry_msgs/msg/PoseStamped: header, pose (position x, y, z; orientation x, y, z, w: float64).
+fn pose_stamped_cdr(data: &[u8]) -> std::result::Result<Pose, String> {
+    let mut c = Cdr::new(data)?;
+    c.header()?;
+    let v: Vec<f64> = (0..7).map(|_| c.f64()).collect::<std::result::Result<_, _>>()?;
+    Ok(Pose { xyz: [v[0], v[1], v[2]], yaw: yaw_of([v[3], v[4], v[5], v[6]]) })
+}
+
+/// The truth pose nearest in log time to `t`, within `tolerance` ns.
+pub fn nearest(truth: &[(u64, Pose)], t: u64, tolerance: u64) -> Option<Pose> {
+    let k = truth.partition_point(|p| p.0 < t);
+    [k.checked_sub(1), Some(k)]
+        .into_iter()
+        .flatten()
+        .filter_map(|i| truth.get(i))
+        .min_by_key(|p| p.0.abs_diff(t))
+        .filter(|p| p.0.abs_diff(t) <= tolerance)
+        .map(|p| p.1)
+}
+
+/// Predicted minus true, φ wrapped to [−π, π].
+pub fn error(predicted: Pose, truth: Pose) -> [f64; 4] {
+    let d = predicted.yaw - truth.yaw;
+    let wrapped =
+        d - (2.0 * std::f64::consts::PI) * ((d + std::f64::consts::PI) / (2.0 * std::f64::consts::PI)).floor();
+    [predicted.xyz[0] - truth.xyz[0], predicted.xyz[1] - truth.xyz[1], predicted.xyz[2] - truth.xyz[2], wrapped]
+}
+
+/// MAE and R² (1 − Σ error² / Σ (truth − mean)²) of x, y, z, φ over the matched frames.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Summary {
+    pub matched: usize,
+    pub mae: [f64; 4],
+    pub r2: [f64; 4],
+}
+
+pub fn summarize(pairs: &[(Pose, Pose)]) -> Summary {
+    let n = pairs.len();
+    if n == 0 {
+        return Summary::default();
+    }
+    let value = |p: &Pose, k: usize| if k < 3 { p.xyz[k] } else { p.yaw };
+    let (mut mae, mut r2) = ([0.0; 4], [0.0; 4]);
+    for k in 0..4 {
+        let errors: Vec<f64> = pairs.iter().map(|(p, t)| error(*p, *t)[k]).collect();
+        mae[k] = errors.iter().map(|e| e.abs()).sum::<f64>() / n as f64;
+        let mean = pairs.iter().map(|(_, t)| value(t, k)).sum::<f64>() / n as f64;
+        let total: f64 = pairs.iter().map(|(_, t)| (value(t, k) - mean).powi(2)).sum();
+        let residual: f64 = errors.iter().map(|e| e * e).sum();
+        r2[k] = if total > 0.0 { 1.0 - residual / total } else { f64::NAN };
+    }
+    Summary { matched: n, mae, r2 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yaw_errors_wrap_and_the_summary_is_the_papers() {
+        let q = |phi: f64| [0.0, 0.0, (phi / 2.0).sin(), (phi / 2.0).cos()];
+        assert!((yaw_of(q(0.7)) - 0.7).abs() < 1e-12);
+        let a = Pose { xyz: [0.0; 3], yaw: 3.1 };
+        let b = Pose { xyz: [0.0; 3], yaw: -3.1 };
+        assert!((error(a, b)[3] - (6.2 - 2.0 * std::f64::consts::PI)).abs() < 1e-12);
+        let t = |x: f64| Pose { xyz: [x, 0.0, 0.0], yaw: 0.0 };
+        let s = summarize(&[(t(1.5), t(1.0)), (t(2.5), t(3.0))]);
+        assert_eq!(s.mae[0], 0.5);
+        assert!((s.r2[0] - (1.0 - 0.5 / 2.0)).abs() < 1e-12);
+        let truth = [(10, t(1.0)), (20, t(2.0))];
+        assert_eq!(nearest(&truth, 16, 5), Some(t(2.0)));
+        assert_eq!(nearest(&truth, 40, 5), None);
+    }
+}
