@@ -224,3 +224,21 @@ fn ground_truth_in_every_pose_format_gives_the_papers_summary() {
     .unwrap_err();
     assert!(err.contains("std_msgs/msg/String") && err.contains("/status"), "{err}");
 }
+
+/// A float model replays too (the golden float interpreter), without a target profile, as the
+/// tiler does not deploy it.
+#[test]
+fn a_float_model_replays_without_a_profile() {
+    let loaded = frontnet_compiler::front::load_model_or_plan(
+        &project_root().join("examples/frontnet-160x32/model.float.json"),
+        &ImportOptions::default(),
+    )
+    .unwrap();
+    let target = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+    let out = out_file("float");
+    let s = frontnet_compiler::replay::replay(loaded, &fixture("replay/ros2_image.mcap"), &out, &defaults(), &target)
+        .unwrap();
+    assert_eq!(s.frames, 3);
+    assert_eq!(messages(&out, "/frontnet/pose").len(), 3);
+    assert!(messages(&out, "/frontnet/profile").is_empty());
+}

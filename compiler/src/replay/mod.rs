@@ -88,6 +88,13 @@ impl Runner {
         })
     }
 
+    fn float_input(&self) -> bool {
+        match self {
+            Runner::Graph(g) => g.inputs.first().and_then(|i| g.tensors.get(i)).is_some_and(|t| t.dtype.is_float()),
+            Runner::Plan(p) => p.io.input_dtype.is_float(),
+        }
+    }
+
     fn run(&self, value: &Activation) -> Result<RunSummary> {
         Ok(match self {
             Runner::Graph(g) => summarize(g, &frontnet_runtime_host::run(g, std::slice::from_ref(value))?),
@@ -105,14 +112,15 @@ pub fn replay(
     target: &Target,
 ) -> Result<ReplaySummary> {
     let (runner, plan, target) = match loaded {
+        // A model the tiler cannot deploy (a float one) still replays, without a profile.
         Loaded::Model(g) => {
-            let plan = crate::compile::compile(&g, target, &crate::tiler::PlanOptions::default(), None)?;
+            let plan = crate::compile::compile(&g, target, &crate::tiler::PlanOptions::default(), None).ok();
             (Runner::Graph(g), plan, target.clone())
         }
         Loaded::Plan(p) => {
             let text = serde_json::to_string(&p.target_file).unwrap_or_default();
             let t = Target::parse(&text, "the plan's target_file")?;
-            ((Runner::Plan(p.clone())), *p, t)
+            ((Runner::Plan(p.clone())), Some(*p), t)
         }
     };
     let (_, shape) = runner.input()?;
@@ -143,11 +151,11 @@ pub fn replay(
         let truth = opts.truth.as_deref().map(|t| truth::read(recording, &bytes, t)).transpose()?;
         (frames::mcap_frames(recording, &bytes, opts.topic.as_deref())?, truth)
     };
-    let profile = profile_message(&plan, &target)?;
+    let profile = plan.as_ref().map(|p| profile_message(p, &target)).transpose()?;
 
     let tmp = out.with_extension(format!("mcap.partial-{}", std::process::id()));
     let result =
-        write_replay(&runner, &frames, truth.as_deref(), fit.as_ref(), (w, h), &profile, opts, &tmp, recording);
+        write_replay(&runner, &frames, truth.as_deref(), fit.as_ref(), (w, h), profile.as_ref(), opts, &tmp, recording);
     match result {
         Ok(summary) => {
             std::fs::rename(&tmp, out).map_err(|e| CompileError::file(out.display(), format!("cannot write: {e}")))?;
@@ -167,7 +175,7 @@ fn write_replay(
     truth: Option<&[(u64, truth::Pose)]>,
     fit: Option<&Fit>,
     (w, h): (usize, usize),
-    profile: &serde_json::Value,
+    profile: Option<&serde_json::Value>,
     opts: &ReplayOptions,
     tmp: &Path,
     recording: &Path,
@@ -208,10 +216,13 @@ fn write_replay(
                 ));
             }
         };
-        let value = Activation {
-            dtype: DType::U8,
-            shape: shape.clone(),
-            values: Values::Int(img.pixels.iter().map(|&p| i64::from(p)).collect()),
+        // A float model reads the pixel values as floats (as `run` reads a PGM).
+        let value = if runner.float_input() {
+            let values = Values::Float(img.pixels.iter().map(|&p| f32::from(p)).collect());
+            Activation { dtype: DType::F32, shape: shape.clone(), values }
+        } else {
+            let values = Values::Int(img.pixels.iter().map(|&p| i64::from(p)).collect());
+            Activation { dtype: DType::U8, shape: shape.clone(), values }
         };
         let result = runner.run(&value)?;
         let t = f.log_time;
@@ -236,7 +247,9 @@ fn write_replay(
         }
         let output = serde_json::to_value(&result).map_err(|e| werr(e.to_string()))?;
         rec.write(write::OUTPUT_TOPIC, t, &output).map_err(werr)?;
-        rec.write(write::PROFILE_TOPIC, t, profile).map_err(werr)?;
+        if let Some(profile) = profile {
+            rec.write(write::PROFILE_TOPIC, t, profile).map_err(werr)?;
+        }
         done += 1;
     }
     let seconds = started.elapsed().as_secs_f64();
