@@ -148,6 +148,12 @@ fn bad_recordings_are_named_errors_and_leave_nothing_behind() {
     let cut = scratch("replay", "truncated").join("cut.mcap");
     std::fs::write(&cut, &whole[..whole.len() / 2]).unwrap();
     check(&cut, &defaults(), "MCAP");
+    // A record length that overflows inside a chunk (libFuzzer): the mcap crate panics on it.
+    check(
+        &project_root().join("fuzz/corpus/mcap/regression-record-length-past-chunk.mcap"),
+        &defaults(),
+        "corrupt MCAP",
+    );
     let rec = fixture("replay/ros2_image.mcap");
     check(&rec, &ReplayOptions { topic: Some("/status".into()), ..defaults() }, "no image topic '/status'");
     // A frame that does not fit names the topic, the sequence and both sizes.

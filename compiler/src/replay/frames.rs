@@ -18,8 +18,28 @@ pub struct Frame {
     pub image: std::result::Result<Image, String>,
 }
 
+/// Runs `read` over the mcap crate's reader so that a panic inside the crate becomes an error
+/// naming the file: mcap 0.26 overflows on some corrupt record lengths inside a chunk (found by
+/// fuzzing). The panic hook is silenced meanwhile, so nothing but the error is printed.
+pub(super) fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T>) -> Result<T> {
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(read));
+    std::panic::set_hook(hook);
+    result.unwrap_or_else(|_| {
+        Err(CompileError::file(
+            path.display(),
+            "corrupt MCAP: a record's length runs past its data (the mcap reader failed)",
+        ))
+    })
+}
+
 /// Frames of an MCAP recording on `topic` (default: its only image topic).
 pub fn mcap_frames(path: &Path, bytes: &[u8], topic: Option<&str>) -> Result<Vec<Frame>> {
+    guarded(path, || read_frames(path, bytes, topic))
+}
+
+fn read_frames(path: &Path, bytes: &[u8], topic: Option<&str>) -> Result<Vec<Frame>> {
     let bad = |m: String| CompileError::file(path.display(), m);
     let stream = || mcap::MessageStream::new(bytes).map_err(|e| bad(format!("not a readable MCAP file: {e}")));
     // The image topics, in the order their channels appear.

@@ -22,6 +22,10 @@ pub fn yaw_of([x, y, z, w]: [f64; 4]) -> f64 {
 
 /// `(log time, pose)` of every message on `topic`, in log-time order.
 pub fn read(path: &Path, bytes: &[u8], topic: &str) -> Result<Vec<(u64, Pose)>> {
+    super::frames::guarded(path, || read_poses(path, bytes, topic))
+}
+
+fn read_poses(path: &Path, bytes: &[u8], topic: &str) -> Result<Vec<(u64, Pose)>> {
     let bad = |m: String| CompileError::file(path.display(), m);
     let stream = mcap::MessageStream::new(bytes).map_err(|e| bad(format!("not a readable MCAP file: {e}")))?;
     let mut poses = Vec::new();
