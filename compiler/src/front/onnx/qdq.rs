@@ -95,30 +95,7 @@ struct Rewriter<'m> {
 
 pub(super) fn lower(model: &ModelProto, opset: i64) -> Result<Lowered> {
     let g = &model.graph;
-    let mut r = Rewriter {
-        model,
-        opset,
-        consts: g.initializers.iter().map(|t| (t.name.clone(), t.clone())).collect(),
-        consumers: BTreeMap::new(),
-        qconsts: BTreeMap::new(),
-        qparams: BTreeMap::new(),
-        done: BTreeSet::new(),
-        nodes: Vec::new(),
-        inits: Vec::new(),
-        dequant: None,
-        notes: Vec::new(),
-    };
-    for (i, n) in g.nodes.iter().enumerate() {
-        for inp in &n.inputs {
-            r.consumers.entry(inp.clone()).or_default().push(i);
-        }
-        if n.op_type == "Constant"
-            && let Some(AttrValue::Tensor(t)) = attrs::find(n, "value")
-            && let Some(out) = n.outputs.first()
-        {
-            r.consts.insert(out.clone(), TensorProto { name: out.clone(), ..t.clone() });
-        }
-    }
+    let mut r = Rewriter::new(model, opset);
     for i in 0..g.nodes.len() {
         if !r.done.contains(&i) {
             r.node(i)?;
@@ -128,6 +105,39 @@ pub(super) fn lower(model: &ModelProto, opset: i64) -> Result<Lowered> {
     out.graph.nodes = r.nodes;
     out.graph.initializers.extend(r.inits);
     Ok(Lowered { model: out, dequant: r.dequant.map(|(d, _)| d), notes: r.notes })
+}
+
+impl<'m> Rewriter<'m> {
+    /// A rewriter of `model`: its constants (initializers and Constant nodes) and each value's
+    /// readers known.
+    fn new(model: &'m ModelProto, opset: i64) -> Self {
+        let g = &model.graph;
+        let mut r = Rewriter {
+            model,
+            opset,
+            consts: g.initializers.iter().map(|t| (t.name.clone(), t.clone())).collect(),
+            consumers: BTreeMap::new(),
+            qconsts: BTreeMap::new(),
+            qparams: BTreeMap::new(),
+            done: BTreeSet::new(),
+            nodes: Vec::new(),
+            inits: Vec::new(),
+            dequant: None,
+            notes: Vec::new(),
+        };
+        for (i, n) in g.nodes.iter().enumerate() {
+            for inp in &n.inputs {
+                r.consumers.entry(inp.clone()).or_default().push(i);
+            }
+            if n.op_type == "Constant"
+                && let Some(AttrValue::Tensor(t)) = attrs::find(n, "value")
+                && let Some(out) = n.outputs.first()
+            {
+                r.consts.insert(out.clone(), TensorProto { name: out.clone(), ..t.clone() });
+            }
+        }
+        r
+    }
 }
 
 impl Rewriter<'_> {
@@ -674,27 +684,7 @@ pub(super) const REFERENCE_DOMAIN: &str = "frontnet.qdq-reference";
 /// node (named by the QuantizeLinear's output, as the integer lowering names its tensors).
 pub(super) fn reference(model: &ModelProto) -> Result<ModelProto> {
     let g = &model.graph;
-    let mut r = Rewriter {
-        model,
-        opset: 13,
-        consts: g.initializers.iter().map(|t| (t.name.clone(), t.clone())).collect(),
-        consumers: BTreeMap::new(),
-        qconsts: BTreeMap::new(),
-        qparams: BTreeMap::new(),
-        done: BTreeSet::new(),
-        nodes: Vec::new(),
-        inits: Vec::new(),
-        dequant: None,
-        notes: Vec::new(),
-    };
-    for n in &g.nodes {
-        if n.op_type == "Constant"
-            && let Some(AttrValue::Tensor(t)) = attrs::find(n, "value")
-            && let Some(out) = n.outputs.first()
-        {
-            r.consts.insert(out.clone(), TensorProto { name: out.clone(), ..t.clone() });
-        }
-    }
+    let mut r = Rewriter::new(model, 13);
     for node in &g.nodes {
         match node.op_type.as_str() {
             "DequantizeLinear" if node.inputs.first().is_some_and(|c| r.consts.contains_key(c)) => {
