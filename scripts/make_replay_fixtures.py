@@ -138,14 +138,8 @@ def json_raw(path, grey, compression=CompressionType.ZSTD, crcs=True):
         w.finish()
 
 
-IMAGE_MSGDEF = """std_msgs/Header header
-uint32 height
-uint32 width
-string encoding
-uint8 is_bigendian
-uint32 step
-uint8[] data
-================================================================================
+# std_msgs/Header and the types it uses, as the message definitions of both messages end.
+HEADER_MSGDEFS = """================================================================================
 MSG: std_msgs/Header
 builtin_interfaces/Time stamp
 string frame_id
@@ -154,17 +148,19 @@ MSG: builtin_interfaces/Time
 int32 sec
 uint32 nanosec"""
 
+IMAGE_MSGDEF = """std_msgs/Header header
+uint32 height
+uint32 width
+string encoding
+uint8 is_bigendian
+uint32 step
+uint8[] data
+""" + HEADER_MSGDEFS
+
 
 POSE_MSGDEF = """std_msgs/Header header
 geometry_msgs/Pose pose
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
+""" + HEADER_MSGDEFS + """
 ================================================================================
 MSG: geometry_msgs/Pose
 Point position
