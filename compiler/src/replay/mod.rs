@@ -153,6 +153,11 @@ pub fn replay(
     };
     let profile = plan.as_ref().map(|p| profile_message(p, &target)).transpose()?;
 
+    // The output's folder is made if missing, as `-o` makes an emitted folder.
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| CompileError::file(out.display(), format!("cannot create its folder: {e}")))?;
+    }
     let tmp = out.with_extension(format!("mcap.partial-{}", std::process::id()));
     let result =
         write_replay(&runner, &frames, truth.as_deref(), fit.as_ref(), (w, h), profile.as_ref(), opts, &tmp, recording);
