@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use frontnet_compiler::front::{ImportOptions, Loaded, load_model, load_model_or_plan};
+use frontnet_compiler::replay::engine::EngineChoice;
 use frontnet_compiler::{CompileError, report, run};
 use frontnet_ir::plan::DeployPlan;
 
@@ -325,6 +326,17 @@ enum Command {
         /// The furthest a truth message may be from its frame.
         #[arg(long, value_name = "MS", default_value_t = 50.0)]
         truth_tolerance_ms: f64,
+        /// fast: the fast host runtime (SIMD int16 dot products) on the deployed plan, checked
+        /// on the first frame against the reference down to every layer's checksum. reference:
+        /// the golden interpreter (a model) or the plan executor (a plan file) on every frame.
+        #[arg(long, value_enum, default_value_t = EngineChoice::Fast)]
+        engine: EngineChoice,
+        /// Threads running frames in parallel (the output is the same for any number).
+        #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
+        threads: u32,
+        /// No progress bar (it is drawn only when stderr is a terminal).
+        #[arg(long)]
+        no_progress: bool,
         /// text: a sentence; json: {"frames", "skipped", "fps", "truth"}.
         #[arg(long, value_enum, default_value_t = Format::Text)]
         format: Format,
@@ -702,6 +714,9 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             frame_id,
             truth,
             truth_tolerance_ms,
+            engine,
+            threads,
+            no_progress,
             format,
             import,
         }) => {
@@ -723,6 +738,9 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                 frame_id,
                 truth,
                 truth_tolerance_ns,
+                engine,
+                threads: threads as usize,
+                progress: !no_progress,
             };
             let target = frontnet_compiler::target::Target::builtin("gap8")?;
             let s = replay(loaded, &recording, &output, &opts, &target)?;
@@ -730,11 +748,14 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                 Format::Json => println!("{}", s.to_json()),
                 Format::Text => {
                     println!(
-                        "replayed {} frames ({} skipped) in {:.2} s, {:.1} frames/s: {}",
+                        "replayed {} frames ({} skipped) in {:.2} s, {:.1} frames/s on the {} ({} thread{}): {}",
                         s.frames,
                         s.skipped,
                         s.seconds,
                         s.fps(),
+                        s.engine,
+                        s.threads,
+                        if s.threads == 1 { "" } else { "s" },
                         output.display()
                     );
                     if let Some(t) = &s.truth {

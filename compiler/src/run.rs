@@ -13,14 +13,14 @@ use serde::Serialize;
 
 use crate::error::{CompileError, Result};
 
-#[derive(Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct LayerSummary {
     pub name: String,
     pub shape: Vec<usize>,
     pub byte_sum: u32,
 }
 
-#[derive(Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RunSummary {
     pub model: String,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -259,6 +259,39 @@ pub fn run_plan_on(plan: DeployPlan, value: &frontnet_runtime_host::Activation) 
         None => vec![trace.output.clone()],
     };
     Ok(PlannedRun { plan, trace, outputs })
+}
+
+/// A plan's host side (dequantization, post-ops, named heads), built once to finish the
+/// integer outputs of many frames as `run` finishes one.
+pub struct HostSide {
+    model: String,
+    tail: Option<Graph>,
+    heads: Vec<String>,
+}
+
+impl HostSide {
+    pub fn new(plan: &DeployPlan) -> HostSide {
+        HostSide {
+            model: plan.model.clone(),
+            tail: host_tail(plan),
+            heads: plan.io.heads.iter().map(|h| h.name.clone()).collect(),
+        }
+    }
+
+    /// `run`'s summary of a frame whose integer output and layer checksums are given.
+    pub fn summary(&self, output: &frontnet_runtime_host::Activation, layers: Vec<LayerSummary>) -> Result<RunSummary> {
+        let outputs = match &self.tail {
+            Some(tail) => run(tail, std::slice::from_ref(output))?.outputs,
+            None => vec![output.clone()],
+        };
+        Ok(RunSummary {
+            model: self.model.clone(),
+            output_int: output.as_int().map(<[i64]>::to_vec),
+            output: outputs.iter().flat_map(|a| a.to_f64()).collect(),
+            outputs: named(&self.heads, &outputs, !self.heads.is_empty()),
+            layers,
+        })
+    }
 }
 
 pub fn summarize_planned(p: &PlannedRun) -> RunSummary {

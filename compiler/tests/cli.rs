@@ -923,6 +923,13 @@ fn replay_prints_its_summary_and_names_a_bad_recording() {
     let s: serde_json::Value = serde_json::from_slice(&ok.stdout).unwrap();
     assert_eq!((s["frames"].as_u64(), s["skipped"].as_u64()), (Some(3), Some(0)));
     assert!(s["fps"].as_f64().unwrap() > 0.0 && s["truth"].is_null());
+    let first = std::fs::read(&out).unwrap();
+    let text = run(&fixture("replay/foxglove_raw_protobuf.mcap"), &["--threads", "2", "--engine", "reference"]);
+    let said = String::from_utf8_lossy(&text.stdout);
+    assert!(said.contains("3 frames") && said.contains("golden interpreter (2 threads)"), "{said}");
+    assert_eq!(std::fs::read(&out).unwrap(), first, "the engine and the threads change nothing in the file");
+    let zero = run(&fixture("replay/foxglove_raw_protobuf.mcap"), &["--threads", "0"]);
+    assert_eq!(zero.status.code(), Some(2), "{}", stderr(&zero));
     std::fs::remove_file(&out).unwrap();
     let bad = run(&root().join("Cargo.toml"), &[]);
     assert_eq!(bad.status.code(), Some(1));

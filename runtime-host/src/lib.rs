@@ -14,6 +14,7 @@ pub mod input;
 mod kernels_common;
 mod kernels_float;
 pub use kernels_float::round_half_even;
+pub mod fast;
 mod kernels_int;
 
 pub use activation::{Activation, Values};

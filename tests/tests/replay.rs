@@ -133,6 +133,47 @@ fn replay_is_deterministic_and_reads_a_folder_of_images() {
     assert_eq!(outputs[1].1["output_int"], serde_json::json!(run_int(&frames[1])));
 }
 
+/// The fast runtime on 1 or 3 threads writes the very bytes the golden interpreter does, on the
+/// fixtures and on 40 frames unlike the training data (noise, flat, saturated).
+#[test]
+fn every_engine_and_thread_count_writes_the_same_file() {
+    use frontnet_compiler::replay::engine::EngineChoice;
+    let dir = scratch("replay", "engines");
+    let mut seed = 0x2545_f491_u32;
+    for k in 0..40u32 {
+        let mut pgm = b"P5\n160 96\n255\n".to_vec();
+        pgm.extend((0..160 * 96).map(|i| {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            match k % 4 {
+                0 => (seed >> 24) as u8,
+                1 => (k * 6) as u8,
+                2 => {
+                    if i % 7 < 3 {
+                        255
+                    } else {
+                        0
+                    }
+                }
+                _ => ((i % 160) as u32 * 255 / 159) as u8 ^ (seed >> 28) as u8,
+            }
+        }));
+        std::fs::write(dir.join(format!("frame{k:03}.pgm")), pgm).unwrap();
+    }
+    let recordings = [fixture("replay/foxglove_raw_protobuf.mcap"), fixture("replay/ros2_image.mcap"), dir];
+    for (i, rec) in recordings.iter().enumerate() {
+        let file = |engine, threads| {
+            let out = out_file(&format!("engines-{i}-{engine:?}-{threads}"));
+            replay(rec, &out, &ReplayOptions { engine, threads, ..defaults() }).unwrap();
+            std::fs::read(&out).unwrap()
+        };
+        let reference = file(EngineChoice::Reference, 1);
+        assert_eq!(file(EngineChoice::Fast, 1), reference, "{}: fast, 1 thread", rec.display());
+        assert_eq!(file(EngineChoice::Fast, 3), reference, "{}: fast, 3 threads", rec.display());
+    }
+}
+
 #[test]
 fn bad_recordings_are_named_errors_and_leave_nothing_behind() {
     let out = out_file("bad");

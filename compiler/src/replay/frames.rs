@@ -4,7 +4,8 @@
 
 use std::path::Path;
 
-use super::decode::{Image, compressed_to_grey, decode, is_image_schema};
+pub use super::decode::Image;
+use super::decode::{compressed_to_grey, decode, is_image_schema};
 use crate::error::{CompileError, Result};
 
 /// One camera frame and where it came from.

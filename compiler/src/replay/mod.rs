@@ -4,6 +4,7 @@
 //! its frame's log time.
 
 pub mod decode;
+pub mod engine;
 pub mod frames;
 pub mod truth;
 pub mod write;
@@ -18,9 +19,10 @@ use serde_json::json;
 
 use crate::error::{CompileError, Result};
 use crate::front::Loaded;
-use crate::run::{RunSummary, summarize, summarize_planned};
+use crate::run::RunSummary;
 use crate::target::Target;
-use frames::{Fit, Frame};
+use engine::{Engine, EngineChoice, Reference};
+use frames::{Fit, Frame, Image};
 use write::Recording;
 
 /// How frames reach the network.
@@ -42,6 +44,12 @@ pub struct ReplayOptions {
     pub truth: Option<String>,
     /// The furthest a truth message may be from its frame, ns.
     pub truth_tolerance_ns: u64,
+    /// What runs the network.
+    pub engine: EngineChoice,
+    /// Threads across frames (1: one).
+    pub threads: usize,
+    /// A progress bar when stderr is a terminal.
+    pub progress: bool,
 }
 
 /// What a replay did.
@@ -52,6 +60,9 @@ pub struct ReplaySummary {
     pub seconds: f64,
     /// Against the ground truth, when a truth topic was given.
     pub truth: Option<truth::Summary>,
+    /// What ran the frames, and on how many threads.
+    pub engine: String,
+    pub threads: usize,
 }
 
 impl ReplaySummary {
@@ -71,36 +82,20 @@ impl ReplaySummary {
     }
 }
 
-/// The network a replay runs: the golden interpreter on a graph, or the plan executor.
-enum Runner {
-    Graph(frontnet_ir::Graph),
-    Plan(Box<DeployPlan>),
-}
-
-impl Runner {
-    fn input(&self) -> Result<(String, Vec<usize>)> {
-        Ok(match self {
-            Runner::Graph(g) => {
-                let name = g.inputs.first().ok_or_else(|| CompileError::file(&g.name, "the model has no input"))?;
-                (name.clone(), g.tensor(name)?.shape.clone())
-            }
-            Runner::Plan(p) => (p.io.input_name.clone(), p.io.input_shape.iter().map(|&d| d as usize).collect()),
-        })
-    }
-
-    fn float_input(&self) -> bool {
-        match self {
-            Runner::Graph(g) => g.inputs.first().and_then(|i| g.tensors.get(i)).is_some_and(|t| t.dtype.is_float()),
-            Runner::Plan(p) => p.io.input_dtype.is_float(),
+/// The network's input tensor: name and shape, and whether it takes floats.
+fn network_input(reference: &Reference) -> Result<(String, Vec<usize>, bool)> {
+    Ok(match reference {
+        Reference::Golden(g) => {
+            let name = g.inputs.first().ok_or_else(|| CompileError::file(&g.name, "the model has no input"))?;
+            let t = g.tensor(name)?;
+            (name.clone(), t.shape.clone(), t.dtype.is_float())
         }
-    }
-
-    fn run(&self, value: &Activation) -> Result<RunSummary> {
-        Ok(match self {
-            Runner::Graph(g) => summarize(g, &frontnet_runtime_host::run(g, std::slice::from_ref(value))?),
-            Runner::Plan(p) => summarize_planned(&crate::run::run_plan_on((**p).clone(), value)?),
-        })
-    }
+        Reference::Executor(p) => (
+            p.io.input_name.clone(),
+            p.io.input_shape.iter().map(|&d| d as usize).collect(),
+            p.io.input_dtype.is_float(),
+        ),
+    })
 }
 
 /// Replays `recording` through the model into `out` (written whole or not at all).
@@ -111,19 +106,19 @@ pub fn replay(
     opts: &ReplayOptions,
     target: &Target,
 ) -> Result<ReplaySummary> {
-    let (runner, plan, target) = match loaded {
+    let (reference, plan, target) = match loaded {
         // A model the tiler cannot deploy (a float one) still replays, without a profile.
         Loaded::Model(g) => {
             let plan = crate::compile::compile(&g, target, &crate::tiler::PlanOptions::default(), None).ok();
-            (Runner::Graph(g), plan, target.clone())
+            (Reference::Golden(g), plan, target.clone())
         }
         Loaded::Plan(p) => {
             let text = serde_json::to_string(&p.target_file).unwrap_or_default();
             let t = Target::parse(&text, "the plan's target_file")?;
-            ((Runner::Plan(p.clone())), Some(*p), t)
+            ((Reference::Executor(p.clone())), Some(*p), t)
         }
     };
-    let (_, shape) = runner.input()?;
+    let (_, shape, _) = network_input(&reference)?;
     let [h, w, c] = <[usize; 3]>::try_from(shape.clone()).map_err(|_| {
         CompileError::file(recording.display(), format!("replay feeds camera frames; the network's input is {shape:?}"))
     })?;
@@ -159,8 +154,9 @@ pub fn replay(
             .map_err(|e| CompileError::file(out.display(), format!("cannot create its folder: {e}")))?;
     }
     let tmp = out.with_extension(format!("mcap.partial-{}", std::process::id()));
+    let engine = Engine::new(reference, plan.as_ref(), opts.engine)?;
     let result =
-        write_replay(&runner, &frames, truth.as_deref(), fit.as_ref(), (w, h), profile.as_ref(), opts, &tmp, recording);
+        write_replay(engine, &frames, truth.as_deref(), fit.as_ref(), (w, h), profile.as_ref(), opts, &tmp, recording);
     match result {
         Ok(summary) => {
             std::fs::rename(&tmp, out).map_err(|e| CompileError::file(out.display(), format!("cannot write: {e}")))?;
@@ -175,7 +171,7 @@ pub fn replay(
 
 #[allow(clippy::too_many_arguments)]
 fn write_replay(
-    runner: &Runner,
+    mut engine: Engine,
     frames: &[Frame],
     truth: Option<&[(u64, truth::Pose)]>,
     fit: Option<&Fit>,
@@ -185,29 +181,52 @@ fn write_replay(
     tmp: &Path,
     recording: &Path,
 ) -> Result<ReplaySummary> {
-    let (input_name, shape) = runner.input()?;
+    let (input_name, shape, float_input) = network_input(engine.reference())?;
     let file =
         std::fs::File::create(tmp).map_err(|e| CompileError::file(tmp.display(), format!("cannot create: {e}")))?;
     let werr = |m: String| CompileError::file(tmp.display(), m);
     let mut rec = Recording::new(file).map_err(werr)?;
     let started = std::time::Instant::now();
-    let (mut done, mut skipped) = (0, 0);
-    let mut pairs = Vec::new();
-    for f in frames {
+
+    // Each frame fitted to the input, or why it does not fit.
+    let prepare = |f: &Frame| -> Prepared {
         let fitted = f.image.clone().and_then(|img| match fit {
             Some(fit) => fit.apply(&img),
             None => Ok(img),
         });
         let img = match fitted {
             Ok(img) if (img.width as usize, img.height as usize) == (w, h) => img,
-            other => {
-                let why = match other {
-                    Ok(img) => format!(
-                        "is {}x{}, the network's input '{input_name}' is {w}x{h} (fit it with --crop X,Y,W,H, --scale N or --preset aideck)",
-                        img.width, img.height
-                    ),
-                    Err(m) => m,
-                };
+            Ok(img) => {
+                return Err(format!(
+                    "is {}x{}, the network's input '{input_name}' is {w}x{h} (fit it with --crop X,Y,W,H, --scale N or --preset aideck)",
+                    img.width, img.height
+                ));
+            }
+            Err(m) => return Err(m),
+        };
+        // A float model reads the pixel values as floats (as `run` reads a PGM).
+        let value = if float_input {
+            let values = Values::Float(img.pixels.iter().map(|&p| f32::from(p)).collect());
+            Activation { dtype: DType::F32, shape: shape.clone(), values }
+        } else {
+            let values = Values::Int(img.pixels.iter().map(|&p| i64::from(p)).collect());
+            Activation { dtype: DType::U8, shape: shape.clone(), values }
+        };
+        Ok((img, value))
+    };
+    if let Some(first) = frames.iter().find_map(|f| prepare(f).ok()) {
+        engine.verify(&first.1)?;
+    }
+    let progress = progress_bar(frames.len(), opts.progress);
+    let results = run_frames(&engine, frames, opts.threads.max(1), &prepare, &progress);
+    progress.finish_and_clear();
+
+    let (mut done, mut skipped) = (0, 0);
+    let mut pairs = Vec::new();
+    for (f, r) in frames.iter().zip(results) {
+        let (img, result) = match r {
+            Ok(v) => v,
+            Err(FrameError::Fit(why)) => {
                 if opts.skip_bad {
                     skipped += 1;
                     continue;
@@ -220,16 +239,8 @@ fn write_replay(
                     ),
                 ));
             }
+            Err(FrameError::Run(e)) => return Err(e),
         };
-        // A float model reads the pixel values as floats (as `run` reads a PGM).
-        let value = if runner.float_input() {
-            let values = Values::Float(img.pixels.iter().map(|&p| f32::from(p)).collect());
-            Activation { dtype: DType::F32, shape: shape.clone(), values }
-        } else {
-            let values = Values::Int(img.pixels.iter().map(|&p| i64::from(p)).collect());
-            Activation { dtype: DType::U8, shape: shape.clone(), values }
-        };
-        let result = runner.run(&value)?;
         let t = f.log_time;
         rec.write(write::INPUT_TOPIC, t, &write::raw_image(t, "camera", &img)).map_err(werr)?;
         if let [x, y, z, phi] = result.output[..] {
@@ -271,7 +282,88 @@ fn write_replay(
     metadata.insert("skipped".to_string(), skipped.to_string());
     metadata.insert("source".to_string(), recording.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string());
     rec.finish(metadata).map_err(werr)?;
-    Ok(ReplaySummary { frames: done, skipped, seconds, truth: summary })
+    Ok(ReplaySummary {
+        frames: done,
+        skipped,
+        seconds,
+        truth: summary,
+        engine: engine.describe(),
+        threads: opts.threads.max(1),
+    })
+}
+
+/// Why a frame produced no output.
+enum FrameError {
+    /// It does not fit the input (`--skip-bad` skips it).
+    Fit(String),
+    Run(CompileError),
+}
+
+/// A frame fitted to the network's input (the image and the value fed), or why not.
+type Prepared = std::result::Result<(Image, Activation), String>;
+
+type FrameResult = std::result::Result<(Image, RunSummary), FrameError>;
+
+/// Every frame through the network, on `threads` threads (each with its own buffers, taking
+/// every `threads`-th frame); the results in frame order.
+fn run_frames(
+    engine: &Engine,
+    frames: &[Frame],
+    threads: usize,
+    prepare: &(dyn Fn(&Frame) -> Prepared + Sync),
+    progress: &indicatif::ProgressBar,
+) -> Vec<FrameResult> {
+    let one = |state: &mut frontnet_runtime_host::fast::State, f: &Frame| -> FrameResult {
+        let (img, value) = prepare(f).map_err(FrameError::Fit)?;
+        let result = engine.run(state, &value).map_err(FrameError::Run)?;
+        progress.inc(1);
+        Ok((img, result))
+    };
+    if threads == 1 {
+        let mut state = engine.state();
+        return frames.iter().map(|f| one(&mut state, f)).collect();
+    }
+    let mut slots: Vec<Option<FrameResult>> = (0..frames.len()).map(|_| None).collect();
+    std::thread::scope(|s| {
+        let workers: Vec<_> = (0..threads)
+            .map(|t| {
+                let one = &one;
+                s.spawn(move || {
+                    let mut state = engine.state();
+                    frames
+                        .iter()
+                        .enumerate()
+                        .skip(t)
+                        .step_by(threads)
+                        .map(|(i, f)| (i, one(&mut state, f)))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for w in workers {
+            // A worker only panics on a bug; its frames then report it.
+            for (i, r) in w.join().unwrap_or_default() {
+                slots[i] = Some(r);
+            }
+        }
+    });
+    slots
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(FrameError::Run(CompileError::file("replay", "a worker thread failed")))))
+        .collect()
+}
+
+/// A progress bar on stderr when it is a terminal (and `--progress` allows it).
+fn progress_bar(frames: usize, show: bool) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !show || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(frames as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames, {per_sec}, eta {eta}") {
+        bar.set_style(style);
+    }
+    bar
 }
 
 /// The target's per-layer estimate (the report's cycles, latency and energy).

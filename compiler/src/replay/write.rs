@@ -114,6 +114,8 @@ impl<W: Write + Seek> Recording<W> {
         let mcap_err = |e: mcap::McapError| format!("writing MCAP: {e}");
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // zstd level 1: a replay compresses as fast as it infers (level 3 took a third of it).
+            .compression_level(1)
             .profile("")
             .library(format!("frontnet-compile {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(out))

@@ -1,0 +1,388 @@
+//! A whole conv layer on uint8 HWC bytes: im2col of one output pixel into int16, then the dot
+//! products with every output channel's (zero-padded) int16 weight row, then `κ·acc + λ` and
+//! the layer's requantization, optionally followed by its fused max-pool.
+
+use frontnet_ir::op::Requant;
+use frontnet_ir::plan::{ConvKernel, Kernel, PoolWindow};
+
+use super::dot::{BLOCK, DotImpl, Job, LANES, PIXELS};
+use super::ops::max_pool;
+
+/// How `κ·acc + λ` is computed: in 64 bits with κ in 32 (the common case, which vectorises),
+/// in 64 bits, or in 128 — whichever the layer's extreme accumulators need.
+#[derive(Clone, Debug)]
+enum Affine64 {
+    /// Everything in 32 bits: every channel's extreme `κ·acc + λ` fits int32.
+    All32 {
+        kappa: Vec<i32>,
+        lambda: Vec<i32>,
+        min: i32,
+        max: i32,
+    },
+    Kappa32(Vec<i32>),
+    Yes,
+    No,
+}
+
+#[derive(Clone, Debug)]
+pub struct Conv {
+    in_hwc: [usize; 3],
+    /// The conv's own output (before a fused pool).
+    conv_hwc: [usize; 3],
+    kernel: [usize; 2],
+    stride: [usize; 2],
+    dilation: [usize; 2],
+    /// top, left, bottom, right.
+    pads: [usize; 4],
+    cin_g: usize,
+    cout_g: usize,
+    /// kh·kw·cin_g, and that rounded up to whole dot-product lanes.
+    k_len: usize,
+    k_pad: usize,
+    /// `[cout][k_pad]`, the weights as int16 in (ky, kx, ci) order (grouped convs).
+    weights: Vec<i16>,
+    /// Ungrouped convs: the weights packed for `DotImpl::tile`, `k_even` per channel, channels
+    /// padded with zeros to whole blocks.
+    packed: Vec<i16>,
+    k_even: usize,
+    kappa: Vec<i64>,
+    lambda: Vec<i64>,
+    requant: Requant,
+    affine: Affine64,
+    pool: Option<PoolWindow>,
+    pub out_hwc: [usize; 3],
+}
+
+impl Conv {
+    /// The layer from its kernel, shapes and constants (weights int8, κ and λ one per channel).
+    pub fn new(
+        k: &ConvKernel,
+        in_hwc: [usize; 3],
+        out_hwc: [usize; 3],
+        weights: &[i8],
+        kappa: Vec<i64>,
+        lambda: Vec<i64>,
+    ) -> Result<Conv, String> {
+        let kernel_attrs = Kernel::Conv(k.clone());
+        let u = |v: u32| v as usize;
+        let pads = k.pads.map(u);
+        let ho = u(kernel_attrs.conv_extent(0, in_hwc[0] as u32, k.pads[0] + k.pads[2]));
+        let wo = u(kernel_attrs.conv_extent(1, in_hwc[1] as u32, k.pads[1] + k.pads[3]));
+        let (cin_g, cout_g) = (u(k.cin_per_group), u(k.cout_per_group));
+        let cout = u(k.groups) * cout_g;
+        if cin_g == 0 || cout_g == 0 || u(k.groups) * cin_g != in_hwc[2] {
+            return Err(format!("{} groups of {cin_g} input channels for an input of {:?}", k.groups, in_hwc));
+        }
+        let [kh, kw] = k.kernel.map(u);
+        let k_len = kh * kw * cin_g;
+        let k_pad = k_len.div_ceil(LANES) * LANES;
+        if weights.len() != cout * k_len || kappa.len() != cout || lambda.len() != cout {
+            return Err(format!(
+                "{} weights, {} kappa, {} lambda for {cout} channels of {k_len}",
+                weights.len(),
+                kappa.len(),
+                lambda.len()
+            ));
+        }
+        // int32 accumulation is exact while 255·128·k_len stays below 2^31.
+        let acc_max = 255i128 * 128 * k_len as i128;
+        if acc_max >= i128::from(i32::MAX) {
+            return Err(format!("{k_len} products per output may overflow an int32 accumulator"));
+        }
+        let worst = |v: &[i64]| v.iter().map(|x| i128::from(*x).abs()).max().unwrap_or(0);
+        let affine = if let Some(all32) = all_32_bits(weights, k_len, &kappa, &lambda, &k.requant) {
+            all32
+        } else if worst(&kappa) * acc_max + worst(&lambda) < i128::from(i64::MAX) {
+            match kappa.iter().map(|&k| i32::try_from(k)).collect::<Result<Vec<i32>, _>>() {
+                Ok(k32) => Affine64::Kappa32(k32),
+                Err(_) => Affine64::Yes,
+            }
+        } else {
+            Affine64::No
+        };
+        let mut padded = if k.groups == 1 { Vec::new() } else { vec![0i16; cout * k_pad] };
+        for (row, src) in padded.chunks_exact_mut(k_pad).zip(weights.chunks_exact(k_len)) {
+            for (d, &s) in row.iter_mut().zip(src) {
+                *d = i16::from(s);
+            }
+        }
+        let k_even = k_len.div_ceil(2) * 2;
+        let blocks = cout.div_ceil(BLOCK);
+        let mut packed = Vec::new();
+        if k.groups == 1 {
+            packed = vec![0i16; blocks * k_even * BLOCK];
+            for (co, src) in weights.chunks_exact(k_len).enumerate() {
+                let (b, lane) = (co / BLOCK, co % BLOCK);
+                for (i, &v) in src.iter().enumerate() {
+                    packed[(b * k_even / 2 + i / 2) * 2 * BLOCK + 2 * lane + i % 2] = i16::from(v);
+                }
+            }
+        }
+        let conv_hwc = [ho, wo, cout];
+        let pool = k.pool;
+        if pool.is_none() && out_hwc != conv_hwc {
+            return Err(format!("the conv computes {conv_hwc:?}, the layer's output is {out_hwc:?}"));
+        }
+        Ok(Conv {
+            in_hwc,
+            conv_hwc,
+            kernel: [kh, kw],
+            stride: k.stride.map(u),
+            dilation: k.dilation.map(u),
+            pads,
+            cin_g,
+            cout_g,
+            k_len,
+            k_pad,
+            weights: padded,
+            packed,
+            k_even,
+            kappa,
+            lambda,
+            requant: k.requant.clone(),
+            affine,
+            pool,
+            out_hwc,
+        })
+    }
+
+    pub fn conv_hwc(&self) -> [usize; 3] {
+        self.conv_hwc
+    }
+
+    /// Bytes of the conv's own output when a pool follows it (the scratch it needs).
+    pub fn scratch_bytes(&self) -> usize {
+        if self.pool.is_some() { self.conv_hwc.iter().product() } else { 0 }
+    }
+
+    #[inline(always)]
+    fn requantize(&self, co: usize, acc: i32) -> u8 {
+        let r = &self.requant;
+        let v = match &self.affine {
+            Affine64::All32 { kappa, lambda, min, max } => {
+                let v = kappa[co].wrapping_mul(acc).wrapping_add(lambda[co]);
+                i64::from((v >> r.shift.min(31)).clamp(*min, *max))
+            }
+            Affine64::Kappa32(k) => {
+                let v = i64::from(k[co]) * i64::from(acc) + self.lambda[co];
+                (v >> r.shift.min(63)).clamp(r.min, r.max)
+            }
+            Affine64::Yes => {
+                let v = self.kappa[co] * i64::from(acc) + self.lambda[co];
+                (v >> r.shift.min(63)).clamp(r.min, r.max)
+            }
+            Affine64::No => r.apply(i128::from(self.kappa[co]) * i128::from(acc) + i128::from(self.lambda[co])),
+        };
+        // Stored as the kernels store it: the low byte (an int8 output as two's complement).
+        v as u8
+    }
+
+    /// Channels `co0..co0 + out.len()` from their accumulators; one loop the compiler
+    /// vectorises when κ fits 32 bits.
+    #[inline(always)]
+    fn requantize_run(&self, co0: usize, acc: &[i32], out: &mut [u8]) {
+        let n = out.len();
+        match &self.affine {
+            Affine64::All32 { kappa, lambda, min, max } => {
+                let shift = self.requant.shift.min(31);
+                let (k, l, acc) = (&kappa[co0..co0 + n], &lambda[co0..co0 + n], &acc[..n]);
+                for i in 0..n {
+                    // Exact: the channel's extremes were checked to fit (wrapping only spares
+                    // the overflow checks the compiler cannot drop).
+                    let v = k[i].wrapping_mul(acc[i]).wrapping_add(l[i]);
+                    out[i] = (v >> shift).clamp(*min, *max) as u8;
+                }
+            }
+            Affine64::Kappa32(k) => {
+                let r = &self.requant;
+                let shift = r.shift.min(63);
+                let (k, l, acc) = (&k[co0..co0 + n], &self.lambda[co0..co0 + n], &acc[..n]);
+                for i in 0..n {
+                    let v = i64::from(k[i]) * i64::from(acc[i]) + l[i];
+                    out[i] = (v >> shift).clamp(r.min, r.max) as u8;
+                }
+            }
+            _ => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = self.requantize(co0 + i, acc[i]);
+                }
+            }
+        }
+    }
+
+    /// One output pixel's receptive field for group `g` as int16 (padding reads 0).
+    #[inline(always)]
+    fn im2col(&self, x: &[u8], oy: usize, ox: usize, g: usize, patch: &mut [i16]) {
+        let [h, w, c] = self.in_hwc;
+        let [kh, kw] = self.kernel;
+        let cin = self.cin_g;
+        let c0 = g * cin;
+        let mut at = 0;
+        let x0 = (ox * self.stride[1]).checked_sub(self.pads[1]);
+        // A row of the window inside the input is one run of kw·c bytes (ungrouped, undilated).
+        let whole_rows = cin == c && self.dilation[1] == 1 && x0.is_some_and(|x0| x0 + kw <= w);
+        for ky in 0..kh {
+            let iy = (oy * self.stride[0] + ky * self.dilation[0]).checked_sub(self.pads[0]).filter(|&i| i < h);
+            if let (true, Some(iy), Some(x0)) = (whole_rows, iy, x0) {
+                let n = kw * cin;
+                for (d, &s) in patch[at..at + n].iter_mut().zip(&x[(iy * w + x0) * c..][..n]) {
+                    *d = i16::from(s);
+                }
+                at += n;
+                continue;
+            }
+            for kx in 0..kw {
+                let ix = (ox * self.stride[1] + kx * self.dilation[1]).checked_sub(self.pads[1]).filter(|&i| i < w);
+                let dst = &mut patch[at..at + cin];
+                match (iy, ix) {
+                    (Some(iy), Some(ix)) => {
+                        let src = &x[(iy * w + ix) * c + c0..][..cin];
+                        for (d, &s) in dst.iter_mut().zip(src) {
+                            *d = i16::from(s);
+                        }
+                    }
+                    _ => dst.fill(0),
+                }
+                at += cin;
+            }
+        }
+    }
+
+    /// Runs the layer: `x` is its input, `out` its output, `scratch` the pre-pool output.
+    /// Returns the byte sum of the conv's own output when a pool follows (else 0).
+    pub fn run(&self, dot: DotImpl, x: &[u8], out: &mut [u8], scratch: &mut [u8], patch: &mut Vec<i16>) -> u32 {
+        let dst: &mut [u8] = if self.pool.is_some() { scratch } else { out };
+        if !self.packed.is_empty() {
+            self.run_tiles(dot, x, dst, patch);
+        } else {
+            self.run_grouped(dot, x, dst, patch);
+        }
+        match &self.pool {
+            Some(p) => {
+                let sum = frontnet_runtime_gap8::byte_sum(scratch);
+                max_pool(scratch, self.conv_hwc, p, self.out_hwc, out);
+                sum
+            }
+            None => 0,
+        }
+    }
+
+    /// An ungrouped conv, `PIXELS` output pixels at a time against blocks of channels.
+    fn run_tiles(&self, dot: DotImpl, x: &[u8], dst: &mut [u8], patch: &mut Vec<i16>) {
+        dot.dispatch(ConvJob { conv: self, dot, x, dst, patch, tiles: true });
+    }
+
+    #[inline(always)]
+    fn run_tiles_body(&self, dot: DotImpl, x: &[u8], dst: &mut [u8], patch: &mut Vec<i16>) {
+        let [_, wo, cout] = self.conv_hwc;
+        let pixels = self.conv_hwc[0] * wo;
+        let k = self.k_even;
+        patch.clear();
+        patch.resize(PIXELS * k, 0);
+        let blocks = cout.div_ceil(BLOCK);
+        let mut acc = [0i32; PIXELS * 2 * BLOCK];
+        for q0 in (0..pixels).step_by(PIXELS) {
+            let n = PIXELS.min(pixels - q0);
+            for p in 0..n {
+                let q = q0 + p;
+                self.im2col(x, q / wo, q % wo, 0, &mut patch[p * k..p * k + self.k_len]);
+            }
+            for b in (0..blocks).step_by(2) {
+                let nb = 2.min(blocks - b);
+                let w = &self.packed[b * k * BLOCK..];
+                if nb == 2 {
+                    dot.tile::<2>(patch, k, w, &mut acc);
+                } else {
+                    dot.tile::<1>(patch, k, w, &mut acc);
+                }
+                let (co0, width) = (b * BLOCK, (nb * BLOCK).min(cout - b * BLOCK));
+                for p in 0..n {
+                    let pixel = &mut dst[(q0 + p) * cout + co0..][..width];
+                    self.requantize_run(co0, &acc[p * nb * BLOCK..], pixel);
+                }
+            }
+        }
+    }
+
+    fn run_grouped(&self, dot: DotImpl, x: &[u8], dst: &mut [u8], patch: &mut Vec<i16>) {
+        dot.dispatch(ConvJob { conv: self, dot, x, dst, patch, tiles: false });
+    }
+
+    #[inline(always)]
+    fn run_grouped_body(&self, dot: DotImpl, x: &[u8], dst: &mut [u8], patch: &mut Vec<i16>) {
+        patch.clear();
+        patch.resize(self.k_pad, 0);
+        let [ho, wo, cout] = self.conv_hwc;
+        let groups = cout / self.cout_g;
+        for oy in 0..ho {
+            for ox in 0..wo {
+                let pixel = &mut dst[(oy * wo + ox) * cout..][..cout];
+                for g in 0..groups {
+                    self.im2col(x, oy, ox, g, &mut patch[..self.k_len]);
+                    self.channels(dot, patch, g * self.cout_g, (g + 1) * self.cout_g, pixel);
+                }
+            }
+        }
+    }
+
+    /// Output channels `lo..hi` of one pixel from its patch.
+    fn channels(&self, dot: DotImpl, patch: &[i16], lo: usize, hi: usize, pixel: &mut [u8]) {
+        let k = self.k_pad;
+        let row = |co: usize| &self.weights[co * k..(co + 1) * k];
+        let mut co = lo;
+        while co + 4 <= hi {
+            let acc = dot.dot4(patch, [row(co), row(co + 1), row(co + 2), row(co + 3)]);
+            for (i, a) in acc.into_iter().enumerate() {
+                pixel[co + i] = self.requantize(co + i, a);
+            }
+            co += 4;
+        }
+        while co < hi {
+            pixel[co] = self.requantize(co, dot.dot1(patch, row(co)));
+            co += 1;
+        }
+    }
+}
+
+/// A conv's loops, to be compiled for the dot product's instruction set.
+struct ConvJob<'a> {
+    conv: &'a Conv,
+    dot: DotImpl,
+    x: &'a [u8],
+    dst: &'a mut [u8],
+    patch: &'a mut Vec<i16>,
+    tiles: bool,
+}
+
+impl Job for ConvJob<'_> {
+    type Out = ();
+    #[inline(always)]
+    fn run(self) {
+        if self.tiles {
+            self.conv.run_tiles_body(self.dot, self.x, self.dst, self.patch);
+        } else {
+            self.conv.run_grouped_body(self.dot, self.x, self.dst, self.patch);
+        }
+    }
+}
+
+/// The 32-bit requantization, if every channel's `κ·acc + λ` stays in int32 over the range its
+/// accumulator can reach with uint8 inputs (0..255 against its own weights) and the clamp
+/// bounds are int32 too.
+fn all_32_bits(weights: &[i8], k_len: usize, kappa: &[i64], lambda: &[i64], r: &Requant) -> Option<Affine64> {
+    let fits = |v: i128| i32::try_from(v).is_ok();
+    for ((row, &k), &l) in weights.chunks_exact(k_len).zip(kappa).zip(lambda) {
+        let lo: i128 = row.iter().map(|&w| 255 * i128::from(w.min(0))).sum();
+        let hi: i128 = row.iter().map(|&w| 255 * i128::from(w.max(0))).sum();
+        let (k, l) = (i128::from(k), i128::from(l));
+        if !(fits(k) && fits(l) && fits(k * lo + l) && fits(k * hi + l)) {
+            return None;
+        }
+    }
+    Some(Affine64::All32 {
+        kappa: kappa.iter().map(|&k| k as i32).collect(),
+        lambda: lambda.iter().map(|&l| l as i32).collect(),
+        min: i32::try_from(r.min).ok()?,
+        max: i32::try_from(r.max).ok()?,
+    })
+}

@@ -1,0 +1,299 @@
+//! The int16 dot products under every conv and linear layer: `Σ x[i]·w[i]` into int32, four
+//! weight rows at a time against one input row. Lengths are multiples of [`LANES`] (the rows
+//! are zero-padded), and the callers proved at build time that no sum leaves int32.
+//!
+//! On x86-64 with AVX2 (detected at run time) the sums are `vpmaddwd` over 16 lanes, and with
+//! AVX-VNNI the conv tiles fuse multiply and accumulate (`vpdpwssd`); everywhere else a
+//! portable loop of the same arithmetic. All are exact, so they agree bit for bit.
+#![allow(unsafe_code)]
+
+/// Row lengths are padded to this many int16 values.
+pub const LANES: usize = 16;
+
+/// Which implementation this machine runs, chosen once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DotImpl {
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    /// AVX2 with AVX-VNNI's `vpdpwssd` in the conv tiles.
+    #[cfg(target_arch = "x86_64")]
+    AvxVnni,
+}
+
+impl DotImpl {
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            if std::arch::is_x86_feature_detected!("avxvnni") {
+                return DotImpl::AvxVnni;
+            }
+            return DotImpl::Avx2;
+        }
+        DotImpl::Portable
+    }
+
+    /// Every implementation this CPU runs (to compare them).
+    pub fn available() -> Vec<DotImpl> {
+        let mut v = vec![DotImpl::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                v.push(DotImpl::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("avxvnni") {
+                v.push(DotImpl::AvxVnni);
+            }
+        }
+        v
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            DotImpl::Portable => "portable",
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::Avx2 => "avx2",
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::AvxVnni => "avx-vnni",
+        }
+    }
+
+    /// `x · w[r]` for the four rows `w[0..4]`, each `x.len()` long.
+    #[inline]
+    pub fn dot4(self, x: &[i16], w: [&[i16]; 4]) -> [i32; 4] {
+        debug_assert!(x.len().is_multiple_of(LANES) && w.iter().all(|r| r.len() == x.len()));
+        match self {
+            DotImpl::Portable => dot4_portable(x, w),
+            // SAFETY: `detect` saw AVX2 on this CPU before choosing `Avx2`.
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::Avx2 | DotImpl::AvxVnni => unsafe { avx2::dot4(x, w) },
+        }
+    }
+
+    /// `x · w`.
+    #[inline]
+    pub fn dot1(self, x: &[i16], w: &[i16]) -> i32 {
+        debug_assert!(x.len().is_multiple_of(LANES) && w.len() == x.len());
+        match self {
+            DotImpl::Portable => dot1_portable(x, w),
+            // SAFETY: as in `dot4`.
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::Avx2 | DotImpl::AvxVnni => unsafe { avx2::dot1(x, w) },
+        }
+    }
+}
+
+/// Work that `DotImpl::dispatch` compiles once per instruction set. Implementations mark `run`
+/// `#[inline(always)]` so that it is compiled inside each target-feature function.
+pub trait Job {
+    type Out;
+    fn run(self) -> Self::Out;
+}
+
+/// Output pixels a tile kernel computes together, and output channels per block.
+pub const PIXELS: usize = 4;
+pub const BLOCK: usize = 8;
+
+impl DotImpl {
+    /// Runs `job` compiled for this implementation's instruction set: under `Avx2`, the code
+    /// its `run` inlines (im2col conversions, requantization loops) is vectorised with AVX2.
+    #[inline(always)]
+    pub fn dispatch<J: Job>(self, f: J) -> J::Out {
+        match self {
+            DotImpl::Portable => f.run(),
+            // SAFETY: `detect` saw AVX2 on this CPU before choosing `Avx2`.
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::Avx2 => unsafe { avx2::with(f) },
+            // SAFETY: `detect` saw AVX2 and AVX-VNNI before choosing `AvxVnni`.
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::AvxVnni => unsafe { avx2::with_vnni(f) },
+        }
+    }
+
+    /// A conv tile: `PIXELS` patches (`patches[p·k..][..k]`, `k` even) against `NB` blocks of
+    /// `BLOCK` output channels packed pairwise (`w[(b·k/2 + j)·2·BLOCK + 2·lane + i]` is weight
+    /// `2j + i` of channel `lane` of block `b`); `acc[(p·NB + b)·BLOCK + lane]` gets the sums.
+    #[inline]
+    pub fn tile<const NB: usize>(self, patches: &[i16], k: usize, w: &[i16], acc: &mut [i32]) {
+        debug_assert!(k.is_multiple_of(2) && patches.len() >= PIXELS * k && w.len() >= NB * k * BLOCK);
+        debug_assert!(acc.len() >= PIXELS * NB * BLOCK);
+        match self {
+            DotImpl::Portable => tile_portable::<NB>(patches, k, w, acc),
+            // SAFETY: `detect` saw AVX2 on this CPU before choosing `Avx2`.
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::Avx2 => unsafe { avx2::tile::<NB>(patches, k, w, acc) },
+            // SAFETY: `detect` saw AVX2 and AVX-VNNI before choosing `AvxVnni`.
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::AvxVnni => unsafe { avx2::tile_vnni::<NB>(patches, k, w, acc) },
+        }
+    }
+}
+
+fn tile_portable<const NB: usize>(patches: &[i16], k: usize, w: &[i16], acc: &mut [i32]) {
+    for p in 0..PIXELS {
+        let x = &patches[p * k..(p + 1) * k];
+        for b in 0..NB {
+            let wb = &w[b * k * BLOCK..(b + 1) * k * BLOCK];
+            let mut sums = [0i32; BLOCK];
+            for (j, pair) in x.chunks_exact(2).enumerate() {
+                let wj = &wb[j * 2 * BLOCK..(j + 1) * 2 * BLOCK];
+                for (lane, s) in sums.iter_mut().enumerate() {
+                    let t =
+                        i32::from(pair[0]) * i32::from(wj[2 * lane]) + i32::from(pair[1]) * i32::from(wj[2 * lane + 1]);
+                    *s = s.wrapping_add(t);
+                }
+            }
+            acc[(p * NB + b) * BLOCK..][..BLOCK].copy_from_slice(&sums);
+        }
+    }
+}
+
+fn dot1_portable(x: &[i16], w: &[i16]) -> i32 {
+    x.iter().zip(w).fold(0i32, |s, (&a, &b)| s.wrapping_add(i32::from(a) * i32::from(b)))
+}
+
+fn dot4_portable(x: &[i16], w: [&[i16]; 4]) -> [i32; 4] {
+    w.map(|row| dot1_portable(x, row))
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::{
+        __m256i, _mm_add_epi32, _mm_cvtsi128_si32, _mm_shuffle_epi32, _mm256_add_epi32, _mm256_castsi256_si128,
+        _mm256_dpwssd_avx_epi32, _mm256_extracti128_si256, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_set1_epi32,
+        _mm256_setzero_si256, _mm256_storeu_si256,
+    };
+
+    use super::{BLOCK, LANES, PIXELS};
+
+    /// SAFETY (callers): the CPU has AVX2.
+    #[target_feature(enable = "avx2")]
+    pub fn with<J: super::Job>(f: J) -> J::Out {
+        f.run()
+    }
+
+    /// A conv tile (see `DotImpl::tile`) with `$madd(acc, x, w)` accumulating the pairwise
+    /// products; one function per instruction set. SAFETY (callers): the CPU has `$features`.
+    macro_rules! tile_with {
+        ($name:ident, $features:literal, $madd:expr) => {
+            #[target_feature(enable = $features)]
+            pub fn $name<const NB: usize>(patches: &[i16], k: usize, w: &[i16], acc: &mut [i32]) {
+                let x = &patches[..PIXELS * k];
+                let w = &w[..NB * k * BLOCK];
+                let (xp, wp) = (x.as_ptr(), w.as_ptr());
+                let mut a = [[_mm256_setzero_si256(); NB]; PIXELS];
+                for j in 0..k / 2 {
+                    let mut wv = [_mm256_setzero_si256(); NB];
+                    for (b, v) in wv.iter_mut().enumerate() {
+                        // SAFETY: (b·k/2 + j)·16 + 16 ≤ NB·k·8 = w.len(); the load is unaligned.
+                        *v = unsafe { _mm256_loadu_si256(wp.add((b * k / 2 + j) * 2 * BLOCK).cast()) };
+                    }
+                    for (p, row) in a.iter_mut().enumerate() {
+                        // Both int16 of the pair as one int32, in every lane (one broadcast load).
+                        // SAFETY: p·k + 2j + 2 ≤ PIXELS·k = x.len(); the read is unaligned.
+                        let pair = unsafe { std::ptr::read_unaligned(xp.add(p * k + 2 * j).cast::<i32>()) };
+                        let xv = _mm256_set1_epi32(pair);
+                        for (r, v) in row.iter_mut().zip(&wv) {
+                            *r = $madd(*r, xv, *v);
+                        }
+                    }
+                }
+                let out = &mut acc[..PIXELS * NB * BLOCK];
+                for (p, row) in a.iter().enumerate() {
+                    for (b, v) in row.iter().enumerate() {
+                        let dst = &mut out[(p * NB + b) * BLOCK..][..BLOCK];
+                        // SAFETY: `dst` is 8 i32 (32 bytes); the store is unaligned.
+                        unsafe { _mm256_storeu_si256(dst.as_mut_ptr().cast(), *v) };
+                    }
+                }
+            }
+        };
+    }
+
+    tile_with!(tile, "avx2", |a, x, w| _mm256_add_epi32(a, _mm256_madd_epi16(x, w)));
+    tile_with!(tile_vnni, "avx2,avxvnni", |a, x, w| _mm256_dpwssd_avx_epi32(a, x, w));
+
+    /// SAFETY (callers): the CPU has AVX2 and AVX-VNNI.
+    #[target_feature(enable = "avx2,avxvnni")]
+    pub fn with_vnni<J: super::Job>(f: J) -> J::Out {
+        f.run()
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn hsum(v: __m256i) -> i32 {
+        let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32::<0b01_00_11_10>(s));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32::<0b10_11_00_01>(s));
+        _mm_cvtsi128_si32(s)
+    }
+
+    /// 16 int16 values from `s[at..at + 16]` (`BLOCK` pairs).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn load(s: &[i16], at: usize) -> __m256i {
+        let chunk = &s[at..at + LANES];
+        // SAFETY: `chunk` is 16 initialised i16 (32 bytes); the load is unaligned.
+        unsafe { _mm256_loadu_si256(chunk.as_ptr().cast()) }
+    }
+
+    /// SAFETY (callers): the CPU has AVX2.
+    #[target_feature(enable = "avx2")]
+    pub fn dot4(x: &[i16], w: [&[i16]; 4]) -> [i32; 4] {
+        let [w0, w1, w2, w3] = w;
+        let n = x.len().min(w0.len()).min(w1.len()).min(w2.len()).min(w3.len());
+        let (mut a0, mut a1, mut a2, mut a3) =
+            (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
+        let mut at = 0;
+        while at + LANES <= n {
+            let xv = load(x, at);
+            a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(xv, load(w0, at)));
+            a1 = _mm256_add_epi32(a1, _mm256_madd_epi16(xv, load(w1, at)));
+            a2 = _mm256_add_epi32(a2, _mm256_madd_epi16(xv, load(w2, at)));
+            a3 = _mm256_add_epi32(a3, _mm256_madd_epi16(xv, load(w3, at)));
+            at += LANES;
+        }
+        [hsum(a0), hsum(a1), hsum(a2), hsum(a3)]
+    }
+
+    /// SAFETY (callers): the CPU has AVX2.
+    #[target_feature(enable = "avx2")]
+    pub fn dot1(x: &[i16], w: &[i16]) -> i32 {
+        let n = x.len().min(w.len());
+        let mut a = _mm256_setzero_si256();
+        let mut at = 0;
+        while at + LANES <= n {
+            a = _mm256_add_epi32(a, _mm256_madd_epi16(load(x, at), load(w, at)));
+            at += LANES;
+        }
+        hsum(a)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The detected implementation against the portable one on extreme and mixed values.
+    #[test]
+    fn implementations_agree() {
+        let n = 3 * LANES;
+        let x: Vec<i16> = (0..n).map(|i| if i % 3 == 0 { 255 } else { (i * 37 % 256) as i16 }).collect();
+        let rows: Vec<Vec<i16>> =
+            (0..4).map(|r| (0..n).map(|i| ((i * 11 + r * 53) % 256) as i16 - 128).collect()).collect();
+        let w = [&rows[0][..], &rows[1][..], &rows[2][..], &rows[3][..]];
+        for imp in DotImpl::available() {
+            let k = 2 * LANES;
+            let patches: Vec<i16> = (0..PIXELS * k).map(|i| (i * 29 % 256) as i16).collect();
+            let packed: Vec<i16> = (0..2 * k * BLOCK).map(|i| ((i * 13) % 256) as i16 - 128).collect();
+            let (mut got, mut want) = ([0i32; PIXELS * 2 * BLOCK], [0i32; PIXELS * 2 * BLOCK]);
+            imp.tile::<2>(&patches, k, &packed, &mut got);
+            DotImpl::Portable.tile::<2>(&patches, k, &packed, &mut want);
+            assert_eq!(got, want, "{}", imp.name());
+        }
+        let fast = DotImpl::detect();
+        assert_eq!(fast.dot4(&x, w), DotImpl::Portable.dot4(&x, w));
+        assert_eq!(fast.dot1(&x, w[2]), DotImpl::Portable.dot1(&x, w[2]));
+        let expect: i64 = x.iter().zip(w[1]).map(|(&a, &b)| i64::from(a) * i64::from(b)).sum();
+        assert_eq!(i64::from(fast.dot4(&x, w)[1]), expect);
+    }
+}
