@@ -3,8 +3,6 @@
 //! report prints it, so both always agree. A kernel call's cycles are the counts its loops run
 //! times per-term coefficients fitted to GVSoC measurements (see docs/cost-model.md).
 
-use std::collections::BTreeMap;
-
 use frontnet_ir::plan::{Copy3d, Engine, Kernel, KernelCall, LayerPlan, RequantMode, Step, WorkSplit};
 
 use crate::error::Result;
@@ -244,7 +242,27 @@ pub struct Simulator {
     now: f64,
     engine_free: [f64; 2],
     /// Completion time and engine of every started transfer.
-    done: BTreeMap<u32, (f64, usize)>,
+    done: std::collections::HashMap<u32, (f64, usize), std::hash::BuildHasherDefault<IdHasher>>,
+}
+
+/// Transfer ids are small distinct integers: they hash to themselves (the tiler simulates
+/// every candidate tiling, so this map is the search's inner loop; nothing iterates it).
+#[derive(Default)]
+struct IdHasher(u64);
+
+impl std::hash::Hasher for IdHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 << 8) | u64::from(b);
+        }
+    }
+    fn write_u32(&mut self, v: u32) {
+        // Spread the low bits over the table: hashbrown picks buckets from the top 7 bits too.
+        self.0 = u64::from(v).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
 }
 
 impl Simulator {
@@ -252,6 +270,7 @@ impl Simulator {
     pub fn run(&mut self, p: &CostParams, steps: &[Step], kernel: impl Fn(&KernelCall) -> f64) -> Timeline {
         let start = self.now;
         let mut t = Timeline::default();
+        self.done.reserve(steps.iter().filter(|s| matches!(s, Step::Start(_))).count());
         for step in steps {
             match step {
                 Step::Start(tr) => {

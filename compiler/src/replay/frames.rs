@@ -172,23 +172,26 @@ impl Fit {
 fn area_average(img: &Image, n: u32) -> Image {
     let (w, h) = (img.width / n, img.height / n);
     let (n, src) = (n as usize, img.width as usize);
-    let mut pixels = Vec::with_capacity(w as usize * h as usize);
-    for by in 0..h as usize {
-        for bx in 0..w as usize {
-            let sum: u32 = (0..n)
-                .flat_map(|dy| (0..n).map(move |dx| (dy, dx)))
-                .map(|(dy, dx)| u32::from(img.pixels[(by * n + dy) * src + bx * n + dx]))
-                .sum();
-            let count = (n * n) as u32;
-            pixels.push(((sum + count / 2) / count) as u8);
+    let (w, h) = (w as usize, h as usize);
+    let count = (n * n) as u32;
+    let mut pixels = Vec::with_capacity(w * h);
+    // Row by row, each block's sum gathers in `sums` (one pass over the pixels, in order).
+    let mut sums = vec![0u32; w];
+    for by in 0..h {
+        sums.fill(0);
+        for row in img.pixels[by * n * src..].chunks(src).take(n) {
+            for (sum, block) in sums.iter_mut().zip(row[..w * n].chunks_exact(n)) {
+                *sum += block.iter().map(|&p| u32::from(p)).sum::<u32>();
+            }
         }
+        pixels.extend(sums.iter().map(|&sum| ((sum + count / 2) / count) as u8));
     }
-    Image { width: w, height: h, pixels }
+    Image { width: w as u32, height: h as u32, pixels }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{Fit, Image};
+    use super::{Fit, Image, area_average};
 
     #[test]
     fn the_aideck_preset_crops_scales_and_keeps_the_top_rows() {
@@ -201,5 +204,22 @@ mod tests {
         let full = Fit::aideck(160, 96).unwrap().apply(&frame).unwrap();
         assert_eq!((full.width, full.height, full.pixels[0]), (160, 96, 1));
         assert!(Fit::aideck(70, 48).is_err());
+    }
+
+    #[test]
+    fn area_average_drops_partial_blocks_and_rounds_half_up() {
+        // 7x5 with n = 2: 3x2 blocks; the last column and row are dropped.
+        let pixels: Vec<u8> = (0..35u32).map(|i| (i * 37 % 256) as u8).collect();
+        let img = Image { width: 7, height: 5, pixels: pixels.clone() };
+        let out = area_average(&img, 2);
+        assert_eq!((out.width, out.height), (3, 2));
+        for by in 0..2 {
+            for bx in 0..3 {
+                let at = |y: usize, x: usize| u32::from(pixels[y * 7 + x]);
+                let sum =
+                    at(2 * by, 2 * bx) + at(2 * by, 2 * bx + 1) + at(2 * by + 1, 2 * bx) + at(2 * by + 1, 2 * bx + 1);
+                assert_eq!(u32::from(out.pixels[by * 3 + bx]), (sum + 2) / 4, "block ({by}, {bx})");
+            }
+        }
     }
 }
