@@ -334,6 +334,12 @@ enum Command {
         /// Threads running frames in parallel (the output is the same for any number).
         #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
         threads: u32,
+        /// A float model (e.g. examples/frontnet-160x32/model.float.json) to run beside the
+        /// deployed network: its pose on /frontnet/float/pose, its output and the deployed
+        /// output minus it on /frontnet/float, the mean absolute difference (and, with
+        /// --truth, its own MAE and R²) in the summary.
+        #[arg(long, value_name = "FLOAT_MODEL")]
+        float: Option<PathBuf>,
         /// No progress bar (it is drawn only when stderr is a terminal).
         #[arg(long)]
         no_progress: bool,
@@ -716,6 +722,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             truth_tolerance_ms,
             engine,
             threads,
+            float,
             no_progress,
             format,
             import,
@@ -741,6 +748,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                 engine,
                 threads: threads as usize,
                 progress: !no_progress,
+                float: float.map(|f| load_model(&f, &import.options())).transpose()?,
             };
             let target = frontnet_compiler::target::Target::builtin("gap8")?;
             let s = replay(loaded, &recording, &output, &opts, &target)?;
@@ -758,10 +766,21 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                         if s.threads == 1 { "" } else { "s" },
                         output.display()
                     );
+                    let axes = ["x (m)", "y (m)", "z (m)", "phi (rad)"];
                     if let Some(t) = &s.truth {
                         println!("against the truth ({} frames matched):", t.matched);
-                        for (k, axis) in ["x (m)", "y (m)", "z (m)", "phi (rad)"].iter().enumerate() {
+                        for (k, axis) in axes.iter().enumerate() {
                             println!("  {axis:<10} MAE {:.4}  R2 {:.4}", t.mae[k], t.r2[k]);
+                        }
+                    }
+                    if let Some(f) = &s.float {
+                        let d: Vec<String> = f.mean_abs_difference.iter().map(|d| format!("{d:.4}")).collect();
+                        println!("deployed minus float, mean |difference| per output: {}", d.join(", "));
+                        if let Some(t) = &f.truth {
+                            println!("the float model against the truth:");
+                            for (k, axis) in axes.iter().enumerate() {
+                                println!("  {axis:<10} MAE {:.4}  R2 {:.4}", t.mae[k], t.r2[k]);
+                            }
                         }
                     }
                 }

@@ -174,6 +174,58 @@ fn every_engine_and_thread_count_writes_the_same_file() {
     }
 }
 
+/// `--float`: the float model's output per frame equals the golden float run, the difference is
+/// the deployed output minus it, and its pose is published beside the deployed one.
+#[test]
+fn the_float_model_runs_beside_the_deployed_network() {
+    let float_path = project_root().join("examples/frontnet-160x32/model.float.json");
+    let float = frontnet_compiler::front::load_model(&float_path, &ImportOptions::default()).unwrap();
+    let out = out_file("float");
+    let opts = ReplayOptions {
+        float: Some(float.clone()),
+        truth: Some("/truth".into()),
+        truth_tolerance_ns: 50_000_000,
+        ..defaults()
+    };
+    let s = replay(&fixture("replay/foxglove_raw_protobuf.mcap"), &out, &opts).unwrap();
+    let (frames, _) = expected_frames();
+    let compared = messages(&out, "/frontnet/float");
+    let deployed = messages(&out, "/frontnet/output");
+    assert_eq!((compared.len(), messages(&out, "/frontnet/float/pose").len()), (3, 3));
+    let mut mean = [0.0; 4];
+    for (k, f) in frames.iter().enumerate() {
+        let x = frontnet_runtime_host::Activation {
+            dtype: frontnet_ir::DType::F32,
+            shape: vec![96, 160, 1],
+            values: frontnet_runtime_host::Values::Float(f.iter().map(|&p| f32::from(p)).collect()),
+        };
+        let golden: Vec<f64> = frontnet_runtime_host::run(&float, &[x]).unwrap().outputs[0].to_f64();
+        let got: Vec<f64> = serde_json::from_value(compared[k].1["output"].clone()).unwrap();
+        assert_eq!(got, golden, "frame {k}");
+        let int: Vec<f64> = serde_json::from_value(deployed[k].1["output"].clone()).unwrap();
+        let diff: Vec<f64> = serde_json::from_value(compared[k].1["difference"].clone()).unwrap();
+        for i in 0..4 {
+            assert_eq!(diff[i], int[i] - golden[i], "frame {k} output {i}");
+            mean[i] += diff[i].abs() / 3.0;
+        }
+    }
+    let f = s.float.unwrap();
+    for i in 0..4 {
+        assert!((f.mean_abs_difference[i] - mean[i]).abs() < 1e-12, "{:?} {mean:?}", f.mean_abs_difference);
+    }
+    assert_eq!(f.truth.unwrap().matched, 3);
+    // A float model of another input size is refused by name.
+    let other = project_root().join("examples/frontnet-80x32/model.float.json");
+    let other = frontnet_compiler::front::load_model(&other, &ImportOptions::default()).unwrap();
+    let err = replay(
+        &fixture("replay/foxglove_raw_protobuf.mcap"),
+        &out_file("float-bad"),
+        &ReplayOptions { float: Some(other), ..defaults() },
+    )
+    .unwrap_err();
+    assert!(err.contains("--float") && err.contains("[48, 80, 1]"), "{err}");
+}
+
 #[test]
 fn bad_recordings_are_named_errors_and_leave_nothing_behind() {
     let out = out_file("bad");

@@ -50,6 +50,8 @@ pub struct ReplayOptions {
     pub threads: usize,
     /// A progress bar when stderr is a terminal.
     pub progress: bool,
+    /// The float model to run beside the deployed network (its input as the network's).
+    pub float: Option<frontnet_ir::Graph>,
 }
 
 /// What a replay did.
@@ -63,6 +65,16 @@ pub struct ReplaySummary {
     /// What ran the frames, and on how many threads.
     pub engine: String,
     pub threads: usize,
+    /// With a float model: the mean absolute difference of each output (deployed minus
+    /// float), and the float model against the truth.
+    pub float: Option<FloatSummary>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct FloatSummary {
+    pub frames: usize,
+    pub mean_abs_difference: Vec<f64>,
+    pub truth: Option<truth::Summary>,
 }
 
 impl ReplaySummary {
@@ -73,12 +85,15 @@ impl ReplaySummary {
     /// `{"frames", "skipped", "fps", "truth": {"matched", "mae": [4], "r2": [4]}}` (`truth` null
     /// without a truth topic; an R² over constant truth is null).
     pub fn to_json(&self) -> serde_json::Value {
-        let truth = self.truth.as_ref().map(|t| {
-            let finite =
-                |v: &[f64; 4]| v.iter().map(|x| if x.is_finite() { json!(x) } else { json!(null) }).collect::<Vec<_>>();
-            json!({"matched": t.matched, "mae": finite(&t.mae), "r2": finite(&t.r2)})
+        let finite =
+            |v: &[f64; 4]| v.iter().map(|x| if x.is_finite() { json!(x) } else { json!(null) }).collect::<Vec<_>>();
+        let truth =
+            self.truth.as_ref().map(|t| json!({"matched": t.matched, "mae": finite(&t.mae), "r2": finite(&t.r2)}));
+        let float = self.float.as_ref().map(|f| {
+            json!({"frames": f.frames, "mean_abs_difference": f.mean_abs_difference,
+                "truth": f.truth.as_ref().map(|t| json!({"matched": t.matched, "mae": finite(&t.mae), "r2": finite(&t.r2)}))})
         });
-        json!({"frames": self.frames, "skipped": self.skipped, "fps": self.fps(), "truth": truth})
+        json!({"frames": self.frames, "skipped": self.skipped, "fps": self.fps(), "truth": truth, "float": float})
     }
 }
 
@@ -154,6 +169,18 @@ pub fn replay(
             .map_err(|e| CompileError::file(out.display(), format!("cannot create its folder: {e}")))?;
     }
     let tmp = out.with_extension(format!("mcap.partial-{}", std::process::id()));
+    if let Some(g) = &opts.float {
+        let input = g.inputs.first().and_then(|i| g.tensors.get(i));
+        if input.is_none_or(|t| t.shape != shape || !t.dtype.is_float()) {
+            return Err(CompileError::file(
+                &g.name,
+                format!(
+                    "--float: the float model's input is {}, the deployed network's {shape:?} (a float input of that shape is expected)",
+                    input.map_or("missing".to_string(), |t| format!("{:?} {:?}", t.shape, t.dtype))
+                ),
+            ));
+        }
+    }
     let engine = Engine::new(reference, plan.as_ref(), opts.engine)?;
     let result =
         write_replay(engine, &frames, truth.as_deref(), fit.as_ref(), (w, h), profile.as_ref(), opts, &tmp, recording);
@@ -185,7 +212,7 @@ fn write_replay(
     let file =
         std::fs::File::create(tmp).map_err(|e| CompileError::file(tmp.display(), format!("cannot create: {e}")))?;
     let werr = |m: String| CompileError::file(tmp.display(), m);
-    let mut rec = Recording::new(file).map_err(werr)?;
+    let mut rec = Recording::new(file, opts.float.is_some()).map_err(werr)?;
     let started = std::time::Instant::now();
 
     // Each frame fitted to the input, or why it does not fit.
@@ -218,13 +245,14 @@ fn write_replay(
         engine.verify(&first.1)?;
     }
     let progress = progress_bar(frames.len(), opts.progress);
-    let results = run_frames(&engine, frames, opts.threads.max(1), &prepare, &progress);
+    let results = run_frames(&engine, opts.float.as_ref(), frames, opts.threads.max(1), &prepare, &progress);
     progress.finish_and_clear();
 
     let (mut done, mut skipped) = (0, 0);
-    let mut pairs = Vec::new();
+    let (mut pairs, mut float_pairs) = (Vec::new(), Vec::new());
+    let mut float_abs: Vec<f64> = Vec::new();
     for (f, r) in frames.iter().zip(results) {
-        let (img, result) = match r {
+        let (img, result, float_out) = match r {
             Ok(v) => v,
             Err(FrameError::Fit(why)) => {
                 if opts.skip_bad {
@@ -243,10 +271,26 @@ fn write_replay(
         };
         let t = f.log_time;
         rec.write(write::INPUT_TOPIC, t, &write::raw_image(t, "camera", &img)).map_err(werr)?;
+        if let Some(fo) = &float_out {
+            let difference: Vec<f64> = result.output.iter().zip(fo).map(|(a, b)| a - b).collect();
+            float_abs.resize(difference.len().max(float_abs.len()), 0.0);
+            for (acc, d) in float_abs.iter_mut().zip(&difference) {
+                *acc += d.abs();
+            }
+            let model = opts.float.as_ref().map_or("", |g| g.name.as_str());
+            let msg = json!({"timestamp": write::timestamp(t), "model": model, "output": fo,
+                "difference": difference, "abs_difference": difference.iter().map(|d| d.abs()).collect::<Vec<_>>()});
+            rec.write(write::FLOAT_TOPIC, t, &msg).map_err(werr)?;
+            if let [x, y, z, phi] = fo[..] {
+                rec.write(write::FLOAT_POSE_TOPIC, t, &write::pose_in_frame(t, &opts.frame_id, [x, y, z, phi]))
+                    .map_err(werr)?;
+                if let Some(real) = truth.and_then(|tr| truth::nearest(tr, t, opts.truth_tolerance_ns)) {
+                    float_pairs.push((truth::Pose { xyz: [x, y, z], yaw: phi }, real));
+                }
+            }
+        }
         if let [x, y, z, phi] = result.output[..] {
-            let pose = json!({"timestamp": write::timestamp(t), "frame_id": opts.frame_id,
-                "pose": {"position": {"x": x, "y": y, "z": z}, "orientation": write::yaw_quaternion(phi)}});
-            rec.write(write::POSE_TOPIC, t, &pose).map_err(werr)?;
+            rec.write(write::POSE_TOPIC, t, &write::pose_in_frame(t, &opts.frame_id, [x, y, z, phi])).map_err(werr)?;
             let tf = json!({"timestamp": write::timestamp(t), "parent_frame_id": opts.frame_id,
                 "child_frame_id": "frontnet_subject", "translation": {"x": x, "y": y, "z": z},
                 "rotation": write::yaw_quaternion(phi)});
@@ -270,7 +314,23 @@ fn write_replay(
     }
     let seconds = started.elapsed().as_secs_f64();
     let summary = truth.map(|_| truth::summarize(&pairs));
+    let float = opts.float.as_ref().map(|_| FloatSummary {
+        frames: done,
+        mean_abs_difference: float_abs.iter().map(|s| s / done.max(1) as f64).collect(),
+        truth: truth.map(|_| truth::summarize(&float_pairs)),
+    });
     let mut metadata = BTreeMap::new();
+    if let Some(f) = &float {
+        for (k, d) in f.mean_abs_difference.iter().enumerate() {
+            metadata.insert(format!("float_mean_abs_difference_{k}"), format!("{d}"));
+        }
+        if let Some(t) = &f.truth {
+            for (k, axis) in ["x", "y", "z", "phi"].iter().enumerate() {
+                metadata.insert(format!("float_mae_{axis}"), format!("{}", t.mae[k]));
+                metadata.insert(format!("float_r2_{axis}"), format!("{}", t.r2[k]));
+            }
+        }
+    }
     if let Some(s) = &summary {
         metadata.insert("truth_matched".to_string(), s.matched.to_string());
         for (k, axis) in ["x", "y", "z", "phi"].iter().enumerate() {
@@ -289,6 +349,7 @@ fn write_replay(
         truth: summary,
         engine: engine.describe(),
         threads: opts.threads.max(1),
+        float,
     })
 }
 
@@ -302,12 +363,14 @@ enum FrameError {
 /// A frame fitted to the network's input (the image and the value fed), or why not.
 type Prepared = std::result::Result<(Image, Activation), String>;
 
-type FrameResult = std::result::Result<(Image, RunSummary), FrameError>;
+/// A frame's input, the deployed network's result and the float model's output.
+type FrameResult = std::result::Result<(Image, RunSummary, Option<Vec<f64>>), FrameError>;
 
 /// Every frame through the network, on `threads` threads (each with its own buffers, taking
 /// every `threads`-th frame); the results in frame order.
 fn run_frames(
     engine: &Engine,
+    float: Option<&frontnet_ir::Graph>,
     frames: &[Frame],
     threads: usize,
     prepare: &(dyn Fn(&Frame) -> Prepared + Sync),
@@ -316,8 +379,17 @@ fn run_frames(
     let one = |state: &mut frontnet_runtime_host::fast::State, f: &Frame| -> FrameResult {
         let (img, value) = prepare(f).map_err(FrameError::Fit)?;
         let result = engine.run(state, &value).map_err(FrameError::Run)?;
+        let float_out = float
+            .map(|g| {
+                let values = Values::Float(img.pixels.iter().map(|&p| f32::from(p)).collect());
+                let x = Activation { dtype: DType::F32, shape: value.shape.clone(), values };
+                let trace = frontnet_runtime_host::run(g, std::slice::from_ref(&x))?;
+                Ok(trace.outputs.iter().flat_map(|a| a.to_f64()).collect())
+            })
+            .transpose()
+            .map_err(|e: frontnet_runtime_host::RuntimeError| FrameError::Run(e.into()))?;
         progress.inc(1);
-        Ok((img, result))
+        Ok((img, result, float_out))
     };
     if threads == 1 {
         let mut state = engine.state();

@@ -16,6 +16,8 @@ pub const OUTPUT_TOPIC: &str = "/frontnet/output";
 pub const PROFILE_TOPIC: &str = "/frontnet/profile";
 pub const TF_TOPIC: &str = "/tf";
 pub const ERROR_TOPIC: &str = "/frontnet/error";
+pub const FLOAT_POSE_TOPIC: &str = "/frontnet/float/pose";
+pub const FLOAT_TOPIC: &str = "/frontnet/float";
 
 fn time_schema() -> Value {
     json!({"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}}})
@@ -31,6 +33,9 @@ fn quaternion() -> Value {
 
 /// (topic, schema name, JSON Schema) of every channel.
 fn channels() -> Vec<(&'static str, &'static str, Value)> {
+    let pose_schema = json!({"title": "foxglove.PoseInFrame", "type": "object", "properties": {
+        "timestamp": time_schema(), "frame_id": {"type": "string"},
+        "pose": {"type": "object", "properties": {"position": vector3(), "orientation": quaternion()}}}});
     vec![
         (
             INPUT_TOPIC,
@@ -40,12 +45,17 @@ fn channels() -> Vec<(&'static str, &'static str, Value)> {
                 "height": {"type": "integer"}, "encoding": {"type": "string"}, "step": {"type": "integer"},
                 "data": {"type": "string", "contentEncoding": "base64"}}}),
         ),
+        (POSE_TOPIC, "foxglove.PoseInFrame", pose_schema.clone()),
+        (FLOAT_POSE_TOPIC, "foxglove.PoseInFrame", pose_schema),
         (
-            POSE_TOPIC,
-            "foxglove.PoseInFrame",
-            json!({"title": "foxglove.PoseInFrame", "type": "object", "properties": {
-                "timestamp": time_schema(), "frame_id": {"type": "string"},
-                "pose": {"type": "object", "properties": {"position": vector3(), "orientation": quaternion()}}}}),
+            FLOAT_TOPIC,
+            "frontnet.FloatComparison",
+            json!({"title": "frontnet.FloatComparison",
+                "description": "the float model's output on the same frame, and the deployed network's output minus it",
+                "type": "object", "properties": {"timestamp": time_schema(), "model": {"type": "string"},
+                "output": {"type": "array", "items": {"type": "number"}},
+                "difference": {"type": "array", "items": {"type": "number"}},
+                "abs_difference": {"type": "array", "items": {"type": "number"}}}}),
         ),
         (
             TF_TOPIC,
@@ -97,6 +107,12 @@ pub fn raw_image(ns: u64, frame_id: &str, img: &Image) -> Value {
         "data": base64::engine::general_purpose::STANDARD.encode(&img.pixels)})
 }
 
+/// A `foxglove.PoseInFrame` of x, y, z and yaw `phi`.
+pub fn pose_in_frame(ns: u64, frame_id: &str, [x, y, z, phi]: [f64; 4]) -> Value {
+    json!({"timestamp": timestamp(ns), "frame_id": frame_id,
+        "pose": {"position": {"x": x, "y": y, "z": z}, "orientation": yaw_quaternion(phi)}})
+}
+
 /// A yaw `phi` about z as a unit quaternion.
 pub fn yaw_quaternion(phi: f64) -> Value {
     json!({"x": 0.0, "y": 0.0, "z": (phi / 2.0).sin(), "w": (phi / 2.0).cos()})
@@ -110,7 +126,8 @@ pub struct Recording<W: Write + Seek> {
 }
 
 impl<W: Write + Seek> Recording<W> {
-    pub fn new(out: W) -> Result<Self, String> {
+    /// `float`: with the float model's channels.
+    pub fn new(out: W, float: bool) -> Result<Self, String> {
         let mcap_err = |e: mcap::McapError| format!("writing MCAP: {e}");
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -121,8 +138,18 @@ impl<W: Write + Seek> Recording<W> {
             .create(BufWriter::new(out))
             .map_err(mcap_err)?;
         let mut ids = BTreeMap::new();
+        let mut schemas: BTreeMap<&str, u16> = BTreeMap::new();
         for (topic, name, schema) in channels() {
+            if !float && matches!(topic, FLOAT_POSE_TOPIC | FLOAT_TOPIC) {
+                continue;
+            }
+            if let Some(&schema_id) = schemas.get(name) {
+                let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
+                ids.insert(topic, id);
+                continue;
+            }
             let schema_id = writer.add_schema(name, "jsonschema", schema.to_string().as_bytes()).map_err(mcap_err)?;
+            schemas.insert(name, schema_id);
             let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
             ids.insert(topic, id);
         }
