@@ -8,6 +8,7 @@ pub mod emit;
 pub mod error;
 pub mod front;
 pub mod passes;
+pub mod plot;
 pub mod quantize;
 pub mod replay;
 pub mod report;

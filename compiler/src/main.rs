@@ -42,6 +42,12 @@ struct ReportArgs {
     /// With the RV32 cross compiler installed the report adds the measured code size.
     #[arg(short, long, value_name = "DIR", verbatim_doc_comment)]
     output: Option<PathBuf>,
+    /// Write the paper's figures of the deployment as SVG into this folder: memory.svg (L2 per
+    /// layer stacked as code, weights, next layer's weights, input, output; the L2 size dashed;
+    /// the L3 total beside), timeline.svg (per layer compute, DMA waits and DMA activity as a
+    /// Gantt chart) and layers.svg (MACs, cycles and MAC/cycle per layer).
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
     /// With -o: add an application to the folder. aideck: the AI-deck demonstrator loop (HM01B0
     /// camera in half mode, the frame cropped to the input, the network on the cluster while the
     /// next frame is captured, the pose to the STM32 over the UART), with the clocks and voltage
@@ -181,6 +187,11 @@ enum Command {
         /// Clock step, MHz.
         #[arg(long, default_value_t = 25.0)]
         step: f64,
+        /// Write energy.svg (energy per frame over the FC × cluster clocks, the best point
+        /// marked) and throughput.svg (frames/s against power, lines of equal energy per frame)
+        /// into this folder.
+        #[arg(long, value_name = "DIR")]
+        plot: Option<PathBuf>,
         #[command(flatten)]
         import: ImportArgs,
         #[command(flatten)]
@@ -627,13 +638,17 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             write_atomically(&output, &frontnet_ir::json::to_json(&q.graph)?)?;
             eprintln!("wrote {} ({} nodes)", output.display(), q.graph.nodes.len());
         }
-        Some(Command::Sweep { model, format, step, import, deploy }) => {
+        Some(Command::Sweep { model, format, step, plot, import, deploy }) => {
             if !(step > 0.0 && step.is_finite()) {
                 return Err(CompileError::file("--step", format!("{step} must be a positive number of MHz")));
             }
             let loaded = load_model_or_plan(&model, &import.options())?;
             let (plan, target) = planned(loaded, &deploy, "gap8")?;
             let s = frontnet_compiler::cost::sweep::sweep(&plan, &target, step)?;
+            if let Some(dir) = &plot {
+                let files = frontnet_compiler::plot::operating_points(&s, &plan.model, dir)?;
+                eprintln!("wrote {} figures to {}", files.len(), dir.display());
+            }
             match format {
                 TableFormat::Json => println!("{}", to_json(&s)?),
                 TableFormat::Csv => print!("{}", frontnet_compiler::report::csv::to_csv(&s.points)?),
@@ -828,7 +843,7 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
             let loaded = load_model_or_plan(&model, &args.import.options())?;
             let r = match loaded {
                 Loaded::Model(graph) if !report::deployable(&graph) => {
-                    if let Some(dir) = &args.output {
+                    if let Some(dir) = args.output.as_ref().or(args.plot.as_ref()) {
                         return Err(CompileError::file(
                             dir.display(),
                             "the model is a float network: quantize it first (frontnet-compile quantize)",
@@ -847,7 +862,13 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                         eprintln!("wrote {n} files to {}", dir.display());
                     }
                     warn_reserve(&plan);
-                    report::from_plan(&plan, &target, &args.deploy.operating_point(&target)?)?
+                    let op = args.deploy.operating_point(&target)?;
+                    let r = report::from_plan(&plan, &target, &op)?;
+                    if let Some(dir) = &args.plot {
+                        let files = frontnet_compiler::plot::deployment(&plan, &r, &target, &op, dir)?;
+                        eprintln!("wrote {} figures to {}", files.len(), dir.display());
+                    }
+                    r
                 }
             };
             match args.format {

@@ -942,3 +942,58 @@ fn replay_prints_its_summary_and_names_a_bad_recording() {
     assert!(stderr(&topic).contains("/camera/image_raw (sensor_msgs/msg/Image)"), "{}", stderr(&topic));
     assert!(!out.exists());
 }
+
+/// `--plot` and `sweep --plot` write the five figures, byte-identical from run to run, with
+/// every layer named, the L2 size drawn and the sweep's best point in the energy figure.
+#[test]
+fn plots_are_written_deterministically_and_show_the_reports_numbers() {
+    let model = root().join("examples/frontnet-160x32/model.json");
+    let figures = |dir: &Path| -> Vec<(String, String)> {
+        let r = bin().arg(&model).arg("--plot").arg(dir).arg("--format").arg("json").output().unwrap();
+        assert!(r.status.success(), "{}", stderr(&r));
+        let s = bin().arg("sweep").arg(&model).arg("--plot").arg(dir).output().unwrap();
+        assert!(s.status.success(), "{}", stderr(&s));
+        ["memory", "timeline", "layers", "energy", "throughput"]
+            .iter()
+            .map(|f| (f.to_string(), std::fs::read_to_string(dir.join(format!("{f}.svg"))).unwrap()))
+            .collect()
+    };
+    let (a, b) = (figures(&scratch("plots-a")), figures(&scratch("plots-b").join("made")));
+    assert_eq!(a, b, "same model, same bytes");
+    let svg = |name: &str| a.iter().find(|f| f.0 == name).unwrap().1.clone();
+    for (name, text) in &a {
+        assert!(text.starts_with("<svg") && text.trim_end().ends_with("</svg>"), "{name}");
+    }
+    let report: serde_json::Value =
+        serde_json::from_slice(&bin().arg(&model).arg("--format").arg("json").output().unwrap().stdout).unwrap();
+    for layer in report["layers"].as_array().unwrap() {
+        let name = format!(">\n{}\n</text>", layer["name"].as_str().unwrap());
+        for f in ["memory", "timeline", "layers"] {
+            assert!(svg(f).contains(&name), "{f}.svg lacks {name}");
+        }
+    }
+    assert!(svg("memory").contains("L2 size (512 kB)"));
+    let latency = report["totals"]["latency_ms"].as_f64().unwrap();
+    assert!(svg("timeline").contains(&format!("{latency:.2} ms per frame")), "{latency}");
+    let sweep: serde_json::Value =
+        serde_json::from_slice(&bin().arg("sweep").arg(&model).arg("--format").arg("json").output().unwrap().stdout)
+            .unwrap();
+    let best = &sweep["best_energy"];
+    let title = format!(
+        "best {:.3} mJ at FC {:.0} / cluster {:.0} MHz",
+        best["energy_mj"].as_f64().unwrap(),
+        best["fc_mhz"].as_f64().unwrap(),
+        best["cl_mhz"].as_f64().unwrap()
+    );
+    assert!(svg("energy").contains(&title), "{title}");
+    assert!(svg("throughput").contains("least energy per frame"));
+    // A float model has no deployment to draw.
+    let float = bin()
+        .arg(root().join("examples/frontnet-160x32/model.float.json"))
+        .arg("--plot")
+        .arg(scratch("plots-float"))
+        .output()
+        .unwrap();
+    assert_eq!(float.status.code(), Some(1));
+    assert!(stderr(&float).contains("quantize"), "{}", stderr(&float));
+}

@@ -1,0 +1,184 @@
+//! The operating-point figures. energy.svg: energy per frame over the FC × cluster clock grid
+//! (each point at the lowest VDD that runs it), the best point marked — the paper's energy
+//! figure. throughput.svg: frames per second against power at every point, with lines of equal
+//! energy per frame (fps = P / E).
+
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::{SIZE, colour, draw_err, label};
+use crate::cost::sweep::{Sweep, SweepPoint};
+use crate::error::{CompileError, Result};
+
+/// A perceptually ordered colour for `t` in 0..=1 (dark blue → green → yellow).
+fn heat(t: f64) -> RGBColor {
+    const STOPS: [(f64, f64, f64); 5] =
+        [(68.0, 1.0, 84.0), (59.0, 82.0, 139.0), (33.0, 145.0, 140.0), (94.0, 201.0, 98.0), (253.0, 231.0, 37.0)];
+    let t = t.clamp(0.0, 1.0) * (STOPS.len() - 1) as f64;
+    let (i, f) = ((t.floor() as usize).min(STOPS.len() - 2), t - t.floor().min((STOPS.len() - 2) as f64));
+    let mix = |a: f64, b: f64| (a + (b - a) * f).round() as u8;
+    let (a, b) = (STOPS[i], STOPS[i + 1]);
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// The smallest gap between distinct values (the sweep's clock step); one value alone gets a
+/// cell a tenth of its size.
+fn step(values: impl Iterator<Item = f64>) -> f64 {
+    let mut v: Vec<f64> = values.collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    let gap = v.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min);
+    if gap.is_finite() && gap > 0.0 { gap } else { v.last().map_or(1.0, |x| (x / 10.0).max(1e-3)) }
+}
+
+fn check(s: &Sweep, figure: &str) -> Result<()> {
+    if s.points.is_empty() {
+        return Err(CompileError::file(figure, "the sweep has no operating points"));
+    }
+    Ok(())
+}
+
+pub fn energy(s: &Sweep, model: &str) -> Result<String> {
+    check(s, "energy.svg")?;
+    let err = draw_err("energy.svg");
+    let (dfc, dcl) = (step(s.points.iter().map(|p| p.fc_mhz)), step(s.points.iter().map(|p| p.cl_mhz)));
+    let max_fc = s.points.iter().map(|p| p.fc_mhz).fold(0.0, f64::max) + dfc;
+    let max_cl = s.points.iter().map(|p| p.cl_mhz).fold(0.0, f64::max) + dcl;
+    let lo = s.points.iter().map(|p| p.energy_mj).fold(f64::INFINITY, f64::min);
+    let hi = s.points.iter().map(|p| p.energy_mj).fold(0.0, f64::max);
+    let t = |e: f64| if hi > lo { (e - lo) / (hi - lo) } else { 0.0 };
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(&err)?;
+        let (main, bar) = root.split_horizontally(SIZE.0 - 130);
+        let b = &s.best_energy;
+        let title = format!(
+            "{}: energy per frame (mJ); best {:.3} mJ at FC {:.0} / cluster {:.0} MHz, {} mV",
+            label(model),
+            b.energy_mj,
+            b.fc_mhz,
+            b.cl_mhz,
+            b.vdd_mv
+        );
+        let mut chart = ChartBuilder::on(&main)
+            .caption(title, ("sans-serif", 17))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0f64..max_fc, 0f64..max_cl)
+            .map_err(&err)?;
+        chart.configure_mesh().x_desc("FC clock (MHz)").y_desc("cluster clock (MHz)").draw().map_err(&err)?;
+        chart
+            .draw_series(s.points.iter().map(|p| {
+                let (x, y) = (p.fc_mhz - dfc / 2.0, p.cl_mhz - dcl / 2.0);
+                Rectangle::new([(x, y), (x + dfc, y + dcl)], heat(t(p.energy_mj)).filled())
+            }))
+            .map_err(&err)?;
+        chart
+            .draw_series([
+                Circle::new((b.fc_mhz, b.cl_mhz), 7, RED.stroke_width(3)),
+                Circle::new((b.fc_mhz, b.cl_mhz), 2, RED.filled()),
+            ])
+            .map_err(&err)?;
+        // The colour bar.
+        let mut scale = ChartBuilder::on(&bar)
+            .margin_top(40)
+            .margin_bottom(52)
+            .margin_right(10)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0f64..1.0, lo..hi.max(lo + 1e-9))
+            .map_err(&err)?;
+        scale
+            .configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .y_desc("mJ")
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 14))
+            .y_label_formatter(&|v| format!("{v:.3}"))
+            .draw()
+            .map_err(&err)?;
+        let levels = 64;
+        scale
+            .draw_series((0..levels).map(|i| {
+                let (a, b) = (i as f64 / levels as f64, (i + 1) as f64 / levels as f64);
+                let e = |f: f64| lo + (hi - lo) * f;
+                Rectangle::new([(0.0, e(a)), (1.0, e(b))], heat((a + b) / 2.0).filled())
+            }))
+            .map_err(&err)?;
+        root.present().map_err(&err)?;
+    }
+    Ok(svg)
+}
+
+pub fn throughput(s: &Sweep, model: &str) -> Result<String> {
+    check(s, "throughput.svg")?;
+    let err = draw_err("throughput.svg");
+    let max_p = s.points.iter().map(|p| p.power_mw).fold(0.0, f64::max) * 1.05;
+    let max_fps = s.points.iter().map(|p| p.fps).fold(0.0, f64::max) * 1.1;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(&err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{}: throughput against power", label(model)), ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0f64..max_p, 0f64..max_fps)
+            .map_err(&err)?;
+        chart.configure_mesh().x_desc("power (mW)").y_desc("frames per second").draw().map_err(&err)?;
+        // Equal energy per frame: fps = P / E (mW over mJ).
+        let best = s.best_energy.energy_mj;
+        for (k, f) in [1.0, 1.25, 1.5, 2.0, 3.0].iter().enumerate() {
+            let e = best * f;
+            let end = max_p.min(max_fps * e);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(0.0, 0.0), (end, end / e)],
+                    RGBColor(150, 150, 150).stroke_width(1),
+                )))
+                .map_err(&err)?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    format!("{e:.3} mJ"),
+                    (end * 0.97, end / e * 0.97 - max_fps * 0.02 * k as f64),
+                    ("sans-serif", 12)
+                        .into_font()
+                        .color(&RGBColor(110, 110, 110))
+                        .pos(Pos::new(HPos::Right, VPos::Bottom)),
+                )))
+                .map_err(&err)?;
+        }
+        chart
+            .draw_series(s.points.iter().map(|p| Circle::new((p.power_mw, p.fps), 2, colour(0).mix(0.5).filled())))
+            .map_err(&err)?
+            .label("operating points (FC × cluster clocks)")
+            .legend(|(x, y)| Circle::new((x + 5, y), 3, colour(0).filled()));
+        let marks: [(&SweepPoint, &str, usize); 3] = [
+            (&s.best_energy, "least energy per frame", 5),
+            (&s.peak_throughput, "highest throughput", 2),
+            (&s.min_power, "least power", 1),
+        ];
+        for (p, what, c) in marks {
+            chart
+                .draw_series(std::iter::once(Circle::new((p.power_mw, p.fps), 6, colour(c).filled())))
+                .map_err(&err)?
+                .label(format!(
+                    "{what}: {:.0} fps, {:.1} mW (FC {:.0} / cluster {:.0} MHz)",
+                    p.fps, p.power_mw, p.fc_mhz, p.cl_mhz
+                ))
+                .legend(move |(x, y)| Circle::new((x + 5, y), 5, colour(c).filled()));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(&err)?;
+        root.present().map_err(&err)?;
+    }
+    Ok(svg)
+}
