@@ -101,15 +101,16 @@ def main():
     grey = frames()
     rec = write_recording(grey)
     print(f"{N} frames in {rec}")
-    print(f"{'model':<16} {'ORT ms':>8} {'ORT fps':>8} {'1 thread':>10} {'2 threads':>10} {'golden':>8}  (frames/s over the whole command)")
+    print("frames/s over the whole command (the frames alone, after start-up, in brackets)")
+    print(f"{'model':<16} {'ORT ms':>8} {'ORT fps':>8} {'1 thread':>16} {'2 threads':>16} {'golden':>8}")
     for v, scale in [("160x32", 1), ("160x16", 1), ("80x32", 2)]:
         model = os.path.join(ROOT, "examples", f"frontnet-{v}", "model.json")
         ms = ort_ms(os.path.join(REF, f"frontnet-{v}.nemo-id.onnx"), grey, scale)
         fit = ["--scale", "2"] if scale == 2 else []
-        one, _ = replay(model, rec, fit)
-        two, _ = replay(model, rec, fit + ["--threads", "2"])
+        one, one_frames = replay(model, rec, fit)
+        two, two_frames = replay(model, rec, fit + ["--threads", "2"])
         golden, _ = replay(model, rec, fit + ["--engine", "reference"])
-        print(f"frontnet-{v:<7} {ms:>8.3f} {1e3 / ms:>8.0f} {one:>10.0f} {two:>10.0f} {golden:>8.0f}")
+        print(f"frontnet-{v:<7} {ms:>8.3f} {1e3 / ms:>8.0f} {one:>8.0f} ({one_frames:>5.0f}) {two:>8.0f} ({two_frames:>5.0f}) {golden:>8.0f}")
 
 
 if __name__ == "__main__":
