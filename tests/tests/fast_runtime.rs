@@ -100,3 +100,64 @@ fn the_fast_runtime_equals_the_executor_on_the_nemo_family_and_qdq_fixtures() {
         }
     }
 }
+
+/// Plans with inconsistent layers (as a hand-edited or corrupted plan file may have) are
+/// refused (by the plan validator or the runtime) or run without a panic: every number of every
+/// layer of a plan but its steps, one at a time, set to 0, 1, a large value or changed by one.
+#[test]
+fn corrupted_plans_are_refused_or_run_without_panicking() {
+    let graph = load(&project_root().join("examples/frontnet-160x16/model.json"), &ImportOptions::default());
+    let target = Target::builtin("gap8").unwrap();
+    let plan = build_plan(&graph, &target, &PlanOptions::default()).unwrap();
+    let value = serde_json::to_value(&plan).unwrap();
+    // Every number of the layers but their (long) step lists: the fast runtime reads the rest.
+    let mut stepless = value.clone();
+    for l in stepless["layers"].as_array_mut().unwrap() {
+        l["steps"] = serde_json::json!([]);
+    }
+    let input = vec![7u8; plan.io.input_bytes as usize];
+    fn numbers(v: &serde_json::Value, path: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
+        match v {
+            serde_json::Value::Number(_) => out.push(path.clone()),
+            serde_json::Value::Array(a) => a.iter().enumerate().for_each(|(i, x)| {
+                path.push(i.to_string());
+                numbers(x, path, out);
+                path.pop();
+            }),
+            serde_json::Value::Object(o) => o.iter().for_each(|(k, x)| {
+                path.push(k.clone());
+                numbers(x, path, out);
+                path.pop();
+            }),
+            _ => {}
+        }
+    }
+    let mut paths = Vec::new();
+    numbers(&stepless["layers"], &mut vec![], &mut paths);
+    let (mut refused, mut ran) = (0, 0);
+    for p in &paths {
+        for change in [0i64, 1, 100_000, -1] {
+            let mut v = value.clone();
+            let mut at = &mut v["layers"];
+            for k in p {
+                at = if let Ok(i) = k.parse::<usize>() { &mut at[i] } else { &mut at[k.as_str()] };
+            }
+            let old = at.as_i64().unwrap_or(0);
+            *at = serde_json::json!(if change == -1 { old + 1 } else { change });
+            let Ok(mutant) = serde_json::from_value::<frontnet_ir::plan::DeployPlan>(v) else { continue };
+            let outcome = std::panic::catch_unwind(|| match FastNet::new(&mutant) {
+                Err(_) => false,
+                Ok(net) => {
+                    let _ = net.run(&mut net.state(), &input);
+                    true
+                }
+            });
+            match outcome {
+                Ok(true) => ran += 1,
+                Ok(false) => refused += 1,
+                Err(_) => panic!("layers.{} = {change}: the fast runtime panicked", p.join(".")),
+            }
+        }
+    }
+    assert!(refused > 100 && ran > 100, "{refused} refused, {ran} ran");
+}

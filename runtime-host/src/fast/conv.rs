@@ -75,6 +75,9 @@ impl Conv {
         }
         let [kh, kw] = k.kernel.map(u);
         let k_len = kh * kw * cin_g;
+        if k_len == 0 {
+            return Err(format!("a {kh}x{kw} kernel over {cin_g} channels"));
+        }
         let k_pad = k_len.div_ceil(LANES) * LANES;
         if weights.len() != cout * k_len || kappa.len() != cout || lambda.len() != cout {
             return Err(format!(
@@ -120,6 +123,9 @@ impl Conv {
         }
         let conv_hwc = [ho, wo, cout];
         let pool = k.pool;
+        if pool.is_some() && out_hwc[2] != cout {
+            return Err(format!("the conv computes {cout} channels, its pool's output has {}", out_hwc[2]));
+        }
         if pool.is_none() && out_hwc != conv_hwc {
             return Err(format!("the conv computes {conv_hwc:?}, the layer's output is {out_hwc:?}"));
         }

@@ -147,6 +147,8 @@ impl FastNet {
 
     /// As `new`, with a chosen dot-product implementation (to compare them).
     pub fn with_dot(plan: &DeployPlan, dot: DotImpl) -> Result<FastNet> {
+        // The plan executor's contract: a plan is validated before anything runs it.
+        frontnet_ir::plan_valid::validate(plan).map_err(|e| RuntimeError::node("plan", e))?;
         let images = Images::new(plan)?;
         let mut slots: BTreeMap<String, usize> = BTreeMap::new();
         slots.insert(plan.io.input_name.clone(), 0);
@@ -204,6 +206,19 @@ impl FastNet {
             };
             if lp.output.dtype.size_bytes() != elem {
                 return Err(fail(format!("the kernel writes {elem} B per value, the output is {:?}", lp.output.dtype)));
+            }
+            // The kernels write `out_hwc` (pools keep the channels); the buffer holds the output.
+            let pool = matches!(layer, Layer::MaxPool(_) | Layer::AvgPool(_));
+            let linear = matches!(layer, Layer::Linear(_));
+            if inputs.is_empty()
+                || (!linear && out_hwc.iter().product::<usize>() != out_elems)
+                || (pool && out_hwc[2] != in_hwc[2])
+            {
+                return Err(fail(format!(
+                    "{} inputs, {in_hwc:?} → {out_hwc:?} for an output of {:?}",
+                    inputs.len(),
+                    lp.output.shape
+                )));
             }
             let out_bytes = out_elems * elem;
             if let Some(&need) = inputs.iter().find(|&&s| slot_bytes[s] < in_bytes(&layer, in_hwc)) {

@@ -42,8 +42,8 @@ pub fn max_pool(x: &[u8], in_hwc: [usize; 3], p: &PoolWindow, out_hwc: [usize; 3
     let [sh, sw] = p.stride.map(|v| v as usize);
     let [h, w, c] = in_hwc;
     let [ho, wo, _] = out_hwc;
-    let unpadded = p.pads == [0; 4] && (ho - 1) * sh + kh <= h && (wo - 1) * sw + kw <= w;
-    if ho == 0 || wo == 0 || !unpadded {
+    let unpadded = ho > 0 && wo > 0 && p.pads == [0; 4] && (ho - 1) * sh + kh <= h && (wo - 1) * sw + kw <= w;
+    if !unpadded {
         windows(x, in_hwc, p, out_hwc, |i, win| out[i] = win.iter().copied().max().unwrap_or(0));
         return;
     }
