@@ -45,6 +45,10 @@ pub struct Conv {
     /// padded with zeros to whole blocks.
     packed: Vec<i16>,
     k_even: usize,
+    /// Ungrouped convs when the dot product has uint8 tiles: the weights packed in fours for
+    /// `DotImpl::tile_u8`, `k_quad` per channel (then `packed` is empty).
+    quads: Vec<i8>,
+    k_quad: usize,
     kappa: Vec<i64>,
     lambda: Vec<i64>,
     requant: Requant,
@@ -62,6 +66,7 @@ impl Conv {
         weights: &[i8],
         kappa: Vec<i64>,
         lambda: Vec<i64>,
+        dot: DotImpl,
     ) -> Result<Conv, String> {
         let kernel_attrs = Kernel::Conv(k.clone());
         let u = |v: u32| v as usize;
@@ -111,8 +116,17 @@ impl Conv {
         }
         let k_even = k_len.div_ceil(2) * 2;
         let blocks = cout.div_ceil(BLOCK);
-        let mut packed = Vec::new();
-        if k.groups == 1 {
+        let (mut packed, mut quads) = (Vec::new(), Vec::new());
+        let k_quad = k_len.div_ceil(4) * 4;
+        if k.groups == 1 && dot.has_u8_tiles() {
+            quads = vec![0i8; blocks * k_quad * BLOCK];
+            for (co, src) in weights.chunks_exact(k_len).enumerate() {
+                let (b, lane) = (co / BLOCK, co % BLOCK);
+                for (i, &v) in src.iter().enumerate() {
+                    quads[(b * k_quad / 4 + i / 4) * 4 * BLOCK + 4 * lane + i % 4] = v;
+                }
+            }
+        } else if k.groups == 1 {
             packed = vec![0i16; blocks * k_even * BLOCK];
             for (co, src) in weights.chunks_exact(k_len).enumerate() {
                 let (b, lane) = (co / BLOCK, co % BLOCK);
@@ -143,6 +157,8 @@ impl Conv {
             weights: padded,
             packed,
             k_even,
+            quads,
+            k_quad,
             kappa,
             lambda,
             requant: k.requant.clone(),
@@ -218,7 +234,7 @@ impl Conv {
 
     /// One output pixel's receptive field for group `g` as int16 (padding reads 0).
     #[inline(always)]
-    fn im2col(&self, x: &[u8], oy: usize, ox: usize, g: usize, patch: &mut [i16]) {
+    fn im2col<T: Copy + Default + From<u8>>(&self, x: &[u8], oy: usize, ox: usize, g: usize, patch: &mut [T]) {
         let [h, w, c] = self.in_hwc;
         let [kh, kw] = self.kernel;
         let cin = self.cin_g;
@@ -232,7 +248,7 @@ impl Conv {
             if let (true, Some(iy), Some(x0)) = (whole_rows, iy, x0) {
                 let n = kw * cin;
                 for (d, &s) in patch[at..at + n].iter_mut().zip(&x[(iy * w + x0) * c..][..n]) {
-                    *d = i16::from(s);
+                    *d = T::from(s);
                 }
                 at += n;
                 continue;
@@ -244,10 +260,10 @@ impl Conv {
                     (Some(iy), Some(ix)) => {
                         let src = &x[(iy * w + ix) * c + c0..][..cin];
                         for (d, &s) in dst.iter_mut().zip(src) {
-                            *d = i16::from(s);
+                            *d = T::from(s);
                         }
                     }
-                    _ => dst.fill(0),
+                    _ => dst.fill(T::default()),
                 }
                 at += cin;
             }
@@ -256,13 +272,16 @@ impl Conv {
 
     /// Runs the layer: `x` is its input, `out` its output, `scratch` the pre-pool output.
     /// Returns the byte sum of the conv's own output when a pool follows (else 0).
-    pub fn run(&self, dot: DotImpl, x: &[u8], out: &mut [u8], scratch: &mut [u8], patch: &mut Vec<i16>) -> u32 {
+    pub fn run(&self, dot: DotImpl, x: &[u8], out: &mut [u8], scratch: &mut [u8], patches: &mut Patches) -> u32 {
         let dst: &mut [u8] = if self.pool.is_some() { scratch } else { out };
-        if !self.packed.is_empty() {
-            self.run_tiles(dot, x, dst, patch);
+        let kind = if !self.quads.is_empty() {
+            Kind::TilesU8
+        } else if !self.packed.is_empty() {
+            Kind::Tiles
         } else {
-            self.run_grouped(dot, x, dst, patch);
-        }
+            Kind::Grouped
+        };
+        dot.dispatch(ConvJob { conv: self, dot, x, dst, patches, kind });
         match &self.pool {
             Some(p) => {
                 let sum = frontnet_runtime_gap8::byte_sum(scratch);
@@ -273,18 +292,16 @@ impl Conv {
         }
     }
 
-    /// An ungrouped conv, `PIXELS` output pixels at a time against blocks of channels.
-    fn run_tiles(&self, dot: DotImpl, x: &[u8], dst: &mut [u8], patch: &mut Vec<i16>) {
-        dot.dispatch(ConvJob { conv: self, dot, x, dst, patch, tiles: true });
-    }
-
+    /// An ungrouped conv, `PIXELS` output pixels at a time against blocks of channels, on
+    /// int16 or uint8 patches (as the weights were packed).
     #[inline(always)]
-    fn run_tiles_body(&self, dot: DotImpl, x: &[u8], dst: &mut [u8], patch: &mut Vec<i16>) {
+    fn run_tiles_body<T: PatchValue>(&self, dot: DotImpl, x: &[u8], dst: &mut [u8], patch: &mut Vec<T>) {
+        let u8_tiles = std::mem::size_of::<T>() == 1;
         let [_, wo, cout] = self.conv_hwc;
         let pixels = self.conv_hwc[0] * wo;
-        let k = self.k_even;
+        let k = if u8_tiles { self.k_quad } else { self.k_even };
         patch.clear();
-        patch.resize(PIXELS * k, 0);
+        patch.resize(PIXELS * k, T::default());
         let blocks = cout.div_ceil(BLOCK);
         let mut acc = [0i32; PIXELS * 2 * BLOCK];
         for q0 in (0..pixels).step_by(PIXELS) {
@@ -295,12 +312,7 @@ impl Conv {
             }
             for b in (0..blocks).step_by(2) {
                 let nb = 2.min(blocks - b);
-                let w = &self.packed[b * k * BLOCK..];
-                if nb == 2 {
-                    dot.tile::<2>(patch, k, w, &mut acc);
-                } else {
-                    dot.tile::<1>(patch, k, w, &mut acc);
-                }
+                T::tile(self, dot, patch, k, b, nb, &mut acc);
                 let (co0, width) = (b * BLOCK, (nb * BLOCK).min(cout - b * BLOCK));
                 for p in 0..n {
                     let pixel = &mut dst[(q0 + p) * cout + co0..][..width];
@@ -308,10 +320,6 @@ impl Conv {
                 }
             }
         }
-    }
-
-    fn run_grouped(&self, dot: DotImpl, x: &[u8], dst: &mut [u8], patch: &mut Vec<i16>) {
-        dot.dispatch(ConvJob { conv: self, dot, x, dst, patch, tiles: false });
     }
 
     #[inline(always)]
@@ -350,24 +358,59 @@ impl Conv {
     }
 }
 
+/// A patch element: int16 for the pairwise tiles, uint8 for the fours; each runs its own tile
+/// on blocks `b..b + nb` of the channels (`nb` 1 or 2) with the weights packed for it.
+trait PatchValue: Copy + Default + From<u8> {
+    fn tile(conv: &Conv, dot: DotImpl, patch: &[Self], k: usize, b: usize, nb: usize, acc: &mut [i32]);
+}
+
+impl PatchValue for i16 {
+    #[inline(always)]
+    fn tile(conv: &Conv, dot: DotImpl, patch: &[i16], k: usize, b: usize, nb: usize, acc: &mut [i32]) {
+        let w = &conv.packed[b * k * BLOCK..];
+        if nb == 2 { dot.tile::<2>(patch, k, w, acc) } else { dot.tile::<1>(patch, k, w, acc) }
+    }
+}
+
+impl PatchValue for u8 {
+    #[inline(always)]
+    fn tile(conv: &Conv, dot: DotImpl, patch: &[u8], k: usize, b: usize, nb: usize, acc: &mut [i32]) {
+        let w = &conv.quads[b * k * BLOCK..];
+        if nb == 2 { dot.tile_u8::<2>(patch, k, w, acc) } else { dot.tile_u8::<1>(patch, k, w, acc) }
+    }
+}
+
+/// im2col buffers one thread reuses.
+#[derive(Clone, Debug, Default)]
+pub struct Patches {
+    pub wide: Vec<i16>,
+    pub bytes: Vec<u8>,
+}
+
+enum Kind {
+    Tiles,
+    TilesU8,
+    Grouped,
+}
+
 /// A conv's loops, to be compiled for the dot product's instruction set.
 struct ConvJob<'a> {
     conv: &'a Conv,
     dot: DotImpl,
     x: &'a [u8],
     dst: &'a mut [u8],
-    patch: &'a mut Vec<i16>,
-    tiles: bool,
+    patches: &'a mut Patches,
+    kind: Kind,
 }
 
 impl Job for ConvJob<'_> {
     type Out = ();
     #[inline(always)]
     fn run(self) {
-        if self.tiles {
-            self.conv.run_tiles_body(self.dot, self.x, self.dst, self.patch);
-        } else {
-            self.conv.run_grouped_body(self.dot, self.x, self.dst, self.patch);
+        match self.kind {
+            Kind::Tiles => self.conv.run_tiles_body(self.dot, self.x, self.dst, &mut self.patches.wide),
+            Kind::TilesU8 => self.conv.run_tiles_body(self.dot, self.x, self.dst, &mut self.patches.bytes),
+            Kind::Grouped => self.conv.run_grouped_body(self.dot, self.x, self.dst, &mut self.patches.wide),
         }
     }
 }

@@ -129,6 +129,52 @@ impl DotImpl {
     }
 }
 
+impl DotImpl {
+    /// Whether conv tiles run on uint8 patches and int8 weights (`tile_u8`): AVX-VNNI's
+    /// `vpdpbusd` sums four exact products per lane. AVX2 alone has no exact u8×i8 product
+    /// (`vpmaddubsw` saturates), so it keeps the int16 tiles.
+    pub fn has_u8_tiles(self) -> bool {
+        match self {
+            DotImpl::Portable => false,
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::Avx2 => false,
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::AvxVnni => true,
+        }
+    }
+
+    /// As `tile`, on uint8 patches (`k` a multiple of 4) against int8 weights packed in fours
+    /// (`w[(b·k/4 + j)·4·BLOCK + 4·lane + i]` is weight `4j + i` of channel `lane` of block `b`).
+    #[inline]
+    pub fn tile_u8<const NB: usize>(self, patches: &[u8], k: usize, w: &[i8], acc: &mut [i32]) {
+        debug_assert!(k.is_multiple_of(4) && patches.len() >= PIXELS * k && w.len() >= NB * k * BLOCK);
+        match self {
+            // SAFETY: `detect` saw AVX2 and AVX-VNNI before choosing `AvxVnni`.
+            #[cfg(target_arch = "x86_64")]
+            DotImpl::AvxVnni => unsafe { avx2::tile_u8::<NB>(patches, k, w, acc) },
+            _ => tile_u8_portable::<NB>(patches, k, w, acc),
+        }
+    }
+}
+
+fn tile_u8_portable<const NB: usize>(patches: &[u8], k: usize, w: &[i8], acc: &mut [i32]) {
+    for p in 0..PIXELS {
+        let x = &patches[p * k..(p + 1) * k];
+        for b in 0..NB {
+            let wb = &w[b * k * BLOCK..(b + 1) * k * BLOCK];
+            let mut sums = [0i32; BLOCK];
+            for (j, quad) in x.chunks_exact(4).enumerate() {
+                let wj = &wb[j * 4 * BLOCK..(j + 1) * 4 * BLOCK];
+                for (lane, s) in sums.iter_mut().enumerate() {
+                    let t: i32 = (0..4).map(|i| i32::from(quad[i]) * i32::from(wj[4 * lane + i])).sum();
+                    *s = s.wrapping_add(t);
+                }
+            }
+            acc[(p * NB + b) * BLOCK..][..BLOCK].copy_from_slice(&sums);
+        }
+    }
+}
+
 fn tile_portable<const NB: usize>(patches: &[i16], k: usize, w: &[i16], acc: &mut [i32]) {
     for p in 0..PIXELS {
         let x = &patches[p * k..(p + 1) * k];
@@ -160,8 +206,8 @@ fn dot4_portable(x: &[i16], w: [&[i16]; 4]) -> [i32; 4] {
 mod avx2 {
     use std::arch::x86_64::{
         __m256i, _mm_add_epi32, _mm_cvtsi128_si32, _mm_shuffle_epi32, _mm256_add_epi32, _mm256_castsi256_si128,
-        _mm256_dpwssd_avx_epi32, _mm256_extracti128_si256, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_set1_epi32,
-        _mm256_setzero_si256, _mm256_storeu_si256,
+        _mm256_dpbusd_avx_epi32, _mm256_dpwssd_avx_epi32, _mm256_extracti128_si256, _mm256_loadu_si256,
+        _mm256_madd_epi16, _mm256_set1_epi32, _mm256_setzero_si256, _mm256_storeu_si256,
     };
 
     use super::{BLOCK, LANES, PIXELS};
@@ -211,6 +257,39 @@ mod avx2 {
     }
 
     tile_with!(tile, "avx2", |a, x, w| _mm256_add_epi32(a, _mm256_madd_epi16(x, w)));
+
+    /// The uint8 × int8 conv tile (see `DotImpl::tile_u8`): four products a lane per
+    /// `vpdpbusd`. SAFETY (callers): the CPU has AVX2 and AVX-VNNI.
+    #[target_feature(enable = "avx2,avxvnni")]
+    pub fn tile_u8<const NB: usize>(patches: &[u8], k: usize, w: &[i8], acc: &mut [i32]) {
+        let x = &patches[..PIXELS * k];
+        let w = &w[..NB * k * BLOCK];
+        let (xp, wp) = (x.as_ptr(), w.as_ptr());
+        let mut a = [[_mm256_setzero_si256(); NB]; PIXELS];
+        for j in 0..k / 4 {
+            let mut wv = [_mm256_setzero_si256(); NB];
+            for (b, v) in wv.iter_mut().enumerate() {
+                // SAFETY: (b·k/4 + j)·32 + 32 ≤ NB·k·8 = w.len(); the load is unaligned.
+                *v = unsafe { _mm256_loadu_si256(wp.add((b * k / 4 + j) * 4 * BLOCK).cast()) };
+            }
+            for (p, row) in a.iter_mut().enumerate() {
+                // SAFETY: p·k + 4j + 4 ≤ PIXELS·k = x.len(); the read is unaligned.
+                let quad = unsafe { std::ptr::read_unaligned(xp.add(p * k + 4 * j).cast::<i32>()) };
+                let xv = _mm256_set1_epi32(quad);
+                for (r, v) in row.iter_mut().zip(&wv) {
+                    *r = _mm256_dpbusd_avx_epi32(*r, xv, *v);
+                }
+            }
+        }
+        let out = &mut acc[..PIXELS * NB * BLOCK];
+        for (p, row) in a.iter().enumerate() {
+            for (b, v) in row.iter().enumerate() {
+                let dst = &mut out[(p * NB + b) * BLOCK..][..BLOCK];
+                // SAFETY: `dst` is 8 i32 (32 bytes); the store is unaligned.
+                unsafe { _mm256_storeu_si256(dst.as_mut_ptr().cast(), *v) };
+            }
+        }
+    }
     tile_with!(tile_vnni, "avx2,avxvnni", |a, x, w| _mm256_dpwssd_avx_epi32(a, x, w));
 
     /// SAFETY (callers): the CPU has AVX2 and AVX-VNNI.
@@ -289,6 +368,30 @@ mod tests {
             imp.tile::<2>(&patches, k, &packed, &mut got);
             DotImpl::Portable.tile::<2>(&patches, k, &packed, &mut want);
             assert_eq!(got, want, "{}", imp.name());
+        }
+        for imp in DotImpl::available() {
+            let k = 4 * LANES;
+            let patches: Vec<u8> =
+                (0..PIXELS * k).map(|i| if i % 5 == 0 { 255 } else { (i * 29 % 256) as u8 }).collect();
+            let packed: Vec<i8> =
+                (0..2 * k * BLOCK).map(|i| if i % 7 == 0 { -128 } else { ((i * 13) % 256) as u8 as i8 }).collect();
+            let (mut got, mut want) = ([0i32; PIXELS * 2 * BLOCK], [0i32; PIXELS * 2 * BLOCK]);
+            imp.tile_u8::<2>(&patches, k, &packed, &mut got);
+            tile_u8_portable::<2>(&patches, k, &packed, &mut want);
+            assert_eq!(got, want, "{} u8", imp.name());
+            // The same sums as the int16 tile on the same values, packed in pairs.
+            let wide: Vec<i16> = patches.iter().map(|&v| i16::from(v)).collect();
+            let mut pairs = vec![0i16; packed.len()];
+            for b in 0..2 {
+                for lane in 0..BLOCK {
+                    for i in 0..k {
+                        pairs[(b * k / 2 + i / 2) * 2 * BLOCK + 2 * lane + i % 2] =
+                            i16::from(packed[(b * k / 4 + i / 4) * 4 * BLOCK + 4 * lane + i % 4]);
+                    }
+                }
+            }
+            DotImpl::Portable.tile::<2>(&wide, k, &pairs, &mut want);
+            assert_eq!(got, want, "{} u8 against int16", imp.name());
         }
         let fast = DotImpl::detect();
         assert_eq!(fast.dot4(&x, w), DotImpl::Portable.dot4(&x, w));

@@ -66,6 +66,7 @@ pub struct State {
     slots: Vec<Vec<u8>>,
     scratch: Vec<u8>,
     patch: Vec<i16>,
+    patches: conv::Patches,
     /// Byte sums of `FastNet::checked` after the last run.
     pub sums: Vec<u32>,
 }
@@ -175,6 +176,7 @@ impl FastNet {
                         &images.weights(lp, n)?,
                         images.ints(lp, lp.l2.kappa, cout, "kappa")?,
                         images.ints(lp, lp.l2.lambda, cout, "lambda")?,
+                        dot,
                     )
                     .map_err(fail)?;
                     if c.scratch_bytes() > 0 {
@@ -257,6 +259,7 @@ impl FastNet {
             slots: self.slot_bytes.iter().map(|&n| vec![0; n]).collect(),
             scratch: vec![0; scratch.max().unwrap_or(0)],
             patch: Vec::new(),
+            patches: conv::Patches::default(),
             sums: vec![0; self.checked.len()],
         }
     }
@@ -280,7 +283,7 @@ impl FastNet {
             let x = &state.slots[s.inputs[0]];
             match &s.layer {
                 Layer::Conv(c) => {
-                    let pre = c.run(self.dot, x, &mut out, &mut state.scratch, &mut state.patch);
+                    let pre = c.run(self.dot, x, &mut out, &mut state.scratch, &mut state.patches);
                     if c.scratch_bytes() > 0 {
                         state.sums[check] = pre;
                         check += 1;
