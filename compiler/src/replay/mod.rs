@@ -113,15 +113,9 @@ fn network_input(reference: &Reference) -> Result<(String, Vec<usize>, bool)> {
     })
 }
 
-/// Replays `recording` through the model into `out` (written whole or not at all).
-pub fn replay(
-    loaded: Loaded,
-    recording: &Path,
-    out: &Path,
-    opts: &ReplayOptions,
-    target: &Target,
-) -> Result<ReplaySummary> {
-    let (reference, plan, target) = match loaded {
+/// The reference to replay against, the deployed plan if there is one, and its target.
+fn plan_for(loaded: Loaded, target: &Target) -> Result<(Reference, Option<DeployPlan>, Target)> {
+    Ok(match loaded {
         // A model the tiler cannot deploy (a float one) still replays, without a profile.
         Loaded::Model(g) => {
             let plan = crate::compile::compile(&g, target, &crate::tiler::PlanOptions::default(), None).ok();
@@ -132,7 +126,40 @@ pub fn replay(
             let t = Target::parse(&text, "the plan's target_file")?;
             ((Reference::Executor(p.clone())), Some(*p), t)
         }
-    };
+    })
+}
+
+/// The recording's frames, and its true poses when `--truth` names a topic.
+fn read_recording(recording: &Path, opts: &ReplayOptions) -> Result<(Vec<Frame>, Option<Vec<(u64, truth::Pose)>>)> {
+    Ok(if recording.is_dir() {
+        if opts.truth.is_some() {
+            return Err(CompileError::file(recording.display(), "--truth needs an MCAP recording, not a folder"));
+        }
+        (frames::folder_frames(recording)?, None)
+    } else {
+        let bytes = std::fs::read(recording)
+            .map_err(|e| CompileError::file(recording.display(), format!("cannot read: {e}")))?;
+        let truth = opts.truth.as_deref().map(|t| truth::read(recording, &bytes, t)).transpose()?;
+        (frames::mcap_frames(recording, &bytes, opts.topic.as_deref())?, truth)
+    })
+}
+
+/// Replays `recording` through the model into `out` (written whole or not at all).
+pub fn replay(
+    loaded: Loaded,
+    recording: &Path,
+    out: &Path,
+    opts: &ReplayOptions,
+    target: &Target,
+) -> Result<ReplaySummary> {
+    // The plan is made (the tiler's search) while the recording is read and decoded.
+    let (planned, read) = std::thread::scope(|s| {
+        let reading = s.spawn(|| read_recording(recording, opts));
+        (plan_for(loaded, target), reading.join())
+    });
+    let (reference, plan, target) = planned?;
+    let (frames, truth) =
+        read.map_err(|_| CompileError::file(recording.display(), "reading the recording failed"))??;
     let (_, shape, _) = network_input(&reference)?;
     let [h, w, c] = <[usize; 3]>::try_from(shape.clone()).map_err(|_| {
         CompileError::file(recording.display(), format!("replay feeds camera frames; the network's input is {shape:?}"))
@@ -149,17 +176,6 @@ pub fn replay(
         Some(Fit { crop: opts.crop, scale: opts.scale.unwrap_or(1), top_rows: None })
     } else {
         None
-    };
-    let (frames, truth) = if recording.is_dir() {
-        if opts.truth.is_some() {
-            return Err(CompileError::file(recording.display(), "--truth needs an MCAP recording, not a folder"));
-        }
-        (frames::folder_frames(recording)?, None)
-    } else {
-        let bytes = std::fs::read(recording)
-            .map_err(|e| CompileError::file(recording.display(), format!("cannot read: {e}")))?;
-        let truth = opts.truth.as_deref().map(|t| truth::read(recording, &bytes, t)).transpose()?;
-        (frames::mcap_frames(recording, &bytes, opts.topic.as_deref())?, truth)
     };
     let profile = plan.as_ref().map(|p| profile_message(p, &target)).transpose()?;
 
