@@ -129,8 +129,11 @@ fn plan_for(loaded: Loaded, target: &Target) -> Result<(Reference, Option<Deploy
     })
 }
 
+/// True poses by log time (ns).
+type TruthPoses = Vec<(u64, truth::Pose)>;
+
 /// The recording's frames, and its true poses when `--truth` names a topic.
-fn read_recording(recording: &Path, opts: &ReplayOptions) -> Result<(Vec<Frame>, Option<Vec<(u64, truth::Pose)>>)> {
+fn read_recording(recording: &Path, opts: &ReplayOptions) -> Result<(Vec<Frame>, Option<TruthPoses>)> {
     Ok(if recording.is_dir() {
         if opts.truth.is_some() {
             return Err(CompileError::file(recording.display(), "--truth needs an MCAP recording, not a folder"));
