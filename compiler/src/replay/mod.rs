@@ -289,7 +289,7 @@ fn write_replay(
             Err(FrameError::Run(e)) => return Err(e),
         };
         let t = f.log_time;
-        rec.write(write::INPUT_TOPIC, t, &write::raw_image(t, "camera", &img)).map_err(werr)?;
+        rec.write_bytes(write::INPUT_TOPIC, t, &write::raw_image(t, "camera", &img)).map_err(werr)?;
         if let Some(fo) = &float_out {
             let difference: Vec<f64> = result.output.iter().zip(fo).map(|(a, b)| a - b).collect();
             float_abs.resize(difference.len().max(float_abs.len()), 0.0);
@@ -324,8 +324,8 @@ fn write_replay(
                 pairs.push((predicted, real));
             }
         }
-        let output = serde_json::to_value(&result).map_err(|e| werr(e.to_string()))?;
-        rec.write(write::OUTPUT_TOPIC, t, &output).map_err(werr)?;
+        let output = serde_json::to_vec(&result).map_err(|e| werr(e.to_string()))?;
+        rec.write_bytes(write::OUTPUT_TOPIC, t, &output).map_err(werr)?;
         if let Some(profile) = profile {
             rec.write(write::PROFILE_TOPIC, t, profile).map_err(werr)?;
         }

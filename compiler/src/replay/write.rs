@@ -100,11 +100,17 @@ pub fn timestamp(ns: u64) -> Value {
     json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
 }
 
-/// The frame as the network saw it.
-pub fn raw_image(ns: u64, frame_id: &str, img: &Image) -> Value {
-    json!({"timestamp": timestamp(ns), "frame_id": frame_id, "width": img.width, "height": img.height,
-        "encoding": "mono8", "step": img.width,
-        "data": base64::engine::general_purpose::STANDARD.encode(&img.pixels)})
+/// The frame as the network saw it, as JSON bytes. Written directly: the base64 text needs no
+/// escaping, and a frame is most of the recording.
+pub fn raw_image(ns: u64, frame_id: &str, img: &Image) -> Vec<u8> {
+    let head = json!({"timestamp": timestamp(ns), "frame_id": frame_id, "width": img.width, "height": img.height,
+        "encoding": "mono8", "step": img.width});
+    let mut text = head.to_string();
+    text.pop(); // the closing brace
+    text.push_str(",\"data\":\"");
+    base64::engine::general_purpose::STANDARD.encode_string(&img.pixels, &mut text);
+    text.push_str("\"}");
+    text.into_bytes()
 }
 
 /// A `foxglove.PoseInFrame` of x, y, z and yaw `phi`.
@@ -157,13 +163,16 @@ impl<W: Write + Seek> Recording<W> {
     }
 
     pub fn write(&mut self, topic: &'static str, log_time: u64, message: &Value) -> Result<(), String> {
+        self.write_bytes(topic, log_time, message.to_string().as_bytes())
+    }
+
+    /// A message already encoded (JSON text).
+    pub fn write_bytes(&mut self, topic: &'static str, log_time: u64, message: &[u8]) -> Result<(), String> {
         let channel_id = *self.ids.get(topic).ok_or_else(|| format!("no channel {topic}"))?;
         let header =
             mcap::records::MessageHeader { channel_id, sequence: self.sequence, log_time, publish_time: log_time };
         self.sequence = self.sequence.wrapping_add(1);
-        self.writer
-            .write_to_known_channel(&header, message.to_string().as_bytes())
-            .map_err(|e| format!("writing MCAP: {e}"))
+        self.writer.write_to_known_channel(&header, message).map_err(|e| format!("writing MCAP: {e}"))
     }
 
     pub fn finish(mut self, metadata: BTreeMap<String, String>) -> Result<(), String> {
