@@ -161,3 +161,18 @@ fn corrupted_plans_are_refused_or_run_without_panicking() {
     }
     assert!(refused > 100 && ran > 100, "{refused} refused, {ran} ran");
 }
+
+/// A state made for one network, handed to another, is remade rather than misread.
+#[test]
+fn a_state_from_another_network_is_remade() {
+    let target = Target::builtin("gap8").unwrap();
+    let plan = |v: &str| {
+        let g = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
+        build_plan(&g, &target, &PlanOptions::default()).unwrap()
+    };
+    let (small, big) = (FastNet::new(&plan("80x32")).unwrap(), FastNet::new(&plan("160x32")).unwrap());
+    let input = vec![100u8; 160 * 96];
+    let mut state = small.state();
+    let out = big.run(&mut state, &input).unwrap();
+    assert_eq!(out.values, big.run(&mut big.state(), &input).unwrap().values);
+}

@@ -249,15 +249,20 @@ impl FastNet {
         self.dot
     }
 
-    /// Fresh buffers for one thread.
-    pub fn state(&self) -> State {
+    /// The pre-pool scratch the largest fused conv needs.
+    fn state_scratch(&self) -> usize {
         let scratch = self.steps.iter().map(|s| match &s.layer {
             Layer::Conv(c) => c.scratch_bytes(),
             _ => 0,
         });
+        scratch.max().unwrap_or(0)
+    }
+
+    /// Fresh buffers for one thread.
+    pub fn state(&self) -> State {
         State {
             slots: self.slot_bytes.iter().map(|&n| vec![0; n]).collect(),
-            scratch: vec![0; scratch.max().unwrap_or(0)],
+            scratch: vec![0; self.state_scratch()],
             patch: Vec::new(),
             patches: conv::Patches::default(),
             sums: vec![0; self.checked.len()],
@@ -273,7 +278,12 @@ impl FastNet {
                 format!("{} bytes for an input of {}", input.len(), self.input_bytes),
             ));
         }
-        if state.slots.len() != self.slot_bytes.len() {
+        // A state made for another network is remade (its buffers would not fit).
+        let fits = state.slots.len() == self.slot_bytes.len()
+            && state.slots.iter().zip(&self.slot_bytes).all(|(s, &n)| s.len() == n)
+            && state.sums.len() == self.checked.len()
+            && state.scratch.len() == self.state_scratch();
+        if !fits {
             *state = self.state();
         }
         state.slots[0].copy_from_slice(input);
