@@ -337,9 +337,10 @@ enum Command {
         /// The furthest a truth message may be from its frame.
         #[arg(long, value_name = "MS", default_value_t = 50.0)]
         truth_tolerance_ms: f64,
-        /// fast: the fast host runtime (SIMD int16 dot products) on the deployed plan, checked
-        /// on the first frame against the reference down to every layer's checksum. reference:
-        /// the golden interpreter (a model) or the plan executor (a plan file) on every frame.
+        /// fast: the fast host runtime (SIMD dot products: AVX-VNNI, AVX2 or portable) on the
+        /// deployed plan, checked on the first frame against the reference down to every
+        /// layer's checksum. reference: the golden interpreter (a model) or the plan executor
+        /// (a plan file) on every frame.
         #[arg(long, value_enum, default_value_t = EngineChoice::Fast)]
         engine: EngineChoice,
         /// Threads running frames in parallel (the output is the same for any number).

@@ -1,6 +1,7 @@
-//! A whole conv layer on uint8 HWC bytes: im2col of one output pixel into int16, then the dot
-//! products with every output channel's (zero-padded) int16 weight row, then `κ·acc + λ` and
-//! the layer's requantization, optionally followed by its fused max-pool.
+//! A whole conv layer on uint8 HWC bytes: im2col of 4 output pixels (int16, or uint8 for the
+//! VNNI tiles), the dot-product tiles against the packed weights of 16 channels at a time
+//! (grouped convs: one pixel and one row at a time), then `κ·acc + λ` and the layer's
+//! requantization, optionally followed by its fused max-pool.
 
 use frontnet_ir::op::Requant;
 use frontnet_ir::plan::{ConvKernel, Kernel, PoolWindow};

@@ -1,10 +1,12 @@
-//! The int16 dot products under every conv and linear layer: `Σ x[i]·w[i]` into int32, four
-//! weight rows at a time against one input row. Lengths are multiples of [`LANES`] (the rows
-//! are zero-padded), and the callers proved at build time that no sum leaves int32.
+//! The dot products under every conv and linear layer, into int32: conv tiles of `PIXELS`
+//! patches against blocks of `BLOCK` channels (int16 values packed in pairs, or uint8 × int8
+//! in fours), and row dot products for the linear layer and grouped convs. Lengths are padded
+//! with zeros, and the callers proved at build time that no sum leaves int32.
 //!
-//! On x86-64 with AVX2 (detected at run time) the sums are `vpmaddwd` over 16 lanes, and with
-//! AVX-VNNI the conv tiles fuse multiply and accumulate (`vpdpwssd`); everywhere else a
-//! portable loop of the same arithmetic. All are exact, so they agree bit for bit.
+//! Chosen at run time on x86-64: with AVX-VNNI the conv tiles are uint8 × int8 `vpdpbusd`
+//! (four exact products a lane); with AVX2, int16 `vpmaddwd`; everywhere else a portable loop
+//! of the same arithmetic. All are exact, so they agree bit for bit. `dispatch` compiles a
+//! layer's loops inside the chosen instruction set's target-feature function.
 #![allow(unsafe_code)]
 
 /// Row lengths are padded to this many int16 values.

@@ -1,5 +1,5 @@
 //! The fast host runtime: a DeployPlan's layers run whole (no tiles, no DMA) on uint8 HWC
-//! bytes with SIMD int16 dot products, for replaying recordings at thousands of frames per
+//! bytes with SIMD dot products (dot.rs), for replaying recordings at thousands of frames per
 //! second. It reads only the plan — its kernels, shapes and constant images — and computes the
 //! integers the plan executor and the golden interpreter compute; `tests/` check it against both.
 
