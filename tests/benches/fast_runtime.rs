@@ -29,6 +29,10 @@ fn per_call(runs: usize, batch: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn main() {
+    // `cargo test --all-targets` runs this too (without `--bench`): then once, as a smoke test.
+    let timed = std::env::args().any(|a| a == "--bench");
+    let (runs, batch) = if timed { (9, 200) } else { (1, 1) };
+    let (slow_runs, slow_batch) = if timed { (5, 4) } else { (1, 1) };
     let root = frontnet_tests::project_root();
     let target = Target::builtin("gap8").unwrap();
     println!("{:<16} {:>10} {:>14} fast runtime per dot product", "frames/s", "golden", "plan executor");
@@ -42,18 +46,18 @@ fn main() {
         let bytes: Vec<Vec<u8>> =
             frames.iter().map(|a| a.as_int().unwrap().iter().map(|&x| x as u8).collect()).collect();
         let mut k = 0;
-        let golden = per_call(5, 4, || {
+        let golden = per_call(slow_runs, slow_batch, || {
             k = (k + 1) % frames.len();
             frontnet_runtime_host::run(&graph, std::slice::from_ref(&frames[k])).unwrap();
         });
-        let executor = per_call(5, 4, || {
+        let executor = per_call(slow_runs, slow_batch, || {
             k = (k + 1) % frames.len();
             frontnet_runtime_host::executor::execute(&plan, &frames[k]).unwrap();
         });
         let mut fast = |dot| {
             let net = FastNet::with_dot(&plan, dot).unwrap();
             let mut state = net.state();
-            per_call(9, 200, || {
+            per_call(runs, batch, || {
                 k = (k + 1) % bytes.len();
                 net.run(&mut state, &bytes[k]).unwrap();
             })
