@@ -21,6 +21,9 @@ import onnxruntime as ort
 import foxglove
 from foxglove import messages as fm
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from make_replay_fixtures import read_pgm  # noqa: E402 (the fixtures' PGM reader)
+
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 REF = os.path.join(ROOT, "..", "shared", "reference", "pulp-frontnet")
 BIN = os.path.join(ROOT, "target", "release", "frontnet-compile")
@@ -29,26 +32,9 @@ N = int(sys.argv[1]) if len(sys.argv) > 1 else 2000
 W, H = 160, 96
 
 
-def read_pgm(path):
-    data = open(path, "rb").read()
-    fields, at = [], 0
-    while len(fields) < 4:
-        while data[at:at + 1].isspace():
-            at += 1
-        if data[at:at + 1] == b"#":
-            at = data.index(b"\n", at) + 1
-            continue
-        end = at
-        while not data[end:end + 1].isspace():
-            end += 1
-        fields.append(data[at:end])
-        at = end
-    w, h = int(fields[1]), int(fields[2])
-    return np.frombuffer(data[at + 1:at + 1 + w * h], np.uint8).reshape(h, w)
-
-
 def frames():
-    base = [read_pgm(os.path.join(ROOT, "examples", "frontnet-160x32", "sample-87.pgm"))]
+    w, h, pixels = read_pgm(os.path.join(ROOT, "examples", "frontnet-160x32", "sample-87.pgm"))
+    base = [np.frombuffer(pixels, np.uint8).reshape(h, w)]
     out = []
     for k in range(N):
         img = np.roll(base[0], (k * 7) % W, axis=1).astype(np.int32) + (k % 40) - 20

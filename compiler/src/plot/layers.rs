@@ -3,7 +3,7 @@
 
 use plotters::prelude::*;
 
-use super::{colour, draw_err, label};
+use super::{centred, colour, draw_err, label, legend};
 use crate::error::{CompileError, Result};
 use crate::report::Report;
 
@@ -22,10 +22,7 @@ pub fn figure(report: &Report) -> Result<String> {
     let bottom = (rows.iter().map(|r| r.1.min(r.2)).min().unwrap_or(1).max(1) as f64 / 3.0).max(1.0);
     let best = rows.iter().map(|r| r.3).fold(0.0, f64::max).max(1e-3) * 1.15;
     let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
-    let at_centre = |x: &f64| {
-        let i = x.floor() as usize;
-        if (x - x.floor() - 0.5).abs() < 0.01 && i < n { names[i].clone() } else { String::new() }
-    };
+    let at_centre = |x: &f64| centred(&names, *x);
     let mut svg = String::new();
     let err = draw_err("layers.svg");
     {
@@ -59,13 +56,7 @@ pub fn figure(report: &Report) -> Result<String> {
                 .label(*part)
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], colour(k).filled()));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(&err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(&err)?;
 
         let mut chart = ChartBuilder::on(&lower)
             .caption("MAC per cycle", ("sans-serif", 18))

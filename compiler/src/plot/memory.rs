@@ -4,7 +4,7 @@
 
 use plotters::prelude::*;
 
-use super::{SIZE, colour, draw_err, label};
+use super::{SIZE, centred, colour, draw_err, label, legend};
 use crate::error::{CompileError, Result};
 use crate::report::Report;
 
@@ -31,24 +31,14 @@ pub fn figure(report: &Report, l2_limit: u32) -> Result<String> {
             .y_label_area_size(60)
             .build_cartesian_2d(0f64..(n + 1) as f64, 0f64..top)
             .map_err(&err)?;
-        let names: Vec<String> = rows.iter().map(|(name, _)| label(name)).collect();
+        let names: Vec<String> =
+            rows.iter().map(|(name, _)| label(name)).chain(std::iter::once("L3".to_string())).collect();
         chart
             .configure_mesh()
             .disable_x_mesh()
             // Ticks every half bar: the labels go on the bars' centres.
             .x_labels(2 * (n + 1) + 1)
-            .x_label_formatter(&|x| {
-                let i = x.floor() as usize;
-                if (x - x.floor() - 0.5).abs() > 0.01 {
-                    String::new()
-                } else if i < n {
-                    names[i].clone()
-                } else if i == n {
-                    "L3".to_string()
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&|x| centred(&names, *x))
             .y_desc("kB")
             .draw()
             .map_err(&err)?;
@@ -86,13 +76,7 @@ pub fn figure(report: &Report, l2_limit: u32) -> Result<String> {
             .map_err(&err)?
             .label(format!("L2 size ({limit:.0} kB)"))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], BLACK.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(&err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(&err)?;
         root.present().map_err(&err)?;
     }
     Ok(svg)

@@ -10,6 +10,7 @@ mod timeline;
 use std::path::{Path, PathBuf};
 
 use frontnet_ir::plan::DeployPlan;
+use plotters::prelude::*;
 
 use crate::cost::operating_point::OperatingPoint;
 use crate::error::{CompileError, Result};
@@ -35,6 +36,21 @@ fn label(s: &str) -> String {
 
 fn draw_err<E: std::fmt::Debug>(figure: &str) -> impl Fn(E) -> CompileError + '_ {
     move |e| CompileError::file(figure, format!("drawing failed: {e:?}"))
+}
+
+/// The axis label at `v`: bar `i`'s name at `i + 0.5` (the ticks fall every half bar), nothing
+/// elsewhere.
+fn centred(names: &[String], v: f64) -> String {
+    let i = v.floor() as usize;
+    if (v - v.floor() - 0.5).abs() < 0.01 { names.get(i).cloned().unwrap_or_default() } else { String::new() }
+}
+
+/// The legend of `chart`'s labelled series, boxed, at `at`.
+fn legend<'a, DB: DrawingBackend + 'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    at: SeriesLabelPosition,
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart.configure_series_labels().background_style(WHITE.mix(0.9)).border_style(BLACK).position(at).draw()
 }
 
 /// Writes `svg` as `dir/name` (the folder is made if missing).

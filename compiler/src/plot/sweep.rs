@@ -6,7 +6,7 @@
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::{SIZE, colour, draw_err, label};
+use super::{SIZE, colour, draw_err, label, legend};
 use crate::cost::sweep::{Sweep, SweepPoint};
 use crate::error::{CompileError, Result};
 
@@ -171,13 +171,7 @@ pub fn throughput(s: &Sweep, model: &str) -> Result<String> {
                 ))
                 .legend(move |(x, y)| Circle::new((x + 5, y), 5, colour(c).filled()));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()
-            .map_err(&err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(&err)?;
         root.present().map_err(&err)?;
     }
     Ok(svg)

@@ -6,7 +6,7 @@
 use frontnet_ir::plan::{DeployPlan, Engine, Step};
 use plotters::prelude::*;
 
-use super::{SIZE, colour, draw_err, label};
+use super::{SIZE, centred, colour, draw_err, label, legend};
 use crate::cost::cycles::CostParams;
 use crate::cost::estimate::PlanEstimate;
 use crate::cost::operating_point::OperatingPoint;
@@ -68,10 +68,7 @@ pub fn figure(plan: &DeployPlan, est: &PlanEstimate, target: &Target, op: &Opera
             .configure_mesh()
             .disable_y_mesh()
             .y_labels(2 * n + 1)
-            .y_label_formatter(&|y| {
-                let i = y.floor() as usize;
-                if (y - y.floor() - 0.5).abs() < 0.01 && i < n { names[i].clone() } else { String::new() }
-            })
+            .y_label_formatter(&|y| centred(&names, *y))
             .x_desc("ms")
             .draw()
             .map_err(&err)?;
@@ -100,14 +97,8 @@ pub fn figure(plan: &DeployPlan, est: &PlanEstimate, target: &Target, op: &Opera
                 .label(part)
                 .legend(move |(x, y)| Rectangle::new([(x, y - 2), (x + 10, y + 2)], colour(c).filled()));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            // The layers run from the upper left to the lower right.
-            .position(SeriesLabelPosition::LowerLeft)
-            .draw()
-            .map_err(&err)?;
+        // The layers run from the upper left to the lower right.
+        legend(&mut chart, SeriesLabelPosition::LowerLeft).map_err(&err)?;
         root.present().map_err(&err)?;
     }
     Ok(svg)

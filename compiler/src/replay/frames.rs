@@ -149,7 +149,7 @@ impl Fit {
         if let Some([x, y, w, h]) = self.crop {
             if u64::from(x) + u64::from(w) > u64::from(img.width) || u64::from(y) + u64::from(h) > u64::from(img.height)
             {
-                return Err(format!("the crop {x},{y},{w},{h} leaves the {}x{} frame", img.width, img.height));
+                return Err(format!("is {}x{}, too small for the crop {x},{y},{w},{h}", img.width, img.height));
             }
             let src = img.width as usize;
             let pixels = (y..y + h)

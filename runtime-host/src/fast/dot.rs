@@ -4,7 +4,8 @@
 //! with zeros, and the callers proved at build time that no sum leaves int32.
 //!
 //! Chosen at run time on x86-64: with AVX-VNNI the conv tiles are uint8 × int8 `vpdpbusd`
-//! (four exact products a lane); with AVX2, int16 `vpmaddwd`; everywhere else a portable loop
+//! (four exact products a lane); with AVX2, int16 `vpmaddwd` (also what AVX-VNNI machines
+//! use for the rows); everywhere else a portable loop
 //! of the same arithmetic. All are exact, so they agree bit for bit. `dispatch` compiles a
 //! layer's loops inside the chosen instruction set's target-feature function.
 #![allow(unsafe_code)]
@@ -18,7 +19,7 @@ pub enum DotImpl {
     Portable,
     #[cfg(target_arch = "x86_64")]
     Avx2,
-    /// AVX2 with AVX-VNNI's `vpdpwssd` in the conv tiles.
+    /// AVX2 with AVX-VNNI's `vpdpbusd` in the conv tiles (uint8 × int8).
     #[cfg(target_arch = "x86_64")]
     AvxVnni,
 }
@@ -120,13 +121,14 @@ impl DotImpl {
         debug_assert!(k.is_multiple_of(2) && patches.len() >= PIXELS * k && w.len() >= NB * k * BLOCK);
         debug_assert!(acc.len() >= PIXELS * NB * BLOCK);
         match self {
-            DotImpl::Portable => tile_portable::<NB>(patches, k, w, acc),
+            DotImpl::Portable => tile_portable::<NB, 2, _, _>(patches, k, w, acc),
             // SAFETY: `detect` saw AVX2 on this CPU before choosing `Avx2`.
             #[cfg(target_arch = "x86_64")]
             DotImpl::Avx2 => unsafe { avx2::tile::<NB>(patches, k, w, acc) },
-            // SAFETY: `detect` saw AVX2 and AVX-VNNI before choosing `AvxVnni`.
+            // SAFETY: `detect` saw AVX2 (and AVX-VNNI) before choosing either. With AVX-VNNI
+            // the convs take the uint8 tiles; this one serves what asks for int16.
             #[cfg(target_arch = "x86_64")]
-            DotImpl::AvxVnni => unsafe { avx2::tile_vnni::<NB>(patches, k, w, acc) },
+            DotImpl::AvxVnni => unsafe { avx2::tile::<NB>(patches, k, w, acc) },
         }
     }
 }
@@ -154,40 +156,28 @@ impl DotImpl {
             // SAFETY: `detect` saw AVX2 and AVX-VNNI before choosing `AvxVnni`.
             #[cfg(target_arch = "x86_64")]
             DotImpl::AvxVnni => unsafe { avx2::tile_u8::<NB>(patches, k, w, acc) },
-            _ => tile_u8_portable::<NB>(patches, k, w, acc),
+            _ => tile_portable::<NB, 4, _, _>(patches, k, w, acc),
         }
     }
 }
 
-fn tile_u8_portable<const NB: usize>(patches: &[u8], k: usize, w: &[i8], acc: &mut [i32]) {
+/// A conv tile in plain arithmetic: `group` consecutive values of each patch against the
+/// `group` weights each lane holds for them (int16 in pairs, uint8 × int8 in fours).
+fn tile_portable<const NB: usize, const GROUP: usize, X: Copy + Into<i32>, W: Copy + Into<i32>>(
+    patches: &[X],
+    k: usize,
+    w: &[W],
+    acc: &mut [i32],
+) {
     for p in 0..PIXELS {
         let x = &patches[p * k..(p + 1) * k];
         for b in 0..NB {
             let wb = &w[b * k * BLOCK..(b + 1) * k * BLOCK];
             let mut sums = [0i32; BLOCK];
-            for (j, quad) in x.chunks_exact(4).enumerate() {
-                let wj = &wb[j * 4 * BLOCK..(j + 1) * 4 * BLOCK];
+            for (j, group) in x.chunks_exact(GROUP).enumerate() {
+                let wj = &wb[j * GROUP * BLOCK..(j + 1) * GROUP * BLOCK];
                 for (lane, s) in sums.iter_mut().enumerate() {
-                    let t: i32 = (0..4).map(|i| i32::from(quad[i]) * i32::from(wj[4 * lane + i])).sum();
-                    *s = s.wrapping_add(t);
-                }
-            }
-            acc[(p * NB + b) * BLOCK..][..BLOCK].copy_from_slice(&sums);
-        }
-    }
-}
-
-fn tile_portable<const NB: usize>(patches: &[i16], k: usize, w: &[i16], acc: &mut [i32]) {
-    for p in 0..PIXELS {
-        let x = &patches[p * k..(p + 1) * k];
-        for b in 0..NB {
-            let wb = &w[b * k * BLOCK..(b + 1) * k * BLOCK];
-            let mut sums = [0i32; BLOCK];
-            for (j, pair) in x.chunks_exact(2).enumerate() {
-                let wj = &wb[j * 2 * BLOCK..(j + 1) * 2 * BLOCK];
-                for (lane, s) in sums.iter_mut().enumerate() {
-                    let t =
-                        i32::from(pair[0]) * i32::from(wj[2 * lane]) + i32::from(pair[1]) * i32::from(wj[2 * lane + 1]);
+                    let t: i32 = (0..GROUP).map(|i| group[i].into() * wj[GROUP * lane + i].into()).sum();
                     *s = s.wrapping_add(t);
                 }
             }
@@ -208,8 +198,8 @@ fn dot4_portable(x: &[i16], w: [&[i16]; 4]) -> [i32; 4] {
 mod avx2 {
     use std::arch::x86_64::{
         __m256i, _mm_add_epi32, _mm_cvtsi128_si32, _mm_shuffle_epi32, _mm256_add_epi32, _mm256_castsi256_si128,
-        _mm256_dpbusd_avx_epi32, _mm256_dpwssd_avx_epi32, _mm256_extracti128_si256, _mm256_loadu_si256,
-        _mm256_madd_epi16, _mm256_set1_epi32, _mm256_setzero_si256, _mm256_storeu_si256,
+        _mm256_dpbusd_avx_epi32, _mm256_extracti128_si256, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_set1_epi32,
+        _mm256_setzero_si256, _mm256_storeu_si256,
     };
 
     use super::{BLOCK, LANES, PIXELS};
@@ -220,27 +210,29 @@ mod avx2 {
         f.run()
     }
 
-    /// A conv tile (see `DotImpl::tile`) with `$madd(acc, x, w)` accumulating the pairwise
-    /// products; one function per instruction set. SAFETY (callers): the CPU has `$features`.
+    /// A conv tile (see `DotImpl::tile`): patches of `$x`, weights of `$w`, `$group` of them
+    /// to an int32 lane, `$madd(acc, x, w)` accumulating their products; one function per
+    /// instruction set. SAFETY (callers): the CPU has `$features`.
     macro_rules! tile_with {
-        ($name:ident, $features:literal, $madd:expr) => {
+        ($name:ident, $features:literal, $x:ty, $w:ty, $group:literal, $madd:expr) => {
             #[target_feature(enable = $features)]
-            pub fn $name<const NB: usize>(patches: &[i16], k: usize, w: &[i16], acc: &mut [i32]) {
+            pub fn $name<const NB: usize>(patches: &[$x], k: usize, w: &[$w], acc: &mut [i32]) {
                 let x = &patches[..PIXELS * k];
                 let w = &w[..NB * k * BLOCK];
                 let (xp, wp) = (x.as_ptr(), w.as_ptr());
                 let mut a = [[_mm256_setzero_si256(); NB]; PIXELS];
-                for j in 0..k / 2 {
+                for j in 0..k / $group {
                     let mut wv = [_mm256_setzero_si256(); NB];
                     for (b, v) in wv.iter_mut().enumerate() {
-                        // SAFETY: (b·k/2 + j)·16 + 16 ≤ NB·k·8 = w.len(); the load is unaligned.
-                        *v = unsafe { _mm256_loadu_si256(wp.add((b * k / 2 + j) * 2 * BLOCK).cast()) };
+                        // SAFETY: (b·k/G + j)·G·8 + 32 bytes ≤ NB·k·8 elements = w.len(); the
+                        // load is unaligned.
+                        *v = unsafe { _mm256_loadu_si256(wp.add((b * k / $group + j) * $group * BLOCK).cast()) };
                     }
                     for (p, row) in a.iter_mut().enumerate() {
-                        // Both int16 of the pair as one int32, in every lane (one broadcast load).
-                        // SAFETY: p·k + 2j + 2 ≤ PIXELS·k = x.len(); the read is unaligned.
-                        let pair = unsafe { std::ptr::read_unaligned(xp.add(p * k + 2 * j).cast::<i32>()) };
-                        let xv = _mm256_set1_epi32(pair);
+                        // The group's values as one int32, in every lane (one broadcast load).
+                        // SAFETY: p·k + G·j + G ≤ PIXELS·k = x.len(), 4 bytes; unaligned read.
+                        let group = unsafe { std::ptr::read_unaligned(xp.add(p * k + $group * j).cast::<i32>()) };
+                        let xv = _mm256_set1_epi32(group);
                         for (r, v) in row.iter_mut().zip(&wv) {
                             *r = $madd(*r, xv, *v);
                         }
@@ -258,41 +250,10 @@ mod avx2 {
         };
     }
 
-    tile_with!(tile, "avx2", |a, x, w| _mm256_add_epi32(a, _mm256_madd_epi16(x, w)));
-
-    /// The uint8 × int8 conv tile (see `DotImpl::tile_u8`): four products a lane per
-    /// `vpdpbusd`. SAFETY (callers): the CPU has AVX2 and AVX-VNNI.
-    #[target_feature(enable = "avx2,avxvnni")]
-    pub fn tile_u8<const NB: usize>(patches: &[u8], k: usize, w: &[i8], acc: &mut [i32]) {
-        let x = &patches[..PIXELS * k];
-        let w = &w[..NB * k * BLOCK];
-        let (xp, wp) = (x.as_ptr(), w.as_ptr());
-        let mut a = [[_mm256_setzero_si256(); NB]; PIXELS];
-        for j in 0..k / 4 {
-            let mut wv = [_mm256_setzero_si256(); NB];
-            for (b, v) in wv.iter_mut().enumerate() {
-                // SAFETY: (b·k/4 + j)·32 + 32 ≤ NB·k·8 = w.len(); the load is unaligned.
-                *v = unsafe { _mm256_loadu_si256(wp.add((b * k / 4 + j) * 4 * BLOCK).cast()) };
-            }
-            for (p, row) in a.iter_mut().enumerate() {
-                // SAFETY: p·k + 4j + 4 ≤ PIXELS·k = x.len(); the read is unaligned.
-                let quad = unsafe { std::ptr::read_unaligned(xp.add(p * k + 4 * j).cast::<i32>()) };
-                let xv = _mm256_set1_epi32(quad);
-                for (r, v) in row.iter_mut().zip(&wv) {
-                    *r = _mm256_dpbusd_avx_epi32(*r, xv, *v);
-                }
-            }
-        }
-        let out = &mut acc[..PIXELS * NB * BLOCK];
-        for (p, row) in a.iter().enumerate() {
-            for (b, v) in row.iter().enumerate() {
-                let dst = &mut out[(p * NB + b) * BLOCK..][..BLOCK];
-                // SAFETY: `dst` is 8 i32 (32 bytes); the store is unaligned.
-                unsafe { _mm256_storeu_si256(dst.as_mut_ptr().cast(), *v) };
-            }
-        }
-    }
-    tile_with!(tile_vnni, "avx2,avxvnni", |a, x, w| _mm256_dpwssd_avx_epi32(a, x, w));
+    // int16 pairs: `vpmaddwd` then add.
+    tile_with!(tile, "avx2", i16, i16, 2, |a, x, w| _mm256_add_epi32(a, _mm256_madd_epi16(x, w)));
+    // uint8 × int8 fours: `vpdpbusd`, exact (no saturation) into int32.
+    tile_with!(tile_u8, "avx2,avxvnni", u8, i8, 4, |a, x, w| _mm256_dpbusd_avx_epi32(a, x, w));
 
     /// SAFETY (callers): the CPU has AVX2 and AVX-VNNI.
     #[target_feature(enable = "avx2,avxvnni")]
@@ -379,7 +340,7 @@ mod tests {
                 (0..2 * k * BLOCK).map(|i| if i % 7 == 0 { -128 } else { ((i * 13) % 256) as u8 as i8 }).collect();
             let (mut got, mut want) = ([0i32; PIXELS * 2 * BLOCK], [0i32; PIXELS * 2 * BLOCK]);
             imp.tile_u8::<2>(&patches, k, &packed, &mut got);
-            tile_u8_portable::<2>(&patches, k, &packed, &mut want);
+            tile_portable::<2, 4, _, _>(&patches, k, &packed, &mut want);
             assert_eq!(got, want, "{} u8", imp.name());
             // The same sums as the int16 tile on the same values, packed in pairs.
             let wide: Vec<i16> = patches.iter().map(|&v| i16::from(v)).collect();

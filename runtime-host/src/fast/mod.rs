@@ -65,7 +65,6 @@ pub struct FastNet {
 pub struct State {
     slots: Vec<Vec<u8>>,
     scratch: Vec<u8>,
-    patch: Vec<i16>,
     patches: conv::Patches,
     /// Byte sums of `FastNet::checked` after the last run.
     pub sums: Vec<u32>,
@@ -210,6 +209,18 @@ impl FastNet {
                 return Err(fail(format!("the kernel writes {elem} B per value, the output is {:?}", lp.output.dtype)));
             }
             // The kernels write `out_hwc` (pools keep the channels); the buffer holds the output.
+            let window = match &layer {
+                Layer::MaxPool(w) => Some(*w),
+                Layer::AvgPool(a) => Some(a.window),
+                Layer::Conv(_) => match &lp.kernel {
+                    Kernel::Conv(k) => k.pool,
+                    _ => None,
+                },
+                _ => None,
+            };
+            if window.is_some_and(|w| w.kernel.contains(&0)) {
+                return Err(fail("a pool window of zero size".to_string()));
+            }
             let pool = matches!(layer, Layer::MaxPool(_) | Layer::AvgPool(_));
             let linear = matches!(layer, Layer::Linear(_));
             if inputs.is_empty()
@@ -263,7 +274,6 @@ impl FastNet {
         State {
             slots: self.slot_bytes.iter().map(|&n| vec![0; n]).collect(),
             scratch: vec![0; self.state_scratch()],
-            patch: Vec::new(),
             patches: conv::Patches::default(),
             sums: vec![0; self.checked.len()],
         }
@@ -300,11 +310,11 @@ impl FastNet {
                     }
                 }
                 Layer::MaxPool(p) => ops::max_pool(x, s.in_hwc, p, s.out_hwc, &mut out),
-                Layer::AvgPool(a) => ops::avg_pool(x, s.in_hwc, a, s.out_hwc, &mut out),
+                Layer::AvgPool(a) => ops::avg_pool(x, s.in_hwc, a, &mut out),
                 Layer::Add(a) => ops::add(x, &state.slots[s.inputs[1]], a, &mut out),
                 Layer::Requant(r) => ops::requant(x, r, &mut out),
                 Layer::Linear(l) => {
-                    l.run(self.dot, x, &mut out, &mut state.patch).map_err(|m| RuntimeError::node(&s.name, m))?
+                    l.run(self.dot, x, &mut out, &mut state.patches.wide).map_err(|m| RuntimeError::node(&s.name, m))?
                 }
             }
             state.sums[check] = frontnet_runtime_gap8::byte_sum(&out);

@@ -2,37 +2,19 @@
 //! Their arithmetic is the golden interpreter's (exact, in 128 bits where it may be wide);
 //! they are a few percent of a frame, so only the loops are tightened.
 
+use frontnet_ir::PoolAttrs;
 use frontnet_ir::plan::{AddKernel, Affine, AvgPoolKernel, LinearKernel, PoolWindow};
 
 use super::dot::{DotImpl, LANES};
+use crate::kernels_common::pool;
 
-/// Calls `visit(out_index, window)` for every output position and channel; the window holds the
-/// input bytes inside the input (padding is skipped), `full` is the window's size with padding.
-fn windows(
-    x: &[u8],
-    [h, w, c]: [usize; 3],
-    p: &PoolWindow,
-    [ho, wo, _]: [usize; 3],
-    mut visit: impl FnMut(usize, &[u8]),
-) {
-    let [kh, kw] = p.kernel.map(|v| v as usize);
-    let [sh, sw] = p.stride.map(|v| v as usize);
-    let (top, left) = (p.pads[0] as usize, p.pads[1] as usize);
-    let mut win = Vec::with_capacity(kh * kw);
-    for oy in 0..ho {
-        for ox in 0..wo {
-            for ch in 0..c {
-                win.clear();
-                for ky in 0..kh {
-                    let Some(iy) = (oy * sh + ky).checked_sub(top).filter(|&i| i < h) else { continue };
-                    for kx in 0..kw {
-                        let Some(ix) = (ox * sw + kx).checked_sub(left).filter(|&i| i < w) else { continue };
-                        win.push(x[(iy * w + ix) * c + ch]);
-                    }
-                }
-                visit((oy * wo + ox) * c + ch, &win);
-            }
-        }
+/// Pooling as the golden interpreter pools (padding skipped, `reduce(window, full size)`),
+/// written into `out`.
+fn pooled(x: &[u8], in_hwc: [usize; 3], p: &PoolWindow, out: &mut [u8], reduce: impl Fn(&[u8], usize) -> u8) {
+    let u = |v: u32| v as usize;
+    let attrs = PoolAttrs { kernel: p.kernel.map(u), stride: p.stride.map(u), pads: p.pads.map(u) };
+    for (o, v) in out.iter_mut().zip(pool(x, in_hwc, &attrs, reduce)) {
+        *o = v;
     }
 }
 
@@ -44,7 +26,7 @@ pub fn max_pool(x: &[u8], in_hwc: [usize; 3], p: &PoolWindow, out_hwc: [usize; 3
     let [ho, wo, _] = out_hwc;
     let unpadded = ho > 0 && wo > 0 && p.pads == [0; 4] && (ho - 1) * sh + kh <= h && (wo - 1) * sw + kw <= w;
     if !unpadded {
-        windows(x, in_hwc, p, out_hwc, |i, win| out[i] = win.iter().copied().max().unwrap_or(0));
+        pooled(x, in_hwc, p, out, |win, _| win.iter().copied().max().unwrap_or(0));
         return;
     }
     for oy in 0..ho {
@@ -63,12 +45,11 @@ pub fn max_pool(x: &[u8], in_hwc: [usize; 3], p: &PoolWindow, out_hwc: [usize; 3
     }
 }
 
-pub fn avg_pool(x: &[u8], in_hwc: [usize; 3], a: &AvgPoolKernel, out_hwc: [usize; 3], out: &mut [u8]) {
-    let full = (a.window.kernel[0] * a.window.kernel[1]) as usize;
-    windows(x, in_hwc, &a.window, out_hwc, |i, win| {
+pub fn avg_pool(x: &[u8], in_hwc: [usize; 3], a: &AvgPoolKernel, out: &mut [u8]) {
+    pooled(x, in_hwc, &a.window, out, |win, full| {
         let count = if a.count_include_pad { full } else { win.len() }.max(1) as i128;
         let sum: i128 = win.iter().map(|&v| i128::from(v)).sum();
-        out[i] = a.requant.apply((sum * i128::from(a.mul)).div_euclid(count) + i128::from(a.add)) as u8;
+        a.requant.apply((sum * i128::from(a.mul)).div_euclid(count) + i128::from(a.add)) as u8
     });
 }
 
