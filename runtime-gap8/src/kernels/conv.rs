@@ -1,0 +1,547 @@
+//! Convolution tiles on L1, split over the layer's cores. As PULP-NN does (and the C kernels):
+//! each core gathers two output pixels' receptive fields into its im2col columns, then a 4x2
+//! kernel dots them with four output channels' weight rows at a time. Depthwise and grouped
+//! convs take direct loops. Without the XpulpV2 SIMD path, a fused 2x2/2 max-pool is taken on
+//! the accumulators (one requantization per pooled output), with a direct 4-pixel × 4-channel
+//! kernel for one-channel 5x5/2 windows; every path gives the same bits.
+
+use super::arith::{
+    MAX_EXACT_TERMS, Rq32, Window, read_i32, read_int, requantize, requantize_split, requantize32, round4, share,
+};
+use super::dot::{dot, dot_4x1, dot_4x2};
+use crate::args::{ConvArgs, PoolArgs, Requant, RequantMode};
+
+/// How `fn conv` runs a call: its forks, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConvPath {
+    /// im2col + 4x2 kernel (after `prepare` when set), then the pool kernel on the scratch tile
+    /// if the conv has one.
+    Im2col { prepare: bool },
+    /// The 2x2/2 pool fused on the accumulators (after `prepare` when set).
+    FusedPool { prepare: bool },
+    /// Direct loops, then the pool kernel if any.
+    Rows,
+}
+
+pub fn out_h(a: &ConvArgs) -> u32 {
+    (a.in_h + a.pads[0] + a.pads[2] - ((a.k_h - 1) * a.d_h + 1)) / a.s_h + 1
+}
+
+pub fn out_w(a: &ConvArgs) -> u32 {
+    (a.in_w + a.pads[1] + a.pads[3] - ((a.k_w - 1) * a.d_w + 1)) / a.s_w + 1
+}
+
+/// Taps of one output pixel (one group).
+fn taps(a: &ConvArgs) -> u32 {
+    a.k_h * a.k_w * a.in_c
+}
+
+/// Bytes of the im2col buffer the call needs: the columns, the padded weights and (`windows`)
+/// the window table.
+fn im2col_need(a: &ConvArgs, team: u32, windows: bool) -> u32 {
+    let (n, n4) = (taps(a), round4(taps(a)));
+    team * 2 * n4 + if n == n4 { 0 } else { a.out_c * n4 } + if windows { a.out_c * 8 } else { 0 }
+}
+
+/// The plan's mode, unless its preconditions fail (then a slower exact one).
+pub fn mode(a: &ConvArgs, team: u32) -> RequantMode {
+    let d = a.rq.shift;
+    if a.param_bytes != 4 {
+        return RequantMode::Wide;
+    }
+    match a.requant_mode {
+        RequantMode::Narrow => RequantMode::Narrow,
+        RequantMode::Window if (1..=31).contains(&d) && a.im2col_bytes >= im2col_need(a, team, true) => {
+            RequantMode::Window
+        }
+        _ if (1..=31).contains(&d) => RequantMode::Split,
+        _ => RequantMode::Wide,
+    }
+}
+
+fn im2col_fits(a: &ConvArgs, team: u32) -> bool {
+    !a.depthwise && a.cin_g == a.in_c && a.im2col_bytes >= im2col_need(a, team, false) && taps(a) <= MAX_EXACT_TERMS
+}
+
+fn fused_pool_fits(a: &ConvArgs) -> bool {
+    !cfg!(feature = "xpulpv2")
+        && matches!(a.pool, Some(p) if p.k_h == 2 && p.k_w == 2 && p.s_h == 2 && p.s_w == 2)
+        && taps(a) <= 64
+}
+
+pub fn path(a: &ConvArgs, team: u32) -> ConvPath {
+    if !im2col_fits(a, team) {
+        return ConvPath::Rows;
+    }
+    let n = taps(a);
+    let prepare = n != round4(n) || mode(a, team) == RequantMode::Window;
+    if fused_pool_fits(a) { ConvPath::FusedPool { prepare } } else { ConvPath::Im2col { prepare } }
+}
+
+/// The im2col buffer's parts: each core's two columns, then (when a weight row is not whole
+/// words) the tile's weights with every row padded, then the window table.
+fn packed_weights(a: &ConvArgs, team: u32, n4: u32) -> usize {
+    (a.im2col + team * 2 * n4) as usize
+}
+
+fn window_table(a: &ConvArgs, team: u32, n: u32, n4: u32) -> usize {
+    packed_weights(a, team, n4) + if n == n4 { 0 } else { (a.out_c * n4) as usize }
+}
+
+/// What a call does before its im2col kernel, split by output channel: the weight rows padded
+/// to whole words when they are not, the requantization windows.
+pub fn prepare(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
+    let (n, n4) = (taps(a), round4(taps(a)));
+    let (nu, n4u) = (n as usize, n4 as usize);
+    let (src, dst) = (a.weights as usize, packed_weights(a, team, n4));
+    let table = window_table(a, team, n, n4);
+    let windows = mode(a, team) == RequantMode::Window;
+    let (lo, hi) = share(a.out_c, core, team);
+    for co in lo as usize..hi as usize {
+        if n != n4 {
+            l1.copy_within(src + co * nu..src + co * nu + nu, dst + co * n4u);
+            l1[dst + co * n4u + nu..dst + (co + 1) * n4u].fill(0);
+        }
+        if windows {
+            let k = read_i32(l1, a.kappa as usize + 4 * co);
+            let l = read_i32(l1, a.lambda as usize + 4 * co);
+            let w = Window::of(i64::from(k), i64::from(l), &a.rq);
+            l1[table + 8 * co..table + 8 * co + 8].copy_from_slice(&w.to_bytes());
+        }
+    }
+}
+
+/// What a conv's outputs need for requantization, gathered once per call.
+struct ConvRq {
+    mode: RequantMode,
+    kappa: usize,
+    lambda: usize,
+    param_bytes: u32,
+    windows: usize,
+    r32: Rq32,
+    /// `lo << shift`, modulo 2³².
+    lo_shifted: u32,
+    wide: Requant,
+}
+
+impl ConvRq {
+    fn of(a: &ConvArgs, team: u32) -> ConvRq {
+        let (n, n4) = (taps(a), round4(taps(a)));
+        let r32 = Rq32::of(&a.rq);
+        ConvRq {
+            mode: mode(a, team),
+            kappa: a.kappa as usize,
+            lambda: a.lambda as usize,
+            param_bytes: a.param_bytes,
+            windows: window_table(a, team, n, n4),
+            r32,
+            lo_shifted: (r32.lo as u32) << r32.shift,
+            wide: a.rq,
+        }
+    }
+
+    /// Whether channel c's requantization decreases with its accumulator (κ < 0).
+    fn falls(&self, l1: &[u8], c: usize) -> bool {
+        read_int(l1, self.kappa + c * self.param_bytes as usize, self.param_bytes) < 0
+    }
+
+    /// The outputs of channels `co .. co + group` from their accumulators: one pixel's at
+    /// `out + j` from `acc[j]`, and (`second` set) the next pixel's at `out + second + j` from
+    /// `acc[4 + j]`. The mode is tested once per group.
+    fn store(&self, l1: &mut [u8], out: usize, second: Option<usize>, co: usize, group: usize, acc: &[i32; 8]) {
+        let r = self.r32;
+        match self.mode {
+            RequantMode::Narrow => {
+                for j in 0..group {
+                    let k = read_i32(l1, self.kappa + 4 * (co + j)) as u32;
+                    let l = read_i32(l1, self.lambda + 4 * (co + j)) as u32;
+                    let y = |acc: i32| requantize32(k.wrapping_mul(acc as u32).wrapping_add(l) as i32, r) as u8;
+                    l1[out + j] = y(acc[j]);
+                    if let Some(s) = second {
+                        l1[out + s + j] = y(acc[4 + j]);
+                    }
+                }
+            }
+            RequantMode::Window => {
+                for j in 0..group {
+                    let at = self.windows + 8 * (co + j);
+                    let w = Window::from_bytes([
+                        l1[at],
+                        l1[at + 1],
+                        l1[at + 2],
+                        l1[at + 3],
+                        l1[at + 4],
+                        l1[at + 5],
+                        l1[at + 6],
+                        l1[at + 7],
+                    ]);
+                    let k = read_i32(l1, self.kappa + 4 * (co + j)) as u32;
+                    let l = (read_i32(l1, self.lambda + 4 * (co + j)) as u32).wrapping_sub(self.lo_shifted);
+                    l1[out + j] = w.out(acc[j], k, l, r);
+                    if let Some(s) = second {
+                        l1[out + s + j] = w.out(acc[4 + j], k, l, r);
+                    }
+                }
+            }
+            RequantMode::Split => {
+                for j in 0..group {
+                    let k = read_i32(l1, self.kappa + 4 * (co + j));
+                    let l = read_i32(l1, self.lambda + 4 * (co + j));
+                    l1[out + j] = requantize_split(k, acc[j], l, r) as u8;
+                    if let Some(s) = second {
+                        l1[out + s + j] = requantize_split(k, acc[4 + j], l, r) as u8;
+                    }
+                }
+            }
+            RequantMode::Wide => {
+                let pb = self.param_bytes;
+                for j in 0..group {
+                    let c = (co + j) * pb as usize;
+                    let (k, l) = (read_int(l1, self.kappa + c, pb), read_int(l1, self.lambda + c, pb));
+                    l1[out + j] = requantize(k * i64::from(acc[j]) + l, &self.wide) as u8;
+                    if let Some(s) = second {
+                        l1[out + s + j] = requantize(k * i64::from(acc[4 + j]) + l, &self.wide) as u8;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Which output pixels' windows lie wholly inside the tile (oy in `oy_lo..=oy_hi`, ox in
+/// `ox_lo..=ox_hi`; empty when lo > hi), with the input's row bytes, a kernel row's bytes and
+/// the input bytes between kernel rows.
+struct Geometry {
+    oy_lo: u32,
+    oy_hi: u32,
+    ox_lo: u32,
+    ox_hi: u32,
+    in_row: u32,
+    row: u32,
+    stride: u32,
+}
+
+impl Geometry {
+    fn of(a: &ConvArgs) -> Geometry {
+        let first = |pad: u32, s: u32| pad.div_ceil(s);
+        // The last output index whose window ends inside n, if any.
+        let last = |n: u32, pad: u32, span: u32, s: u32| (n + pad > span).then(|| (n + pad - span - 1) / s);
+        let h = last(a.in_h, a.pads[0], (a.k_h - 1) * a.d_h, a.s_h);
+        let w = last(a.in_w, a.pads[1], (a.k_w - 1) * a.d_w, a.s_w);
+        let mut g = Geometry {
+            oy_lo: first(a.pads[0], a.s_h),
+            oy_hi: h.unwrap_or(0),
+            ox_lo: first(a.pads[1], a.s_w),
+            ox_hi: w.unwrap_or(0),
+            in_row: a.in_w * a.in_c,
+            row: a.k_w * a.in_c,
+            stride: a.d_h * a.in_w * a.in_c,
+        };
+        // Dilated rows are not one run: those windows take the general path.
+        if h.is_none() || w.is_none() || a.d_w != 1 {
+            (g.oy_lo, g.oy_hi) = (1, 0);
+        }
+        g
+    }
+
+    fn inside(&self, oy: u32, ox: u32) -> bool {
+        oy >= self.oy_lo && oy <= self.oy_hi && ox >= self.ox_lo && ox <= self.ox_hi
+    }
+}
+
+/// Output pixel (oy, ox)'s receptive field as the column at `col` of `n4` bytes, HWC order like
+/// a weight row; taps in the padding and the tail past the taps are zeros.
+fn column(a: &ConvArgs, g: &Geometry, l1: &mut [u8], oy: u32, ox: u32, col: usize, n4: u32) {
+    let x = a.input as usize;
+    if g.inside(oy, ox) {
+        // Wholly inside: `k_h` runs of a kernel row, `stride` apart.
+        let (row, stride) = (g.row as usize, g.stride as usize);
+        let mut src = x + ((oy * a.s_h - a.pads[0]) * g.in_row + (ox * a.s_w - a.pads[1]) * a.in_c) as usize;
+        let end = col + n4 as usize;
+        l1[end - 4..end].fill(0);
+        let mut at = col;
+        for _ in 0..a.k_h {
+            copy_run(l1, src, at, row);
+            src += stride;
+            at += row;
+        }
+        return;
+    }
+    let (c, row) = (a.in_c as usize, (a.k_w * a.in_c) as usize);
+    let c0 = (ox * a.s_w) as i32 - a.pads[1] as i32;
+    let c1 = c0 + ((a.k_w - 1) * a.d_w) as i32;
+    let inside_w = a.d_w == 1 && c0 >= 0 && c1 < a.in_w as i32;
+    let mut at = col;
+    for ky in 0..a.k_h {
+        let r = (oy * a.s_h + ky * a.d_h) as i32 - a.pads[0] as i32;
+        let inside_h = r >= 0 && r < a.in_h as i32;
+        if inside_w && inside_h {
+            copy_run(l1, x + ((r as u32 * a.in_w + c0 as u32) * a.in_c) as usize, at, row);
+            at += row;
+            continue;
+        }
+        for kx in 0..a.k_w {
+            let cx = (ox * a.s_w + kx * a.d_w) as i32 - a.pads[1] as i32;
+            if !inside_h || cx < 0 || cx >= a.in_w as i32 {
+                l1[at..at + c].fill(0);
+            } else {
+                copy_run(l1, x + ((r as u32 * a.in_w + cx as u32) * a.in_c) as usize, at, c);
+            }
+            at += c;
+        }
+    }
+    l1[at..col + n4 as usize].fill(0);
+}
+
+/// `n` bytes from `src` to `dst` within L1 (the regions never overlap).
+#[inline(always)]
+fn copy_run(l1: &mut [u8], src: usize, dst: usize, n: usize) {
+    if n <= 8 {
+        for i in 0..n {
+            l1[dst + i] = l1[src + i];
+        }
+    } else {
+        l1.copy_within(src..src + n, dst);
+    }
+}
+
+/// A dense conv by im2col + 4x2 kernel: core `core`'s pixel pairs (or 4-channel blocks).
+pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
+    let (n, n4) = (taps(a), round4(taps(a)));
+    let (ho, wo, oc) = (out_h(a), out_w(a), a.out_c);
+    let w = if n == n4 { a.weights as usize } else { packed_weights(a, team, n4) };
+    let dst = if a.pool.is_some() { a.scratch } else { a.out } as usize;
+    let p = (a.im2col + core * 2 * n4) as usize;
+    let q = p + n4 as usize;
+    let rq = ConvRq::of(a, team);
+    let pixels = ho * wo;
+    let (mut first, mut last, mut c_lo, mut c_hi) = (0, pixels, 0, oc);
+    if a.split_channels {
+        let (lo, hi) = share(oc.div_ceil(4), core, team);
+        (c_lo, c_hi) = (lo * 4, (hi * 4).min(oc));
+        if c_lo >= c_hi {
+            last = 0;
+        }
+    } else {
+        let (lo, hi) = share(pixels.div_ceil(2), core, team);
+        (first, last) = (2 * lo, (2 * hi).min(pixels));
+    }
+    let g = Geometry::of(a);
+    let (mut oy, mut ox) = if wo == 0 { (0, 0) } else { (first / wo, first % wo) };
+    let n4u = n4 as usize;
+    let mut i = first;
+    while i < last {
+        // The pair's second pixel may start the next row.
+        let (mut oy2, mut ox2) = (oy, ox + 1);
+        if ox2 == wo {
+            (oy2, ox2) = (oy + 1, 0);
+        }
+        let two = i + 1 < last;
+        column(a, &g, l1, oy, ox, p, n4);
+        if two {
+            column(a, &g, l1, oy2, ox2, q, n4);
+        }
+        (oy, ox) = (oy2, ox2 + 1);
+        if ox == wo {
+            (oy, ox) = (oy + 1, 0);
+        }
+        let second = if two { q } else { p };
+        let out = dst + (i * oc) as usize;
+        let mut co = c_lo;
+        while co < c_hi {
+            let group = (c_hi - co).min(4) as usize;
+            let wrow = w + co as usize * n4u;
+            let acc = if group == 4 {
+                if !two && !cfg!(feature = "xpulpv2") {
+                    dot_4x1(&l1[p..], &l1[wrow..], n4u)
+                } else {
+                    dot_4x2(&l1[p..], &l1[second..], &l1[wrow..], n4u)
+                }
+            } else {
+                let mut acc = [0i32; 8];
+                for j in 0..group {
+                    let row = &l1[wrow + j * n4u..wrow + (j + 1) * n4u];
+                    acc[j] = dot(&l1[p..p + n4u], row);
+                    acc[4 + j] = dot(&l1[second..second + n4u], row);
+                }
+                acc
+            };
+            rq.store(l1, out + co as usize, two.then_some(oc as usize), co as usize, group, &acc);
+            co += 4;
+        }
+        i += 2;
+    }
+}
+
+/// The quad's 7x7 input patch for a one-channel 5x5/2 conv (rows `oy·2 - pad_t ..`, columns
+/// `ox·2 - pad_l ..`), zeros where it leaves the tile, at `patch`.
+fn quad_patch(a: &ConvArgs, l1: &mut [u8], oy: u32, ox: u32, inside: bool, patch: usize) {
+    let x = a.input as usize;
+    let (r0, c0) = ((oy * 2) as i32 - a.pads[0] as i32, (ox * 2) as i32 - a.pads[1] as i32);
+    if inside {
+        let src = x + (r0 as u32 * a.in_w + c0 as u32) as usize;
+        for r in 0..7 {
+            copy_run(l1, src + r * a.in_w as usize, patch + 7 * r, 7);
+        }
+        return;
+    }
+    for r in 0..7i32 {
+        for c in 0..7i32 {
+            let (y, z) = (r0 + r, c0 + c);
+            let inside = y >= 0 && y < a.in_h as i32 && z >= 0 && z < a.in_w as i32;
+            l1[patch + (r * 7 + c) as usize] = if inside { l1[x + (y as u32 * a.in_w + z as u32) as usize] } else { 0 };
+        }
+    }
+}
+
+/// The 5x5/2 one-channel conv's 2x2 quad of pixels × 4 channels from its 7x7 patch: acc[4c + j]
+/// is channel c of pixel j (00, 01, 10, 11); weights 25 apart.
+fn quad_5x5s2(x: &[u8], w: &[u8]) -> [i32; 16] {
+    let (x, w) = (&x[..49], &w[..100]);
+    let mut acc = [0i32; 16];
+    for ky in 0..5 {
+        for kx in 0..5 {
+            let t = ky * 5 + kx;
+            let ws = [w[t] as i8, w[25 + t] as i8, w[50 + t] as i8, w[75 + t] as i8];
+            let at = ky * 7 + kx;
+            let xs = [x[at], x[at + 2], x[at + 14], x[at + 16]];
+            for (c, &wc) in ws.iter().enumerate() {
+                for (j, &xj) in xs.iter().enumerate() {
+                    acc[4 * c + j] += i32::from(xj) * i32::from(wc);
+                }
+            }
+        }
+    }
+    acc
+}
+
+/// A conv with its 2x2/2 max-pool fused: each pool window's four conv pixels accumulate
+/// together and only the pooled accumulator is requantized. The requantization is monotonic in
+/// the accumulator (non-decreasing for κ ≥ 0, else non-increasing), so requantizing the
+/// window's largest (smallest) accumulator gives the largest output, bit for bit.
+pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
+    let (n, n4) = (taps(a), round4(taps(a)));
+    let (nu, n4u, oc) = (n as usize, n4 as usize, a.out_c);
+    let w_raw = a.weights as usize;
+    let w = if n == n4 { a.weights as usize } else { packed_weights(a, team, n4) };
+    let p = (a.im2col + core * 2 * n4) as usize;
+    let q = p + n4u;
+    let rq = ConvRq::of(a, team);
+    let g = Geometry::of(a);
+    let direct =
+        a.in_c == 1 && a.k_h == 5 && a.k_w == 5 && a.s_h == 2 && a.s_w == 2 && a.d_h == 1 && a.d_w == 1 && 2 * n4 >= 49;
+    let (lo, hi) = share(a.out_h * a.out_w, core, team);
+    for i in lo..hi {
+        let (py, px) = (i / a.out_w, i % a.out_w);
+        let (oy, ox) = (2 * py, 2 * px);
+        let out = (a.out + i * oc) as usize;
+        if direct {
+            let inside_all = g.inside(oy, ox) && g.inside(oy + 1, ox + 1);
+            quad_patch(a, l1, oy, ox, inside_all, p);
+        }
+        let mut co = 0;
+        while co < oc {
+            let group = (oc - co).min(4) as usize;
+            let cu = co as usize;
+            let mut acc = [0i32; 16];
+            if direct && group == 4 {
+                acc = quad_5x5s2(&l1[p..], &l1[w_raw + cu * nu..]);
+            } else {
+                // The four pixels through the columns, two at a time (pixel j in row j / 2).
+                for j in [0usize, 2] {
+                    let y = oy + j as u32 / 2;
+                    column(a, &g, l1, y, ox, p, n4);
+                    column(a, &g, l1, y, ox + 1, q, n4);
+                    let wrow = w + cu * n4u;
+                    let pair = if group == 4 {
+                        dot_4x2(&l1[p..], &l1[q..], &l1[wrow..], n4u)
+                    } else {
+                        let mut pair = [0i32; 8];
+                        for c in 0..group {
+                            let row = &l1[wrow + c * n4u..wrow + (c + 1) * n4u];
+                            pair[c] = dot(&l1[p..p + n4u], row);
+                            pair[4 + c] = dot(&l1[q..q + n4u], row);
+                        }
+                        pair
+                    };
+                    for c in 0..group {
+                        acc[4 * c + j] = pair[c];
+                        acc[4 * c + j + 1] = pair[4 + c];
+                    }
+                }
+            }
+            let mut pooled = [0i32; 8];
+            for c in 0..group {
+                let v = &acc[4 * c..4 * c + 4];
+                pooled[c] = if rq.falls(l1, cu + c) {
+                    v.iter().copied().fold(i32::MAX, i32::min)
+                } else {
+                    v.iter().copied().fold(i32::MIN, i32::max)
+                };
+            }
+            rq.store(l1, out + cu, None, cu, group, &pooled);
+            co += 4;
+        }
+    }
+}
+
+/// Direct loops for what im2col does not cover (depthwise, grouped), split by output rows.
+pub fn rows(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
+    let (x, w) = (a.input as usize, a.weights as usize);
+    let (ho, wo, pb) = (out_h(a), out_w(a), a.param_bytes);
+    let dst = if a.pool.is_some() { a.scratch } else { a.out } as usize;
+    let (lo, hi) = share(ho, core, team);
+    for oy in lo..hi {
+        for ox in 0..wo {
+            for co in 0..a.out_c {
+                let ci_base = if a.depthwise { co } else { ((a.out_c0 + co) / a.cout_g.max(1)) * a.cin_g };
+                let mut acc = 0i64;
+                for ky in 0..a.k_h {
+                    let r = (oy * a.s_h + ky * a.d_h) as i32 - a.pads[0] as i32;
+                    if r < 0 || r >= a.in_h as i32 {
+                        continue;
+                    }
+                    for kx in 0..a.k_w {
+                        let c = (ox * a.s_w + kx * a.d_w) as i32 - a.pads[1] as i32;
+                        if c < 0 || c >= a.in_w as i32 {
+                            continue;
+                        }
+                        let px = x + ((r as u32 * a.in_w + c as u32) * a.in_c + ci_base) as usize;
+                        let pw = w + (((co * a.k_h + ky) * a.k_w + kx) * a.cin_g) as usize;
+                        for ci in 0..a.cin_g as usize {
+                            acc += i64::from(l1[px + ci]) * i64::from(l1[pw + ci] as i8);
+                        }
+                    }
+                }
+                let at = (co * pb) as usize;
+                let v = read_int(l1, a.kappa as usize + at, pb) * acc + read_int(l1, a.lambda as usize + at, pb);
+                l1[dst + ((oy * wo + ox) * a.out_c + co) as usize] = requantize(v, &a.rq) as u8;
+            }
+        }
+    }
+}
+
+/// The pool kernel over the conv tile in the scratch buffer, for a conv whose pool is not
+/// fused.
+pub fn pool_of(a: &ConvArgs) -> Option<PoolArgs> {
+    let p = a.pool?;
+    Some(PoolArgs {
+        input: a.scratch,
+        out: a.out,
+        in_h: out_h(a),
+        in_w: out_w(a),
+        in_c: a.out_c,
+        out_h: a.out_h,
+        out_w: a.out_w,
+        pads: [0; 4],
+        k_h: p.k_h,
+        k_w: p.k_w,
+        s_h: p.s_h,
+        s_w: p.s_w,
+        average: false,
+        count_include_pad: false,
+        mul: 1,
+        add: 0,
+        rq: Requant { shift: 0, lo: 0, hi: 255 },
+    })
+}
