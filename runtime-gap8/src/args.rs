@@ -221,8 +221,6 @@ pub struct Layer {
     pub cores: u32,
     pub steps: &'static [Step],
     pub output: Region,
-    /// The cost model's cluster cycles for the layer at the plan's operating point.
-    pub estimated_cycles: u64,
 }
 
 /// A float post-processing step of the dequantized output, over rows of `row` values.

@@ -4,8 +4,8 @@
 
 const LN2: f64 = core::f64::consts::LN_2;
 /// ln 2 in two parts (Cody and Waite), so that k·ln2 is exact in the range reduction.
-const LN2_HI: f64 = 6.931_471_803_691_238_164_9e-1;
-const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
 
 /// e^x: x = k·ln2 + r with |r| ≤ ln2/2, a degree-16 Taylor series of e^r, times 2^k.
 pub fn exp(x: f64) -> f64 {

@@ -23,6 +23,8 @@ impl core::fmt::Display for PlanError {
     }
 }
 
+/// `LAYERS`: room for the per-layer results (the emitted crate's is its layer count; a tool
+/// running plans of several sizes may give more).
 pub struct Network<P: Platform, const LAYERS: usize> {
     desc: &'static NetworkDesc,
     platform: P,
@@ -36,8 +38,8 @@ impl<P: Platform, const LAYERS: usize> Network<P, LAYERS> {
     /// The network on `platform`, its plan checked against the platform's memories; the L1
     /// constants stored (the L2 and L3 ones are the memories' initial images).
     pub fn new(desc: &'static NetworkDesc, mut platform: P) -> Result<Self, PlanError> {
-        if desc.layers.len() != LAYERS {
-            return Err(PlanError { layer: None, what: "the layer count differs from the network's" });
+        if desc.layers.len() > LAYERS {
+            return Err(PlanError { layer: None, what: "the network has more layers than the results have room for" });
         }
         check(desc, platform.sizes())?;
         for &(offset, bytes) in desc.l1_constants {

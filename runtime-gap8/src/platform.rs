@@ -64,6 +64,7 @@ impl<const N: usize> Memory<N> {
     }
 
     /// The bytes, the first time `taken` is asked; None after.
+    #[allow(clippy::mut_from_ref)] // the `Taken` flag hands the one `&mut` out once
     pub fn take(&'static self, taken: &'static Taken) -> Option<&'static mut [u8]> {
         #[cfg(target_has_atomic = "8")]
         let first = !taken.0.swap(true, Ordering::AcqRel);

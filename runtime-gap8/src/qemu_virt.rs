@@ -70,8 +70,11 @@ pub fn exit(status: i32) -> ! {
     #[allow(unsafe_code)]
     unsafe {
         core::ptr::write_volatile(TEST_DEVICE as *mut u32, word);
+        // The machine is gone; wait for interrupts that never come, should it not be.
+        loop {
+            core::arch::asm!("wfi", options(nomem, nostack));
+        }
     }
-    loop {}
 }
 
 /// Instructions retired (GAP8's cores would count cycles; under QEMU `-icount` this is the

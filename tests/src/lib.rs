@@ -2,6 +2,7 @@
 //! when they are missing), reading DORY golden files, loading and running models.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
+pub mod deployed;
 pub mod fuzzing;
 pub mod mutate;
 pub mod random_graphs;

@@ -327,7 +327,7 @@ pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
         (first, last) = (2 * lo, (2 * hi).min(pixels));
     }
     let g = Geometry::of(a);
-    let (mut oy, mut ox) = if wo == 0 { (0, 0) } else { (first / wo, first % wo) };
+    let (mut oy, mut ox) = (first.checked_div(wo).unwrap_or(0), first.checked_rem(wo).unwrap_or(0));
     let n4u = n4 as usize;
     let mut i = first;
     while i < last {
