@@ -71,6 +71,12 @@ impl Backend for CBackend {
     }
 }
 
+/// A file the C folder holds as it is (the Rust backend's package takes the C side of a
+/// gap_sdk application from here).
+pub(crate) fn fixed_file(path: &str) -> Option<&'static str> {
+    FIXED_FILES.iter().find(|(p, _)| *p == path).map(|(_, t)| *t)
+}
+
 /// The files copied as they are: (path in the folder, contents).
 const FIXED_FILES: &[(&str, &str)] = &[
     ("fn_runtime.h", include_str!("../../runtime-gap8/c/fn_runtime.h")),
@@ -150,7 +156,7 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
             }
         }
     }
-    files.push(("network.h".into(), network_h(plan, &images)?.into_bytes()));
+    files.push(("network.h".into(), network_h(plan, images.l3.len())?.into_bytes()));
     files.push(("network.c".into(), network_c(plan, &images, &post)?.into_bytes()));
     files.push(("README.md".into(), readme(plan).into_bytes()));
     if !images.l3.is_empty() {
@@ -199,7 +205,7 @@ fn c_identifier(name: &str) -> String {
     name.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_uppercase() } else { '_' }).collect()
 }
 
-fn c_string(s: &str) -> String {
+pub(crate) fn c_string(s: &str) -> String {
     let mut out = String::from("\"");
     for ch in s.chars() {
         match ch {
@@ -272,7 +278,9 @@ static void fn_softmax(float *v, unsigned n, unsigned row, int take_log) {
     (helpers, calls)
 }
 
-fn network_h(plan: &DeployPlan, images: &ConstantImages) -> Result<String> {
+/// The API header, for a plan whose L3 flash file has `l3_file_bytes` (the Rust backend's
+/// staticlib declares itself with the same one).
+pub(crate) fn network_h(plan: &DeployPlan, l3_file_bytes: usize) -> Result<String> {
     if plan.layers.is_empty() {
         return Err(BackendError::Plan("the plan has no layers".into()));
     }
@@ -329,7 +337,7 @@ fn network_h(plan: &DeployPlan, images: &ConstantImages) -> Result<String> {
     let _ = writeln!(s, "#define NETWORK_L3_USED {}", u8::from(plan.used[2] > 0));
     let _ = writeln!(s, "/* The L3-bound constants: a flash file, L3's bytes from offset 0 (network_open_l3). */");
     let _ = writeln!(s, "#define NETWORK_L3_FILE \"{L3_FILE}\"");
-    let _ = writeln!(s, "#define NETWORK_L3_FILE_BYTES {}u", images.l3.len());
+    let _ = writeln!(s, "#define NETWORK_L3_FILE_BYTES {l3_file_bytes}u");
     let _ = writeln!(s, "#define NETWORK_LAYERS {}u", plan.layers.len());
     let _ = writeln!(s, "/* Transfers in flight at once, at most; the bytes one engine command may move. */");
     let _ = writeln!(s, "#define NETWORK_MAX_IN_FLIGHT {}u", plan.max_in_flight().max(1));

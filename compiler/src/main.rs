@@ -42,6 +42,11 @@ struct ReportArgs {
     /// With the RV32 cross compiler installed the report adds the measured code size.
     #[arg(short, long, value_name = "DIR", verbatim_doc_comment)]
     output: Option<PathBuf>,
+    /// What -o writes: c (the folder above) or rust (a Cargo package on the no_std Rust kernels:
+    /// `cargo run --release --example host -- f.pgm`, a bare-metal QEMU example, and a staticlib
+    /// with the same network.h for gap_sdk firmware; see its README.md). Both run the same plan.
+    #[arg(long, value_enum, default_value_t = BackendArg::C, requires = "output")]
+    backend: BackendArg,
     /// Write the paper's figures of the deployment as SVG into this folder: memory.svg (L2 per
     /// layer stacked as code, weights, next layer's weights, input, output; the L2 size dashed;
     /// the L3 total beside), timeline.svg (per layer compute, DMA waits and DMA activity as a
@@ -65,6 +70,12 @@ struct ReportArgs {
     import: ImportArgs,
     #[command(flatten)]
     deploy: DeployArgs,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum BackendArg {
+    C,
+    Rust,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq)]
@@ -859,7 +870,20 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                     let (plan, target, backend) =
                         planned_for(loaded, &args.deploy, &args.target, |t| c_backend(&args, t))?;
                     if let Some(dir) = &args.output {
-                        let n = frontnet_compiler::emit::write_folder(&backend, &plan, dir)?;
+                        let rust = frontnet_backends::rust::RustBackend;
+                        let writer: &dyn frontnet_backends::Backend = match args.backend {
+                            BackendArg::C => &backend,
+                            BackendArg::Rust if args.app.is_some() => {
+                                return Err(CompileError::file(
+                                    dir.display(),
+                                    "--app aideck is a C application: it needs --backend c",
+                                ));
+                            }
+                            // The same plan as the C folder's (its L2 reserve measured on the C
+                            // build), so both backends run one plan.
+                            BackendArg::Rust => &rust,
+                        };
+                        let n = frontnet_compiler::emit::write_folder(writer, &plan, dir)?;
                         eprintln!("wrote {n} files to {}", dir.display());
                     }
                     warn_reserve(&plan);

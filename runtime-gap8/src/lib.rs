@@ -21,6 +21,7 @@
 extern crate std;
 
 pub mod args;
+pub mod input;
 pub mod kernels;
 pub mod math;
 pub mod network;

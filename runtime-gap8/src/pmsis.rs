@@ -117,3 +117,72 @@ fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
         abort()
     }
 }
+
+/// The network a C ABI keeps between calls (network_init, network_run, ...), reached from
+/// cluster core 0 only, as network.h says.
+pub struct Slot<T>(core::cell::UnsafeCell<Option<T>>);
+
+// SAFETY: network.h's functions are called from one core (cluster core 0) at a time.
+#[allow(unsafe_code)]
+unsafe impl<T> Sync for Slot<T> {}
+
+impl<T> Slot<T> {
+    pub const fn new() -> Slot<T> {
+        Slot(core::cell::UnsafeCell::new(None))
+    }
+
+    pub fn set(&'static self, value: T) {
+        // SAFETY: one caller at a time (above); no reference into the slot outlives a call.
+        #[allow(unsafe_code)]
+        unsafe {
+            *self.0.get() = Some(value);
+        }
+    }
+
+    /// `f` on the value, if one was set.
+    pub fn with<R>(&'static self, f: impl FnOnce(&mut T) -> R) -> Option<R> {
+        // SAFETY: as for set.
+        #[allow(unsafe_code)]
+        unsafe {
+            (*self.0.get()).as_mut().map(f)
+        }
+    }
+}
+
+impl<T> Default for Slot<T> {
+    fn default() -> Self {
+        Slot::new()
+    }
+}
+
+/// A C string's address as a `static` C code reads (`const char *const`).
+#[repr(transparent)]
+pub struct CText(pub *const core::ffi::c_char);
+
+// SAFETY: it points at a `'static` C string literal, never written.
+#[allow(unsafe_code)]
+unsafe impl Sync for CText {}
+
+impl CText {
+    pub const fn of(s: &'static core::ffi::CStr) -> CText {
+        CText(s.as_ptr())
+    }
+}
+
+/// The `N` bytes a C caller passes at `p` (network.h gives the sizes), or None for NULL.
+pub fn c_bytes<'a, const N: usize>(p: *const u8) -> Option<&'a [u8; N]> {
+    // SAFETY: network.h makes the caller pass N readable bytes, alive for the call.
+    #[allow(unsafe_code)]
+    unsafe {
+        p.cast::<[u8; N]>().as_ref()
+    }
+}
+
+/// The same for an output the C caller lends.
+pub fn c_bytes_mut<'a, T, const N: usize>(p: *mut T) -> Option<&'a mut [T; N]> {
+    // SAFETY: network.h makes the caller pass N writable elements, not aliased during the call.
+    #[allow(unsafe_code)]
+    unsafe {
+        p.cast::<[T; N]>().as_mut()
+    }
+}
