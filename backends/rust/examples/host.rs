@@ -5,14 +5,35 @@
 //!
 //! The frame is a binary 8-bit PGM of the network's size or its raw uint8 HWC bytes;
 //! `--threads` runs each cluster core as a thread.
+#![cfg_attr(target_os = "none", no_std, no_main)]
 
+// Built for bare metal (`--examples`), it only says where it runs.
+#[cfg(target_os = "none")]
+mod bare {
+    frontnet_runtime_gap8::qemu_entry!(main);
+
+    fn main() -> i32 {
+        use core::fmt::Write;
+        let _ = writeln!(
+            frontnet_runtime_gap8::qemu_virt::Uart,
+            "the host example runs on the host: cargo run --release --example host -- frame.pgm"
+        );
+        2
+    }
+}
+
+#[cfg(not(target_os = "none"))]
 use std::process::ExitCode;
 
-use frontnet_runtime_gap8::input::parse_frame;
-use frontnet_runtime_gap8::output::write_json;
-use frontnet_runtime_gap8::platform::{InTurn, Platform, no_counter};
-use frontnet_runtime_gap8::threads::Threads;
+#[cfg(not(target_os = "none"))]
+use frontnet_runtime_gap8::{
+    input::parse_frame,
+    output::write_json,
+    platform::{InTurn, Platform, no_counter},
+    threads::Threads,
+};
 
+#[cfg(not(target_os = "none"))]
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let threads = args.iter().any(|a| a == "--threads");
@@ -57,6 +78,7 @@ fn main() -> ExitCode {
     }
 }
 
+#[cfg(not(target_os = "none"))]
 fn run<P: Platform>(platform: P, frame: &[u8]) -> Result<String, String> {
     let mut net = network::Network::init(platform).map_err(|e| e.to_string())?;
     let input: &[u8; network::INPUT_BYTES] = frame.try_into().map_err(|_| "the frame's size".to_string())?;
