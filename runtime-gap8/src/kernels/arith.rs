@@ -128,9 +128,12 @@ pub fn read_int(mem: &[u8], at: usize, width: u32) -> i64 {
     }
 }
 
+/// A little-endian int32 at `at`: one word load where it is aligned (the tiler aligns every L1
+/// buffer to 4 bytes, so κ, λ and biases are), bytes otherwise.
 #[inline(always)]
 pub fn read_i32(mem: &[u8], at: usize) -> i32 {
-    i32::from_le_bytes([mem[at], mem[at + 1], mem[at + 2], mem[at + 3]])
+    let b = &mem[at..at + 4];
+    super::dot::aligned_word(b).map_or_else(|| i32::from_le_bytes([b[0], b[1], b[2], b[3]]), |w| w as i32)
 }
 
 /// Core `core`'s share `[lo, hi)` of `n` items on `team` cores: contiguous chunks, the last ones

@@ -394,25 +394,30 @@ fn quad_patch(a: &ConvArgs, l1: &mut [u8], oy: u32, ox: u32, inside: bool, patch
     }
 }
 
+/// One tap (ky, kx) of the 5x5/2 quad: four channels' weights (25 apart) against the quad's four
+/// pixels, read from the 7x7 patch — pixel (0, 0)'s window at the patch's corner, (0, 1)'s two
+/// bytes on, (1, 0)'s two rows down. Expanded per tap, so every offset is a constant and the 16
+/// accumulators stay in registers.
+macro_rules! quad_taps {
+    ($x:ident, $w:ident, $a:ident; $(($ky:literal, $kx:literal)),*) => {$({
+        const T: usize = $ky * 5 + $kx;
+        const AT: usize = $ky * 7 + $kx;
+        super::dot::quad_tap(&mut $x, &mut $w, T, [AT, AT + 2, AT + 14, AT + 16], &mut $a);
+    })*};
+}
+
 /// The 5x5/2 one-channel conv's 2x2 quad of pixels × 4 channels from its 7x7 patch: acc[4c + j]
-/// is channel c of pixel j (00, 01, 10, 11); weights 25 apart.
+/// is channel c of pixel j (00, 01, 10, 11).
+#[inline(always)]
 fn quad_5x5s2(x: &[u8], w: &[u8]) -> [i32; 16] {
-    let (x, w) = (&x[..49], &w[..100]);
-    let mut acc = [0i32; 16];
-    for ky in 0..5 {
-        for kx in 0..5 {
-            let t = ky * 5 + kx;
-            let ws = [w[t] as i8, w[25 + t] as i8, w[50 + t] as i8, w[75 + t] as i8];
-            let at = ky * 7 + kx;
-            let xs = [x[at], x[at + 2], x[at + 14], x[at + 16]];
-            for (c, &wc) in ws.iter().enumerate() {
-                for (j, &xj) in xs.iter().enumerate() {
-                    acc[4 * c + j] += i32::from(xj) * i32::from(wc);
-                }
-            }
-        }
-    }
-    acc
+    let (Some(x), Some(w)) = (x.first_chunk::<49>(), w.first_chunk::<100>()) else { return [0; 16] };
+    let (mut x, mut w) = (x.as_ptr(), w.as_ptr());
+    let mut a = [0i32; 16];
+    quad_taps!(x, w, a;
+        (0, 0), (0, 1), (0, 2), (0, 3), (0, 4), (1, 0), (1, 1), (1, 2), (1, 3), (1, 4),
+        (2, 0), (2, 1), (2, 2), (2, 3), (2, 4), (3, 0), (3, 1), (3, 2), (3, 3), (3, 4),
+        (4, 0), (4, 1), (4, 2), (4, 3), (4, 4));
+    a
 }
 
 /// A conv with its 2x2/2 max-pool fused: each pool window's four conv pixels accumulate

@@ -38,6 +38,74 @@ pub fn sdotusp4(acc: i32, x: u32, w: u32) -> i32 {
     )
 }
 
+/// `p` through an empty asm statement: the same address, but one the compiler cannot see
+/// through, so loads from it are not hoisted above this point. The byte kernels pass their
+/// pointers through it once a byte, as the C kernels put a compiler barrier there: without it
+/// the 4x2 kernel's 24 loads and 32 products of a word are all scheduled first and the
+/// accumulators spill to the stack (rv32imc has too few registers for both).
+#[inline(always)]
+fn opaque(p: *const u8) -> *const u8 {
+    let mut p = p;
+    // SAFETY: an empty asm statement that returns its input register unchanged.
+    #[allow(unsafe_code)]
+    unsafe {
+        core::arch::asm!("/* {0} */", inout(reg) p, options(nomem, nostack, preserves_flags));
+    }
+    p
+}
+
+/// Four accumulators through an empty asm statement: their sums are complete here, so the
+/// compiler does not regroup a long run of products into trees that hold more values live than
+/// there are registers.
+#[inline(always)]
+fn settle(a: &mut i32, b: &mut i32, c: &mut i32, d: &mut i32) {
+    // SAFETY: an empty asm statement that returns its input registers unchanged.
+    #[allow(unsafe_code)]
+    unsafe {
+        core::arch::asm!(
+            "/* {0} {1} {2} {3} */",
+            inout(reg) * a,
+            inout(reg) * b,
+            inout(reg) * c,
+            inout(reg) * d,
+            options(nomem, nostack, preserves_flags)
+        );
+    }
+}
+
+/// Byte `i` at `p`; the caller keeps `i` inside the slice `p` came from.
+#[inline(always)]
+fn at(p: *const u8, i: usize) -> i32 {
+    // SAFETY: every caller reads bytes below the length it checked on the slice at entry.
+    #[allow(unsafe_code)]
+    unsafe {
+        i32::from(*p.add(i))
+    }
+}
+
+/// The same, the byte signed (a weight).
+#[inline(always)]
+fn at_signed(p: *const u8, i: usize) -> i32 {
+    // SAFETY: as for `at`.
+    #[allow(unsafe_code)]
+    unsafe {
+        i32::from(*p.add(i) as i8)
+    }
+}
+
+/// The first four bytes of `b` as a little-endian word, with one load, when they are 4-byte
+/// aligned (None otherwise): safe Rust reads a byte slice a byte at a time on rv32imc.
+#[inline(always)]
+pub fn aligned_word(b: &[u8]) -> Option<u32> {
+    let p = b.as_ptr();
+    if b.len() < 4 || (p as usize) & 3 != 0 {
+        return None;
+    }
+    // SAFETY: four bytes of `b` (checked), aligned for a u32 (checked); any bits are a u32.
+    #[allow(unsafe_code)]
+    Some(u32::from_le(unsafe { p.cast::<u32>().read() }))
+}
+
 /// The word at `at` of a byte slice (misaligned words are fine on the GAP8 cores).
 #[inline(always)]
 pub fn word(s: &[u8], at: usize) -> u32 {
@@ -71,39 +139,51 @@ pub fn dot(x: &[u8], w: &[u8]) -> i32 {
 /// rows `w[0..n4]`, `w[n4..2·n4]`, ... (four of them). `[p·w0, p·w1, p·w2, p·w3, q·w0, ..]`.
 #[inline(always)]
 pub fn dot_4x2(p: &[u8], q: &[u8], w: &[u8], n4: usize) -> [i32; 8] {
-    let (p, q) = (&p[..n4], &q[..n4]);
-    let (w0, w1, w2, w3) = (&w[..n4], &w[n4..2 * n4], &w[2 * n4..3 * n4], &w[3 * n4..4 * n4]);
-    let (mut s0, mut s1, mut s2, mut s3, mut t0, mut t1, mut t2, mut t3) = (0i32, 0, 0, 0, 0, 0, 0, 0);
-    let rows = p.chunks_exact(4).zip(q.chunks_exact(4)).zip(w0.chunks_exact(4).zip(w1.chunks_exact(4)));
-    let rows = rows.zip(w2.chunks_exact(4).zip(w3.chunks_exact(4)));
-    for (((x, y), (a0, a1)), (a2, a3)) in rows {
-        if cfg!(feature = "xpulpv2") {
-            let (x, y) = (word(x, 0), word(y, 0));
-            let (a0, a1, a2, a3) = (word(a0, 0), word(a1, 0), word(a2, 0), word(a3, 0));
-            s0 = sdotusp4(s0, x, a0);
-            s1 = sdotusp4(s1, x, a1);
-            s2 = sdotusp4(s2, x, a2);
-            s3 = sdotusp4(s3, x, a3);
-            t0 = sdotusp4(t0, y, a0);
-            t1 = sdotusp4(t1, y, a1);
-            t2 = sdotusp4(t2, y, a2);
-            t3 = sdotusp4(t3, y, a3);
-        } else {
-            // Byte products, each activation and weight loaded once per 8 MACs.
-            for b in 0..4 {
-                let (xv, yv) = (i32::from(x[b]), i32::from(y[b]));
-                let (v0, v1, v2, v3) =
-                    (i32::from(a0[b] as i8), i32::from(a1[b] as i8), i32::from(a2[b] as i8), i32::from(a3[b] as i8));
-                s0 += xv * v0;
-                s1 += xv * v1;
-                s2 += xv * v2;
-                s3 += xv * v3;
-                t0 += yv * v0;
-                t1 += yv * v1;
-                t2 += yv * v2;
-                t3 += yv * v3;
-            }
+    let (p, q, w) = (&p[..n4], &q[..n4], &w[..4 * n4]);
+    if cfg!(feature = "xpulpv2") {
+        let (w0, w1, w2, w3) = (&w[..n4], &w[n4..2 * n4], &w[2 * n4..3 * n4], &w[3 * n4..]);
+        let mut acc = [0i32; 8];
+        let mut i = 0;
+        while i + 4 <= n4 {
+            let (x, y) = (word(p, i), word(q, i));
+            let (a0, a1, a2, a3) = (word(w0, i), word(w1, i), word(w2, i), word(w3, i));
+            acc[0] = sdotusp4(acc[0], x, a0);
+            acc[1] = sdotusp4(acc[1], x, a1);
+            acc[2] = sdotusp4(acc[2], x, a2);
+            acc[3] = sdotusp4(acc[3], x, a3);
+            acc[4] = sdotusp4(acc[4], y, a0);
+            acc[5] = sdotusp4(acc[5], y, a1);
+            acc[6] = sdotusp4(acc[6], y, a2);
+            acc[7] = sdotusp4(acc[7], y, a3);
+            i += 4;
         }
+        return acc;
+    }
+    // Byte products, each activation and weight loaded once per 8 MACs, through pointers that
+    // step once a word (all inside the slices checked above: i + b < n4).
+    let (mut pp, mut qq) = (p.as_ptr(), q.as_ptr());
+    let mut ws = [w.as_ptr(), w[n4..].as_ptr(), w[2 * n4..].as_ptr(), w[3 * n4..].as_ptr()];
+    let (mut s0, mut s1, mut s2, mut s3, mut t0, mut t1, mut t2, mut t3) = (0i32, 0, 0, 0, 0, 0, 0, 0);
+    let mut left = n4 / 4;
+    while left > 0 {
+        for b in 0..4 {
+            (pp, qq) = (opaque(pp), opaque(qq));
+            ws = ws.map(opaque);
+            let (x, y) = (at(pp, b), at(qq, b));
+            let (v0, v1, v2, v3) = (at_signed(ws[0], b), at_signed(ws[1], b), at_signed(ws[2], b), at_signed(ws[3], b));
+            s0 += x * v0;
+            s1 += x * v1;
+            s2 += x * v2;
+            s3 += x * v3;
+            t0 += y * v0;
+            t1 += y * v1;
+            t2 += y * v2;
+            t3 += y * v3;
+        }
+        pp = pp.wrapping_add(4);
+        qq = qq.wrapping_add(4);
+        ws = ws.map(|w| w.wrapping_add(4));
+        left -= 1;
     }
     [s0, s1, s2, s3, t0, t1, t2, t3]
 }
@@ -111,17 +191,43 @@ pub fn dot_4x2(p: &[u8], q: &[u8], w: &[u8], n4: usize) -> [i32; 8] {
 /// A lone last pixel: one column against four weight rows (`[p·w0, .., p·w3, 0, 0, 0, 0]`).
 #[inline(always)]
 pub fn dot_4x1(p: &[u8], w: &[u8], n4: usize) -> [i32; 8] {
-    let p = &p[..n4];
-    let (w0, w1, w2, w3) = (&w[..n4], &w[n4..2 * n4], &w[2 * n4..3 * n4], &w[3 * n4..4 * n4]);
+    let (p, w) = (&p[..n4], &w[..4 * n4]);
+    let mut pp = p.as_ptr();
+    let mut ws = [w.as_ptr(), w[n4..].as_ptr(), w[2 * n4..].as_ptr(), w[3 * n4..].as_ptr()];
     let (mut s0, mut s1, mut s2, mut s3) = (0i32, 0, 0, 0);
-    for (i, &xb) in p.iter().enumerate() {
-        let x = i32::from(xb);
-        s0 += x * i32::from(w0[i] as i8);
-        s1 += x * i32::from(w1[i] as i8);
-        s2 += x * i32::from(w2[i] as i8);
-        s3 += x * i32::from(w3[i] as i8);
+    for _ in 0..n4 {
+        pp = opaque(pp);
+        ws = ws.map(opaque);
+        let x = at(pp, 0);
+        s0 += x * at_signed(ws[0], 0);
+        s1 += x * at_signed(ws[1], 0);
+        s2 += x * at_signed(ws[2], 0);
+        s3 += x * at_signed(ws[3], 0);
+        pp = pp.wrapping_add(1);
+        ws = ws.map(|w| w.wrapping_add(1));
     }
     [s0, s1, s2, s3, 0, 0, 0, 0]
+}
+
+/// Tap `t` (of 25) of the 5x5/2 one-channel quad (see `conv::quad_5x5s2`): four channels'
+/// weights (25 apart, at `*w`) against the bytes of the 7x7 patch (at `*x`) at offsets `xs`,
+/// into `acc[4c + j]`. The weights are loaded at the tap, the pixels one at a time, as the C
+/// kernel's barriers have it; the pointers pass through `opaque` in place (no copies).
+#[inline(always)]
+pub fn quad_tap(x: &mut *const u8, w: &mut *const u8, t: usize, xs: [usize; 4], acc: &mut [i32; 16]) {
+    *w = opaque(*w);
+    // t < 25: the caller's weights are 100 bytes.
+    let t = t.min(24);
+    let ws = [at_signed(*w, t), at_signed(*w, 25 + t), at_signed(*w, 50 + t), at_signed(*w, 75 + t)];
+    for (j, off) in xs.into_iter().enumerate() {
+        *x = opaque(*x);
+        // Offsets below 49: the caller's patch is 49 bytes.
+        let v = at(*x, off.min(48));
+        let (mut a0, mut a1, mut a2, mut a3) =
+            (acc[j] + v * ws[0], acc[4 + j] + v * ws[1], acc[8 + j] + v * ws[2], acc[12 + j] + v * ws[3]);
+        settle(&mut a0, &mut a1, &mut a2, &mut a3);
+        [acc[j], acc[4 + j], acc[8 + j], acc[12 + j]] = [a0, a1, a2, a3];
+    }
 }
 
 #[cfg(test)]
