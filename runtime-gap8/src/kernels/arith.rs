@@ -59,7 +59,7 @@ pub fn requantize_split(k: i32, acc: i32, l: i32, r: Rq32) -> i32 {
 /// output first reaches its two saturated values. Clamped into it, `κ·acc + λ - (lo << shift)`
 /// lies in `[0, 2³²)` (the plan checked `|κ| ≤ 2^shift` and the output range), so its 32-bit
 /// wrap-around value is exact and one logical shift gives the output.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Default)]
 pub struct Window {
     pub lo_acc: i32,
     pub hi_acc: i32,

@@ -147,63 +147,74 @@ impl ConvRq {
 
     /// The outputs of channels `co .. co + group` from their accumulators: one pixel's at
     /// `out + j` from `acc[j]`, and (`second` set) the next pixel's at `out + second + j` from
-    /// `acc[4 + j]`. The mode is tested once per group.
+    /// `acc[4 + j]`. The mode is tested once per group, the parameters read as four words.
+    #[inline(always)]
     fn store(&self, l1: &mut [u8], out: usize, second: Option<usize>, co: usize, group: usize, acc: &[i32; 8]) {
         let r = self.r32;
+        // One pixel's outputs, then the second's, from `y(channel, acc)`.
+        #[inline(always)]
+        fn pixels(
+            l1: &mut [u8],
+            (out, second, group): (usize, Option<usize>, usize),
+            acc: &[i32; 8],
+            y: impl Fn(usize, i32) -> u8,
+        ) {
+            write_group(l1, out, group, |j| y(j, acc[j]));
+            if let Some(s) = second {
+                write_group(l1, out + s, group, |j| y(j, acc[4 + j]));
+            }
+        }
+        let at = (out, second, group);
         match self.mode {
             RequantMode::Narrow => {
-                for j in 0..group {
-                    let k = read_i32(l1, self.kappa + 4 * (co + j)) as u32;
-                    let l = read_i32(l1, self.lambda + 4 * (co + j)) as u32;
-                    let y = |acc: i32| requantize32(k.wrapping_mul(acc as u32).wrapping_add(l) as i32, r) as u8;
-                    l1[out + j] = y(acc[j]);
-                    if let Some(s) = second {
-                        l1[out + s + j] = y(acc[4 + j]);
-                    }
-                }
+                let (k, l) = (words(l1, self.kappa + 4 * co, group), words(l1, self.lambda + 4 * co, group));
+                pixels(l1, at, acc, |j, a| {
+                    requantize32((k[j] as u32).wrapping_mul(a as u32).wrapping_add(l[j] as u32) as i32, r) as u8
+                });
             }
             RequantMode::Window => {
-                for j in 0..group {
-                    let at = self.windows + 8 * (co + j);
-                    let w = Window::from_bytes([
-                        l1[at],
-                        l1[at + 1],
-                        l1[at + 2],
-                        l1[at + 3],
-                        l1[at + 4],
-                        l1[at + 5],
-                        l1[at + 6],
-                        l1[at + 7],
-                    ]);
-                    let k = read_i32(l1, self.kappa + 4 * (co + j)) as u32;
-                    let l = (read_i32(l1, self.lambda + 4 * (co + j)) as u32).wrapping_sub(self.lo_shifted);
-                    l1[out + j] = w.out(acc[j], k, l, r);
-                    if let Some(s) = second {
-                        l1[out + s + j] = w.out(acc[4 + j], k, l, r);
-                    }
-                }
+                let (k, l) = (words(l1, self.kappa + 4 * co, group), words(l1, self.lambda + 4 * co, group));
+                let w: [Window; 4] = core::array::from_fn(|j| {
+                    let at = self.windows + 8 * (co + j.min(group - 1));
+                    Window::from_bytes(
+                        l1.get(at..at + 8).and_then(|b| b.first_chunk::<8>()).copied().unwrap_or_default(),
+                    )
+                });
+                let lo = self.lo_shifted;
+                pixels(l1, at, acc, |j, a| w[j].out(a, k[j] as u32, (l[j] as u32).wrapping_sub(lo), r));
             }
             RequantMode::Split => {
-                for j in 0..group {
-                    let k = read_i32(l1, self.kappa + 4 * (co + j));
-                    let l = read_i32(l1, self.lambda + 4 * (co + j));
-                    l1[out + j] = requantize_split(k, acc[j], l, r) as u8;
-                    if let Some(s) = second {
-                        l1[out + s + j] = requantize_split(k, acc[4 + j], l, r) as u8;
-                    }
-                }
+                let (k, l) = (words(l1, self.kappa + 4 * co, group), words(l1, self.lambda + 4 * co, group));
+                pixels(l1, at, acc, |j, a| requantize_split(k[j], a, l[j], r) as u8);
             }
             RequantMode::Wide => {
                 let pb = self.param_bytes;
-                for j in 0..group {
-                    let c = (co + j) * pb as usize;
-                    let (k, l) = (read_int(l1, self.kappa + c, pb), read_int(l1, self.lambda + c, pb));
-                    l1[out + j] = requantize(k * i64::from(acc[j]) + l, &self.wide) as u8;
-                    if let Some(s) = second {
-                        l1[out + s + j] = requantize(k * i64::from(acc[4 + j]) + l, &self.wide) as u8;
-                    }
-                }
+                let kl: [(i64, i64); 4] = core::array::from_fn(|j| {
+                    let c = (co + j.min(group - 1)) * pb as usize;
+                    (read_int(l1, self.kappa + c, pb), read_int(l1, self.lambda + c, pb))
+                });
+                pixels(l1, at, acc, |j, a| requantize(kl[j].0 * i64::from(a) + kl[j].1, &self.wide) as u8);
             }
+        }
+    }
+}
+
+/// `group` (1 to 4) little-endian int32 parameters from `at` (the rest 0): four word loads for
+/// a whole group.
+#[inline(always)]
+fn words(l1: &[u8], at: usize, group: usize) -> [i32; 4] {
+    match l1.get(at..at + 16) {
+        Some(b) if group == 4 => [read_i32(b, 0), read_i32(b, 4), read_i32(b, 8), read_i32(b, 12)],
+        _ => core::array::from_fn(|j| if j < group { read_i32(l1, at + 4 * j) } else { 0 }),
+    }
+}
+
+/// Output bytes `out .. out + group` from `y(j)`, with one bounds check.
+#[inline(always)]
+fn write_group(l1: &mut [u8], out: usize, group: usize, y: impl Fn(usize) -> u8) {
+    if let Some(o) = l1.get_mut(out..out + group) {
+        for (j, b) in o.iter_mut().enumerate() {
+            *b = y(j);
         }
     }
 }
@@ -381,7 +392,12 @@ fn quad_patch(a: &ConvArgs, l1: &mut [u8], oy: u32, ox: u32, inside: bool, patch
     if inside {
         let src = x + (r0 as u32 * a.in_w + c0 as u32) as usize;
         for r in 0..7 {
-            copy_run(l1, src + r * a.in_w as usize, patch + 7 * r, 7);
+            // A row as one 7-byte value: two bounds checks, not two a byte.
+            let at = src + r * a.in_w as usize;
+            let Some(&row) = l1.get(at..at + 7).and_then(|s| s.first_chunk::<7>()) else { return };
+            if let Some(d) = l1.get_mut(patch + 7 * r..patch + 7 * r + 7) {
+                d.copy_from_slice(&row);
+            }
         }
         return;
     }
@@ -448,11 +464,11 @@ pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
         while co < oc {
             let group = (oc - co).min(4) as usize;
             let cu = co as usize;
-            let mut acc = [0i32; 16];
-            if direct && group == 4 {
-                acc = quad_5x5s2(&l1[p..], &l1[w_raw + cu * nu..]);
+            let acc = if direct && group == 4 {
+                quad_5x5s2(&l1[p..], &l1[w_raw + cu * nu..])
             } else {
                 // The four pixels through the columns, two at a time (pixel j in row j / 2).
+                let mut acc = [0i32; 16];
                 for j in [0usize, 2] {
                     let y = oy + j as u32 / 2;
                     column(a, &g, l1, y, ox, p, n4);
@@ -474,16 +490,16 @@ pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
                         acc[4 * c + j + 1] = pair[4 + c];
                     }
                 }
-            }
-            let mut pooled = [0i32; 8];
-            for c in 0..group {
-                let v = &acc[4 * c..4 * c + 4];
-                pooled[c] = if rq.falls(l1, cu + c) {
-                    v.iter().copied().fold(i32::MAX, i32::min)
-                } else {
-                    v.iter().copied().fold(i32::MIN, i32::max)
-                };
-            }
+                acc
+            };
+            let pooled: [i32; 8] = core::array::from_fn(|c| {
+                let v = [acc[(4 * c) % 16], acc[(4 * c + 1) % 16], acc[(4 * c + 2) % 16], acc[(4 * c + 3) % 16]];
+                match (c < group, rq.falls(l1, cu + c.min(group - 1))) {
+                    (false, _) => 0,
+                    (true, true) => v[0].min(v[1]).min(v[2]).min(v[3]),
+                    (true, false) => v[0].max(v[1]).max(v[2]).max(v[3]),
+                }
+            });
             rq.store(l1, out + cu, None, cu, group, &pooled);
             co += 4;
         }
