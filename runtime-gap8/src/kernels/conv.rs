@@ -140,9 +140,15 @@ impl ConvRq {
         }
     }
 
-    /// Whether channel c's requantization decreases with its accumulator (κ < 0).
-    fn falls(&self, l1: &[u8], c: usize) -> bool {
-        read_int(l1, self.kappa + c * self.param_bytes as usize, self.param_bytes) < 0
+    /// Whether the requantization of channels `co .. co + group` decreases with the accumulator
+    /// (κ < 0); four word loads when κ is 32-bit.
+    #[inline(always)]
+    fn falls4(&self, l1: &[u8], co: usize, group: usize) -> [bool; 4] {
+        if self.param_bytes == 4 {
+            return words::<4>(l1, self.kappa + 4 * co, group).map(|k| k < 0);
+        }
+        let pb = self.param_bytes as usize;
+        core::array::from_fn(|j| j < group && read_int(l1, self.kappa + (co + j) * pb, self.param_bytes) < 0)
     }
 
     /// The outputs of channels `co .. co + group` from their accumulators: one pixel's at
@@ -167,24 +173,21 @@ impl ConvRq {
         let at = (out, second, group);
         match self.mode {
             RequantMode::Narrow => {
-                let (k, l) = (words(l1, self.kappa + 4 * co, group), words(l1, self.lambda + 4 * co, group));
+                let (k, l) = (words::<4>(l1, self.kappa + 4 * co, group), words::<4>(l1, self.lambda + 4 * co, group));
                 pixels(l1, at, acc, |j, a| {
                     requantize32((k[j] as u32).wrapping_mul(a as u32).wrapping_add(l[j] as u32) as i32, r) as u8
                 });
             }
             RequantMode::Window => {
-                let (k, l) = (words(l1, self.kappa + 4 * co, group), words(l1, self.lambda + 4 * co, group));
-                let w: [Window; 4] = core::array::from_fn(|j| {
-                    let at = self.windows + 8 * (co + j.min(group - 1));
-                    Window::from_bytes(
-                        l1.get(at..at + 8).and_then(|b| b.first_chunk::<8>()).copied().unwrap_or_default(),
-                    )
-                });
+                let (k, l) = (words::<4>(l1, self.kappa + 4 * co, group), words::<4>(l1, self.lambda + 4 * co, group));
+                // The table's (lo_acc, hi_acc) pairs of the group, as words.
+                let t: [i32; 8] = words(l1, self.windows + 8 * co, 2 * group);
+                let w: [Window; 4] = core::array::from_fn(|j| Window { lo_acc: t[2 * j], hi_acc: t[2 * j + 1] });
                 let lo = self.lo_shifted;
                 pixels(l1, at, acc, |j, a| w[j].out(a, k[j] as u32, (l[j] as u32).wrapping_sub(lo), r));
             }
             RequantMode::Split => {
-                let (k, l) = (words(l1, self.kappa + 4 * co, group), words(l1, self.lambda + 4 * co, group));
+                let (k, l) = (words::<4>(l1, self.kappa + 4 * co, group), words::<4>(l1, self.lambda + 4 * co, group));
                 pixels(l1, at, acc, |j, a| requantize_split(k[j], a, l[j], r) as u8);
             }
             RequantMode::Wide => {
@@ -199,13 +202,13 @@ impl ConvRq {
     }
 }
 
-/// `group` (1 to 4) little-endian int32 parameters from `at` (the rest 0): four word loads for
-/// a whole group.
+/// `count` (up to N) little-endian int32 values from `at` (the rest 0): N word loads and one
+/// bounds check for a whole group.
 #[inline(always)]
-fn words(l1: &[u8], at: usize, group: usize) -> [i32; 4] {
-    match l1.get(at..at + 16) {
-        Some(b) if group == 4 => [read_i32(b, 0), read_i32(b, 4), read_i32(b, 8), read_i32(b, 12)],
-        _ => core::array::from_fn(|j| if j < group { read_i32(l1, at + 4 * j) } else { 0 }),
+fn words<const N: usize>(l1: &[u8], at: usize, count: usize) -> [i32; N] {
+    match l1.get(at..at + 4 * N) {
+        Some(b) if count == N => core::array::from_fn(|j| read_i32(b, 4 * j)),
+        _ => core::array::from_fn(|j| if j < count { read_i32(l1, at + 4 * j) } else { 0 }),
     }
 }
 
@@ -492,9 +495,10 @@ pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
                 }
                 acc
             };
+            let falls = rq.falls4(l1, cu, group);
             let pooled: [i32; 8] = core::array::from_fn(|c| {
                 let v = [acc[(4 * c) % 16], acc[(4 * c + 1) % 16], acc[(4 * c + 2) % 16], acc[(4 * c + 3) % 16]];
-                match (c < group, rq.falls(l1, cu + c.min(group - 1))) {
+                match (c < group, falls[c % 4]) {
                     (false, _) => 0,
                     (true, true) => v[0].min(v[1]).min(v[2]).min(v[3]),
                     (true, false) => v[0].max(v[1]).max(v[2]).max(v[3]),
