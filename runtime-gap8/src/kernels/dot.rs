@@ -46,8 +46,9 @@ pub fn sdotusp4(acc: i32, x: u32, w: u32) -> i32 {
 #[inline(always)]
 fn opaque(p: *const u8) -> *const u8 {
     let mut p = p;
-    // SAFETY: an empty asm statement that returns its input register unchanged.
-    #[allow(unsafe_code)]
+    // SAFETY: an empty asm statement that returns its input register unchanged (the pointer is
+    // not dereferenced in it, so `nomem` holds).
+    #[allow(unsafe_code, clippy::pointers_in_nomem_asm_block)]
     unsafe {
         core::arch::asm!("/* {0} */", inout(reg) p, options(nomem, nostack, preserves_flags));
     }
@@ -56,10 +57,11 @@ fn opaque(p: *const u8) -> *const u8 {
 
 /// Four accumulators through an empty asm statement: their sums are complete here, so the
 /// compiler does not regroup a long run of products into trees that hold more values live than
-/// there are registers.
+/// there are registers (rv32imc; elsewhere nothing).
 #[inline(always)]
 fn settle(a: &mut i32, b: &mut i32, c: &mut i32, d: &mut i32) {
     // SAFETY: an empty asm statement that returns its input registers unchanged.
+    #[cfg(target_arch = "riscv32")]
     #[allow(unsafe_code)]
     unsafe {
         core::arch::asm!(
@@ -71,6 +73,7 @@ fn settle(a: &mut i32, b: &mut i32, c: &mut i32, d: &mut i32) {
             options(nomem, nostack, preserves_flags)
         );
     }
+    let _ = (a, b, c, d);
 }
 
 /// Byte `i` at `p`; the caller keeps `i` inside the slice `p` came from.
