@@ -19,6 +19,11 @@ if [ ${#need[@]} -gt 0 ]; then
   $sudo_cmd apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${need[@]}" >/dev/null
 fi
+# The Rust backend's emitted crates are also built for bare-metal rv32imc (GAP8's cores).
+if ! rustup target list --installed 2>/dev/null | grep -qx riscv32imc-unknown-none-elf; then
+  echo "installing the Rust target riscv32imc-unknown-none-elf (the Rust backend's bare-metal build)" >&2
+  rustup target add riscv32imc-unknown-none-elf
+fi
 if [ ! -d ../shared/reference ]; then
   echo "error: the external reference data is missing: expected $(cd .. && pwd)/shared/reference" >&2
   exit 1
