@@ -35,10 +35,10 @@ struct ReportArgs {
     /// row of the JSON's key names; nested keys as `l2_bytes.weights`).
     #[arg(long, value_enum, default_value_t = TableFormat::Text)]
     format: TableFormat,
-    /// Emit the deployment as C into this folder: network.h/.c, the runtime (kernels, PMSIS layer),
-    /// an example main.c, network.mk for gap_sdk, network_l3.bin (the L3 constants, a flash file)
-    /// and a Makefile that builds the same sources against a PMSIS shim (`make host`,
-    /// `make qemu INPUT=f.pgm`); see its README.md.
+    /// Emit the deployment into this folder, as C by default: network.h/.c, the runtime (kernels,
+    /// PMSIS layer), an example main.c, network.mk for gap_sdk, network_l3.bin (the L3 constants, a
+    /// flash file) and a Makefile that builds the same sources against a PMSIS shim (`make host`,
+    /// `make qemu INPUT=f.pgm`); with --backend rust a Cargo package instead. See its README.md.
     /// With the RV32 cross compiler installed the report adds the measured code size.
     #[arg(short, long, value_name = "DIR", verbatim_doc_comment)]
     output: Option<PathBuf>,
