@@ -10,12 +10,14 @@ pub fn sdotusp4(acc: i32, x: u32, w: u32) -> i32 {
     let mut acc = acc;
     // SAFETY: pv.sdotusp.b reads two registers and accumulates into a third; it touches no
     // memory. It exists on the GAP8 cluster cores (XpulpV2); the feature is for that chip only.
-    // Encoded with .insn (funct7 0b1000011 with the .b size bits, funct3 0b001, the PULP SIMD
-    // opcode 0x57) so that any RV32 assembler takes it.
+    // Encoded with .insn so that any RV32 assembler takes it: XpulpV2's SIMD opcode 0x57
+    // (0b1010111), funct3 0b001 (byte vectors, vector-vector), funct7 0b1010100 (sdotusp), as the
+    // GAP8 simulator's pulp_v2 ISA table decodes `pv.sdotusp.b rd, rs1, rs2` (rd accumulates,
+    // rs1 the unsigned bytes, rs2 the signed).
     #[allow(unsafe_code)]
     unsafe {
         core::arch::asm!(
-            ".insn r 0x57, 1, 0x4e, {acc}, {x}, {w}",
+            ".insn r 0x57, 1, 0x54, {acc}, {x}, {w}",
             acc = inout(reg) acc,
             x = in(reg) x,
             w = in(reg) w,
@@ -109,10 +111,12 @@ pub fn aligned_word(b: &[u8]) -> Option<u32> {
     Some(u32::from_le(unsafe { p.cast::<u32>().read() }))
 }
 
-/// The word at `at` of a byte slice (misaligned words are fine on the GAP8 cores).
+/// The word at `at` of a byte slice: one load where it is aligned (columns and weight rows are
+/// whole words from aligned buffers), bytes otherwise.
 #[inline(always)]
 pub fn word(s: &[u8], at: usize) -> u32 {
-    u32::from_le_bytes([s[at], s[at + 1], s[at + 2], s[at + 3]])
+    let b = &s[at..at + 4];
+    aligned_word(b).unwrap_or_else(|| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
 }
 
 /// `Σ x[i]·w[i]` over two equal-length rows, 32-bit (the caller keeps it exact).
