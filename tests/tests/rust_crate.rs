@@ -99,13 +99,16 @@ fn case(graph: frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: 
     Case { graph, plan, input_path: input_path.to_path_buf(), frame, dir }
 }
 
-/// The host and QEMU examples against the golden run and each other.
-fn check(c: &Case, what: &str) -> serde_json::Value {
+/// The host example against the golden run; with `qemu`, the QEMU example too, and the two
+/// against each other.
+fn check(c: &Case, what: &str, qemu: bool) -> serde_json::Value {
     let host = host_example(&c.dir, &c.frame, &[]);
     assert_matches_golden(&c.graph, &c.plan, &c.input_path, &host, &format!("{what} (host example)"));
-    let qemu = qemu_example(&c.dir, &c.frame);
-    assert_matches_golden(&c.graph, &c.plan, &c.input_path, &qemu, &format!("{what} (QEMU example)"));
-    assert_eq!(crcs(&host), crcs(&qemu), "{what}: host and QEMU CRC-32s");
+    if qemu {
+        let rv = qemu_example(&c.dir, &c.frame);
+        assert_matches_golden(&c.graph, &c.plan, &c.input_path, &rv, &format!("{what} (QEMU example)"));
+        assert_eq!(crcs(&host), crcs(&rv), "{what}: host and QEMU CRC-32s");
+    }
     host
 }
 
@@ -120,13 +123,16 @@ fn c_build(plan: &DeployPlan, frame: &Path, what: &str) -> String {
     String::from_utf8(run.stdout).unwrap()
 }
 
-/// One model of `deployed_models` under every `deployment_configs` option set.
-fn check_model(model: &str) {
+/// One model of `deployed_models` under every `deployment_configs` option set: the host
+/// example and the C build always, the QEMU example under the default options (`all_qemu`:
+/// under every option set, the `--ignored` run).
+fn check_model(model: &str, all_qemu: bool) {
     let (name, graph, input) = deployed_models().into_iter().find(|m| m.0 == model).expect("a deployed model");
     for (config, opts) in deployment_configs() {
-        let what = format!("{name} {config}");
+        // Its own folders when every plan runs under QEMU (that test may run beside these).
+        let what = format!("{}{name} {config}", if all_qemu { "all " } else { "" });
         let c = case(graph.clone(), &input, &opts, &what);
-        let host = check(&c, &what);
+        let host = check(&c, &what, all_qemu || config == "default");
         // The C backend runs the same plan to the same bits, layer by layer.
         let c_json = c_build(&c.plan, &c.frame, &what);
         assert_eq!(crcs(&host), crcs(&json_in(&c_json)), "{what}: Rust and C CRC-32s");
@@ -138,27 +144,36 @@ fn check_model(model: &str) {
 // One test per model, so that the harness builds and runs them two at a time.
 #[test]
 fn the_160x32_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
-    check_model("160x32");
+    check_model("160x32", false);
 }
 
 #[test]
 fn the_160x16_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
-    check_model("160x16");
+    check_model("160x16", false);
 }
 
 #[test]
 fn the_80x32_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
-    check_model("80x32");
+    check_model("80x32", false);
 }
 
 #[test]
 fn the_penguinet_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
-    check_model("penguinet");
+    check_model("penguinet", false);
 }
 
 #[test]
 fn the_nanocockpit_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
-    check_model("nanocockpit");
+    check_model("nanocockpit", false);
+}
+
+/// The QEMU example under every option set of every model (about a minute more than the above).
+#[test]
+#[ignore]
+fn every_plan_s_crate_runs_bit_exactly_under_qemu() {
+    for (name, _, _) in deployed_models() {
+        check_model(&name, true);
+    }
 }
 
 #[test]
@@ -171,7 +186,7 @@ fn spilled_activations_run_bit_exactly_from_the_crate() {
         "no spill"
     );
     assert!(c.dir.join("network_l3.bin").exists());
-    let host = check(&c, "160x32 l2 185000");
+    let host = check(&c, "160x32 l2 185000", true);
     assert_eq!(crcs(&host), crcs(&json_in(&c_build(&c.plan, &c.frame, "160x32 l2 185000"))));
 }
 
