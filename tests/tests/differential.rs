@@ -1,7 +1,8 @@
 //! Differential testing at scale: random valid integer networks (chains and residual adds of
 //! convolutions of every grouping and dilations 1 and 2, pools, requantizations, saturating adds
 //! and linear layers; random shapes, strides, pads, L1 budgets and both policies) give the same bits on the golden interpreter,
-//! the plan executor and the emitted C on the host, and on a sample under QEMU. A failing case
+//! the plan executor, the Rust backend's kernels (in process) and the emitted C on the host, and
+//! on a sample under QEMU. A failing case
 //! is shrunk to a smallest failing network and printed as a model.json.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
@@ -78,6 +79,7 @@ fn check(spec: &Spec, opts: &PlanOptions, emitted: Emitted) -> Result<(), String
             return Err(format!("plan executor layer {name} differs from the golden interpreter"));
         }
     }
+    rust_kernels(&plan, &frame, &expected, &trace)?;
     if emitted == Emitted::None {
         return Ok(());
     }
@@ -111,6 +113,51 @@ fn check(spec: &Spec, opts: &PlanOptions, emitted: Emitted) -> Result<(), String
         return Err(format!("emitted C ({emitted:?}) output {} != golden {ints:?}", v["output_int"]));
     }
     let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// The plan on the Rust backend's tables and the runtime-gap8 kernels: the output and every
+/// layer's byte sum as the plan executor has them.
+fn rust_kernels(
+    plan: &DeployPlan,
+    frame: &[i64],
+    expected: &Values,
+    trace: &frontnet_runtime_host::executor::PlanTrace,
+) -> Result<(), String> {
+    use frontnet_runtime_gap8::network::Network;
+    use frontnet_runtime_gap8::platform::{InTurn, no_counter};
+    let lowered = frontnet_backends::rust::lower::lower(plan).map_err(|e| format!("Rust backend: {e}"))?;
+    let (mut l1, mut l2, mut l3) =
+        (vec![0u8; lowered.l1_bytes as usize], lowered.l2_image.clone(), lowered.l3_image.clone());
+    l3.resize(lowered.l3_bytes as usize, 0);
+    let desc = lowered.into_desc();
+    let memories = InTurn { l1: &mut l1, l2: &mut l2, l3: &mut l3, counter: no_counter };
+    let mut net = Network::<_, 64>::new(desc, memories).map_err(|e| format!("Rust kernels refused the plan: {e}"))?;
+    let bytes: Vec<u8> = frame.iter().map(|&v| v as u8).collect();
+    let mut out = vec![0u8; desc.output.bytes as usize];
+    net.run(&bytes, &mut out).map_err(|e| format!("Rust kernels: {e}"))?;
+    let ints: Vec<i64> = (0..desc.output_desc.count as usize)
+        .map(|i| i64::from(frontnet_runtime_gap8::output::output_int(&desc.output_desc, &out, i)))
+        .collect();
+    if Values::Int(ints.clone()) != *expected {
+        return Err(format!("Rust kernels output {ints:?} != golden {expected:?}"));
+    }
+    for (i, layer) in desc.layers.iter().enumerate() {
+        let Some((_, v)) = trace.layers.iter().find(|(n, _)| n == layer.name) else { continue };
+        let Values::Int(vals) = &v.values else { continue };
+        let wide = v.dtype.size_bytes() == 4;
+        let sum = vals.iter().fold(0u32, |acc, &x| {
+            let b = if wide { (x as i32).to_le_bytes().iter().map(|&b| u32::from(b)).sum() } else { x as u8 as u32 };
+            acc.wrapping_add(b)
+        });
+        if sum != net.layer_byte_sum(i) {
+            return Err(format!(
+                "Rust kernels: layer {} byte sum {} != the plan executor's {sum}",
+                layer.name,
+                net.layer_byte_sum(i)
+            ));
+        }
+    }
     Ok(())
 }
 
