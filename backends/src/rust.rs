@@ -54,7 +54,6 @@ const FIXED_FILES: &[(&str, &str)] = &[
     ("staticlib/Cargo.toml", include_str!("../rust/staticlib/Cargo.toml")),
     ("network.mk", include_str!("../rust/network.mk")),
     ("Makefile", include_str!("../rust/Makefile")),
-    ("runtime/Cargo.toml", include_str!("../rust/runtime.Cargo.toml")),
     ("runtime/src/lib.rs", include_str!("../../runtime-gap8/src/lib.rs")),
     ("runtime/src/args.rs", include_str!("../../runtime-gap8/src/args.rs")),
     ("runtime/src/input.rs", include_str!("../../runtime-gap8/src/input.rs")),
@@ -113,6 +112,7 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
     let rv32 = c::RV32_FLAGS.join(" ");
     let mut files: Vec<(String, Vec<u8>)> =
         FIXED_FILES.iter().map(|(p, t)| ((*p).into(), t.replace("@RV32_FLAGS@", &rv32).into_bytes())).collect();
+    files.push(("runtime/Cargo.toml".into(), runtime_manifest()?.into_bytes()));
     for path in C_FILES {
         let text = c::fixed_file(path).ok_or_else(|| BackendError::Plan(format!("the C backend has no {path}")))?;
         files.push(((*path).into(), text.as_bytes().to_vec()));
@@ -127,6 +127,18 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
         files.push((c::L3_FILE.into(), low.l3_image.clone()));
     }
     Ok(files)
+}
+
+/// The copied runtime's manifest: this repository's runtime-gap8 features (its `[features]`
+/// section, the one list) under a package header that inherits nothing from a workspace.
+fn runtime_manifest() -> Result<String> {
+    let ours = include_str!("../../runtime-gap8/Cargo.toml");
+    let features = ours
+        .find("[features]")
+        .map(|at| &ours[at..])
+        .map(|rest| rest.find("\n[").map_or(rest, |end| &rest[..end]))
+        .ok_or_else(|| BackendError::Plan("runtime-gap8/Cargo.toml has no [features]".into()))?;
+    Ok(include_str!("../rust/runtime.Cargo.toml").replace("@FEATURES@", features.trim_end()))
 }
 
 fn header(plan: &DeployPlan) -> String {
