@@ -167,10 +167,10 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
 
 /// The constants as memory images: L2's and L3's from offset 0 (the L2 array's initial value and
 /// the flash file), L1's as blobs network_init stores.
-struct ConstantImages {
-    l2: Vec<u8>,
-    l3: Vec<u8>,
-    l1: Vec<(String, u32, Vec<u8>)>,
+pub(crate) struct ConstantImages {
+    pub(crate) l2: Vec<u8>,
+    pub(crate) l3: Vec<u8>,
+    pub(crate) l1: Vec<(String, u32, Vec<u8>)>,
 }
 
 fn place(image: &mut Vec<u8>, at: usize, bytes: &[u8]) {
@@ -180,7 +180,7 @@ fn place(image: &mut Vec<u8>, at: usize, bytes: &[u8]) {
     image[at..at + bytes.len()].copy_from_slice(bytes);
 }
 
-fn constant_images(plan: &DeployPlan) -> ConstantImages {
+pub(crate) fn constant_images(plan: &DeployPlan) -> ConstantImages {
     let mut images = ConstantImages { l2: Vec::new(), l3: Vec::new(), l1: Vec::new() };
     for p in &plan.preloads {
         match p.addr.level {

@@ -195,26 +195,15 @@ fn steps(lp: Option<&LayerPlan>, steps: &[Step]) -> Result<Vec<rt::Step>> {
         .collect()
 }
 
-fn place(image: &mut Vec<u8>, at: usize, bytes: &[u8]) {
-    if image.len() < at + bytes.len() {
-        image.resize(at + bytes.len(), 0);
-    }
-    image[at..at + bytes.len()].copy_from_slice(bytes);
-}
-
 pub fn lower(plan: &DeployPlan) -> Result<Lowered> {
     if plan.layers.is_empty() {
         return Err(BackendError::Plan("the plan has no layers".into()));
     }
     let [l1_bytes, l2_bytes] = crate::c::array_bytes(plan);
-    let (mut l2_image, mut l3_image, mut l1_constants) = (Vec::new(), Vec::new(), Vec::new());
-    for p in &plan.preloads {
-        match p.addr.level {
-            frontnet_ir::plan::Level::L1 => l1_constants.push((p.addr.offset, p.bytes.clone())),
-            frontnet_ir::plan::Level::L2 => place(&mut l2_image, p.addr.offset as usize, &p.bytes),
-            frontnet_ir::plan::Level::L3 => place(&mut l3_image, p.addr.offset as usize, &p.bytes),
-        }
-    }
+    // The same memory images as the C backend's (its L2 array, flash file and L1 blobs).
+    let images = crate::c::constant_images(plan);
+    let (mut l2_image, l3_image) = (images.l2, images.l3);
+    let l1_constants: Vec<(u32, Vec<u8>)> = images.l1.into_iter().map(|(_, offset, bytes)| (offset, bytes)).collect();
     if l2_image.len() > l2_bytes as usize {
         return Err(BackendError::Plan("an L2 constant lies past the plan's L2 use".into()));
     }

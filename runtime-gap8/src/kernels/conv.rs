@@ -372,19 +372,25 @@ pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
                     dot_4x2(&l1[p..], &l1[second..], &l1[wrow..], n4u)
                 }
             } else {
-                let mut acc = [0i32; 8];
-                for j in 0..group {
-                    let row = &l1[wrow + j * n4u..wrow + (j + 1) * n4u];
-                    acc[j] = dot(&l1[p..p + n4u], row);
-                    acc[4 + j] = dot(&l1[second..second + n4u], row);
-                }
-                acc
+                short_group(l1, p, second, wrow, n4u, group)
             };
             rq.store(l1, out + co as usize, two.then_some(oc as usize), co as usize, group, &acc);
             co += 4;
         }
         i += 2;
     }
+}
+
+/// Columns `p` and `q` against the `group` (under 4) weight rows from `wrow`: the 4x2 kernel's
+/// accumulators for a tile's last, short channel group.
+fn short_group(l1: &[u8], p: usize, q: usize, wrow: usize, n4: usize, group: usize) -> [i32; 8] {
+    let mut acc = [0i32; 8];
+    for j in 0..group.min(4) {
+        let row = &l1[wrow + j * n4..wrow + (j + 1) * n4];
+        acc[j] = dot(&l1[p..p + n4], row);
+        acc[4 + j] = dot(&l1[q..q + n4], row);
+    }
+    acc
 }
 
 /// The quad's 7x7 input patch for a one-channel 5x5/2 conv (rows `oy·2 - pad_t ..`, columns
@@ -480,13 +486,7 @@ pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
                     let pair = if group == 4 {
                         dot_4x2(&l1[p..], &l1[q..], &l1[wrow..], n4u)
                     } else {
-                        let mut pair = [0i32; 8];
-                        for c in 0..group {
-                            let row = &l1[wrow + c * n4u..wrow + (c + 1) * n4u];
-                            pair[c] = dot(&l1[p..p + n4u], row);
-                            pair[4 + c] = dot(&l1[q..q + n4u], row);
-                        }
-                        pair
+                        short_group(l1, p, q, wrow, n4u, group)
                     };
                     for c in 0..group {
                         acc[4 * c + j] = pair[c];
