@@ -21,6 +21,8 @@ RV_FLAGS = @RV32_FLAGS@ -Wall -Wextra -Werror \
   -Wl,--defsym=__ram=0x80800000 -Wl,--defsym=__ram_size=0x1000000
 # -icount: the instruction counter (the shim's cycle counter) counts exactly and repeatably.
 QEMU_RUN = $(QEMU) -machine virt -m 64M -nographic -bios none -icount shift=0 -kernel
+# The bare-metal build: flash and frame embedded in the image, the host's CRC-32s checked.
+QEMU_DEFINES = -DPI_SHIM_EMBEDDED_FLASH -DFN_EMBEDDED_INPUT -DFN_EXPECTED_CRC
 SOURCES = main.c @NETWORK_SOURCES@ pmsis_shim/pmsis_shim.c
 HEADERS = network.h network_gap8.h fn_runtime.h fn_io.h pmsis_shim/pmsis.h
 
@@ -51,7 +53,7 @@ expected_crc.h: network_host $(INPUT)
 gap8-inputs: input_data.c expected_crc.h
 
 network_qemu.elf: $(SOURCES) $(HEADERS) input_data.c flash_data.c expected_crc.h pmsis_shim/qemu_virt.c
-	$(RV_CC) $(RV_FLAGS) $(SHIM_FLAGS) -DPI_SHIM_EMBEDDED_FLASH -DFN_EMBEDDED_INPUT -DFN_EXPECTED_CRC -o $@ \
+	$(RV_CC) $(RV_FLAGS) $(SHIM_FLAGS) $(QEMU_DEFINES) -o $@ \
 	  $(SOURCES) input_data.c flash_data.c pmsis_shim/qemu_virt.c -lm
 	$(RV_SIZE) $@
 

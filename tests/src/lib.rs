@@ -2,6 +2,7 @@
 //! when they are missing), reading DORY golden files, loading and running models.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
+pub mod cbuild;
 pub mod deployed;
 pub mod fuzzing;
 pub mod mutate;
@@ -101,9 +102,21 @@ pub fn assert_same_text(ours: &str, theirs: &str, what: &str) {
     panic!("{what}: line {} differs:\n ours:   {}\n theirs: {}", line + 1, cut(a.get(line)), cut(b.get(line)));
 }
 
-/// A fresh scratch folder `frontnet-<prefix>-<pid>-<name>` in the system's temporary folder.
+/// The folder every scratch folder of this test run lives in: `FRONTNET_TEST_SCRATCH` when set
+/// (scripts/test.sh sets it, and removes it when every test passed), else
+/// `target/test-scratch/<run>` — one folder per cargo-nextest run (`NEXTEST_RUN_ID`) or per test
+/// process — so that nothing piles up in the system's temporary folder.
+pub fn scratch_root() -> PathBuf {
+    if let Some(dir) = std::env::var_os("FRONTNET_TEST_SCRATCH") {
+        return PathBuf::from(dir);
+    }
+    let run = std::env::var("NEXTEST_RUN_ID").unwrap_or_else(|_| format!("pid-{}", std::process::id()));
+    project_root().join("target/test-scratch").join(run)
+}
+
+/// A fresh scratch folder `<prefix>-<name>` (of this process) under [`scratch_root`].
 pub fn scratch(prefix: &str, name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("frontnet-{prefix}-{}-{name}", std::process::id()));
+    let d = scratch_root().join(format!("{prefix}-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d

@@ -10,6 +10,7 @@ use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_ir::plan::Level;
+use frontnet_tests::cbuild;
 use frontnet_tests::deployed::*;
 use frontnet_tests::*;
 
@@ -21,29 +22,33 @@ fn emit(plan: &frontnet_ir::plan::DeployPlan, dir: &Path) {
     frontnet_compiler::emit::write_folder(&frontnet_backends::c::CBackend::default(), plan, dir).unwrap();
 }
 
-/// Builds the emitted folder and runs it on `input` (raw uint8 bytes).
+/// Builds the emitted folder and runs it on `input` (raw uint8 bytes), with `make host` as a
+/// user does.
 fn build_and_run(dir: &Path, input: &[u8]) -> serde_json::Value {
-    build_and_run_with(dir, input, None)
-}
-
-/// The same with the host build's CFLAGS replaced.
-fn build_and_run_with(dir: &Path, input: &[u8], cflags: Option<&str>) -> serde_json::Value {
-    let mut make = Command::new("make");
-    make.arg("-s").arg("host").current_dir(dir);
-    if let Some(flags) = cflags {
-        make.arg(format!("CFLAGS={flags}"));
-    }
-    let out = make.output().expect("make");
+    let out = Command::new("make").args(["-s", "host"]).current_dir(dir).output().expect("make");
     assert!(out.status.success(), "build failed in {}: {}", dir.display(), String::from_utf8_lossy(&out.stderr));
     std::fs::write(dir.join("input.bin"), input).unwrap();
-    let mut run = Command::new(dir.join("network_host")).arg(dir.join("input.bin")).output().unwrap();
+    run_host(dir, &dir.join("input.bin"))
+}
+
+/// The folder's host build (once per run, with the runtime objects shared; `cflags` replacing
+/// the Makefile's CFLAGS) run on `input`.
+fn build_and_run_with(dir: &Path, input: &[u8], cflags: Option<&str>) -> serde_json::Value {
+    let build = cbuild::host(dir, cflags).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(dir.join("input.bin"), input).unwrap();
+    run_host(&build, &dir.join("input.bin"))
+}
+
+/// `network_host` of the built folder `dir` on the frame file `input_path`.
+fn run_host(dir: &Path, input_path: &Path) -> serde_json::Value {
+    let mut run = Command::new(dir.join("network_host")).arg(input_path).output().unwrap();
     if String::from_utf8_lossy(&run.stderr).contains("unexpected memory mapping") {
         // ThreadSanitizer cannot map its shadow under some kernels' address randomisation: the
         // usual remedy is to run without it.
         run = Command::new("setarch")
             .args([std::env::consts::ARCH, "-R"])
             .arg(dir.join("network_host"))
-            .arg(dir.join("input.bin"))
+            .arg(input_path)
             .output()
             .unwrap();
     }
@@ -53,17 +58,19 @@ fn build_and_run_with(dir: &Path, input: &[u8], cflags: Option<&str>) -> serde_j
 
 /// Builds the bare-metal RV32 image (the GAP8 sources against the PMSIS shim) with `input`
 /// embedded and runs it under QEMU; it also checks its layers' CRC-32s against the host build's.
-fn build_and_run_qemu(dir: &Path, input: &[u8]) -> serde_json::Value {
+/// `make qemu` as a user runs it when `plain`, else once per run with the objects shared.
+fn build_and_run_qemu(dir: &Path, input: &[u8], plain: bool) -> serde_json::Value {
     require_cross_tools();
-    std::fs::write(dir.join("input.bin"), input).unwrap();
-    let out = Command::new("make").args(["-s", "qemu", "INPUT=input.bin"]).current_dir(dir).output().expect("make");
-    let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(
-        out.status.success(),
-        "qemu build/run failed in {}: {text}{}",
-        dir.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = if plain {
+        std::fs::write(dir.join("input.bin"), input).unwrap();
+        let out = Command::new("make").args(["-s", "qemu", "INPUT=input.bin"]).current_dir(dir).output().expect("make");
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "qemu build/run failed in {}: {text}{err}", dir.display());
+        text
+    } else {
+        cbuild::qemu(dir, input).unwrap_or_else(|e| panic!("{e}"))
+    };
     assert!(text.contains("crc32 check: all"), "the RV32 build's CRC-32 self-check did not pass: {text}");
     let start = text.find('{').unwrap_or_else(|| panic!("no JSON from QEMU: {text}"));
     let end = text.rfind('}').unwrap_or_else(|| panic!("no JSON from QEMU: {text}")) + 1;
@@ -82,6 +89,8 @@ enum Build {
     /// The host build with these CFLAGS.
     HostWith(&'static str),
     Qemu,
+    /// `make qemu` run in the folder as a user runs it.
+    PlainQemu,
 }
 
 fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str, build: Build) {
@@ -92,32 +101,44 @@ fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, w
     let input = frontnet_runtime_host::input::load_input(input_path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
     let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
     let c = match build {
-        Build::Host => build_and_run(&dir, &bytes),
+        Build::Host => build_and_run_with(&dir, &bytes, None),
         Build::HostWith(flags) => build_and_run_with(&dir, &bytes, Some(flags)),
-        Build::Qemu => build_and_run_qemu(&dir, &bytes),
+        Build::Qemu => build_and_run_qemu(&dir, &bytes, false),
+        Build::PlainQemu => build_and_run_qemu(&dir, &bytes, true),
     };
     assert_matches_golden(graph, &plan, input_path, &c, what);
 }
 
-/// The shipped models, PenguiNet_32 and the nanocockpit bundle, each under the default policy,
-/// `--policy dory` and L1 budgets of 36,700 and 20,000 B, built as `build`.
-fn check_all_under(build: Build, prefix: &str) {
-    let (models, configs) = (deployed_models(), deployment_configs());
-    for (name, graph, input) in &models {
-        for (config, opts) in &configs {
-            check_on(graph, input, opts, &format!("{prefix} {name} {config}"), build);
-        }
+/// `model` of [`deployed_models`] (a shipped model, PenguiNet_32 or the nanocockpit bundle)
+/// under the default policy, `--policy dory` and L1 budgets of 36,700 and 20,000 B, built as
+/// `build`.
+fn check_model_under(build: Build, prefix: &str, model: &str) {
+    let (name, graph, input) = deployed_models().into_iter().find(|m| m.0 == model).expect("a deployed model");
+    for (config, opts) in &deployment_configs() {
+        check_on(&graph, &input, opts, &format!("{prefix} {name} {config}"), build);
     }
 }
 
-#[test]
-fn the_emitted_c_runs_bit_exactly_on_the_host() {
-    check_all_under(Build::Host, "host");
+/// One test per case, so that the test runner spreads them over the cores.
+macro_rules! test_per_case {
+    ($check:expr; $($test:ident: $case:expr),* $(,)?) => {
+        $(#[test]
+        fn $test() {
+            $check($case);
+        })*
+    };
 }
 
-#[test]
-fn the_same_c_runs_bit_exactly_on_rv32_under_qemu() {
-    check_all_under(Build::Qemu, "qemu");
+// The emitted C runs bit-exactly on the host.
+test_per_case! { |m| check_model_under(Build::Host, "host", m);
+    host_160x32: "160x32", host_160x16: "160x16", host_80x32: "80x32",
+    host_penguinet: "penguinet", host_nanocockpit: "nanocockpit",
+}
+
+// The same C runs bit-exactly on RV32 under QEMU.
+test_per_case! { |m| check_model_under(Build::Qemu, "qemu", m);
+    qemu_160x32: "160x32", qemu_160x16: "160x16", qemu_80x32: "80x32",
+    qemu_penguinet: "penguinet", qemu_nanocockpit: "nanocockpit",
 }
 
 #[test]
@@ -127,7 +148,8 @@ fn spilled_activations_go_through_the_hyperram_requests() {
     let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &opts).unwrap();
     assert!(plan.buffers.iter().any(|b| b.addr.level == Level::L3 && !b.name.ends_with(".weights")), "no spill");
     check_on(&graph, &image("160x32", "sample-87"), &opts, "host 160x32 l2 185000", Build::Host);
-    check_on(&graph, &image("160x32", "sample-87"), &opts, "qemu 160x32 l2 185000", Build::Qemu);
+    // The Makefile's own qemu target, as a user runs it.
+    check_on(&graph, &image("160x32", "sample-87"), &opts, "qemu 160x32 l2 185000", Build::PlainQemu);
 }
 
 #[test]
@@ -234,25 +256,34 @@ fn kernels_edge_cases_run_bit_exactly_from_the_emitted_c() {
     }
 }
 
+// The host build's CFLAGS of the cores as threads, the bounds checks and the SIMD path.
+const THREADS: &str = "-O1 -g -std=c99 -Wall -Wextra -Werror -DPI_SHIM_THREADS -pthread -fsanitize=thread";
+const BOUNDS: &str = "-O1 -g -std=c99 -Wall -Wextra -Werror -fsanitize=address,undefined -fno-sanitize-recover=all";
+const SIMD: &str = "-O2 -std=c99 -Wall -Wextra -Werror -DFN_XPULPV2";
+
 /// The cluster's cores as threads at once under ThreadSanitizer (a core reading what another has
 /// not finished writing is a reported race and a failed run), every access inside its array under
 /// AddressSanitizer and UBSan (the L1 array is only as large as the plan's L1 use), and the XpulpV2
 /// SIMD path with the shim's emulation of its builtin: all bit-exact.
+fn threads_sanitizers_and_simd(v: &str) {
+    let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
+    let img = image(v, "sample-87");
+    check_on(&graph, &img, &PlanOptions::default(), &format!("threads {v}"), Build::HostWith(THREADS));
+    let small = PlanOptions { l1_budget: Some(20_000), ..Default::default() };
+    check_on(&graph, &img, &small, &format!("simd {v} l1 20000"), Build::HostWith(SIMD));
+    let dory = PlanOptions { policy: Policy::Dory, ..Default::default() };
+    check_on(&graph, &img, &dory, &format!("sanitized {v} dory"), Build::HostWith(BOUNDS));
+    check_on(&graph, &img, &small, &format!("sanitized {v} l1 20000"), Build::HostWith(BOUNDS));
+}
+
+test_per_case! { threads_sanitizers_and_simd;
+    threads_sanitizers_and_simd_160x32: "160x32",
+    threads_sanitizers_and_simd_160x16: "160x16",
+    threads_sanitizers_and_simd_80x32: "80x32",
+}
+
 #[test]
-fn the_cores_run_as_threads_without_races_and_the_simd_path_is_bit_exact() {
-    const THREADS: &str = "-O1 -g -std=c99 -Wall -Wextra -Werror -DPI_SHIM_THREADS -pthread -fsanitize=thread";
-    const BOUNDS: &str = "-O1 -g -std=c99 -Wall -Wextra -Werror -fsanitize=address,undefined -fno-sanitize-recover=all";
-    const SIMD: &str = "-O2 -std=c99 -Wall -Wextra -Werror -DFN_XPULPV2";
-    for v in VARIANTS {
-        let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
-        let img = image(v, "sample-87");
-        check_on(&graph, &img, &PlanOptions::default(), &format!("threads {v}"), Build::HostWith(THREADS));
-        let small = PlanOptions { l1_budget: Some(20_000), ..Default::default() };
-        check_on(&graph, &img, &small, &format!("simd {v} l1 20000"), Build::HostWith(SIMD));
-        let dory = PlanOptions { policy: Policy::Dory, ..Default::default() };
-        check_on(&graph, &img, &dory, &format!("sanitized {v} dory"), Build::HostWith(BOUNDS));
-        check_on(&graph, &img, &small, &format!("sanitized {v} l1 20000"), Build::HostWith(BOUNDS));
-    }
+fn the_cores_run_as_threads_and_the_simd_path_is_bit_exact_on_a_nemo_fixture() {
     let graph = load(&fixture("synthetic/integer_ops.onnx"), &ImportOptions::default());
     let input = fixture("synthetic/integer_ops.input.npy");
     check_on(&graph, &input, &PlanOptions::default(), "threads integer_ops", Build::HostWith(THREADS));
@@ -296,16 +327,41 @@ fn the_emitted_app_takes_a_right_sized_frame_and_names_anything_else() {
 /// adds with and without clip or a second stage, per-channel requantization anywhere, 1-D
 /// temporal convs, linear heads, output heads) and the QDQ fixtures: the emitted C equals the golden interpreter on the host under
 /// both policies and L1 36,700 / 20,000 B, and under QEMU at the default plan.
+fn nemo_family_fixture(name: &str) {
+    let graph = load(&fixture(&format!("{name}.onnx")), &ImportOptions::default());
+    let input = fixture(&format!("{name}.input.npy"));
+    for (config, opts) in &deployment_configs() {
+        check_on(&graph, &input, opts, &format!("host {name} {config}"), Build::Host);
+    }
+    check_on(&graph, &input, &PlanOptions::default(), &format!("qemu {name}"), Build::Qemu);
+}
+
+test_per_case! { nemo_family_fixture;
+    nemo_integer_ops: "synthetic/integer_ops",
+    nemo_integer_gap: "synthetic/integer_gap",
+    nemo_integer_pool_requant: "synthetic/integer_pool_requant",
+    nemo_integer_mlp: "synthetic/integer_mlp",
+    nemo_integer_residual_in_range: "synthetic/integer_residual_in_range",
+    nemo_integer_residual_saturating: "synthetic/integer_residual_saturating",
+    nemo_integer_temporal: "synthetic/integer_temporal",
+    nemo_integer_requant_anywhere: "synthetic/integer_requant_anywhere",
+    nemo_integer_two_heads: "synthetic/integer_two_heads",
+    nemo_integer_heads_slice_split: "synthetic/integer_heads_slice_split",
+    qdq_residual_per_channel_u8: "qdq/residual_per_channel_u8",
+    qdq_residual_per_tensor_s8: "qdq/residual_per_tensor_s8",
+    qdq_mlp_per_channel_s8: "qdq/mlp_per_channel_s8",
+    qdq_mlp_per_tensor_u8: "qdq/mlp_per_tensor_u8",
+}
+
+/// Every NEMO-family and QDQ fixture has its test above.
 #[test]
-fn the_nemo_family_fixtures_run_bit_exactly_in_c_on_the_host_and_under_qemu() {
-    let configs = deployment_configs();
-    let synthetic = SYNTHETIC_INTEGER.iter().map(|n| format!("synthetic/{n}"));
-    for name in synthetic.chain(QDQ_FIXTURES.iter().map(|n| format!("qdq/{n}"))) {
-        let graph = load(&fixture(&format!("{name}.onnx")), &ImportOptions::default());
-        let input = fixture(&format!("{name}.input.npy"));
-        for (config, opts) in &configs {
-            check_on(&graph, &input, opts, &format!("host {name} {config}"), Build::Host);
-        }
-        check_on(&graph, &input, &PlanOptions::default(), &format!("qemu {name}"), Build::Qemu);
+fn every_fixture_has_its_c_test() {
+    let named = include_str!("c_backend.rs");
+    for name in SYNTHETIC_INTEGER
+        .iter()
+        .map(|n| format!("synthetic/{n}"))
+        .chain(QDQ_FIXTURES.iter().map(|n| format!("qdq/{n}")))
+    {
+        assert!(named.contains(&format!(": \"{name}\",")), "no C test of the fixture {name}");
     }
 }

@@ -1,0 +1,25 @@
+//! The end-to-end tests of frontnet-compile, one binary (one link of the whole compiler) with a
+//! module per area; each reads the external references in ../shared/reference.
+
+mod aideck;
+mod c_backend;
+mod cost_model;
+mod differential;
+mod dory_references;
+mod examples;
+mod fast_runtime;
+mod filetests;
+mod float_onnx;
+mod fuzz_corpus;
+mod model_json;
+mod nemo_golden;
+mod plan_file;
+mod plan_properties;
+mod plans;
+mod qdq;
+mod quantizer;
+mod replay;
+mod report_totals;
+mod rust_backend;
+mod rust_crate;
+mod synthetic_ops;
