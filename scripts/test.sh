@@ -28,5 +28,24 @@ if [ ! -d ../shared/reference ]; then
   echo "error: the external reference data is missing: expected $(cd .. && pwd)/shared/reference" >&2
   exit 1
 fi
-cargo test --workspace --all-targets --locked "$@"
-cargo test --workspace --doc --locked
+command -v cargo-nextest >/dev/null || {
+  echo "installing cargo-nextest (the test runner: it spreads every test of every binary over the cores)" >&2
+  cargo install --locked cargo-nextest
+}
+# Every scratch folder and build of this run lives under one folder, removed when every test
+# passed and kept (and named) when one failed.
+scratch=$(pwd)/target/test-scratch/run-$$
+rm -rf "$scratch"
+mkdir -p "$scratch"
+export FRONTNET_TEST_SCRATCH="$scratch" FRONTNET_CACHE_DIR="$scratch/cache"
+status=0
+cargo nextest run --workspace --locked "$@" || status=$?
+# The benchmarks' one-call smoke runs (harness-less binaries, which nextest does not list) and the doc tests.
+[ $status -ne 0 ] || cargo test --workspace --benches --locked || status=$?
+[ $status -ne 0 ] || cargo test --workspace --doc --locked || status=$?
+if [ $status -eq 0 ]; then
+  rm -rf "$scratch"
+else
+  echo "tests failed: their folders are kept in $scratch" >&2
+fi
+exit $status

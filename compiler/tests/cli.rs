@@ -25,9 +25,14 @@ fn fixture(rel: &str) -> PathBuf {
     p
 }
 
-/// A scratch directory of this test.
+/// A scratch directory of this test, in the run's folder (as frontnet_tests::scratch_root says:
+/// `FRONTNET_TEST_SCRATCH`, else `target/test-scratch/<run>`).
 fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("frontnet-cli-{}-{test}", std::process::id()));
+    let run_root = std::env::var_os("FRONTNET_TEST_SCRATCH").map(PathBuf::from).unwrap_or_else(|| {
+        let run = std::env::var("NEXTEST_RUN_ID").unwrap_or_else(|_| format!("pid-{}", std::process::id()));
+        root().join("target/test-scratch").join(run)
+    });
+    let dir = run_root.join(format!("cli-{test}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir

@@ -35,9 +35,9 @@ const BUILD_OUTPUTS: [&str; 8] = [
 
 /// The compiler a build uses.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
-enum Compiler {
-    /// The host's `$(CC)` with `$(CFLAGS)`.
-    Host,
+enum Compiler<'a> {
+    /// The host's `$(CC)` with these CFLAGS.
+    Host(&'a str),
     /// `$(RV_CC)` with `$(RV_FLAGS) $(QEMU_DEFINES)`, as the `qemu` target compiles.
     Rv32,
 }
@@ -170,7 +170,7 @@ fn fixed_objects(files: &BTreeMap<String, Vec<u8>>, compiler: &str, flags: &str)
 /// The Makefile's `SOURCES` with the fixed sources replaced by their objects for `compiler`.
 fn sources_with_objects(dir: &Path, files: &BTreeMap<String, Vec<u8>>, compiler: Compiler) -> Result<String, String> {
     let (cc, flags) = match compiler {
-        Compiler::Host => (make_variable(dir, "CC")?, make_variable(dir, "CFLAGS")?),
+        Compiler::Host(cflags) => (make_variable(dir, "CC")?, cflags.to_string()),
         Compiler::Rv32 => {
             let flags = format!("{} {}", make_variable(dir, "RV_FLAGS")?, make_variable(dir, "QEMU_DEFINES")?);
             (make_variable(dir, "RV_CC")?, flags)
@@ -220,7 +220,7 @@ pub fn host(dir: &Path, cflags: Option<&str>) -> Result<PathBuf, String> {
         for output in BUILD_OUTPUTS {
             let _ = std::fs::remove_file(work.join(output));
         }
-        let sources = sources_with_objects(work, &files, Compiler::Host)?;
+        let sources = sources_with_objects(work, &files, Compiler::Host(&flags))?;
         run_make(work, &["host".into(), format!("CFLAGS={flags}"), format!("SOURCES={sources}")]).map(drop)
     })?;
     Ok(build)

@@ -1,12 +1,13 @@
 //! The emitted C's size on the chip, measured: the network sources compiled for 32-bit RISC-V
 //! (rv32imc, -O3 as the chip build, against the folder's PMSIS shim headers) and summed from
 //! `size`. Known only where the cross compiler is installed; a guess is never reported as a
-//! measurement. Objects are cached by their sources' contents, so a re-plan recompiles only
-//! what changed, and the sources compile in parallel.
+//! measurement. Sizes are cached by their sources' contents (and the compiler's version) in
+//! memory and on disk, so a re-plan recompiles only what changed and a second run of the same
+//! plan compiles nothing; the sources compile in parallel.
 
 use std::collections::BTreeMap;
 use std::hash::{DefaultHasher, Hash, Hasher};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
 use frontnet_ir::plan::CodeBytes;
@@ -16,8 +17,42 @@ use super::{NETWORK_SOURCES, RV32_FLAGS};
 const CC: &str = "riscv64-unknown-elf-gcc";
 const SIZE: &str = "riscv64-unknown-elf-size";
 
-fn available(tool: &str) -> bool {
-    Command::new(tool).arg("--version").output().is_ok_and(|o| o.status.success())
+/// The first line `tool --version` prints; None when the tool is not installed.
+fn version(tool: &str) -> Option<String> {
+    let out = Command::new(tool).arg("--version").output().ok().filter(|o| o.status.success())?;
+    Some(String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or_default().to_string())
+}
+
+/// The on-disk cache of measured sizes: `$FRONTNET_CACHE_DIR/code-size`, else
+/// `$XDG_CACHE_HOME/frontnet-compile/code-size`, else `~/.cache/frontnet-compile/code-size`.
+fn disk_cache() -> Option<PathBuf> {
+    let var = |name: &str| std::env::var_os(name).filter(|v| !v.is_empty()).map(PathBuf::from);
+    let root = var("FRONTNET_CACHE_DIR")
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("frontnet-compile")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache/frontnet-compile")))?;
+    Some(root.join("code-size"))
+}
+
+/// A size the disk cache holds for `key` ("text data bss").
+fn read_cached(dir: &Path, key: u64) -> Option<CodeBytes> {
+    let text = std::fs::read_to_string(dir.join(format!("{key:016x}"))).ok()?;
+    let mut f = text.split_whitespace().map(str::parse::<u64>);
+    let c = CodeBytes { text: f.next()?.ok()?, data: f.next()?.ok()?, bss: f.next()?.ok()? };
+    f.next().is_none().then_some(c)
+}
+
+/// Keeps a measured size on disk; a cache that cannot be written is only a slower next run.
+fn write_cached(dir: &Path, key: u64, c: &CodeBytes) {
+    if std::fs::create_dir_all(dir).is_err() {
+        return;
+    }
+    let path = dir.join(format!("{key:016x}"));
+    let tmp = dir.join(format!("{key:016x}.{}.tmp", std::process::id()));
+    if std::fs::write(&tmp, format!("{} {} {}\n", c.text, c.data, c.bss)).is_ok()
+        && std::fs::rename(&tmp, &path).is_err()
+    {
+        let _ = std::fs::remove_file(&tmp);
+    }
 }
 
 /// Sizes of compiled sources, keyed by a hash of the source and every header it could include.
@@ -26,9 +61,10 @@ pub struct ObjectCache {
     sizes: BTreeMap<u64, CodeBytes>,
 }
 
-fn key(name: &str, files: &[(String, Vec<u8>)]) -> u64 {
+/// The key of `name` compiled by `compiler` (its version line) among `files`.
+fn key(compiler: &str, name: &str, files: &[(String, Vec<u8>)]) -> u64 {
     let mut h = DefaultHasher::new();
-    name.hash(&mut h);
+    (env!("CARGO_PKG_VERSION"), compiler, RV32_FLAGS, name).hash(&mut h);
     for (path, bytes) in files {
         if path == name || path.ends_with(".h") {
             path.hash(&mut h);
@@ -42,22 +78,29 @@ fn key(name: &str, files: &[(String, Vec<u8>)]) -> u64 {
 /// `Ok(None)` when the cross compiler is not installed, `Err` when it is but the sources do
 /// not build.
 pub fn measure(files: &[(String, Vec<u8>)], dir: &Path, cache: &mut ObjectCache) -> Result<Option<CodeBytes>, String> {
-    if !available(CC) || !available(SIZE) {
-        return Ok(None);
-    }
+    let (Some(compiler), Some(_)) = (version(CC), version(SIZE)) else { return Ok(None) };
+    let disk = disk_cache();
     let mut todo = Vec::new();
     for src in NETWORK_SOURCES {
-        let k = key(src, files);
+        let k = key(&compiler, src, files);
+        if let Some(c) = disk.as_deref().and_then(|d| read_cached(d, k)) {
+            cache.sizes.entry(k).or_insert(c);
+        }
         if !cache.sizes.contains_key(&k) {
             todo.push((src, k));
         }
     }
     if !todo.is_empty() {
         compile(files, dir, &todo, cache)?;
+        if let Some(d) = &disk {
+            for (_, k) in &todo {
+                write_cached(d, *k, &cache.sizes[k]);
+            }
+        }
     }
     let mut total = CodeBytes { text: 0, data: 0, bss: 0 };
     for src in NETWORK_SOURCES {
-        let c = cache.sizes[&key(src, files)];
+        let c = cache.sizes[&key(&compiler, src, files)];
         total.text += c.text;
         total.data += c.data;
         total.bss += c.bss;
@@ -135,7 +178,23 @@ mod tests {
         let a = vec![("network.c".to_string(), b"x".to_vec()), ("network.h".to_string(), b"1".to_vec())];
         let mut b = a.clone();
         b[1].1 = b"2".to_vec();
-        assert_ne!(key("network.c", &a), key("network.c", &b));
-        assert_eq!(key("fn_kernels.c", &a), key("fn_kernels.c", &[(a[0].0.clone(), b"y".to_vec()), a[1].clone()]));
+        assert_ne!(key("gcc 1", "network.c", &a), key("gcc 1", "network.c", &b));
+        let other_source = [(a[0].0.clone(), b"y".to_vec()), a[1].clone()];
+        assert_eq!(key("gcc 1", "fn_kernels.c", &a), key("gcc 1", "fn_kernels.c", &other_source));
+        assert_ne!(key("gcc 1", "network.c", &a), key("gcc 2", "network.c", &a), "another compiler");
+    }
+
+    #[test]
+    fn the_disk_cache_keeps_sizes_and_ignores_damaged_entries() {
+        let dir = std::env::temp_dir().join(format!("frontnet-code-size-cache-{}", std::process::id()));
+        let c = CodeBytes { text: 1, data: 22, bss: 333 };
+        write_cached(&dir, 7, &c);
+        assert_eq!(read_cached(&dir, 7), Some(c));
+        assert_eq!(read_cached(&dir, 8), None);
+        std::fs::write(dir.join(format!("{:016x}", 9u64)), "1 2").unwrap();
+        assert_eq!(read_cached(&dir, 9), None, "a short entry");
+        std::fs::write(dir.join(format!("{:016x}", 10u64)), "1 2 3 4").unwrap();
+        assert_eq!(read_cached(&dir, 10), None, "a long entry");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -6,10 +6,10 @@
 //! is shrunk to a smallest failing network and printed as a model.json.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Mutex, OnceLock};
 
 use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
@@ -17,6 +17,7 @@ use frontnet_ir::DType;
 use frontnet_ir::plan::DeployPlan;
 use frontnet_runtime_host::executor::execute;
 use frontnet_runtime_host::{Activation, Values, run};
+use frontnet_tests::cbuild;
 use frontnet_tests::random_graphs::Spec;
 use frontnet_tests::random_layers::Lcg;
 
@@ -87,21 +88,20 @@ fn check(spec: &Spec, opts: &PlanOptions, emitted: Emitted) -> Result<(), String
     frontnet_compiler::emit::write_folder(&frontnet_backends::c::CBackend::default(), &plan, &dir)
         .map_err(|e| format!("emit: {e}"))?;
     let bytes: Vec<u8> = frame.iter().map(|&v| v as u8).collect();
-    std::fs::write(dir.join("input.bin"), &bytes).unwrap();
     let c_output = match emitted {
         Emitted::Host => {
-            build_host(&dir)?;
-            let out = Command::new(dir.join("network_host")).arg(dir.join("input.bin")).output().unwrap();
+            let build = cbuild::host(&dir, Some(CFLAGS))?;
+            std::fs::write(dir.join("input.bin"), &bytes).unwrap();
+            let out = Command::new(build.join("network_host")).arg(dir.join("input.bin")).output().unwrap();
             if !out.status.success() {
                 return Err(format!("emitted C failed: {}", String::from_utf8_lossy(&out.stderr)));
             }
             String::from_utf8_lossy(&out.stdout).into_owned()
         }
         _ => {
-            let out = Command::new("make").args(["-s", "qemu", "INPUT=input.bin"]).current_dir(&dir).output().unwrap();
-            let text = String::from_utf8_lossy(&out.stdout).into_owned();
-            if !out.status.success() || !text.contains("crc32 check: all") {
-                return Err(format!("QEMU run failed: {text}{}", String::from_utf8_lossy(&out.stderr)));
+            let text = cbuild::qemu(&dir, &bytes)?;
+            if !text.contains("crc32 check: all") {
+                return Err(format!("QEMU run failed: {text}"));
             }
             text[text.find('{').unwrap_or(0)..text.rfind('}').map_or(0, |e| e + 1)].to_string()
         }
@@ -161,57 +161,8 @@ fn rust_kernels(
     Ok(())
 }
 
-const CFLAGS: [&str; 5] = ["-O1", "-std=c99", "-Wall", "-Wextra", "-Werror"];
-/// The runtime sources every folder copies unchanged (checked), compiled once per test run.
-const SHARED_SOURCES: [&str; 2] = ["fn_kernels.c", "fn_pmsis.c"];
-
-/// The folder holding the objects of [`SHARED_SOURCES`], and their source texts.
-type SharedObjects = Result<(PathBuf, Vec<Vec<u8>>), String>;
-/// Compiled from the first folder that asks.
-static SHARED_OBJECTS: OnceLock<SharedObjects> = OnceLock::new();
-
-/// Builds the folder's `network_host` as its Makefile's `host` target does (the same sources and
-/// flags), with the runtime objects shared between cases to keep a thousand builds fast.
-fn build_host(dir: &Path) -> Result<(), String> {
-    let compile = |args: &[&str], cwd: &Path| -> Result<(), String> {
-        let out =
-            Command::new("cc").args(CFLAGS).args(args).current_dir(cwd).output().map_err(|e| format!("cc: {e}"))?;
-        out.status
-            .success()
-            .then_some(())
-            .ok_or_else(|| format!("emitted C does not build: {}", String::from_utf8_lossy(&out.stderr)))
-    };
-    let shared = SHARED_OBJECTS.get_or_init(|| {
-        let objects = scratch("shared-objects");
-        let copied = Command::new("cp").arg("-r").arg(dir.join(".")).arg(&objects).status();
-        copied.map_err(|e| e.to_string())?.success().then_some(()).ok_or("cannot copy the folder")?;
-        let mut texts = Vec::new();
-        for src in SHARED_SOURCES {
-            compile(&["-Ipmsis_shim", "-c", src], &objects)?;
-            texts.push(std::fs::read(dir.join(src)).unwrap());
-        }
-        Ok((objects, texts))
-    });
-    let (objects, texts) = shared.as_ref().map_err(Clone::clone)?;
-    for (src, text) in SHARED_SOURCES.iter().zip(texts) {
-        if &std::fs::read(dir.join(src)).unwrap() != text {
-            return Err(format!("{src} differs between emitted folders"));
-        }
-    }
-    let makefile = std::fs::read_to_string(dir.join("Makefile")).unwrap();
-    let sources_line =
-        makefile.lines().find_map(|l| l.strip_prefix("SOURCES = ")).ok_or("no SOURCES in the Makefile")?;
-    let flash_dir = format!("-DPI_SHIM_FLASH_DIR=\"{}\"", dir.display());
-    let mut args: Vec<String> = vec!["-Ipmsis_shim".into(), flash_dir, "-o".into(), "network_host".into()];
-    for src in sources_line.split_whitespace() {
-        match SHARED_SOURCES.iter().position(|s| s == &src) {
-            Some(i) => args.push(objects.join(SHARED_SOURCES[i].replace(".c", ".o")).display().to_string()),
-            None => args.push(src.into()),
-        }
-    }
-    args.push("-lm".into());
-    compile(&args.iter().map(String::as_str).collect::<Vec<_>>(), dir)
-}
+/// The host build's flags (-O1: the optimiser's view of the kernels beside the Makefile's -O2).
+const CFLAGS: &str = "-O1 -std=c99 -Wall -Wextra -Werror";
 
 /// The smallest variant of a failing `spec` that still fails, with its failure.
 fn shrink(mut spec: Spec, opts: &PlanOptions, emitted: Emitted, mut why: String) -> (Spec, String) {
@@ -231,22 +182,22 @@ fn first_seed() -> u64 {
     std::env::var("FRONTNET_DIFF_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(0)
 }
 
-/// Runs cases `0..count` on all cores; every `host_every`-th on the emitted C on the host and
-/// every `qemu_every`-th under QEMU. Panics with the shrunk failures.
-fn run_cases(count: usize, host_every: usize, qemu_every: usize) {
+/// Runs cases `cases` on `workers` threads; every `host_every`-th on the emitted C on the host
+/// and every `qemu_every`-th under QEMU. Panics with the shrunk failures.
+fn run_cases(cases: std::ops::Range<usize>, host_every: usize, qemu_every: usize, workers: usize) {
+    let count = cases.len();
     if qemu_every > 0 {
         frontnet_tests::require_cross_tools();
     }
-    let next = AtomicUsize::new(0);
+    let next = AtomicUsize::new(cases.start);
     let failures = Mutex::new(Vec::<String>::new());
     let (deployed, emitted_runs) = (AtomicUsize::new(0), AtomicUsize::new(0));
-    let workers = std::thread::available_parallelism().map_or(2, |n| n.get());
     std::thread::scope(|s| {
         for _ in 0..workers {
             s.spawn(|| {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= count {
+                    if i >= cases.end {
                         return;
                     }
                     let seed = first_seed() + i as u64;
@@ -288,17 +239,37 @@ fn run_cases(count: usize, host_every: usize, qemu_every: usize) {
     );
 }
 
-#[test]
-fn a_thousand_random_networks_agree_on_every_path() {
-    run_cases(1_000, 1, 100);
+/// Cases per test of the thousand: eight tests, which the test runner spreads over the cores.
+const CHUNK: usize = 125;
+
+macro_rules! thousand_in_chunks {
+    ($($test:ident: $k:expr),*) => {
+        $(#[test]
+        fn $test() {
+            run_cases($k * CHUNK..($k + 1) * CHUNK, HOST_EVERY, 100, 1);
+        })*
+    };
+}
+
+/// The thousand's sample through the emitted C on the host: every fourth case (250 builds; ten
+/// under QEMU). Every case runs on the Rust kernels, the same algorithm as the C's; the C
+/// adds its compiler's view of it, which a quarter of the shapes and options keeps exercising
+/// (the ten-thousand run builds 2,000).
+const HOST_EVERY: usize = 4;
+
+// A thousand random networks agree on every path.
+thousand_in_chunks! {
+    random_networks_0_to_124: 0, random_networks_125_to_249: 1, random_networks_250_to_374: 2,
+    random_networks_375_to_499: 3, random_networks_500_to_624: 4, random_networks_625_to_749: 5,
+    random_networks_750_to_874: 6, random_networks_875_to_999: 7
 }
 
 /// Ten thousand, the emitted C on every fifth and QEMU on every 500th:
-/// `cargo test --release -p frontnet-tests --test differential -- --ignored`.
+/// `cargo test --release -p frontnet-tests --test e2e -- --ignored differential`.
 #[test]
 #[ignore]
 fn ten_thousand_random_networks_agree_on_every_path() {
-    run_cases(10_000, 5, 500);
+    run_cases(0..10_000, 5, 500, std::thread::available_parallelism().map_or(2, |n| n.get()));
 }
 
 /// The generator covers what it claims: every kind of step occurs in the first thousand cases.

@@ -116,9 +116,8 @@ fn check(c: &Case, what: &str, qemu: bool) -> serde_json::Value {
 fn c_build(plan: &DeployPlan, frame: &Path, what: &str) -> String {
     let dir = scratch(&format!("{}-c", what.replace([' ', '/'], "-")));
     frontnet_compiler::emit::write_folder(&frontnet_backends::c::CBackend::default(), plan, &dir).unwrap();
-    let make = Command::new("make").args(["-s", "host"]).current_dir(&dir).output().unwrap();
-    assert!(make.status.success(), "{}", String::from_utf8_lossy(&make.stderr));
-    let run = Command::new(dir.join("network_host")).arg(frame).output().unwrap();
+    let build = frontnet_tests::cbuild::host(&dir, None).unwrap_or_else(|e| panic!("{e}"));
+    let run = Command::new(build.join("network_host")).arg(frame).output().unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     String::from_utf8(run.stdout).unwrap()
 }
