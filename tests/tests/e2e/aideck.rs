@@ -104,62 +104,72 @@ fn make(dir: &Path, target: &str, frames: &[PathBuf], uart: &Path) -> String {
     said
 }
 
+// One test per shipped model, so that the test runner spreads them over the cores.
 #[test]
-fn the_aideck_application_sends_runs_poses_frame_by_frame_on_host_and_qemu() {
+fn the_160x32_application_sends_poses_frame_by_frame_on_host_and_qemu() {
+    application_sends_poses_frame_by_frame("160x32");
+}
+
+#[test]
+fn the_160x16_application_sends_poses_frame_by_frame_on_host_and_qemu() {
+    application_sends_poses_frame_by_frame("160x16");
+}
+
+#[test]
+fn the_80x32_application_sends_poses_frame_by_frame_on_host_and_qemu() {
+    application_sends_poses_frame_by_frame("80x32");
+}
+
+fn application_sends_poses_frame_by_frame(v: &str) {
     let images = ["sample-87", "himax-test0", "himax-test13", "himax-test5000", "sample-87"];
     let app = app(250_000_000, 175_000_000, 1200, 115_200, true);
-    for v in VARIANTS {
-        let model = project_root().join(format!("examples/frontnet-{v}/model.json"));
-        let graph = load(&model, &ImportOptions::default());
-        let input = graph.tensor(&graph.inputs[0]).unwrap();
-        let (hw, scale) = ([input.shape[0], input.shape[1]], 160 / input.shape[1]);
-        let dir = scratch(v);
-        emit_app(&graph, app.clone(), &dir).unwrap();
-        let mut frames = Vec::new();
-        let mut expected = Vec::new();
-        for (k, name) in images.iter().enumerate() {
-            // The last frame flipped, so that no two neighbours are alike.
-            let mut pixels = reference_pixels(name);
-            if k == 4 {
-                pixels.reverse();
-            }
-            let frame = camera_frame(&pixels, k);
-            let path = dir.join(format!("camera{k}.pgm"));
-            std::fs::write(&path, pgm(camera_side(), camera_side(), &frame)).unwrap();
-            frames.push(path);
-            let net_in = dir.join(format!("input{k}.pgm"));
-            std::fs::write(&net_in, pgm(hw[1], hw[0], &preprocess(&frame, hw, scale))).unwrap();
-            let golden = frontnet_compiler::run::summarize(&graph, &run(&graph, &net_in));
-            expected.push(golden.output.iter().map(|&o| o as f32).collect::<Vec<f32>>());
+    let model = project_root().join(format!("examples/frontnet-{v}/model.json"));
+    let graph = load(&model, &ImportOptions::default());
+    let input = graph.tensor(&graph.inputs[0]).unwrap();
+    let (hw, scale) = ([input.shape[0], input.shape[1]], 160 / input.shape[1]);
+    let dir = scratch(v);
+    emit_app(&graph, app, &dir).unwrap();
+    let mut frames = Vec::new();
+    let mut expected = Vec::new();
+    for (k, name) in images.iter().enumerate() {
+        // The last frame flipped, so that no two neighbours are alike.
+        let mut pixels = reference_pixels(name);
+        if k == 4 {
+            pixels.reverse();
         }
-        for build in ["aideck-host", "aideck-qemu"] {
-            let uart = dir.join(format!("{build}.bin"));
-            let said = make(&dir, build, &frames, &uart);
-            let timeline = if build == "aideck-qemu" {
-                std::fs::read_to_string(dir.join("aideck_qemu.log")).unwrap()
-            } else {
-                said
-            };
-            let decoded = frontnet_compiler::uart::decode(&std::fs::read(&uart).unwrap());
-            assert_eq!((decoded.skipped_bytes, decoded.truncated), (0, 0), "{v} {build}");
-            assert_eq!(decoded.poses.len(), images.len(), "{v} {build}: one message per frame");
-            let mut last = None;
-            for (k, (p, e)) in decoded.poses.iter().zip(&expected).enumerate() {
-                let got = [p.x, p.y, p.z, p.phi];
-                assert_eq!(got.map(f32::to_bits), [e[0], e[1], e[2], e[3]].map(f32::to_bits), "{v} {build} frame {k}");
-                let t = p.timestamp_us.expect("a v2 message");
-                assert!(last.is_none_or(|l| t > l), "{v} {build}: timestamps {last:?} then {t}");
-                last = Some(t);
-            }
-            // Frame k+1's capture is queued before frame k goes to the cluster, and lands after.
-            let at = |needle: &str| timeline.find(needle).unwrap_or_else(|| panic!("{v} {build}: no '{needle}'"));
-            for k in 0..images.len() - 1 {
-                let queued = at(&format!("capture queued, frame {}\n", k + 1));
-                let started = at(&format!("cluster: task started, frame {k}\n"));
-                let done = at(&format!("cluster: task done, frame {k}\n"));
-                let landed = at(&format!("frame captured, frame {} ", k + 1));
-                assert!(queued < started && done < landed, "{v} {build}: no overlap at frame {k}:\n{timeline}");
-            }
+        let frame = camera_frame(&pixels, k);
+        let path = dir.join(format!("camera{k}.pgm"));
+        std::fs::write(&path, pgm(camera_side(), camera_side(), &frame)).unwrap();
+        frames.push(path);
+        let net_in = dir.join(format!("input{k}.pgm"));
+        std::fs::write(&net_in, pgm(hw[1], hw[0], &preprocess(&frame, hw, scale))).unwrap();
+        let golden = frontnet_compiler::run::summarize(&graph, &run(&graph, &net_in));
+        expected.push(golden.output.iter().map(|&o| o as f32).collect::<Vec<f32>>());
+    }
+    for build in ["aideck-host", "aideck-qemu"] {
+        let uart = dir.join(format!("{build}.bin"));
+        let said = make(&dir, build, &frames, &uart);
+        let timeline =
+            if build == "aideck-qemu" { std::fs::read_to_string(dir.join("aideck_qemu.log")).unwrap() } else { said };
+        let decoded = frontnet_compiler::uart::decode(&std::fs::read(&uart).unwrap());
+        assert_eq!((decoded.skipped_bytes, decoded.truncated), (0, 0), "{v} {build}");
+        assert_eq!(decoded.poses.len(), images.len(), "{v} {build}: one message per frame");
+        let mut last = None;
+        for (k, (p, e)) in decoded.poses.iter().zip(&expected).enumerate() {
+            let got = [p.x, p.y, p.z, p.phi];
+            assert_eq!(got.map(f32::to_bits), [e[0], e[1], e[2], e[3]].map(f32::to_bits), "{v} {build} frame {k}");
+            let t = p.timestamp_us.expect("a v2 message");
+            assert!(last.is_none_or(|l| t > l), "{v} {build}: timestamps {last:?} then {t}");
+            last = Some(t);
+        }
+        // Frame k+1's capture is queued before frame k goes to the cluster, and lands after.
+        let at = |needle: &str| timeline.find(needle).unwrap_or_else(|| panic!("{v} {build}: no '{needle}'"));
+        for k in 0..images.len() - 1 {
+            let queued = at(&format!("capture queued, frame {}\n", k + 1));
+            let started = at(&format!("cluster: task started, frame {k}\n"));
+            let done = at(&format!("cluster: task done, frame {k}\n"));
+            let landed = at(&format!("frame captured, frame {} ", k + 1));
+            assert!(queued < started && done < landed, "{v} {build}: no overlap at frame {k}:\n{timeline}");
         }
     }
 }

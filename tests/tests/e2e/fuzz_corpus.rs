@@ -94,26 +94,58 @@ fn mutants() -> usize {
     std::env::var("FRONTNET_MUTANTS").ok().and_then(|s| s.parse().ok()).unwrap_or(5_000)
 }
 
-#[test]
-fn structure_aware_mutants_keep_every_promise() {
-    let mut failures = Vec::new();
-    for format in Format::ALL {
-        let seeds = corpus(format);
-        let cases: Vec<(String, Vec<u8>)> = (0..mutants())
-            .map(|i| {
-                let (path, bytes) = &seeds[i % seeds.len()];
-                let stem = path.file_name().unwrap().to_string_lossy();
-                (format!("{}-mutant-{i}-of-{stem}", format.name()), mutate(bytes, i as u64))
-            })
-            .collect();
-        failures.extend(run_all(format, cases));
-    }
+/// `mutants()` structure-aware mutants of `format`'s corpus keep every promise.
+fn mutants_keep_every_promise(format: Format) {
+    let seeds = corpus(format);
+    let cases: Vec<(String, Vec<u8>)> = (0..mutants())
+        .map(|i| {
+            let (path, bytes) = &seeds[i % seeds.len()];
+            let stem = path.file_name().unwrap().to_string_lossy();
+            (format!("{}-mutant-{i}-of-{stem}", format.name()), mutate(bytes, i as u64))
+        })
+        .collect();
+    let failures = run_all(format, cases);
     let shown: Vec<&String> = failures.iter().take(20).collect();
     assert!(failures.is_empty(), "{} mutants break a promise:\n{shown:#?}", failures.len());
 }
 
+// One test per format, so that the test runner spreads them over the cores.
+#[test]
+fn onnx_mutants_keep_every_promise() {
+    mutants_keep_every_promise(Format::Onnx);
+}
+
+#[test]
+fn model_json_mutants_keep_every_promise() {
+    mutants_keep_every_promise(Format::ModelJson);
+}
+
+#[test]
+fn plan_json_mutants_keep_every_promise() {
+    mutants_keep_every_promise(Format::PlanJson);
+}
+
+#[test]
+fn input_file_mutants_keep_every_promise() {
+    mutants_keep_every_promise(Format::Input);
+}
+
+#[test]
+fn mcap_mutants_keep_every_promise() {
+    mutants_keep_every_promise(Format::Mcap);
+}
+
+/// Every format has its mutant test above.
+#[test]
+fn every_format_has_its_mutant_test() {
+    let tests = include_str!("fuzz_corpus.rs");
+    for format in Format::ALL {
+        assert!(tests.contains(&format!("mutants_keep_every_promise(Format::{format:?});")), "{format:?}");
+    }
+}
+
 /// Writes the generated seeds (`seed-*` files; regression inputs are added by hand):
-/// `cargo test -p frontnet-tests --test fuzz_corpus -- --ignored write_the_seed_corpus`.
+/// `cargo test -p frontnet-tests --test e2e -- --ignored write_the_seed_corpus`.
 #[test]
 #[ignore]
 fn write_the_seed_corpus() {
