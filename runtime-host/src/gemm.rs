@@ -1,7 +1,7 @@
-//! Float convolution and linear layers as im2col + GEMM on faer: the fast float reference.
-//! The plain loops of `kernels_common` stay as the oracle these are tested against.
+//! Float convolution and linear layers as im2col + GEMM on matrixmultiply (BLIS-style blocking,
+//! AVX/FMA kernels chosen at run time): the fast float reference. The plain loops of
+//! `kernels_common` stay as the oracle these are tested against.
 
-use faer::{Accum, Mat, MatRef, Par};
 use frontnet_ir::ConvAttrs;
 use frontnet_ir::shape::window_out;
 
@@ -50,16 +50,14 @@ pub fn conv(
     let cout_g = cout / a.group;
     let k = a.kernel[0] * a.kernel[1] * cin_g;
     let mut out = vec![0.0f32; ho * wo * cout];
-    let mut c = Mat::<f32>::zeros(ho * wo, cout_g);
+    let mut c = vec![0.0f32; ho * wo * cout_g];
     for g in 0..a.group {
         let cols = im2col(x, dims, a, g, [ho, wo]);
-        let lhs = MatRef::from_row_major_slice(&cols, ho * wo, k);
-        let rhs = MatRef::from_row_major_slice(&weights[g * cout_g * k..(g + 1) * cout_g * k], cout_g, k).transpose();
-        faer::linalg::matmul::matmul(c.as_mut(), Accum::Replace, lhs, rhs, 1.0, Par::Seq);
+        times_transposed(&cols, &weights[g * cout_g * k..(g + 1) * cout_g * k], [ho * wo, k, cout_g], &mut c);
         for p in 0..ho * wo {
             for j in 0..cout_g {
                 let co = g * cout_g + j;
-                out[p * cout + co] = c[(p, j)] + bias.map_or(0.0, |b| b[co]);
+                out[p * cout + co] = c[p * cout_g + j] + bias.map_or(0.0, |b| b[co]);
             }
         }
     }
@@ -68,9 +66,36 @@ pub fn conv(
 
 /// `y = W·x + b` with `W` `[Out × In]` row-major.
 pub fn linear(x: &[f32], weights: &[f32], outs: usize, bias: Option<&[f32]>) -> Vec<f32> {
-    let lhs = MatRef::from_row_major_slice(weights, outs, x.len());
-    let rhs = MatRef::from_column_major_slice(x, x.len(), 1);
-    let mut c = Mat::<f32>::zeros(outs, 1);
-    faer::linalg::matmul::matmul(c.as_mut(), Accum::Replace, lhs, rhs, 1.0, Par::Seq);
-    (0..outs).map(|o| c[(o, 0)] + bias.map_or(0.0, |b| b[o])).collect()
+    let mut y = vec![0.0f32; outs];
+    // y as a 1×Out row: x (1×In) times Wᵀ.
+    times_transposed(x, weights, [1, x.len(), outs], &mut y);
+    y.iter().enumerate().map(|(o, v)| v + bias.map_or(0.0, |b| b[o])).collect()
+}
+
+/// `c = a · bᵀ` for `a` `[m × k]`, `b` `[n × k]` and `c` `[m × n]`, all row-major.
+fn times_transposed(a: &[f32], b: &[f32], [m, k, n]: [usize; 3], c: &mut [f32]) {
+    assert!(a.len() >= m * k && b.len() >= n * k && c.len() >= m * n, "GEMM operands shorter than their shapes");
+    let stride = |v: usize| isize::try_from(v).expect("a matrix dimension fits isize");
+    #[allow(unsafe_code)]
+    // SAFETY: the pointers come from slices at least as long as the strided extents read (a:
+    // m·k, b: n·k) and written (c: m·n, rows of n, no two elements alike), checked above; c is
+    // not aliased by a or b (a unique borrow).
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            stride(k),
+            1,
+            b.as_ptr(),
+            1,
+            stride(k),
+            0.0,
+            c.as_mut_ptr(),
+            stride(n),
+            1,
+        );
+    }
 }

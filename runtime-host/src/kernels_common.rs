@@ -121,7 +121,7 @@ pub fn global_pool<T: Copy, A: Copy + Default + AddAssign, R>(
 /// How float convolutions and linear layers are computed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum FloatKernels {
-    /// im2col + GEMM on faer (float32 accumulation): the fast reference.
+    /// im2col + GEMM on matrixmultiply (float32 accumulation): the fast reference.
     #[default]
     Gemm,
     /// The plain loops (float64 accumulation): the oracle.

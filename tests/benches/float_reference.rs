@@ -1,5 +1,5 @@
 //! `cargo bench -p frontnet-tests`: the float reference interpreter on the shipped float
-//! Frontnet models, im2col + GEMM (faer) against the plain loops, and the integer golden
+//! Frontnet models, im2col + GEMM (matrixmultiply) against the plain loops, and the integer golden
 //! interpreter. Prints the median wall time of one inference over repeated runs.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a benchmark: a panic is a failed run
 

@@ -1,12 +1,10 @@
 //! Fitting the power model's coefficients to measured operating points with least squares
-//! (faer QR). The cycle estimate gives each point's share of busy and waiting cluster time;
+//! (Householder QR). The cycle estimate gives each point's share of busy and waiting cluster time;
 //! the measurements give powers and energies. Residuals are reported per measurement, and the
 //! cycle estimate's frame times against the measured ones.
 
 use std::path::Path;
 
-use faer::Mat;
-use faer::linalg::solvers::SolveLstsq;
 use serde::Deserialize;
 
 use crate::cost::estimate::estimate;
@@ -119,12 +117,10 @@ pub fn fit_power(target: &Target, calibration: &str, examples: &Path) -> Result<
     let mut free: Vec<usize> = (0..4).collect();
     let mut c = [0.0f64; 4];
     while !free.is_empty() {
-        let a = Mat::<f64>::from_fn(rows.len(), free.len(), |i, j| rows[i].0[free[j]] / rows[i].1);
-        let b = Mat::<f64>::from_fn(rows.len(), 1, |_, _| 1.0);
-        let x = a.qr().solve_lstsq(&b);
+        let x = super::lstsq::solve(rows.len(), free.len(), |i, j| rows[i].0[free[j]] / rows[i].1, |_| 1.0);
         c = [0.0; 4];
         for (j, &k) in free.iter().enumerate() {
-            c[k] = x[(j, 0)];
+            c[k] = x[j];
         }
         match free.iter().copied().filter(|&k| c[k] < 0.0).min_by(|&p, &q| c[p].total_cmp(&c[q])) {
             Some(k) => {
@@ -143,7 +139,7 @@ pub fn fit_power(target: &Target, calibration: &str, examples: &Path) -> Result<
 
 /// The target file text with the fitted coefficients written in (each with its provenance).
 pub fn with_coefficients(target_json: &str, fit: &FitResult) -> Result<String> {
-    let source = "fitted by `frontnet-compile fit-power` (faer least squares, relative residuals) to compiler/targets/gap8-calibration.json under --policy dory; see docs/cost-model.md";
+    let source = "fitted by `frontnet-compile fit-power` (least squares, relative residuals) to compiler/targets/gap8-calibration.json under --policy dory; see docs/cost-model.md";
     edit_parameters(target_json, |params| {
         for (key, value, unit) in [
             ("fc_dynamic_mw_per_mhz_v2", fit.fc_dynamic, "mW/(MHz*V^2)"),

@@ -1,7 +1,7 @@
 //! Fitting the cycle model to cycles measured on the GAP8 simulator (GVSoC): per layer, the
 //! counts the kernels' loops run ([`KERNEL_TERMS`]) and the DMA calls made, against the
 //! measured cycles less the DMA waits the event simulation predicts, by least squares on
-//! relative residuals (faer QR). The waits depend on the compute time, so the fit alternates
+//! relative residuals (Householder QR). The waits depend on the compute time, so the fit alternates
 //! between the two until it settles. `network_run`'s own cycles (the frame in and the result
 //! out) are fitted from the frames' totals.
 //!
@@ -10,8 +10,6 @@
 
 use std::path::Path;
 
-use faer::Mat;
-use faer::linalg::solvers::SolveLstsq;
 use frontnet_ir::plan::{Engine, Step};
 use serde::Deserialize;
 
@@ -264,18 +262,21 @@ fn solve_nonnegative(
 ) -> Result<Vec<f64>> {
     let mut active: Vec<usize> = used.to_vec();
     loop {
-        let a = Mat::from_fn(rows.len(), active.len(), |i, j| rows[i].0[active[j]] / rows[i].1.max(1.0));
-        let b = Mat::from_fn(rows.len(), 1, |i, _| (rows[i].1 - waits[i]) / rows[i].1.max(1.0));
         if active.is_empty() || rows.len() < active.len() {
             return Err(CompileError::file("cycle measurements", "too few measured layers for the fit"));
         }
-        let sol = a.qr().solve_lstsq(&b);
+        let sol = super::lstsq::solve(
+            rows.len(),
+            active.len(),
+            |i, j| rows[i].0[active[j]] / rows[i].1.max(1.0),
+            |i| (rows[i].1 - waits[i]) / rows[i].1.max(1.0),
+        );
         let mut theta = prior.to_vec();
         for &j in used {
             theta[j] = 0.0;
         }
         for (k, &j) in active.iter().enumerate() {
-            theta[j] = sol[(k, 0)];
+            theta[j] = sol[k];
         }
         match active.iter().position(|&j| theta[j] < 0.0) {
             Some(k) => {

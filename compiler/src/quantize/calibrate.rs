@@ -83,7 +83,7 @@ pub fn calibrate(graph: &Graph, dir: &Path, method: Method, weight_bits: u32) ->
     let progress = Progress::new(files.len(), "calibrating");
     for (i, file) in files.iter().enumerate() {
         let x = load_input(file, input)?;
-        // The plain float64-accumulating loops: the same α on every machine (faer's GEMM picks
+        // The plain float64-accumulating loops: the same α on every machine (the float GEMM picks
         // SIMD kernels per CPU, and the last bits of its sums with them).
         let options = RunOptions { float_kernels: FloatKernels::Naive };
         let trace = run_with(graph, &[x], options).map_err(|e| CompileError::file(file.display(), e.to_string()))?;

@@ -50,7 +50,7 @@ fn shipped_float_models_are_the_import_of_the_float_onnx() {
         let shipped = load(&dir.join("model.float.json"), &ImportOptions::default());
         let out = run(&shipped, &dir.join("sample-87.pgm")).outputs[0].to_f64();
         let onnxruntime = refs["outputs"][v]["images"]["sample-87"]["float_onnxruntime"].as_array().unwrap();
-        // Float results depend on summation order (faer picks SIMD kernels per CPU): compare
+        // Float results depend on summation order (the GEMM picks SIMD kernels per CPU): compare
         // numbers, not bytes.
         let expected: serde_json::Value = serde_json::from_str(&read(dir.join("expected-output.float.json"))).unwrap();
         let expected = expected["output"].as_array().unwrap();
