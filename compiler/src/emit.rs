@@ -8,14 +8,18 @@ use frontnet_ir::plan::DeployPlan;
 use crate::error::{CompileError, Result};
 
 /// Writes the backend's files for `plan` into `dir` (and removes an optional file an earlier
-/// emission left that this plan has not); how many were written. Nothing is written unless the
-/// whole emission succeeded, and each file is written to a temporary sibling first and renamed,
-/// so a failure never leaves a half-written file.
+/// emission left that this plan has not); how many files the folder holds. Nothing is written
+/// unless the whole emission succeeded, and each file is written to a temporary sibling first
+/// and renamed, so a failure never leaves a half-written file. A file whose bytes are already
+/// there is left alone: its timestamp stays, so make and cargo rebuild only what changed.
 pub fn write_folder(backend: &dyn Backend, plan: &DeployPlan, dir: &Path) -> Result<usize> {
     let files = backend.emit(plan).map_err(|e| CompileError::file(dir.display(), e.to_string()))?;
     std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
     for (name, bytes) in &files {
         let path = dir.join(name);
+        if std::fs::read(&path).is_ok_and(|old| old == *bytes) {
+            continue;
+        }
         if let Some(parent) = path.parent() {
             std::fs::create_dir_all(parent)
                 .map_err(|e| CompileError::file(parent.display(), format!("cannot create: {e}")))?;
@@ -34,4 +38,33 @@ pub fn write_folder(backend: &dyn Backend, plan: &DeployPlan, dir: &Path) -> Res
         }
     }
     Ok(files.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::front::{ImportOptions, load_model};
+    use crate::target::Target;
+    use crate::tiler::{PlanOptions, Policy, build_plan};
+
+    #[test]
+    fn emitting_again_rewrites_only_what_changed() {
+        let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/frontnet-80x32/model.json");
+        let graph = load_model(&model, &ImportOptions::default()).unwrap();
+        let target = Target::builtin("gap8").unwrap();
+        let plan = |policy| build_plan(&graph, &target, &PlanOptions { policy, ..Default::default() }).unwrap();
+        let backend = frontnet_backends::c::CBackend::default();
+        let dir = std::env::temp_dir().join(format!("frontnet-emit-again-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let modified = |name: &str| std::fs::metadata(dir.join(name)).unwrap().modified().unwrap();
+        write_folder(&backend, &plan(Policy::Default), &dir).unwrap();
+        let (kernels, network) = (modified("fn_kernels.c"), modified("network.c"));
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        write_folder(&backend, &plan(Policy::Default), &dir).unwrap();
+        assert_eq!((modified("fn_kernels.c"), modified("network.c")), (kernels, network), "the same plan again");
+        write_folder(&backend, &plan(Policy::Dory), &dir).unwrap();
+        assert_eq!(modified("fn_kernels.c"), kernels, "a runtime source is the same for every plan");
+        assert_ne!(modified("network.c"), network, "another plan's network.c");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -3,12 +3,7 @@
 
 /// The least-squares solution of `a(i, j)·x[j] ≈ b(i)` for `rows ≥ cols`. Columns that are
 /// linearly dependent give non-finite coefficients (the fits' callers check for those).
-pub fn solve(
-    rows: usize,
-    cols: usize,
-    a: impl Fn(usize, usize) -> f64,
-    b: impl Fn(usize) -> f64,
-) -> Vec<f64> {
+pub fn solve(rows: usize, cols: usize, a: impl Fn(usize, usize) -> f64, b: impl Fn(usize) -> f64) -> Vec<f64> {
     // Column-major copy: the reflections work down columns.
     let mut m: Vec<Vec<f64>> = (0..cols).map(|j| (0..rows).map(|i| a(i, j)).collect()).collect();
     let mut y: Vec<f64> = (0..rows).map(b).collect();

@@ -89,8 +89,13 @@ struct Case {
 }
 
 fn case(graph: frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str) -> Case {
+    case_in(graph, input_path, opts, scratch(&what.replace([' ', '/'], "-")))
+}
+
+/// The case's package written into `dir`, over whatever package is there (the files that did
+/// not change keep their timestamps, as `-o` leaves them, so cargo rebuilds only the tables).
+fn case_in(graph: frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, dir: PathBuf) -> Case {
     let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), opts).unwrap();
-    let dir = scratch(&what.replace([' ', '/'], "-"));
     frontnet_compiler::emit::write_folder(&frontnet_backends::rust::RustBackend, &plan, &dir).unwrap();
     let input = frontnet_runtime_host::input::load_input(input_path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
     let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
@@ -127,17 +132,20 @@ fn c_build(plan: &DeployPlan, frame: &Path, what: &str) -> String {
 /// under every option set, the `--ignored` run).
 fn check_model(model: &str, all_qemu: bool) {
     let (name, graph, input) = deployed_models().into_iter().find(|m| m.0 == model).expect("a deployed model");
+    // One folder for the model's plans, each emitted over the last as a user re-running `-o`
+    // would: the runtime's build is reused. Its own folder when every plan runs under QEMU
+    // (that test may run beside these).
+    let dir = scratch(&format!("{}{name}", if all_qemu { "all-" } else { "" }));
     for (config, opts) in deployment_configs() {
-        // Its own folders when every plan runs under QEMU (that test may run beside these).
         let what = format!("{}{name} {config}", if all_qemu { "all " } else { "" });
-        let c = case(graph.clone(), &input, &opts, &what);
+        let c = case_in(graph.clone(), &input, &opts, dir.clone());
         let host = check(&c, &what, all_qemu || config == "default");
         // The C backend runs the same plan to the same bits, layer by layer.
         let c_json = c_build(&c.plan, &c.frame, &what);
         assert_eq!(crcs(&host), crcs(&json_in(&c_json)), "{what}: Rust and C CRC-32s");
-        // Passed: the build (tens of MB) is not kept.
-        let _ = std::fs::remove_dir_all(c.dir.join("target"));
     }
+    // Passed: the build (tens of MB) is not kept.
+    let _ = std::fs::remove_dir_all(dir.join("target"));
 }
 
 // One test per model, so that the harness builds and runs them two at a time.
