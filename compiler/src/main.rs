@@ -39,7 +39,8 @@ struct ReportArgs {
     /// PMSIS layer), an example main.c, network.mk for gap_sdk, network_l3.bin (the L3 constants, a
     /// flash file) and a Makefile that builds the same sources against a PMSIS shim (`make host`,
     /// `make qemu INPUT=f.pgm`); with --backend rust a Cargo package instead. See its README.md.
-    /// With the RV32 cross compiler installed the report adds the measured code size.
+    /// With the RV32 cross compiler installed the report adds the measured code size. To save the
+    /// report itself, redirect it (`--format json > report.json`): -o is always a folder.
     #[arg(short, long, value_name = "DIR", verbatim_doc_comment)]
     output: Option<PathBuf>,
     /// What -o writes: c (the folder above) or rust (a Cargo package on the no_std Rust kernels:
@@ -867,6 +868,9 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
                 loaded => {
                     // The backend that writes the folder also measures it: the plan reserves L2
                     // for what that folder holds (the application's buffers too).
+                    if let Some(dir) = &args.output {
+                        check_output_folder(dir)?;
+                    }
                     let (plan, target, backend) =
                         planned_for(loaded, &args.deploy, &args.target, |t| c_backend(&args, t))?;
                     if let Some(dir) = &args.output {
@@ -934,4 +938,29 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The report's `-o` is the folder the deployment is emitted into: a path that reads as a
+/// report file (or is a file) is refused with the spelling that writes one.
+fn check_output_folder(dir: &std::path::Path) -> Result<(), CompileError> {
+    let report_like = ["json", "csv", "txt", "md", "svg", "html"];
+    let ext = dir.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+    if let Some(ext) = ext.filter(|e| report_like.contains(&e.as_str())) {
+        let format = if ext == "csv" { "csv" } else { "json" };
+        return Err(CompileError::file(
+            dir.display(),
+            format!(
+                "-o names the folder the deployment is emitted into, and this path reads as a .{ext} file; \
+                 to save the report, redirect it: --format {format} > {}",
+                dir.display()
+            ),
+        ));
+    }
+    if dir.is_file() {
+        return Err(CompileError::file(
+            dir.display(),
+            "-o names the folder the deployment is emitted into, and this is a file",
+        ));
+    }
+    Ok(())
 }

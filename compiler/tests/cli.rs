@@ -1002,3 +1002,54 @@ fn plots_are_written_deterministically_and_show_the_reports_numbers() {
     assert_eq!(float.status.code(), Some(1));
     assert!(stderr(&float).contains("quantize"), "{}", stderr(&float));
 }
+
+/// The report's `-o` is a folder: a path that reads as a report file, or is a file, is refused
+/// with the redirect that saves a report, and nothing is created.
+#[test]
+fn output_naming_a_report_file_is_refused_with_the_redirect() {
+    let dir = scratch("o-report-file");
+    let model = root().join("examples/frontnet-80x32/model.json");
+    let json = dir.join("report.json");
+    let model = model.to_str().unwrap();
+    expect_failure(
+        &[model, "--format", "json", "-o", json.to_str().unwrap()],
+        &["report.json", "folder", "--format json > "],
+    );
+    assert!(!json.exists(), "a report.json was created");
+    let csv = dir.join("r.CSV");
+    expect_failure(&[model, "-o", csv.to_str().unwrap()], &["--format csv > "]);
+    let file = write(&dir, "plain", b"x");
+    expect_failure(&[model, "-o", &file], &["plain", "is a file"]);
+}
+
+/// A cross compiler without picolibc (Debian's gcc-riscv64-unknown-elf alone) measures nothing
+/// and fails nothing: the report is the one of a machine without a cross compiler.
+#[test]
+fn a_half_installed_cross_compiler_gives_the_report_without_one() {
+    let dir = scratch("half-toolchain");
+    let stand_in = |sub: &str, gcc: &str| {
+        let bin = dir.join(sub);
+        std::fs::create_dir_all(&bin).unwrap();
+        for (name, script) in [("riscv64-unknown-elf-gcc", gcc), ("riscv64-unknown-elf-size", "echo size 1")] {
+            let path = bin.join(name);
+            std::fs::write(&path, format!("#!/bin/sh\n{script}\n")).unwrap();
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        }
+        format!("{}:/usr/bin:/bin", bin.display())
+    };
+    // gcc answers --version, finds no picolibc.specs (it prints the bare name) and fails to compile.
+    let half = stand_in(
+        "half",
+        r#"case "$1" in --version) echo "riscv64-unknown-elf-gcc 12.2.0";; -print-file-name=*) echo "${1#-print-file-name=}";; *) echo "cannot read spec file 'picolibc.specs'" >&2; exit 1;; esac"#,
+    );
+    let absent = stand_in("absent", "exit 127");
+    let report = |path: &str| {
+        let o = bin().arg(root().join("examples/frontnet-80x32/model.json")).env("PATH", path).output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let with_half = report(&half);
+    assert_eq!(with_half, report(&absent));
+    assert!(with_half.contains("the target's figure"), "{with_half}");
+}

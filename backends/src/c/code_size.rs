@@ -23,6 +23,17 @@ fn version(tool: &str) -> Option<String> {
     Some(String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or_default().to_string())
 }
 
+/// The cross compiler's version line when it can build the network: the compiler, `size` and
+/// picolibc (a separate Debian package, which the compiler does not pull in) all installed.
+/// A half-installed toolchain measures nothing; it never fails a command.
+fn toolchain() -> Option<String> {
+    let compiler = version(CC)?;
+    version(SIZE)?;
+    let out = Command::new(CC).arg("-print-file-name=picolibc.specs").output().ok()?;
+    let specs = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    Path::new(&specs).is_absolute().then_some(compiler)
+}
+
 /// The on-disk cache of measured sizes: `$FRONTNET_CACHE_DIR/code-size`, else
 /// `$XDG_CACHE_HOME/frontnet-compile/code-size`, else `~/.cache/frontnet-compile/code-size`.
 fn disk_cache() -> Option<PathBuf> {
@@ -75,10 +86,10 @@ fn key(compiler: &str, name: &str, files: &[(String, Vec<u8>)]) -> u64 {
 }
 
 /// Writes `files` into `dir`, compiles the network's sources there and sums their sections;
-/// `Ok(None)` when the cross compiler is not installed, `Err` when it is but the sources do
-/// not build.
+/// `Ok(None)` when the cross compiler (with picolibc) is not installed, `Err` when it is but
+/// the sources do not build.
 pub fn measure(files: &[(String, Vec<u8>)], dir: &Path, cache: &mut ObjectCache) -> Result<Option<CodeBytes>, String> {
-    let (Some(compiler), Some(_)) = (version(CC), version(SIZE)) else { return Ok(None) };
+    let Some(compiler) = toolchain() else { return Ok(None) };
     let disk = disk_cache();
     let mut todo = Vec::new();
     for src in NETWORK_SOURCES {
