@@ -104,20 +104,10 @@ fn make(dir: &Path, target: &str, frames: &[PathBuf], uart: &Path) -> String {
     said
 }
 
-// One test per shipped model, so that the test runner spreads them over the cores.
-#[test]
-fn the_160x32_application_sends_poses_frame_by_frame_on_host_and_qemu() {
-    application_sends_poses_frame_by_frame("160x32");
-}
-
-#[test]
-fn the_160x16_application_sends_poses_frame_by_frame_on_host_and_qemu() {
-    application_sends_poses_frame_by_frame("160x16");
-}
-
-#[test]
-fn the_80x32_application_sends_poses_frame_by_frame_on_host_and_qemu() {
-    application_sends_poses_frame_by_frame("80x32");
+test_per_case! { application_sends_poses_frame_by_frame;
+    the_160x32_application_sends_poses_frame_by_frame_on_host_and_qemu: "160x32",
+    the_160x16_application_sends_poses_frame_by_frame_on_host_and_qemu: "160x16",
+    the_80x32_application_sends_poses_frame_by_frame_on_host_and_qemu: "80x32",
 }
 
 fn application_sends_poses_frame_by_frame(v: &str) {

@@ -119,16 +119,6 @@ fn check_model_under(build: Build, prefix: &str, model: &str) {
     }
 }
 
-/// One test per case, so that the test runner spreads them over the cores.
-macro_rules! test_per_case {
-    ($check:expr; $($test:ident: $case:expr),* $(,)?) => {
-        $(#[test]
-        fn $test() {
-            $check($case);
-        })*
-    };
-}
-
 // The emitted C runs bit-exactly on the host.
 test_per_case! { |m| check_model_under(Build::Host, "host", m);
     host_160x32: "160x32", host_160x16: "160x16", host_80x32: "80x32",

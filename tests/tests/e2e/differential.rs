@@ -242,26 +242,22 @@ fn run_cases(cases: std::ops::Range<usize>, host_every: usize, qemu_every: usize
 /// Cases per test of the thousand: eight tests, which the test runner spreads over the cores.
 const CHUNK: usize = 125;
 
-macro_rules! thousand_in_chunks {
-    ($($test:ident: $k:expr),*) => {
-        $(#[test]
-        fn $test() {
-            run_cases($k * CHUNK..($k + 1) * CHUNK, HOST_EVERY, 100, 1);
-        })*
-    };
-}
-
 /// The thousand's sample through the emitted C on the host: every fourth case (250 builds; ten
 /// under QEMU). Every case runs on the Rust kernels, the same algorithm as the C's; the C
 /// adds its compiler's view of it, which a quarter of the shapes and options keeps exercising
 /// (the ten-thousand run builds 2,000).
 const HOST_EVERY: usize = 4;
 
+/// Chunk `k` of the thousand.
+fn thousand_chunk(k: usize) {
+    run_cases(k * CHUNK..(k + 1) * CHUNK, HOST_EVERY, 100, 1);
+}
+
 // A thousand random networks agree on every path.
-thousand_in_chunks! {
+test_per_case! { thousand_chunk;
     random_networks_0_to_124: 0, random_networks_125_to_249: 1, random_networks_250_to_374: 2,
     random_networks_375_to_499: 3, random_networks_500_to_624: 4, random_networks_625_to_749: 5,
-    random_networks_750_to_874: 6, random_networks_875_to_999: 7
+    random_networks_750_to_874: 6, random_networks_875_to_999: 7,
 }
 
 /// Ten thousand, the emitted C on every fifth and QEMU on every 500th:

@@ -109,30 +109,12 @@ fn mutants_keep_every_promise(format: Format) {
     assert!(failures.is_empty(), "{} mutants break a promise:\n{shown:#?}", failures.len());
 }
 
-// One test per format, so that the test runner spreads them over the cores.
-#[test]
-fn onnx_mutants_keep_every_promise() {
-    mutants_keep_every_promise(Format::Onnx);
-}
-
-#[test]
-fn model_json_mutants_keep_every_promise() {
-    mutants_keep_every_promise(Format::ModelJson);
-}
-
-#[test]
-fn plan_json_mutants_keep_every_promise() {
-    mutants_keep_every_promise(Format::PlanJson);
-}
-
-#[test]
-fn input_file_mutants_keep_every_promise() {
-    mutants_keep_every_promise(Format::Input);
-}
-
-#[test]
-fn mcap_mutants_keep_every_promise() {
-    mutants_keep_every_promise(Format::Mcap);
+test_per_case! { mutants_keep_every_promise;
+    onnx_mutants_keep_every_promise: Format::Onnx,
+    model_json_mutants_keep_every_promise: Format::ModelJson,
+    plan_json_mutants_keep_every_promise: Format::PlanJson,
+    input_file_mutants_keep_every_promise: Format::Input,
+    mcap_mutants_keep_every_promise: Format::Mcap,
 }
 
 /// Every format has its mutant test above.
@@ -140,7 +122,7 @@ fn mcap_mutants_keep_every_promise() {
 fn every_format_has_its_mutant_test() {
     let tests = include_str!("fuzz_corpus.rs");
     for format in Format::ALL {
-        assert!(tests.contains(&format!("mutants_keep_every_promise(Format::{format:?});")), "{format:?}");
+        assert!(tests.contains(&format!("_mutants_keep_every_promise: Format::{format:?},")), "{format:?}");
     }
 }
 

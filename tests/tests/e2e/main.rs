@@ -1,6 +1,17 @@
 //! The end-to-end tests of frontnet-compile, one binary (one link of the whole compiler) with a
 //! module per area; each reads the external references in ../shared/reference.
 
+/// One test per case — `name: case` pairs, each `#[test] fn name() { check(case) }` — so that
+/// the test runner spreads a long list over the cores.
+macro_rules! test_per_case {
+    ($check:expr; $($test:ident: $case:expr),* $(,)?) => {
+        $(#[test]
+        fn $test() {
+            $check($case);
+        })*
+    };
+}
+
 mod aideck;
 mod c_backend;
 mod cost_model;
