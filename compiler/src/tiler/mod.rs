@@ -149,9 +149,16 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             ..Default::default()
         };
         let windows = modes[i] == frontnet_ir::plan::RequantMode::Window;
-        // Every layer is tried, so that a refusal names the budget all of them fit in.
-        match choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], windows, target, &cost)? {
+        // Every layer is tried, so that a refusal names the budget all of them fit in. A layer
+        // whose double-buffered tiles cannot fit (a wide linear layer's weight rows) is
+        // single-buffered: slower, as under --policy dory, but deployed.
+        let choose = |double| choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], windows, target, &cost);
+        match choose(double)? {
             Ok(c) => chosen.push(c),
+            Err(_) if double => match choose(false)? {
+                Ok(c) => chosen.push(c),
+                Err(miss) => misses.push(miss),
+            },
             Err(miss) => misses.push(miss),
         }
     }
@@ -198,7 +205,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
             stream.part(i, name)
         });
         let mut steps = stream.before_layer(&mut ids, i);
-        steps.extend(layer_steps(spec, i as u32, chosen.tile, &chosen.layout, &side, pb, double, &mut ids));
+        steps.extend(layer_steps(spec, i as u32, chosen.tile, &chosen.layout, &side, pb, chosen.double, &mut ids));
         l1_used = l1_used.max(chosen.layout.total);
         let counts = lower::layer_counts(given, &spec.nodes)?;
         layers.push(LayerPlan {

@@ -98,11 +98,12 @@ fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
     out
 }
 
-/// A layer's tiling: output tile, cores, L1 layout.
+/// A layer's tiling: output tile, cores, L1 layout, and whether its tiles are double-buffered.
 pub struct Chosen {
     pub tile: TileShape,
     pub cores: u32,
     pub layout: L1Layout,
+    pub double: bool,
 }
 
 /// The tile (and cores) of the lowest estimated cycles whose L1 layout fits the budget.
@@ -159,7 +160,7 @@ pub fn choose_tile(
         }
     }
     match best {
-        Some((_, _, tile, cores, layout)) => Ok(Ok(Chosen { tile, cores, layout })),
+        Some((_, _, tile, cores, layout)) => Ok(Ok(Chosen { tile, cores, layout, double })),
         None => {
             let s = smallest.unwrap_or_default();
             let parts = [

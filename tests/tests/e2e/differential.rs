@@ -268,6 +268,17 @@ fn ten_thousand_random_networks_agree_on_every_path() {
     run_cases(0..10_000, 5, 500, std::thread::available_parallelism().map_or(2, |n| n.get()));
 }
 
+/// Found by the ten-thousand run (case 9107): a linear layer whose weight rows cannot be
+/// double-buffered in the default L1 budget (10 outputs of 5,382 inputs) is single-buffered,
+/// deploys, and agrees on every path.
+#[test]
+fn a_linear_layer_too_wide_to_double_buffer_deploys_single_buffered() {
+    let spec = Spec::random(9107, 6, 20);
+    let opts = options(9107);
+    assert_eq!((opts.policy, opts.l1_budget), (Policy::Default, None), "the case as found");
+    check(&spec, &opts, Emitted::Host).unwrap();
+}
+
 /// The generator covers what it claims: every kind of step occurs in the first thousand cases.
 #[test]
 fn the_generator_covers_every_kind_of_layer() {
