@@ -47,10 +47,25 @@ int fn_parse_frame(const uint8_t *buf, size_t n, uint8_t *input) {
     return 0;
 }
 
+/* A name as a JSON string: quotes, backslashes and control characters escaped (names are the
+ * model's data, whatever they hold). */
+static void fn_print_json_string(const char *s) {
+    putchar('"');
+    for (; *s; s++) {
+        unsigned char c = (unsigned char)*s;
+        if (c == '"' || c == '\\') printf("\\%c", c);
+        else if (c < 0x20) printf("\\u%04x", c);
+        else putchar(c);
+    }
+    putchar('"');
+}
+
 void fn_print_result(const uint8_t *output, uint32_t cluster_cycles) {
     float values[NETWORK_VALUE_COUNT];
     network_dequantize(output, values);
-    printf("{\n  \"model\": \"%s\",\n  \"output_int\": [", NETWORK_MODEL);
+    printf("{\n  \"model\": ");
+    fn_print_json_string(NETWORK_MODEL);
+    printf(",\n  \"output_int\": [");
     for (unsigned i = 0; i < NETWORK_OUTPUT_COUNT; i++) {
 #if NETWORK_OUTPUT_INT32
         int32_t v = (int32_t)((uint32_t)output[4 * i] | (uint32_t)output[4 * i + 1] << 8 | (uint32_t)output[4 * i + 2] << 16 | (uint32_t)output[4 * i + 3] << 24);
@@ -65,7 +80,9 @@ void fn_print_result(const uint8_t *output, uint32_t cluster_cycles) {
     /* Each of the model's outputs by name. */
     printf("],\n  \"outputs\": {");
     for (unsigned o = 0; o < NETWORK_OUTPUTS; o++) {
-        printf("%s\n    \"%s\": [", o ? "," : "", network_output_names[o]);
+        printf("%s\n    ", o ? "," : "");
+        fn_print_json_string(network_output_names[o]);
+        printf(": [");
         for (unsigned j = 0; j < network_output_counts[o]; j++)
             printf("%s%.9g", j ? ", " : "", (double)values[network_output_offsets[o] + j]);
         printf("]");
@@ -76,7 +93,9 @@ void fn_print_result(const uint8_t *output, uint32_t cluster_cycles) {
 #endif
     for (unsigned i = 0; i < NETWORK_LAYERS; i++) {
         const uint32_t *s = network_layer_shape(i);
-        printf("%s\n    {\"name\": \"%s\", \"shape\": [", i ? "," : "", network_layer_name(i));
+        printf("%s\n    {\"name\": ", i ? "," : "");
+        fn_print_json_string(network_layer_name(i));
+        printf(", \"shape\": [");
         for (uint32_t d = 0; d < s[0]; d++) printf("%s%u", d ? ", " : "", (unsigned)s[1 + d]);
         printf("], \"byte_sum\": %u, \"crc32\": %lu, \"cycles\": %lu}", (unsigned)network_layer_byte_sum(i),
                (unsigned long)network_layer_crc32(i), (unsigned long)network_layer_cycles(i));

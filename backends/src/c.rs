@@ -9,7 +9,7 @@ use frontnet_ir::plan::{
     Affine, DeployPlan, Kernel, KernelCall, LayerPlan, Level, PoolWindow, PostOp, RequantMode, Step, WorkSplit,
 };
 
-use crate::{Backend, BackendError, Result};
+use crate::{Backend, BackendError, Result, comment_text};
 
 pub mod aideck;
 mod code_size;
@@ -290,7 +290,7 @@ pub(crate) fn network_h(plan: &DeployPlan, l3_file_bytes: usize) -> Result<Strin
     let _ = writeln!(
         s,
         "/* {} deployed by frontnet-compile (policy {}). Generated: do not edit. */",
-        plan.model,
+        comment_text(&plan.model),
         plan.policy.name()
     );
     let _ = writeln!(s, "#ifndef NETWORK_H\n#define NETWORK_H\n\n#include <stdint.h>\n");
@@ -307,7 +307,7 @@ pub(crate) fn network_h(plan: &DeployPlan, l3_file_bytes: usize) -> Result<Strin
         let mut seen = std::collections::BTreeSet::new();
         for (i, h) in io.heads.iter().enumerate() {
             let id = c_identifier(&h.name);
-            let _ = writeln!(s, "#define NETWORK_OUTPUT_{i}_OFFSET {at}u /* {} */", h.name.replace("*/", "* /"));
+            let _ = writeln!(s, "#define NETWORK_OUTPUT_{i}_OFFSET {at}u /* {} */", comment_text(&h.name));
             let _ = writeln!(s, "#define NETWORK_OUTPUT_{i}_COUNT {}u", h.count);
             // By name too, where the name makes a distinct identifier.
             if seen.insert(id.clone()) {
@@ -610,7 +610,7 @@ fn heads_c(plan: &DeployPlan, s: &mut String) -> (String, String) {
             "    for (unsigned j = 0; j < {}u; j++) values[{at}u + j] = dequantized[{}u + j]; /* {} */",
             h.count,
             h.start,
-            h.name.replace("*/", "* /")
+            comment_text(&h.name)
         );
         let values = format!("values + {at}");
         after.push_str(&post_ops_c(&h.post, h.count as usize, &values, &format!("{}u", h.count)).1);
@@ -624,7 +624,7 @@ fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Res
     let _ = writeln!(
         s,
         "/* {} deployed by frontnet-compile (policy {}). Generated: do not edit. */",
-        plan.model,
+        comment_text(&plan.model),
         plan.policy.name()
     );
     if !post.is_empty() {
@@ -662,7 +662,12 @@ fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Res
         let _ = writeln!(
             s,
             "/* layer {i}: {} ({} tiles of {}x{}x{}) */\nstatic void layer_{i}(void) {{\n    fn_set_cores({}u);",
-            lp.name, lp.tiles, lp.tile.h, lp.tile.w, lp.tile.c, lp.cores
+            comment_text(&lp.name),
+            lp.tiles,
+            lp.tile.h,
+            lp.tile.w,
+            lp.tile.c,
+            lp.cores
         );
         steps_c(&mut s, Some(lp), &lp.steps)?;
         s.push_str("}\n\n");
@@ -784,7 +789,7 @@ fn readme(plan: &DeployPlan) -> String {
          make qemu INPUT=frame.pgm                # rv32imc under QEMU, CRC-32s checked against the host\n\
          make gap8-inputs INPUT=frame.pgm         # input_data.c + expected_crc.h for the chip\n\
          make -f Makefile.gap8 clean all run      # with the GAP SDK sourced: the same check on GAP8\n```\n",
-        model = plan.model,
+        model = comment_text(&plan.model),
         policy = plan.policy.name(),
     )
 }

@@ -40,3 +40,23 @@ pub trait Backend {
     /// (removed when this one does not).
     fn optional_files(&self) -> &'static [&'static str];
 }
+
+/// A name (of the model, a layer, an output: data from the user's file) as it may stand inside
+/// a comment of the generated C, Rust, make or Markdown: printable ASCII only, any other
+/// character (a newline above all) as `?`, and no `*/` or `/*`, so that it can never end the
+/// comment and become code, nor open one inside it (a warning, an error under -Werror).
+pub(crate) fn comment_text(name: &str) -> String {
+    let printable: String = name.chars().map(|c| if c.is_ascii_graphic() || c == ' ' { c } else { '?' }).collect();
+    printable.replace("*/", "* /").replace("/*", "/ *")
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_name_in_a_comment_cannot_end_it() {
+        assert_eq!(super::comment_text("layer1.conv1"), "layer1.conv1");
+        assert_eq!(super::comment_text("a */ b\nc\r\td /* e"), "a * / b?c??d / * e");
+        assert_eq!(super::comment_text("**/*/"), "** / * /");
+        assert_eq!(super::comment_text("é"), "?");
+    }
+}

@@ -11,7 +11,7 @@ use std::fmt::Write;
 
 use frontnet_ir::plan::{CodeBytes, DeployPlan};
 
-use crate::{Backend, BackendError, Result, c};
+use crate::{Backend, BackendError, Result, c, comment_text};
 use lower::Lowered;
 
 /// The Rust backend (`--backend rust`).
@@ -142,7 +142,11 @@ fn runtime_manifest() -> Result<String> {
 }
 
 fn header(plan: &DeployPlan) -> String {
-    format!("// {} deployed by frontnet-compile (policy {}). Generated: do not edit.\n", plan.model, plan.policy.name())
+    format!(
+        "// {} deployed by frontnet-compile (policy {}). Generated: do not edit.\n",
+        comment_text(&plan.model),
+        plan.policy.name()
+    )
 }
 
 /// `items` as a Rust array body, one per line.
@@ -211,7 +215,7 @@ fn tables_rs(plan: &DeployPlan, low: &Lowered) -> String {
         let _ = write!(
             s,
             "// layer {i}: {}\nstatic LAYER_{i}: [Step; {}] = [\n{}];\n",
-            l.name,
+            comment_text(&l.name),
             l.steps.len(),
             steps(&l.steps)
         );
@@ -323,7 +327,7 @@ fn readme(plan: &DeployPlan) -> String {
         "This plan does not use L3.\n".into()
     };
     include_str!("../rust/README.md")
-        .replace("@MODEL@", &plan.model)
+        .replace("@MODEL@", &comment_text(&plan.model))
         .replace("@POLICY@", plan.policy.name())
         .replace("@INPUT_BYTES@", &plan.io.input_bytes.to_string())
         .replace("@L3@", &l3)

@@ -142,3 +142,16 @@ pub fn require_cross_tools() {
         );
     }
 }
+
+/// `graph` with its model and node names turned into text that would be code if a backend
+/// pasted it into C, Rust or make: comment ends, newlines, a preprocessor line, quotes and
+/// backslashes.
+pub fn with_names_like_code(graph: &Graph) -> Graph {
+    let twist = |n: &str| format!("{n} */ int injected; /* \n#error injected\n// \" \\ '");
+    let mut g = graph.clone();
+    g.name = twist(&g.name);
+    for node in &mut g.nodes {
+        node.name = twist(&node.name);
+    }
+    g
+}

@@ -355,3 +355,26 @@ fn every_fixture_has_its_c_test() {
         assert!(named.contains(&format!(": \"{name}\",")), "no C test of the fixture {name}");
     }
 }
+
+/// Names are data: the model with its names turned into comment ends, newlines, a preprocessor
+/// line and quotes emits C that builds warning-free and runs to the plain model's bits.
+#[test]
+fn names_that_look_like_code_stay_data_in_the_c() {
+    let plain = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
+    let twisted = with_names_like_code(&plain);
+    let img = image("80x32", "sample-87");
+    let run = |graph: &frontnet_ir::Graph, what: &str| {
+        let plan = build_plan(graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
+        let dir = scratch(what);
+        emit(&plan, &dir);
+        let input = frontnet_runtime_host::input::load_input(&img, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
+        let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
+        let v = build_and_run_with(&dir, &bytes, None);
+        let layers: Vec<_> =
+            v["layers"].as_array().unwrap().iter().map(|l| (l["byte_sum"].clone(), l["crc32"].clone())).collect();
+        (v["output_int"].clone(), layers, v["model"].clone())
+    };
+    let (a, b) = (run(&plain, "names-plain"), run(&twisted, "names-like-code"));
+    assert_eq!((&a.0, &a.1), (&b.0, &b.1), "the same bits");
+    assert!(b.2.as_str().unwrap().contains("*/ int injected;"), "the name is kept as data: {}", b.2);
+}

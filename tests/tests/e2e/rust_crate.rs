@@ -239,3 +239,18 @@ fn emitting_the_crate_twice_gives_identical_files() {
     }
     assert!(a.iter().any(|(p, _)| p == "runtime/src/kernels/conv.rs"));
 }
+
+/// Names are data: the model with its names turned into comment ends, newlines and quotes gives
+/// a package that builds warning-free (its build script included) and runs to the plain
+/// model's bits.
+#[test]
+fn names_that_look_like_code_stay_data_in_the_crate() {
+    let plain = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
+    let img = image("80x32", "sample-87");
+    let run = |graph: frontnet_ir::Graph, what: &str| {
+        let c = case(graph, &img, &PlanOptions::default(), what);
+        let v = host_example(&c.dir, &c.frame, &[]);
+        (v["output_int"].clone(), crcs(&v))
+    };
+    assert_eq!(run(with_names_like_code(&plain), "names like code"), run(plain, "names plain"));
+}
