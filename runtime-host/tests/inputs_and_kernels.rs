@@ -6,8 +6,13 @@ use frontnet_ir::{ConvAttrs, DType, Graph, Node, Op, PoolAttrs, Requant, Tensor}
 use frontnet_runtime_host::input::load_input;
 use frontnet_runtime_host::{Activation, Values, run};
 
+/// `bytes` as file `name` in this process's folder of the test run (scripts/test.sh's
+/// `FRONTNET_TEST_SCRATCH`, else cargo's `target/tmp`), never the system's temporary folder.
 fn tmp(name: &str, bytes: &[u8]) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("frontnet-rt-{}", std::process::id()));
+    let root = std::env::var_os("FRONTNET_TEST_SCRATCH")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")));
+    let dir = root.join(format!("runtime-host-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join(name);
     std::fs::write(&p, bytes).unwrap();
