@@ -46,12 +46,30 @@ fn reread(plan: &DeployPlan) -> DeployPlan {
     back
 }
 
+// A plan file is the plan: its report, emitted folder and run are the model's.
+test_per_case! { plan_file_is_the_plan;
+    plan_file_of_frontnet_160x32: "frontnet-160x32",
+    plan_file_of_frontnet_160x16: "frontnet-160x16",
+    plan_file_of_frontnet_80x32: "frontnet-80x32",
+    plan_file_of_penguinet32: "penguinet32",
+    plan_file_of_nanocockpit: "nanocockpit",
+}
+
 #[test]
-fn a_plan_file_is_the_plan_its_report_folder_and_run_are_the_models() {
+fn every_model_has_its_plan_file_test() {
+    let tests = include_str!("plan_file.rs");
+    for (name, _, _) in models() {
+        assert!(tests.contains(&format!(": \"{name}\",")), "no plan-file test of {name}");
+    }
+}
+
+/// Model `model` of [`models`], under both policies: the plan read back from its file is the
+/// plan, and its report, emitted files and run on the plan executor are the model's.
+fn plan_file_is_the_plan(model: &str) {
     let target = Target::builtin("gap8").unwrap();
     let op = default_point(&target).unwrap();
     let backend = CBackend::default();
-    for (name, path, input) in models() {
+    for (name, path, input) in models().into_iter().filter(|m| m.0 == model) {
         let graph = load(&path, &ImportOptions::default());
         let golden = run(&graph, &input);
         for policy in [Policy::Default, Policy::Dory] {
