@@ -399,11 +399,14 @@ struct DeployArgs {
     /// Usable L1 bytes (default: 64,000 minus the cluster stacks of the policy).
     #[arg(long, value_name = "BYTES")]
     l1_budget: Option<u32>,
-    /// Usable L2 bytes (default: 512 KiB minus the code reservation).
+    /// Usable L2 bytes (default: the target's L2 less the top the boot ROM keeps, l2_boot_rom_bytes,
+    /// less the code reservation; on gap8 512 KiB - 32 KiB - the reservation. --policy dory:
+    /// DORY's configured base less its code figure).
     #[arg(long, value_name = "BYTES")]
     l2_budget: Option<u32>,
-    /// L2 bytes reserved for code (default: 80,000; 132,000 with --policy dory; with -o and the
-    /// RV32 cross compiler installed, the default policy reserves the measured size instead).
+    /// L2 bytes reserved for code (default: 80,000; 132,000 with --policy dory; where the RV32
+    /// cross compiler and picolibc are installed, the default policy reserves the emitted C's
+    /// measured size instead, cached on disk by content).
     #[arg(long, value_name = "BYTES")]
     code_reserve: Option<u32>,
     /// FC (SoC) clock for the estimate, MHz (default: the target's, 250).
