@@ -5,11 +5,11 @@
 
 use std::fmt::Write;
 
-use frontnet_ir::plan::{
-    Affine, DeployPlan, Kernel, KernelCall, LayerPlan, Level, PoolWindow, PostOp, RequantMode, Step, WorkSplit,
-};
+use frontnet_ir::plan::{DeployPlan, Level, PostOp};
 
+use crate::lower::Lowered;
 use crate::{Backend, BackendError, Result, comment_text};
+use frontnet_runtime_gap8::args as rt;
 
 pub mod aideck;
 mod code_size;
@@ -73,8 +73,12 @@ impl Backend for CBackend {
 
 /// A file the C folder holds as it is (the Rust backend's package takes the C side of a
 /// gap_sdk application from here).
-pub(crate) fn fixed_file(path: &str) -> Option<&'static str> {
-    FIXED_FILES.iter().find(|(p, _)| *p == path).map(|(_, t)| *t)
+/// A file of the C folder that does not depend on the plan: copied, or `fn_abi.h`.
+pub(crate) fn plan_free_file(path: &str) -> Option<String> {
+    if path == "fn_abi.h" {
+        return Some(abi_header());
+    }
+    FIXED_FILES.iter().find(|(p, _)| *p == path).map(|(_, t)| (*t).to_string())
 }
 
 /// The files copied as they are: (path in the folder, contents).
@@ -122,29 +126,38 @@ pub fn array_bytes(plan: &DeployPlan) -> [u32; 2] {
 pub const L3_FILE: &str = "network_l3.bin";
 
 /// The emitted files: (relative path, contents), in a fixed order.
-/// The platform layer's transfer slots: `FN_MAX_IN_FLIGHT` as fn_runtime.h defines it (the one
-/// place the number is written; network.c also checks it when it compiles).
-pub fn runtime_max_in_flight() -> Result<usize> {
-    let header = FIXED_FILES.iter().find(|(p, _)| *p == "fn_runtime.h").map_or("", |(_, t)| t);
-    header
-        .lines()
-        .find_map(|l| l.trim().strip_prefix("#define FN_MAX_IN_FLIGHT "))
-        .and_then(|v| v.trim().trim_end_matches('u').parse().ok())
-        .ok_or_else(|| BackendError::Plan("fn_runtime.h defines no FN_MAX_IN_FLIGHT".into()))
+/// The kernel ABI's constants as the C kernels include them (`fn_abi.h`), from their one
+/// definition in runtime-gap8's `abi` module.
+pub fn abi_header() -> String {
+    let mut s = String::from(
+        "/* The kernel ABI of frontnet-compile's runtime: written by the C backend from\n * runtime-gap8/src/abi.rs, where each is defined once. */\n#ifndef FN_ABI_H\n#define FN_ABI_H\n\n",
+    );
+    for (name, value, what) in frontnet_runtime_gap8::abi::c_header_lines() {
+        let _ = writeln!(s, "/* {what} */\n#define {name} {value}u");
+    }
+    s.push_str("\n#endif\n");
+    s
 }
 
-pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
-    let slots = runtime_max_in_flight()?;
+/// Refuses a plan that keeps more transfers in flight than the platform layers track.
+pub(crate) fn check_in_flight(plan: &DeployPlan) -> Result<()> {
+    let slots = frontnet_runtime_gap8::abi::MAX_IN_FLIGHT as usize;
     if plan.max_in_flight() > slots {
         return Err(BackendError::Plan(format!(
-            "the plan keeps {} transfers in flight at once; the runtime holds {slots}",
+            "the plan keeps {} transfers in flight at once; the platform layer holds {slots}",
             plan.max_in_flight()
         )));
     }
+    Ok(())
+}
+
+pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
+    check_in_flight(plan)?;
     // The Makefiles take the network's sources and the RV32 flags from the one list here.
     let (sources, rv32) = (NETWORK_SOURCES.join(" "), RV32_FLAGS.join(" "));
     let fill = |t: &str| t.replace("@NETWORK_SOURCES@", &sources).replace("@RV32_FLAGS@", &rv32).into_bytes();
     let mut files: Vec<(String, Vec<u8>)> = FIXED_FILES.iter().map(|(p, t)| ((*p).into(), fill(t))).collect();
+    files.push(("fn_abi.h".into(), abi_header().into_bytes()));
     let images = constant_images(plan);
     // Every post-processing step, of the whole output or of its heads.
     let post: Vec<PostOp> = plan.io.post.iter().chain(plan.io.heads.iter().flat_map(|h| &h.post)).copied().collect();
@@ -157,7 +170,8 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
         }
     }
     files.push(("network.h".into(), network_h(plan, images.l3.len())?.into_bytes()));
-    files.push(("network.c".into(), network_c(plan, &images, &post)?.into_bytes()));
+    let lowered = crate::lower::lower(plan)?;
+    files.push(("network.c".into(), network_c(plan, &lowered, &images, &post)?.into_bytes()));
     files.push(("README.md".into(), readme(plan).into_bytes()));
     if !images.l3.is_empty() {
         files.push((L3_FILE.into(), images.l3));
@@ -376,17 +390,17 @@ fn u(x: u32) -> String {
 }
 
 /// fn_runtime.h's FN_RQ_* constant of a requantization mode.
-fn requant_mode_c(m: RequantMode) -> &'static str {
+fn requant_mode_c(m: rt::RequantMode) -> &'static str {
     match m {
-        RequantMode::Narrow => "FN_RQ_NARROW",
-        RequantMode::Window => "FN_RQ_WINDOW",
-        RequantMode::Split => "FN_RQ_SPLIT",
-        RequantMode::Wide => "FN_RQ_WIDE",
+        rt::RequantMode::Narrow => "FN_RQ_NARROW",
+        rt::RequantMode::Window => "FN_RQ_WINDOW",
+        rt::RequantMode::Split => "FN_RQ_SPLIT",
+        rt::RequantMode::Wide => "FN_RQ_WIDE",
     }
 }
 
-fn requant_c(r: &frontnet_ir::Requant) -> String {
-    format!("{{.shift = {}u, .lo = {}LL, .hi = {}LL}}", r.shift, r.min, r.max)
+fn requant_c(r: &rt::Requant) -> String {
+    format!("{{.shift = {}u, .lo = {}LL, .hi = {}LL}}", r.shift, r.lo, r.hi)
 }
 
 /// `{ static const <ty> a = {.field = value, ...}; <f>(&a); }`: designated initializers, so a
@@ -396,145 +410,195 @@ fn call(ty: &str, f: &str, fields: &[(&str, String)]) -> String {
     format!("{{ static const {ty} a = {{{}}}; {f}(&a); }}", body.join(", "))
 }
 
-/// The C statement of one kernel call.
-fn kernel_c(lp: &LayerPlan, k: &KernelCall) -> Result<String> {
-    let err = |m: &str| BackendError::Layer { layer: lp.name.clone(), message: m.into() };
-    let addr = |a: Option<u32>| u(a.unwrap_or(0));
-    let (i, o) = (&k.input, &k.out);
-    let [pad_t, pad_l, pad_b, pad_r] = k.pads.map(u);
-    let ll = |v: i64| format!("{v}LL");
-    let flag = |b: bool| u(u32::from(b));
-    Ok(match &lp.kernel {
-        Kernel::Conv(a) => {
-            let (pk, ps) = a.pool.map_or(([0, 0], [0, 0]), |p| (p.kernel, p.stride));
-            let f = [
-                ("in", u(k.in_addr[0])),
-                ("out", u(k.out_addr)),
-                ("weights", addr(k.weights_addr)),
-                ("kappa", addr(k.kappa_addr)),
-                ("lambda", addr(k.lambda_addr)),
-                ("scratch", addr(k.scratch_addr)),
-                ("im2col", addr(k.im2col_addr)),
-                ("im2col_bytes", u(k.im2col_bytes)),
-                ("in_h", u(i.h)),
-                ("in_w", u(i.w)),
-                ("in_c", u(i.c)),
-                ("pad_t", pad_t),
-                ("pad_l", pad_l),
-                ("pad_b", pad_b),
-                ("pad_r", pad_r),
-                ("k_h", u(a.kernel[0])),
-                ("k_w", u(a.kernel[1])),
-                ("s_h", u(a.stride[0])),
-                ("s_w", u(a.stride[1])),
-                ("d_h", u(a.dilation[0])),
-                ("d_w", u(a.dilation[1])),
-                ("cin_g", u(a.cin_per_group)),
-                ("cout_g", u(a.cout_per_group)),
-                ("depthwise", flag(a.depthwise)),
-                ("out_c0", u(o.c0)),
-                ("out_c", u(o.c)),
-                ("param_bytes", u(lp.param_bytes)),
-                ("rq", requant_c(&a.requant)),
-                ("requant_mode", requant_mode_c(lp.requant).into()),
-                ("split_channels", flag(k.split == WorkSplit::Channels)),
-                ("pool", flag(a.pool.is_some())),
-                ("pool_k_h", u(pk[0])),
-                ("pool_k_w", u(pk[1])),
-                ("pool_s_h", u(ps[0])),
-                ("pool_s_w", u(ps[1])),
-                ("out_h", u(o.h)),
-                ("out_w", u(o.w)),
+fn ll(v: i64) -> String {
+    format!("{v}LL")
+}
+
+fn flag(b: bool) -> String {
+    u(u32::from(b))
+}
+
+/// A kernel call in C: its argument struct, the function, the fields' names and values.
+type CCall = (&'static str, &'static str, Vec<(&'static str, String)>);
+
+/// The C struct, function and fields of one lowered kernel call: every field of the runtime's
+/// argument value, destructured so that a field added there and not printed here does not
+/// compile (and `the_printed_fields_are_fn_runtime_h_s` keeps the C structs equal).
+fn kernel_fields(step: &rt::Step) -> Option<CCall> {
+    Some(match *step {
+        rt::Step::Conv(rt::ConvArgs {
+            input,
+            out,
+            weights,
+            kappa,
+            lambda,
+            scratch,
+            im2col,
+            im2col_bytes,
+            in_h,
+            in_w,
+            in_c,
+            pads: [pad_t, pad_l, pad_b, pad_r],
+            k_h,
+            k_w,
+            s_h,
+            s_w,
+            d_h,
+            d_w,
+            cin_g,
+            cout_g,
+            depthwise,
+            out_c0,
+            out_c,
+            param_bytes,
+            ref rq,
+            requant_mode,
+            split_channels,
+            uses_im2col,
+            pool,
+            out_h,
+            out_w,
+        }) => {
+            let p = pool.unwrap_or(rt::PoolWindow { k_h: 0, k_w: 0, s_h: 0, s_w: 0 });
+            let f = vec![
+                ("in", u(input)),
+                ("out", u(out)),
+                ("weights", u(weights)),
+                ("kappa", u(kappa)),
+                ("lambda", u(lambda)),
+                ("scratch", u(scratch)),
+                ("im2col", u(im2col)),
+                ("im2col_bytes", u(im2col_bytes)),
+                ("in_h", u(in_h)),
+                ("in_w", u(in_w)),
+                ("in_c", u(in_c)),
+                ("pad_t", u(pad_t)),
+                ("pad_l", u(pad_l)),
+                ("pad_b", u(pad_b)),
+                ("pad_r", u(pad_r)),
+                ("k_h", u(k_h)),
+                ("k_w", u(k_w)),
+                ("s_h", u(s_h)),
+                ("s_w", u(s_w)),
+                ("d_h", u(d_h)),
+                ("d_w", u(d_w)),
+                ("cin_g", u(cin_g)),
+                ("cout_g", u(cout_g)),
+                ("depthwise", flag(depthwise)),
+                ("out_c0", u(out_c0)),
+                ("out_c", u(out_c)),
+                ("param_bytes", u(param_bytes)),
+                ("rq", requant_c(rq)),
+                ("requant_mode", requant_mode_c(requant_mode).into()),
+                ("split_channels", flag(split_channels)),
+                ("uses_im2col", flag(uses_im2col)),
+                ("pool", flag(pool.is_some())),
+                ("pool_k_h", u(p.k_h)),
+                ("pool_k_w", u(p.k_w)),
+                ("pool_s_h", u(p.s_h)),
+                ("pool_s_w", u(p.s_w)),
+                ("out_h", u(out_h)),
+                ("out_w", u(out_w)),
             ];
-            call("fn_conv_args", "fn_conv", &f)
+            ("fn_conv_args", "fn_conv", f)
         }
-        Kernel::MaxPool(_) | Kernel::AvgPool(_) => {
-            let max_rq = frontnet_ir::Requant { shift: 0, min: 0, max: 255 };
-            let (p, avg, cip, mul, add, rq): (&PoolWindow, _, _, _, _, _) = match &lp.kernel {
-                Kernel::AvgPool(a) => (&a.window, true, a.count_include_pad, a.mul, a.add, a.requant.clone()),
-                Kernel::MaxPool(p) => (p, false, false, 1, 0, max_rq),
-                _ => return Err(err("not a pool")),
-            };
-            let f = [
-                ("in", u(k.in_addr[0])),
-                ("out", u(k.out_addr)),
-                ("in_h", u(i.h)),
-                ("in_w", u(i.w)),
-                ("in_c", u(i.c)),
-                ("out_h", u(o.h)),
-                ("out_w", u(o.w)),
-                ("pad_t", pad_t),
-                ("pad_l", pad_l),
-                ("pad_b", pad_b),
-                ("pad_r", pad_r),
-                ("k_h", u(p.kernel[0])),
-                ("k_w", u(p.kernel[1])),
-                ("s_h", u(p.stride[0])),
-                ("s_w", u(p.stride[1])),
-                ("average", flag(avg)),
-                ("count_include_pad", flag(cip)),
+        rt::Step::Pool(rt::PoolArgs {
+            input,
+            out,
+            in_h,
+            in_w,
+            in_c,
+            out_h,
+            out_w,
+            pads: [pad_t, pad_l, pad_b, pad_r],
+            k_h,
+            k_w,
+            s_h,
+            s_w,
+            average,
+            count_include_pad,
+            mul,
+            add,
+            ref rq,
+        }) => {
+            let f = vec![
+                ("in", u(input)),
+                ("out", u(out)),
+                ("in_h", u(in_h)),
+                ("in_w", u(in_w)),
+                ("in_c", u(in_c)),
+                ("out_h", u(out_h)),
+                ("out_w", u(out_w)),
+                ("pad_t", u(pad_t)),
+                ("pad_l", u(pad_l)),
+                ("pad_b", u(pad_b)),
+                ("pad_r", u(pad_r)),
+                ("k_h", u(k_h)),
+                ("k_w", u(k_w)),
+                ("s_h", u(s_h)),
+                ("s_w", u(s_w)),
+                ("average", flag(average)),
+                ("count_include_pad", flag(count_include_pad)),
                 ("mul", ll(mul)),
                 ("add", ll(add)),
-                ("rq", requant_c(&rq)),
+                ("rq", requant_c(rq)),
             ];
-            call("fn_pool_args", "fn_pool", &f)
+            ("fn_pool_args", "fn_pool", f)
         }
-        Kernel::Add(a) => {
-            let in_b = k.in_addr.get(1).copied().ok_or_else(|| err("an add kernel call with one input"))?;
-            let f = [
-                ("a", u(k.in_addr[0])),
-                ("b", u(in_b)),
-                ("out", u(k.out_addr)),
-                ("n", u(o.bytes())),
-                ("mul_a", ll(a.mul_a)),
-                ("mul_b", ll(a.mul_b)),
-                ("rq", requant_c(&a.requant)),
+        rt::Step::Add(rt::AddArgs { a, b, out, n, mul_a, mul_b, ref rq, then }) => {
+            let mut f = vec![
+                ("a", u(a)),
+                ("b", u(b)),
+                ("out", u(out)),
+                ("n", u(n)),
+                ("mul_a", ll(mul_a)),
+                ("mul_b", ll(mul_b)),
+                ("rq", requant_c(rq)),
             ];
-            let mut f = f.to_vec();
-            if let Some(t) = &a.then {
-                f.extend([("second", u(1)), ("mul", ll(t.mul)), ("add", ll(t.add)), ("rq2", requant_c(&t.requant))]);
+            if let Some(t) = then {
+                f.extend([("second", u(1)), ("mul", ll(t.mul)), ("add", ll(t.add)), ("rq2", requant_c(&t.rq))]);
             }
-            call("fn_add_args", "fn_add", &f)
+            ("fn_add_args", "fn_add", f)
         }
-        Kernel::Requant(r) => {
-            let f = [
-                ("in", u(k.in_addr[0])),
-                ("out", u(k.out_addr)),
-                ("n", u(o.bytes())),
-                ("mul", ll(r.mul)),
-                ("add", ll(r.add)),
-                ("rq", requant_c(&r.requant)),
+        rt::Step::Requant(rt::RequantArgs { input, out, n, ref affine }) => {
+            let f = vec![
+                ("in", u(input)),
+                ("out", u(out)),
+                ("n", u(n)),
+                ("mul", ll(affine.mul)),
+                ("add", ll(affine.add)),
+                ("rq", requant_c(&affine.rq)),
             ];
-            call("fn_requant_args", "fn_requantize", &f)
+            ("fn_requant_args", "fn_requantize", f)
         }
-        Kernel::Linear(l) => {
-            let (on, mul, add, rq) = match &l.fused {
-                Some(Affine { mul, add, requant }) => (true, *mul, *add, requant.clone()),
-                None => (false, 1, 0, frontnet_ir::Requant { shift: 0, min: 0, max: 0 }),
-            };
-            let f = [
-                ("in", u(k.in_addr[0])),
-                ("out", u(k.out_addr)),
-                ("weights", addr(k.weights_addr)),
-                ("bias", addr(k.lambda_addr)),
-                ("has_bias", flag(k.lambda_addr.is_some())),
-                ("n_in", u(i.c)),
-                ("out_c", u(o.c)),
-                ("param_bytes", u(lp.param_bytes)),
-                ("requant", flag(on)),
-                ("mul", ll(mul)),
-                ("add", ll(add)),
-                ("rq", requant_c(&rq)),
+        rt::Step::Linear(rt::LinearArgs { input, out, weights, bias, n_in, out_c, param_bytes, fused }) => {
+            let fused_or_none =
+                fused.unwrap_or(rt::Affine { mul: 1, add: 0, rq: rt::Requant { shift: 0, lo: 0, hi: 0 } });
+            let f = vec![
+                ("in", u(input)),
+                ("out", u(out)),
+                ("weights", u(weights)),
+                ("bias", u(bias.unwrap_or(0))),
+                ("has_bias", flag(bias.is_some())),
+                ("n_in", u(n_in)),
+                ("out_c", u(out_c)),
+                ("param_bytes", u(param_bytes)),
+                ("requant", flag(fused.is_some())),
+                ("mul", ll(fused_or_none.mul)),
+                ("add", ll(fused_or_none.add)),
+                ("rq", requant_c(&fused_or_none.rq)),
             ];
-            call("fn_linear_args", "fn_linear", &f)
+            ("fn_linear_args", "fn_linear", f)
         }
+        rt::Step::Start(_) | rt::Step::Wait(_) => return None,
     })
 }
 
-fn steps_c(out: &mut String, lp: Option<&LayerPlan>, steps: &[Step]) -> Result<()> {
+/// The C statements of lowered steps: transfers, waits and kernel calls.
+fn steps_c(out: &mut String, steps: &[rt::Step]) {
     for s in steps {
         match s {
-            Step::Start(t) => {
+            rt::Step::Start(t) => {
                 let c = &t.copy;
                 let _ = writeln!(
                     out,
@@ -547,22 +611,30 @@ fn steps_c(out: &mut String, lp: Option<&LayerPlan>, steps: &[Step]) -> Result<(
                     c.src_stride2,
                     c.dst_stride2,
                     t.id,
-                    level(t.src.level),
+                    rt_level(t.src.level),
                     t.src.offset,
-                    level(t.dst.level),
+                    rt_level(t.dst.level),
                     t.dst.offset
                 );
             }
-            Step::Wait(id) => {
+            rt::Step::Wait(id) => {
                 let _ = writeln!(out, "    fn_dma_wait({id}u);");
             }
-            Step::Kernel(k) => {
-                let lp = lp.ok_or_else(|| BackendError::Plan("a kernel call outside a layer".into()))?;
-                let _ = writeln!(out, "    {}", kernel_c(lp, k)?);
+            kernel => {
+                if let Some((ty, f, fields)) = kernel_fields(kernel) {
+                    let _ = writeln!(out, "    {}", call(ty, f, &fields));
+                }
             }
         }
     }
-    Ok(())
+}
+
+fn rt_level(l: rt::Level) -> &'static str {
+    match l {
+        rt::Level::L1 => "FN_L1",
+        rt::Level::L2 => "FN_L2",
+        rt::Level::L3 => "FN_L3",
+    }
 }
 
 /// `b0,b1,...` in lines of 24 (an initializer's body).
@@ -619,7 +691,7 @@ fn heads_c(plan: &DeployPlan, s: &mut String) -> (String, String) {
     ("    float dequantized[NETWORK_OUTPUT_COUNT];\n".into(), after)
 }
 
-fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Result<String> {
+fn network_c(plan: &DeployPlan, lowered: &Lowered, images: &ConstantImages, post: &[PostOp]) -> Result<String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -669,7 +741,7 @@ fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Res
             lp.tile.c,
             lp.cores
         );
-        steps_c(&mut s, Some(lp), &lp.steps)?;
+        steps_c(&mut s, &lowered.layers[i].steps);
         s.push_str("}\n\n");
     }
     // Layer outputs, for checksums.
@@ -706,7 +778,7 @@ fn network_c(plan: &DeployPlan, images: &ConstantImages, post: &[PostOp]) -> Res
     let _ = writeln!(s, "void network_run(const uint8_t *input, uint8_t *output) {{\n    fn_check_cycles = 0;");
     let _ =
         writeln!(s, "    fn_store({}, {}u, input, NETWORK_INPUT_BYTES);", level(plan.input.level), plan.input.offset);
-    steps_c(&mut s, None, &plan.prologue)?;
+    steps_c(&mut s, &lowered.prologue);
     let _ = writeln!(s, "    uint32_t t0;");
     for i in 0..plan.layers.len() {
         let _ = writeln!(
@@ -796,8 +868,119 @@ fn readme(plan: &DeployPlan) -> String {
 
 #[cfg(test)]
 mod tests {
+    use super::rt;
+
+    /// The fields of each `typedef struct { ... } name;` of a C header.
+    fn c_structs(header: &str) -> Vec<(String, Vec<String>)> {
+        let mut out = Vec::new();
+        for part in header.split("typedef struct {").skip(1) {
+            let Some((body, rest)) = part.split_once('}') else { continue };
+            let name = rest.trim_start().split(';').next().unwrap_or("").trim().to_string();
+            let body: String = body.lines().map(|l| l.split("/*").next().unwrap_or("")).collect::<Vec<_>>().join(" ");
+            let mut fields = Vec::new();
+            for decl in body.split(';').map(str::trim).filter(|d| !d.is_empty()) {
+                let mut words = decl.splitn(2, ' ');
+                let _ty = words.next();
+                fields.extend(words.next().unwrap_or("").split(',').map(|f| f.trim().to_string()));
+            }
+            out.push((name, fields));
+        }
+        out
+    }
+
+    /// What the C printer writes for each kind of kernel call is exactly its struct in
+    /// fn_runtime.h: no field the runtime has is left to zero-initialisation.
     #[test]
-    fn the_slot_count_is_read_from_the_runtime_header() {
-        assert!(super::runtime_max_in_flight().unwrap() >= 2);
+    fn the_printed_fields_are_fn_runtime_h_s() {
+        let rq = rt::Requant { shift: 1, lo: 0, hi: 255 };
+        let affine = rt::Affine { mul: 2, add: 3, rq };
+        let conv = rt::ConvArgs {
+            input: 0,
+            out: 0,
+            weights: 0,
+            kappa: 0,
+            lambda: 0,
+            scratch: 0,
+            im2col: 0,
+            im2col_bytes: 0,
+            in_h: 1,
+            in_w: 1,
+            in_c: 1,
+            pads: [0; 4],
+            k_h: 1,
+            k_w: 1,
+            s_h: 1,
+            s_w: 1,
+            d_h: 1,
+            d_w: 1,
+            cin_g: 1,
+            cout_g: 1,
+            depthwise: false,
+            out_c0: 0,
+            out_c: 1,
+            param_bytes: 4,
+            rq,
+            requant_mode: rt::RequantMode::Wide,
+            split_channels: false,
+            uses_im2col: false,
+            pool: Some(rt::PoolWindow { k_h: 2, k_w: 2, s_h: 2, s_w: 2 }),
+            out_h: 1,
+            out_w: 1,
+        };
+        let pool = rt::PoolArgs {
+            input: 0,
+            out: 0,
+            in_h: 1,
+            in_w: 1,
+            in_c: 1,
+            out_h: 1,
+            out_w: 1,
+            pads: [0; 4],
+            k_h: 1,
+            k_w: 1,
+            s_h: 1,
+            s_w: 1,
+            average: true,
+            count_include_pad: false,
+            mul: 1,
+            add: 0,
+            rq,
+        };
+        let steps = [
+            rt::Step::Conv(conv),
+            rt::Step::Pool(pool),
+            rt::Step::Add(rt::AddArgs { a: 0, b: 0, out: 0, n: 1, mul_a: 1, mul_b: 1, rq, then: Some(affine) }),
+            rt::Step::Requant(rt::RequantArgs { input: 0, out: 0, n: 1, affine }),
+            rt::Step::Linear(rt::LinearArgs {
+                input: 0,
+                out: 0,
+                weights: 0,
+                bias: Some(0),
+                n_in: 1,
+                out_c: 1,
+                param_bytes: 4,
+                fused: Some(affine),
+            }),
+        ];
+        let header = super::plan_free_file("fn_runtime.h").unwrap();
+        let structs = c_structs(&header);
+        for step in &steps {
+            let (ty, _, fields) = super::kernel_fields(step).unwrap();
+            let printed: Vec<&str> = fields.iter().map(|(n, _)| *n).collect();
+            let declared = structs.iter().find(|(n, _)| n == ty).map(|(_, f)| f).unwrap_or_else(|| panic!("{ty}"));
+            assert_eq!(&printed, declared, "{ty}: printed fields against fn_runtime.h's");
+        }
+    }
+    /// Every ABI constant the C kernels use comes from the generated header, none from a
+    /// literal of their own.
+    #[test]
+    fn the_c_runtime_takes_the_abi_constants_from_the_generated_header() {
+        let header = super::abi_header();
+        for (name, value, _) in frontnet_runtime_gap8::abi::c_header_lines() {
+            assert!(header.contains(&format!("#define {name} {value}u")), "{name}");
+            for (path, text) in super::FIXED_FILES {
+                assert!(!text.contains(&format!("#define {name} ")), "{path} defines {name} again");
+            }
+        }
     }
 }

@@ -7,6 +7,7 @@
 //! the chip, and against its own PMSIS shim on the host and under QEMU.
 
 pub mod c;
+pub mod lower;
 pub mod rust;
 
 use frontnet_ir::plan::{CodeBytes, DeployPlan};

@@ -5,14 +5,12 @@
 //! example run a frame; `staticlib/` exports the C backend's `network.h` over PMSIS, so a
 //! gap_sdk application links either backend's network (`network.mk`).
 
-pub mod lower;
-
 use std::fmt::Write;
 
 use frontnet_ir::plan::{CodeBytes, DeployPlan};
 
+use crate::lower::{self, Lowered};
 use crate::{Backend, BackendError, Result, c, comment_text};
-use lower::Lowered;
 
 /// The Rust backend (`--backend rust`).
 #[derive(Default)]
@@ -55,6 +53,7 @@ const FIXED_FILES: &[(&str, &str)] = &[
     ("network.mk", include_str!("../rust/network.mk")),
     ("Makefile", include_str!("../rust/Makefile")),
     ("runtime/src/lib.rs", include_str!("../../runtime-gap8/src/lib.rs")),
+    ("runtime/src/abi.rs", include_str!("../../runtime-gap8/src/abi.rs")),
     ("runtime/src/args.rs", include_str!("../../runtime-gap8/src/args.rs")),
     ("runtime/src/input.rs", include_str!("../../runtime-gap8/src/input.rs")),
     ("runtime/src/math.rs", include_str!("../../runtime-gap8/src/math.rs")),
@@ -78,6 +77,7 @@ const FIXED_FILES: &[(&str, &str)] = &[
 /// and the PMSIS shim the Makefile builds them against off the chip.
 const C_FILES: &[&str] = &[
     "fn_runtime.h",
+    "fn_abi.h",
     "fn_pmsis.c",
     "fn_io.h",
     "fn_io.c",
@@ -101,20 +101,14 @@ const C_FILES: &[&str] = &[
 pub const L2_FILE: &str = "network_l2.bin";
 
 pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
-    let slots = c::runtime_max_in_flight()?;
-    if plan.max_in_flight() > slots {
-        return Err(BackendError::Plan(format!(
-            "the plan keeps {} transfers in flight at once; the PMSIS platform layer holds {slots}",
-            plan.max_in_flight()
-        )));
-    }
+    c::check_in_flight(plan)?;
     let low = lower::lower(plan)?;
     let rv32 = c::RV32_FLAGS.join(" ");
     let mut files: Vec<(String, Vec<u8>)> =
         FIXED_FILES.iter().map(|(p, t)| ((*p).into(), t.replace("@RV32_FLAGS@", &rv32).into_bytes())).collect();
     files.push(("runtime/Cargo.toml".into(), runtime_manifest()?.into_bytes()));
     for path in C_FILES {
-        let text = c::fixed_file(path).ok_or_else(|| BackendError::Plan(format!("the C backend has no {path}")))?;
+        let text = c::plan_free_file(path).ok_or_else(|| BackendError::Plan(format!("the C backend has no {path}")))?;
         files.push(((*path).into(), text.as_bytes().to_vec()));
     }
     files.push(("src/tables.rs".into(), tables_rs(plan, &low).into_bytes()));

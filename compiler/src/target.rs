@@ -117,7 +117,7 @@ impl Target {
 }
 
 /// Parameters the tiler and the cost estimate read.
-const REQUIRED: [&str; 29] = [
+const REQUIRED: [&str; 26] = [
     "l1_base_bytes",
     "master_stack_bytes",
     "slave_stack_bytes",
@@ -139,10 +139,7 @@ const REQUIRED: [&str; 29] = [
     "fc_mhz",
     "cluster_mhz",
     "clock_min_mhz",
-    "kernel_cout_block",
-    "requant_window_bytes_per_channel",
     "requant_window_max_taps",
-    "im2col_bytes_per_core_per_tap",
     "cluster_dma_start_sw_cycles",
     "cluster_dma_wait_sw_cycles",
     "frame_cycles",

@@ -644,6 +644,26 @@ impl DeployPlan {
         most
     }
 
+    /// The bytes layer `i` copies from L3 into L2 for later layers (their weights prefetched
+    /// while it runs), as its steps have them: µDMA transfers it starts and does not wait for.
+    pub fn prefetched_during(&self, i: usize) -> u64 {
+        let Some(layer) = self.layers.get(i) else { return 0 };
+        let waited: std::collections::BTreeSet<u32> =
+            layer.steps.iter().filter_map(|s| if let Step::Wait(id) = s { Some(*id) } else { None }).collect();
+        layer
+            .steps
+            .iter()
+            .filter_map(|s| match s {
+                Step::Start(t)
+                    if t.engine == Engine::MicroDma && t.dst.level == Level::L2 && !waited.contains(&t.id) =>
+                {
+                    Some(t.copy.bytes())
+                }
+                _ => None,
+            })
+            .sum()
+    }
+
     /// The bytes of L3 the constants span from offset 0 (the C backend's flash file).
     pub fn l3_constant_bytes(&self) -> u64 {
         self.preloads

@@ -3,12 +3,21 @@
 //! constants and buffers agree in size; live buffers do not overlap; and the steps, followed
 //! in order, start only known transfers of bytes that were written, wait only for transfers in
 //! flight, never touch bytes a transfer in flight uses, and give each kernel call inputs that
-//! were written, inside L1, with the geometry its layer's kernel computes. An error names the
+//! were written, inside L1, with the geometry its layer's kernel computes. It also proves the
+//! kernels' preconditions (runtime-gap8's `abi`) from the plan's own bytes: the constants each
+//! call reads are followed from their preloads through the transfers, so each requantization
+//! mode is checked against the very κ, λ and weights its kernel will see, every clamp against
+//! the output type, every scratch buffer against the size its path needs. An error names the
 //! place (layer, step, buffer) and the address.
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use crate::plan::{Addr, DeployPlan, Engine, Kernel, KernelCall, LayerPlan, Level, Region, Step, Transfer};
+use frontnet_runtime_gap8::abi;
+
+use crate::DType;
+use crate::plan::{
+    Addr, DeployPlan, Engine, Kernel, KernelCall, LayerPlan, Level, Region, RequantMode, Step, Transfer,
+};
 use crate::ranges::Ranges;
 
 /// Checks `plan`; the first inconsistency found, as a sentence naming its place.
@@ -17,8 +26,9 @@ pub fn validate(plan: &DeployPlan) -> Result<(), String> {
     c.io()?;
     c.preloads()?;
     c.buffers()?;
+    let cores = target_cores(plan)?;
     for (i, lp) in plan.layers.iter().enumerate() {
-        layer(lp).map_err(|e| format!("layer {i} '{}': {e}", lp.name))?;
+        layer(lp, cores).map_err(|e| format!("layer {i} '{}': {e}", lp.name))?;
     }
     c.steps("prologue", None, &plan.prologue)?;
     for (i, lp) in plan.layers.iter().enumerate() {
@@ -50,6 +60,20 @@ struct InFlight {
     id: u32,
     src: Ranges,
     dst: Ranges,
+    /// The bytes it moves and which of them are plan constants, in the order of `dst`'s runs.
+    bytes: Vec<u8>,
+    constant: Vec<bool>,
+    dst_runs: Vec<(u64, u64)>,
+}
+
+/// The cluster cores of the plan's target (its embedded target file's `cores`).
+fn target_cores(plan: &DeployPlan) -> Result<u32, String> {
+    let value = plan.target_file.pointer("/parameters/cores/value").and_then(|v| v.as_f64());
+    match value {
+        Some(v) if v >= 1.0 && v.fract() == 0.0 && v <= f64::from(u32::MAX) => Ok(v as u32),
+        Some(v) => Err(format!("target_file: 'cores' is {v}, not a positive whole number")),
+        None => Err("target_file: the plan's target has no 'cores' parameter".into()),
+    }
 }
 
 struct Checker<'p> {
@@ -57,6 +81,10 @@ struct Checker<'p> {
     /// Bytes of L1, L2, L3 a plan may address.
     sizes: [u64; 3],
     written: [Ranges; 3],
+    /// Each level's bytes as far as the plan determines them (its constants), and which bytes
+    /// hold constants (preloads, and copies of them not since overwritten by a kernel).
+    image: [Vec<u8>; 3],
+    constant: [Vec<bool>; 3],
     inflight: Vec<InFlight>,
     started: BTreeSet<u32>,
 }
@@ -82,17 +110,22 @@ impl<'p> Checker<'p> {
                 return Err(format!("{name} {v} is not a positive multiple of 4"));
             }
         }
-        let sizes = [u64::from(b.l1), u64::from(b.l2), u64::from(plan.used[2])];
+        // The emitted code allocates `used` bytes of each level: everything must lie inside.
+        let sizes = plan.used.map(u64::from);
         for (k, (used, budget)) in plan.used.iter().zip([b.l1, b.l2, b.l3]).enumerate() {
             if *used > budget {
                 return Err(format!("uses {used} B of {}, more than its {budget} B budget", ["L1", "L2", "L3"][k]));
             }
         }
         let empty = |l| Ranges::new(l, Vec::new());
+        let zeros = |k: usize| vec![0u8; sizes[k] as usize];
+        let flags = |k: usize| vec![false; sizes[k] as usize];
         Ok(Checker {
             plan,
             sizes,
             written: [empty(Level::L1), empty(Level::L2), empty(Level::L3)],
+            image: [zeros(0), zeros(1), zeros(2)],
+            constant: [flags(0), flags(1), flags(2)],
             inflight: Vec::new(),
             started: BTreeSet::new(),
         })
@@ -107,7 +140,11 @@ impl<'p> Checker<'p> {
         let level = r.level.unwrap_or(Level::L1);
         let size = self.sizes[index(level)];
         if r.end() > size {
-            return Err(format!("{what} reaches {}[{}], beyond the level's {size} B", level_name(level), r.end() - 1));
+            return Err(format!(
+                "{what} reaches {}[{}], beyond the {size} B the plan uses of it (`used`)",
+                level_name(level),
+                r.end() - 1
+            ));
         }
         Ok(())
     }
@@ -119,6 +156,34 @@ impl<'p> Checker<'p> {
     fn write(&mut self, r: &Ranges) {
         let k = index(r.level.unwrap_or(Level::L1));
         self.written[k] = self.written[k].union(r);
+    }
+
+    /// A kernel's (or the caller's) write: whatever constants were there are gone.
+    fn clobber(&mut self, r: &Ranges) {
+        let k = index(r.level.unwrap_or(Level::L1));
+        for &(s, e) in &r.spans {
+            self.constant[k][s as usize..e as usize].fill(false);
+        }
+    }
+
+    /// `count` little-endian signed values of `width` bytes at L1 `at`, all plan constants.
+    fn constants(&self, what: &str, at: u32, count: u32, width: u32) -> Result<Vec<i64>, String> {
+        let (start, end) = (at as usize, at as usize + count as usize * width as usize);
+        if let Some(off) = self.constant[0][start..end].iter().position(|c| !c) {
+            return Err(format!(
+                "its {what} at L1[{}] is not a constant of the plan (no preload reaches it)",
+                start + off
+            ));
+        }
+        let bytes = &self.image[0][start..end];
+        Ok(bytes
+            .chunks_exact(width as usize)
+            .map(|b| {
+                let mut v = [if b[b.len() - 1] & 0x80 != 0 { 0xff } else { 0 }; 8];
+                v[..b.len()].copy_from_slice(b);
+                i64::from_le_bytes(v)
+            })
+            .collect())
     }
 
     fn io(&mut self) -> Result<(), String> {
@@ -199,13 +264,29 @@ impl<'p> Checker<'p> {
                 return Err(format!("{what} overlaps preload '{other}'"));
             }
             self.write(&r);
+            let (k, start) = (index(pre.addr.level), pre.addr.offset as usize);
+            self.image[k][start..start + pre.bytes.len()].copy_from_slice(&pre.bytes);
+            self.constant[k][start..start + pre.bytes.len()].fill(true);
             placed.push((r, &pre.tensor));
         }
-        // A buffer holding constants is an image (the gaps between them are its zero padding).
+        // A buffer of constants is copied whole: the few bytes that align each preload's end to
+        // a word are its zero padding. A larger gap is bytes nothing wrote (a missing preload).
         for buf in &self.plan.buffers {
             let r = self.span(buf.addr, u64::from(buf.bytes));
-            if placed.iter().any(|(p, _)| p.overlap(&r).is_some()) {
-                self.write(&r);
+            if !placed.iter().any(|(p, _)| p.overlap(&r).is_some()) {
+                continue;
+            }
+            let k = index(buf.addr.level);
+            for (p, _) in &placed {
+                let end = p.end();
+                let pad_end = end.next_multiple_of(4).min(r.end());
+                if p.level == r.level && end >= r.spans[0].0 && end < pad_end {
+                    let pad = Ranges::new(buf.addr.level, vec![(end, pad_end)]);
+                    if self.written[k].first_uncovered(&pad).is_some() {
+                        self.write(&pad);
+                        self.constant[k][end as usize..pad_end as usize].fill(true);
+                    }
+                }
             }
         }
         Ok(())
@@ -304,7 +385,7 @@ impl<'p> Checker<'p> {
             if last > size || c.bytes() > size {
                 let dir = if side { "from" } else { "to" };
                 return Err(format!(
-                    "{what} {dir} {}: {} B in {} × {} runs reach {}[{}], beyond the level's {size} B",
+                    "{what} {dir} {}: {} B in {} × {} runs reach {}[{}], beyond the {size} B the plan uses of it (`used`)",
                     at(a),
                     c.bytes(),
                     c.n1,
@@ -335,7 +416,23 @@ impl<'p> Checker<'p> {
                 ));
             }
         }
-        self.inflight.push(InFlight { id: t.id, src, dst });
+        // The bytes as they are now (nothing may write them while in flight), run by run.
+        let runs = |a: Addr, src_side: bool| {
+            let (s1, s2) = if src_side { (c.src_stride1, c.src_stride2) } else { (c.dst_stride1, c.dst_stride2) };
+            let base = u64::from(a.offset);
+            (0..u64::from(c.n2))
+                .flat_map(move |j| (0..u64::from(c.n1)).map(move |i| base + j * u64::from(s2) + i * u64::from(s1)))
+                .map(|start| (start, start + u64::from(c.len)))
+                .collect::<Vec<_>>()
+        };
+        let k = index(t.src.level);
+        let (mut bytes, mut constant) = (Vec::with_capacity(c.bytes() as usize), Vec::new());
+        for (s, e) in runs(t.src, true) {
+            bytes.extend_from_slice(&self.image[k][s as usize..e as usize]);
+            constant.extend_from_slice(&self.constant[k][s as usize..e as usize]);
+        }
+        let dst_runs = runs(t.dst, false);
+        self.inflight.push(InFlight { id: t.id, src, dst, bytes, constant, dst_runs });
         Ok(())
     }
 
@@ -347,6 +444,14 @@ impl<'p> Checker<'p> {
             .ok_or_else(|| format!("waits for transfer {id}, which is not in flight"))?;
         let f = self.inflight.remove(pos);
         self.write(&f.dst);
+        let k = index(f.dst.level.unwrap_or(Level::L1));
+        let mut at = 0usize;
+        for (s, e) in &f.dst_runs {
+            let (s, n) = (*s as usize, (e - s) as usize);
+            self.image[k][s..s + n].copy_from_slice(&f.bytes[at..at + n]);
+            self.constant[k][s..s + n].copy_from_slice(&f.constant[at..at + n]);
+            at += n;
+        }
         Ok(())
     }
 
@@ -426,19 +531,139 @@ impl<'p> Checker<'p> {
                 return Err(format!("{tile}: the kernel reads its {name} at L1[{a}], which nothing has written"));
             }
         }
+        self.preconditions(lp, call).map_err(|e| format!("{tile}: {e}"))?;
         for (_, w) in &writes {
             self.write(w);
+            self.clobber(w);
+        }
+        Ok(())
+    }
+
+    /// The kernel ABI's preconditions of one call, proved on the constants it reads: the
+    /// requantization mode the plan chose computes every output exactly, the accumulators
+    /// stay within what the kernels hold, the im2col path applies and has its buffer.
+    fn preconditions(&self, lp: &LayerPlan, call: &KernelCall) -> Result<(), String> {
+        // The kernels read activations as unsigned bytes.
+        let (x_lo, x_hi) = (0i64, 255i64);
+        let (oc, pb) = (call.out.c, lp.param_bytes);
+        let at = |a: Option<u32>| a.unwrap_or(0);
+        match &lp.kernel {
+            Kernel::Conv(c) => {
+                let taps = c.weights_per_channel;
+                let weights = self.constants("weights", at(call.weights_addr), oc.saturating_mul(taps), 1)?;
+                let kappa = self.constants("kappa", at(call.kappa_addr), oc, pb)?;
+                let lambda = self.constants("lambda", at(call.lambda_addr), oc, pb)?;
+                let (r, mode) = (&c.requant, lp.requant);
+                let (words, halves) = (pb == 4, abi::shift_in_halves(r.shift));
+                let mode_ok = match mode {
+                    RequantMode::Narrow => words,
+                    RequantMode::Split => words && halves,
+                    RequantMode::Window => words && halves && c.im2col,
+                    RequantMode::Wide => true,
+                };
+                if !mode_ok {
+                    return Err(format!(
+                        "the {mode:?} requantization needs 4-byte κ and λ{}, the layer has {pb}-byte ones, shift {}{}",
+                        if matches!(mode, RequantMode::Narrow) { "" } else { ", a shift of 1 to 31" },
+                        r.shift,
+                        if matches!(mode, RequantMode::Window) && !c.im2col { " and no im2col path" } else { "" }
+                    ));
+                }
+                for co in 0..oc as usize {
+                    let row = &weights[co * taps as usize..(co + 1) * taps as usize];
+                    let acc = abi::accumulator_range(row.iter().copied(), x_lo, x_hi);
+                    let (k, l) = (kappa[co], lambda[co]);
+                    let exact = match mode {
+                        RequantMode::Narrow => abi::affine_fits_i32(k, l, acc),
+                        RequantMode::Window => abi::window_fits(k, l, r.min, r.max, r.shift),
+                        RequantMode::Split | RequantMode::Wide => abi::affine_fits_i64(k, l, acc),
+                    };
+                    if !exact {
+                        return Err(format!(
+                            "output channel {}: κ {k}, λ {l} (accumulator {}..={}, shift {}, clamp [{}, {}]) are outside what the {mode:?} requantization computes exactly",
+                            u64::from(call.out.c0) + co as u64,
+                            acc.0,
+                            acc.1,
+                            r.shift,
+                            r.min,
+                            r.max
+                        ));
+                    }
+                }
+                if c.im2col {
+                    if !abi::im2col_applies(c.groups, taps) {
+                        return Err(format!(
+                            "the im2col path needs one group and at most {} taps, the conv has {} groups of {taps}",
+                            abi::MAX_EXACT_TERMS,
+                            c.groups
+                        ));
+                    }
+                    let need = abi::im2col_layout(taps, lp.cores, oc, mode == RequantMode::Window).bytes;
+                    if call.im2col_addr.is_none() || call.im2col_bytes < need {
+                        return Err(format!(
+                            "its im2col buffer holds {} B; the im2col path of {oc} channels on {} cores needs {need} B",
+                            call.im2col_bytes, lp.cores
+                        ));
+                    }
+                }
+            }
+            Kernel::Linear(l) => {
+                let n = l.inputs;
+                let weights = self.constants("weights", at(call.weights_addr), oc.saturating_mul(n), 1)?;
+                let bias = match call.lambda_addr {
+                    Some(a) => self.constants("bias", a, oc, pb)?,
+                    None => vec![0; oc as usize],
+                };
+                for (o, b) in bias.iter().enumerate() {
+                    let row = &weights[o * n as usize..(o + 1) * n as usize];
+                    let acc = abi::accumulator_range(row.iter().copied(), x_lo, x_hi);
+                    if !abi::affine_fits_i32(1, *b, acc) {
+                        return Err(format!(
+                            "output {}: the accumulator {}..={} plus bias {b} leaves int32",
+                            u64::from(call.out.c0) + o as u64,
+                            acc.0,
+                            acc.1
+                        ));
+                    }
+                    let acc = (acc.0 + i128::from(*b), acc.1 + i128::from(*b));
+                    if let Some(f) = &l.fused
+                        && !abi::affine_fits_i64(f.mul, f.add, acc)
+                    {
+                        return Err(format!(
+                            "output {}: the fused requantization's {}·acc + {} overflows 64 bits",
+                            u64::from(call.out.c0) + o as u64,
+                            f.mul,
+                            f.add
+                        ));
+                    }
+                }
+            }
+            _ => {}
         }
         Ok(())
     }
 }
 
-/// A layer's own consistency: its kernel's attributes against its shapes.
-fn layer(lp: &LayerPlan) -> Result<(), String> {
+/// A layer's own consistency: its kernel's attributes against its shapes and the target.
+fn layer(lp: &LayerPlan, target_cores: u32) -> Result<(), String> {
     let [_, _, cin] = lp.in_shape;
     let cout = lp.out_shape[2];
     if lp.tiles == 0 || lp.cores == 0 || lp.tile.h == 0 || lp.tile.w == 0 || lp.tile.c == 0 {
         return Err(format!("{} tiles of {:?} on {} cores", lp.tiles, lp.tile, lp.cores));
+    }
+    if lp.cores > target_cores {
+        return Err(format!("runs on {} cores; the target has {target_cores}", lp.cores));
+    }
+    // What the kernel writes: bytes clamped into the output type, or a linear layer's int32.
+    let int32_out = matches!(&lp.kernel, Kernel::Linear(l) if l.fused.is_none());
+    let out_ok =
+        if int32_out { lp.output.dtype == DType::I32 } else { matches!(lp.output.dtype, DType::U8 | DType::I8) };
+    if !out_ok {
+        return Err(format!(
+            "its kernel writes {}, the output is {}",
+            if int32_out { "int32 (a linear layer without a fused requantization)" } else { "bytes" },
+            lp.output.dtype
+        ));
     }
     // κ, λ and biases are int32 or int64 (the tiler never plans narrower ones).
     if !matches!(lp.param_bytes, 4 | 8) {
@@ -499,6 +724,10 @@ fn layer(lp: &LayerPlan) -> Result<(), String> {
             if p.kernel.iter().chain(&p.stride).any(|&d| d == 0) || cin != cout {
                 return Err(format!("pool window {:?} stride {:?} over {cin} → {cout} channels", p.kernel, p.stride));
             }
+            let taps = i128::from(p.kernel[0]) * i128::from(p.kernel[1]);
+            if 255 * taps * i128::from(a.mul).abs() + i128::from(a.add).abs() > i128::from(i64::MAX) {
+                return Err(format!("average pool mul {} add {} overflows 64 bits", a.mul, a.add));
+            }
             vec![&a.requant]
         }
         Kernel::Add(a) => {
@@ -527,10 +756,20 @@ fn layer(lp: &LayerPlan) -> Result<(), String> {
             l.fused.iter().map(|f| &f.requant).collect()
         }
     };
-    for r in requants {
+    for r in &requants {
         if r.shift > 63 || r.min > r.max {
             return Err(format!("requantization shift {} to [{}, {}]", r.shift, r.min, r.max));
         }
+    }
+    // The last requantization writes the output byte: its clamp must lie in the output type.
+    if let (Some(last), Some((lo, hi))) = (requants.last(), lp.output.dtype.int_range())
+        && !int32_out
+        && (last.min < lo || last.max > hi)
+    {
+        return Err(format!(
+            "clamp [{}, {}] leaves the output's {} range [{lo}, {hi}]",
+            last.min, last.max, lp.output.dtype
+        ));
     }
     Ok(())
 }

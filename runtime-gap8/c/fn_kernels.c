@@ -22,9 +22,6 @@ static inline int32_t dot4(const uint8_t *a, const int8_t *b, int32_t acc) {
 #define DOT4(acc, a, b) ((acc) = dot4((a), (b), (acc)))
 #endif
 
-/* 8-bit products summed in 32 bits stay exact up to this many terms (255 * 128 * n < 2^31). */
-#define MAX_EXACT_TERMS 65793u
-
 /* The kernels' helpers are inlined into their callers, so that a kernel's arguments, copied to
  * locals at entry, stay in registers (no reloads from L2 between byte stores that may alias). */
 #define FN_INLINE static inline __attribute__((always_inline))
@@ -358,13 +355,12 @@ FN_INLINE void dot_4x1(const uint8_t *p, const int8_t *w, uint32_t stride, uint3
 #endif
 
 FN_INLINE uint32_t conv_taps(const fn_conv_args *a);
-static int conv_mode(const fn_conv_args *a);
 
 /* The im2col buffer: each core's two columns, then (when a weight row is not whole words) the
  * tile's weights with every row padded to whole words, then (FN_RQ_WINDOW) each channel's
  * requantization window. */
 FN_INLINE uint32_t packed_weights(const fn_conv_args *a, uint32_t n4) {
-    return a->im2col + team * 2 * n4;
+    return a->im2col + team * FN_PIXEL_BLOCK * n4;
 }
 
 FN_INLINE uint32_t window_table(const fn_conv_args *a, uint32_t n, uint32_t n4) {
@@ -379,6 +375,7 @@ FN_INLINE uint32_t window_table(const fn_conv_args *a, uint32_t n, uint32_t n4) 
 typedef struct {
     int32_t lo_acc, hi_acc;
 } fn_window;
+typedef char fn_window_is_the_abi_s[sizeof(fn_window) == FN_WINDOW_BYTES ? 1 : -1];
 
 FN_INLINE int32_t clamp_acc(int32_t acc, fn_window w) {
 #if defined(FN_XPULPV2) && defined(__riscv)
@@ -428,7 +425,7 @@ static void conv_prepare(void *arg) {
     uint8_t *dst = l1 + packed_weights(&a, n4);
     fn_window *table = (fn_window *)(void *)(l1 + window_table(&a, n, n4));
     const fn_sword *k32 = (const fn_sword *)(const void *)(l1 + a.kappa), *l32 = (const fn_sword *)(const void *)(l1 + a.lambda);
-    int windows = conv_mode(&a) == FN_RQ_WINDOW;
+    int windows = (int)a.requant_mode == FN_RQ_WINDOW;
     share(a.out_c, &lo, &hi);
     for (uint32_t co = lo; co < hi; co++) {
         if (n != n4) {
@@ -506,7 +503,7 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
     uint32_t n = conv_taps(&a), n4 = round4(n), ho = conv_out_h(&a), wo = conv_out_w(&a), oc = a.out_c, lo, hi;
     const int8_t *w = (const int8_t *)(l1 + (n == n4 ? a.weights : packed_weights(&a, n4)));
     uint8_t *dst = l1 + (a.pool ? a.scratch : a.out);
-    uint8_t *p = l1 + a.im2col + fn_core_id() * 2 * n4, *q = p + n4;
+    uint8_t *p = l1 + a.im2col + fn_core_id() * FN_PIXEL_BLOCK * n4, *q = p + n4;
     conv_rq rq = conv_rq_of(&a, l1, window_table(&a, n, n4), mode);
     /* This core's pixels [first, last) (row-major) and channels [c_lo, c_hi): a run of pixel
      * pairs, or (split_channels) a run of 4-channel blocks of every pixel. */
@@ -565,7 +562,7 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
 
 static void conv_im2col_body(void *arg) {
     const fn_conv_args *a = arg;
-    conv_im2col(a, conv_mode(a));
+    conv_im2col(a, (int)a->requant_mode);
 }
 
 #ifndef FN_XPULPV2
@@ -661,18 +658,18 @@ FN_INLINE int32_t pool_acc(const conv_rq *q, uint32_t c, const int32_t *v, uint3
  * (rebuilt per 4-channel group at the tile's borders). */
 static int fused_pool_fits(const fn_conv_args *a) {
     return a->pool && a->pool_k_h == 2 && a->pool_k_w == 2 && a->pool_s_h == 2 && a->pool_s_w == 2 &&
-           conv_taps(a) <= 64u;
+           conv_taps(a) <= FN_FUSED_POOL_MAX_TAPS;
 }
 
 static void conv_pool_body(void *arg) {
     const fn_conv_args a = *(const fn_conv_args *)arg;
-    int mode = conv_mode(&a);
+    int mode = (int)a.requant_mode;
     uint8_t *l1 = fn_memory(FN_L1);
     const uint8_t *x = l1 + a.in;
     uint32_t n = conv_taps(&a), n4 = round4(n), oc = a.out_c, lo, hi;
     const int8_t *w_raw = (const int8_t *)(l1 + a.weights);
     const int8_t *w = (const int8_t *)(l1 + (n == n4 ? a.weights : packed_weights(&a, n4)));
-    uint8_t *p = l1 + a.im2col + fn_core_id() * 2 * n4, *q = p + n4;
+    uint8_t *p = l1 + a.im2col + fn_core_id() * FN_PIXEL_BLOCK * n4, *q = p + n4;
     conv_rq rq = conv_rq_of(&a, l1, window_table(&a, n, n4), mode);
     window_geometry g = geometry_of(&a);
     /* The one-channel 5x5/2 quad (edges from a 7x7 patch in this core's columns). */
@@ -721,28 +718,6 @@ static void conv_pool_body(void *arg) {
     }
 }
 #endif
-
-/* Bytes of the im2col buffer the call needs: the columns, the padded weights, and `windows`
- * the window table. */
-static uint32_t im2col_need(const fn_conv_args *a, int windows) {
-    uint32_t n = conv_taps(a), n4 = round4(n);
-    return team * 2 * n4 + (n == n4 ? 0 : a->out_c * n4) + (windows ? a->out_c * (uint32_t)sizeof(fn_window) : 0);
-}
-
-/* The plan's mode, unless its preconditions fail (then a slower exact one). */
-static int conv_mode(const fn_conv_args *a) {
-    uint32_t d = a->rq.shift, m = a->requant_mode;
-    if (a->param_bytes != 4) return FN_RQ_WIDE;
-    if (m == FN_RQ_NARROW) return FN_RQ_NARROW;
-    if (m == FN_RQ_WINDOW && d >= 1 && d <= 31 && a->im2col_bytes >= im2col_need(a, 1)) return FN_RQ_WINDOW;
-    return d >= 1 && d <= 31 ? FN_RQ_SPLIT : FN_RQ_WIDE;
-}
-
-/* Whether the im2col path applies: one group, the plan's buffer holds two word-padded columns
- * per core (and the padded weights when rows are not whole words), and 32-bit sums are exact. */
-static int im2col_fits(const fn_conv_args *a) {
-    return !a->depthwise && a->cin_g == a->in_c && a->im2col_bytes >= im2col_need(a, 0) && conv_taps(a) <= MAX_EXACT_TERMS;
-}
 
 /* Direct loops for what im2col does not cover (depthwise, grouped), split by output rows. */
 static void conv_rows(void *arg) {
@@ -863,16 +838,16 @@ void fn_pool(const fn_pool_args *a) {
  * so does the im2col kernel after the cores have prepared its weights and windows. */
 void fn_conv(const fn_conv_args *a) {
 #ifndef FN_XPULPV2
-    if (im2col_fits(a) && fused_pool_fits(a)) {
+    if (a->uses_im2col && fused_pool_fits(a)) {
         uint32_t n = conv_taps(a);
-        if (n != round4(n) || conv_mode(a) == FN_RQ_WINDOW) fork_team(conv_prepare, a);
+        if (n != round4(n) || (int)a->requant_mode == FN_RQ_WINDOW) fork_team(conv_prepare, a);
         fork_team(conv_pool_body, a);
         return;
     }
 #endif
-    if (im2col_fits(a)) {
+    if (a->uses_im2col) {
         uint32_t n = conv_taps(a);
-        if (n != round4(n) || conv_mode(a) == FN_RQ_WINDOW) fork_team(conv_prepare, a);
+        if (n != round4(n) || (int)a->requant_mode == FN_RQ_WINDOW) fork_team(conv_prepare, a);
         fork_team(conv_im2col_body, a);
     } else {
         fork_team(conv_rows, a);
@@ -932,7 +907,7 @@ static void linear_body(void *arg) {
     for (uint32_t o = lo; o < hi; o++) {
         int64_t acc = a.has_bias ? read_int(l1 + a.bias + o * a.param_bytes, a.param_bytes) : 0;
         const int8_t *row = w + o * a.n_in;
-        if (a.n_in <= MAX_EXACT_TERMS)
+        if (a.n_in <= FN_MAX_EXACT_TERMS)
             acc += dot(x, row, a.n_in);
         else
             for (uint32_t i = 0; i < a.n_in; i++) acc += (int64_t)x[i] * row[i];

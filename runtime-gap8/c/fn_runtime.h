@@ -7,9 +7,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
-/* Transfers the platform layer keeps in flight at once, at most (the C backend refuses a plan
- * needing more). */
-#define FN_MAX_IN_FLIGHT 8u
+/* The kernel ABI's constants (FN_MAX_IN_FLIGHT, the inner kernel's blocks, the exact-sum and
+ * fused-pool limits), written by the C backend from runtime-gap8's abi module, their one
+ * definition. */
+#include "fn_abi.h"
 
 /* The most bytes one cluster-DMA command and one HyperRAM request may move: the plan's (the
  * target's) figures, defined by the generated network.c. */
@@ -80,6 +81,7 @@ typedef struct {
     fn_requant rq;
     uint32_t requant_mode;                             /* FN_RQ_*: how the plan has it requantize */
     uint32_t split_channels;                           /* 1: cores share 4-channel blocks, not pixel pairs */
+    uint32_t uses_im2col;                              /* 1: the plan runs im2col, 0: direct loops */
     uint32_t pool, pool_k_h, pool_k_w, pool_s_h, pool_s_w, out_h, out_w;
 } fn_conv_args;
 

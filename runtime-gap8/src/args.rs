@@ -117,6 +117,9 @@ pub struct ConvArgs {
     pub requant_mode: RequantMode,
     /// The cores share 4-channel blocks of every pixel, not runs of pixel pairs.
     pub split_channels: bool,
+    /// The plan runs the im2col kernel (else the direct loops); `Network::new` checks that
+    /// the call meets the path's preconditions (`abi::im2col_applies`, the buffer's bytes).
+    pub uses_im2col: bool,
     pub pool: Option<PoolWindow>,
     /// The tile's output (after the pool, if any).
     pub out_h: u32,

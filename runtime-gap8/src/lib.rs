@@ -20,6 +20,7 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod abi;
 pub mod args;
 pub mod input;
 pub mod kernels;

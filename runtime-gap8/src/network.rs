@@ -3,7 +3,8 @@
 //! and nothing on the run path that can fail. Each layer's output byte sum, CRC-32 and cycles
 //! are kept for the last frame.
 
-use crate::args::{Addr, ConvArgs, Level, NetworkDesc, PoolArgs, Region, Step};
+use crate::abi;
+use crate::args::{Addr, ConvArgs, Level, NetworkDesc, PoolArgs, Region, RequantMode, Step};
 use crate::kernels::{conv, elementwise, linear, pool};
 use crate::platform::Platform;
 
@@ -114,7 +115,7 @@ impl<P: Platform, const LAYERS: usize> Network<P, LAYERS> {
                         p.fork(team, &|core, l1| pool::pool(&pa, team, core, l1));
                     }
                 };
-                match conv::path(a, team) {
+                match conv::path(a) {
                     conv::ConvPath::Im2col { prepare } => {
                         if prepare {
                             p.fork(team, &|core, l1| conv::prepare(a, team, core, l1));
@@ -278,8 +279,27 @@ fn check_conv(a: &ConvArgs, team: u32, l1: usize) -> Result<(), &'static str> {
         None => ok(w64(a.out_h) == ho && w64(a.out_w) == wo, "a conv's output size is not its input's")?,
     }
     ok(in_l1(a.out, w64(a.out_h) * w64(a.out_w) * oc), "a conv's output tile leaves L1")?;
-    if conv::path(a, team) != conv::ConvPath::Rows {
+    // The plan's path and requantization mode, obeyed by the kernels: their preconditions.
+    let taps32 = u32::try_from(taps).unwrap_or(u32::MAX);
+    if a.uses_im2col {
+        let groups = if a.cin_g == a.in_c && !a.depthwise { 1 } else { 0 };
+        ok(abi::im2col_applies(groups, taps32), "an im2col conv is grouped or has more taps than 32-bit sums hold")?;
+        let window = a.requant_mode == RequantMode::Window;
+        let need = abi::im2col_layout(taps32, team, a.out_c, window).bytes;
+        ok(a.im2col_bytes >= need, "a conv's im2col buffer is smaller than its path needs")?;
         ok(in_l1(a.im2col, a.im2col_bytes.into()), "a conv's im2col buffer leaves L1")?;
+    }
+    let narrow32 = a.param_bytes == 4;
+    match a.requant_mode {
+        RequantMode::Narrow => ok(narrow32, "a narrow requantization without 32-bit parameters")?,
+        RequantMode::Split => {
+            ok(narrow32 && abi::shift_in_halves(a.rq.shift), "a split requantization outside its shifts")?
+        }
+        RequantMode::Window => ok(
+            narrow32 && a.uses_im2col && abi::shift_in_halves(a.rq.shift),
+            "a window requantization off the im2col path or outside its shifts",
+        )?,
+        RequantMode::Wide => {}
     }
     Ok(())
 }

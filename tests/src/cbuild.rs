@@ -138,7 +138,8 @@ fn copy_folder(src: &Path, dst: &Path) -> Result<(), String> {
 /// from `files` (a folder's) once per run.
 fn fixed_objects(files: &BTreeMap<String, Vec<u8>>, compiler: &str, flags: &str) -> Result<PathBuf, String> {
     // The sources and every header they could include (the runtime's and the shim's).
-    let inputs = |p: &str| FIXED_SOURCES.contains(&p) || p == "fn_runtime.h" || p.starts_with("pmsis_shim/");
+    let inputs =
+        |p: &str| FIXED_SOURCES.contains(&p) || p == "fn_runtime.h" || p == "fn_abi.h" || p.starts_with("pmsis_shim/");
     let key = hash_of(&[compiler.as_bytes(), flags.as_bytes()], files, inputs);
     let dir = scratch_root().join("c-objects").join(key);
     once_per_run(&dir, |work| {

@@ -13,7 +13,7 @@ use std::fmt::Write;
 
 use frontnet_ir::Graph;
 use frontnet_ir::counts::{model_totals, node_counts, unbuffered};
-use frontnet_ir::plan::{DeployPlan, Engine, ModelTotals, Policy, Step, WeightsHome};
+use frontnet_ir::plan::{DeployPlan, Engine, ModelTotals, Step, WeightsHome};
 use serde::Serialize;
 
 use crate::error::Result;
@@ -228,12 +228,8 @@ pub fn from_plan(
             }
         }
         let timeline = &est.layers[i].timeline;
-        let next_weights = match lp.weights_home {
-            Some(WeightsHome::L3) if plan.policy == Policy::Default => {
-                plan.layers[i + 1..].iter().find(|l| l.weight_bytes > 0).map_or(0, |l| l.weight_bytes as u64)
-            }
-            _ => 0,
-        };
+        // The next layers' weights this layer's steps bring into L2 (the plan's decision).
+        let next_weights = plan.prefetched_during(i);
         let inputs: u64 = lp.l2.input_tensors.iter().map(|t| buffer_bytes(t)).sum();
         let l2 = L2Split {
             code,

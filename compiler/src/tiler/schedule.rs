@@ -5,6 +5,7 @@
 use frontnet_ir::plan::{
     Addr, Copy3d, Engine, Kernel, KernelCall, Level, Region, Step, TileShape, Transfer, WorkSplit,
 };
+use frontnet_runtime_gap8::abi;
 
 use super::geometry::{Tile, channelwise, fused_conv_extent, max_input_extent, tiles};
 use super::layers::{LayerOp, LayerSpec};
@@ -69,22 +70,18 @@ pub fn has_weights(spec: &LayerSpec) -> bool {
     matches!(spec.op, LayerOp::Conv { .. } | LayerOp::Linear)
 }
 
-/// The cores a layer runs on and the im2col kernel's shape (target figures).
+/// The cores a layer runs on, and whether its conv requantizes through windows (their table
+/// lives in the im2col buffer).
 #[derive(Clone, Copy, Debug)]
 pub struct CoreUse {
     pub cores: u32,
-    /// im2col bytes per core per tap (two columns: 2).
-    pub im2col_per_tap: u32,
-    /// Output channels the inner kernel computes at once.
-    pub cout_block: u32,
-    /// im2col-buffer bytes per output channel for the kernel's requantization windows (0 unless
-    /// the layer requantizes through windows).
-    pub window_bytes: u32,
+    pub windows: bool,
 }
 
 /// The L1 layout for tile size `t`, `slots` activation buffers each, one im2col buffer per core.
 pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cu: CoreUse) -> L1Layout {
-    let CoreUse { cores, im2col_per_tap, cout_block, window_bytes } = cu;
+    let CoreUse { cores, windows } = cu;
+    let cout_block = abi::COUT_BLOCK;
     let blocks = spec.out_shape[2].div_ceil(t.c);
     let weight_slots = if has_weights(spec) { if blocks > 1 { slots } else { 1 } } else { 0 };
     let [rows, cols] = max_input_extent(spec, t);
@@ -123,14 +120,8 @@ pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, c
     if let Kernel::Conv(c) = &spec.kernel
         && c.im2col
     {
-        // Each core's columns are padded to whole words; rows that are not whole words are
-        // read from a word-padded copy of the tile's weights after them; then the channels'
-        // requantization windows.
-        let taps = c.weights_per_channel;
-        let padded = align4(taps);
-        let weight_copy = if padded == taps { 0 } else { t.c * padded };
-        let windows = t.c * window_bytes;
-        l.im2col_bytes = cores * im2col_per_tap * padded + weight_copy + windows;
+        // The kernel ABI's buffer for the tile's channels (calls of fewer channels use less).
+        l.im2col_bytes = abi::im2col_layout(c.weights_per_channel, cores, t.c, windows).bytes;
         l.im2col = Some(take(l.im2col_bytes));
     }
     l.total = at;

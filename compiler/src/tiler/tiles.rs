@@ -121,9 +121,7 @@ pub fn choose_tile(
 ) -> Result<std::result::Result<Chosen, L1Miss>> {
     let slots = if double { 2 } else { 1 };
     let all_cores = target.int("cores")?;
-    let per_tap = target.int("im2col_bytes_per_core_per_tap")?;
-    let cout_block = target.int("kernel_cout_block")?;
-    let window_bytes = if windows { target.int("requant_window_bytes_per_channel")? } else { 0 };
+    let cout_block = frontnet_runtime_gap8::abi::COUT_BLOCK;
     let mut best: Option<(f64, u32, TileShape, u32, L1Layout)> = None;
     let mut smallest: Option<L1Layout> = None;
     // Convolutions may run on fewer cores to need fewer im2col buffers (DORY's policy: all).
@@ -132,13 +130,7 @@ pub fn choose_tile(
         _ => vec![all_cores],
     };
     for (t, cores) in candidates(spec, cout_block).into_iter().flat_map(|t| core_options.iter().map(move |&c| (t, c))) {
-        let layout = l1_layout(
-            spec,
-            t,
-            slots,
-            param_bytes,
-            CoreUse { cores, im2col_per_tap: per_tap, cout_block, window_bytes },
-        );
+        let layout = l1_layout(spec, t, slots, param_bytes, CoreUse { cores, windows });
         if smallest.as_ref().is_none_or(|s| layout.total < s.total) {
             smallest = Some(layout.clone());
         }

@@ -4,9 +4,6 @@
 
 use crate::args::Requant;
 
-/// 8-bit products summed in 32 bits stay exact up to this many terms (255 · 128 · n < 2³¹).
-pub const MAX_EXACT_TERMS: u32 = 65_793;
-
 /// `clamp(v >> shift, lo, hi)`, the shift arithmetic (floor); a shift past 63 is the sign's.
 #[inline(always)]
 pub fn requantize(v: i64, r: &Requant) -> i64 {
@@ -143,10 +140,6 @@ pub fn share(n: u32, core: u32, team: u32) -> (u32, u32) {
     let chunk = n.div_ceil(team.max(1));
     let lo = (core * chunk).min(n);
     (lo, (lo + chunk).min(n))
-}
-
-pub fn round4(n: u32) -> u32 {
-    (n + 3) & !3
 }
 
 /// The floor of `n / d` for d > 0.

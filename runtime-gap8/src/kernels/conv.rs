@@ -5,10 +5,9 @@
 //! the accumulators (one requantization per pooled output), with a direct 4-pixel × 4-channel
 //! kernel for one-channel 5x5/2 windows; every path gives the same bits.
 
-use super::arith::{
-    MAX_EXACT_TERMS, Rq32, Window, read_i32, read_int, requantize, requantize_split, requantize32, round4, share,
-};
+use super::arith::{Rq32, Window, read_i32, read_int, requantize, requantize_split, requantize32, share};
 use super::dot::{dot, dot_4x1, dot_4x2};
+use crate::abi::{self, round4};
 use crate::args::{ConvArgs, PoolArgs, Requant, RequantMode};
 
 /// How `fn conv` runs a call: its forks, in order.
@@ -36,56 +35,39 @@ fn taps(a: &ConvArgs) -> u32 {
     a.k_h * a.k_w * a.in_c
 }
 
-/// Bytes of the im2col buffer the call needs: the columns, the padded weights and (`windows`)
-/// the window table.
-fn im2col_need(a: &ConvArgs, team: u32, windows: bool) -> u32 {
-    let (n, n4) = (taps(a), round4(taps(a)));
-    team * 2 * n4 + if n == n4 { 0 } else { a.out_c * n4 } + if windows { a.out_c * 8 } else { 0 }
+/// The call's im2col buffer as the ABI lays it out (for its own channel count).
+fn layout(a: &ConvArgs, team: u32) -> abi::Im2colLayout {
+    abi::im2col_layout(taps(a), team, a.out_c, a.requant_mode == RequantMode::Window)
 }
 
-/// The plan's mode, unless its preconditions fail (then a slower exact one).
-pub fn mode(a: &ConvArgs, team: u32) -> RequantMode {
-    let d = a.rq.shift;
-    if a.param_bytes != 4 {
-        return RequantMode::Wide;
-    }
-    match a.requant_mode {
-        RequantMode::Narrow => RequantMode::Narrow,
-        RequantMode::Window if (1..=31).contains(&d) && a.im2col_bytes >= im2col_need(a, team, true) => {
-            RequantMode::Window
-        }
-        _ if (1..=31).contains(&d) => RequantMode::Split,
-        _ => RequantMode::Wide,
-    }
-}
-
-fn im2col_fits(a: &ConvArgs, team: u32) -> bool {
-    !a.depthwise && a.cin_g == a.in_c && a.im2col_bytes >= im2col_need(a, team, false) && taps(a) <= MAX_EXACT_TERMS
-}
-
-fn fused_pool_fits(a: &ConvArgs) -> bool {
-    !cfg!(feature = "xpulpv2")
-        && matches!(a.pool, Some(p) if p.k_h == 2 && p.k_w == 2 && p.s_h == 2 && p.s_w == 2)
-        && taps(a) <= 64
-}
-
-pub fn path(a: &ConvArgs, team: u32) -> ConvPath {
-    if !im2col_fits(a, team) {
+/// The forks the plan's path takes in this build (the plan decided im2col or direct loops;
+/// `Network::new` checked the path's preconditions).
+pub fn path(a: &ConvArgs) -> ConvPath {
+    if !a.uses_im2col {
         return ConvPath::Rows;
     }
     let n = taps(a);
-    let prepare = n != round4(n) || mode(a, team) == RequantMode::Window;
-    if fused_pool_fits(a) { ConvPath::FusedPool { prepare } } else { ConvPath::Im2col { prepare } }
+    let prepare = n != round4(n) || a.requant_mode == RequantMode::Window;
+    let pool = a.pool.map(|p| [p.k_h, p.k_w, p.s_h, p.s_w]);
+    match pool {
+        Some(p) if abi::pool_fused_on_accumulators(p, n, cfg!(feature = "xpulpv2")) => ConvPath::FusedPool { prepare },
+        _ => ConvPath::Im2col { prepare },
+    }
 }
 
 /// The im2col buffer's parts: each core's two columns, then (when a weight row is not whole
 /// words) the tile's weights with every row padded, then the window table.
-fn packed_weights(a: &ConvArgs, team: u32, n4: u32) -> usize {
-    (a.im2col + team * 2 * n4) as usize
+fn packed_weights(a: &ConvArgs, team: u32) -> usize {
+    (a.im2col + layout(a, team).packed_weights) as usize
 }
 
-fn window_table(a: &ConvArgs, team: u32, n: u32, n4: u32) -> usize {
-    packed_weights(a, team, n4) + if n == n4 { 0 } else { (a.out_c * n4) as usize }
+fn window_table(a: &ConvArgs, team: u32) -> usize {
+    (a.im2col + layout(a, team).windows) as usize
+}
+
+/// Core `core`'s im2col columns.
+fn columns(a: &ConvArgs, team: u32, core: u32) -> usize {
+    (a.im2col + core * layout(a, team).per_core) as usize
 }
 
 /// What a call does before its im2col kernel, split by output channel: the weight rows padded
@@ -93,9 +75,9 @@ fn window_table(a: &ConvArgs, team: u32, n: u32, n4: u32) -> usize {
 pub fn prepare(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (nu, n4u) = (n as usize, n4 as usize);
-    let (src, dst) = (a.weights as usize, packed_weights(a, team, n4));
-    let table = window_table(a, team, n, n4);
-    let windows = mode(a, team) == RequantMode::Window;
+    let (src, dst) = (a.weights as usize, packed_weights(a, team));
+    let table = window_table(a, team);
+    let windows = a.requant_mode == RequantMode::Window;
     let (lo, hi) = share(a.out_c, core, team);
     for co in lo as usize..hi as usize {
         if n != n4 {
@@ -126,14 +108,13 @@ struct ConvRq {
 
 impl ConvRq {
     fn of(a: &ConvArgs, team: u32) -> ConvRq {
-        let (n, n4) = (taps(a), round4(taps(a)));
         let r32 = Rq32::of(&a.rq);
         ConvRq {
-            mode: mode(a, team),
+            mode: a.requant_mode,
             kappa: a.kappa as usize,
             lambda: a.lambda as usize,
             param_bytes: a.param_bytes,
-            windows: window_table(a, team, n, n4),
+            windows: window_table(a, team),
             r32,
             lo_shifted: (r32.lo as u32) << r32.shift,
             wide: a.rq,
@@ -323,9 +304,9 @@ fn copy_run(l1: &mut [u8], src: usize, dst: usize, n: usize) {
 pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (ho, wo, oc) = (out_h(a), out_w(a), a.out_c);
-    let w = if n == n4 { a.weights as usize } else { packed_weights(a, team, n4) };
+    let w = if n == n4 { a.weights as usize } else { packed_weights(a, team) };
     let dst = if a.pool.is_some() { a.scratch } else { a.out } as usize;
-    let p = (a.im2col + core * 2 * n4) as usize;
+    let p = columns(a, team, core);
     let q = p + n4 as usize;
     let rq = ConvRq::of(a, team);
     let pixels = ho * wo;
@@ -453,8 +434,8 @@ pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (nu, n4u, oc) = (n as usize, n4 as usize, a.out_c);
     let w_raw = a.weights as usize;
-    let w = if n == n4 { a.weights as usize } else { packed_weights(a, team, n4) };
-    let p = (a.im2col + core * 2 * n4) as usize;
+    let w = if n == n4 { a.weights as usize } else { packed_weights(a, team) };
+    let p = columns(a, team, core);
     let q = p + n4u;
     let rq = ConvRq::of(a, team);
     let g = Geometry::of(a);

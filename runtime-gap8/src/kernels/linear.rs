@@ -1,8 +1,9 @@
 //! A fully connected layer on L1, split by output neuron: each core reads the whole input and
 //! its own weight rows.
 
-use super::arith::{MAX_EXACT_TERMS, read_int, requantize, share};
+use super::arith::{read_int, requantize, share};
 use super::dot::dot;
+use crate::abi::MAX_EXACT_TERMS;
 use crate::args::LinearArgs;
 
 pub fn linear(a: &LinearArgs, team: u32, core: u32, l1: &mut [u8]) {

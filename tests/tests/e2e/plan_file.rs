@@ -159,11 +159,12 @@ fn corrupted_plan_files_are_rejected_by_name() {
             Box::new({
                 let buffers = buffers.clone();
                 move |v| {
-                    // The input and the first layer's output are both live during layer 0.
+                    // The input and the first layer's output are both live during layer 0 (the
+                    // smaller input moved into the output, so that both stay inside L2).
                     let input = buffers.iter().position(|b| b["name"] == v["io"]["input_name"]).unwrap();
                     let out = v["layers"][0]["l2"]["output_tensor"].clone();
                     let o = buffers.iter().position(|b| b["name"] == out).unwrap();
-                    v["buffers"][o]["addr"] = buffers[input]["addr"].clone();
+                    v["buffers"][input]["addr"] = buffers[o]["addr"].clone();
                 }
             }),
             vec!["buffers", "while both are live"],
@@ -218,6 +219,102 @@ fn corrupted_plan_files_are_rejected_by_name() {
         ),
     ];
     assert!(cases.len() >= 10);
+    for (what, mutate, needles) in cases {
+        let mut v = base.clone();
+        mutate(&mut v);
+        let err = check(&v).err().unwrap_or_else(|| panic!("{what}: accepted"));
+        for n in needles {
+            assert!(err.contains(n), "{what}: '{err}' does not mention '{n}'");
+        }
+    }
+}
+
+/// The hex image of preload `tensor` with its first `elem_bytes` value set to `value`.
+fn set_first_value(v: &mut Value, tensor: &str, value: i64) {
+    let pre = v["preloads"].as_array_mut().unwrap().iter_mut().find(|p| p["tensor"] == tensor).unwrap();
+    let width = pre["elem_bytes"].as_u64().unwrap() as usize;
+    let hex: String = value.to_le_bytes()[..width].iter().map(|b| format!("{b:02x}")).collect();
+    let bytes = pre["bytes"].as_str().unwrap().to_string();
+    pre["bytes"] = json!(format!("{hex}{}", &bytes[2 * width..]));
+}
+
+/// Plans edited as a user might, each valid in its structure, that the kernels would compute
+/// differently from the executor (or not at all): the validator refuses each by name.
+#[test]
+fn edited_kernel_parameters_are_refused_by_name() {
+    let base = plan_value();
+    check(&base).unwrap();
+    let first = step_index(&base, 1, "Kernel");
+    let used_l1 = base["used"][0].as_u64().unwrap();
+    type Mutation = Box<dyn Fn(&mut Value)>;
+    let cases: Vec<(&str, Mutation, Vec<&str>)> = vec![
+        (
+            "window mode with a zero kappa",
+            Box::new(|v| {
+                v["layers"][1]["requant"] = json!("Window");
+                set_first_value(v, "layer1.conv1.kappa", 0);
+            }),
+            vec!["layer 1", "output channel 0", "κ 0", "Window"],
+        ),
+        (
+            "window mode without its window table",
+            Box::new(|v| v["layers"][1]["requant"] = json!("Window")),
+            vec!["layer 1", "im2col buffer holds", "needs"],
+        ),
+        (
+            "split mode with a shift it cannot compute",
+            Box::new(|v| v["layers"][1]["kernel"]["Conv"]["requant"]["shift"] = json!(40)),
+            vec!["layer 1", "Split", "shift 40"],
+        ),
+        (
+            "narrow mode where kappa times the accumulator leaves 32 bits",
+            Box::new(|v| v["layers"][1]["requant"] = json!("Narrow")),
+            vec!["layer 1", "Narrow", "exactly"],
+        ),
+        (
+            "a narrow layer's kappa edited past 32-bit arithmetic",
+            Box::new(|v| set_first_value(v, "conv.kappa", i64::from(i32::MAX))),
+            vec!["layer 0", "output channel 0", "Narrow"],
+        ),
+        (
+            "8-byte parameters under a 32-bit mode",
+            Box::new(|v| v["layers"][0]["param_bytes"] = json!(8)),
+            vec!["layer 0"],
+        ),
+        (
+            "a clamp beyond the output type",
+            Box::new(|v| v["layers"][1]["kernel"]["Conv"]["requant"]["max"] = json!(300)),
+            vec!["layer 1", "clamp", "300", "u8"],
+        ),
+        (
+            "a fused requantization on an int32 linear layer",
+            Box::new(|v| {
+                v["layers"][7]["kernel"]["Linear"]["fused"] =
+                    json!({"mul": 1, "add": 0, "requant": {"shift": 0, "min": 0, "max": 255}});
+            }),
+            vec!["layer 7", "writes bytes", "i32"],
+        ),
+        (
+            "more cores than the target has",
+            Box::new(|v| v["layers"][2]["cores"] = json!(9)),
+            vec!["layer 2", "9 cores", "target has 8"],
+        ),
+        (
+            "a used figure below what the plan touches",
+            Box::new(move |v| v["used"][0] = json!(used_l1 - 64)),
+            vec!["the plan uses of it"],
+        ),
+        (
+            "a weight preload deleted",
+            Box::new(|v| v["preloads"].as_array_mut().unwrap().retain(|p| p["tensor"] != "layer2.conv1.weight")),
+            vec!["layer 3", "nothing has written"],
+        ),
+        (
+            "an im2col buffer shorter than the path needs",
+            Box::new(move |v| v["layers"][1]["steps"][first]["Kernel"]["im2col_bytes"] = json!(4)),
+            vec!["layer 1", "im2col buffer holds 4 B"],
+        ),
+    ];
     for (what, mutate, needles) in cases {
         let mut v = base.clone();
         mutate(&mut v);

@@ -217,3 +217,50 @@ fn command_sizes_follow_the_platform_rule() {
     // Not contiguous near: a command per row.
     assert_eq!(c.command_sizes(32_764, 100).len(), 20);
 }
+
+/// The report's "weights of the next layers" column is what each layer's steps copy from L3 for
+/// later layers (started there, waited for in a later layer) — read from the plan, not
+/// re-derived from the policy: with `--l2-budget 200000` the 160×32 plan streams each layer's
+/// weights itself and prefetches nothing.
+#[test]
+fn the_reports_next_layer_weights_are_the_plans_prefetches() {
+    use frontnet_ir::plan::{Engine, Step};
+    let target = Target::builtin("gap8").unwrap();
+    let op = frontnet_compiler::cost::operating_point::default_point(&target).unwrap();
+    let g = shipped("160x32");
+    let mut any_prefetch = false;
+    for (l2_budget, policy) in [
+        (Some(200_000), Policy::Default),
+        (Some(330_000), Policy::Default),
+        (None, Policy::Default),
+        (None, Policy::Dory),
+    ] {
+        let o = PlanOptions { policy, l2_budget, ..Default::default() };
+        let plan = build_plan(&g, &target, &o).unwrap();
+        let r = report::from_plan(&plan, &target, &op).unwrap();
+        for (i, (lp, row)) in plan.layers.iter().zip(&r.layers).enumerate() {
+            let waited_later: std::collections::BTreeSet<u32> = plan.layers[i + 1..]
+                .iter()
+                .flat_map(|l| &l.steps)
+                .filter_map(|s| if let Step::Wait(id) = s { Some(*id) } else { None })
+                .collect();
+            let prefetched: u64 = lp
+                .steps
+                .iter()
+                .filter_map(|s| match s {
+                    Step::Start(t) if t.engine == Engine::MicroDma && waited_later.contains(&t.id) => {
+                        Some(t.copy.bytes())
+                    }
+                    _ => None,
+                })
+                .sum();
+            any_prefetch |= prefetched > 0;
+            let next = row.deploy.as_ref().unwrap().l2_bytes.weights_next;
+            assert_eq!(next, prefetched, "{l2_budget:?} {policy:?} layer {i} '{}'", lp.name);
+            if l2_budget == Some(200_000) {
+                assert_eq!(next, 0, "layer {i}: nothing is prefetched at a 200 kB L2 budget");
+            }
+        }
+    }
+    assert!(any_prefetch, "a 330 kB L2 budget prefetches the next layers' weights");
+}

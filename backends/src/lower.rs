@@ -1,6 +1,7 @@
-//! A DeployPlan as the Rust runtime's tables: each step of the plan as a `runtime-gap8` value
-//! (the emitted crate holds these same values as `static`s, printed by `emit`), the memory
-//! images and the output's description.
+//! A DeployPlan lowered once to the runtime's kernel-call values (runtime-gap8's `args`), with
+//! the memory images and the output's description. Both backends only print these values: the
+//! Rust crate as `static` tables, the C folder as designated initializers of fn_runtime.h's
+//! structs — so the two cannot lower a field differently.
 
 use frontnet_ir::plan::{Affine, DeployPlan, Kernel, KernelCall, LayerPlan, PostOp, RequantMode, Step, WorkSplit};
 use frontnet_runtime_gap8::args as rt;
@@ -129,6 +130,7 @@ fn kernel(lp: &LayerPlan, k: &KernelCall) -> Result<rt::Step> {
                 RequantMode::Wide => rt::RequantMode::Wide,
             },
             split_channels: k.split == WorkSplit::Channels,
+            uses_im2col: a.im2col,
             pool: a.pool.map(|p| rt::PoolWindow {
                 k_h: p.kernel[0],
                 k_w: p.kernel[1],
