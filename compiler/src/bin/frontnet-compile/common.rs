@@ -1,0 +1,195 @@
+//! What the commands share: the import and deployment options, the output formats, the plan
+//! of a model or plan file, and writing files.
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use frontnet_compiler::CompileError;
+use frontnet_compiler::front::{ImportOptions, Loaded};
+use frontnet_ir::plan::DeployPlan;
+
+#[derive(Args, Clone)]
+pub struct ImportArgs {
+    /// QExport's output_dequant.txt: scale and float bias of each output (NEMO ONNX only).
+    #[arg(long, value_name = "FILE")]
+    dequant: Option<PathBuf>,
+    /// Model NEMO's intent for the final Gemm bias: drop the rounded integer bias from the
+    /// accumulator (output_int = NEMO's pure accumulator) and add the float bias after
+    /// dequantization. Default: run the ONNX as written. Needs --dequant.
+    #[arg(long)]
+    nemo_fc_bias: bool,
+}
+
+impl ImportArgs {
+    pub fn options(&self) -> ImportOptions {
+        ImportOptions { dequant_file: self.dequant.clone(), nemo_fc_bias: self.nemo_fc_bias }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+pub enum Format {
+    Text,
+    Json,
+}
+
+/// The formats of commands whose output is a table.
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+pub enum TableFormat {
+    Text,
+    Json,
+    Csv,
+}
+
+/// Deployment options: the target and how to plan for it.
+#[derive(Args, Clone)]
+pub struct DeployArgs {
+    /// Target description file (JSON, as compiler/targets/gap8.json) instead of the built-in one.
+    #[arg(long, value_name = "FILE")]
+    target_file: Option<PathBuf>,
+    /// default: conv+pool fusion, weights in L2 when they fit, double-buffered DMA.
+    /// dory: DORY's GAP8 deployment (weights from L3 per layer, blocking single-buffered DMA).
+    #[arg(long, value_enum, default_value_t = PolicyArg::Default)]
+    policy: PolicyArg,
+    /// Usable L1 bytes (default: 64,000 minus the cluster stacks of the policy).
+    #[arg(long, value_name = "BYTES")]
+    l1_budget: Option<u32>,
+    /// Usable L2 bytes (default: the target's L2 less the top the boot ROM keeps, l2_boot_rom_bytes,
+    /// less the code reservation; on gap8 512 KiB - 32 KiB - the reservation. --policy dory:
+    /// DORY's configured base less its code figure).
+    #[arg(long, value_name = "BYTES")]
+    l2_budget: Option<u32>,
+    /// L2 bytes reserved for code (default: 80,000; 132,000 with --policy dory; where the RV32
+    /// cross compiler and picolibc are installed, the default policy reserves the emitted C's
+    /// measured size instead, cached on disk by content).
+    #[arg(long, value_name = "BYTES")]
+    code_reserve: Option<u32>,
+    /// FC (SoC) clock for the estimate, MHz (default: the target's, 250).
+    #[arg(long, value_name = "MHZ", allow_negative_numbers = true)]
+    fc_mhz: Option<f64>,
+    /// Cluster clock for the estimate, MHz (default: the target's, 175).
+    #[arg(long, value_name = "MHZ", allow_negative_numbers = true)]
+    cl_mhz: Option<f64>,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+pub enum PolicyArg {
+    Default,
+    Dory,
+}
+
+impl DeployArgs {
+    pub fn target(&self, name: &str) -> Result<frontnet_compiler::target::Target, CompileError> {
+        use frontnet_compiler::target::Target;
+        match &self.target_file {
+            Some(f) => {
+                let text = std::fs::read_to_string(f)
+                    .map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}")))?;
+                Target::parse(&text, &f.display().to_string())
+            }
+            None => Target::builtin(name),
+        }
+    }
+
+    /// The operating point: the given clocks (or the target's) at the lowest VDD allowing them.
+    pub fn operating_point(
+        &self,
+        t: &frontnet_compiler::target::Target,
+    ) -> Result<frontnet_compiler::cost::operating_point::OperatingPoint, CompileError> {
+        let fc = match self.fc_mhz {
+            Some(f) => f,
+            None => t.get("fc_mhz")?,
+        };
+        let cl = match self.cl_mhz {
+            Some(f) => f,
+            None => t.get("cluster_mhz")?,
+        };
+        frontnet_compiler::cost::operating_point::operating_point(t, fc, cl)
+    }
+
+    pub fn options(&self) -> frontnet_compiler::tiler::PlanOptions {
+        use frontnet_compiler::tiler::{PlanOptions, Policy};
+        PlanOptions {
+            policy: match self.policy {
+                PolicyArg::Default => Policy::Default,
+                PolicyArg::Dory => Policy::Dory,
+            },
+            l1_budget: self.l1_budget,
+            l2_budget: self.l2_budget,
+            code_reserve: self.code_reserve,
+        }
+    }
+}
+
+/// The plan of a model through the compile driver, `backend` measuring the code it emits (so that
+/// the L2 reservation is that folder's), or a plan file as it is; with the target it was made for.
+pub fn planned(
+    loaded: Loaded,
+    deploy: &DeployArgs,
+    target_name: &str,
+) -> Result<(DeployPlan, frontnet_compiler::target::Target), CompileError> {
+    planned_for(loaded, deploy, target_name, |_| Ok(frontnet_backends::c::CBackend::default())).map(|(p, t, _)| (p, t))
+}
+
+pub fn planned_for(
+    loaded: Loaded,
+    deploy: &DeployArgs,
+    target_name: &str,
+    backend: impl Fn(&frontnet_compiler::target::Target) -> Result<frontnet_backends::c::CBackend, CompileError>,
+) -> Result<(DeployPlan, frontnet_compiler::target::Target, frontnet_backends::c::CBackend), CompileError> {
+    match loaded {
+        Loaded::Model(graph) => {
+            let target = deploy.target(target_name)?;
+            let backend = backend(&target)?;
+            let plan = frontnet_compiler::compile::compile(&graph, &target, &deploy.options(), Some(&backend))?;
+            Ok((plan, target, backend))
+        }
+        Loaded::Plan(plan) => {
+            let planning = deploy.target_file.is_some()
+                || deploy.policy != PolicyArg::Default
+                || deploy.l1_budget.is_some()
+                || deploy.l2_budget.is_some()
+                || deploy.code_reserve.is_some();
+            if planning {
+                return Err(CompileError::file(
+                    "plan file",
+                    "is already planned: --target-file, --policy, --l1-budget, --l2-budget and --code-reserve apply to models",
+                ));
+            }
+            let text = serde_json::to_string(&plan.target_file).unwrap_or_default();
+            let target = frontnet_compiler::target::Target::parse(&text, "the plan's target_file")?;
+            let backend = backend(&target)?;
+            Ok((*plan, target, backend))
+        }
+    }
+}
+
+/// The measured code needs more L2 than the user reserved: say so.
+pub fn warn_reserve(plan: &DeployPlan) {
+    if let Some(needed) = plan.code.needed_reserve.filter(|&n| n > plan.budgets.code_reserve) {
+        eprintln!(
+            "warning: the emitted network needs {needed} B of L2 besides the plan's arrays (its measured \
+             rv32imc objects plus the target's app_runtime_bytes), more than the {} B reserved for code; \
+             pass --code-reserve {needed} (or more) to plan with it",
+            plan.budgets.code_reserve
+        );
+    }
+}
+
+pub fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CompileError> {
+    serde_json::to_string_pretty(v).map_err(|e| CompileError::Onnx(format!("cannot serialise output: {e}")))
+}
+
+/// Writes to a temporary sibling first and renames it: a failure never leaves a half-written file.
+pub fn write_atomically(path: &std::path::Path, text: &str) -> Result<(), CompileError> {
+    let tmp = path.with_extension("json.partial");
+    std::fs::write(&tmp, text).map_err(|e| CompileError::file(tmp.display(), format!("cannot write: {e}")))?;
+    std::fs::rename(&tmp, path).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))
+}
+
+/// The text of `file`, or the built-in `default` when none is given.
+pub fn file_or(file: &Option<PathBuf>, default: &str) -> Result<String, CompileError> {
+    match file {
+        Some(f) => std::fs::read_to_string(f).map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}"))),
+        None => Ok(default.to_string()),
+    }
+}
