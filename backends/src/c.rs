@@ -6,6 +6,7 @@
 use std::fmt::Write;
 
 use frontnet_ir::plan::{DeployPlan, Level, PostOp};
+use frontnet_ir::plan_valid::Valid;
 
 use crate::lower::Lowered;
 use crate::{Backend, BackendError, Result, comment_text};
@@ -34,15 +35,15 @@ impl Backend for CBackend {
         "c"
     }
 
-    fn emit(&self, plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
+    fn emit(&self, plan: Valid<'_>) -> Result<Vec<(String, Vec<u8>)>> {
         let mut files = emit(plan)?;
         if let Some(app) = &self.app {
-            files.extend(aideck::files(plan, app)?);
+            files.extend(aideck::files(plan.plan(), app)?);
         }
         Ok(files)
     }
 
-    fn measure_code(&self, plan: &DeployPlan) -> Result<Option<frontnet_ir::plan::CodeBytes>> {
+    fn measure_code(&self, plan: Valid<'_>) -> Result<Option<frontnet_ir::plan::CodeBytes>> {
         let files = emit(plan)?;
         // One folder per measurement: measurements may run at once (tests, threads).
         static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
@@ -151,7 +152,8 @@ pub(crate) fn check_in_flight(plan: &DeployPlan) -> Result<()> {
     Ok(())
 }
 
-pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
+pub fn emit(valid: Valid<'_>) -> Result<Vec<(String, Vec<u8>)>> {
+    let plan = valid.plan();
     check_in_flight(plan)?;
     // The Makefiles take the network's sources and the RV32 flags from the one list here.
     let (sources, rv32) = (NETWORK_SOURCES.join(" "), RV32_FLAGS.join(" "));
@@ -170,7 +172,7 @@ pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
         }
     }
     files.push(("network.h".into(), network_h(plan, images.l3.len())?.into_bytes()));
-    let lowered = crate::lower::lower(plan)?;
+    let lowered = crate::lower::lower(valid)?;
     files.push(("network.c".into(), network_c(plan, &lowered, &images, &post)?.into_bytes()));
     files.push(("README.md".into(), readme(plan).into_bytes()));
     if !images.l3.is_empty() {

@@ -11,6 +11,7 @@ pub mod lower;
 pub mod rust;
 
 use frontnet_ir::plan::{CodeBytes, DeployPlan};
+use frontnet_ir::plan_valid::Valid;
 use thiserror::Error;
 
 #[derive(Debug, Error)]
@@ -30,10 +31,10 @@ pub trait Backend {
     /// The name `--backend` takes.
     fn name(&self) -> &'static str;
     /// The deployment's files: (path relative to the output folder, contents), in a fixed order.
-    fn emit(&self, plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>>;
+    fn emit(&self, plan: Valid<'_>) -> Result<Vec<(String, Vec<u8>)>>;
     /// The emitted code's sections as the chip's toolchain builds them; `Ok(None)` when that
     /// toolchain (or a stand-in for its sizes) is not installed.
-    fn measure_code(&self, plan: &DeployPlan) -> Result<Option<CodeBytes>>;
+    fn measure_code(&self, plan: Valid<'_>) -> Result<Option<CodeBytes>>;
     /// L2 bytes the application takes besides the plan's arrays, given the measured code and
     /// the target's figure for the rest of a firmware (`app_runtime_bytes`).
     fn code_reserve(&self, code: &CodeBytes, plan: &DeployPlan, app_runtime_bytes: u64) -> u64;

@@ -3,7 +3,8 @@
 //! Rust crate as `static` tables, the C folder as designated initializers of fn_runtime.h's
 //! structs — so the two cannot lower a field differently.
 
-use frontnet_ir::plan::{Affine, DeployPlan, Kernel, KernelCall, LayerPlan, PostOp, RequantMode, Step, WorkSplit};
+use frontnet_ir::plan::{Affine, Kernel, KernelCall, LayerPlan, PostOp, RequantMode, Step, WorkSplit};
+use frontnet_ir::plan_valid::Valid;
 use frontnet_runtime_gap8::args as rt;
 
 use crate::{BackendError, Result};
@@ -197,7 +198,8 @@ fn steps(lp: Option<&LayerPlan>, steps: &[Step]) -> Result<Vec<rt::Step>> {
         .collect()
 }
 
-pub fn lower(plan: &DeployPlan) -> Result<Lowered> {
+pub fn lower(valid: Valid<'_>) -> Result<Lowered> {
+    let plan = valid.plan();
     if plan.layers.is_empty() {
         return Err(BackendError::Plan("the plan has no layers".into()));
     }

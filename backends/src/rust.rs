@@ -8,6 +8,7 @@
 use std::fmt::Write;
 
 use frontnet_ir::plan::{CodeBytes, DeployPlan};
+use frontnet_ir::plan_valid::Valid;
 
 use crate::lower::{self, Lowered};
 use crate::{Backend, BackendError, Result, c, comment_text};
@@ -21,13 +22,13 @@ impl Backend for RustBackend {
         "rust"
     }
 
-    fn emit(&self, plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
+    fn emit(&self, plan: Valid<'_>) -> Result<Vec<(String, Vec<u8>)>> {
         emit(plan)
     }
 
     /// Not measured: the Rust build's sizes come from cargo, which the compile driver does not
     /// run; the plan keeps the target's code reserve (the README gives both builds' sizes).
-    fn measure_code(&self, _plan: &DeployPlan) -> Result<Option<CodeBytes>> {
+    fn measure_code(&self, _plan: Valid<'_>) -> Result<Option<CodeBytes>> {
         Ok(None)
     }
 
@@ -100,9 +101,10 @@ const C_FILES: &[&str] = &[
 /// The L2 memory image: the L2-bound constants at their offsets, the plan's L2 use long.
 pub const L2_FILE: &str = "network_l2.bin";
 
-pub fn emit(plan: &DeployPlan) -> Result<Vec<(String, Vec<u8>)>> {
+pub fn emit(valid: Valid<'_>) -> Result<Vec<(String, Vec<u8>)>> {
+    let plan = valid.plan();
     c::check_in_flight(plan)?;
-    let low = lower::lower(plan)?;
+    let low = lower::lower(valid)?;
     let rv32 = c::RV32_FLAGS.join(" ");
     let mut files: Vec<(String, Vec<u8>)> =
         FIXED_FILES.iter().map(|(p, t)| ((*p).into(), t.replace("@RV32_FLAGS@", &rv32).into_bytes())).collect();

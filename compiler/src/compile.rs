@@ -25,8 +25,12 @@ pub fn compile(
 ) -> Result<DeployPlan> {
     let mut plan = build_plan(graph, target, opts)?;
     let Some(backend) = backend else { return Ok(plan) };
-    let measure =
-        |plan: &DeployPlan| backend.measure_code(plan).map_err(|e| CompileError::file("code size", e.to_string()));
+    // The tiler's plan is validated before a backend reads it (a failure is the tiler's bug).
+    let measure = |plan: &DeployPlan| {
+        let valid = frontnet_ir::plan_valid::validate(plan)
+            .map_err(|e| CompileError::file("plan", format!("the tiler's plan fails validation: {e}")))?;
+        backend.measure_code(valid).map_err(|e| CompileError::file("code size", e.to_string()))
+    };
     let app = u64::from(target.int("app_runtime_bytes")?);
     let needed = |code: &CodeBytes, plan: &DeployPlan| -> Result<u32> {
         let n = backend.code_reserve(code, plan, app);

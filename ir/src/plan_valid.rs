@@ -20,8 +20,28 @@ use crate::plan::{
 };
 use crate::ranges::Ranges;
 
+/// A plan the validator accepted. Only [`validate`] makes one, so the backends and the lowering
+/// that take it (as naga's backends take the `ModuleInfo` only its validator makes) rely on
+/// every precondition above without checking any of their own.
+#[derive(Clone, Copy, Debug)]
+pub struct Valid<'p>(&'p DeployPlan);
+
+impl<'p> Valid<'p> {
+    pub fn plan(self) -> &'p DeployPlan {
+        self.0
+    }
+}
+
+impl std::ops::Deref for Valid<'_> {
+    type Target = DeployPlan;
+
+    fn deref(&self) -> &DeployPlan {
+        self.0
+    }
+}
+
 /// Checks `plan`; the first inconsistency found, as a sentence naming its place.
-pub fn validate(plan: &DeployPlan) -> Result<(), String> {
+pub fn validate(plan: &DeployPlan) -> Result<Valid<'_>, String> {
     let mut c = Checker::new(plan)?;
     c.io()?;
     c.preloads()?;
@@ -41,7 +61,7 @@ pub fn validate(plan: &DeployPlan) -> Result<(), String> {
     if let Some(a) = c.written_level(plan.output.level).first_uncovered(&out) {
         return Err(format!("the output at {} is not written by any layer (byte {a})", at(plan.output)));
     }
-    Ok(())
+    Ok(Valid(plan))
 }
 
 fn level_name(l: Level) -> &'static str {
@@ -531,10 +551,25 @@ impl<'p> Checker<'p> {
                 return Err(format!("{tile}: the kernel reads its {name} at L1[{a}], which nothing has written"));
             }
         }
+        // The kernels write as they go: a write into bytes the call reads would change its own
+        // operands (the cores' order would decide the result).
+        for (i, (w_name, w)) in writes.iter().enumerate() {
+            for (r_name, r) in reads.iter().chain(&writes[i + 1..]) {
+                if let Some(a) = w.overlap(r) {
+                    return Err(format!("{tile}: the kernel writes its {w_name} over its {r_name} at L1[{a}]"));
+                }
+            }
+        }
         self.preconditions(lp, call).map_err(|e| format!("{tile}: {e}"))?;
-        for (_, w) in &writes {
-            self.write(w);
+        for (name, w) in &writes {
             self.clobber(w);
+            if *name == "output" {
+                self.write(w);
+            } else {
+                // Scratch (im2col columns, a fused pool's conv tile) is the kernel's own: what
+                // it holds afterwards depends on the build's path, so nothing may read it.
+                self.written[0] = self.written[0].subtract(w);
+            }
         }
         Ok(())
     }

@@ -71,6 +71,24 @@ impl Ranges {
         None
     }
 
+    /// These ranges less `other`'s bytes.
+    pub fn subtract(&self, other: &Ranges) -> Ranges {
+        let mut out = Vec::with_capacity(self.spans.len());
+        for &(s, e) in &self.spans {
+            let mut start = s;
+            for &(os, oe) in other.spans.iter().filter(|o| o.1 > s && o.0 < e) {
+                if os > start {
+                    out.push((start, os));
+                }
+                start = start.max(oe);
+            }
+            if start < e {
+                out.push((start, e));
+            }
+        }
+        Ranges { level: self.level, spans: out }
+    }
+
     /// These ranges and `other`'s, merged.
     pub fn union(&self, other: &Ranges) -> Ranges {
         let level = self.level.or(other.level).unwrap_or(Level::L1);
@@ -93,5 +111,11 @@ mod tests {
         assert_eq!(a.first_uncovered(&Ranges::new(Level::L2, vec![(31, 32)])), Some(31));
         assert_eq!(a.overlap(&Ranges::new(Level::L1, vec![(0, 5)])), None);
         assert_eq!(a.union(&b).spans, vec![(0, 30)]);
+        assert_eq!(a.subtract(&b).spans, vec![(0, 11), (21, 30)]);
+        assert_eq!(a.subtract(&Ranges::new(Level::L2, vec![(0, 40)])).spans, vec![]);
+        assert_eq!(
+            a.subtract(&Ranges::new(Level::L2, vec![(2, 4), (6, 8)])).spans,
+            vec![(0, 2), (4, 6), (8, 12), (20, 30)]
+        );
     }
 }

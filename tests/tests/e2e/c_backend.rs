@@ -146,8 +146,8 @@ fn spilled_activations_go_through_the_hyperram_requests() {
 fn emitting_twice_gives_identical_files() {
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
     let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
-    let files = frontnet_backends::c::emit(&plan).unwrap();
-    assert_eq!(files, frontnet_backends::c::emit(&plan).unwrap());
+    let files = frontnet_backends::c::emit(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap();
+    assert_eq!(files, frontnet_backends::c::emit(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap());
     for (name, bytes) in &files {
         let text = String::from_utf8_lossy(bytes);
         assert!(!text.contains("@NETWORK_") && !text.contains("@RV32_"), "{name} keeps a template placeholder");

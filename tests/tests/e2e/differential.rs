@@ -126,7 +126,8 @@ fn rust_kernels(
 ) -> Result<(), String> {
     use frontnet_runtime_gap8::network::Network;
     use frontnet_runtime_gap8::platform::{InTurn, no_counter};
-    let lowered = frontnet_backends::lower::lower(plan).map_err(|e| format!("Rust backend: {e}"))?;
+    let valid = frontnet_ir::plan_valid::validate(plan).map_err(|e| format!("the validator: {e}"))?;
+    let lowered = frontnet_backends::lower::lower(valid).map_err(|e| format!("Rust backend: {e}"))?;
     let (mut l1, mut l2, mut l3) =
         (vec![0u8; lowered.l1_bytes as usize], lowered.l2_image.clone(), lowered.l3_image.clone());
     l3.resize(lowered.l3_bytes as usize, 0);

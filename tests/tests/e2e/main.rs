@@ -25,6 +25,7 @@ mod fuzz_corpus;
 mod model_json;
 mod nemo_golden;
 mod plan_file;
+mod plan_mutants;
 mod plan_properties;
 mod plans;
 mod qdq;

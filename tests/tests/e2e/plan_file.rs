@@ -82,7 +82,8 @@ fn plan_file_is_the_plan(model: &str) {
             let a = serde_json::to_string(&report::from_plan(&plan, &target, &op).unwrap()).unwrap();
             let b = serde_json::to_string(&report::from_plan(&back, &from_file, &op).unwrap()).unwrap();
             assert_eq!(a, b, "{what}: report");
-            assert_eq!(backend.emit(&plan).unwrap(), backend.emit(&back).unwrap(), "{what}: emitted files");
+            let (a, b) = (validate(&plan).unwrap(), validate(&back).unwrap());
+            assert_eq!(backend.emit(a).unwrap(), backend.emit(b).unwrap(), "{what}: emitted files");
             // The plan executor on the plan alone (no graph anywhere) equals the golden run.
             let ran = frontnet_compiler::run::run_plan(back, &input).unwrap_or_else(|e| panic!("{what}: {e}"));
             assert_eq!(ran.trace.output.as_int(), golden.output_int.as_ref().and_then(|a| a.as_int()), "{what}");
@@ -103,7 +104,7 @@ fn plan_value() -> Value {
 
 fn check(v: &Value) -> Result<(), String> {
     let plan = from_plan_json(&serde_json::to_string(v).unwrap())?;
-    validate(&plan)
+    validate(&plan).map(|_| ())
 }
 
 /// The first step of layer `layer` that is a kernel call, and of a transfer start.

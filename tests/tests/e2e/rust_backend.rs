@@ -20,7 +20,7 @@ use frontnet_tests::*;
 /// Runs `plan` on the frame `bytes`, the cores in turn or as threads; the result as the
 /// emitted examples print it.
 fn run_in_process(plan: &frontnet_ir::plan::DeployPlan, bytes: &[u8], threads: bool) -> serde_json::Value {
-    let lowered = frontnet_backends::lower::lower(plan).unwrap();
+    let lowered = frontnet_backends::lower::lower(frontnet_ir::plan_valid::validate(plan).unwrap()).unwrap();
     let mut l1 = vec![0u8; lowered.l1_bytes as usize];
     let mut l2 = lowered.l2_image.clone();
     let mut l3 = lowered.l3_image.clone();
@@ -102,7 +102,7 @@ fn mutated_tables_are_refused_or_run_without_a_panic() {
     use frontnet_runtime_gap8::args::{NetworkDesc, Step};
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
     let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
-    let lowered = frontnet_backends::lower::lower(&plan).unwrap();
+    let lowered = frontnet_backends::lower::lower(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap();
     let (l1_len, l2, mut l3) = (lowered.l1_bytes as usize, lowered.l2_image.clone(), lowered.l3_image.clone());
     l3.resize(lowered.l3_bytes as usize, 0);
     let desc: &'static NetworkDesc = lowered.into_desc();

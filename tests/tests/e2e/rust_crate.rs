@@ -229,8 +229,8 @@ fn the_crate_s_variants_staticlib_and_lints() {
 fn emitting_the_crate_twice_gives_identical_files() {
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
     let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
-    let a = frontnet_backends::rust::emit(&plan).unwrap();
-    let b = frontnet_backends::rust::emit(&plan).unwrap();
+    let a = frontnet_backends::rust::emit(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap();
+    let b = frontnet_backends::rust::emit(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap();
     assert_eq!(a, b);
     // Self-contained: the runtime's sources are in the package, and nothing names this repository.
     for (path, text) in &a {
