@@ -509,8 +509,8 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
      * pairs, or (split_channels) a run of 4-channel blocks of every pixel. */
     uint32_t pixels = ho * wo, first = 0, last = pixels, c_lo = 0, c_hi = oc;
     if (a.split_channels) {
-        share((oc + 3) / 4, &c_lo, &c_hi);
-        c_lo *= 4, c_hi = c_hi * 4 < oc ? c_hi * 4 : oc;
+        share((oc + FN_COUT_BLOCK - 1) / FN_COUT_BLOCK, &c_lo, &c_hi);
+        c_lo *= FN_COUT_BLOCK, c_hi = c_hi * FN_COUT_BLOCK < oc ? c_hi * FN_COUT_BLOCK : oc;
         if (c_lo >= c_hi) last = 0;
     } else {
         share((pixels + 1) / 2, &lo, &hi);

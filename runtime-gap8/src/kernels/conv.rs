@@ -312,8 +312,9 @@ pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
     let pixels = ho * wo;
     let (mut first, mut last, mut c_lo, mut c_hi) = (0, pixels, 0, oc);
     if a.split_channels {
-        let (lo, hi) = share(oc.div_ceil(4), core, team);
-        (c_lo, c_hi) = (lo * 4, (hi * 4).min(oc));
+        let block = abi::COUT_BLOCK;
+        let (lo, hi) = share(oc.div_ceil(block), core, team);
+        (c_lo, c_hi) = (lo * block, (hi * block).min(oc));
         if c_lo >= c_hi {
             last = 0;
         }

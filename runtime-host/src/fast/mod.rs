@@ -96,23 +96,32 @@ impl Images<'_> {
     }
 
     /// `len` bytes that layer `lp` reads at L2 address `at` while it runs: in the L2 image, or,
-    /// for weights streamed from L3, in the L3 block the plan's transfer copies to that slot.
+    /// for weights streamed from L3, in the L3 bytes of the last transfer before or in the layer
+    /// that lands on them (the plan's own copy, found by address).
     fn read(&self, lp: &LayerPlan, at: u32, len: usize) -> Result<&[u8]> {
         let fail = |m: String| RuntimeError::node(&lp.name, m);
         let (image, from) = match lp.weights_home {
             Some(WeightsHome::L3) => {
-                let name = format!("{}.weights", lp.name);
-                let block = self.plan.buffers.iter().find(|b| b.name == name && b.addr.level == Level::L3);
-                let block = block.ok_or_else(|| fail(format!("no L3 buffer '{name}'")))?;
-                let steps = self.plan.prologue.iter().chain(self.plan.layers.iter().flat_map(|l| &l.steps));
-                let dst = steps
+                let index = self.plan.layers.iter().position(|l| std::ptr::eq(l, lp)).unwrap_or(0);
+                let steps = self.plan.prologue.iter().chain(self.plan.layers[..=index].iter().flat_map(|l| &l.steps));
+                let (end, linear) =
+                    (u64::from(at) + len as u64, |c: &frontnet_ir::plan::Copy3d| c.n1 == 1 && c.n2 == 1);
+                let src = steps
                     .filter_map(|s| match s {
-                        Step::Start(t) if t.src == block.addr && t.dst.level == Level::L2 => Some(t.dst.offset),
+                        Step::Start(t)
+                            if t.src.level == Level::L3
+                                && t.dst.level == Level::L2
+                                && linear(&t.copy)
+                                && t.dst.offset <= at
+                                && end <= u64::from(t.dst.offset) + u64::from(t.copy.len) =>
+                        {
+                            Some(t.src.offset + (at - t.dst.offset))
+                        }
                         _ => None,
                     })
-                    .find(|&d| d <= at)
-                    .ok_or_else(|| fail(format!("no transfer brings '{name}' into L2")))?;
-                (&self.l3, (block.addr.offset + (at - dst)) as usize)
+                    .last()
+                    .ok_or_else(|| fail(format!("no transfer from L3 lands on L2[{at}..{end}]")))?;
+                (&self.l3, src as usize)
             }
             _ => (&self.l2, at as usize),
         };
