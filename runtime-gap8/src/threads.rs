@@ -1,42 +1,56 @@
 //! The host platform with each core a thread (feature `std`): the memories of an [`InTurn`],
-//! a kernel's shares run at once, as on the cluster, so a share that touched another core's
-//! bytes would show up as a wrong checksum (or under ThreadSanitizer).
+//! a kernel's shares run at once, as on the cluster, each on its own copy of L1 merged back
+//! afterwards, so a share that touched another core's bytes is caught by name. Miri runs it:
+//! `cargo +nightly miri test -p frontnet-runtime-gap8 --features std threads` (see the README).
+
+use std::vec::Vec;
 
 use crate::args::{Addr, Transfer};
 use crate::platform::{Body, InTurn, Platform};
 
 pub struct Threads<'m>(pub InTurn<'m>);
 
-/// L1's address and length, sent to the core threads.
-#[derive(Clone, Copy)]
-struct Area(*mut u8, usize);
-
-// SAFETY: the pointer is L1's, alive for the whole fork (the threads are scoped to it).
-#[allow(unsafe_code)]
-unsafe impl Send for Area {}
-
 impl Platform for Threads<'_> {
     fn l1(&mut self) -> &mut [u8] {
         self.0.l1()
     }
 
+    /// Each core runs on its own copy of L1, all at once; then every byte a core changed is
+    /// written back. No byte is shared mutably between threads, so this is sound by Rust's
+    /// rules without a word of `unsafe` — and two cores changing one byte to different values
+    /// (a kernel writing another core's share) is caught here, naming the byte.
+    #[allow(clippy::panic)] // see the race below
     fn fork(&mut self, cores: u32, body: Body<'_>) {
         let l1 = self.0.l1();
-        let area = Area(l1.as_mut_ptr(), l1.len());
-        std::thread::scope(|s| {
-            for core in 0..cores.max(1) {
-                s.spawn(move || {
-                    let a = area;
-                    // SAFETY: every core gets a view of the whole L1, as the cluster's cores
-                    // share it. The plan's kernels write disjoint bytes per core and read only
-                    // bytes no core writes during the fork (the C kernels rely on the same), so
-                    // no byte is written through one view and accessed through another.
-                    #[allow(unsafe_code)]
-                    let l1 = unsafe { core::slice::from_raw_parts_mut(a.0, a.1) };
-                    body(core, l1);
-                });
-            }
+        let before: &[u8] = l1;
+        let shares: Vec<std::vec::Vec<u8>> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..cores.max(1))
+                .map(|core| {
+                    s.spawn(move || {
+                        let mut mine = before.to_vec();
+                        body(core, &mut mine);
+                        mine
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).collect()
         });
+        let mut merged = before.to_vec();
+        let mut writer = std::vec![u32::MAX; before.len()];
+        for (core, mine) in shares.iter().enumerate() {
+            for (i, (&new, &old)) in mine.iter().zip(before).enumerate() {
+                if new == old {
+                    continue;
+                }
+                if writer[i] != u32::MAX && merged[i] != new {
+                    // A race between the kernel's shares: a bug of the kernels (this platform
+                    // runs only validated plans), reported at the byte on the host test platform.
+                    panic!("cores {} and {core} both wrote L1[{i}] in one kernel call", writer[i]);
+                }
+                (merged[i], writer[i]) = (new, core as u32);
+            }
+        }
+        l1.copy_from_slice(&merged);
     }
 
     fn start(&mut self, t: &Transfer) {
@@ -61,5 +75,162 @@ impl Platform for Threads<'_> {
 
     fn sizes(&self) -> [usize; 3] {
         self.0.sizes()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::platform::no_counter;
+
+    fn with_threads(l1: &mut [u8], f: impl FnOnce(&mut Threads<'_>)) {
+        let (mut l2, mut l3) = ([0u8; 4], [0u8; 4]);
+        let mut t = Threads(InTurn { l1, l2: &mut l2, l3: &mut l3, counter: no_counter });
+        f(&mut t);
+    }
+
+    /// Shares that read everything and write their own bytes merge into what the cores in
+    /// turn give.
+    #[test]
+    fn disjoint_shares_merge_into_the_in_turn_result() {
+        let body = |core: u32, l1: &mut [u8]| {
+            let sum: u32 = l1[..8].iter().map(|&b| u32::from(b)).sum();
+            l1[8 + core as usize] = (sum as u8).wrapping_add(core as u8);
+        };
+        let mut threaded = [1u8; 16];
+        with_threads(&mut threaded, |t| t.fork(4, &body));
+        let mut in_turn = [1u8; 16];
+        for core in 0..4 {
+            body(core, &mut in_turn);
+        }
+        assert_eq!(threaded, in_turn);
+        assert_eq!(threaded[8..12], [8, 9, 10, 11]);
+    }
+
+    mod conv_net {
+        use crate::abi;
+        use crate::args::*;
+
+        const fn l1(offset: u32) -> Addr {
+            Addr { level: Level::L1, offset }
+        }
+
+        const fn l2(offset: u32) -> Addr {
+            Addr { level: Level::L2, offset }
+        }
+
+        const fn copy(id: u32, src: Addr, dst: Addr, len: u32) -> Step {
+            let copy = Copy3d { len, n1: 1, src_stride1: 0, dst_stride1: 0, n2: 1, src_stride2: 0, dst_stride2: 0 };
+            Step::Start(Transfer { id, src, dst, copy })
+        }
+
+        const CONV: ConvArgs = ConvArgs {
+            input: 0,
+            out: 448,
+            weights: 64,
+            kappa: 352,
+            lambda: 384,
+            scratch: 0,
+            im2col: 512,
+            im2col_bytes: abi::im2col_layout(36, 2, 8, false).bytes,
+            in_h: 4,
+            in_w: 4,
+            in_c: 4,
+            pads: [0; 4],
+            k_h: 3,
+            k_w: 3,
+            s_h: 1,
+            s_w: 1,
+            d_h: 1,
+            d_w: 1,
+            cin_g: 4,
+            cout_g: 8,
+            depthwise: false,
+            out_c0: 0,
+            out_c: 8,
+            param_bytes: 4,
+            rq: Requant { shift: 9, lo: 0, hi: 255 },
+            requant_mode: RequantMode::Split,
+            split_channels: false,
+            uses_im2col: true,
+            pool: None,
+            out_h: 2,
+            out_w: 2,
+        };
+
+        static STEPS: [Step; 9] = [
+            copy(1, l2(0), l1(0), 64),
+            copy(2, l2(64), l1(64), 288),
+            copy(3, l2(352), l1(352), 64),
+            Step::Wait(1),
+            Step::Wait(2),
+            Step::Wait(3),
+            Step::Conv(CONV),
+            copy(4, l1(448), l2(416), 32),
+            Step::Wait(4),
+        ];
+
+        static LAYERS: [Layer; 1] = [Layer {
+            name: "conv",
+            shape: &[2, 2, 8],
+            cores: 2,
+            steps: &STEPS,
+            output: Region { addr: l2(416), bytes: 32 },
+        }];
+
+        pub static DESC: NetworkDesc = NetworkDesc {
+            model: "conv",
+            l1_bytes: 1024,
+            l2_bytes: 448,
+            l3_bytes: 4,
+            l1_constants: &[],
+            input: Region { addr: l2(0), bytes: 64 },
+            output: Region { addr: l2(416), bytes: 32 },
+            prologue: &[],
+            layers: &LAYERS,
+            output_desc: OutputDesc { count: 32, int32: false, scale: &[1.0], offset: &[0.0], post: &[], heads: &[] },
+            max_command_bytes: 32764,
+            ram_max_command_bytes: 65532,
+        };
+    }
+
+    /// A 3x3 conv of 4 → 8 channels on the im2col path (the 4x2 kernel, 32-bit sums, split
+    /// requantization), its pixel pairs on two cores: the threaded run equals the one in turn.
+    /// Small enough for Miri, which checks the whole kernel path for undefined behaviour.
+    #[test]
+    fn a_conv_runs_the_same_on_threads_and_in_turn() {
+        use crate::network::Network;
+        let desc = &conv_net::DESC;
+        // Weights, then κ and λ (little-endian int32) after them; the frame.
+        let mut constants = [0u8; 448];
+        for (i, w) in constants[64..352].iter_mut().enumerate() {
+            *w = (i as u8).wrapping_mul(37).wrapping_add(11) % 17;
+        }
+        for c in 0..8usize {
+            constants[352 + 4 * c..356 + 4 * c].copy_from_slice(&(3 + c as i32).to_le_bytes());
+            constants[384 + 4 * c..388 + 4 * c].copy_from_slice(&(-(c as i32) * 50).to_le_bytes());
+        }
+        let frame: std::vec::Vec<u8> = (0..64u32).map(|i| (i * 29 % 256) as u8).collect();
+        let run = |threaded: bool| {
+            let (mut l1, mut l2, mut l3) = (std::vec![0u8; 1024], constants.to_vec(), std::vec![0u8; 4]);
+            let mem = InTurn { l1: &mut l1, l2: &mut l2, l3: &mut l3, counter: no_counter };
+            let mut out = [0u8; 32];
+            if threaded {
+                Network::<_, 1>::new(desc, Threads(mem)).unwrap().run(&frame, &mut out).unwrap();
+            } else {
+                Network::<_, 1>::new(desc, mem).unwrap().run(&frame, &mut out).unwrap();
+            }
+            out
+        };
+        let (threaded, in_turn) = (run(true), run(false));
+        assert_eq!(threaded, in_turn);
+        assert!(threaded.iter().any(|&b| b != 0 && b != 255), "a test with outputs inside the clamp: {threaded:?}");
+    }
+
+    #[test]
+    #[should_panic(expected = "both wrote L1[3]")]
+    fn two_cores_writing_one_byte_are_caught() {
+        let mut l1 = [0u8; 8];
+        with_threads(&mut l1, |t| t.fork(2, &|core, l1: &mut [u8]| l1[3] = core as u8 + 1));
     }
 }

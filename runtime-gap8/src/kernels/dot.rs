@@ -49,7 +49,8 @@ pub fn sdotusp4(acc: i32, x: u32, w: u32) -> i32 {
 fn opaque(p: *const u8) -> *const u8 {
     let mut p = p;
     // SAFETY: an empty asm statement that returns its input register unchanged (the pointer is
-    // not dereferenced in it, so `nomem` holds).
+    // not dereferenced in it, so `nomem` holds). Miri, which runs no assembly, takes `p` as is.
+    #[cfg(not(miri))]
     #[allow(unsafe_code, clippy::pointers_in_nomem_asm_block)]
     unsafe {
         core::arch::asm!("/* {0} */", inout(reg) p, options(nomem, nostack, preserves_flags));
