@@ -86,6 +86,81 @@ struct InFlight {
     dst_runs: Vec<(u64, u64)>,
 }
 
+/// A level's bytes as the validator follows them, in 4 KiB pages made on first write, so that
+/// memory follows what a plan touches, not the sizes it claims.
+#[derive(Default)]
+struct Image {
+    pages: BTreeMap<u64, Box<Page>>,
+}
+
+const PAGE: u64 = 4096;
+
+struct Page {
+    bytes: [u8; PAGE as usize],
+    constant: [bool; PAGE as usize],
+}
+
+impl Image {
+    /// The pieces of `start..end` within one page each: (page, offset in it, length).
+    fn pieces(start: u64, end: u64) -> impl Iterator<Item = (u64, usize, usize)> {
+        let mut a = start;
+        std::iter::from_fn(move || {
+            if a >= end {
+                return None;
+            }
+            let (page, o) = (a / PAGE, a % PAGE);
+            let n = (PAGE - o).min(end - a);
+            a += n;
+            Some((page, o as usize, n as usize))
+        })
+    }
+
+    /// `bytes` at `at`, constants where `constant` says (all of them when None).
+    fn write(&mut self, at: u64, bytes: &[u8], constant: Option<&[bool]>) {
+        let mut i = 0;
+        for (page, o, n) in Image::pieces(at, at + bytes.len() as u64) {
+            let p = self
+                .pages
+                .entry(page)
+                .or_insert_with(|| Box::new(Page { bytes: [0; PAGE as usize], constant: [false; PAGE as usize] }));
+            p.bytes[o..o + n].copy_from_slice(&bytes[i..i + n]);
+            match constant {
+                Some(c) => p.constant[o..o + n].copy_from_slice(&c[i..i + n]),
+                None => p.constant[o..o + n].fill(true),
+            }
+            i += n;
+        }
+    }
+
+    /// Bytes `start..end` and whether each is a constant (untouched bytes: 0, not constant).
+    fn read(&self, start: u64, end: u64) -> (Vec<u8>, Vec<bool>) {
+        let n = end.saturating_sub(start) as usize;
+        let (mut bytes, mut constant) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for (page, o, n) in Image::pieces(start, end) {
+            match self.pages.get(&page) {
+                Some(p) => {
+                    bytes.extend_from_slice(&p.bytes[o..o + n]);
+                    constant.extend_from_slice(&p.constant[o..o + n]);
+                }
+                None => {
+                    bytes.resize(bytes.len() + n, 0);
+                    constant.resize(constant.len() + n, false);
+                }
+            }
+        }
+        (bytes, constant)
+    }
+
+    /// Bytes `start..end` no longer hold constants.
+    fn clobber(&mut self, start: u64, end: u64) {
+        for (page, o, n) in Image::pieces(start, end) {
+            if let Some(p) = self.pages.get_mut(&page) {
+                p.constant[o..o + n].fill(false);
+            }
+        }
+    }
+}
+
 /// The cluster cores of the plan's target (its embedded target file's `cores`).
 fn target_cores(plan: &DeployPlan) -> Result<u32, String> {
     let value = plan.target_file.pointer("/parameters/cores/value").and_then(|v| v.as_f64());
@@ -103,8 +178,7 @@ struct Checker<'p> {
     written: [Ranges; 3],
     /// Each level's bytes as far as the plan determines them (its constants), and which bytes
     /// hold constants (preloads, and copies of them not since overwritten by a kernel).
-    image: [Vec<u8>; 3],
-    constant: [Vec<bool>; 3],
+    image: [Image; 3],
     inflight: Vec<InFlight>,
     started: BTreeSet<u32>,
 }
@@ -138,14 +212,11 @@ impl<'p> Checker<'p> {
             }
         }
         let empty = |l| Ranges::new(l, Vec::new());
-        let zeros = |k: usize| vec![0u8; sizes[k] as usize];
-        let flags = |k: usize| vec![false; sizes[k] as usize];
         Ok(Checker {
             plan,
             sizes,
             written: [empty(Level::L1), empty(Level::L2), empty(Level::L3)],
-            image: [zeros(0), zeros(1), zeros(2)],
-            constant: [flags(0), flags(1), flags(2)],
+            image: [Image::default(), Image::default(), Image::default()],
             inflight: Vec::new(),
             started: BTreeSet::new(),
         })
@@ -182,20 +253,20 @@ impl<'p> Checker<'p> {
     fn clobber(&mut self, r: &Ranges) {
         let k = index(r.level.unwrap_or(Level::L1));
         for &(s, e) in &r.spans {
-            self.constant[k][s as usize..e as usize].fill(false);
+            self.image[k].clobber(s, e);
         }
     }
 
     /// `count` little-endian signed values of `width` bytes at L1 `at`, all plan constants.
     fn constants(&self, what: &str, at: u32, count: u32, width: u32) -> Result<Vec<i64>, String> {
-        let (start, end) = (at as usize, at as usize + count as usize * width as usize);
-        if let Some(off) = self.constant[0][start..end].iter().position(|c| !c) {
+        let (start, end) = (u64::from(at), u64::from(at) + u64::from(count) * u64::from(width));
+        let (bytes, constant) = self.image[0].read(start, end);
+        if let Some(off) = constant.iter().position(|c| !c) {
             return Err(format!(
                 "its {what} at L1[{}] is not a constant of the plan (no preload reaches it)",
-                start + off
+                start + off as u64
             ));
         }
-        let bytes = &self.image[0][start..end];
         Ok(bytes
             .chunks_exact(width as usize)
             .map(|b| {
@@ -285,8 +356,7 @@ impl<'p> Checker<'p> {
             }
             self.write(&r);
             let (k, start) = (index(pre.addr.level), pre.addr.offset as usize);
-            self.image[k][start..start + pre.bytes.len()].copy_from_slice(&pre.bytes);
-            self.constant[k][start..start + pre.bytes.len()].fill(true);
+            self.image[k].write(start as u64, &pre.bytes, None);
             placed.push((r, &pre.tensor));
         }
         // A buffer of constants is copied whole: the few bytes that align each preload's end to
@@ -301,11 +371,12 @@ impl<'p> Checker<'p> {
                 let end = p.end();
                 let pad_end = end.next_multiple_of(4).min(r.end());
                 if p.level == r.level && end >= r.spans[0].0 && end < pad_end {
-                    let pad = Ranges::new(buf.addr.level, vec![(end, pad_end)]);
-                    if self.written[k].first_uncovered(&pad).is_some() {
-                        self.write(&pad);
-                        self.constant[k][end as usize..pad_end as usize].fill(true);
+                    // Only the padding no preload holds.
+                    let pad = Ranges::new(buf.addr.level, vec![(end, pad_end)]).subtract(&self.written[k]);
+                    for &(s, e) in &pad.spans {
+                        self.image[k].write(s, &vec![0; (e - s) as usize], None);
                     }
+                    self.write(&pad);
                 }
             }
         }
@@ -448,8 +519,9 @@ impl<'p> Checker<'p> {
         let k = index(t.src.level);
         let (mut bytes, mut constant) = (Vec::with_capacity(c.bytes() as usize), Vec::new());
         for (s, e) in runs(t.src, true) {
-            bytes.extend_from_slice(&self.image[k][s as usize..e as usize]);
-            constant.extend_from_slice(&self.constant[k][s as usize..e as usize]);
+            let (b, c) = self.image[k].read(s, e);
+            bytes.extend_from_slice(&b);
+            constant.extend_from_slice(&c);
         }
         let dst_runs = runs(t.dst, false);
         self.inflight.push(InFlight { id: t.id, src, dst, bytes, constant, dst_runs });
@@ -468,8 +540,7 @@ impl<'p> Checker<'p> {
         let mut at = 0usize;
         for (s, e) in &f.dst_runs {
             let (s, n) = (*s as usize, (e - s) as usize);
-            self.image[k][s..s + n].copy_from_slice(&f.bytes[at..at + n]);
-            self.constant[k][s..s + n].copy_from_slice(&f.constant[at..at + n]);
+            self.image[k].write(s as u64, &f.bytes[at..at + n], Some(&f.constant[at..at + n]));
             at += n;
         }
         Ok(())
