@@ -119,7 +119,7 @@ impl Images<'_> {
                         }
                         _ => None,
                     })
-                    .last()
+                    .next_back()
                     .ok_or_else(|| fail(format!("no transfer from L3 lands on L2[{at}..{end}]")))?;
                 (&self.l3, src as usize)
             }
