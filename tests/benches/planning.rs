@@ -36,7 +36,9 @@ fn main() {
             load_model(&root.join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default()).unwrap();
         let plan = build_plan(&graph, &target, &PlanOptions::default()).unwrap();
         let tiler = median_ms(runs, || drop(build_plan(&graph, &target, &PlanOptions::default()).unwrap()));
-        let validator = median_ms(runs, || drop(frontnet_ir::plan_valid::validate(&plan).unwrap()));
+        let validator = median_ms(runs, || {
+            std::hint::black_box(frontnet_ir::plan_valid::validate(&plan).unwrap());
+        });
         let report = median_ms(runs, || drop(frontnet_compiler::report::from_plan(&plan, &target, &op).unwrap()));
         println!("{:<16} {tiler:>10.1} {validator:>10.1} {report:>10.1}", format!("frontnet-{v}"));
     }
