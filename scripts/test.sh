@@ -41,7 +41,7 @@ export FRONTNET_TEST_SCRATCH="$scratch" FRONTNET_CACHE_DIR="$scratch/cache"
 status=0
 cargo nextest run --workspace --locked "$@" || status=$?
 # The benchmarks' one-call smoke runs (harness-less binaries, which nextest does not list) and the doc tests.
-[ $status -ne 0 ] || cargo test --workspace --benches --locked || status=$?
+[ $status -ne 0 ] || cargo test --workspace --bench '*' --locked || status=$?
 [ $status -ne 0 ] || cargo test --workspace --doc --locked || status=$?
 if [ $status -eq 0 ]; then
   rm -rf "$scratch"

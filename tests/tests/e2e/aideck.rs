@@ -106,7 +106,9 @@ fn make(dir: &Path, target: &str, frames: &[PathBuf], uart: &Path) -> String {
 
 test_per_case! { application_sends_poses_frame_by_frame;
     the_160x32_application_sends_poses_frame_by_frame_on_host_and_qemu: "160x32",
+    #[ignore = "full tier (scripts/test-full.sh); CI runs the other models"]
     the_160x16_application_sends_poses_frame_by_frame_on_host_and_qemu: "160x16",
+    #[ignore = "full tier (scripts/test-full.sh); CI runs the other models"]
     the_80x32_application_sends_poses_frame_by_frame_on_host_and_qemu: "80x32",
 }
 

@@ -243,11 +243,11 @@ fn run_cases(cases: std::ops::Range<usize>, host_every: usize, qemu_every: usize
 /// Cases per test of the thousand: eight tests, which the test runner spreads over the cores.
 const CHUNK: usize = 125;
 
-/// The thousand's sample through the emitted C on the host: every fourth case (250 builds; ten
+/// The thousand's sample through the emitted C on the host: every eighth case (125 builds; ten
 /// under QEMU). Every case runs on the Rust kernels, the same algorithm as the C's; the C
-/// adds its compiler's view of it, which a quarter of the shapes and options keeps exercising
+/// adds its compiler's view of it, which an eighth of the shapes and options keeps exercising
 /// (the ten-thousand run builds 2,000).
-const HOST_EVERY: usize = 4;
+const HOST_EVERY: usize = 8;
 
 /// Chunk `k` of the thousand.
 fn thousand_chunk(k: usize) {

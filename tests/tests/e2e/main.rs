@@ -2,10 +2,12 @@
 //! module per area; each reads the external references in ../shared/reference.
 
 /// One test per case — `name: case` pairs, each `#[test] fn name() { check(case) }` — so that
-/// the test runner spreads a long list over the cores.
+/// the test runner spreads a long list over the cores. A case may carry attributes
+/// (`#[ignore = "full tier"]`: run by scripts/test-full.sh only).
 macro_rules! test_per_case {
-    ($check:expr; $($test:ident: $case:expr),* $(,)?) => {
-        $(#[test]
+    ($check:expr; $($(#[$attr:meta])* $test:ident: $case:expr),* $(,)?) => {
+        $($(#[$attr])*
+        #[test]
         fn $test() {
             $check($case);
         })*

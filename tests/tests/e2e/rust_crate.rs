@@ -155,11 +155,13 @@ fn the_160x32_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
 }
 
 #[test]
+#[ignore = "full tier (scripts/test-full.sh, which also runs every option set); CI runs the 160x32 crate"]
 fn the_160x16_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
     check_model("160x16", false);
 }
 
 #[test]
+#[ignore = "full tier (scripts/test-full.sh, which also runs every option set); CI runs the 160x32 crate"]
 fn the_80x32_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
     check_model("80x32", false);
 }
