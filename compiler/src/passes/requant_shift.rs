@@ -3,7 +3,7 @@
 //! `(κ·acc + λ) >> d` equals `((κ/2^t)·acc + λ/2^t) >> (d − t)` exactly when 2^t divides every
 //! κ and λ of the layer and t ≤ d (the shift floors; dividing first by an exact 2^t changes
 //! nothing). NEMO's κ are often multiples of 2^11 or more, so the reduced values frequently fit
-//! 32-bit arithmetic where the originals need 64 (see `tiler::narrow`).
+//! 32-bit arithmetic where the originals need 64 (see `tiler::requant_mode`).
 
 use frontnet_ir::{Graph, Op, TensorData};
 

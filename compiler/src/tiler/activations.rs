@@ -15,7 +15,7 @@ use crate::error::{CompileError, Result};
 
 /// The activation tensors with the layers that write (`first`) and last read (`last`) them:
 /// the input before the first layer (-1), the output to the end (`specs.len()`).
-pub fn requests(graph: &Graph, specs: &[LayerSpec]) -> Result<Vec<Request>> {
+pub(super) fn requests(graph: &Graph, specs: &[LayerSpec]) -> Result<Vec<Request>> {
     let input = specs[0].inputs[0].clone();
     let bytes = |t: &str| -> Result<u32> { Ok(graph.tensor(t)?.size_bytes() as u32) };
     let mut requests = vec![Request { name: input.clone(), bytes: bytes(&input)?, first: -1, last: -1 }];
@@ -40,14 +40,14 @@ pub fn requests(graph: &Graph, specs: &[LayerSpec]) -> Result<Vec<Request>> {
 
 /// L2 bytes a layer needs to stage tiles of spilled (L3) activations: two input slots per
 /// spilled input, two output slots if its output is spilled.
-pub fn staging_bytes(spec: &LayerSpec, layout: &L1Layout, spilled: &BTreeSet<String>) -> u32 {
+pub(super) fn staging_bytes(spec: &LayerSpec, layout: &L1Layout, spilled: &BTreeSet<String>) -> u32 {
     let ins = spec.inputs.iter().filter(|t| spilled.contains(*t)).count() as u32;
     let out = u32::from(spilled.contains(&spec.output));
     layout.slots * (ins * layout.in_bytes.div_ceil(4) * 4 + out * layout.out_bytes.div_ceil(4) * 4)
 }
 
 /// Where every activation lives.
-pub struct ActivationMap {
+pub(super) struct ActivationMap {
     /// The activations kept in L2, their offsets in the arena, the arena's bytes.
     pub l2: Vec<Request>,
     pub offsets: Vec<u32>,
@@ -59,13 +59,13 @@ pub struct ActivationMap {
 
 impl ActivationMap {
     /// An L2 activation's offset in the arena (0 for one that is not in L2).
-    pub fn offset(&self, name: &str) -> u32 {
+    pub(super) fn offset(&self, name: &str) -> u32 {
         self.l2.iter().position(|r| r.name == name).map_or(0, |i| self.offsets[i])
     }
 }
 
 /// Spills the largest activations to L3 until the arena, the staging and `weights_l2` fit `l2`.
-pub fn place_activations(
+pub(super) fn place_activations(
     model: &str,
     requests: &[Request],
     specs: &[LayerSpec],
@@ -98,7 +98,7 @@ pub fn place_activations(
 /// The activations' buffers — spilled ones in L3 from `l3_base` (each its own bytes: L3 is
 /// plentiful), the rest in the L2 arena at `arena_base` — with the spilled ones' L3 offsets and
 /// the L3 bytes used.
-pub fn lay_out(
+pub(super) fn lay_out(
     requests: &[Request],
     map: &ActivationMap,
     l3_base: u32,
@@ -128,7 +128,7 @@ pub fn lay_out(
 
 /// What a layer's steps address in L2 and L3: its activations (spilled ones through staging
 /// slots from `staging_base`, two per tile slot), and its constants (`part` of a constant's name).
-pub fn l2_side(
+pub(super) fn l2_side(
     spec: &LayerSpec,
     layout: &L1Layout,
     acts: &ActivationMap,

@@ -4,7 +4,7 @@
 
 /// A buffer to place: live from layer `first` to layer `last` (inclusive).
 #[derive(Clone, Debug)]
-pub struct Request {
+pub(super) struct Request {
     pub name: String,
     pub bytes: u32,
     pub first: i64,
@@ -12,7 +12,7 @@ pub struct Request {
 }
 
 /// Offsets (4-byte aligned) for every request, in request order, and the arena size.
-pub fn place(requests: &[Request]) -> (Vec<u32>, u32) {
+pub(super) fn place(requests: &[Request]) -> (Vec<u32>, u32) {
     let mut order: Vec<usize> = (0..requests.len()).collect();
     order.sort_by(|&a, &b| {
         requests[b].bytes.cmp(&requests[a].bytes).then_with(|| requests[a].name.cmp(&requests[b].name))

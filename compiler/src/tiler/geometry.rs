@@ -7,7 +7,7 @@ use super::layers::{LayerOp, LayerSpec};
 
 /// One tile of a layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Tile {
+pub(super) struct Tile {
     pub out: Region,
     pub input: Region,
     pub pads: [u32; 4],
@@ -41,7 +41,7 @@ fn window(spec: &LayerSpec) -> Option<Window> {
 }
 
 /// Whether input channels follow output channels one to one (depthwise conv, pools, adds).
-pub fn channelwise(spec: &LayerSpec) -> bool {
+pub(super) fn channelwise(spec: &LayerSpec) -> bool {
     match &spec.kernel {
         Kernel::Conv(c) => c.depthwise,
         Kernel::Linear(_) => false,
@@ -55,7 +55,7 @@ fn pooled_span(p0: u32, p1: u32, k: u32, s: u32, n: u32) -> (u32, u32) {
 }
 
 /// Every tile of the layer for tile sizes `t`, channel blocks outermost, then rows, then columns.
-pub fn tiles(spec: &LayerSpec, t: TileShape) -> Vec<Tile> {
+pub(super) fn tiles(spec: &LayerSpec, t: TileShape) -> Vec<Tile> {
     let [oh, ow, oc] = spec.out_shape;
     let [ih, iw, ic] = spec.in_shape;
     let mut out = Vec::new();
@@ -114,7 +114,7 @@ pub fn tiles(spec: &LayerSpec, t: TileShape) -> Vec<Tile> {
 }
 
 /// The conv-output extent `[rows, cols]` a fused pool tile needs (its L1 scratch).
-pub fn fused_conv_extent(spec: &LayerSpec, t: TileShape) -> Option<[u32; 2]> {
+pub(super) fn fused_conv_extent(spec: &LayerSpec, t: TileShape) -> Option<[u32; 2]> {
     match &spec.op {
         LayerOp::Conv { pool: Some(pl), .. } => Some([
             (t.h - 1) * pl.stride[0] as u32 + pl.kernel[0] as u32,
@@ -125,7 +125,7 @@ pub fn fused_conv_extent(spec: &LayerSpec, t: TileShape) -> Option<[u32; 2]> {
 }
 
 /// The largest input region any tile of size `t` reads: `[rows, cols]`.
-pub fn max_input_extent(spec: &LayerSpec, t: TileShape) -> [u32; 2] {
+pub(super) fn max_input_extent(spec: &LayerSpec, t: TileShape) -> [u32; 2] {
     let (rows, cols) = match fused_conv_extent(spec, t) {
         Some([r, c]) => (r, c),
         None => (t.h, t.w),

@@ -12,7 +12,7 @@ use crate::error::{CompileError, Result};
 
 /// A deployable layer and the geometry the tiler needs.
 #[derive(Clone, Debug)]
-pub struct LayerSpec {
+pub(super) struct LayerSpec {
     pub name: String,
     /// The graph nodes the layer runs, in order (a conv and its fused pool, ...).
     pub nodes: Vec<String>,
@@ -36,7 +36,7 @@ pub struct LayerSpec {
 }
 
 #[derive(Clone, Debug)]
-pub enum LayerOp {
+pub(super) enum LayerOp {
     Conv { conv: ConvAttrs, pool: Option<PoolAttrs> },
     Pool(PoolAttrs),
     Elementwise,
@@ -74,7 +74,7 @@ fn identity_requant() -> Requant {
 }
 
 /// The layer's output as the graph names and types it.
-pub fn layer_output(graph: &Graph, tensor: &str) -> Result<LayerOutput> {
+pub(super) fn layer_output(graph: &Graph, tensor: &str) -> Result<LayerOutput> {
     let t = graph.tensor(tensor)?;
     let node = graph.nodes.iter().find(|n| n.outputs.iter().any(|o| o == tensor)).map_or(tensor, |n| n.name.as_str());
     Ok(LayerOutput { node: node.to_string(), shape: t.shape.iter().map(|&d| d as u32).collect(), dtype: t.dtype })
@@ -90,7 +90,7 @@ fn shape3(s: &[usize]) -> [u32; 3] {
 
 /// The layers of `graph`, in execution order. `fuse_pool`: fold a max-pool into the conv
 /// before it (its pads must be zero and it must be the conv's only reader).
-pub fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
+pub(super) fn layers_of(graph: &Graph, fuse_pool: bool) -> Result<Vec<LayerSpec>> {
     let order = graph.topological_order()?;
     let consumers = graph.consumers();
     let mut alias: BTreeMap<String, String> = BTreeMap::new();

@@ -9,7 +9,7 @@ use frontnet_ir::{Graph, Op, TensorData};
 use crate::error::{CompileError, Result};
 
 /// `QConv+MaxPool`: the operators of the nodes a layer runs.
-pub fn op_label(graph: &Graph, nodes: &[String]) -> String {
+pub(super) fn op_label(graph: &Graph, nodes: &[String]) -> String {
     nodes
         .iter()
         .filter_map(|n| graph.nodes.iter().find(|x| &x.name == n))
@@ -19,7 +19,7 @@ pub fn op_label(graph: &Graph, nodes: &[String]) -> String {
 }
 
 /// MACs, parameters and requantization bytes of the nodes a layer runs.
-pub fn layer_counts(graph: &Graph, nodes: &[String]) -> Result<[u64; 3]> {
+pub(super) fn layer_counts(graph: &Graph, nodes: &[String]) -> Result<[u64; 3]> {
     let mut c = [0u64; 3];
     for n in nodes {
         if let Some(node) = graph.nodes.iter().find(|x| &x.name == n) {
@@ -33,7 +33,7 @@ pub fn layer_counts(graph: &Graph, nodes: &[String]) -> Result<[u64; 3]> {
 }
 
 /// A constant's values as stored: `elem_bytes` little-endian bytes each.
-pub fn constant_bytes(graph: &Graph, tensor: &str, elem_bytes: u32) -> Result<Vec<u8>> {
+pub(super) fn constant_bytes(graph: &Graph, tensor: &str, elem_bytes: u32) -> Result<Vec<u8>> {
     let t = graph.tensor(tensor)?;
     let Some(TensorData::Int(v)) = &t.data else {
         return Err(CompileError::Plan { layer: tensor.into(), message: "a constant without integer data".into() });
@@ -74,7 +74,7 @@ fn post_ops(graph: &Graph) -> Result<Vec<PostOp>> {
 }
 
 /// The network's I/O block; `output` is the tensor the last layer writes.
-pub fn io_of(graph: &Graph, output: &str) -> Result<Io> {
+pub(super) fn io_of(graph: &Graph, output: &str) -> Result<Io> {
     let input_name = graph
         .inputs
         .first()

@@ -1,16 +1,19 @@
 //! The tiler: from an integer graph and a target to a [`DeployPlan`] — layers (with conv+pool
 //! fusion), L1 tiles chosen by the cost estimate, L2/L3 placement of weights and activations,
 //! and the ordered DMA transfers and kernel calls.
+// Its internals are the tiler's own: only `build_plan`, `PlanOptions`, `Policy` and the
+// budget rule leave the module.
+#![warn(unreachable_pub)]
 
-pub mod activations;
-pub mod arena;
-pub mod geometry;
-pub mod layers;
-pub mod lower;
-pub mod requant_mode;
-pub mod schedule;
-pub mod tiles;
-pub mod weights;
+mod activations;
+mod arena;
+mod geometry;
+mod layers;
+mod lower;
+mod requant_mode;
+mod schedule;
+mod tiles;
+mod weights;
 
 use frontnet_ir::plan::{Addr, Budgets, DeployPlan, LayerL2, LayerPlan, Level, ReserveSource, WeightsHome};
 use frontnet_ir::{Graph, Op};

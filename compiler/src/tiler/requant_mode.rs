@@ -17,7 +17,12 @@ use crate::error::Result;
 
 /// The mode of `spec`'s requantization; `param_bytes` is the width of its κ/λ as planned and
 /// `window_max_taps` the target's bound on taps per output for the window mode.
-pub fn requant_mode(graph: &Graph, spec: &LayerSpec, param_bytes: u32, window_max_taps: u32) -> Result<RequantMode> {
+pub(super) fn requant_mode(
+    graph: &Graph,
+    spec: &LayerSpec,
+    param_bytes: u32,
+    window_max_taps: u32,
+) -> Result<RequantMode> {
     let Kernel::Conv(c) = &spec.kernel else { return Ok(RequantMode::Wide) };
     let (Some(w), Some(k), Some(l)) = (&spec.weights, &spec.kappa, &spec.lambda) else {
         return Ok(RequantMode::Wide);

@@ -12,7 +12,7 @@ use super::layers::{LayerOp, LayerSpec};
 
 /// L2 addresses a layer reads and writes.
 #[derive(Clone, Debug, Default)]
-pub struct L2Side {
+pub(super) struct L2Side {
     pub inputs: Vec<u32>,
     pub output: u32,
     pub weights: Option<u32>,
@@ -29,7 +29,7 @@ pub struct L2Side {
 
 /// How a layer's L1 is laid out for tile size `t` (offsets from 0, 4-byte aligned).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct L1Layout {
+pub(super) struct L1Layout {
     pub slots: u32,
     pub weight_slots: u32,
     /// Per input (two for an add): `slots` input slots.
@@ -58,7 +58,7 @@ fn align4(x: u32) -> u32 {
 }
 
 /// Weight bytes per output channel.
-pub fn weights_per_channel(spec: &LayerSpec) -> u32 {
+pub(super) fn weights_per_channel(spec: &LayerSpec) -> u32 {
     match &spec.kernel {
         Kernel::Conv(c) => c.weights_per_channel,
         Kernel::Linear(l) => l.inputs,
@@ -66,20 +66,20 @@ pub fn weights_per_channel(spec: &LayerSpec) -> u32 {
     }
 }
 
-pub fn has_weights(spec: &LayerSpec) -> bool {
+pub(super) fn has_weights(spec: &LayerSpec) -> bool {
     matches!(spec.op, LayerOp::Conv { .. } | LayerOp::Linear)
 }
 
 /// The cores a layer runs on, and whether its conv requantizes through windows (their table
 /// lives in the im2col buffer).
 #[derive(Clone, Copy, Debug)]
-pub struct CoreUse {
+pub(super) struct CoreUse {
     pub cores: u32,
     pub windows: bool,
 }
 
 /// The L1 layout for tile size `t`, `slots` activation buffers each, one im2col buffer per core.
-pub fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cu: CoreUse) -> L1Layout {
+pub(super) fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cu: CoreUse) -> L1Layout {
     let CoreUse { cores, windows } = cu;
     let cout_block = abi::COUT_BLOCK;
     let blocks = spec.out_shape[2].div_ceil(t.c);
@@ -143,7 +143,7 @@ fn work_split(spec: &LayerSpec, out: &Region, layout: &L1Layout) -> WorkSplit {
 
 /// The copy of `region` between a dense HWC tensor of `shape` (elements of `elem` bytes) and a
 /// dense tile buffer, as runs of contiguous bytes.
-pub fn region_copy(shape: [u32; 3], region: &Region, elem: u32) -> (u32, Copy3d) {
+pub(super) fn region_copy(shape: [u32; 3], region: &Region, elem: u32) -> (u32, Copy3d) {
     let [_, w, c] = shape;
     let offset = ((region.h0 * w + region.w0) * c + region.c0) * elem;
     let run = region.c * elem;
@@ -187,10 +187,10 @@ fn reversed(c: Copy3d) -> Copy3d {
 
 /// Allocates transfer ids across the whole plan.
 #[derive(Clone, Debug, Default)]
-pub struct Ids(pub u32);
+pub(super) struct Ids(pub u32);
 
 impl Ids {
-    pub fn fresh(&mut self) -> u32 {
+    pub(super) fn fresh(&mut self) -> u32 {
         self.0 += 1;
         self.0
     }
@@ -307,7 +307,7 @@ impl Loader<'_> {
 /// The steps of one layer. `double`: double-buffered and asynchronous; otherwise every
 /// transfer is waited for right away.
 #[allow(clippy::too_many_arguments)]
-pub fn layer_steps(
+pub(super) fn layer_steps(
     spec: &LayerSpec,
     layer_index: u32,
     t: TileShape,

@@ -16,9 +16,9 @@ use crate::target::Target;
 /// longer axes into 1..=32 parts and then part counts growing by a quarter (about 55 values up to
 /// 2^32); at most `MAX_CANDIDATES` tile sizes per layer (each axis thinned evenly beyond that), and no
 /// tile size that needs more than `MAX_TILES` tiles. So the search is bounded whatever the shapes.
-pub const EXHAUSTIVE_AXIS: u32 = 1024;
-pub const MAX_CANDIDATES: usize = 2048;
-pub const MAX_TILES: u64 = 8_192;
+pub(super) const EXHAUSTIVE_AXIS: u32 = 1024;
+pub(super) const MAX_CANDIDATES: usize = 2048;
+pub(super) const MAX_TILES: u64 = 8_192;
 
 /// Distinct values of `ceil(n / k)`: the tile sizes that split `n` into `k` balanced parts (for
 /// every `k` up to `EXHAUSTIVE_AXIS` elements, else a geometric sample of `k`), largest first.
@@ -99,7 +99,7 @@ fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
 }
 
 /// A layer's tiling: output tile, cores, L1 layout, and whether its tiles are double-buffered.
-pub struct Chosen {
+pub(super) struct Chosen {
     pub tile: TileShape,
     pub cores: u32,
     pub layout: L1Layout,
@@ -108,7 +108,7 @@ pub struct Chosen {
 
 /// The tile (and cores) of the lowest estimated cycles whose L1 layout fits the budget.
 #[allow(clippy::too_many_arguments)]
-pub fn choose_tile(
+pub(super) fn choose_tile(
     spec: &LayerSpec,
     index: u32,
     side: &L2Side,
@@ -171,7 +171,7 @@ pub fn choose_tile(
 
 /// A layer whose smallest tiling exceeds the L1 budget.
 #[derive(Clone, Debug)]
-pub struct L1Miss {
+pub(super) struct L1Miss {
     pub layer: String,
     pub budget: u32,
     pub needed: u32,
@@ -181,7 +181,7 @@ pub struct L1Miss {
 
 impl L1Miss {
     /// The error for the first layer that misses, naming the budget every layer fits in.
-    pub fn error(misses: &[L1Miss]) -> Option<CompileError> {
+    pub(super) fn error(misses: &[L1Miss]) -> Option<CompileError> {
         let first = misses.first()?;
         let widest = misses.iter().max_by_key(|m| m.needed).unwrap_or(first);
         let whose = if widest.layer == first.layer {

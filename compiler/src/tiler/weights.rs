@@ -14,7 +14,7 @@ use crate::tiler::Policy;
 /// Bytes a κ / λ / bias constant is stored in: its dtype's, narrowed to 4 when every value fits
 /// an `i32` (DORY bundles carry int64 parameters that seldom need it, and word parameters take the
 /// kernels' 32-bit requantization paths).
-pub fn elem_bytes(graph: &Graph, t: &Option<String>) -> Result<u32> {
+pub(super) fn elem_bytes(graph: &Graph, t: &Option<String>) -> Result<u32> {
     let Some(n) = t else { return Ok(0) };
     let tensor = graph.tensor(n)?;
     let bytes = tensor.dtype.size_bytes() as u32;
@@ -23,10 +23,10 @@ pub fn elem_bytes(graph: &Graph, t: &Option<String>) -> Result<u32> {
 }
 
 /// A constant of a weight block: tensor, element bytes, offset in the block.
-pub type BlockPart = (String, u32, u32);
+pub(super) type BlockPart = (String, u32, u32);
 
 /// A weighted layer's constants as stored, and the block's size.
-pub fn weight_block(graph: &Graph, spec: &LayerSpec, param_bytes: u32) -> Result<(Vec<BlockPart>, u32)> {
+pub(super) fn weight_block(graph: &Graph, spec: &LayerSpec, param_bytes: u32) -> Result<(Vec<BlockPart>, u32)> {
     let mut parts = Vec::new();
     let mut at = 0u32;
     let mut add = |name: &Option<String>, elem: u32| -> Result<()> {
@@ -45,7 +45,7 @@ pub fn weight_block(graph: &Graph, spec: &LayerSpec, param_bytes: u32) -> Result
 }
 
 /// Where the weight blocks live and what they take of L2.
-pub struct WeightPlacement {
+pub(super) struct WeightPlacement {
     /// Each layer's block (its parts, bytes), if it has weights.
     pub blocks: Vec<Option<(Vec<BlockPart>, u32)>>,
     pub home: WeightsHome,
@@ -59,7 +59,7 @@ pub struct WeightPlacement {
 /// The blocks, and their home: L2 when they fit beside the activations (`arena` B) under the
 /// default policy, else L3 with two L2 slots (the next layer's block arrives during this one)
 /// when they fit beside the smallest activation footprint (`min_arena`), else one.
-pub fn place_weights(
+pub(super) fn place_weights(
     graph: &Graph,
     specs: &[LayerSpec],
     param_bytes: &[u32],
@@ -88,7 +88,7 @@ pub fn place_weights(
 }
 
 /// The blocks laid out from offset 0 of their level.
-pub struct BlockLayout {
+pub(super) struct BlockLayout {
     pub preloads: Vec<Preload>,
     pub buffers: Vec<BufferInfo>,
     /// Each layer's block offset, if it has one.
@@ -97,7 +97,7 @@ pub struct BlockLayout {
     pub bytes: u32,
 }
 
-pub fn lay_out_blocks(graph: &Graph, specs: &[LayerSpec], w: &WeightPlacement) -> Result<BlockLayout> {
+pub(super) fn lay_out_blocks(graph: &Graph, specs: &[LayerSpec], w: &WeightPlacement) -> Result<BlockLayout> {
     let (mut preloads, mut buffers) = (Vec::new(), Vec::new());
     let mut block_addr: Vec<Option<u32>> = vec![None; specs.len()];
     let mut at = 0u32;
@@ -126,7 +126,7 @@ pub fn lay_out_blocks(graph: &Graph, specs: &[LayerSpec], w: &WeightPlacement) -
 /// Where each layer reads its weights in L2, and the µDMA copies that bring streamed blocks from
 /// L3 into their slots: before the layer and waited for (one slot, or DORY's policy), or — two
 /// slots — the next weighted layer's block prefetched while this one runs.
-pub struct WeightStream<'a> {
+pub(super) struct WeightStream<'a> {
     w: &'a WeightPlacement,
     offsets: &'a [Option<u32>],
     policy: Policy,
@@ -135,7 +135,7 @@ pub struct WeightStream<'a> {
 }
 
 impl<'a> WeightStream<'a> {
-    pub fn new(w: &'a WeightPlacement, offsets: &'a [Option<u32>], policy: Policy) -> Self {
+    pub(super) fn new(w: &'a WeightPlacement, offsets: &'a [Option<u32>], policy: Policy) -> Self {
         let weighted = (0..w.blocks.len()).filter(|&i| w.blocks[i].is_some()).collect();
         WeightStream { w, offsets, policy, weighted, inflight: None }
     }
@@ -145,7 +145,7 @@ impl<'a> WeightStream<'a> {
     }
 
     /// The L2 address of constant `name` of layer `i` while the layer runs.
-    pub fn part(&self, i: usize, name: &Option<String>) -> Option<u32> {
+    pub(super) fn part(&self, i: usize, name: &Option<String>) -> Option<u32> {
         let (parts, _) = self.w.blocks[i].as_ref()?;
         let base = match self.w.home {
             WeightsHome::L2 => self.offsets[i].unwrap_or(0),
@@ -167,7 +167,7 @@ impl<'a> WeightStream<'a> {
     }
 
     /// Steps before the first layer: the first block's prefetch, with two slots.
-    pub fn prologue(&mut self, ids: &mut Ids) -> Vec<Step> {
+    pub(super) fn prologue(&mut self, ids: &mut Ids) -> Vec<Step> {
         if self.w.home != WeightsHome::L3 || self.w.staging_slots != 2 {
             return Vec::new();
         }
@@ -181,7 +181,7 @@ impl<'a> WeightStream<'a> {
 
     /// Steps at the start of layer `i`: its block's copy and wait, or the wait for its prefetch
     /// and the next weighted layer's prefetch.
-    pub fn before_layer(&mut self, ids: &mut Ids, i: usize) -> Vec<Step> {
+    pub(super) fn before_layer(&mut self, ids: &mut Ids, i: usize) -> Vec<Step> {
         let mut steps = Vec::new();
         if self.w.home != WeightsHome::L3 || self.w.blocks[i].is_none() {
             return steps;
