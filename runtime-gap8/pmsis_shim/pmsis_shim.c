@@ -156,21 +156,46 @@ static const uint8_t *frame_file(int index, uint8_t *scratch, uint32_t cap, uint
 #endif
 }
 
-/* A binary PGM's pixels, which must be exactly `size` bytes; exits naming the frame otherwise. */
+/* The next number of a PGM header from `*at`: whitespace and `#` comment lines before it are
+ * skipped (as the Netpbm format allows, and as frontnet-compile run reads them); -1 if none. */
+static long pgm_number(const uint8_t *file, uint32_t bytes, uint32_t *at) {
+    while (*at < bytes) {
+        uint8_t c = file[*at];
+        if (c == '#') {
+            while (*at < bytes && file[*at] != '\n') ++*at;
+        } else if (c == ' ' || c == '\t' || c == '\r' || c == '\n') {
+            ++*at;
+        } else {
+            break;
+        }
+    }
+    long value = -1;
+    for (; *at < bytes && file[*at] >= '0' && file[*at] <= '9' && value < 1000000L; ++*at)
+        value = (value < 0 ? 0 : value * 10) + (file[*at] - '0');
+    return value;
+}
+
+/* A binary PGM's pixels, which must be exactly `size` bytes; exits naming the frame otherwise.
+ * Any file `frontnet-compile run` reads as a PGM works: comments, maxval up to 255. */
 static const uint8_t *pgm_pixels(const uint8_t *file, uint32_t bytes, uint32_t size, int index) {
-    unsigned w = 0, h = 0, maxval = 0;
-    int at = 0;
-    if (bytes < 2 || file[0] != 'P' || file[1] != '5' ||
-        sscanf((const char *)file + 2, "%u %u %u%n", &w, &h, &maxval, &at) != 3 || maxval != 255) {
-        printf("pmsis shim: camera frame %d is not an 8-bit binary PGM (P5, maxval 255)\n", index);
+    uint32_t at = 2;
+    long w = -1, h = -1, maxval = -1;
+    if (bytes >= 2 && file[0] == 'P' && file[1] == '5') {
+        w = pgm_number(file, bytes, &at);
+        h = pgm_number(file, bytes, &at);
+        maxval = pgm_number(file, bytes, &at);
+    }
+    if (w <= 0 || h <= 0 || maxval <= 0 || maxval > 255 || at >= bytes) {
+        printf("pmsis shim: camera frame %d is not a binary 8-bit PGM (P5 width height maxval<=255)\n", index);
         exit(3);
     }
-    if (w * h != size || 2u + (unsigned)at + 1u + size > bytes) {
-        printf("pmsis shim: camera frame %d is a %ux%u PGM (or short); the camera delivers frames of %u pixels\n",
+    at++; /* the one whitespace byte after maxval */
+    if ((unsigned long)w * (unsigned long)h != size || bytes - at < size) {
+        printf("pmsis shim: camera frame %d is a %ldx%ld PGM (or short); the camera delivers frames of %u pixels\n",
                index, w, h, (unsigned)size);
         exit(3);
     }
-    return file + 2 + at + 1;
+    return file + at;
 }
 
 void pi_shim_camera_land(pi_task_t *task) {

@@ -190,3 +190,36 @@ fn the_v1_message_and_an_unfit_model_are_handled() {
     let err = emit_app(&other, app, &scratch("unfit")).unwrap_err();
     assert!(err.contains("--app aideck"), "{err}");
 }
+
+/// The README's AI-deck commands on the shipped camera frame: `examples/sample-87.162x162.pgm`
+/// (a PGM with a comment line, as scripts/make_aideck_frame.py writes it) holds the shipped
+/// sample at the field's origin, and the application's pose for it is `run`'s on the sample.
+#[test]
+fn the_shipped_camera_frame_gives_the_samples_pose() {
+    let frame_file = project_root().join("examples/sample-87.162x162.pgm");
+    let sample = project_root().join("examples/frontnet-160x32/sample-87.pgm");
+    let bytes = std::fs::read(&frame_file).unwrap_or_else(|e| panic!("{}: {e}", frame_file.display()));
+    assert!(bytes.starts_with(b"P5\n#"), "the shipped frame keeps its comment line");
+    let side = camera_side();
+    let pixels = &bytes[bytes.len() - side * side..];
+    let sample_bytes = std::fs::read(&sample).unwrap();
+    let sample_pixels = &sample_bytes[sample_bytes.len() - 160 * 96..];
+    for y in 0..96 {
+        assert_eq!(
+            &pixels[(y + 1) * side + 1..(y + 1) * side + 161],
+            &sample_pixels[y * 160..(y + 1) * 160],
+            "row {y}"
+        );
+    }
+    let graph = load(&project_root().join("examples/frontnet-160x32/model.json"), &ImportOptions::default());
+    let dir = scratch("shipped-frame");
+    emit_app(&graph, app(250_000_000, 175_000_000, 1200, 115_200, true), &dir).unwrap();
+    let uart = dir.join("uart.bin");
+    make(&dir, "aideck-host", &[frame_file], &uart);
+    let decoded = frontnet_compiler::uart::decode(&std::fs::read(&uart).unwrap());
+    assert_eq!(decoded.poses.len(), 1);
+    let golden = frontnet_compiler::run::summarize(&graph, &run(&graph, &sample));
+    let p = &decoded.poses[0];
+    let expected: Vec<u32> = golden.output.iter().map(|&o| (o as f32).to_bits()).collect();
+    assert_eq!([p.x, p.y, p.z, p.phi].map(f32::to_bits).to_vec(), expected);
+}
