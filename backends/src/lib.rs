@@ -16,11 +16,13 @@ use thiserror::Error;
 
 #[derive(Debug, Error)]
 pub enum BackendError {
-    #[error("C backend, layer '{layer}': {message}")]
+    /// Both backends raise these; the caller names the backend and the folder.
+    #[error("layer '{layer}': {message}")]
     Layer { layer: String, message: String },
-    #[error("C backend: {0}")]
+    #[error("{0}")]
     Plan(String),
-    #[error("code size: {0}")]
+    /// The caller says it was the code-size measurement.
+    #[error("{0}")]
     CodeSize(String),
 }
 

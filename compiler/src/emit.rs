@@ -14,7 +14,9 @@ use crate::error::{CompileError, Result};
 /// there is left alone: its timestamp stays, so make and cargo rebuild only what changed.
 pub fn write_folder(backend: &dyn Backend, plan: &DeployPlan, dir: &Path) -> Result<usize> {
     let valid = frontnet_ir::plan_valid::validate(plan).map_err(|e| CompileError::file("plan", e))?;
-    let files = backend.emit(valid).map_err(|e| CompileError::file(dir.display(), e.to_string()))?;
+    let files = backend
+        .emit(valid)
+        .map_err(|e| CompileError::file(dir.display(), format!("the {} backend: {e}", backend.name())))?;
     std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
     for (name, bytes) in &files {
         let path = dir.join(name);

@@ -116,9 +116,14 @@ fn network_input(reference: &Reference) -> Result<(String, Vec<usize>, bool)> {
 /// The reference to replay against, the deployed plan if there is one, and its target.
 fn plan_for(loaded: Loaded, target: &Target) -> Result<(Reference, Option<DeployPlan>, Target)> {
     Ok(match loaded {
-        // A model the tiler cannot deploy (a float one) still replays, without a profile.
+        // A float model still replays, without a profile; an integer one that does not deploy
+        // is an error (naming why), not a float model.
         Loaded::Model(g) => {
-            let plan = crate::compile::compile(&g, target, &crate::tiler::PlanOptions::default(), None).ok();
+            let plan = if crate::report::deployable(&g) {
+                Some(crate::compile::compile(&g, target, &crate::tiler::PlanOptions::default(), None)?)
+            } else {
+                None
+            };
             (Reference::Golden(g), plan, target.clone())
         }
         Loaded::Plan(p) => {
