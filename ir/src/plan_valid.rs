@@ -431,6 +431,46 @@ impl<'p> Checker<'p> {
                 }
             }
         }
+        // Each layer's output buffer holds exactly its output (the checksums are taken over it),
+        // and the network's output is the last layer's buffer, as every reader takes it.
+        let buffer = |t: &str| plan.buffers.iter().find(|b| b.name == t);
+        for lp in &plan.layers {
+            let count = lp.output.shape.iter().fold(1u64, |n, &d| n.saturating_mul(u64::from(d)));
+            let bytes = count.saturating_mul(lp.output.dtype.size_bytes() as u64);
+            if let Some(b) = buffer(&lp.l2.output_tensor)
+                && u64::from(b.bytes) != bytes
+            {
+                return Err(format!(
+                    "layer '{}': its output buffer '{}' holds {} B, the output {:?} of {} is {bytes} B",
+                    lp.name, b.name, b.bytes, lp.output.shape, lp.output.dtype
+                ));
+            }
+        }
+        if let Some(last) = plan.layers.last()
+            && let Some(b) = buffer(&last.l2.output_tensor)
+            && (b.addr != plan.output || b.bytes != plan.output_bytes)
+        {
+            return Err(format!(
+                "the output at {} ({} B) is not the last layer's buffer '{}' at {} ({} B)",
+                at(plan.output),
+                plan.output_bytes,
+                b.name,
+                at(b.addr),
+                b.bytes
+            ));
+        }
+        if let Some(b) = buffer(&plan.io.input_name)
+            && (b.addr != plan.input || b.bytes != plan.io.input_bytes)
+        {
+            return Err(format!(
+                "the input at {} ({} B) is not its buffer '{}' at {} ({} B)",
+                at(plan.input),
+                plan.io.input_bytes,
+                b.name,
+                at(b.addr),
+                b.bytes
+            ));
+        }
         Ok(())
     }
 

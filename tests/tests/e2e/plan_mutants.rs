@@ -2,9 +2,9 @@
 //! plans (both policies, every field of the plan and every constant's first values) are set to
 //! edge values one at a time; a mutant the validator accepts must run with the same output and
 //! per-layer byte sums on the plan executor and the Rust kernels (in process), and for a sample
-//! the same output from the emitted C on the host; one it refuses must say why. The default
-//! tier takes `FRONTNET_PLAN_MUTANTS` mutants per plan (24 unless set), spread over every
-//! number; `scripts/test-full.sh` takes every number.
+//! on the emitted C on the host; one it refuses must say why. The default tier takes
+//! `FRONTNET_PLAN_MUTANTS` mutants per plan (24 unless set), spread over every number;
+//! `scripts/test-full.sh` takes every number.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
 use std::process::Command;
@@ -87,9 +87,15 @@ fn mutate(v: &mut Value, place: &Place, choice: usize) {
     }
 }
 
+/// What a run gave: the integer output and each layer's byte sum (DORY's checksum).
+struct Ran {
+    output: Vec<i64>,
+    byte_sums: Vec<u32>,
+}
+
 /// The output and per-layer byte sums of the plan executor and the Rust kernels on `frame`;
 /// `Err` when they disagree or either refuses a plan the validator accepted.
-fn agree(plan: &DeployPlan, frame: &[u8]) -> Result<Vec<i64>, String> {
+fn agree(plan: &DeployPlan, frame: &[u8]) -> Result<Ran, String> {
     use frontnet_runtime_gap8::network::Network;
     use frontnet_runtime_gap8::platform::{InTurn, no_counter};
     let x = Activation {
@@ -115,6 +121,7 @@ fn agree(plan: &DeployPlan, frame: &[u8]) -> Result<Vec<i64>, String> {
     if &ints != expected {
         return Err(format!("Rust kernels output {ints:?} != the plan executor's {expected:?}"));
     }
+    let byte_sums: Vec<u32> = (0..desc.layers.len()).map(|i| net.layer_byte_sum(i)).collect();
     for (i, layer) in desc.layers.iter().enumerate() {
         let Some((_, v)) = trace.layers.iter().find(|(n, _)| n == layer.name) else { continue };
         let Values::Int(vals) = &v.values else { continue };
@@ -131,7 +138,7 @@ fn agree(plan: &DeployPlan, frame: &[u8]) -> Result<Vec<i64>, String> {
             ));
         }
     }
-    Ok(expected.clone())
+    Ok(Ran { output: expected.clone(), byte_sums })
 }
 
 /// The emitted C's output on the host for `frame`.
@@ -158,7 +165,7 @@ fn mutants_of(model: &str, policy: Policy) {
     let plan = build_plan(&graph, &target, &PlanOptions { policy, ..Default::default() }).unwrap();
     let base: Value = serde_json::from_str(&to_plan_json(&plan)).unwrap();
     let frame: Vec<u8> = Lcg(7).vec(plan.io.input_bytes as usize, 0, 255).into_iter().map(|v| v as u8).collect();
-    let original = agree(&plan, &frame).unwrap();
+    let original = agree(&plan, &frame).unwrap().output;
     let all = places(&base);
     let per_plan: Option<usize> = match std::env::var("FRONTNET_PLAN_MUTANTS").as_deref() {
         Ok("all") => None,
@@ -187,16 +194,22 @@ fn mutants_of(model: &str, policy: Policy) {
             continue;
         }
         accepted += 1;
-        let result = agree(&mutant, &frame).and_then(|ints| {
-            // The emitted C for every fourth accepted mutant.
+        let result = agree(&mutant, &frame).and_then(|ran| {
+            // The emitted C for every fourth accepted mutant: its output and layer checksums.
             if accepted % 4 == 1 {
                 through_c += 1;
                 let c = c_output(&mutant, &frame, &format!("{model}-{policy:?}-{k}"))?;
-                if c["output_int"] != serde_json::json!(ints) {
-                    return Err(format!("the emitted C output {} != the plan executor's {ints:?}", c["output_int"]));
+                if c["output_int"] != serde_json::json!(ran.output) {
+                    return Err(format!("the emitted C output {} != the executor's {:?}", c["output_int"], ran.output));
+                }
+                let sums: Vec<u64> = c["layers"]
+                    .as_array()
+                    .map_or(Vec::new(), |l| l.iter().filter_map(|x| x["byte_sum"].as_u64()).collect());
+                if sums != ran.byte_sums.iter().map(|&s| u64::from(s)).collect::<Vec<_>>() {
+                    return Err(format!("the emitted C's layer byte sums {sums:?} != {:?}", ran.byte_sums));
                 }
             }
-            Ok(ints)
+            Ok(ran.output)
         });
         match result {
             Ok(ints) => changed += usize::from(ints != original),
