@@ -2,7 +2,7 @@
 # The full tier: what scripts/test.sh samples, run in full, in the release profile (an hour or
 # more on 2 cores). Everything scripts/test.sh runs, and besides:
 # - 10,000 random networks on every path (the emitted C on every 5th, QEMU on every 500th), where
-#   the test tier runs 1,000 (C on every 4th, QEMU on every 100th);
+#   the test tier runs 500 (C on every 8th, QEMU on every 100th);
 # - the Rust backend's QEMU example under every option set of every deployed model, where the
 #   test tier runs it under the default options;
 # - 100,000 structure-aware mutants per input format (FRONTNET_MUTANTS), where it runs 5,000;

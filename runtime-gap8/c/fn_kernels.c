@@ -359,12 +359,12 @@ FN_INLINE uint32_t conv_taps(const fn_conv_args *a);
 /* The im2col buffer: each core's two columns, then (when a weight row is not whole words) the
  * tile's weights with every row padded to whole words, then (FN_RQ_WINDOW) each channel's
  * requantization window. */
-FN_INLINE uint32_t packed_weights(const fn_conv_args *a, uint32_t n4) {
-    return a->im2col + team * FN_PIXEL_BLOCK * n4;
+FN_INLINE uint32_t packed_weights(const fn_conv_args *a) {
+    return a->im2col_weights;
 }
 
-FN_INLINE uint32_t window_table(const fn_conv_args *a, uint32_t n, uint32_t n4) {
-    return packed_weights(a, n4) + (n == n4 ? 0 : a->out_c * n4);
+FN_INLINE uint32_t window_table(const fn_conv_args *a) {
+    return a->im2col_windows;
 }
 
 /* One output channel's requantization window [lo_acc, hi_acc]: the accumulators at which the
@@ -422,8 +422,8 @@ static void conv_prepare(void *arg) {
     uint8_t *l1 = fn_memory(FN_L1);
     uint32_t n = conv_taps(&a), n4 = round4(n), lo, hi;
     const uint8_t *src = l1 + a.weights;
-    uint8_t *dst = l1 + packed_weights(&a, n4);
-    fn_window *table = (fn_window *)(void *)(l1 + window_table(&a, n, n4));
+    uint8_t *dst = l1 + packed_weights(&a);
+    fn_window *table = (fn_window *)(void *)(l1 + window_table(&a));
     const fn_sword *k32 = (const fn_sword *)(const void *)(l1 + a.kappa), *l32 = (const fn_sword *)(const void *)(l1 + a.lambda);
     int windows = (int)a.requant_mode == FN_RQ_WINDOW;
     share(a.out_c, &lo, &hi);
@@ -501,10 +501,10 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
     uint8_t *l1 = fn_memory(FN_L1);
     const uint8_t *x = l1 + a.in;
     uint32_t n = conv_taps(&a), n4 = round4(n), ho = conv_out_h(&a), wo = conv_out_w(&a), oc = a.out_c, lo, hi;
-    const int8_t *w = (const int8_t *)(l1 + (n == n4 ? a.weights : packed_weights(&a, n4)));
+    const int8_t *w = (const int8_t *)(l1 + (n == n4 ? a.weights : packed_weights(&a)));
     uint8_t *dst = l1 + (a.pool ? a.scratch : a.out);
-    uint8_t *p = l1 + a.im2col + fn_core_id() * FN_PIXEL_BLOCK * n4, *q = p + n4;
-    conv_rq rq = conv_rq_of(&a, l1, window_table(&a, n, n4), mode);
+    uint8_t *p = l1 + a.im2col + fn_core_id() * a.im2col_core_bytes, *q = p + n4;
+    conv_rq rq = conv_rq_of(&a, l1, window_table(&a), mode);
     /* This core's pixels [first, last) (row-major) and channels [c_lo, c_hi): a run of pixel
      * pairs, or (split_channels) a run of 4-channel blocks of every pixel. */
     uint32_t pixels = ho * wo, first = 0, last = pixels, c_lo = 0, c_hi = oc;
@@ -668,9 +668,9 @@ static void conv_pool_body(void *arg) {
     const uint8_t *x = l1 + a.in;
     uint32_t n = conv_taps(&a), n4 = round4(n), oc = a.out_c, lo, hi;
     const int8_t *w_raw = (const int8_t *)(l1 + a.weights);
-    const int8_t *w = (const int8_t *)(l1 + (n == n4 ? a.weights : packed_weights(&a, n4)));
-    uint8_t *p = l1 + a.im2col + fn_core_id() * FN_PIXEL_BLOCK * n4, *q = p + n4;
-    conv_rq rq = conv_rq_of(&a, l1, window_table(&a, n, n4), mode);
+    const int8_t *w = (const int8_t *)(l1 + (n == n4 ? a.weights : packed_weights(&a)));
+    uint8_t *p = l1 + a.im2col + fn_core_id() * a.im2col_core_bytes, *q = p + n4;
+    conv_rq rq = conv_rq_of(&a, l1, window_table(&a), mode);
     window_geometry g = geometry_of(&a);
     /* The one-channel 5x5/2 quad (edges from a 7x7 patch in this core's columns). */
     int direct = a.in_c == 1 && a.k_h == 5 && a.k_w == 5 && a.s_h == 2 && a.s_w == 2 && a.d_h == 1 && a.d_w == 1 &&

@@ -72,6 +72,8 @@ enum { FN_RQ_NARROW, FN_RQ_WINDOW, FN_RQ_SPLIT, FN_RQ_WIDE };
 typedef struct {
     uint32_t in, out, weights, kappa, lambda, scratch; /* L1 offsets */
     uint32_t im2col, im2col_bytes;                     /* two word-padded columns per core (+ padded weights) */
+    uint32_t im2col_core_bytes;                        /* one core's columns (abi::im2col_layout) */
+    uint32_t im2col_weights, im2col_windows;           /* L1 offsets of the padded weights and the windows */
     uint32_t in_h, in_w, in_c;                         /* stored input tile */
     uint32_t pad_t, pad_l, pad_b, pad_r;
     uint32_t k_h, k_w, s_h, s_w, d_h, d_w;

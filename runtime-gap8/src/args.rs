@@ -95,6 +95,11 @@ pub struct ConvArgs {
     /// Two word-padded columns per core, then the padded weights and the window table.
     pub im2col: u32,
     pub im2col_bytes: u32,
+    /// The buffer's parts as `abi::im2col_layout` places them (the lowering computes them once):
+    /// one core's columns' bytes, and the L1 offsets of the padded weights and of the windows.
+    pub im2col_core_bytes: u32,
+    pub im2col_weights: u32,
+    pub im2col_windows: u32,
     pub in_h: u32,
     pub in_w: u32,
     pub in_c: u32,

@@ -285,8 +285,14 @@ fn check_conv(a: &ConvArgs, team: u32, l1: usize) -> Result<(), &'static str> {
         let groups = if a.cin_g == a.in_c && !a.depthwise { 1 } else { 0 };
         ok(abi::im2col_applies(groups, taps32), "an im2col conv is grouped or has more taps than 32-bit sums hold")?;
         let window = a.requant_mode == RequantMode::Window;
-        let need = abi::im2col_layout(taps32, team, a.out_c, window).bytes;
-        ok(a.im2col_bytes >= need, "a conv's im2col buffer is smaller than its path needs")?;
+        let layout = abi::im2col_layout(taps32, team, a.out_c, window);
+        ok(a.im2col_bytes >= layout.bytes, "a conv's im2col buffer is smaller than its path needs")?;
+        let parts =
+            (a.im2col_core_bytes, a.im2col_weights.wrapping_sub(a.im2col), a.im2col_windows.wrapping_sub(a.im2col));
+        ok(
+            parts == (layout.per_core, layout.packed_weights, layout.windows),
+            "a conv's im2col parts are not where the kernel ABI places them",
+        )?;
         ok(in_l1(a.im2col, a.im2col_bytes.into()), "a conv's im2col buffer leaves L1")?;
     }
     let narrow32 = a.param_bytes == 4;

@@ -124,6 +124,8 @@ mod tests {
             Step::Start(Transfer { id, src, dst, copy })
         }
 
+        const LAYOUT: abi::Im2colLayout = abi::im2col_layout(36, 2, 8, false);
+
         const CONV: ConvArgs = ConvArgs {
             input: 0,
             out: 448,
@@ -132,7 +134,10 @@ mod tests {
             lambda: 384,
             scratch: 0,
             im2col: 512,
-            im2col_bytes: abi::im2col_layout(36, 2, 8, false).bytes,
+            im2col_bytes: LAYOUT.bytes,
+            im2col_core_bytes: LAYOUT.per_core,
+            im2col_weights: 512 + LAYOUT.packed_weights,
+            im2col_windows: 512 + LAYOUT.windows,
             in_h: 4,
             in_w: 4,
             in_c: 4,

@@ -35,11 +35,6 @@ fn taps(a: &ConvArgs) -> u32 {
     a.k_h * a.k_w * a.in_c
 }
 
-/// The call's im2col buffer as the ABI lays it out (for its own channel count).
-fn layout(a: &ConvArgs, team: u32) -> abi::Im2colLayout {
-    abi::im2col_layout(taps(a), team, a.out_c, a.requant_mode == RequantMode::Window)
-}
-
 /// The forks the plan's path takes in this build (the plan decided im2col or direct loops;
 /// `Network::new` checked the path's preconditions).
 pub fn path(a: &ConvArgs) -> ConvPath {
@@ -55,19 +50,20 @@ pub fn path(a: &ConvArgs) -> ConvPath {
     }
 }
 
-/// The im2col buffer's parts: each core's two columns, then (when a weight row is not whole
-/// words) the tile's weights with every row padded, then the window table.
-fn packed_weights(a: &ConvArgs, team: u32) -> usize {
-    (a.im2col + layout(a, team).packed_weights) as usize
+/// The im2col buffer's parts (`abi::im2col_layout`, placed by the lowering): each core's two
+/// columns, then (when a weight row is not whole words) the tile's weights with every row
+/// padded, then the window table.
+fn packed_weights(a: &ConvArgs) -> usize {
+    a.im2col_weights as usize
 }
 
-fn window_table(a: &ConvArgs, team: u32) -> usize {
-    (a.im2col + layout(a, team).windows) as usize
+fn window_table(a: &ConvArgs) -> usize {
+    a.im2col_windows as usize
 }
 
 /// Core `core`'s im2col columns.
-fn columns(a: &ConvArgs, team: u32, core: u32) -> usize {
-    (a.im2col + core * layout(a, team).per_core) as usize
+fn columns(a: &ConvArgs, core: u32) -> usize {
+    (a.im2col + core * a.im2col_core_bytes) as usize
 }
 
 /// What a call does before its im2col kernel, split by output channel: the weight rows padded
@@ -75,8 +71,8 @@ fn columns(a: &ConvArgs, team: u32, core: u32) -> usize {
 pub fn prepare(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (nu, n4u) = (n as usize, n4 as usize);
-    let (src, dst) = (a.weights as usize, packed_weights(a, team));
-    let table = window_table(a, team);
+    let (src, dst) = (a.weights as usize, packed_weights(a));
+    let table = window_table(a);
     let windows = a.requant_mode == RequantMode::Window;
     let (lo, hi) = share(a.out_c, core, team);
     for co in lo as usize..hi as usize {
@@ -107,14 +103,14 @@ struct ConvRq {
 }
 
 impl ConvRq {
-    fn of(a: &ConvArgs, team: u32) -> ConvRq {
+    fn of(a: &ConvArgs) -> ConvRq {
         let r32 = Rq32::of(&a.rq);
         ConvRq {
             mode: a.requant_mode,
             kappa: a.kappa as usize,
             lambda: a.lambda as usize,
             param_bytes: a.param_bytes,
-            windows: window_table(a, team),
+            windows: window_table(a),
             r32,
             lo_shifted: (r32.lo as u32) << r32.shift,
             wide: a.rq,
@@ -304,11 +300,11 @@ fn copy_run(l1: &mut [u8], src: usize, dst: usize, n: usize) {
 pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (ho, wo, oc) = (out_h(a), out_w(a), a.out_c);
-    let w = if n == n4 { a.weights as usize } else { packed_weights(a, team) };
+    let w = if n == n4 { a.weights as usize } else { packed_weights(a) };
     let dst = if a.pool.is_some() { a.scratch } else { a.out } as usize;
-    let p = columns(a, team, core);
+    let p = columns(a, core);
     let q = p + n4 as usize;
-    let rq = ConvRq::of(a, team);
+    let rq = ConvRq::of(a);
     let pixels = ho * wo;
     let (mut first, mut last, mut c_lo, mut c_hi) = (0, pixels, 0, oc);
     if a.split_channels {
@@ -435,10 +431,10 @@ pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (nu, n4u, oc) = (n as usize, n4 as usize, a.out_c);
     let w_raw = a.weights as usize;
-    let w = if n == n4 { a.weights as usize } else { packed_weights(a, team) };
-    let p = columns(a, team, core);
+    let w = if n == n4 { a.weights as usize } else { packed_weights(a) };
+    let p = columns(a, core);
     let q = p + n4u;
-    let rq = ConvRq::of(a, team);
+    let rq = ConvRq::of(a);
     let g = Geometry::of(a);
     let direct =
         a.in_c == 1 && a.k_h == 5 && a.k_w == 5 && a.s_h == 2 && a.s_w == 2 && a.d_h == 1 && a.d_w == 1 && 2 * n4 >= 49;

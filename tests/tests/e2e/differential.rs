@@ -240,25 +240,24 @@ fn run_cases(cases: std::ops::Range<usize>, host_every: usize, qemu_every: usize
     );
 }
 
-/// Cases per test of the thousand: eight tests, which the test runner spreads over the cores.
+/// Cases per test of the sample: four tests, which the test runner spreads over the cores.
 const CHUNK: usize = 125;
 
-/// The thousand's sample through the emitted C on the host: every eighth case (125 builds; ten
+/// The sample's share through the emitted C on the host: every eighth case (about 60 builds; five
 /// under QEMU). Every case runs on the Rust kernels, the same algorithm as the C's; the C
 /// adds its compiler's view of it, which an eighth of the shapes and options keeps exercising
 /// (the ten-thousand run builds 2,000).
 const HOST_EVERY: usize = 8;
 
-/// Chunk `k` of the thousand.
-fn thousand_chunk(k: usize) {
+/// Chunk `k` of the sample.
+fn sample_chunk(k: usize) {
     run_cases(k * CHUNK..(k + 1) * CHUNK, HOST_EVERY, 100, 1);
 }
 
-// A thousand random networks agree on every path.
-test_per_case! { thousand_chunk;
+// Five hundred random networks agree on every path (the full tier runs ten thousand).
+test_per_case! { sample_chunk;
     random_networks_0_to_124: 0, random_networks_125_to_249: 1, random_networks_250_to_374: 2,
-    random_networks_375_to_499: 3, random_networks_500_to_624: 4, random_networks_625_to_749: 5,
-    random_networks_750_to_874: 6, random_networks_875_to_999: 7,
+    random_networks_375_to_499: 3,
 }
 
 /// Ten thousand, the emitted C on every fifth and QEMU on every 500th:

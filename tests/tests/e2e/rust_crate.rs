@@ -167,6 +167,7 @@ fn the_80x32_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
 }
 
 #[test]
+#[ignore = "full tier (scripts/test-full.sh, which also runs every option set); CI runs the 160x32 and nanocockpit crates"]
 fn the_penguinet_crate_runs_bit_exactly_on_the_host_and_under_qemu() {
     check_model("penguinet", false);
 }
