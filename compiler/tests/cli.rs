@@ -1053,3 +1053,23 @@ fn a_half_installed_cross_compiler_gives_the_report_without_one() {
     assert_eq!(with_half, report(&absent));
     assert!(with_half.contains("the target's figure"), "{with_half}");
 }
+
+/// A float model's report says in one line that nothing is deployed and what to run, in the
+/// text and the JSON; an integer model's has no note.
+#[test]
+fn a_float_models_report_says_to_quantize_it_first() {
+    let float = root().join("examples/frontnet-160x32/model.float.json");
+    let text = bin().arg(&float).output().unwrap();
+    assert!(text.status.success(), "{}", stderr(&text));
+    let out = String::from_utf8_lossy(&text.stdout);
+    let note = out.lines().nth(1).unwrap_or_default();
+    assert!(note.starts_with("note: a float model") && note.contains("frontnet-compile quantize"), "{out}");
+    assert!(out.contains("as the quantized network holds them"), "{out}");
+    let json = bin().arg(&float).args(["--format", "json"]).output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert!(v["note"].as_str().is_some_and(|n| n.contains("quantize")), "{v}");
+    let integer =
+        bin().arg(root().join("examples/frontnet-80x32/model.json")).args(["--format", "json"]).output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&integer.stdout).unwrap();
+    assert!(v.get("note").is_none());
+}

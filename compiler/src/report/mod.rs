@@ -121,9 +121,17 @@ pub struct Totals {
 pub struct Report {
     pub model: String,
     pub target: String,
+    /// Why the report has no deployment (a float model), and what to run instead.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
     pub totals: Totals,
     pub layers: Vec<LayerRow>,
 }
+
+/// The note of a float model's report.
+const FLOAT_NOTE: &str = "a float model: nothing is deployed for the GAP8 until it is quantized \
+    (frontnet-compile quantize MODEL --calibrate IMAGES/ -o model.json, or --qat FILE); the \
+    activation bytes below are its float32 ones, the memory total the integer network's";
 
 /// Nodes whose output is not a buffer of its own: fused epilogues' producers, and everything
 /// from `Dequantize` on.
@@ -180,6 +188,7 @@ fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
     Ok(Report {
         model: graph.name.clone(),
         target: target.to_string(),
+        note: Some(FLOAT_NOTE.to_string()),
         totals: Totals { model: model_totals(graph)?, deploy: None },
         layers,
     })
@@ -195,6 +204,7 @@ pub fn from_plan(
     let mut r = Report {
         model: plan.model.clone(),
         target: target.name.clone(),
+        note: None,
         totals: Totals { model: plan.totals, deploy: None },
         layers: Vec::new(),
     };
@@ -340,6 +350,9 @@ pub fn render_text(r: &Report) -> String {
         .collect();
     let mut out = String::new();
     let _ = writeln!(out, "model {}  target {}", r.model, r.target);
+    if let Some(note) = &r.note {
+        let _ = writeln!(out, "note: {note}");
+    }
     table(&headers, &rows, 4, &mut out);
     if r.layers.iter().any(|l| l.deploy.is_some()) {
         render_deployment(r, &mut out);
@@ -350,9 +363,10 @@ pub fn render_text(r: &Report) -> String {
     let _ = writeln!(out, "parameters   {:>12}      ({})", thousands(t.params), scientific(t.params));
     let _ = writeln!(
         out,
-        "memory       {:>12} B    ({:.0} kB: input + weights + every activation buffer, 1 byte per element)",
+        "memory       {:>12} B    ({:.0} kB: input + weights + every activation buffer, 1 byte per element{})",
         thousands(t.memory_bytes),
-        t.memory_bytes as f64 / 1e3
+        t.memory_bytes as f64 / 1e3,
+        if r.note.is_some() { ", as the quantized network holds them" } else { "" }
     );
     let _ = writeln!(
         out,
