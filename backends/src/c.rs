@@ -756,13 +756,10 @@ fn network_c(plan: &DeployPlan, lowered: &Lowered, images: &ConstantImages, post
     let mut sums = String::new();
     let mut names = String::new();
     let mut shapes = String::new();
-    for lp in &plan.layers {
-        let b = plan
-            .buffers
-            .iter()
-            .find(|b| b.name == lp.l2.output_tensor)
-            .ok_or_else(|| BackendError::Plan(format!("no buffer for '{}'", lp.l2.output_tensor)))?;
-        let _ = write!(sums, "{{{}, {}u, {}u}}, ", level(b.addr.level), b.addr.offset, b.bytes);
+    // The lowering found each layer's output buffer once; its region is read here.
+    for (lp, low) in plan.layers.iter().zip(&lowered.layers) {
+        let b = low.output;
+        let _ = write!(sums, "{{{}, {}u, {}u}}, ", rt_level(b.addr.level), b.addr.offset, b.bytes);
         let _ = write!(names, "{}, ", c_string(&lp.output.node));
         let shape = &lp.output.shape;
         let mut dims: Vec<String> = shape.iter().map(|d| format!("{d}u")).collect();

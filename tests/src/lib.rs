@@ -8,6 +8,7 @@ pub mod fuzzing;
 pub mod mutate;
 pub mod random_graphs;
 pub mod random_layers;
+pub mod rust_kernels;
 
 use std::path::{Path, PathBuf};
 

@@ -124,42 +124,12 @@ fn rust_kernels(
     expected: &Values,
     trace: &frontnet_runtime_host::executor::PlanTrace,
 ) -> Result<(), String> {
-    use frontnet_runtime_gap8::network::Network;
-    use frontnet_runtime_gap8::platform::{InTurn, no_counter};
-    let valid = frontnet_ir::plan_valid::validate(plan).map_err(|e| format!("the validator: {e}"))?;
-    let lowered = frontnet_backends::lower::lower(valid).map_err(|e| format!("Rust backend: {e}"))?;
-    let (mut l1, mut l2, mut l3) =
-        (vec![0u8; lowered.l1_bytes as usize], lowered.l2_image.clone(), lowered.l3_image.clone());
-    l3.resize(lowered.l3_bytes as usize, 0);
-    let desc = lowered.into_desc();
-    let memories = InTurn { l1: &mut l1, l2: &mut l2, l3: &mut l3, counter: no_counter };
-    let mut net = Network::<_, 64>::new(desc, memories).map_err(|e| format!("Rust kernels refused the plan: {e}"))?;
     let bytes: Vec<u8> = frame.iter().map(|&v| v as u8).collect();
-    let mut out = vec![0u8; desc.output.bytes as usize];
-    net.run(&bytes, &mut out).map_err(|e| format!("Rust kernels: {e}"))?;
-    let ints: Vec<i64> = (0..desc.output_desc.count as usize)
-        .map(|i| i64::from(frontnet_runtime_gap8::output::output_int(&desc.output_desc, &out, i)))
-        .collect();
-    if Values::Int(ints.clone()) != *expected {
-        return Err(format!("Rust kernels output {ints:?} != golden {expected:?}"));
+    let ran = frontnet_tests::rust_kernels::run(plan, &bytes)?;
+    if Values::Int(ran.output.clone()) != *expected {
+        return Err(format!("Rust kernels output {:?} != golden {expected:?}", ran.output));
     }
-    for (i, layer) in desc.layers.iter().enumerate() {
-        let Some((_, v)) = trace.layers.iter().find(|(n, _)| n == layer.name) else { continue };
-        let Values::Int(vals) = &v.values else { continue };
-        let wide = v.dtype.size_bytes() == 4;
-        let sum = vals.iter().fold(0u32, |acc, &x| {
-            let b = if wide { (x as i32).to_le_bytes().iter().map(|&b| u32::from(b)).sum() } else { x as u8 as u32 };
-            acc.wrapping_add(b)
-        });
-        if sum != net.layer_byte_sum(i) {
-            return Err(format!(
-                "Rust kernels: layer {} byte sum {} != the plan executor's {sum}",
-                layer.name,
-                net.layer_byte_sum(i)
-            ));
-        }
-    }
-    Ok(())
+    frontnet_tests::rust_kernels::check_layers(&ran, trace)
 }
 
 /// The host build's flags (-O1: the optimiser's view of the kernels beside the Makefile's -O2).

@@ -17,6 +17,7 @@ use frontnet_ir::plan_valid::validate;
 use frontnet_runtime_host::executor::execute;
 use frontnet_runtime_host::{Activation, Values};
 use frontnet_tests::random_layers::Lcg;
+use frontnet_tests::rust_kernels::{self, RustRun};
 use frontnet_tests::*;
 use serde_json::Value;
 
@@ -87,17 +88,9 @@ fn mutate(v: &mut Value, place: &Place, choice: usize) {
     }
 }
 
-/// What a run gave: the integer output and each layer's byte sum (DORY's checksum).
-struct Ran {
-    output: Vec<i64>,
-    byte_sums: Vec<u32>,
-}
-
 /// The output and per-layer byte sums of the plan executor and the Rust kernels on `frame`;
 /// `Err` when they disagree or either refuses a plan the validator accepted.
-fn agree(plan: &DeployPlan, frame: &[u8]) -> Result<Ran, String> {
-    use frontnet_runtime_gap8::network::Network;
-    use frontnet_runtime_gap8::platform::{InTurn, no_counter};
+fn agree(plan: &DeployPlan, frame: &[u8]) -> Result<RustRun, String> {
     let x = Activation {
         dtype: DType::U8,
         shape: plan.io.input_shape.iter().map(|&d| d as usize).collect(),
@@ -105,40 +98,12 @@ fn agree(plan: &DeployPlan, frame: &[u8]) -> Result<Ran, String> {
     };
     let trace = execute(plan, &x).map_err(|e| format!("the plan executor refused a validated plan: {e}"))?;
     let Values::Int(expected) = &trace.output.values else { return Err("a float output".into()) };
-    let valid = validate(plan).map_err(|e| format!("the validator: {e}"))?;
-    let lowered = frontnet_backends::lower::lower(valid).map_err(|e| format!("lowering: {e}"))?;
-    let (mut l1, mut l2, mut l3) =
-        (vec![0u8; lowered.l1_bytes as usize], lowered.l2_image.clone(), lowered.l3_image.clone());
-    l3.resize(lowered.l3_bytes as usize, 0);
-    let desc = lowered.into_desc();
-    let memories = InTurn { l1: &mut l1, l2: &mut l2, l3: &mut l3, counter: no_counter };
-    let mut net = Network::<_, 64>::new(desc, memories).map_err(|e| format!("the Rust kernels refused it: {e}"))?;
-    let mut out = vec![0u8; desc.output.bytes as usize];
-    net.run(frame, &mut out).map_err(|e| format!("Rust kernels: {e}"))?;
-    let ints: Vec<i64> = (0..desc.output_desc.count as usize)
-        .map(|i| i64::from(frontnet_runtime_gap8::output::output_int(&desc.output_desc, &out, i)))
-        .collect();
-    if &ints != expected {
-        return Err(format!("Rust kernels output {ints:?} != the plan executor's {expected:?}"));
+    let ran = rust_kernels::run(plan, frame)?;
+    if &ran.output != expected {
+        return Err(format!("Rust kernels output {:?} != the plan executor's {expected:?}", ran.output));
     }
-    let byte_sums: Vec<u32> = (0..desc.layers.len()).map(|i| net.layer_byte_sum(i)).collect();
-    for (i, layer) in desc.layers.iter().enumerate() {
-        let Some((_, v)) = trace.layers.iter().find(|(n, _)| n == layer.name) else { continue };
-        let Values::Int(vals) = &v.values else { continue };
-        let wide = v.dtype.size_bytes() == 4;
-        let sum = vals.iter().fold(0u32, |acc, &x| {
-            let b = if wide { (x as i32).to_le_bytes().iter().map(|&b| u32::from(b)).sum() } else { x as u8 as u32 };
-            acc.wrapping_add(b)
-        });
-        if sum != net.layer_byte_sum(i) {
-            return Err(format!(
-                "layer {}: Rust byte sum {} != the executor's {sum}",
-                layer.name,
-                net.layer_byte_sum(i)
-            ));
-        }
-    }
-    Ok(Ran { output: expected.clone(), byte_sums })
+    rust_kernels::check_layers(&ran, &trace)?;
+    Ok(ran)
 }
 
 /// The emitted C's output on the host for `frame`.
