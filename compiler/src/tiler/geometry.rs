@@ -54,59 +54,112 @@ fn pooled_span(p0: u32, p1: u32, k: u32, s: u32, n: u32) -> (u32, u32) {
     (p0 * s, ((p1 - 1) * s + k).min(n))
 }
 
+/// A tile's extent along one spatial axis: outputs `[o0, o0 + len)`, the inputs they read
+/// `[i0, i0 + in_len)` and the zero padding before and after those.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Span {
+    o0: u32,
+    len: u32,
+    i0: u32,
+    in_len: u32,
+    pads: [u32; 2],
+}
+
+impl Span {
+    /// Whether two spans give the kernel the same work (they differ only in position).
+    fn same_work(&self, other: &Span) -> bool {
+        (self.len, self.in_len, self.pads) == (other.len, other.in_len, other.pads)
+    }
+}
+
+/// The spans of tiles of `step` outputs along spatial axis `axis` (0 rows, 1 columns).
+fn spans(spec: &LayerSpec, axis: usize, step: u32) -> Vec<Span> {
+    let n = spec.out_shape[axis];
+    (0..n)
+        .step_by(step.max(1) as usize)
+        .map(|o0| {
+            let len = step.min(n - o0);
+            let Some((k, s, d, p)) = window(spec) else {
+                return Span { o0, len, i0: o0, in_len: len, pads: [0; 2] };
+            };
+            // With a fused pool the conv must produce the rows the pool reads.
+            let (a, b) = match &spec.op {
+                LayerOp::Conv { pool: Some(pl), .. } => {
+                    pooled_span(o0, o0 + len, pl.kernel[axis] as u32, pl.stride[axis] as u32, spec.mid_shape[axis])
+                }
+                _ => (o0, o0 + len),
+            };
+            let (lo, hi, before, after) = window_span(a, b, k[axis], s[axis], d[axis], p[axis], spec.in_shape[axis]);
+            Span { o0, len, i0: lo, in_len: hi - lo, pads: [before, after] }
+        })
+        .collect()
+}
+
+/// The channel blocks of tiles of `step` output channels: (first channel, channels).
+fn channel_blocks(spec: &LayerSpec, step: u32) -> impl Iterator<Item = (u32, u32)> {
+    let oc = spec.out_shape[2];
+    (0..oc.div_ceil(step.max(1))).map(move |b| (b * step, step.min(oc - b * step)))
+}
+
+/// The tile of channel block `block` (channels `[c0, c0 + c)`) over spans `r` and `q`.
+fn tile_of(spec: &LayerSpec, block: u32, (c0, c): (u32, u32), r: &Span, q: &Span) -> Tile {
+    let (in_c0, in_c) = if channelwise(spec) { (c0, c) } else { (0, spec.in_shape[2]) };
+    Tile {
+        out: Region { h0: r.o0, w0: q.o0, c0, h: r.len, w: q.len, c },
+        input: Region { h0: r.i0, w0: q.i0, c0: in_c0, h: r.in_len, w: q.in_len, c: in_c },
+        pads: [r.pads[0], q.pads[0], r.pads[1], q.pads[1]],
+        block,
+    }
+}
+
 /// Every tile of the layer for tile sizes `t`, channel blocks outermost, then rows, then columns.
 pub(super) fn tiles(spec: &LayerSpec, t: TileShape) -> Vec<Tile> {
+    let (rows, cols) = (spans(spec, 0, t.h), spans(spec, 1, t.w));
+    let mut out = Vec::with_capacity(rows.len() * cols.len());
+    for (b, block) in channel_blocks(spec, t.c).enumerate() {
+        for r in &rows {
+            for q in &cols {
+                out.push(tile_of(spec, b as u32, block, r, q));
+            }
+        }
+    }
+    out
+}
+
+/// The number of tiles of size `t`.
+pub(super) fn tile_count(spec: &LayerSpec, t: TileShape) -> u64 {
     let [oh, ow, oc] = spec.out_shape;
-    let [ih, iw, ic] = spec.in_shape;
-    let mut out = Vec::new();
-    let blocks = oc.div_ceil(t.c);
-    for b in 0..blocks {
-        let c0 = b * t.c;
-        let c = t.c.min(oc - c0);
-        for r0 in (0..oh).step_by(t.h as usize) {
-            let h = t.h.min(oh - r0);
-            for q0 in (0..ow).step_by(t.w as usize) {
-                let w = t.w.min(ow - q0);
-                let out_region = frontnet_ir::plan::Region { h0: r0, w0: q0, c0, h, w, c };
-                let (in_c0, in_c) = if channelwise(spec) { (c0, c) } else { (0, ic) };
-                let (input, pads) = match window(spec) {
-                    None => (frontnet_ir::plan::Region { h0: r0, w0: q0, c0: in_c0, h, w, c: in_c }, [0; 4]),
-                    Some((k, s, d, p)) => {
-                        // With a fused pool the conv must produce the rows the pool reads.
-                        let (ra, rb, qa, qb) = match &spec.op {
-                            LayerOp::Conv { pool: Some(pl), .. } => {
-                                let (ra, rb) = pooled_span(
-                                    r0,
-                                    r0 + h,
-                                    pl.kernel[0] as u32,
-                                    pl.stride[0] as u32,
-                                    spec.mid_shape[0],
-                                );
-                                let (qa, qb) = pooled_span(
-                                    q0,
-                                    q0 + w,
-                                    pl.kernel[1] as u32,
-                                    pl.stride[1] as u32,
-                                    spec.mid_shape[1],
-                                );
-                                (ra, rb, qa, qb)
-                            }
-                            _ => (r0, r0 + h, q0, q0 + w),
-                        };
-                        let (h_lo, h_hi, pt, pb) = window_span(ra, rb, k[0], s[0], d[0], p[0], ih);
-                        let (w_lo, w_hi, pl, pr) = window_span(qa, qb, k[1], s[1], d[1], p[1], iw);
-                        let region = frontnet_ir::plan::Region {
-                            h0: h_lo,
-                            w0: w_lo,
-                            c0: in_c0,
-                            h: h_hi - h_lo,
-                            w: w_hi - w_lo,
-                            c: in_c,
-                        };
-                        (region, [pt, pl, pb, pr])
-                    }
-                };
-                out.push(Tile { out: out_region, input, pads, block: b });
+    let n = |size: u32, step: u32| u64::from(size.div_ceil(step.max(1)));
+    n(oh, t.h) * n(ow, t.w) * n(oc, t.c)
+}
+
+/// The tiles of size `t` that differ in their work (extents and pads, not position), each with
+/// how many tiles do that work: what a per-tile cost summed over [`tiles`] needs, in a few
+/// items whatever the tile count.
+pub(super) fn tile_classes(spec: &LayerSpec, t: TileShape) -> Vec<(u64, Tile)> {
+    let classes = |spans: Vec<Span>| {
+        let mut v: Vec<(u64, Span)> = Vec::new();
+        for s in spans {
+            match v.iter_mut().find(|(_, c)| c.same_work(&s)) {
+                Some((n, _)) => *n += 1,
+                None => v.push((1, s)),
+            }
+        }
+        v
+    };
+    let (rows, cols) = (classes(spans(spec, 0, t.h)), classes(spans(spec, 1, t.w)));
+    let mut blocks: Vec<(u64, u32, (u32, u32))> = Vec::new();
+    for (b, block) in channel_blocks(spec, t.c).enumerate() {
+        match blocks.iter_mut().find(|(_, _, c)| c.1 == block.1) {
+            Some((n, _, _)) => *n += 1,
+            None => blocks.push((1, b as u32, block)),
+        }
+    }
+    let mut out = Vec::with_capacity(blocks.len() * rows.len() * cols.len());
+    for (nb, b, block) in &blocks {
+        for (nr, r) in &rows {
+            for (nq, q) in &cols {
+                out.push((nb * nr * nq, tile_of(spec, *b, *block, r, q)));
             }
         }
     }

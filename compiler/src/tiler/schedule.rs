@@ -141,6 +141,41 @@ fn work_split(spec: &LayerSpec, out: &Region, layout: &L1Layout) -> WorkSplit {
     }
 }
 
+/// The L1 slots a tile's call uses: of its input (each input's), weights and output buffers.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Slots {
+    pub input: usize,
+    pub weights: usize,
+    pub output: usize,
+}
+
+/// The kernel call of tile number `index` of a layer, on the buffers of `slots`.
+pub(super) fn kernel_call(
+    spec: &LayerSpec,
+    layer: u32,
+    index: u32,
+    tile: &Tile,
+    layout: &L1Layout,
+    slots: Slots,
+) -> KernelCall {
+    KernelCall {
+        layer,
+        tile: index,
+        out: tile.out,
+        input: tile.input,
+        pads: tile.pads,
+        in_addr: layout.inputs.iter().map(|s| s[slots.input]).collect(),
+        out_addr: layout.outputs[slots.output],
+        weights_addr: layout.weights.get(slots.weights).copied(),
+        kappa_addr: layout.kappa.get(slots.weights).copied(),
+        lambda_addr: layout.lambda.get(slots.weights).copied(),
+        scratch_addr: layout.scratch,
+        im2col_addr: layout.im2col,
+        im2col_bytes: layout.im2col_bytes,
+        split: work_split(spec, &tile.out, layout),
+    }
+}
+
 /// The copy of `region` between a dense HWC tensor of `shape` (elements of `elem` bytes) and a
 /// dense tile buffer, as runs of contiguous bytes.
 pub(super) fn region_copy(shape: [u32; 3], region: &Region, elem: u32) -> (u32, Copy3d) {
@@ -350,22 +385,8 @@ pub(super) fn layer_steps(
         }
         let tile = &all[k];
         let ws = loader.w_slot_of[k];
-        steps.push(Step::Kernel(KernelCall {
-            layer: layer_index,
-            tile: k as u32,
-            out: tile.out,
-            input: tile.input,
-            pads: tile.pads,
-            in_addr: layout.inputs.iter().map(|slots| slots[loader.in_slot_of[k]]).collect(),
-            out_addr: layout.outputs[out_slot],
-            weights_addr: layout.weights.get(ws).copied(),
-            kappa_addr: layout.kappa.get(ws).copied(),
-            lambda_addr: layout.lambda.get(ws).copied(),
-            scratch_addr: layout.scratch,
-            im2col_addr: layout.im2col,
-            im2col_bytes: layout.im2col_bytes,
-            split: work_split(spec, &tile.out, layout),
-        }));
+        let slots = Slots { input: loader.in_slot_of[k], weights: ws, output: out_slot };
+        steps.push(Step::Kernel(kernel_call(spec, layer_index, k as u32, tile, layout, slots)));
         let (off, copy) = region_copy(spec.out_shape, &tile.out, spec.out_elem);
         let id = ids.fresh();
         match side.output_l3 {

@@ -7,7 +7,7 @@ use frontnet_ir::plan::{Budgets, Kernel, TileShape};
 use super::err;
 use super::geometry;
 use super::layers::{LayerOp, LayerSpec};
-use super::schedule::{CoreUse, Ids, L1Layout, L2Side, l1_layout, layer_steps};
+use super::schedule::{CoreUse, Ids, L1Layout, L2Side, Slots, kernel_call, l1_layout, layer_steps};
 use crate::cost::{CostParams, kernel_cycles, simulate};
 use crate::error::{CompileError, Result};
 use crate::target::Target;
@@ -98,6 +98,28 @@ fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
     out
 }
 
+/// The bound and the simulation sum the same kernel cycles in other orders: a bound this close
+/// to the best is simulated rather than trusted.
+const BOUND_SLACK: f64 = 1e-9;
+
+/// A lower bound of the simulated cycles of tile size `t`: every tile's kernel call and the
+/// start of its output transfer, which the cores spend whatever the DMA does.
+fn cycles_bound(
+    spec: &LayerSpec,
+    t: TileShape,
+    layout: &L1Layout,
+    cost: &CostParams,
+    shape: &crate::cost::KernelShape,
+) -> f64 {
+    geometry::tile_classes(spec, t)
+        .iter()
+        .map(|(n, tile)| {
+            let call = kernel_call(spec, 0, 0, tile, layout, Slots::default());
+            *n as f64 * (kernel_cycles(cost, shape, &call) + cost.dma_start_sw_cycles)
+        })
+        .sum()
+}
+
 /// A layer's tiling: output tile, cores, L1 layout, and whether its tiles are double-buffered.
 pub(super) struct Chosen {
     pub tile: TileShape,
@@ -129,6 +151,10 @@ pub(super) fn choose_tile(
         (LayerOp::Conv { .. }, true) => std::iter::successors(Some(all_cores), |c| (*c > 1).then_some(c / 2)).collect(),
         _ => vec![all_cores],
     };
+    // Every fitting candidate with a lower bound of its cycles (its kernels alone), then the
+    // full simulation in the bound's order until no bound can beat the best: the choice is the
+    // exhaustive search's, the key below being a total order whatever the visiting order.
+    let mut fitting = Vec::new();
     for (t, cores) in candidates(spec, cout_block).into_iter().flat_map(|t| core_options.iter().map(move |&c| (t, c))) {
         let layout = l1_layout(spec, t, slots, param_bytes, CoreUse { cores, windows });
         if smallest.as_ref().is_none_or(|s| layout.total < s.total) {
@@ -137,11 +163,20 @@ pub(super) fn choose_tile(
         if layout.total > budgets.l1 {
             continue;
         }
+        let shape = kernel_shape_of(spec, cores);
+        let bound = cycles_bound(spec, t, &layout, cost, &shape);
+        fitting.push((bound, t, cores, layout, shape));
+    }
+    fitting.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (bound, t, cores, layout, shape) in fitting {
+        if best.as_ref().is_some_and(|b| bound * (1.0 - BOUND_SLACK) > b.0) {
+            break;
+        }
         let mut ids = Ids::default();
         let steps = layer_steps(spec, index, t, &layout, side, param_bytes, double, &mut ids);
-        let shape = kernel_shape_of(spec, cores);
         let cycles = simulate(cost, &steps, |call| kernel_cycles(cost, &shape, call)).cycles;
-        let n = geometry::tiles(spec, t).len() as u32;
+        debug_assert!(bound <= cycles * (1.0 + BOUND_SLACK), "{} bound {bound} above {cycles}", spec.name);
+        let n = geometry::tile_count(spec, t) as u32;
         let key = (cycles, n, std::cmp::Reverse((cores, t.c, t.h, t.w)));
         let better = match &best {
             None => true,
