@@ -13,4 +13,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 export FRONTNET_MUTANTS="${FRONTNET_MUTANTS:-100000}"
 export FRONTNET_PLAN_MUTANTS="${FRONTNET_PLAN_MUTANTS:-all}"
+export FRONTNET_CODE_MODEL_PLANS="${FRONTNET_CODE_MODEL_PLANS:-200}"
 exec scripts/test.sh --profile full --cargo-profile release --run-ignored all -E 'not test(write_the_seed_corpus)' "$@"

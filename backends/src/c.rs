@@ -13,6 +13,8 @@ use crate::{Backend, BackendError, Result, comment_text};
 use frontnet_runtime_gap8::args as rt;
 
 pub mod aideck;
+pub mod code_model;
+mod code_model_fit;
 mod code_size;
 
 /// The C backend; it keeps the sizes of objects it compiled, so that a re-plan's measurement
@@ -44,6 +46,9 @@ impl Backend for CBackend {
     }
 
     fn measure_code(&self, plan: Valid<'_>) -> Result<Option<frontnet_ir::plan::CodeBytes>> {
+        if code_size::toolchain().is_err() {
+            return Ok(None);
+        }
         let files = emit(plan)?;
         // One folder per measurement: measurements may run at once (tests, threads).
         static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
@@ -55,16 +60,28 @@ impl Backend for CBackend {
         result
     }
 
-    /// The network objects' code and data as measured, less the L2 array (the plan's own), plus
-    /// the rest of a PMSIS application. (L1 is allocated at run time, so it takes no L2.)
-    fn code_reserve(&self, code: &frontnet_ir::plan::CodeBytes, plan: &DeployPlan, app_runtime_bytes: u64) -> u64 {
-        let arrays = u64::from(array_bytes(plan)[1]);
+    fn missing_toolchain(&self) -> Option<String> {
+        code_size::toolchain().err()
+    }
+
+    fn estimate_code(&self, plan: &DeployPlan) -> Option<frontnet_ir::plan::CodeEstimate> {
+        Some(code_model::estimate(plan))
+    }
+
+    /// The network objects' code and data less the L2 array (the plan's own).
+    fn code_besides_arrays(&self, code: &frontnet_ir::plan::CodeBytes, plan: &DeployPlan) -> u64 {
+        (code.text + code.data + code.bss).saturating_sub(u64::from(array_bytes(plan)[1]))
+    }
+
+    /// The network's code plus the rest of a PMSIS application. (L1 is allocated at run time,
+    /// so it takes no L2.)
+    fn code_reserve(&self, code_bytes: u64, plan: &DeployPlan, app_runtime_bytes: u64) -> u64 {
         // An application takes the example main's place: its buffers instead of that share.
         let runtime = match &self.app {
             Some(a) => app_runtime_bytes.saturating_sub(u64::from(a.replaces_bytes)) + aideck::buffer_bytes(plan, a),
             None => app_runtime_bytes,
         };
-        (code.text + code.data + code.bss).saturating_sub(arrays) + runtime
+        code_bytes + runtime
     }
 
     fn optional_files(&self) -> &'static [&'static str] {

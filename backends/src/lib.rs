@@ -10,7 +10,7 @@ pub mod c;
 pub mod lower;
 pub mod rust;
 
-use frontnet_ir::plan::{CodeBytes, DeployPlan};
+use frontnet_ir::plan::{CodeBytes, CodeEstimate, DeployPlan};
 use frontnet_ir::plan_valid::Valid;
 use thiserror::Error;
 
@@ -35,11 +35,20 @@ pub trait Backend {
     /// The deployment's files: (path relative to the output folder, contents), in a fixed order.
     fn emit(&self, plan: Valid<'_>) -> Result<Vec<(String, Vec<u8>)>>;
     /// The emitted code's sections as the chip's toolchain builds them; `Ok(None)` when that
-    /// toolchain (or a stand-in for its sizes) is not installed.
+    /// toolchain is not installed (or half installed: `missing_toolchain` says what is missing).
     fn measure_code(&self, plan: Valid<'_>) -> Result<Option<CodeBytes>>;
-    /// L2 bytes the application takes besides the plan's arrays, given the measured code and
-    /// the target's figure for the rest of a firmware (`app_runtime_bytes`).
-    fn code_reserve(&self, code: &CodeBytes, plan: &DeployPlan, app_runtime_bytes: u64) -> u64;
+    /// What the measurement needs that is not installed, as the package to install (None: all
+    /// there, or the backend measures nothing).
+    fn missing_toolchain(&self) -> Option<String>;
+    /// The emitted code's bytes besides the plan's arrays, estimated from the plan without a
+    /// compiler (None: the backend has no model, and the target's figure stands).
+    fn estimate_code(&self, plan: &DeployPlan) -> Option<CodeEstimate>;
+    /// The bytes of measured sections besides the plan's arrays.
+    fn code_besides_arrays(&self, code: &CodeBytes, plan: &DeployPlan) -> u64;
+    /// L2 bytes the application takes besides the plan's arrays, given its code's
+    /// (`code_bytes`, measured or estimated) and the target's figure for the rest of a
+    /// firmware (`app_runtime_bytes`).
+    fn code_reserve(&self, code_bytes: u64, plan: &DeployPlan, app_runtime_bytes: u64) -> u64;
     /// Files an earlier emission into the same folder may hold that a plan may not write
     /// (removed when this one does not).
     fn optional_files(&self) -> &'static [&'static str];

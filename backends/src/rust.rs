@@ -32,9 +32,21 @@ impl Backend for RustBackend {
         Ok(None)
     }
 
-    fn code_reserve(&self, code: &CodeBytes, plan: &DeployPlan, app_runtime_bytes: u64) -> u64 {
-        let arrays = u64::from(c::array_bytes(plan)[1]);
-        (code.text + code.data + code.bss).saturating_sub(arrays) + app_runtime_bytes
+    fn missing_toolchain(&self) -> Option<String> {
+        None
+    }
+
+    /// The Rust kernels' code has no model yet: the target's figure stands.
+    fn estimate_code(&self, _plan: &DeployPlan) -> Option<frontnet_ir::plan::CodeEstimate> {
+        None
+    }
+
+    fn code_besides_arrays(&self, code: &CodeBytes, plan: &DeployPlan) -> u64 {
+        (code.text + code.data + code.bss).saturating_sub(u64::from(c::array_bytes(plan)[1]))
+    }
+
+    fn code_reserve(&self, code_bytes: u64, _plan: &DeployPlan, app_runtime_bytes: u64) -> u64 {
+        code_bytes + app_runtime_bytes
     }
 
     fn optional_files(&self) -> &'static [&'static str] {

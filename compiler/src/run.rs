@@ -225,16 +225,17 @@ fn host_tail(plan: &DeployPlan) -> Option<Graph> {
     Some(tail)
 }
 
-/// Plans `graph` for `target` (the compile driver, code measured by the C backend when its
-/// toolchain is installed) and runs the plan on the executor.
+/// Plans `graph` for `target` (the compile driver, the C backend sizing the code as `sizing`
+/// says) and runs the plan on the executor.
 pub fn run_planned(
     graph: &Graph,
     input: &Path,
     target: &crate::target::Target,
     opts: &crate::tiler::PlanOptions,
+    sizing: crate::compile::CodeSizing,
 ) -> Result<PlannedRun> {
     let backend = frontnet_backends::c::CBackend::default();
-    let plan = crate::compile::compile(graph, target, opts, Some(&backend))?;
+    let plan = crate::compile::compile(graph, target, opts, Some(&backend), sizing)?;
     run_plan(plan, input)
 }
 

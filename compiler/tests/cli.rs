@@ -515,12 +515,12 @@ fn report_sweep_and_fit_power_give_the_cost_figures() {
 }
 
 #[test]
-fn emitting_c_reports_the_measured_rv32_code_size() {
+fn measure_code_reports_the_measured_rv32_code_size_and_the_estimate_is_within_its_bound() {
     let dir = scratch("code-size");
     let out = dir.join("out");
     let model = root().join("examples/frontnet-80x32/model.json");
     let o = bin()
-        .args([model.to_str().unwrap(), "--target", "gap8", "--format", "json", "-o", out.to_str().unwrap()])
+        .args([model.to_str().unwrap(), "--format", "json", "-o", out.to_str().unwrap(), "--measure-code"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
@@ -542,9 +542,19 @@ fn emitting_c_reports_the_measured_rv32_code_size() {
     assert_eq!(d["code_reserve_from"], "measured", "{d}");
     assert_eq!(n(&d["code_reserve_bytes"]), own + u64::from(t.int("app_runtime_bytes").unwrap()), "{d}");
     assert_ne!(n(&d["code_reserve_bytes"]), u64::from(t.int("code_reserve_bytes").unwrap()));
-    // The boot ROM's top of L2 stays free too.
+    // The boot ROM's top of L2 stays free too: the report's L2 story adds up.
     let l2_base = u64::from(t.int("l2_bytes").unwrap() - t.int("l2_boot_rom_bytes").unwrap());
     assert_eq!(n(&d["l2"]["given"]), l2_base - n(&d["code_reserve_bytes"]));
+    assert_eq!(n(&d["l2_plan_in_bytes"]), l2_base);
+    assert_eq!(n(&d["l2_physical_bytes"]) - n(&d["l2_boot_rom_bytes"]), l2_base);
+    // Without --measure-code no compiler runs: the reserve is the estimate plus its bound, and
+    // the estimate is within that bound of what was measured.
+    let o = bin().args([model.to_str().unwrap(), "--format", "json"]).output().unwrap();
+    let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (est, err) = (n(&e["totals"]["code_estimate"]["bytes"]), n(&e["totals"]["code_estimate"]["error_bytes"]));
+    assert_eq!(e["totals"]["code_reserve_from"], "estimated", "{e}");
+    assert!(est.abs_diff(own) <= err, "estimated {est} B, measured {own} B, bound {err} B");
+    assert_eq!(n(&e["totals"]["code_reserve_bytes"]), est + err + u64::from(t.int("app_runtime_bytes").unwrap()));
     // A reservation given on the command line, or DORY's under its policy, is kept.
     for (args, from, bytes) in
         [(vec!["--code-reserve", "90000"], "given", 90_000), (vec!["--policy", "dory"], "target", 132_000)]
@@ -568,22 +578,25 @@ fn emitting_c_reports_the_measured_rv32_code_size() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!out.join("network_l3.bin").exists(), "a stale network_l3.bin was left behind");
     // A reservation smaller than the measured code is warned about, with the figure to give.
-    let o =
-        bin().args([model.to_str().unwrap(), "--code-reserve", "1000", "-o", out.to_str().unwrap()]).output().unwrap();
+    let o = bin()
+        .args([model.to_str().unwrap(), "--code-reserve", "1000", "--measure-code", "-o"])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let needed = n(&d["code_reserve_bytes"]);
     assert!(stderr(&o).contains(&format!("pass --code-reserve {needed}")), "{}", stderr(&o));
 }
 
-/// `-o` with a relative folder, as the README writes it: the code-size step compiles in the folder,
-/// so it must not hand the compiler paths relative to ours.
+/// `-o` with a relative folder, as the README writes it, and --measure-code: the code-size step
+/// compiles in a folder of its own, so it must not hand the compiler paths relative to ours.
 #[test]
 fn emitting_c_to_a_relative_folder_measures_the_code_and_succeeds() {
     let dir = scratch("relative-out");
     let model = root().join("examples/frontnet-80x32/model.json");
     let o = bin()
         .current_dir(&dir)
-        .args([model.to_str().unwrap(), "--target", "gap8", "--format", "json", "-o", "out"])
+        .args([model.to_str().unwrap(), "--target", "gap8", "--format", "json", "-o", "out", "--measure-code"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
@@ -977,7 +990,9 @@ fn plots_are_written_deterministically_and_show_the_reports_numbers() {
             assert!(svg(f).contains(&name), "{f}.svg lacks {name}");
         }
     }
-    assert!(svg("memory").contains("L2 size (512 kB)"));
+    // The dashed line is the report's L2 to plan in (the chip's less the boot ROM's share).
+    let plan_in = report["totals"]["l2_plan_in_bytes"].as_u64().unwrap() as f64 / 1024.0;
+    assert!(svg("memory").contains(&format!("L2 to plan in ({plan_in:.0} kB)")), "{plan_in}");
     let latency = report["totals"]["latency_ms"].as_f64().unwrap();
     assert!(svg("timeline").contains(&format!("{latency:.2} ms per frame")), "{latency}");
     let sweep: serde_json::Value =
@@ -1022,10 +1037,11 @@ fn output_naming_a_report_file_is_refused_with_the_redirect() {
     expect_failure(&[model, "-o", &file], &["plain", "is a file"]);
 }
 
-/// A cross compiler without picolibc (Debian's gcc-riscv64-unknown-elf alone) measures nothing
-/// and fails nothing: the report is the one of a machine without a cross compiler.
+/// Planning runs no compiler: with the cross compiler absent, half installed (Debian's
+/// gcc-riscv64-unknown-elf without picolibc) or complete, the report is the same, its code
+/// reserve estimated; `--measure-code` names the package that is missing.
 #[test]
-fn a_half_installed_cross_compiler_gives_the_report_without_one() {
+fn the_report_is_the_same_whatever_cross_compiler_is_installed() {
     let dir = scratch("half-toolchain");
     let stand_in = |sub: &str, gcc: &str| {
         let bin = dir.join(sub);
@@ -1044,14 +1060,25 @@ fn a_half_installed_cross_compiler_gives_the_report_without_one() {
         r#"case "$1" in --version) echo "riscv64-unknown-elf-gcc 12.2.0";; -print-file-name=*) echo "${1#-print-file-name=}";; *) echo "cannot read spec file 'picolibc.specs'" >&2; exit 1;; esac"#,
     );
     let absent = stand_in("absent", "exit 127");
+    let model = root().join("examples/frontnet-80x32/model.json");
     let report = |path: &str| {
-        let o = bin().arg(root().join("examples/frontnet-80x32/model.json")).env("PATH", path).output().unwrap();
+        let o = bin().arg(&model).env("PATH", path).output().unwrap();
         assert!(o.status.success(), "{}", stderr(&o));
         String::from_utf8(o.stdout).unwrap()
     };
     let with_half = report(&half);
     assert_eq!(with_half, report(&absent));
-    assert!(with_half.contains("the target's figure"), "{with_half}");
+    assert_eq!(with_half, report(&std::env::var("PATH").unwrap()), "the machine's own toolchain");
+    assert!(with_half.contains("for code (estimated: the network's code"), "{with_half}");
+    for (path, package) in [(&half, "picolibc-riscv64-unknown-elf"), (&absent, "gcc-riscv64-unknown-elf")] {
+        let o = bin().arg(&model).arg("--measure-code").env("PATH", path).output().unwrap();
+        assert!(!o.status.success());
+        assert!(
+            stderr(&o).contains(&format!("--measure-code: needs the chip's cross compiler: install {package}")),
+            "{}",
+            stderr(&o)
+        );
+    }
 }
 
 /// A float model's report says in one line that nothing is deployed and what to run, in the

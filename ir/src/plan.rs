@@ -533,6 +533,9 @@ pub enum ReserveSource {
     Given,
     /// The emitted objects' measured size plus the target's `app_runtime_bytes`.
     Measured,
+    /// The backend's estimate of its code plus its model's largest error, plus the target's
+    /// `app_runtime_bytes` (no compiler ran).
+    Estimated,
 }
 
 /// Sections of the emitted network's objects as the backend measured them, bytes.
@@ -555,7 +558,26 @@ pub struct CodeBytes {
 pub struct CodeInfo {
     pub reserve_from: ReserveSource,
     pub measured: Option<CodeBytes>,
+    /// The backend's estimate of its code besides the plan's arrays (made without a compiler).
+    #[serde(default)]
+    pub estimate: Option<CodeEstimate>,
     pub needed_reserve: Option<u32>,
+}
+
+/// A backend's estimate of the bytes its code takes besides the plan's arrays, and the largest
+/// error its model showed on the builds it was fitted to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CodeEstimate {
+    pub bytes: u64,
+    pub error_bytes: u64,
+}
+
+impl CodeEstimate {
+    /// The bytes to reserve so that the code fits whatever the model's error.
+    pub fn bound(&self) -> u64 {
+        self.bytes + self.error_bytes
+    }
 }
 
 /// The model's own totals (all nodes, before fusion), as the report prints them.

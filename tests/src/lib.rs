@@ -3,6 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
 pub mod cbuild;
+pub mod code_samples;
 pub mod deployed;
 pub mod fuzzing;
 pub mod mutate;

@@ -24,14 +24,16 @@ fn version(tool: &str) -> Option<String> {
 }
 
 /// The cross compiler's version line when it can build the network: the compiler, `size` and
-/// picolibc (a separate Debian package, which the compiler does not pull in) all installed.
-/// A half-installed toolchain measures nothing; it never fails a command.
-fn toolchain() -> Option<String> {
-    let compiler = version(CC)?;
-    version(SIZE)?;
-    let out = Command::new(CC).arg("-print-file-name=picolibc.specs").output().ok()?;
+/// picolibc (a separate Debian package, which the compiler does not pull in) all installed;
+/// else the package to install. A half-installed toolchain measures nothing; it never fails a
+/// command that does not need it.
+pub(super) fn toolchain() -> Result<String, String> {
+    let compiler = version(CC).ok_or("gcc-riscv64-unknown-elf (riscv64-unknown-elf-gcc is not on the PATH)")?;
+    version(SIZE).ok_or("binutils-riscv64-unknown-elf (riscv64-unknown-elf-size is not on the PATH)")?;
+    let missing_picolibc = || "picolibc-riscv64-unknown-elf (the cross compiler finds no picolibc.specs)".to_string();
+    let out = Command::new(CC).arg("-print-file-name=picolibc.specs").output().map_err(|_| missing_picolibc())?;
     let specs = String::from_utf8_lossy(&out.stdout).trim().to_string();
-    Path::new(&specs).is_absolute().then_some(compiler)
+    if Path::new(&specs).is_absolute() { Ok(compiler) } else { Err(missing_picolibc()) }
 }
 
 /// The on-disk cache of measured sizes: `$FRONTNET_CACHE_DIR/code-size`, else
@@ -89,7 +91,7 @@ fn key(compiler: &str, name: &str, files: &[(String, Vec<u8>)]) -> u64 {
 /// `Ok(None)` when the cross compiler (with picolibc) is not installed, `Err` when it is but
 /// the sources do not build.
 pub fn measure(files: &[(String, Vec<u8>)], dir: &Path, cache: &mut ObjectCache) -> Result<Option<CodeBytes>, String> {
-    let Some(compiler) = toolchain() else { return Ok(None) };
+    let Ok(compiler) = toolchain() else { return Ok(None) };
     let disk = disk_cache();
     let mut todo = Vec::new();
     for src in NETWORK_SOURCES {

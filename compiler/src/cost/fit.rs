@@ -75,7 +75,13 @@ pub fn fit_power(target: &Target, calibration: &str, examples: &Path) -> Result<
         let path = examples.join(&p.model).join("model.json");
         let graph = load_model(&path, &ImportOptions::default())?;
         let opts = PlanOptions { policy: Policy::Dory, ..Default::default() };
-        let plan = crate::compile::compile(&graph, target, &opts, None)?;
+        let plan = crate::compile::compile(
+            &graph,
+            target,
+            &opts,
+            Some(&frontnet_backends::c::CBackend::default()),
+            Default::default(),
+        )?;
         let op = operating_point(target, p.fc_mhz, p.cl_mhz)?;
         let est = estimate(&plan, target, &op)?;
         let busy: f64 = est.layers.iter().map(|l| l.timeline.compute_cycles).sum::<f64>() / est.cycles.max(1.0);

@@ -110,7 +110,13 @@ fn plan_runs(target: &Target, text: &str, root: &Path) -> Result<(Vec<Planned>, 
     for run in m.runs {
         let graph = load_model(&root.join(&run.model), &ImportOptions::default())?;
         let with = target.with_values(run.planned_with.iter().map(|(k, v)| (k.as_str(), *v)))?;
-        let plan = crate::compile::compile(&graph, &with, &run.options()?, None)?;
+        let plan = crate::compile::compile(
+            &graph,
+            &with,
+            &run.options()?,
+            Some(&frontnet_backends::c::CBackend::default()),
+            Default::default(),
+        )?;
         if plan.layers.len() != run.layers.len() {
             return Err(CompileError::file(
                 "cycle measurements",

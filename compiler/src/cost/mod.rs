@@ -6,7 +6,7 @@ pub mod energy;
 pub mod estimate;
 pub mod fit;
 pub mod fit_cycles;
-mod lstsq;
+pub mod lstsq;
 pub mod operating_point;
 pub mod sweep;
 

@@ -1,6 +1,8 @@
 //! memory.svg: the paper's memory-pressure figure. Per layer, the L2 bytes it needs while it
 //! runs, stacked: code, its weights, the next layer's weights (streamed in meanwhile), its input,
-//! its output; the L2 size as a dashed line; and, beside the layers, what stays in L3.
+//! its output; the L2 the plan may fill as a dashed line (the report's `l2_plan_in_bytes`: the
+//! chip's L2 less what the boot ROM keeps, or DORY's base); and, beside the layers, what stays
+//! in L3.
 
 use plotters::prelude::*;
 
@@ -8,14 +10,15 @@ use super::{SIZE, centred, colour, draw_err, label, legend};
 use crate::error::{CompileError, Result};
 use crate::report::Report;
 
-pub fn figure(report: &Report, l2_limit: u32) -> Result<String> {
+pub fn figure(report: &Report) -> Result<String> {
     let rows: Vec<_> = report.layers.iter().filter_map(|l| Some((l.name.as_str(), l.deploy.as_ref()?))).collect();
     if rows.is_empty() {
         return Err(CompileError::file(&report.model, "the memory figure needs a deployed (integer) model"));
     }
-    let l3_kb = report.totals.deploy.as_ref().map_or(0.0, |d| d.l3.used as f64 / 1024.0);
+    let deploy = report.totals.deploy.as_ref();
+    let l3_kb = deploy.map_or(0.0, |d| d.l3.used as f64 / 1024.0);
     let kb = |b: u64| b as f64 / 1024.0;
-    let limit = f64::from(l2_limit) / 1024.0;
+    let limit = deploy.map_or(0.0, |d| kb(d.l2_plan_in_bytes));
     // Headroom above the L2 line for the legend.
     let top = rows.iter().map(|(_, d)| kb(d.l2_bytes.total)).fold(limit.max(l3_kb), f64::max) * 1.45;
     let n = rows.len();
@@ -66,7 +69,7 @@ pub fn figure(report: &Report, l2_limit: u32) -> Result<String> {
             .map_err(&err)?
             .label(format!("L3 ({l3_kb:.0} kB)"))
             .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], colour(5).mix(0.6).filled()));
-        // The L2 size, dashed.
+        // The L2 the plan may fill (code included), dashed.
         let dashes = (0..(2 * (n + 1))).map(|i| {
             let x0 = i as f64 / 2.0;
             PathElement::new(vec![(x0, limit), (x0 + 0.3, limit)], BLACK.stroke_width(2))
@@ -74,7 +77,7 @@ pub fn figure(report: &Report, l2_limit: u32) -> Result<String> {
         chart
             .draw_series(dashes)
             .map_err(&err)?
-            .label(format!("L2 size ({limit:.0} kB)"))
+            .label(format!("L2 to plan in ({limit:.0} kB)"))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], BLACK.stroke_width(2)));
         legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(&err)?;
         root.present().map_err(&err)?;

@@ -70,9 +70,8 @@ pub fn deployment(
     dir: &Path,
 ) -> Result<Vec<PathBuf>> {
     let est = crate::cost::estimate::estimate(plan, target, op)?;
-    let l2_limit = target.int("l2_bytes")?;
     Ok(vec![
-        write(dir, "memory.svg", &memory::figure(report, l2_limit)?)?,
+        write(dir, "memory.svg", &memory::figure(report)?)?,
         write(dir, "timeline.svg", &timeline::figure(plan, &est, target, op)?)?,
         write(dir, "layers.svg", &layers::figure(report)?)?,
     ])

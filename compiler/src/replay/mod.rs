@@ -120,7 +120,13 @@ fn plan_for(loaded: Loaded, target: &Target) -> Result<(Reference, Option<Deploy
         // is an error (naming why), not a float model.
         Loaded::Model(g) => {
             let plan = if crate::report::deployable(&g) {
-                Some(crate::compile::compile(&g, target, &crate::tiler::PlanOptions::default(), None)?)
+                Some(crate::compile::compile(
+                    &g,
+                    target,
+                    &crate::tiler::PlanOptions::default(),
+                    Some(&frontnet_backends::c::CBackend::default()),
+                    Default::default(),
+                )?)
             } else {
                 None
             };

@@ -78,7 +78,7 @@ pub struct Level {
     pub used: u64,
 }
 
-pub use frontnet_ir::plan::{CodeBytes, ReserveSource};
+pub use frontnet_ir::plan::{CodeBytes, CodeEstimate, ReserveSource};
 
 #[derive(Clone, Debug, Serialize)]
 pub struct DeployTotals {
@@ -91,10 +91,29 @@ pub struct DeployTotals {
     pub l1: Level,
     pub l2: Level,
     pub l3: Level,
+    /// The L2 story, once: of the chip's `l2_physical_bytes`, the plan may fill
+    /// `l2_plan_in_bytes` (less what the boot ROM keeps, `l2_boot_rom_bytes`; under --policy
+    /// dory DORY's configured base), less `code_reserve_bytes` for the code, leaves `l2.given`
+    /// for the plan's arrays (unless --l2-budget gave it), of which it uses `l2.used`;
+    /// `peak_l2_bytes` is the arrays and the code reserve together.
+    pub l2_physical_bytes: u64,
+    pub l2_boot_rom_bytes: u64,
+    pub l2_plan_in_bytes: u64,
+    /// Whether --l2-budget gave `l2.given` (else it is `l2_plan_in_bytes - code_reserve_bytes`).
+    pub l2_budget_given: bool,
     pub code_reserve_bytes: u64,
-    /// Where the reservation came from: the target file, `--code-reserve`, or the measured code.
+    /// Where the reservation came from: the target file, `--code-reserve`, the backend's
+    /// estimate of its code, or the measured code.
     pub code_reserve_from: ReserveSource,
-    /// The emitted C's sections on RV32, when `-o` emitted it and the cross compiler measured it.
+    /// What the code needs: the network's objects besides the arrays (estimated or measured)
+    /// plus the rest of a firmware (the target's `app_runtime_bytes`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub code_needed_bytes: Option<u64>,
+    /// The C backend's estimate of the network's objects besides the arrays, with its model's
+    /// largest error (no compiler ran).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub code_estimate: Option<CodeEstimate>,
+    /// The emitted C's sections on RV32, when --measure-code compiled it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub code_bytes: Option<CodeBytes>,
     pub cycles: u64,
@@ -156,7 +175,13 @@ pub fn build_with(
     op: &crate::cost::operating_point::OperatingPoint,
 ) -> Result<Report> {
     if deployable(graph) {
-        let plan = crate::compile::compile(graph, target, opts, None)?;
+        let plan = crate::compile::compile(
+            graph,
+            target,
+            opts,
+            Some(&frontnet_backends::c::CBackend::default()),
+            Default::default(),
+        )?;
         return from_plan(&plan, target, op);
     }
     graph_report(graph, &target.name)
@@ -273,6 +298,7 @@ pub fn from_plan(
     }
     r.layers = rows;
     let b = plan.budgets;
+    let (l2_boot, l2_plan_in) = l2_plan_in(plan, target)?;
     r.totals.deploy = Some(DeployTotals {
         policy: plan.policy.name().to_string(),
         peak_l2_bytes: code + plan.used[1] as u64,
@@ -282,8 +308,14 @@ pub fn from_plan(
         l1: Level { given: b.l1 as u64, used: plan.used[0] as u64 },
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
         l3: Level { given: b.l3 as u64, used: plan.used[2] as u64 },
+        l2_physical_bytes: u64::from(target.int("l2_bytes")?),
+        l2_boot_rom_bytes: l2_boot,
+        l2_plan_in_bytes: l2_plan_in,
+        l2_budget_given: u64::from(b.l2) + code != l2_plan_in,
         code_reserve_bytes: code,
         code_reserve_from: plan.code.reserve_from,
+        code_needed_bytes: plan.code.needed_reserve.map(u64::from),
+        code_estimate: plan.code.estimate,
         code_bytes: plan.code.measured,
         cycles: est.cycles.round() as u64,
         latency_ms: est.latency_ms,
@@ -448,28 +480,7 @@ fn render_deployment(r: &Report, out: &mut String) {
             thousands(d.l1.given),
             thousands(d.l1.used)
         );
-        let _ = writeln!(
-            out,
-            "L2  given {:>9} B  used {:>9} B  (+{} B code reserve, {}; peak {} B)",
-            thousands(d.l2.given),
-            thousands(d.l2.used),
-            thousands(d.code_reserve_bytes),
-            match d.code_reserve_from {
-                ReserveSource::Target => "the target's figure",
-                ReserveSource::Given => "given",
-                ReserveSource::Measured => "measured",
-            },
-            thousands(d.peak_l2_bytes)
-        );
-        if let Some(c) = d.code_bytes {
-            let _ = writeln!(
-                out,
-                "code  text {} B  data {} B  bss {} B  (the emitted C on rv32imc -O3, measured)",
-                thousands(c.text),
-                thousands(c.data),
-                thousands(c.bss)
-            );
-        }
+        l2_story(d, out);
         let _ = writeln!(
             out,
             "L3  given {:>9} B  used {:>9} B  (traffic {} B per frame; {} B of constants from flash)",
@@ -477,6 +488,67 @@ fn render_deployment(r: &Report, out: &mut String) {
             thousands(d.l3.used),
             thousands(d.l3_traffic_bytes),
             thousands(d.flash_bytes)
+        );
+    }
+}
+
+/// The L2 the plan may fill, and what the boot ROM keeps of it: the target's L2 less that
+/// (default policy), or DORY's configured base (--policy dory, which keeps nothing apart).
+fn l2_plan_in(plan: &DeployPlan, target: &Target) -> Result<(u64, u64)> {
+    Ok(match plan.policy {
+        frontnet_ir::plan::Policy::Default => {
+            let boot = u64::from(target.int("l2_boot_rom_bytes")?);
+            (boot, u64::from(target.int("l2_bytes")?).saturating_sub(boot))
+        }
+        frontnet_ir::plan::Policy::Dory => (0, u64::from(target.int("dory_l2_base_bytes")?)),
+    })
+}
+
+/// The L2 budget's arithmetic, once: what the plan may fill, the code reserve (and where it
+/// came from), what is left for the plan's arrays, what they use, the peak.
+fn l2_story(d: &DeployTotals, out: &mut String) {
+    let from = if d.l2_boot_rom_bytes > 0 {
+        format!("{} B less the {} B the boot ROM keeps", thousands(d.l2_physical_bytes), thousands(d.l2_boot_rom_bytes))
+    } else {
+        "DORY's configured L2 base".to_string()
+    };
+    let _ = writeln!(out, "L2  {:>9} B  to plan in ({from})", thousands(d.l2_plan_in_bytes));
+    let rest = |code: u64| {
+        d.code_needed_bytes.map_or(String::new(), |n| {
+            format!(", + {} B for the rest of the firmware (app_runtime_bytes)", thousands(n.saturating_sub(code)))
+        })
+    };
+    let why = match (d.code_reserve_from, d.code_estimate, d.code_bytes) {
+        (ReserveSource::Estimated, Some(e), _) => format!(
+            "estimated: the network's code {} B + {} B the model's largest error{}; --measure-code compiles it",
+            thousands(e.bytes),
+            thousands(e.error_bytes),
+            rest(e.bound())
+        ),
+        (ReserveSource::Measured, _, Some(c)) => {
+            // The measured objects hold the L2 array too (the plan's own, counted below).
+            let network = (c.text + c.data + c.bss).saturating_sub(d.l2.used.max(4));
+            format!("measured: the network's code {} B on rv32imc -O3{}", thousands(network), rest(network))
+        }
+        (ReserveSource::Given, ..) => "--code-reserve".to_string(),
+        _ => "the target's figure".to_string(),
+    };
+    let _ = writeln!(out, "  - {:>9} B  for code ({why})", thousands(d.code_reserve_bytes));
+    let budget = if d.l2_budget_given { " (--l2-budget)" } else { "" };
+    let _ = writeln!(
+        out,
+        "  = {:>9} B  for the plan's arrays{budget}: {} B used; peak {} B with the code",
+        thousands(d.l2.given),
+        thousands(d.l2.used),
+        thousands(d.peak_l2_bytes)
+    );
+    if let Some(c) = d.code_bytes {
+        let _ = writeln!(
+            out,
+            "code  text {} B  data {} B  bss {} B  (the emitted C on rv32imc -O3, measured; data or bss hold the plan's arrays)",
+            thousands(c.text),
+            thousands(c.data),
+            thousands(c.bss)
         );
     }
 }

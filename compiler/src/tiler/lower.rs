@@ -38,13 +38,15 @@ pub(super) fn constant_bytes(graph: &Graph, tensor: &str, elem_bytes: u32) -> Re
     let Some(TensorData::Int(v)) = &t.data else {
         return Err(CompileError::Plan { layer: tensor.into(), message: "a constant without integer data".into() });
     };
-    Ok(v.iter()
-        .flat_map(|&x| match elem_bytes {
-            1 => vec![x as u8],
-            4 => (x as i32).to_le_bytes().to_vec(),
-            _ => x.to_le_bytes().to_vec(),
-        })
-        .collect())
+    let mut bytes = Vec::with_capacity(v.len() * elem_bytes as usize);
+    for &x in v {
+        match elem_bytes {
+            1 => bytes.push(x as u8),
+            4 => bytes.extend_from_slice(&(x as i32).to_le_bytes()),
+            _ => bytes.extend_from_slice(&x.to_le_bytes()),
+        }
+    }
+    Ok(bytes)
 }
 
 /// The float operations after the output's `Dequantize`, in order.

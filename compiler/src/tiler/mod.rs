@@ -114,18 +114,73 @@ fn deployable_layers(graph: &Graph, opts: &PlanOptions, b: &Budgets) -> Result<V
 /// the product's one caller; tests call it directly): layers, their tiles, the weights' and the
 /// activations' places, then the steps.
 pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<DeployPlan> {
-    // The plan runs the graph in the kernels' form (exact; see the passes); counts and labels
-    // describe the graph as given.
-    let given = graph;
-    let mut reduced = graph.clone();
-    crate::passes::run(&mut reduced, crate::passes::BEFORE_TILING)?;
-    let graph = &reduced;
-    let b = budgets(target, opts)?;
-    let specs = deployable_layers(graph, opts, &b)?;
-    let double = opts.policy == Policy::Default;
+    Tiling::new(graph, target, opts)?.plan(opts)
+}
 
-    // κ, λ and bias widths, requantization modes (a window table takes L1), then tiles: their
-    // cost does not depend on where the buffers are.
+/// A graph's layers and their tiles for a policy and L1 budget: the search, done once. Tiles do
+/// not depend on L2, so plans for other L2 budgets or code reservations (the compile driver's
+/// re-plans) share them.
+pub struct Tiling<'a> {
+    given: &'a Graph,
+    /// The graph in the kernels' form (exact; see the passes).
+    reduced: Graph,
+    target: &'a Target,
+    policy: Policy,
+    l1_budget: Option<u32>,
+    specs: Vec<LayerSpec>,
+    param_bytes: Vec<u32>,
+    modes: Vec<frontnet_ir::plan::RequantMode>,
+    chosen: Vec<tiles::Chosen>,
+}
+
+impl<'a> Tiling<'a> {
+    /// The layers of `graph` and their tiles under `opts` (its policy and L1 budget; its L2
+    /// budget and code reservation only for the checks that name them first).
+    pub fn new(graph: &'a Graph, target: &'a Target, opts: &PlanOptions) -> Result<Self> {
+        // The plan runs the graph in the kernels' form (exact; see the passes); counts and
+        // labels describe the graph as given.
+        let mut reduced = graph.clone();
+        crate::passes::run(&mut reduced, crate::passes::BEFORE_TILING)?;
+        let b = budgets(target, opts)?;
+        let specs = deployable_layers(&reduced, opts, &b)?;
+        let (param_bytes, modes, chosen) = choose_tiles(&reduced, &specs, target, opts.policy, &b)?;
+        Ok(Tiling {
+            given: graph,
+            reduced,
+            target,
+            policy: opts.policy,
+            l1_budget: opts.l1_budget,
+            specs,
+            param_bytes,
+            modes,
+            chosen,
+        })
+    }
+
+    /// The plan of these tiles with `opts`' L2 budget and code reservation (its policy and L1
+    /// budget must be the tiling's).
+    pub fn plan(&self, opts: &PlanOptions) -> Result<DeployPlan> {
+        assert!(
+            opts.policy == self.policy && opts.l1_budget == self.l1_budget,
+            "a tiling plans for its own policy and L1"
+        );
+        let b = budgets(self.target, opts)?;
+        deployable_layers(&self.reduced, opts, &b)?;
+        place_and_schedule(self, opts, b)
+    }
+}
+
+/// κ, λ and bias widths, requantization modes (a window table takes L1), then tiles: their
+/// cost does not depend on where the buffers are.
+#[allow(clippy::type_complexity)]
+fn choose_tiles(
+    graph: &Graph,
+    specs: &[LayerSpec],
+    target: &Target,
+    policy: Policy,
+    b: &Budgets,
+) -> Result<(Vec<u32>, Vec<frontnet_ir::plan::RequantMode>, Vec<tiles::Chosen>)> {
+    let double = policy == Policy::Default;
     let param_bytes = specs
         .iter()
         .map(|s| {
@@ -155,7 +210,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         // Every layer is tried, so that a refusal names the budget all of them fit in. A layer
         // whose double-buffered tiles cannot fit (a wide linear layer's weight rows) is
         // single-buffered: slower, as under --policy dory, but deployed.
-        let choose = |double| choose_tile(spec, i as u32, &probe, &b, double, param_bytes[i], windows, target, &cost);
+        let choose = |double| choose_tile(spec, i as u32, &probe, b, double, param_bytes[i], windows, target, &cost);
         match choose(double)? {
             Ok(c) => chosen.push(c),
             Err(_) if double => match choose(false)? {
@@ -168,19 +223,25 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     if let Some(e) = tiles::L1Miss::error(&misses) {
         return Err(e);
     }
+    Ok((param_bytes, modes, chosen))
+}
 
+/// The weights' and activations' places in L2 and L3 for the chosen tiles, then the steps.
+fn place_and_schedule(tiling: &Tiling<'_>, opts: &PlanOptions, b: Budgets) -> Result<DeployPlan> {
+    let Tiling { given, reduced: graph, target, specs, param_bytes, modes, chosen, .. } = tiling;
+    let (given, target) = (*given, *target);
     // Weights resident in L2 if they fit beside every activation, else streamed from L3; then
     // the activations, spilled to L3 while L2 is short.
-    let requests = activations::requests(graph, &specs)?;
+    let requests = activations::requests(graph, specs)?;
     let (_, full_arena) = arena::place(&requests);
     let min_arena = requests.iter().map(|r| r.bytes).max().unwrap_or(0).min(full_arena);
-    let w = weights::place_weights(graph, &specs, &param_bytes, opts.policy, b.l2, full_arena, min_arena)?;
+    let w = weights::place_weights(graph, specs, param_bytes, opts.policy, b.l2, full_arena, min_arena)?;
     let home = w.home;
     let acts = activations::place_activations(
         &graph.name,
         &requests,
-        &specs,
-        &chosen,
+        specs,
+        chosen,
         w.l2_bytes,
         home == WeightsHome::L3,
         b.l2,
@@ -188,7 +249,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
     let l2_used = w.l2_bytes + acts.staging + acts.arena_bytes;
     let (staging_base, arena_base) = (w.l2_bytes, w.l2_bytes + acts.staging);
     let weights::BlockLayout { preloads, mut buffers, offsets: block_addr, bytes: block_bytes } =
-        weights::lay_out_blocks(graph, &specs, &w)?;
+        weights::lay_out_blocks(graph, specs, &w)?;
     let weights_l3 = if home == WeightsHome::L3 { block_bytes } else { 0 };
     let (act_buffers, l3_addr, l3_used) = activations::lay_out(&requests, &acts, weights_l3, arena_base);
     buffers.extend(act_buffers);
@@ -251,6 +312,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
         code: frontnet_ir::plan::CodeInfo {
             reserve_from: if opts.code_reserve.is_some() { ReserveSource::Given } else { ReserveSource::Target },
             measured: None,
+            estimate: None,
             needed_reserve: None,
         },
         io: lower::io_of(graph, &last.output)?,

@@ -47,9 +47,8 @@ pub(super) struct L1Layout {
     pub param_slot_bytes: u32,
     pub scratch_bytes: u32,
     pub im2col_bytes: u32,
-    /// Cores the layer's kernels run on, and the inner kernel's output channels at once.
+    /// Cores the layer's kernels run on.
     pub cores: u32,
-    pub cout_block: u32,
     pub total: u32,
 }
 
@@ -78,64 +77,116 @@ pub(super) struct CoreUse {
     pub windows: bool,
 }
 
-/// The L1 layout for tile size `t`, `slots` activation buffers each, one im2col buffer per core.
-pub(super) fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cu: CoreUse) -> L1Layout {
+/// The sizes of a layer's L1 buffers for tile size `t`: what the search compares, made
+/// without placing them (the layout below places them in this order, each 4-byte aligned).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(super) struct L1Sizes {
+    pub slots: u32,
+    pub weight_slots: u32,
+    /// Inputs (two for an add), each with `slots` buffers.
+    pub inputs: u32,
+    pub in_bytes: u32,
+    pub out_bytes: u32,
+    pub weight_bytes: u32,
+    pub param_slot_bytes: u32,
+    pub kappa: bool,
+    pub lambda: bool,
+    pub scratch_bytes: Option<u32>,
+    pub im2col_bytes: Option<u32>,
+    pub cores: u32,
+    pub total: u32,
+}
+
+/// The L1 buffer sizes for tile size `t`, `slots` activation buffers each, one im2col buffer
+/// per core.
+pub(super) fn l1_sizes(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cu: CoreUse) -> L1Sizes {
     let CoreUse { cores, windows } = cu;
-    let cout_block = abi::COUT_BLOCK;
     let blocks = spec.out_shape[2].div_ceil(t.c);
     let weight_slots = if has_weights(spec) { if blocks > 1 { slots } else { 1 } } else { 0 };
     let [rows, cols] = max_input_extent(spec, t);
     let in_c = if channelwise(spec) { t.c } else { spec.in_shape[2] };
-    let mut l = L1Layout { slots, weight_slots, cores, cout_block, ..Default::default() };
-    l.in_bytes = match spec.op {
-        LayerOp::Linear => spec.in_shape.iter().product(),
-        _ => rows * cols * in_c,
+    let kappa = matches!(spec.op, LayerOp::Conv { .. });
+    let lambda = kappa || spec.bias.is_some();
+    let mut z = L1Sizes {
+        slots,
+        weight_slots,
+        inputs: spec.inputs.len() as u32,
+        in_bytes: match spec.op {
+            LayerOp::Linear => spec.in_shape.iter().product(),
+            _ => rows * cols * in_c,
+        },
+        out_bytes: t.h * t.w * t.c * spec.out_elem,
+        weight_bytes: t.c * weights_per_channel(spec),
+        param_slot_bytes: if lambda { t.c * param_bytes } else { 0 },
+        kappa,
+        lambda,
+        scratch_bytes: fused_conv_extent(spec, t).map(|[r, c]| r * c * t.c),
+        // The kernel ABI's buffer for the tile's channels (calls of fewer channels use less).
+        im2col_bytes: match &spec.kernel {
+            Kernel::Conv(c) if c.im2col => Some(abi::im2col_layout(c.weights_per_channel, cores, t.c, windows).bytes),
+            _ => None,
+        },
+        cores,
+        total: 0,
     };
-    l.out_bytes = t.h * t.w * t.c * spec.out_elem;
-    l.weight_bytes = t.c * weights_per_channel(spec);
-    let has_lambda = matches!(spec.op, LayerOp::Conv { .. }) || spec.bias.is_some();
-    l.param_slot_bytes = if has_lambda { t.c * param_bytes } else { 0 };
+    let params = (u32::from(z.kappa) + u32::from(z.lambda)) * weight_slots * align4(z.param_slot_bytes);
+    z.total = z.inputs * slots * align4(z.in_bytes)
+        + slots * align4(z.out_bytes)
+        + weight_slots * align4(z.weight_bytes)
+        + params
+        + z.scratch_bytes.map_or(0, align4)
+        + z.im2col_bytes.map_or(0, align4);
+    z
+}
+
+/// The L1 layout for tile size `t`: the buffers of [`l1_sizes`] placed one after another.
+pub(super) fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cu: CoreUse) -> L1Layout {
+    let z = l1_sizes(spec, t, slots, param_bytes, cu);
+    let mut l = L1Layout {
+        slots,
+        weight_slots: z.weight_slots,
+        cores: z.cores,
+        in_bytes: z.in_bytes,
+        out_bytes: z.out_bytes,
+        weight_bytes: z.weight_bytes,
+        param_slot_bytes: z.param_slot_bytes,
+        scratch_bytes: z.scratch_bytes.unwrap_or(0),
+        im2col_bytes: z.im2col_bytes.unwrap_or(0),
+        ..Default::default()
+    };
     let mut at = 0u32;
     let mut take = |bytes: u32| {
         let a = at;
         at += align4(bytes);
         a
     };
-    for _ in 0..spec.inputs.len() {
-        let v: Vec<u32> = (0..slots).map(|_| take(l.in_bytes)).collect();
+    for _ in 0..z.inputs {
+        let v: Vec<u32> = (0..slots).map(|_| take(z.in_bytes)).collect();
         l.inputs.push(v);
     }
-    l.outputs = (0..slots).map(|_| take(l.out_bytes)).collect();
-    l.weights = (0..weight_slots).map(|_| take(l.weight_bytes)).collect();
-    if matches!(spec.op, LayerOp::Conv { .. }) {
-        l.kappa = (0..weight_slots).map(|_| take(l.param_slot_bytes)).collect();
+    l.outputs = (0..slots).map(|_| take(z.out_bytes)).collect();
+    l.weights = (0..z.weight_slots).map(|_| take(z.weight_bytes)).collect();
+    if z.kappa {
+        l.kappa = (0..z.weight_slots).map(|_| take(z.param_slot_bytes)).collect();
     }
-    if has_lambda {
-        l.lambda = (0..weight_slots).map(|_| take(l.param_slot_bytes)).collect();
+    if z.lambda {
+        l.lambda = (0..z.weight_slots).map(|_| take(z.param_slot_bytes)).collect();
     }
-    if let Some([r, c]) = fused_conv_extent(spec, t) {
-        l.scratch_bytes = r * c * t.c;
-        l.scratch = Some(take(l.scratch_bytes));
-    }
-    if let Kernel::Conv(c) = &spec.kernel
-        && c.im2col
-    {
-        // The kernel ABI's buffer for the tile's channels (calls of fewer channels use less).
-        l.im2col_bytes = abi::im2col_layout(c.weights_per_channel, cores, t.c, windows).bytes;
-        l.im2col = Some(take(l.im2col_bytes));
-    }
+    l.scratch = z.scratch_bytes.map(&mut take);
+    l.im2col = z.im2col_bytes.map(&mut take);
     l.total = at;
+    debug_assert_eq!(l.total, z.total, "{}: the sizes' total is the layout's", spec.name);
     l
 }
 
 /// How the cores share a conv tile: the im2col kernel's channel blocks or the conv's own
 /// pixels (before a fused pool).
-fn work_split(spec: &LayerSpec, out: &Region, layout: &L1Layout) -> WorkSplit {
+pub(super) fn work_split(spec: &LayerSpec, out: &Region, cores: u32) -> WorkSplit {
     match &spec.kernel {
         Kernel::Conv(c) if c.im2col => {
             let [rows, cols] =
                 fused_conv_extent(spec, TileShape { h: out.h, w: out.w, c: out.c }).unwrap_or([out.h, out.w]);
-            WorkSplit::for_conv(rows * cols, out.c, layout.cores, layout.cout_block)
+            WorkSplit::for_conv(rows * cols, out.c, cores, abi::COUT_BLOCK)
         }
         _ => WorkSplit::Pixels,
     }
@@ -172,7 +223,7 @@ pub(super) fn kernel_call(
         scratch_addr: layout.scratch,
         im2col_addr: layout.im2col,
         im2col_bytes: layout.im2col_bytes,
-        split: work_split(spec, &tile.out, layout),
+        split: work_split(spec, &tile.out, layout.cores),
     }
 }
 

@@ -2,12 +2,12 @@
 //! whose L1 layout fits the budget. The estimate of a candidate does not depend on where its
 //! buffers live in L2, so tiles are chosen before any placement.
 
-use frontnet_ir::plan::{Budgets, Kernel, TileShape};
+use frontnet_ir::plan::{Budgets, Kernel, KernelCall, TileShape};
 
 use super::err;
 use super::geometry;
 use super::layers::{LayerOp, LayerSpec};
-use super::schedule::{CoreUse, Ids, L1Layout, L2Side, Slots, kernel_call, l1_layout, layer_steps};
+use super::schedule::{CoreUse, Ids, L1Layout, L1Sizes, L2Side, l1_layout, l1_sizes, layer_steps, work_split};
 use crate::cost::{CostParams, kernel_cycles, simulate};
 use crate::error::{CompileError, Result};
 use crate::target::Target;
@@ -102,19 +102,34 @@ fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
 /// to the best is simulated rather than trusted.
 const BOUND_SLACK: f64 = 1e-9;
 
-/// A lower bound of the simulated cycles of tile size `t`: every tile's kernel call and the
-/// start of its output transfer, which the cores spend whatever the DMA does.
+/// A lower bound of the simulated cycles of tile size `t` on `cores`: every tile's kernel call
+/// and the start of its output transfer, which the cores spend whatever the DMA does.
 fn cycles_bound(
     spec: &LayerSpec,
     t: TileShape,
-    layout: &L1Layout,
+    cores: u32,
     cost: &CostParams,
     shape: &crate::cost::KernelShape,
 ) -> f64 {
     geometry::tile_classes(spec, t)
         .iter()
         .map(|(n, tile)| {
-            let call = kernel_call(spec, 0, 0, tile, layout, Slots::default());
+            let call = KernelCall {
+                layer: 0,
+                tile: 0,
+                out: tile.out,
+                input: tile.input,
+                pads: tile.pads,
+                in_addr: Vec::new(),
+                out_addr: 0,
+                weights_addr: None,
+                kappa_addr: None,
+                lambda_addr: None,
+                scratch_addr: None,
+                im2col_addr: None,
+                im2col_bytes: 0,
+                split: work_split(spec, &tile.out, cores),
+            };
             *n as f64 * (kernel_cycles(cost, shape, &call) + cost.dma_start_sw_cycles)
         })
         .sum()
@@ -145,7 +160,7 @@ pub(super) fn choose_tile(
     let all_cores = target.int("cores")?;
     let cout_block = frontnet_runtime_gap8::abi::COUT_BLOCK;
     let mut best: Option<(f64, u32, TileShape, u32, L1Layout)> = None;
-    let mut smallest: Option<L1Layout> = None;
+    let mut smallest: Option<L1Sizes> = None;
     // Convolutions may run on fewer cores to need fewer im2col buffers (DORY's policy: all).
     let core_options: Vec<u32> = match (&spec.op, double) {
         (LayerOp::Conv { .. }, true) => std::iter::successors(Some(all_cores), |c| (*c > 1).then_some(c / 2)).collect(),
@@ -156,27 +171,29 @@ pub(super) fn choose_tile(
     // exhaustive search's, the key below being a total order whatever the visiting order.
     let mut fitting = Vec::new();
     for (t, cores) in candidates(spec, cout_block).into_iter().flat_map(|t| core_options.iter().map(move |&c| (t, c))) {
-        let layout = l1_layout(spec, t, slots, param_bytes, CoreUse { cores, windows });
-        if smallest.as_ref().is_none_or(|s| layout.total < s.total) {
-            smallest = Some(layout.clone());
+        let cu = CoreUse { cores, windows };
+        let sizes = l1_sizes(spec, t, slots, param_bytes, cu);
+        if smallest.as_ref().is_none_or(|s| sizes.total < s.total) {
+            smallest = Some(sizes);
         }
-        if layout.total > budgets.l1 {
+        if sizes.total > budgets.l1 {
             continue;
         }
         let shape = kernel_shape_of(spec, cores);
-        let bound = cycles_bound(spec, t, &layout, cost, &shape);
-        fitting.push((bound, t, cores, layout, shape));
+        fitting.push((cycles_bound(spec, t, cores, cost, &shape), t, cu, shape));
     }
     fitting.sort_by(|a, b| a.0.total_cmp(&b.0));
-    for (bound, t, cores, layout, shape) in fitting {
+    for (bound, t, cu, shape) in fitting {
         if best.as_ref().is_some_and(|b| bound * (1.0 - BOUND_SLACK) > b.0) {
             break;
         }
+        let layout = l1_layout(spec, t, slots, param_bytes, cu);
         let mut ids = Ids::default();
         let steps = layer_steps(spec, index, t, &layout, side, param_bytes, double, &mut ids);
         let cycles = simulate(cost, &steps, |call| kernel_cycles(cost, &shape, call)).cycles;
         debug_assert!(bound <= cycles * (1.0 + BOUND_SLACK), "{} bound {bound} above {cycles}", spec.name);
         let n = geometry::tile_count(spec, t) as u32;
+        let cores = cu.cores;
         let key = (cycles, n, std::cmp::Reverse((cores, t.c, t.h, t.w)));
         let better = match &best {
             None => true,
@@ -195,8 +212,8 @@ pub(super) fn choose_tile(
                 ("output tiles", s.out_bytes * s.slots),
                 ("weight tiles", s.weight_bytes * s.weight_slots),
                 ("kappa/lambda", s.param_slot_bytes * 2 * s.weight_slots),
-                ("im2col buffers", s.im2col_bytes),
-                ("fused-pool scratch", s.scratch_bytes),
+                ("im2col buffers", s.im2col_bytes.unwrap_or(0)),
+                ("fused-pool scratch", s.scratch_bytes.unwrap_or(0)),
             ];
             let (what, bytes) = parts.iter().max_by_key(|p| p.1).copied().unwrap_or(("buffers", 0));
             Ok(Err(L1Miss { layer: spec.name.clone(), budget: budgets.l1, needed: s.total, what, bytes }))

@@ -58,8 +58,14 @@ fn app(fc_hz: u32, cl_hz: u32, vdd_mv: u32, uart_baud: u32, uart_v2: bool) -> Ai
 fn emit_app(graph: &frontnet_ir::Graph, app: AideckApp, dir: &Path) -> Result<(), String> {
     let backend = CBackend::with_app(app);
     let target = Target::builtin("gap8").unwrap();
-    let plan = frontnet_compiler::compile::compile(graph, &target, &PlanOptions::default(), Some(&backend))
-        .map_err(|e| e.to_string())?;
+    let plan = frontnet_compiler::compile::compile(
+        graph,
+        &target,
+        &PlanOptions::default(),
+        Some(&backend),
+        Default::default(),
+    )
+    .map_err(|e| e.to_string())?;
     frontnet_compiler::emit::write_folder(&backend, &plan, dir).map(|_| ()).map_err(|e| e.to_string())
 }
 

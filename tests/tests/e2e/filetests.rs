@@ -67,7 +67,9 @@ fn filetests() {
     for test in &tests {
         let (model, opts) = parse(&std::fs::read_to_string(test).unwrap(), test);
         let graph = load(&model, &ImportOptions::default());
-        let plan = compile(&graph, &target, &opts, None).unwrap_or_else(|e| panic!("{}: {e}", test.display()));
+        let plan =
+            compile(&graph, &target, &opts, Some(&frontnet_backends::c::CBackend::default()), Default::default())
+                .unwrap_or_else(|e| panic!("{}: {e}", test.display()));
         let actual = format!(
             "{}\n{}",
             render_plan_summary(&plan),

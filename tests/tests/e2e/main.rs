@@ -16,6 +16,7 @@ macro_rules! test_per_case {
 
 mod aideck;
 mod c_backend;
+mod code_model;
 mod cost_model;
 mod differential;
 mod dory_references;

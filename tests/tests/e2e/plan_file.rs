@@ -74,8 +74,14 @@ fn plan_file_is_the_plan(model: &str) {
         let golden = run(&graph, &input);
         for policy in [Policy::Default, Policy::Dory] {
             let what = format!("{name} {policy:?}");
-            let plan = compile(&graph, &target, &PlanOptions { policy, ..Default::default() }, Some(&backend))
-                .unwrap_or_else(|e| panic!("{what}: {e}"));
+            let plan = compile(
+                &graph,
+                &target,
+                &PlanOptions { policy, ..Default::default() },
+                Some(&backend),
+                Default::default(),
+            )
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
             let back = reread(&plan);
             assert_eq!(back, plan, "{what}: the plan read back");
             let from_file = Target::parse(&serde_json::to_string(&back.target_file).unwrap(), "plan").unwrap();
@@ -98,7 +104,7 @@ fn plan_file_is_the_plan(model: &str) {
 fn plan_value() -> Value {
     let target = Target::builtin("gap8").unwrap();
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
-    let plan = compile(&graph, &target, &PlanOptions::default(), None).unwrap();
+    let plan = compile(&graph, &target, &PlanOptions::default(), None, Default::default()).unwrap();
     serde_json::from_str(&to_plan_json(&plan)).unwrap()
 }
 

@@ -53,16 +53,24 @@ pub struct DeployArgs {
     /// Usable L1 bytes (default: 64,000 minus the cluster stacks of the policy).
     #[arg(long, value_name = "BYTES")]
     l1_budget: Option<u32>,
-    /// Usable L2 bytes (default: the target's L2 less the top the boot ROM keeps, l2_boot_rom_bytes,
-    /// less the code reservation; on gap8 512 KiB - 32 KiB - the reservation. --policy dory:
-    /// DORY's configured base less its code figure).
+    /// L2 bytes for the plan's arrays (default: the L2 the plan may fill — the target's L2 less
+    /// the top the boot ROM keeps, l2_bytes - l2_boot_rom_bytes; --policy dory: DORY's
+    /// configured base, dory_l2_base_bytes — less the code reservation). The report's L2 lines
+    /// show this arithmetic.
     #[arg(long, value_name = "BYTES")]
     l2_budget: Option<u32>,
-    /// L2 bytes reserved for code (default: 80,000; 132,000 with --policy dory; where the RV32
-    /// cross compiler and picolibc are installed, the default policy reserves the emitted C's
-    /// measured size instead, cached on disk by content).
+    /// L2 bytes reserved for code (default: the emitted C's estimated size plus its model's
+    /// largest error plus the target's app_runtime_bytes for the rest of a firmware, made
+    /// without a compiler; with --measure-code its measured size instead; --policy dory:
+    /// DORY's configured figure, dory_code_reserve_bytes).
     #[arg(long, value_name = "BYTES")]
     code_reserve: Option<u32>,
+    /// Size the emitted C for the code reservation by compiling it (riscv64-unknown-elf-gcc
+    /// with picolibc, rv32imc -O3; sizes cached on disk by content) instead of estimating it;
+    /// the report then shows its sections. An error names the package when the toolchain is
+    /// missing.
+    #[arg(long)]
+    measure_code: bool,
     /// FC (SoC) clock for the estimate, MHz (default: the target's, 250).
     #[arg(long, value_name = "MHZ", allow_negative_numbers = true)]
     fc_mhz: Option<f64>,
@@ -106,6 +114,12 @@ impl DeployArgs {
         frontnet_compiler::cost::operating_point::operating_point(t, fc, cl)
     }
 
+    /// How the compile driver sizes the emitted code.
+    pub fn sizing(&self) -> frontnet_compiler::compile::CodeSizing {
+        use frontnet_compiler::compile::CodeSizing;
+        if self.measure_code { CodeSizing::Measured } else { CodeSizing::Estimated }
+    }
+
     pub fn options(&self) -> frontnet_compiler::tiler::PlanOptions {
         use frontnet_compiler::tiler::{PlanOptions, Policy};
         PlanOptions {
@@ -140,7 +154,13 @@ pub fn planned_for(
         Loaded::Model(graph) => {
             let target = deploy.target(target_name)?;
             let backend = backend(&target)?;
-            let plan = frontnet_compiler::compile::compile(&graph, &target, &deploy.options(), Some(&backend))?;
+            let plan = frontnet_compiler::compile::compile(
+                &graph,
+                &target,
+                &deploy.options(),
+                Some(&backend),
+                deploy.sizing(),
+            )?;
             Ok((plan, target, backend))
         }
         Loaded::Plan(plan) => {
@@ -148,11 +168,12 @@ pub fn planned_for(
                 || deploy.policy != PolicyArg::Default
                 || deploy.l1_budget.is_some()
                 || deploy.l2_budget.is_some()
-                || deploy.code_reserve.is_some();
+                || deploy.code_reserve.is_some()
+                || deploy.measure_code;
             if planning {
                 return Err(CompileError::file(
                     "plan file",
-                    "is already planned: --target-file, --policy, --l1-budget, --l2-budget and --code-reserve apply to models",
+                    "is already planned: --target-file, --policy, --l1-budget, --l2-budget, --code-reserve and --measure-code apply to models",
                 ));
             }
             let text = serde_json::to_string(&plan.target_file).unwrap_or_default();
@@ -163,12 +184,13 @@ pub fn planned_for(
     }
 }
 
-/// The measured code needs more L2 than the user reserved: say so.
+/// The code (estimated or measured) needs more L2 than the user reserved: say so.
 pub fn warn_reserve(plan: &DeployPlan) {
     if let Some(needed) = plan.code.needed_reserve.filter(|&n| n > plan.budgets.code_reserve) {
+        let how = if plan.code.measured.is_some() { "measured rv32imc objects" } else { "estimated code" };
         eprintln!(
-            "warning: the emitted network needs {needed} B of L2 besides the plan's arrays (its measured \
-             rv32imc objects plus the target's app_runtime_bytes), more than the {} B reserved for code; \
+            "warning: the emitted network needs {needed} B of L2 besides the plan's arrays (its {how} \
+             plus the target's app_runtime_bytes), more than the {} B reserved for code; \
              pass --code-reserve {needed} (or more) to plan with it",
             plan.budgets.code_reserve
         );

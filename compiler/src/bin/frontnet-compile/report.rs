@@ -26,7 +26,7 @@ pub struct ReportArgs {
     /// PMSIS layer), an example main.c, network.mk for gap_sdk, network_l3.bin (the L3 constants, a
     /// flash file) and a Makefile that builds the same sources against a PMSIS shim (`make host`,
     /// `make qemu INPUT=f.pgm`); with --backend rust a Cargo package instead. See its README.md.
-    /// With the RV32 cross compiler installed the report adds the measured code size. To save the
+    /// With --measure-code the report adds the emitted C's measured sections. To save the
     /// report itself, redirect it (`--format json > report.json`): -o is always a folder.
     #[arg(short, long, value_name = "DIR", verbatim_doc_comment)]
     output: Option<PathBuf>,
@@ -36,8 +36,8 @@ pub struct ReportArgs {
     #[arg(long, value_enum, default_value_t = BackendArg::C, requires = "output")]
     backend: BackendArg,
     /// Write the paper's figures of the deployment as SVG into this folder: memory.svg (L2 per
-    /// layer stacked as code, weights, next layer's weights, input, output; the L2 size dashed;
-    /// the L3 total beside), timeline.svg (per layer compute, DMA waits and DMA activity as a
+    /// layer stacked as code, weights, next layer's weights, input, output; the L2 the plan may
+    /// fill dashed; the L3 total beside), timeline.svg (per layer compute, DMA waits and DMA activity as a
     /// Gantt chart) and layers.svg (MACs, cycles and MAC/cycle per layer).
     #[arg(long, value_name = "DIR")]
     plot: Option<PathBuf>,
@@ -158,7 +158,7 @@ impl ReportArgs {
                                 "--app aideck is a C application: it needs --backend c",
                             ));
                         }
-                        // The same plan as the C folder's (its L2 reserve measured on the C
+                        // The same plan as the C folder's (its L2 reserve sized on the C
                         // build), so both backends run one plan.
                         BackendArg::Rust => &rust,
                     };
