@@ -92,6 +92,32 @@ fn decode(t: &TensorEntry, text: &str) -> Result<TensorData> {
     })
 }
 
+/// The file's format and version are this build's.
+fn check_header(format: &str, version: u32) -> Result<()> {
+    if format != FORMAT_ID {
+        return Err(IrError::Json(format!("key 'format' is '{format}', expected '{FORMAT_ID}'")));
+    }
+    if version != FORMAT_VERSION {
+        return Err(IrError::Json(format!("key 'version' is {version}, this build reads version {FORMAT_VERSION}")));
+    }
+    Ok(())
+}
+
+/// The file read tensor entry by tensor entry, so that a malformed one is named.
+fn named_entries(text: &str) -> Result<ModelFile<serde_json::Value>> {
+    let raw: ModelFile<serde_json::Value, serde_json::Value> =
+        serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
+    check_header(&raw.format, raw.version)?;
+    let mut tensors = Vec::with_capacity(raw.tensors.len());
+    for (i, value) in raw.tensors.into_iter().enumerate() {
+        let label =
+            value.get("name").and_then(|n| n.as_str()).map_or(format!("tensor #{i}"), |n| format!("tensor #{i} '{n}'"));
+        tensors.push(serde_json::from_value(value).map_err(|e| IrError::Json(format!("{label}: {e}")))?);
+    }
+    let ModelFile { format, version, name, metadata, inputs, outputs, nodes, .. } = raw;
+    Ok(ModelFile { format, version, name, metadata, inputs, outputs, tensors, nodes })
+}
+
 /// Serialises a graph to model.json text (deterministic: tensors sorted by name).
 pub fn to_json(graph: &Graph) -> Result<String> {
     let file = ModelFile {
@@ -166,24 +192,15 @@ pub fn looks_like_model_json(text: &str) -> bool {
 
 /// Parses and validates model.json text.
 pub fn from_json(text: &str) -> Result<Graph> {
-    let file: ModelFile<serde_json::Value, serde_json::Value> =
-        serde_json::from_str(text).map_err(|e| IrError::Json(format!("{e}")))?;
-    if file.format != FORMAT_ID {
-        return Err(IrError::Json(format!("key 'format' is '{}', expected '{FORMAT_ID}'", file.format)));
-    }
-    if file.version != FORMAT_VERSION {
-        return Err(IrError::Json(format!(
-            "key 'version' is {}, this build reads version {FORMAT_VERSION}",
-            file.version
-        )));
-    }
+    // The tensors straight into their entries (their data is most of the file); a file that
+    // does not parse so is read again entry by entry, for an error that names the entry.
+    let file = match serde_json::from_str::<ModelFile<serde_json::Value>>(text) {
+        Ok(f) => f,
+        Err(_) => named_entries(text)?,
+    };
+    check_header(&file.format, file.version)?;
     let mut tensors = BTreeMap::new();
-    for (i, value) in file.tensors.into_iter().enumerate() {
-        // Entry by entry, so that an error names the tensor, not only a byte column.
-        let label =
-            value.get("name").and_then(|n| n.as_str()).map_or(format!("tensor #{i}"), |n| format!("tensor #{i} '{n}'"));
-        let entry: TensorEntry = serde_json::from_value(value).map_err(|e| IrError::Json(format!("{label}: {e}")))?;
-        let entry = &entry;
+    for entry in &file.tensors {
         let data = entry.data.as_deref().map(|d| decode(entry, d)).transpose()?;
         let t = Tensor { name: entry.name.clone(), dtype: entry.dtype, shape: entry.shape.clone(), data };
         if tensors.insert(entry.name.clone(), t).is_some() {

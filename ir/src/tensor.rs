@@ -1,13 +1,16 @@
 //! Named tensors: shape, dtype and, for constants, data.
 
+use std::sync::Arc;
+
 use crate::dtype::DType;
 use crate::error::{IrError, Result};
 
-/// Constant data. Integer dtypes hold `i64`s whose range the dtype fixes.
+/// Constant data. Integer dtypes hold `i64`s whose range the dtype fixes. Shared: a graph's
+/// copy (the tiler plans a rewritten one beside the given one) does not copy its weights.
 #[derive(Clone, Debug, PartialEq)]
 pub enum TensorData {
-    Float(Vec<f32>),
-    Int(Vec<i64>),
+    Float(Arc<[f32]>),
+    Int(Arc<[i64]>),
 }
 
 impl TensorData {
@@ -53,11 +56,11 @@ impl Tensor {
     }
 
     pub fn constant_f32(name: impl Into<String>, shape: Vec<usize>, data: Vec<f32>) -> Self {
-        Tensor { name: name.into(), dtype: DType::F32, shape, data: Some(TensorData::Float(data)) }
+        Tensor { name: name.into(), dtype: DType::F32, shape, data: Some(TensorData::Float(data.into())) }
     }
 
     pub fn constant_int(name: impl Into<String>, dtype: DType, shape: Vec<usize>, data: Vec<i64>) -> Self {
-        Tensor { name: name.into(), dtype, shape, data: Some(TensorData::Int(data)) }
+        Tensor { name: name.into(), dtype, shape, data: Some(TensorData::Int(data.into())) }
     }
 
     pub fn elements(&self) -> usize {

@@ -124,7 +124,7 @@ fn an_undefined_activation_is_named() {
 #[test]
 fn out_of_range_and_non_finite_constants_are_named() {
     let mut g = integer_graph();
-    g.tensors.get_mut("dw.w").unwrap().data = Some(frontnet_ir::TensorData::Int(vec![200; 36]));
+    g.tensors.get_mut("dw.w").unwrap().data = Some(frontnet_ir::TensorData::Int(vec![200; 36].into()));
     assert!(err(&g).contains("tensor 'dw.w': element 0 = 200 is outside i8 range"));
     let mut g = integer_graph();
     g.add_tensor(Tensor::constant_f32("nan", vec![2], vec![1.0, f32::NAN]));
@@ -150,7 +150,9 @@ fn integer_weights_outside_int8_are_named() {
         let t = g.tensors.get_mut(tensor).unwrap();
         t.dtype = dtype;
         if let Some(frontnet_ir::TensorData::Int(v)) = &mut t.data {
-            v[3] = 1000;
+            let mut values = v.to_vec();
+            values[3] = 1000;
+            *v = values.into();
         }
         let e = validate(&g).unwrap_err().to_string();
         // An i8 tensor's own range check names it first; an i32 one is caught at its layer.

@@ -41,8 +41,8 @@ impl Trace {
 fn constant(graph: &Graph, name: &str) -> Option<Activation> {
     let t = graph.tensors.get(name)?;
     let values = match t.data.as_ref()? {
-        TensorData::Float(v) => Values::Float(v.clone()),
-        TensorData::Int(v) => Values::Int(v.clone()),
+        TensorData::Float(v) => Values::Float(v.to_vec()),
+        TensorData::Int(v) => Values::Int(v.to_vec()),
     };
     Some(Activation { dtype: t.dtype, shape: t.shape.clone(), values })
 }

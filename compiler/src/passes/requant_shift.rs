@@ -34,7 +34,7 @@ pub fn run(graph: &mut Graph) -> Result<()> {
         }
         for name in [&kappa, &lambda] {
             if let Some(TensorData::Int(values)) = &mut graph.tensor_mut(name)?.data {
-                values.iter_mut().for_each(|v| *v >>= t);
+                *values = values.iter().map(|v| v >> t).collect();
             }
         }
         if let Op::QConv { requant, .. } = &mut graph.nodes[i].op {

@@ -39,7 +39,7 @@ pub(super) fn constant_bytes(graph: &Graph, tensor: &str, elem_bytes: u32) -> Re
         return Err(CompileError::Plan { layer: tensor.into(), message: "a constant without integer data".into() });
     };
     let mut bytes = Vec::with_capacity(v.len() * elem_bytes as usize);
-    for &x in v {
+    for &x in v.iter() {
         match elem_bytes {
             1 => bytes.push(x as u8),
             4 => bytes.extend_from_slice(&(x as i32).to_le_bytes()),

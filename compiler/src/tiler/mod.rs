@@ -194,9 +194,8 @@ fn choose_tiles(
         .map(|(s, &pb)| requant_mode::requant_mode(graph, s, pb, window_max_taps))
         .collect::<Result<Vec<_>>>()?;
     let cost = CostParams::from_target(target)?;
-    let mut chosen = Vec::new();
-    let mut misses = Vec::new();
-    for (i, spec) in specs.iter().enumerate() {
+    let choose_layer = |i: usize| -> Result<std::result::Result<tiles::Chosen, tiles::L1Miss>> {
+        let spec = &specs[i];
         let has = |t: &Option<String>| t.as_ref().map(|_| 0u32);
         let probe = L2Side {
             inputs: vec![0; spec.inputs.len()],
@@ -207,16 +206,21 @@ fn choose_tiles(
             ..Default::default()
         };
         let windows = modes[i] == frontnet_ir::plan::RequantMode::Window;
-        // Every layer is tried, so that a refusal names the budget all of them fit in. A layer
-        // whose double-buffered tiles cannot fit (a wide linear layer's weight rows) is
-        // single-buffered: slower, as under --policy dory, but deployed.
+        // A layer whose double-buffered tiles cannot fit (a wide linear layer's weight rows)
+        // is single-buffered: slower, as under --policy dory, but deployed.
         let choose = |double| choose_tile(spec, i as u32, &probe, b, double, param_bytes[i], windows, target, &cost);
         match choose(double)? {
+            Err(_) if double => choose(false),
+            found => Ok(found),
+        }
+    };
+    // Every layer is tried, so that a refusal names the budget all of them fit in; the layers'
+    // searches are independent, so they share the cores (the choice is each layer's own).
+    let mut misses = Vec::new();
+    let mut chosen = Vec::new();
+    for found in in_parallel(specs.len(), choose_layer) {
+        match found? {
             Ok(c) => chosen.push(c),
-            Err(_) if double => match choose(false)? {
-                Ok(c) => chosen.push(c),
-                Err(miss) => misses.push(miss),
-            },
             Err(miss) => misses.push(miss),
         }
     }
@@ -224,6 +228,34 @@ fn choose_tiles(
         return Err(e);
     }
     Ok((param_bytes, modes, chosen))
+}
+
+/// `f(0..n)` in order, computed on up to as many threads as the machine has cores.
+fn in_parallel<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let threads = std::thread::available_parallelism().map_or(1, |c| c.get()).min(n);
+    if threads <= 1 {
+        return (0..n).map(f).collect();
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut done: Vec<(usize, T)> = std::thread::scope(|s| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if i >= n {
+                            return mine;
+                        }
+                        mine.push((i, f(i)));
+                    }
+                })
+            })
+            .collect();
+        workers.into_iter().flat_map(|w| w.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, t)| t).collect()
 }
 
 /// The weights' and activations' places in L2 and L3 for the chosen tiles, then the steps.

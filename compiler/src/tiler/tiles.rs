@@ -102,16 +102,17 @@ fn candidates(spec: &LayerSpec, cout_block: u32) -> Vec<TileShape> {
 /// to the best is simulated rather than trusted.
 const BOUND_SLACK: f64 = 1e-9;
 
-/// A lower bound of the simulated cycles of tile size `t` on `cores`: every tile's kernel call
-/// and the start of its output transfer, which the cores spend whatever the DMA does.
+/// A lower bound of the simulated cycles of the tiles of `classes` (a tile size's
+/// [`geometry::tile_classes`]) on `cores`: every tile's kernel call and the start of its output
+/// transfer, which the cores spend whatever the DMA does.
 fn cycles_bound(
     spec: &LayerSpec,
-    t: TileShape,
+    classes: &[(u64, geometry::Tile)],
     cores: u32,
     cost: &CostParams,
     shape: &crate::cost::KernelShape,
 ) -> f64 {
-    geometry::tile_classes(spec, t)
+    classes
         .iter()
         .map(|(n, tile)| {
             let call = KernelCall {
@@ -170,17 +171,22 @@ pub(super) fn choose_tile(
     // full simulation in the bound's order until no bound can beat the best: the choice is the
     // exhaustive search's, the key below being a total order whatever the visiting order.
     let mut fitting = Vec::new();
-    for (t, cores) in candidates(spec, cout_block).into_iter().flat_map(|t| core_options.iter().map(move |&c| (t, c))) {
-        let cu = CoreUse { cores, windows };
-        let sizes = l1_sizes(spec, t, slots, param_bytes, cu);
-        if smallest.as_ref().is_none_or(|s| sizes.total < s.total) {
-            smallest = Some(sizes);
+    for t in candidates(spec, cout_block) {
+        // The tiles' work is the same on any number of cores: classified once per tile size.
+        let mut classes = None;
+        for &cores in &core_options {
+            let cu = CoreUse { cores, windows };
+            let sizes = l1_sizes(spec, t, slots, param_bytes, cu);
+            if smallest.as_ref().is_none_or(|s| sizes.total < s.total) {
+                smallest = Some(sizes);
+            }
+            if sizes.total > budgets.l1 {
+                continue;
+            }
+            let classes = classes.get_or_insert_with(|| geometry::tile_classes(spec, t));
+            let shape = kernel_shape_of(spec, cores);
+            fitting.push((cycles_bound(spec, classes, cores, cost, &shape), t, cu, shape));
         }
-        if sizes.total > budgets.l1 {
-            continue;
-        }
-        let shape = kernel_shape_of(spec, cores);
-        fitting.push((cycles_bound(spec, t, cores, cost, &shape), t, cu, shape));
     }
     fitting.sort_by(|a, b| a.0.total_cmp(&b.0));
     for (bound, t, cu, shape) in fitting {
