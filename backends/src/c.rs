@@ -664,11 +664,15 @@ fn rt_level(l: rt::Level) -> &'static str {
 
 /// `b0,b1,...` in lines of 24 (an initializer's body).
 fn byte_list(out: &mut String, bytes: &[u8]) {
+    // Hundreds of kilobytes of weights: each byte's decimal text from a table, not a format.
+    static DECIMAL: std::sync::LazyLock<Vec<String>> =
+        std::sync::LazyLock::new(|| (0..=255u8).map(|b| format!("{b},")).collect());
+    out.reserve(bytes.len() * 4 + bytes.len() / 4);
     for (i, b) in bytes.iter().enumerate() {
         if i % 24 == 0 {
             out.push_str("\n    ");
         }
-        let _ = write!(out, "{b},");
+        out.push_str(&DECIMAL[usize::from(*b)]);
     }
 }
 

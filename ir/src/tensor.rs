@@ -122,7 +122,9 @@ impl Tensor {
                 if !self.dtype.is_float() {
                     return Err(IrError::tensor(&self.name, format!("dtype {} but float data", self.dtype)));
                 }
-                if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                // A branch-free pass first (weights are many): the position only on a failure.
+                let all_finite = v.iter().fold(true, |ok, x| ok & x.is_finite());
+                if let Some(i) = v.iter().position(|x| !x.is_finite()).filter(|_| !all_finite) {
                     return Err(IrError::tensor(
                         &self.name,
                         format!("element {i} is {} (weights must be finite)", v[i]),
@@ -133,7 +135,8 @@ impl Tensor {
                 let Some((lo, hi)) = self.dtype.int_range() else {
                     return Err(IrError::tensor(&self.name, "dtype f32 but integer data"));
                 };
-                if let Some(i) = v.iter().position(|&x| x < lo || x > hi) {
+                let in_range = v.iter().fold(true, |ok, &x| ok & (x >= lo) & (x <= hi));
+                if let Some(i) = v.iter().position(|&x| x < lo || x > hi).filter(|_| !in_range) {
                     return Err(IrError::tensor(
                         &self.name,
                         format!("element {i} = {} is outside {} range {lo}..={hi}", v[i], self.dtype),

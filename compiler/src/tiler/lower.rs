@@ -38,15 +38,11 @@ pub(super) fn constant_bytes(graph: &Graph, tensor: &str, elem_bytes: u32) -> Re
     let Some(TensorData::Int(v)) = &t.data else {
         return Err(CompileError::Plan { layer: tensor.into(), message: "a constant without integer data".into() });
     };
-    let mut bytes = Vec::with_capacity(v.len() * elem_bytes as usize);
-    for &x in v.iter() {
-        match elem_bytes {
-            1 => bytes.push(x as u8),
-            4 => bytes.extend_from_slice(&(x as i32).to_le_bytes()),
-            _ => bytes.extend_from_slice(&x.to_le_bytes()),
-        }
-    }
-    Ok(bytes)
+    Ok(match elem_bytes {
+        1 => v.iter().map(|&x| x as u8).collect(),
+        4 => v.iter().flat_map(|&x| (x as i32).to_le_bytes()).collect(),
+        _ => v.iter().flat_map(|&x| x.to_le_bytes()).collect(),
+    })
 }
 
 /// The float operations after the output's `Dequantize`, in order.
