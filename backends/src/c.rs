@@ -781,7 +781,7 @@ fn network_c(plan: &DeployPlan, lowered: &Lowered, images: &ConstantImages, post
     for (lp, low) in plan.layers.iter().zip(&lowered.layers) {
         let b = low.output;
         let _ = write!(sums, "{{{}, {}u, {}u}}, ", rt_level(b.addr.level), b.addr.offset, b.bytes);
-        let _ = write!(names, "{}, ", c_string(&lp.output.node));
+        let _ = write!(names, "{}, ", c_string(&lp.name));
         let shape = &lp.output.shape;
         let mut dims: Vec<String> = shape.iter().map(|d| format!("{d}u")).collect();
         dims.resize(4, "0u".into());

@@ -227,7 +227,7 @@ pub fn lower(valid: Valid<'_>) -> Result<Lowered> {
             .find(|b| b.name == lp.l2.output_tensor)
             .ok_or_else(|| BackendError::Plan(format!("no buffer for '{}'", lp.l2.output_tensor)))?;
         layers.push(LoweredLayer {
-            name: lp.output.node.clone(),
+            name: lp.name.clone(),
             shape: lp.output.shape.clone(),
             cores: lp.cores,
             steps: steps(Some(lp), &lp.steps)?,

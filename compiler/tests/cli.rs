@@ -297,6 +297,29 @@ fn help_teaches() {
     {
         assert!(text.contains(needle), "--help lacks '{needle}': {text}");
     }
+    // Every command's help wraps at 100 columns whatever the terminal says, and every option
+    // says what it does (the line after an option's is its description).
+    for command in
+        ["", "import", "quantize", "sweep", "fit-power", "fit-cycles", "plan", "run", "uart-decode", "replay"]
+    {
+        let o =
+            bin().args([command, "--help"].iter().filter(|a| !a.is_empty())).env("COLUMNS", "250").output().unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            // (clap writes the usage line as one.)
+            let wide = line.chars().count() > 100 && !line.starts_with("Usage:");
+            assert!(!wide, "{command} --help: a line of {} columns: {line}", line.chars().count());
+            let option = line.starts_with("  -") || line.starts_with("      --");
+            if option {
+                let next = lines.get(i + 1).copied().unwrap_or_default();
+                assert!(
+                    next.starts_with("          ") && !next.trim().is_empty(),
+                    "{command} --help: option without a description: {line}"
+                );
+            }
+        }
+    }
 }
 
 fn qat_variant(dir: &Path, name: &str, edit: impl FnOnce(&mut Vec<serde_json::Value>)) -> String {
@@ -819,7 +842,7 @@ fn a_plan_file_replaces_its_model() {
     // A plan file is planned already; a model-only command says what it takes.
     expect_failure(&[p, "--policy", "dory"], &["already planned", "--policy"]);
     expect_failure(&["import", p, "-o", dir.join("x.json").to_str().unwrap()], &["plan file", "takes a model"]);
-    let text = std::fs::read_to_string(&plan).unwrap().replacen("\"version\": 1", "\"version\": 7", 1);
+    let text = std::fs::read_to_string(&plan).unwrap().replacen("\"version\": 2", "\"version\": 7", 1);
     let bad = write(&dir, "bad.plan.json", text.as_bytes());
     expect_failure(&[&bad], &["bad.plan.json", "version"]);
 }

@@ -374,7 +374,11 @@ pub struct LayerL2 {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LayerPlan {
+    /// The layer's one name (the report's, the executor's, the emitted code's): its output's
+    /// node, the last of `nodes`.
     pub name: String,
+    /// The graph nodes the layer runs, in order (a fused conv+pool: the conv, then the pool).
+    pub nodes: Vec<String>,
     /// The graph operators the layer runs, e.g. `QConv+MaxPool`.
     pub op: String,
     pub kernel: Kernel,
@@ -700,7 +704,7 @@ impl DeployPlan {
 /// The `format` of a plan file.
 pub const PLAN_FORMAT: &str = "frontnet-plan";
 /// The plan file version this build reads and writes.
-pub const PLAN_VERSION: u32 = 1;
+pub const PLAN_VERSION: u32 = 2;
 
 #[derive(Serialize)]
 struct PlanFileOut<'a> {
@@ -710,7 +714,7 @@ struct PlanFileOut<'a> {
     plan: &'a DeployPlan,
 }
 
-/// The plan as a plan file (`plan.json`): `{"format": "frontnet-plan", "version": 1, ...}`,
+/// The plan as a plan file (`plan.json`): `{"format": "frontnet-plan", "version": 2, ...}`,
 /// deterministic (fields in declaration order, maps sorted).
 pub fn to_plan_json(plan: &DeployPlan) -> String {
     let out = PlanFileOut { format: PLAN_FORMAT, version: PLAN_VERSION, plan };

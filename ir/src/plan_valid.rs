@@ -800,6 +800,14 @@ fn layer(lp: &LayerPlan, target_cores: u32) -> Result<(), String> {
     if lp.cores > target_cores {
         return Err(format!("runs on {} cores; the target has {target_cores}", lp.cores));
     }
+    // One name per layer: every reader (report, executor, emitted code) names it by `name`,
+    // and the golden interpreter names its output by `output.node`.
+    if lp.name != lp.output.node || lp.nodes.last() != Some(&lp.name) {
+        return Err(format!(
+            "its name is not its output's node '{}', the last of its nodes {:?} (one name per layer)",
+            lp.output.node, lp.nodes
+        ));
+    }
     // What the kernel writes: bytes clamped into the output type, or a linear layer's int32.
     let int32_out = matches!(&lp.kernel, Kernel::Linear(l) if l.fused.is_none());
     let out_ok =

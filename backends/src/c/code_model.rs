@@ -96,8 +96,7 @@ pub fn features(plan: &DeployPlan) -> [f64; 17] {
 /// none, so no sample fits it) and the dequantization tables (doubles), each padded to a word.
 pub fn exact_bytes(plan: &DeployPlan) -> u64 {
     let word = |n: usize| n.div_ceil(4) as u64 * 4;
-    let strings: u64 =
-        word(plan.model.len() + 1) + plan.layers.iter().map(|l| word(l.output.node.len() + 1)).sum::<u64>();
+    let strings: u64 = word(plan.model.len() + 1) + plan.layers.iter().map(|l| word(l.name.len() + 1)).sum::<u64>();
     let blobs: u64 = plan
         .preloads
         .iter()

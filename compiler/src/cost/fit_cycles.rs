@@ -129,6 +129,13 @@ fn plan_runs(target: &Target, text: &str, root: &Path) -> Result<(Vec<Planned>, 
     Ok((planned, m.fc_mhz, m.cl_mhz))
 }
 
+/// The model path of the measurements' first run (relative to the folder they were made in).
+pub fn first_model(text: &str) -> Result<String> {
+    let m: Measurements = serde_json::from_str(text)
+        .map_err(|e| CompileError::file("cycle measurements", format!("invalid JSON: {e}")))?;
+    m.runs.first().map(|r| r.model.clone()).ok_or_else(|| CompileError::file("cycle measurements", "no run"))
+}
+
 /// Fits the cycle model of `target` to the measurements (`text`, models relative to `root`).
 pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> {
     let (planned, fc_mhz, cl_mhz) = plan_runs(target, text, root)?;

@@ -303,12 +303,17 @@ fn place_and_schedule(tiling: &Tiling<'_>, opts: &PlanOptions, b: Budgets) -> Re
         let mut steps = stream.before_layer(&mut ids, i);
         steps.extend(layer_steps(spec, i as u32, chosen.tile, &chosen.layout, &side, pb, chosen.double, &mut ids));
         l1_used = l1_used.max(chosen.layout.total);
+        let output = layers::layer_output(graph, &spec.output)?;
         let counts = lower::layer_counts(given, &spec.nodes)?;
         layers.push(LayerPlan {
-            name: spec.name.clone(),
+            // One name per layer everywhere: its output's node, which the golden interpreter,
+            // DORY's checksums, the executor and the emitted code name its result by (a fused
+            // conv+pool is its pool; `op` says what it fuses).
+            name: output.node.clone(),
+            nodes: spec.nodes.clone(),
             op: lower::op_label(given, &spec.nodes),
             kernel: spec.kernel.clone(),
-            output: layers::layer_output(graph, &spec.output)?,
+            output,
             macs: counts[0],
             params: counts[1],
             requant_bytes: counts[2],

@@ -182,7 +182,7 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
                 RuntimeError::node(&lp.name, format!("buffer '{tensor}' lies beyond {}", level_name(buf.addr.level)))
             })?;
         let shape = lp.output.shape.iter().map(|&d| d as usize).collect();
-        layers.push((lp.output.node.clone(), decode(bytes, lp.output.dtype, shape)));
+        layers.push((lp.name.clone(), decode(bytes, lp.output.dtype, shape)));
     }
     let output = layers.last().map(|l| l.1.clone()).ok_or_else(|| RuntimeError::node("plan", "has no layers"))?;
     Ok(PlanTrace { layers, output, transfers: ex.transfers, kernel_calls: ex.kernels })

@@ -188,7 +188,9 @@ impl FastNet {
                     )
                     .map_err(fail)?;
                     if c.scratch_bytes() > 0 {
-                        checked.push(Checked { node: lp.name.clone(), shape: c.conv_hwc().to_vec() });
+                        // The conv's own output, before the fused pool: its node's.
+                        let conv = lp.nodes.first().unwrap_or(&lp.name).clone();
+                        checked.push(Checked { node: conv, shape: c.conv_hwc().to_vec() });
                     }
                     Layer::Conv(Box::new(c))
                 }

@@ -133,7 +133,7 @@ fn corrupted_plan_files_are_rejected_by_name() {
     let im2col_at = format!("L1[{}]", base["layers"][0]["steps"][first_kernel]["Kernel"]["im2col_addr"]);
     let cases: Vec<(&str, Mutation, Vec<&str>)> = vec![
         ("wrong format", Box::new(|v| v["format"] = json!("frontnet-model")), vec!["format", "frontnet-plan"]),
-        ("newer version", Box::new(|v| v["version"] = json!(2)), vec!["version", "2"]),
+        ("newer version", Box::new(|v| v["version"] = json!(3)), vec!["version", "3"]),
         ("missing field", Box::new(|v| drop(v.as_object_mut().unwrap().remove("io"))), vec!["missing field", "io"]),
         ("unknown field", Box::new(|v| v["layers"][0]["tilez"] = json!(3)), vec!["unknown field", "tilez"]),
         ("bad constant bytes", Box::new(|v| v["preloads"][0]["bytes"] = json!("0g")), vec!["hex digit"]),

@@ -1,17 +1,30 @@
 //! `fit-power` and `fit-cycles`: the target file's fitted coefficients.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use frontnet_compiler::CompileError;
 
 use crate::common::{file_or, write_atomically};
 
+/// The folder `probe` (a relative path) is found under: the current one, else the source tree
+/// this binary was built from; neither holding it is an error naming the flag to pass.
+fn project_folder(probe: &str, flag: &str) -> Result<PathBuf, CompileError> {
+    let source_tree = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    [PathBuf::from("."), source_tree.clone()].into_iter().find(|d| d.join(probe).is_file()).ok_or_else(|| {
+        CompileError::file(
+            probe,
+            format!("is neither under the current folder nor under {}: pass {flag}", source_tree.display()),
+        )
+    })
+}
+
 #[derive(Args)]
 pub struct FitPower {
-    /// Folder with the calibration models as <model>/model.json.
-    #[arg(long, default_value = "examples")]
-    examples: PathBuf,
+    /// Folder with the calibration models as <model>/model.json (default: ./examples, else the
+    /// examples folder of the source tree this binary was built from).
+    #[arg(long, value_name = "DIR")]
+    examples: Option<PathBuf>,
     /// Calibration points (JSON; default: the built-in GAP8 points of docs/gap8.md).
     #[arg(long, value_name = "FILE")]
     calibration: Option<PathBuf>,
@@ -28,6 +41,13 @@ impl FitPower {
     pub fn run(self) -> Result<(), CompileError> {
         let Self { examples, calibration, target_file, write } = self;
         use frontnet_compiler::{cost::fit, target::Target};
+        let examples = match examples {
+            Some(dir) => dir,
+            None => {
+                project_folder("examples/frontnet-80x32/model.json", "--examples DIR (the project's examples folder)")?
+                    .join("examples")
+            }
+        };
         let target_text = file_or(&target_file, frontnet_compiler::target::GAP8_JSON)?;
         let target = Target::parse(&target_text, "target")?;
         let cal = file_or(&calibration, fit::GAP8_CALIBRATION)?;
@@ -53,9 +73,10 @@ pub struct FitCycles {
     /// compiler/targets/gap8-gvsoc-cycles.json).
     #[arg(long, value_name = "FILE")]
     measurements: Option<PathBuf>,
-    /// Folder the runs' model paths are relative to.
-    #[arg(long, default_value = ".")]
-    root: PathBuf,
+    /// Folder the runs' model paths are relative to (default: the current folder if they are
+    /// there, else the source tree this binary was built from).
+    #[arg(long, value_name = "DIR")]
+    root: Option<PathBuf>,
     /// Target description to start from (default: the built-in gap8).
     #[arg(long, value_name = "FILE")]
     target_file: Option<PathBuf>,
@@ -72,6 +93,13 @@ impl FitCycles {
         let target_text = file_or(&target_file, frontnet_compiler::target::GAP8_JSON)?;
         let target = Target::parse(&target_text, "target")?;
         let text = file_or(&measurements, fit_cycles::GAP8_GVSOC_CYCLES)?;
+        let root = match root {
+            Some(dir) => dir,
+            None => project_folder(
+                fit_cycles::first_model(&text)?.as_str(),
+                "--root DIR (the folder the measurements' model paths are relative to)",
+            )?,
+        };
         let r = fit_cycles::fit_cycles(&target, &text, &root)?;
         println!("cycle model, least squares on relative residuals (cluster cycles):");
         for (k, v) in &r.values {

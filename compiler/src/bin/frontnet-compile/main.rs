@@ -23,7 +23,13 @@ use frontnet_compiler::CompileError;
 ///
 ///   frontnet-compile examples/frontnet-160x32/model.json --target gap8
 #[derive(Parser)]
-#[command(name = "frontnet-compile", version, args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+#[command(
+    name = "frontnet-compile",
+    version,
+    max_term_width = 100,
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -37,11 +43,13 @@ enum Command {
     /// form, and each of its quantized tensors compared with the model as onnxruntime runs it.
     ///
     ///   frontnet-compile import frontnet-160x32.nemo-id.onnx -o model.json
+    ///
     ///   frontnet-compile import resnet.qdq.onnx -o model.json --compare-input frame.npy
     Import(import_model::Import),
     /// Quantize a float model to the integer-deployable form (NEMO semantics).
     ///
     ///   frontnet-compile quantize frontnet-160x32.qat-float.onnx --qat frontnet-160x32.qat.json -o model.json
+    ///
     ///   frontnet-compile quantize frontnet-160x32.float.onnx --calibrate images/ -o model.json
     ///
     /// Prints a per-layer quantization error table (MAE and QSNR against the float model) over
@@ -70,11 +78,13 @@ enum Command {
     /// gives what it gives for the model. The format: docs/plan-format.md.
     ///
     ///   frontnet-compile plan examples/frontnet-160x32/model.json -o plan.json
+    ///
     ///   frontnet-compile plan.json -o out/
     Plan(plan::Plan),
     /// Run one inference on the golden host interpreter (a plan file: on the plan executor).
     ///
     ///   frontnet-compile run model.json --input image.pgm --dump-dir out/
+    ///
     ///   frontnet-compile run plan.json --input image.pgm
     Run(run::Run),
     /// Decode a UART byte stream captured from the AI-deck application (--app aideck) into
@@ -94,6 +104,7 @@ enum Command {
     /// with BT.601 weights.
     ///
     ///   frontnet-compile replay examples/frontnet-160x32/model.json flight.mcap -o replay.mcap
+    ///
     ///   frontnet-compile replay plan.json flight.mcap -o replay.mcap --preset aideck --skip-bad
     Replay(replay::Replay),
 }
