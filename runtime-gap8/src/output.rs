@@ -93,6 +93,70 @@ impl fmt::Display for JsonStr<'_> {
     }
 }
 
+/// A float as C prints it with `printf("%.9g", (double)v)` — the emitted C's JSON — so that
+/// both backends print the same bytes: 9 significant digits, trailing zeros dropped, an
+/// exponent (`e-05`, at least two digits) below 1e-4 or from 1e9 on.
+pub struct G9(pub f32);
+
+/// The text of one formatted number (at most 9 digits, a sign, a point and an exponent, or a
+/// fixed form of up to 9 + 4 digits).
+struct Digits {
+    buf: [u8; 48],
+    len: usize,
+}
+
+impl Digits {
+    fn of(args: fmt::Arguments<'_>) -> Result<Digits, fmt::Error> {
+        let mut d = Digits { buf: [0; 48], len: 0 };
+        fmt::write(&mut d, args)?;
+        Ok(d)
+    }
+
+    fn as_str(&self) -> &str {
+        core::str::from_utf8(&self.buf[..self.len]).unwrap_or("")
+    }
+}
+
+impl Write for Digits {
+    fn write_str(&mut self, s: &str) -> fmt::Result {
+        let end = self.len + s.len();
+        self.buf.get_mut(self.len..end).ok_or(fmt::Error)?.copy_from_slice(s.as_bytes());
+        self.len = end;
+        Ok(())
+    }
+}
+
+/// `%g` drops a fraction's trailing zeros, and its point if nothing is left after it.
+fn without_trailing_zeros(s: &str) -> &str {
+    if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.') } else { s }
+}
+
+impl fmt::Display for G9 {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let v = f64::from(self.0);
+        if v.is_nan() {
+            return f.write_str(if v.is_sign_negative() { "-nan" } else { "nan" });
+        }
+        if v.is_infinite() {
+            return f.write_str(if v < 0.0 { "-inf" } else { "inf" });
+        }
+        if v == 0.0 {
+            return f.write_str(if v.is_sign_negative() { "-0" } else { "0" });
+        }
+        // The decimal exponent after rounding to 9 significant digits decides the form (both
+        // roundings are exact, as glibc's and picolibc's printf are).
+        let sci = Digits::of(format_args!("{v:.8e}"))?;
+        let (mantissa, exponent) = sci.as_str().split_once('e').ok_or(fmt::Error)?;
+        let x: i32 = exponent.parse().map_err(|_| fmt::Error)?;
+        if (-4..9).contains(&x) {
+            let fixed = Digits::of(format_args!("{v:.*}", (8 - x) as usize))?;
+            f.write_str(without_trailing_zeros(fixed.as_str()))
+        } else {
+            write!(f, "{}e{}{:02}", without_trailing_zeros(mantissa), if x < 0 { '-' } else { '+' }, x.unsigned_abs())
+        }
+    }
+}
+
 /// The last run's result as JSON: the integer and float outputs (and each named output when
 /// the model has several), every layer's name, shape, byte sum, CRC-32 and cycles, the run's
 /// cycles and the network's (the run's less the checksums'). `values` as `dequantize` made them.
@@ -111,7 +175,7 @@ pub fn write_json<P: Platform, const L: usize>(
     }
     w.write_str("],\n  \"output\": [")?;
     for (i, v) in values.iter().enumerate() {
-        write!(w, "{}{:?}", if i > 0 { ", " } else { "" }, v)?;
+        write!(w, "{}{}", if i > 0 { ", " } else { "" }, G9(*v))?;
     }
     if !o.heads.is_empty() {
         w.write_str("],\n  \"outputs\": {")?;
@@ -120,7 +184,7 @@ pub fn write_json<P: Platform, const L: usize>(
             write!(w, "{}\n    \"{}\": [", if k > 0 { "," } else { "" }, JsonStr(h.name))?;
             for j in 0..h.count as usize {
                 let v = values.get(at + j).copied().unwrap_or(0.0);
-                write!(w, "{}{:?}", if j > 0 { ", " } else { "" }, v)?;
+                write!(w, "{}{}", if j > 0 { ", " } else { "" }, G9(v))?;
             }
             w.write_str("]")?;
             at += h.count as usize;
@@ -148,4 +212,65 @@ pub fn write_json<P: Platform, const L: usize>(
         run_cycles,
         run_cycles.wrapping_sub(net.check_cycles())
     )
+}
+
+// The reference is the C library itself, called through its ABI.
+#[cfg(all(test, feature = "std"))]
+#[allow(unsafe_code, clippy::unwrap_used)] // test code: a panic is a failed test
+mod tests {
+    use super::G9;
+    use std::string::{String, ToString};
+
+    unsafe extern "C" {
+        fn snprintf(buf: *mut core::ffi::c_char, size: usize, format: *const core::ffi::c_char, ...) -> i32;
+    }
+
+    /// What the emitted C prints for `v`: the C library's `%.9g` of it as a double.
+    fn c_printf(v: f32) -> String {
+        let mut buf = [0 as core::ffi::c_char; 64];
+        // SAFETY: the buffer's size is passed; the format takes one double, which is passed.
+        let n = unsafe { snprintf(buf.as_mut_ptr(), buf.len(), c"%.9g".as_ptr(), f64::from(v)) };
+        let bytes: std::vec::Vec<u8> = buf[..n as usize].iter().map(|&c| c as u8).collect();
+        String::from_utf8(bytes).unwrap()
+    }
+
+    /// Every kind of value — both forms and the edges between them, roundings that carry into
+    /// a new digit, subnormals, zeros, infinities, NaN and a sweep of bit patterns — prints as
+    /// the C library prints it.
+    #[test]
+    fn floats_print_as_c_prints_them() {
+        let mut values = std::vec![
+            0.0f32,
+            -0.0,
+            1.0,
+            -1.0,
+            0.5,
+            0.1,
+            1e-4,
+            9.99999e-5,
+            1e-5,
+            123456789.0,
+            999999999.0,
+            1e9,
+            1e10,
+            0.971634209,
+            -0.114943393,
+            3.4028235e38,
+            1.1754944e-38,
+            1e-45,
+            9.9999999e-5,
+            99999999.5,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        let mut bits = 0x0001_0001u32;
+        for _ in 0..20_000 {
+            bits = bits.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            values.push(f32::from_bits(bits));
+        }
+        for v in values {
+            assert_eq!(G9(v).to_string(), c_printf(v), "{v:?} ({:#010x})", v.to_bits());
+        }
+    }
 }

@@ -52,13 +52,34 @@ fn json_in(text: &str) -> serde_json::Value {
 }
 
 fn host_example(dir: &Path, input: &Path, extra: &[&str]) -> serde_json::Value {
+    json_in(&host_example_text(dir, input, extra))
+}
+
+fn host_example_text(dir: &Path, input: &Path, extra: &[&str]) -> String {
     let mut args = vec!["run", "-q", "--release"];
     args.extend_from_slice(extra);
     args.extend(["--example", "host", "--"]);
     let input = input.to_str().unwrap();
     args.push(input);
     let out = cargo(dir, &args, &[]);
-    json_in(&String::from_utf8_lossy(&out.stdout))
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The JSON object of a run's output, its cycle counts (which each build measures its own
+/// way) as 0: what the C and the Rust builds must print byte for byte.
+fn without_cycles(text: &str) -> String {
+    let start = text.find('{').unwrap_or_else(|| panic!("no JSON: {text}"));
+    let end = text.rfind('}').unwrap_or_else(|| panic!("no JSON: {text}")) + 1;
+    let mut out = String::new();
+    let mut rest = &text[start..end];
+    while let Some(at) = rest.find("cycles\": ") {
+        let (head, tail) = rest.split_at(at + "cycles\": ".len());
+        out.push_str(head);
+        out.push('0');
+        rest = tail.trim_start_matches(|c: char| c.is_ascii_digit());
+    }
+    out.push_str(rest);
+    out
 }
 
 /// The bare-metal example on QEMU, its per-layer CRC-32 self-check passed.
@@ -106,15 +127,16 @@ fn case_in(graph: frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, dir
 
 /// The host example against the golden run; with `qemu`, the QEMU example too, and the two
 /// against each other.
-fn check(c: &Case, what: &str, qemu: bool) -> serde_json::Value {
-    let host = host_example(&c.dir, &c.frame, &[]);
+fn check(c: &Case, what: &str, qemu: bool) -> (serde_json::Value, String) {
+    let text = host_example_text(&c.dir, &c.frame, &[]);
+    let host = json_in(&text);
     assert_matches_golden(&c.graph, &c.plan, &c.input_path, &host, &format!("{what} (host example)"));
     if qemu {
         let rv = qemu_example(&c.dir, &c.frame);
         assert_matches_golden(&c.graph, &c.plan, &c.input_path, &rv, &format!("{what} (QEMU example)"));
         assert_eq!(crcs(&host), crcs(&rv), "{what}: host and QEMU CRC-32s");
     }
-    host
+    (host, text)
 }
 
 /// The C backend's host build of the same plan: its JSON.
@@ -139,10 +161,12 @@ fn check_model(model: &str, all_qemu: bool) {
     for (config, opts) in deployment_configs() {
         let what = format!("{}{name} {config}", if all_qemu { "all " } else { "" });
         let c = case_in(graph.clone(), &input, &opts, dir.clone());
-        let host = check(&c, &what, all_qemu || config == "default");
-        // The C backend runs the same plan to the same bits, layer by layer.
+        let (host, text) = check(&c, &what, all_qemu || config == "default");
+        // The C backend runs the same plan to the same bits, layer by layer, and prints the
+        // same JSON byte for byte (floats as C's %.9g).
         let c_json = c_build(&c.plan, &c.frame, &what);
         assert_eq!(crcs(&host), crcs(&json_in(&c_json)), "{what}: Rust and C CRC-32s");
+        assert_eq!(without_cycles(&text), without_cycles(&c_json), "{what}: the Rust and C builds' JSON");
     }
     // Passed: the build (tens of MB) is not kept.
     let _ = std::fs::remove_dir_all(dir.join("target"));
@@ -196,7 +220,7 @@ fn spilled_activations_run_bit_exactly_from_the_crate() {
         "no spill"
     );
     assert!(c.dir.join("network_l3.bin").exists());
-    let host = check(&c, "160x32 l2 185000", true);
+    let (host, _) = check(&c, "160x32 l2 185000", true);
     assert_eq!(crcs(&host), crcs(&json_in(&c_build(&c.plan, &c.frame, "160x32 l2 185000"))));
 }
 
