@@ -216,7 +216,7 @@ pub fn write_json<P: Platform, const L: usize>(
 
 // The reference is the C library itself, called through its ABI.
 #[cfg(all(test, feature = "std"))]
-#[allow(unsafe_code, clippy::unwrap_used)] // test code: a panic is a failed test
+#[allow(unsafe_code, clippy::unwrap_used, clippy::excessive_precision)] // test code; values as C prints them
 mod tests {
     use super::G9;
     use std::string::{String, ToString};
