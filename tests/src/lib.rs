@@ -6,6 +6,7 @@ pub mod cbuild;
 pub mod code_samples;
 pub mod deployed;
 pub mod fuzzing;
+pub mod layer_join;
 pub mod mutate;
 pub mod random_graphs;
 pub mod random_layers;

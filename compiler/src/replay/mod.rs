@@ -278,6 +278,9 @@ fn write_replay(
     let results = run_frames(&engine, opts.float.as_ref(), frames, opts.threads.max(1), &prepare, &progress);
     progress.finish_and_clear();
 
+    let deployed: Option<Vec<&str>> = profile
+        .and_then(|p| p["layers"].as_array())
+        .map(|layers| layers.iter().filter_map(|l| l["name"].as_str()).collect());
     let (mut done, mut skipped) = (0, 0);
     let (mut pairs, mut float_pairs) = (Vec::new(), Vec::new());
     let mut float_abs: Vec<f64> = Vec::new();
@@ -334,6 +337,11 @@ fn write_replay(
                 rec.write(write::ERROR_TOPIC, t, &msg).map_err(werr)?;
                 pairs.push((predicted, real));
             }
+        }
+        // A deployed network's layers are the plan's, named and counted as the profile's.
+        let mut result = result;
+        if let Some(names) = &deployed {
+            result.layers.retain(|l| names.contains(&l.name.as_str()));
         }
         let output = serde_json::to_vec(&result).map_err(|e| werr(e.to_string()))?;
         rec.write_bytes(write::OUTPUT_TOPIC, t, &output).map_err(werr)?;

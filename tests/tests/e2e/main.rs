@@ -25,6 +25,7 @@ mod fast_runtime;
 mod filetests;
 mod float_onnx;
 mod fuzz_corpus;
+mod layer_names;
 mod model_json;
 mod nemo_golden;
 mod plan_file;
