@@ -13,7 +13,8 @@ use crate::error::{CompileError, Result};
 /// and renamed, so a failure never leaves a half-written file. A file whose bytes are already
 /// there is left alone: its timestamp stays, so make and cargo rebuild only what changed.
 pub fn write_folder(backend: &dyn Backend, plan: &DeployPlan, dir: &Path) -> Result<usize> {
-    let valid = frontnet_ir::plan_valid::validate(plan).map_err(|e| CompileError::file("plan", e))?;
+    let valid = frontnet_ir::plan_valid::validate(plan)
+        .map_err(|source| CompileError::InvalidPlan { path: "plan".into(), source })?;
     let files = backend
         .emit(valid)
         .map_err(|e| CompileError::file(dir.display(), format!("the {} backend: {e}", backend.name())))?;

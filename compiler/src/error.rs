@@ -19,6 +19,20 @@ pub enum CompileError {
     /// A planning error of the whole model, not of one layer.
     #[error("plan of model '{model}': {message}")]
     PlanModel { model: String, message: String },
+    /// A file that is not a plan file this build reads.
+    #[error("{path}: {source}")]
+    PlanFile {
+        path: String,
+        #[source]
+        source: frontnet_ir::plan::PlanFileError,
+    },
+    /// A plan the validator refuses (`path`: the plan file, or "plan" for one made here).
+    #[error("{path}: {source}")]
+    InvalidPlan {
+        path: String,
+        #[source]
+        source: frontnet_ir::plan_valid::InvalidPlan,
+    },
     #[error(transparent)]
     Ir(#[from] frontnet_ir::IrError),
     #[error(transparent)]

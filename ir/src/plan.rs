@@ -718,6 +718,8 @@ struct PlanFileOut<'a> {
 /// deterministic (fields in declaration order, maps sorted).
 pub fn to_plan_json(plan: &DeployPlan) -> String {
     let out = PlanFileOut { format: PLAN_FORMAT, version: PLAN_VERSION, plan };
+    // serde_json fails only on a map with non-string keys, which the plan has none of (a
+    // non-finite float is written as null, which the reader then refuses by name).
     let mut text = serde_json::to_string_pretty(&out).unwrap_or_default();
     text.push('\n');
     text
@@ -732,23 +734,43 @@ pub fn is_plan_json(text: &str) -> bool {
     serde_json::from_str::<Head>(text).is_ok_and(|h| h.format.as_deref() == Some(PLAN_FORMAT))
 }
 
+/// Why a text is not a plan file this build reads.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanFileError {
+    #[error("not JSON: {0}")]
+    NotJson(#[source] serde_json::Error),
+    #[error("a plan file is a JSON object")]
+    NotAnObject,
+    #[error("\"format\" is \"{0}\", expected \"{PLAN_FORMAT}\"")]
+    OtherFormat(String),
+    #[error("no \"format\": \"{PLAN_FORMAT}\" field: not a plan file")]
+    NoFormat,
+    #[error("\"version\" is {0}; this frontnet-compile reads version {PLAN_VERSION}")]
+    OtherVersion(u64),
+    #[error("no \"version\" number")]
+    NoVersion,
+    /// A field missing, unknown or of the wrong type (serde's message names it).
+    #[error("invalid plan: {0}")]
+    Invalid(#[source] serde_json::Error),
+}
+
 /// Reads a plan file: its format and version first, then the plan (no consistency checks:
 /// see the validator).
-pub fn from_plan_json(text: &str) -> Result<DeployPlan, String> {
-    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| format!("not JSON: {e}"))?;
-    let obj = v.as_object().ok_or("a plan file is a JSON object")?;
+pub fn from_plan_json(text: &str) -> Result<DeployPlan, PlanFileError> {
+    let v: serde_json::Value = serde_json::from_str(text).map_err(PlanFileError::NotJson)?;
+    let obj = v.as_object().ok_or(PlanFileError::NotAnObject)?;
     match obj.get("format").and_then(|f| f.as_str()) {
         Some(PLAN_FORMAT) => {}
-        Some(other) => return Err(format!("\"format\" is \"{other}\", expected \"{PLAN_FORMAT}\"")),
-        None => return Err(format!("no \"format\": \"{PLAN_FORMAT}\" field: not a plan file")),
+        Some(other) => return Err(PlanFileError::OtherFormat(other.to_string())),
+        None => return Err(PlanFileError::NoFormat),
     }
     match obj.get("version").and_then(|f| f.as_u64()) {
         Some(v) if v == u64::from(PLAN_VERSION) => {}
-        Some(v) => return Err(format!("\"version\" is {v}; this frontnet-compile reads version {PLAN_VERSION}")),
-        None => return Err("no \"version\" number".into()),
+        Some(v) => return Err(PlanFileError::OtherVersion(v)),
+        None => return Err(PlanFileError::NoVersion),
     }
     let mut rest = obj.clone();
     rest.remove("format");
     rest.remove("version");
-    serde_json::from_value(serde_json::Value::Object(rest)).map_err(|e| format!("invalid plan: {e}"))
+    serde_json::from_value(serde_json::Value::Object(rest)).map_err(PlanFileError::Invalid)
 }

@@ -40,8 +40,18 @@ impl std::ops::Deref for Valid<'_> {
     }
 }
 
-/// Checks `plan`; the first inconsistency found, as a sentence naming its place.
-pub fn validate(plan: &DeployPlan) -> Result<Valid<'_>, String> {
+/// A plan the validator refuses: its first inconsistency, as a sentence naming its place
+/// (layer, step, address or field) and what was expected.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct InvalidPlan(pub String);
+
+/// Checks `plan`; the first inconsistency found.
+pub fn validate(plan: &DeployPlan) -> Result<Valid<'_>, InvalidPlan> {
+    check(plan).map(|()| Valid(plan)).map_err(InvalidPlan)
+}
+
+fn check(plan: &DeployPlan) -> Result<(), String> {
     let mut c = Checker::new(plan)?;
     c.io()?;
     c.preloads()?;
@@ -61,7 +71,7 @@ pub fn validate(plan: &DeployPlan) -> Result<Valid<'_>, String> {
     if let Some(a) = c.written_level(plan.output.level).first_uncovered(&out) {
         return Err(format!("the output at {} is not written by any layer (byte {a})", at(plan.output)));
     }
-    Ok(Valid(plan))
+    Ok(())
 }
 
 fn level_name(l: Level) -> &'static str {

@@ -6,6 +6,9 @@ pub enum RuntimeError {
     Input { path: String, message: String },
     #[error("node '{node}': {message}")]
     Node { node: String, message: String },
+    /// A plan the validator refuses (the runtimes take only valid plans).
+    #[error("node 'plan': {0}")]
+    InvalidPlan(#[from] frontnet_ir::plan_valid::InvalidPlan),
     #[error(transparent)]
     Ir(#[from] frontnet_ir::IrError),
 }

@@ -129,8 +129,10 @@ pub fn load_model_or_plan(path: &Path, opts: &ImportOptions) -> Result<Loaded> {
                     "--dequant and --nemo-fc-bias apply to NEMO ONNX imports, not to a plan file",
                 ));
             }
-            let plan = frontnet_ir::plan::from_plan_json(text).map_err(|e| CompileError::file(path.display(), e))?;
-            frontnet_ir::plan_valid::validate(&plan).map_err(|e| CompileError::file(path.display(), e))?;
+            let plan = frontnet_ir::plan::from_plan_json(text)
+                .map_err(|source| CompileError::PlanFile { path: path.display().to_string(), source })?;
+            frontnet_ir::plan_valid::validate(&plan)
+                .map_err(|source| CompileError::InvalidPlan { path: path.display().to_string(), source })?;
             return Ok(Loaded::Plan(Box::new(plan)));
         }
     }

@@ -24,8 +24,13 @@ pub enum Method {
 pub fn images_in(dir: &Path) -> Result<Vec<PathBuf>> {
     let entries = std::fs::read_dir(dir)
         .map_err(|e| CompileError::file(dir.display(), format!("cannot read the folder: {e}")))?;
-    let mut files: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
+    // An entry the folder cannot list is an error, not a silently smaller calibration set.
+    let paths = entries
+        .map(|e| e.map(|e| e.path()))
+        .collect::<std::io::Result<Vec<PathBuf>>>()
+        .map_err(|e| CompileError::file(dir.display(), format!("cannot read the folder: {e}")))?;
+    let mut files: Vec<PathBuf> = paths
+        .into_iter()
         .filter(|p| {
             p.is_file()
                 && p.extension()

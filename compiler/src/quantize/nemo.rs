@@ -31,7 +31,7 @@ pub struct QuantizedWeights {
 }
 
 /// Quantizes weights to `bits` levels over `[−alpha, beta]`.
-pub fn quantize_weights(w: &[f32], alpha: f32, beta: f32, bits: u32) -> Result<QuantizedWeights, String> {
+pub(crate) fn quantize_weights(w: &[f32], alpha: f32, beta: f32, bits: u32) -> Result<QuantizedWeights, String> {
     if !(alpha.is_finite() && beta.is_finite()) || alpha < 0.0 || beta < 0.0 {
         return Err(format!("weight range α = {alpha}, β = {beta} must be finite and non-negative"));
     }
@@ -64,7 +64,7 @@ pub struct BnInts {
 
 /// `kappa`/`lambda` are the real per-channel scale and offset (`κ = γ/σ`, `λ = β − κμ`);
 /// `eps_in` is the accumulator's scale.
-pub fn quantize_bn(kappa: &[f32], lambda: &[f32], eps_in: f32) -> Result<BnInts, String> {
+pub(crate) fn quantize_bn(kappa: &[f32], lambda: &[f32], eps_in: f32) -> Result<BnInts, String> {
     let max = kappa.iter().fold(0.0f32, |m, k| m.max(k.abs()));
     if !(max.is_finite() && max > 0.0) {
         return Err("batch-norm scale is zero or not finite in every channel".into());
@@ -93,7 +93,7 @@ pub struct Requantizer {
     pub log2_d: u32,
 }
 
-pub fn pact_requantizer(eps_in: f32, eps_out: f32) -> Result<Requantizer, String> {
+pub(crate) fn pact_requantizer(eps_in: f32, eps_out: f32) -> Result<Requantizer, String> {
     if !(eps_in > 0.0 && eps_out > 0.0 && eps_in.is_finite() && eps_out.is_finite()) {
         return Err(format!("scales eps_in = {eps_in}, eps_out = {eps_out} must be positive and finite"));
     }

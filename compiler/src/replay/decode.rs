@@ -24,7 +24,7 @@ pub fn is_image_schema(name: &str) -> bool {
 }
 
 /// The image in one message of schema `schema` and message encoding `encoding`.
-pub fn decode(schema: &str, encoding: &str, data: &[u8]) -> Result<Image, String> {
+pub(crate) fn decode(schema: &str, encoding: &str, data: &[u8]) -> Result<Image, String> {
     match (schema, encoding) {
         ("foxglove.RawImage", "protobuf") => raw_protobuf(data),
         ("foxglove.CompressedImage", "protobuf") => compressed_protobuf(data),
@@ -40,7 +40,7 @@ pub fn decode(schema: &str, encoding: &str, data: &[u8]) -> Result<Image, String
 
 /// Pixels of a raw image in `encoding` with rows of `step` bytes, as grey. Colour is converted
 /// with ITU-R BT.601 luma weights, `(299 R + 587 G + 114 B + 500) / 1000`.
-pub fn raw_to_grey(width: u32, height: u32, encoding: &str, step: u32, data: &[u8]) -> Result<Image, String> {
+pub(crate) fn raw_to_grey(width: u32, height: u32, encoding: &str, step: u32, data: &[u8]) -> Result<Image, String> {
     // (bytes per pixel, offsets of R, G, B; None for grey)
     let (bpp, rgb): (usize, Option<[usize; 3]>) = match encoding {
         "mono8" | "8UC1" => (1, None),
@@ -80,7 +80,7 @@ pub fn raw_to_grey(width: u32, height: u32, encoding: &str, step: u32, data: &[u
 }
 
 /// A PNG or JPEG as grey (colour converted as [`raw_to_grey`] does).
-pub fn compressed_to_grey(format: &str, data: &[u8]) -> Result<Image, String> {
+pub(crate) fn compressed_to_grey(format: &str, data: &[u8]) -> Result<Image, String> {
     let f = format.to_ascii_lowercase();
     if f.contains("png") {
         png_to_grey(data)

@@ -16,7 +16,22 @@ pub struct Frame {
     pub log_time: u64,
     pub publish_time: u64,
     /// The decoded image, or why it could not be decoded.
-    pub image: std::result::Result<Image, String>,
+    pub image: std::result::Result<Image, ImageError>,
+}
+
+/// Why a frame's image could not be decoded: the format, field or size at fault, in words
+/// (the decoders of several formats each say it their way).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct ImageError(pub String);
+
+/// Why a frame cannot be fitted to the network's input.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum FitError {
+    #[error("the AI-deck preset needs an input width dividing 160, the network's is {0}")]
+    PresetWidth(u32),
+    #[error("is {width}x{height}, too small for the crop {},{},{},{}", crop[0], crop[1], crop[2], crop[3])]
+    CropOutside { width: u32, height: u32, crop: [u32; 4] },
 }
 
 /// Runs `read` over the mcap crate's reader so that a panic inside the crate becomes an error
@@ -80,7 +95,7 @@ fn read_frames(path: &Path, bytes: &[u8], topic: Option<&str>) -> Result<Vec<Fra
             sequence: m.sequence,
             log_time: m.log_time,
             publish_time: m.publish_time,
-            image: decode(schema, &m.channel.message_encoding, &m.data),
+            image: decode(schema, &m.channel.message_encoding, &m.data).map_err(ImageError),
         });
     }
     // Log-time order (chunks may overlap); ties keep file order.
@@ -94,8 +109,13 @@ const FOLDER_FRAME_NS: u64 = 33_333_333;
 /// The PGM and PNG images of a folder, in file-name order.
 pub fn folder_frames(dir: &Path) -> Result<Vec<Frame>> {
     let entries = std::fs::read_dir(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot read: {e}")))?;
-    let mut files: Vec<std::path::PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
+    // An entry the folder cannot list is an error, not a frame silently left out.
+    let paths = entries
+        .map(|e| e.map(|e| e.path()))
+        .collect::<std::io::Result<Vec<std::path::PathBuf>>>()
+        .map_err(|e| CompileError::file(dir.display(), format!("cannot read: {e}")))?;
+    let mut files: Vec<std::path::PathBuf> = paths
+        .into_iter()
         .filter(|p| {
             p.extension()
                 .and_then(|e| e.to_str())
@@ -110,7 +130,7 @@ pub fn folder_frames(dir: &Path) -> Result<Vec<Frame>> {
     for (k, file) in files.iter().enumerate() {
         let bytes = std::fs::read(file).map_err(|e| CompileError::file(file.display(), format!("cannot read: {e}")))?;
         let is_png = file.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
-        let image = if is_png { compressed_to_grey("png", &bytes) } else { pgm(&bytes) };
+        let image = if is_png { compressed_to_grey("png", &bytes) } else { pgm(&bytes) }.map_err(ImageError);
         let t = k as u64 * FOLDER_FRAME_NS;
         let name = file.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();
         frames.push(Frame { topic: name, sequence: k as u32, log_time: t, publish_time: t, image });
@@ -137,19 +157,19 @@ impl Fit {
     /// The AI-deck's own preprocessing for an input `width` wide and `height` high: the
     /// HM01B0's 162×162 half-mode frame cropped to 160×160 at (1, 1), scaled by 160 / width,
     /// the network reading the top `height` rows.
-    pub fn aideck(width: u32, height: u32) -> std::result::Result<Fit, String> {
+    pub fn aideck(width: u32, height: u32) -> std::result::Result<Fit, FitError> {
         if width == 0 || 160 % width != 0 {
-            return Err(format!("the AI-deck preset needs an input width dividing 160, the network's is {width}"));
+            return Err(FitError::PresetWidth(width));
         }
         Ok(Fit { crop: Some([1, 1, 160, 160]), scale: 160 / width, top_rows: Some(height) })
     }
 
-    pub fn apply(&self, img: &Image) -> std::result::Result<Image, String> {
+    pub fn apply(&self, img: &Image) -> std::result::Result<Image, FitError> {
         let mut img = img.clone();
         if let Some([x, y, w, h]) = self.crop {
             if u64::from(x) + u64::from(w) > u64::from(img.width) || u64::from(y) + u64::from(h) > u64::from(img.height)
             {
-                return Err(format!("is {}x{}, too small for the crop {x},{y},{w},{h}", img.width, img.height));
+                return Err(FitError::CropOutside { width: img.width, height: img.height, crop: [x, y, w, h] });
             }
             let src = img.width as usize;
             let pixels = (y..y + h)

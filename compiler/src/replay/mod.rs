@@ -185,7 +185,7 @@ pub fn replay(
         ));
     }
     let fit = if opts.aideck {
-        Some(Fit::aideck(w as u32, h as u32).map_err(|m| CompileError::file("--preset aideck", m))?)
+        Some(Fit::aideck(w as u32, h as u32).map_err(|e| CompileError::file("--preset aideck", e.to_string()))?)
     } else if opts.crop.is_some() || opts.scale.is_some() {
         Some(Fit { crop: opts.crop, scale: opts.scale.unwrap_or(1), top_rows: None })
     } else {
@@ -247,8 +247,8 @@ fn write_replay(
 
     // Each frame fitted to the input, or why it does not fit.
     let prepare = |f: &Frame| -> Prepared {
-        let fitted = f.image.clone().and_then(|img| match fit {
-            Some(fit) => fit.apply(&img),
+        let fitted = f.image.clone().map_err(|e| e.to_string()).and_then(|img| match fit {
+            Some(fit) => fit.apply(&img).map_err(|e| e.to_string()),
             None => Ok(img),
         });
         let img = match fitted {

@@ -133,7 +133,7 @@ pub struct Recording<W: Write + Seek> {
 
 impl<W: Write + Seek> Recording<W> {
     /// `float`: with the float model's channels.
-    pub fn new(out: W, float: bool) -> Result<Self, String> {
+    pub(crate) fn new(out: W, float: bool) -> Result<Self, String> {
         let mcap_err = |e: mcap::McapError| format!("writing MCAP: {e}");
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -162,12 +162,12 @@ impl<W: Write + Seek> Recording<W> {
         Ok(Recording { writer, ids, sequence: 0 })
     }
 
-    pub fn write(&mut self, topic: &'static str, log_time: u64, message: &Value) -> Result<(), String> {
+    pub(crate) fn write(&mut self, topic: &'static str, log_time: u64, message: &Value) -> Result<(), String> {
         self.write_bytes(topic, log_time, message.to_string().as_bytes())
     }
 
     /// A message already encoded (JSON text).
-    pub fn write_bytes(&mut self, topic: &'static str, log_time: u64, message: &[u8]) -> Result<(), String> {
+    pub(crate) fn write_bytes(&mut self, topic: &'static str, log_time: u64, message: &[u8]) -> Result<(), String> {
         let channel_id = *self.ids.get(topic).ok_or_else(|| format!("no channel {topic}"))?;
         let header =
             mcap::records::MessageHeader { channel_id, sequence: self.sequence, log_time, publish_time: log_time };
@@ -175,7 +175,7 @@ impl<W: Write + Seek> Recording<W> {
         self.writer.write_to_known_channel(&header, message).map_err(|e| format!("writing MCAP: {e}"))
     }
 
-    pub fn finish(mut self, metadata: BTreeMap<String, String>) -> Result<(), String> {
+    pub(crate) fn finish(mut self, metadata: BTreeMap<String, String>) -> Result<(), String> {
         let err = |e: mcap::McapError| format!("writing MCAP: {e}");
         self.writer.write_metadata(&mcap::records::Metadata { name: "frontnet".into(), metadata }).map_err(err)?;
         self.writer.finish().map_err(err)?;

@@ -126,7 +126,7 @@ fn ordered_runs(offset: u32, c: &frontnet_ir::plan::Copy3d, src: bool) -> Vec<(u
 
 /// Runs `plan` on `input` (the network's uint8 input, HWC).
 pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
-    frontnet_ir::plan_valid::validate(plan).map_err(|e| RuntimeError::node("plan", e))?;
+    frontnet_ir::plan_valid::validate(plan)?;
     let b = plan.budgets;
     let mut ex = Exec {
         plan,

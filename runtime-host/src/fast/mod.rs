@@ -157,7 +157,7 @@ impl FastNet {
     /// As `new`, with a chosen dot-product implementation (to compare them).
     pub fn with_dot(plan: &DeployPlan, dot: DotImpl) -> Result<FastNet> {
         // The plan executor's contract: a plan is validated before anything runs it.
-        frontnet_ir::plan_valid::validate(plan).map_err(|e| RuntimeError::node("plan", e))?;
+        frontnet_ir::plan_valid::validate(plan)?;
         let images = Images::new(plan)?;
         let mut slots: BTreeMap<String, usize> = BTreeMap::new();
         slots.insert(plan.io.input_name.clone(), 0);

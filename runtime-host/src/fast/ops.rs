@@ -80,7 +80,7 @@ pub struct Linear {
 }
 
 impl Linear {
-    pub fn new(kernel: &LinearKernel, weights: &[i8], bias: Vec<i64>) -> Result<Linear, String> {
+    pub(crate) fn new(kernel: &LinearKernel, weights: &[i8], bias: Vec<i64>) -> Result<Linear, String> {
         let inputs = kernel.inputs as usize;
         if inputs == 0 || !weights.len().is_multiple_of(inputs) {
             return Err(format!("{} weights for {inputs} inputs", weights.len()));
@@ -109,7 +109,7 @@ impl Linear {
 
     /// `out` gets the outputs as the kernels store them; an accumulator beyond int32 is an
     /// error naming the output, as on the chip it would wrap.
-    pub fn run(&self, dot: DotImpl, x: &[u8], out: &mut [u8], patch: &mut Vec<i16>) -> Result<(), String> {
+    pub(crate) fn run(&self, dot: DotImpl, x: &[u8], out: &mut [u8], patch: &mut Vec<i16>) -> Result<(), String> {
         patch.clear();
         patch.extend(x[..self.inputs].iter().map(|&v| i16::from(v)));
         patch.resize(self.k_pad, 0);

@@ -109,8 +109,8 @@ fn plan_value() -> Value {
 }
 
 fn check(v: &Value) -> Result<(), String> {
-    let plan = from_plan_json(&serde_json::to_string(v).unwrap())?;
-    validate(&plan).map(|_| ())
+    let plan = from_plan_json(&serde_json::to_string(v).unwrap()).map_err(|e| e.to_string())?;
+    validate(&plan).map(|_| ()).map_err(|e| e.to_string())
 }
 
 /// The first step of layer `layer` that is a kernel call, and of a transfer start.

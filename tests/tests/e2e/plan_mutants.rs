@@ -154,7 +154,7 @@ fn mutants_of(model: &str, policy: Policy) {
             continue;
         };
         if let Err(e) = validate(&mutant) {
-            assert!(!e.is_empty(), "{place:?}: refused without a word");
+            assert!(!e.0.is_empty(), "{place:?}: refused without a word");
             refused += 1;
             continue;
         }

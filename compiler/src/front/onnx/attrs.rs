@@ -41,7 +41,7 @@ pub fn string(node: &NodeProto, name: &str) -> Result<Option<String>, String> {
 }
 
 /// A 2-D attribute pair (kernel, strides, dilations) with a default.
-pub fn pair(node: &NodeProto, name: &str, default: usize) -> Result<[usize; 2], String> {
+pub(crate) fn pair(node: &NodeProto, name: &str, default: usize) -> Result<[usize; 2], String> {
     match ints(node, name)? {
         None => Ok([default, default]),
         Some(v) if v.len() == 2 && v.iter().all(|&x| x > 0) => Ok([v[0] as usize, v[1] as usize]),
@@ -52,7 +52,7 @@ pub fn pair(node: &NodeProto, name: &str, default: usize) -> Result<[usize; 2], 
 }
 
 /// ONNX 2-D `pads` `[top, left, bottom, right]`, checking `auto_pad`.
-pub fn pads(node: &NodeProto) -> Result<[usize; 4], String> {
+pub(crate) fn pads(node: &NodeProto) -> Result<[usize; 4], String> {
     match string(node, "auto_pad")?.as_deref() {
         None | Some("NOTSET") | Some("VALID") | Some("") => {}
         Some(other) => {

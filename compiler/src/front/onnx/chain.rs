@@ -76,7 +76,7 @@ impl Chain {
     }
 
     /// The multiplier and offset when they are the same for every channel.
-    pub fn scalar_affine(&self) -> std::result::Result<(i64, i64), String> {
+    pub(crate) fn scalar_affine(&self) -> std::result::Result<(i64, i64), String> {
         let single = |v: &[i128], what: &str| -> std::result::Result<i64, String> {
             if v.iter().any(|&x| x != v[0]) {
                 return Err(format!("per-channel {what} after this layer is not supported (only a single value)"));
