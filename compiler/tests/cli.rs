@@ -517,7 +517,11 @@ fn report_sweep_and_fit_power_give_the_cost_figures() {
         for key in ["cycles", "latency_ms", "mac_per_cycle", "bound", "energy_uj"] {
             assert!(layer.get(key).is_some(), "layer lacks '{key}'");
         }
-        assert!(matches!(layer["bound"].as_str(), Some("compute" | "dma")));
+        assert!(matches!(layer["bound"].as_str(), Some("compute" | "dma" | "l3")));
+        // The limiter's evidence adds up to the layer's cycles.
+        let n = |k: &str| layer[k].as_u64().unwrap();
+        let parts = n("compute_cycles") + n("dma_wait_cycles") + n("udma_wait_cycles");
+        assert!(parts.abs_diff(n("cycles")) <= 2, "{layer}");
     }
     let o = bin().args(["sweep", m, "--policy", "dory", "--format", "json"]).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
@@ -767,7 +771,7 @@ fn text_report_shows_latency_throughput_bound_and_energy() {
     let json: serde_json::Value =
         serde_json::from_str(&stdout_of(&[model.to_str().unwrap(), "--format", "json"])).unwrap();
     let header = text.lines().find(|l| l.starts_with("layer") && l.contains("tile HxWxC")).unwrap();
-    for column in ["cycles", "ms", "MAC/cyc", "bound", "energy µJ"] {
+    for column in ["cycles", "% frame", "ms", "MAC/cyc", "limit: compute/DMA/L3 %", "energy µJ"] {
         assert!(header.contains(column), "no '{column}' column: {header}");
     }
     // Each layer's row carries its JSON figures as the table prints them.
@@ -776,9 +780,14 @@ fn text_report_shows_latency_throughput_bound_and_energy() {
         let row = text.lines().filter(|l| l.split_whitespace().next() == Some(name)).nth(1).unwrap();
         let cells: Vec<&str> = row.split_whitespace().collect();
         let n = cells.len();
-        assert_eq!(cells[n - 4], format!("{:.3}", layer["latency_ms"].as_f64().unwrap()), "{row}");
-        assert_eq!(cells[n - 3], format!("{:.2}", layer["mac_per_cycle"].as_f64().unwrap()), "{row}");
-        assert_eq!(cells[n - 2], layer["bound"].as_str().unwrap(), "{row}");
+        let pct = |k: &str| 100.0 * layer[k].as_f64().unwrap() / layer["cycles"].as_f64().unwrap();
+        assert_eq!(cells[n - 6], format!("{:.1}", layer["frame_percent"].as_f64().unwrap()), "{row}");
+        assert_eq!(cells[n - 5], format!("{:.3}", layer["latency_ms"].as_f64().unwrap()), "{row}");
+        assert_eq!(cells[n - 4], format!("{:.2}", layer["mac_per_cycle"].as_f64().unwrap()), "{row}");
+        assert_eq!(cells[n - 3], layer["bound"].as_str().unwrap(), "{row}");
+        let evidence =
+            format!("{:.0}/{:.0}/{:.0}", pct("compute_cycles"), pct("dma_wait_cycles"), pct("udma_wait_cycles"));
+        assert_eq!(cells[n - 2], evidence, "{row}");
         assert_eq!(cells[n - 1], format!("{:.1}", layer["energy_uj"].as_f64().unwrap()), "{row}");
     }
 }

@@ -65,8 +65,15 @@ pub struct DeployRow {
     pub cycles: u64,
     pub latency_ms: f64,
     pub mac_per_cycle: f64,
-    /// "compute" when the cores computed more than they waited for transfers, else "dma".
+    /// The layer's share of the frame's estimated cycles, %.
+    pub frame_percent: f64,
+    /// What limits the layer: the largest of its cores' computing ("compute"), their waits for
+    /// the cluster DMA (L2 ↔ L1, "dma") and for the µDMA (L3, "l3") — the three cycle counts
+    /// below, which add up to `cycles`.
     pub bound: &'static str,
+    pub compute_cycles: u64,
+    /// Cluster cycles the cores waited for the cluster DMA (L2 ↔ L1).
+    pub dma_wait_cycles: u64,
     /// Cluster cycles the cores waited for the µDMA (L3).
     pub udma_wait_cycles: u64,
     pub energy_uj: f64,
@@ -290,7 +297,10 @@ pub fn from_plan(
             cycles: timeline.cycles.round() as u64,
             latency_ms: timeline.cycles / op.cl_mhz / 1000.0,
             mac_per_cycle: if timeline.cycles > 0.0 { row.macs as f64 / timeline.cycles } else { 0.0 },
-            bound: if timeline.wait_cycles > timeline.compute_cycles { "dma" } else { "compute" },
+            frame_percent: if est.cycles > 0.0 { 100.0 * timeline.cycles / est.cycles } else { 0.0 },
+            bound: limiter(timeline),
+            compute_cycles: timeline.compute_cycles.round() as u64,
+            dma_wait_cycles: (timeline.wait_cycles - timeline.udma_wait_cycles).max(0.0).round() as u64,
             udma_wait_cycles: timeline.udma_wait_cycles.round() as u64,
             energy_uj: est.layers[i].energy.total_uj(),
         });
@@ -420,12 +430,13 @@ fn render_deployment(r: &Report, out: &mut String) {
         "DMA in/out B",
         "home",
         "cycles",
+        "% frame",
         "ms",
         "MAC/cyc",
-        "bound",
+        "limit: compute/DMA/L3 %",
         "energy µJ",
     ];
-    let rows: Vec<[String; 14]> = r
+    let rows: Vec<[String; 15]> = r
         .layers
         .iter()
         .filter_map(|l| {
@@ -446,9 +457,19 @@ fn render_deployment(r: &Report, out: &mut String) {
                 format!("{}/{}", thousands(d.dma_in_bytes), thousands(d.dma_out_bytes)),
                 d.weights_home.unwrap_or("-").to_string(),
                 thousands(d.cycles),
+                format!("{:.1}", d.frame_percent),
                 format!("{:.3}", d.latency_ms),
                 format!("{:.2}", d.mac_per_cycle),
-                d.bound.to_string(),
+                {
+                    let pct = |c: u64| if d.cycles > 0 { 100.0 * c as f64 / d.cycles as f64 } else { 0.0 };
+                    format!(
+                        "{} {:.0}/{:.0}/{:.0}",
+                        d.bound,
+                        pct(d.compute_cycles),
+                        pct(d.dma_wait_cycles),
+                        pct(d.udma_wait_cycles)
+                    )
+                },
                 format!("{:.1}", d.energy_uj),
             ])
         })
@@ -489,6 +510,18 @@ fn render_deployment(r: &Report, out: &mut String) {
             thousands(d.l3_traffic_bytes),
             thousands(d.flash_bytes)
         );
+    }
+}
+
+/// The largest of a layer's computing, cluster-DMA waits and µDMA waits.
+fn limiter(t: &crate::cost::Timeline) -> &'static str {
+    let dma = t.wait_cycles - t.udma_wait_cycles;
+    if t.compute_cycles >= dma && t.compute_cycles >= t.udma_wait_cycles {
+        "compute"
+    } else if dma >= t.udma_wait_cycles {
+        "dma"
+    } else {
+        "l3"
     }
 }
 
