@@ -1023,7 +1023,7 @@ fn plots_are_written_deterministically_and_show_the_reports_numbers() {
         }
     }
     // The dashed line is the report's L2 to plan in (the chip's less the boot ROM's share).
-    let plan_in = report["totals"]["l2_plan_in_bytes"].as_u64().unwrap() as f64 / 1024.0;
+    let plan_in = report["totals"]["l2_plan_in_bytes"].as_u64().unwrap() as f64 / 1000.0;
     assert!(svg("memory").contains(&format!("L2 to plan in ({plan_in:.0} kB)")), "{plan_in}");
     let latency = report["totals"]["latency_ms"].as_f64().unwrap();
     assert!(svg("timeline").contains(&format!("{latency:.2} ms per frame")), "{latency}");

@@ -16,8 +16,9 @@ pub fn figure(report: &Report) -> Result<String> {
         return Err(CompileError::file(&report.model, "the memory figure needs a deployed (integer) model"));
     }
     let deploy = report.totals.deploy.as_ref();
-    let l3_kb = deploy.map_or(0.0, |d| d.l3.used as f64 / 1024.0);
-    let kb = |b: u64| b as f64 / 1024.0;
+    let l3_kb = deploy.map_or(0.0, |d| d.l3.used as f64 / 1000.0);
+    // kB = 1000 B, as the report prints bytes.
+    let kb = |b: u64| b as f64 / 1000.0;
     let limit = deploy.map_or(0.0, |d| kb(d.l2_plan_in_bytes));
     // Headroom above the L2 line for the legend.
     let top = rows.iter().map(|(_, d)| kb(d.l2_bytes.total)).fold(limit.max(l3_kb), f64::max) * 1.45;
