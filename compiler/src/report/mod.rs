@@ -143,8 +143,16 @@ pub struct Totals {
     pub deploy: Option<DeployTotals>,
 }
 
+/// The report JSON's `format` and `version` (a change of a key's meaning bumps the version).
+pub const REPORT_FORMAT: &str = "frontnet-report";
+pub const REPORT_VERSION: u32 = 1;
+
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
+    pub format: &'static str,
+    pub version: u32,
+    /// The tool and its version that made the report.
+    pub tool: &'static str,
     pub model: String,
     pub target: String,
     /// Why the report has no deployment (a float model), and what to run instead.
@@ -153,6 +161,8 @@ pub struct Report {
     pub totals: Totals,
     pub layers: Vec<LayerRow>,
 }
+
+const TOOL: &str = concat!("frontnet-compile ", env!("CARGO_PKG_VERSION"));
 
 /// The note of a float model's report.
 const FLOAT_NOTE: &str = "a float model: nothing is deployed for the GAP8 until it is quantized \
@@ -218,6 +228,9 @@ fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
         });
     }
     Ok(Report {
+        format: REPORT_FORMAT,
+        version: REPORT_VERSION,
+        tool: TOOL,
         model: graph.name.clone(),
         target: target.to_string(),
         note: Some(FLOAT_NOTE.to_string()),
@@ -234,6 +247,9 @@ pub fn from_plan(
     op: &crate::cost::operating_point::OperatingPoint,
 ) -> Result<Report> {
     let mut r = Report {
+        format: REPORT_FORMAT,
+        version: REPORT_VERSION,
+        tool: TOOL,
         model: plan.model.clone(),
         target: target.name.clone(),
         note: None,
