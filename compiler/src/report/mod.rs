@@ -498,7 +498,7 @@ fn render_deployment(r: &Report, out: &mut String) {
         let _ = writeln!(out, "policy {}: {} L1 tiles", d.policy, thousands(d.l1_tiles));
         let _ = writeln!(
             out,
-            "at FC {} MHz / cluster {} MHz / {} mV: {} cycles, {:.3} ms, {:.1} frame/s, {:.1} mW, {:.3} mJ/frame (FC {:.3}, cluster {:.3}); {:.3} ms waiting for L3",
+            "estimated at FC {} MHz / cluster {} MHz / {} mV: {} cycles, {:.3} ms, {:.1} frame/s, {:.1} mW, {:.3} mJ/frame (FC {:.3}, cluster {:.3}); {:.3} ms waiting for L3",
             op.fc_mhz,
             op.cl_mhz,
             op.vdd_mv,
