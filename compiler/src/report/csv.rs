@@ -105,8 +105,10 @@ fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
             }
         }
         Value::Array(a) => {
+            // Shapes as `HxWxC`; lists of names (a layer's producers) separated by `;`.
             let parts: Vec<String> = a.iter().map(scalar).collect();
-            out.push((prefix.to_string(), parts.join("x")));
+            let numbers = parts.iter().all(|p| p.parse::<f64>().is_ok());
+            out.push((prefix.to_string(), parts.join(if numbers { "x" } else { ";" })));
         }
         Value::Scalar(s) => out.push((prefix.to_string(), s.clone())),
     }

@@ -49,6 +49,11 @@ pub struct L2Split {
 
 #[derive(Clone, Debug, Serialize)]
 pub struct DeployRow {
+    /// The layer's place in the plan (0 runs first), the layers whose outputs it reads
+    /// ("input": the network's input) and its output's element type.
+    pub index: usize,
+    pub inputs_from: Vec<String>,
+    pub output_dtype: String,
     pub tiles: u32,
     /// Output tile `[h, w, c]`.
     pub tile: [u32; 3],
@@ -299,7 +304,20 @@ pub fn from_plan(
         };
         l1_tiles += lp.tiles as u64;
         l3_traffic += udma;
+        let inputs_from = lp
+            .l2
+            .input_tensors
+            .iter()
+            .map(|t| match plan.layers[..i].iter().rev().find(|p| &p.l2.output_tensor == t) {
+                Some(p) => p.name.clone(),
+                None if *t == plan.io.input_name => "input".to_string(),
+                None => t.clone(),
+            })
+            .collect();
         row.deploy = Some(DeployRow {
+            index: i,
+            inputs_from,
+            output_dtype: lp.output.dtype.to_string(),
             tiles: lp.tiles,
             tile: [lp.tile.h, lp.tile.w, lp.tile.c],
             cores: lp.cores,
