@@ -1,7 +1,7 @@
 //! The emitted C's size on the chip without compiling it: what the network's objects take
 //! besides the plan's L2 array (`fn_l2`, whose size is the plan's own), as the sum of bytes
 //! known exactly from the plan (strings, L1 constant blobs, the dequantization tables) and
-//! counts of what `network.c` emits (layers, transfers, waits, kernel calls by kind, …) times
+//! counts of what `network.c` emits (layers, transfers with their waits, kernel calls by kind, …) times
 //! bytes per item fitted to rv32imc -O3 builds of many plans (`code_model_fit.rs`, made by
 //! `cargo run --release -p frontnet-tests --bin fit-code-model`). Planning reserves the
 //! estimate plus the fit's largest error, so that a plan is never short of the code it emits;
@@ -34,8 +34,8 @@ pub const FEATURES: [&str; 17] = [
     "unrolled_i32_values",
 ];
 
-/// A compressed `li` takes a 6-bit immediate, a plain one 12 bits; larger offsets take a `lui`
-/// too. Offsets and ids beyond 12 bits are what moves a call's size.
+/// A compressed `li` takes a 6-bit immediate, a plain one 12 bits; larger values take a `lui`
+/// too. Offsets beyond 12 bits and transfer ids beyond 5 are what moves a call's size.
 const SHORT_IMMEDIATE: u32 = 2047;
 const COMPRESSED_IMMEDIATE: u32 = 31;
 
