@@ -7,31 +7,12 @@ The application's 160x96 crop of it is therefore the sample itself, so its pose 
 
 import pathlib
 
+from pgm import read_pgm  # scripts/pgm.py, beside this script
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SOURCE = ROOT / "examples/frontnet-160x32/sample-87.pgm"
 TARGET = ROOT / "examples/sample-87.162x162.pgm"
 SIDE = 162
-
-
-def read_pgm(path):
-    """Width, height and pixels of a binary PGM (P5, maxval 255), comments allowed."""
-    data = path.read_bytes()
-    tokens, at = [], 0
-    while len(tokens) < 4:
-        while data[at:at + 1].isspace():
-            at += 1
-        if data[at:at + 1] == b"#":
-            at = data.index(b"\n", at) + 1
-            continue
-        start = at
-        while not data[at:at + 1].isspace():
-            at += 1
-        tokens.append(data[start:at])
-    magic, w, h, maxval = tokens[0], int(tokens[1]), int(tokens[2]), int(tokens[3])
-    assert magic == b"P5" and maxval == 255, f"{path}: not an 8-bit binary PGM"
-    pixels = data[at + 1:at + 1 + w * h]
-    assert len(pixels) == w * h, f"{path}: short"
-    return w, h, pixels
 
 
 def main():

@@ -30,28 +30,12 @@ from foxglove import messages as fm
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.writer import Writer as Ros2Writer
 
+from pgm import read_pgm  # scripts/pgm.py, beside this script
+
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 OUT = os.path.join(ROOT, "tests", "fixtures", "replay")
 W, H = 160, 96
 T0 = 1_700_000_000_000_000_000
-
-
-def read_pgm(path):
-    data = open(path, "rb").read()
-    parts, at = [], 0
-    while len(parts) < 4:
-        while data[at:at + 1].isspace():
-            at += 1
-        if data[at:at + 1] == b"#":
-            at = data.index(b"\n", at) + 1
-            continue
-        end = at
-        while not data[end:end + 1].isspace():
-            end += 1
-        parts.append(data[at:end])
-        at = end
-    w, h = int(parts[1]), int(parts[2])
-    return w, h, data[at + 1:at + 1 + w * h]
 
 
 def frames():
