@@ -181,7 +181,7 @@ pub(super) fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes:
 
 /// How the cores share a conv tile: the im2col kernel's channel blocks or the conv's own
 /// pixels (before a fused pool).
-pub(super) fn work_split(spec: &LayerSpec, out: &Region, cores: u32) -> WorkSplit {
+fn work_split(spec: &LayerSpec, out: &Region, cores: u32) -> WorkSplit {
     match &spec.kernel {
         Kernel::Conv(c) if c.im2col => {
             let [rows, cols] =
@@ -193,14 +193,36 @@ pub(super) fn work_split(spec: &LayerSpec, out: &Region, cores: u32) -> WorkSpli
 }
 
 /// The L1 slots a tile's call uses: of its input (each input's), weights and output buffers.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug)]
 pub(super) struct Slots {
     pub input: usize,
     pub weights: usize,
     pub output: usize,
 }
 
-/// The kernel call of tile number `index` of a layer, on the buffers of `slots`.
+/// The work of a tile's kernel call on `cores` — its regions, pads and how the cores share it
+/// — on no buffers yet: what the cost model reads of a call, so the tile search can bound a
+/// tiling's cycles before laying out its L1.
+pub(super) fn tile_work(spec: &LayerSpec, tile: &Tile, cores: u32) -> KernelCall {
+    KernelCall {
+        layer: 0,
+        tile: 0,
+        out: tile.out,
+        input: tile.input,
+        pads: tile.pads,
+        in_addr: Vec::new(),
+        out_addr: 0,
+        weights_addr: None,
+        kappa_addr: None,
+        lambda_addr: None,
+        scratch_addr: None,
+        im2col_addr: None,
+        im2col_bytes: 0,
+        split: work_split(spec, &tile.out, cores),
+    }
+}
+
+/// The kernel call of tile number `index` of a layer: its work on the buffers of `slots`.
 pub(super) fn kernel_call(
     spec: &LayerSpec,
     layer: u32,
@@ -212,9 +234,6 @@ pub(super) fn kernel_call(
     KernelCall {
         layer,
         tile: index,
-        out: tile.out,
-        input: tile.input,
-        pads: tile.pads,
         in_addr: layout.inputs.iter().map(|s| s[slots.input]).collect(),
         out_addr: layout.outputs[slots.output],
         weights_addr: layout.weights.get(slots.weights).copied(),
@@ -223,7 +242,7 @@ pub(super) fn kernel_call(
         scratch_addr: layout.scratch,
         im2col_addr: layout.im2col,
         im2col_bytes: layout.im2col_bytes,
-        split: work_split(spec, &tile.out, layout.cores),
+        ..tile_work(spec, tile, layout.cores)
     }
 }
 

@@ -2,12 +2,12 @@
 //! whose L1 layout fits the budget. The estimate of a candidate does not depend on where its
 //! buffers live in L2, so tiles are chosen before any placement.
 
-use frontnet_ir::plan::{Budgets, Kernel, KernelCall, TileShape};
+use frontnet_ir::plan::{Budgets, Kernel, TileShape};
 
 use super::err;
 use super::geometry;
 use super::layers::{LayerOp, LayerSpec};
-use super::schedule::{CoreUse, Ids, L1Layout, L1Sizes, L2Side, l1_layout, l1_sizes, layer_steps, work_split};
+use super::schedule::{CoreUse, Ids, L1Layout, L1Sizes, L2Side, l1_layout, l1_sizes, layer_steps, tile_work};
 use crate::cost::{CostParams, kernel_cycles, simulate};
 use crate::error::{CompileError, Result};
 use crate::target::Target;
@@ -115,22 +115,7 @@ fn cycles_bound(
     classes
         .iter()
         .map(|(n, tile)| {
-            let call = KernelCall {
-                layer: 0,
-                tile: 0,
-                out: tile.out,
-                input: tile.input,
-                pads: tile.pads,
-                in_addr: Vec::new(),
-                out_addr: 0,
-                weights_addr: None,
-                kappa_addr: None,
-                lambda_addr: None,
-                scratch_addr: None,
-                im2col_addr: None,
-                im2col_bytes: 0,
-                split: work_split(spec, &tile.out, cores),
-            };
+            let call = tile_work(spec, tile, cores);
             *n as f64 * (kernel_cycles(cost, shape, &call) + cost.dma_start_sw_cycles)
         })
         .sum()
