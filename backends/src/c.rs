@@ -68,11 +68,6 @@ impl Backend for CBackend {
         Some(code_model::estimate(plan))
     }
 
-    /// The network objects' code and data less the L2 array (the plan's own).
-    fn code_besides_arrays(&self, code: &frontnet_ir::plan::CodeBytes, plan: &DeployPlan) -> u64 {
-        (code.text + code.data + code.bss).saturating_sub(u64::from(array_bytes(plan)[1]))
-    }
-
     /// The network's code plus the rest of a PMSIS application. (L1 is allocated at run time,
     /// so it takes no L2.)
     fn code_reserve(&self, code_bytes: u64, plan: &DeployPlan, app_runtime_bytes: u64) -> u64 {

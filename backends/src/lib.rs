@@ -43,8 +43,11 @@ pub trait Backend {
     /// The emitted code's bytes besides the plan's arrays, estimated from the plan without a
     /// compiler (None: the backend has no model, and the target's figure stands).
     fn estimate_code(&self, plan: &DeployPlan) -> Option<CodeEstimate>;
-    /// The bytes of measured sections besides the plan's arrays.
-    fn code_besides_arrays(&self, code: &CodeBytes, plan: &DeployPlan) -> u64;
+    /// The bytes of measured sections besides the plan's arrays (the network objects hold the
+    /// L2 array, whose size is the plan's own).
+    fn code_besides_arrays(&self, code: &CodeBytes, plan: &DeployPlan) -> u64 {
+        (code.text + code.data + code.bss).saturating_sub(u64::from(c::array_bytes(plan)[1]))
+    }
     /// L2 bytes the application takes besides the plan's arrays, given its code's
     /// (`code_bytes`, measured or estimated) and the target's figure for the rest of a
     /// firmware (`app_runtime_bytes`).

@@ -41,10 +41,6 @@ impl Backend for RustBackend {
         None
     }
 
-    fn code_besides_arrays(&self, code: &CodeBytes, plan: &DeployPlan) -> u64 {
-        (code.text + code.data + code.bss).saturating_sub(u64::from(c::array_bytes(plan)[1]))
-    }
-
     fn code_reserve(&self, code_bytes: u64, _plan: &DeployPlan, app_runtime_bytes: u64) -> u64 {
         code_bytes + app_runtime_bytes
     }

@@ -5,7 +5,7 @@
 //! never the fit's.
 
 use frontnet_backends::Backend;
-use frontnet_backends::c::{CBackend, array_bytes};
+use frontnet_backends::c::CBackend;
 use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
@@ -69,6 +69,7 @@ pub fn random_samples(seeds: std::ops::Range<u64>) -> Vec<Sample> {
 /// compiler and picolibc).
 pub fn measured_bytes(plan: &DeployPlan) -> Result<Option<u64>, String> {
     let valid = frontnet_ir::plan_valid::validate(plan).map_err(|e| e.to_string())?;
-    let code = CBackend::default().measure_code(valid).map_err(|e| e.to_string())?;
-    Ok(code.map(|c| (c.text + c.data + c.bss).saturating_sub(u64::from(array_bytes(plan)[1]))))
+    let backend = CBackend::default();
+    let code = backend.measure_code(valid).map_err(|e| e.to_string())?;
+    Ok(code.map(|c| backend.code_besides_arrays(&c, plan)))
 }

@@ -11,6 +11,7 @@ pub mod plan_summary;
 
 use std::fmt::Write;
 
+use frontnet_backends::Backend;
 use frontnet_ir::Graph;
 use frontnet_ir::counts::{model_totals, node_counts, unbuffered};
 use frontnet_ir::plan::{DeployPlan, Engine, ModelTotals, Step, WeightsHome};
@@ -128,6 +129,10 @@ pub struct DeployTotals {
     /// The emitted C's sections on RV32, when --measure-code compiled it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub code_bytes: Option<CodeBytes>,
+    /// The network's code besides the plan's arrays: those sections' (less the L2 array they
+    /// hold) when measured, else the estimate's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub code_network_bytes: Option<u64>,
     pub cycles: u64,
     pub latency_ms: f64,
     pub fps: f64,
@@ -342,7 +347,8 @@ pub fn from_plan(
     }
     r.layers = rows;
     let b = plan.budgets;
-    let (l2_boot, l2_plan_in) = l2_plan_in(plan, target)?;
+    let l2 = crate::tiler::l2_plan_in(target, plan.policy)?;
+    let (l2_boot, l2_plan_in) = (u64::from(l2.boot_rom), u64::from(l2.plan_in));
     r.totals.deploy = Some(DeployTotals {
         policy: plan.policy.name().to_string(),
         peak_l2_bytes: code + plan.used[1] as u64,
@@ -361,6 +367,11 @@ pub fn from_plan(
         code_needed_bytes: plan.code.needed_reserve.map(u64::from),
         code_estimate: plan.code.estimate,
         code_bytes: plan.code.measured,
+        code_network_bytes: match (&plan.code.measured, &plan.code.estimate) {
+            (Some(c), _) => Some(frontnet_backends::c::CBackend::default().code_besides_arrays(c, plan)),
+            (None, Some(e)) => Some(e.bytes),
+            (None, None) => None,
+        },
         cycles: est.cycles.round() as u64,
         latency_ms: est.latency_ms,
         fps: est.fps,
@@ -559,18 +570,6 @@ fn limiter(t: &crate::cost::Timeline) -> &'static str {
     }
 }
 
-/// The L2 the plan may fill, and what the boot ROM keeps of it: the target's L2 less that
-/// (default policy), or DORY's configured base (--policy dory, which keeps nothing apart).
-fn l2_plan_in(plan: &DeployPlan, target: &Target) -> Result<(u64, u64)> {
-    Ok(match plan.policy {
-        frontnet_ir::plan::Policy::Default => {
-            let boot = u64::from(target.int("l2_boot_rom_bytes")?);
-            (boot, u64::from(target.int("l2_bytes")?).saturating_sub(boot))
-        }
-        frontnet_ir::plan::Policy::Dory => (0, u64::from(target.int("dory_l2_base_bytes")?)),
-    })
-}
-
 /// The L2 budget's arithmetic, once: what the plan may fill, the code reserve (and where it
 /// came from), what is left for the plan's arrays, what they use, the peak.
 fn l2_story(d: &DeployTotals, out: &mut String) {
@@ -592,9 +591,8 @@ fn l2_story(d: &DeployTotals, out: &mut String) {
             thousands(e.error_bytes),
             rest(e.bound())
         ),
-        (ReserveSource::Measured, _, Some(c)) => {
-            // The measured objects hold the L2 array too (the plan's own, counted below).
-            let network = (c.text + c.data + c.bss).saturating_sub(d.l2.used.max(4));
+        (ReserveSource::Measured, _, Some(_)) => {
+            let network = d.code_network_bytes.unwrap_or(0);
             format!("measured: the network's code {} B on rv32imc -O3{}", thousands(network), rest(network))
         }
         (ReserveSource::Given, ..) => "--code-reserve".to_string(),

@@ -36,6 +36,26 @@ pub struct PlanOptions {
     pub code_reserve: Option<u32>,
 }
 
+/// The L2 a policy plans in (code and arrays together), and what the boot ROM keeps of the
+/// chip's L2 for it.
+#[derive(Clone, Copy, Debug)]
+pub struct L2PlanIn {
+    pub boot_rom: u32,
+    pub plan_in: u32,
+}
+
+/// The L2 `policy` plans in: the target's L2 less the top a flash-booted image must leave to
+/// the boot ROM, or DORY's configured base under `--policy dory` (which keeps nothing apart).
+pub fn l2_plan_in(t: &Target, policy: Policy) -> Result<L2PlanIn> {
+    Ok(match policy {
+        Policy::Default => {
+            let boot_rom = t.int("l2_boot_rom_bytes")?;
+            L2PlanIn { boot_rom, plan_in: t.int("l2_bytes")?.saturating_sub(boot_rom) }
+        }
+        Policy::Dory => L2PlanIn { boot_rom: 0, plan_in: t.int("dory_l2_base_bytes")? },
+    })
+}
+
 /// The memory budgets for a policy, with the user's overrides.
 pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
     let cores = t.int("cores")?;
@@ -44,14 +64,11 @@ pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
         Policy::Dory => [t.int("dory_master_stack_bytes")?, t.int("dory_slave_stack_bytes")?],
     };
     let l1 = t.int("l1_base_bytes")?.saturating_sub(stacks[0] + (cores - 1) * stacks[1]);
-    let (code, l2_base) = match o.policy {
-        Policy::Default => (
-            t.int("code_reserve_bytes")?,
-            // A flash-booted image must leave the boot ROM's top of L2 free.
-            t.int("l2_bytes")?.saturating_sub(t.int("l2_boot_rom_bytes")?),
-        ),
-        Policy::Dory => (t.int("dory_code_reserve_bytes")?, t.int("dory_l2_base_bytes")?),
+    let code = match o.policy {
+        Policy::Default => t.int("code_reserve_bytes")?,
+        Policy::Dory => t.int("dory_code_reserve_bytes")?,
     };
+    let l2_base = l2_plan_in(t, o.policy)?.plan_in;
     let code = o.code_reserve.unwrap_or(code);
     if o.l2_budget.is_none() && code >= l2_base {
         return Err(CompileError::file(
