@@ -100,7 +100,13 @@ fn kernel(lp: &LayerPlan, k: &KernelCall) -> Result<rt::Step> {
     Ok(match &lp.kernel {
         Kernel::Conv(a) => {
             let windows = lp.requant == RequantMode::Window;
-            let im2col = frontnet_runtime_gap8::abi::im2col_layout(a.weights_per_channel, lp.cores, o.c, windows);
+            let im2col = frontnet_runtime_gap8::abi::im2col_layout(
+                a.weights_per_channel,
+                lp.cores,
+                o.c,
+                windows,
+                a.im2col_columns(),
+            );
             rt::Step::Conv(rt::ConvArgs {
                 input,
                 out: k.out_addr,

@@ -219,6 +219,13 @@ pub struct PoolWindow {
     pub pads: [u32; 4],
 }
 
+impl PoolWindow {
+    /// `[k_h, k_w, s_h, s_w]`, as the kernel ABI's pool rules take it.
+    pub const fn shape(&self) -> [u32; 4] {
+        [self.kernel[0], self.kernel[1], self.stride[0], self.stride[1]]
+    }
+}
+
 /// `clamp((mul·x + add) >> shift, min, max)` on each element.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -250,6 +257,13 @@ pub struct ConvKernel {
     pub weights_per_channel: u32,
     pub requant: Requant,
     pub pool: Option<PoolWindow>,
+}
+
+impl ConvKernel {
+    /// The im2col columns each core gathers (`abi::im2col_columns`).
+    pub fn im2col_columns(&self) -> u32 {
+        frontnet_runtime_gap8::abi::im2col_columns(self.pool.map(|p| p.shape()), self.weights_per_channel)
+    }
 }
 
 /// An average pool: `clamp((floor(Σ window · mul / count) + add) >> shift, min, max)`, `count`

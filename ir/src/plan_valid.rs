@@ -754,7 +754,8 @@ impl<'p> Checker<'p> {
                             c.groups
                         ));
                     }
-                    let need = abi::im2col_layout(taps, lp.cores, oc, mode == RequantMode::Window).bytes;
+                    let need =
+                        abi::im2col_layout(taps, lp.cores, oc, mode == RequantMode::Window, c.im2col_columns()).bytes;
                     if call.im2col_addr.is_none() || call.im2col_bytes < need {
                         return Err(format!(
                             "its im2col buffer holds {} B; the im2col path of {oc} channels on {} cores needs {need} B",

@@ -2,10 +2,12 @@
  * runs as PULP-NN does: each core gathers two output pixels' receptive fields into its im2col
  * columns, then a 4x2 kernel dots them with four output channels' weight rows at a time, four
  * bytes per step. The 4-byte dot product is XpulpV2's sdotusp4 when built with FN_XPULPV2 (the
- * GAP8 toolchain; network.mk sets it), portable C otherwise. Cores without SIMD (the host,
- * rv32imac) also pool a fused 2x2/2 max-pool on the accumulators (one requantization per pooled
- * output) with a direct 4-pixel x 4-channel kernel for one-channel 5x5/2 first layers, and take
- * a lone last pixel with a 4x1 kernel; every path gives the same bits. */
+ * GAP8 toolchain; network.mk sets it), portable C otherwise; on the chip the inner loops are
+ * hardware loops of post-increment loads. A fused 2x2/2 max-pool is taken on the accumulators
+ * (one requantization per pooled output): on the chip a 4x4 kernel over the window's four
+ * columns, on cores without SIMD (the host, rv32imac) a direct 4-pixel x 4-channel kernel for
+ * one-channel 5x5/2 first layers; those cores also take a lone last pixel with a 4x1 kernel.
+ * Every path gives the same bits. */
 #include <string.h>
 
 #include "fn_runtime.h"
@@ -137,31 +139,59 @@ FN_INLINE uint32_t conv_taps(const fn_conv_args *a) {
     return a->k_h * a->k_w * a->in_c;
 }
 
+#if defined(FN_XPULPV2) && defined(__riscv)
+/* n words from s to d (either may be misaligned: the cores take a misaligned word in two
+ * accesses) in a hardware loop of post-increment loads and stores, two words a pass so that
+ * no store waits for its load; no branch per word. */
+FN_INLINE void copy_words(uint8_t *d, const uint8_t *s, uint32_t n) {
+    uint32_t a, b, pairs = n / 2;
+    if (pairs)
+        __asm__ volatile("lp.setup x0, %[n], 1f\n\t"
+                         "p.lw %[a], 4(%[s]!)\n\tp.lw %[b], 4(%[s]!)\n\tp.sw %[a], 4(%[d]!)\n\t"
+                         "1: p.sw %[b], 4(%[d]!)\n\t"
+                         : [s] "+r"(s), [d] "+r"(d), [a] "=&r"(a), [b] "=&r"(b)
+                         : [n] "r"(pairs)
+                         : "memory");
+    if (n & 1u) {
+        __asm__ volatile("lw %0, 0(%1)" : "=r"(a) : "r"(s) : "memory");
+        __asm__ volatile("sw %0, 0(%1)" : : "r"(a), "r"(d) : "memory");
+    }
+}
+
+/* n zero words at d (aligned), a hardware loop of post-increment stores. */
+FN_INLINE void zero_words(uint8_t *d, uint32_t n) {
+    if (n) __asm__ volatile("lp.setup x0, %[n], 1f\n\t1: p.sw zero, 4(%[d]!)\n\t" : [d] "+r"(d) : [n] "r"(n) : "memory");
+}
+#endif
+
 /* n bytes from s to d: as words when both ends and the length allow, else bytes. On the chip
- * a core loads and stores misaligned words in two accesses, so short runs (the rows of a
- * one-channel window) go a word at a time too: the asm keeps the compiler from splitting them. */
+ * a core loads and stores misaligned words in two accesses, so every run goes a word at a
+ * time there (the asm keeps the compiler from splitting them), then its last bytes. */
 FN_INLINE void copy_run(uint8_t *restrict d, const uint8_t *restrict s, uint32_t n) {
+#if defined(FN_XPULPV2) && defined(__riscv)
+    copy_words(d, s, n / 4);
+    for (uint32_t i = n & ~3u; i < n; i++) d[i] = s[i];
+#else
     if ((((uintptr_t)d | (uintptr_t)s | n) & 3u) == 0) {
         fn_word *dw = (fn_word *)(void *)d;
         const fn_word *sw = (const fn_word *)(const void *)s;
         for (uint32_t i = 0; i < n / 4; i++) dw[i] = sw[i];
         return;
     }
-    uint32_t i = 0;
-#if defined(FN_XPULPV2) && defined(__riscv)
-    for (; i + 4 <= n; i += 4) {
-        uint32_t v;
-        __asm__ volatile("lw %0, 0(%1)" : "=r"(v) : "r"(s + i) : "memory");
-        __asm__ volatile("sw %0, 0(%1)" : : "r"(v), "r"(d + i) : "memory");
-    }
+    for (uint32_t i = 0; i < n; i++) d[i] = s[i];
 #endif
-    for (; i < n; i++) d[i] = s[i];
 }
 
 FN_INLINE void zero_run(uint8_t *d, uint32_t n) {
     uint32_t i = 0;
-    if ((((uintptr_t)d | n) & 3u) == 0)
+    if ((((uintptr_t)d | n) & 3u) == 0) {
+#if defined(FN_XPULPV2) && defined(__riscv)
+        zero_words(d, n / 4);
+        return;
+#else
         for (; i < n; i += 4) *(fn_word *)(void *)(d + i) = 0;
+#endif
+    }
     for (; i < n; i++) d[i] = 0;
 }
 
@@ -170,24 +200,35 @@ FN_INLINE void zero_run(uint8_t *d, uint32_t n) {
  * conv loop copies windows wholly inside the tile itself (column_inside). */
 static void im2col(const fn_conv_args *a, const uint8_t *x, uint32_t oy, uint32_t ox, uint8_t *col, uint32_t n4) {
     uint32_t row = a->k_w * a->in_c;
-    int32_t c0 = (int32_t)(ox * a->s_w) - (int32_t)a->pad_l, c1 = c0 + (int32_t)((a->k_w - 1) * a->d_w);
-    int inside_w = a->d_w == 1 && c0 >= 0 && c1 < (int32_t)a->in_w;
+    int32_t c0 = (int32_t)(ox * a->s_w) - (int32_t)a->pad_l;
+    /* Undilated, a kernel row's taps inside the tile are one run [kx_lo, kx_hi) of the input. */
+    uint32_t kx_lo = 0, kx_hi = a->k_w;
+    if (a->d_w == 1) {
+        kx_lo = c0 < 0 ? (uint32_t)-c0 : 0;
+        int32_t past = c0 + (int32_t)a->k_w - (int32_t)a->in_w;
+        kx_hi = past > 0 ? ((uint32_t)past >= a->k_w ? 0 : a->k_w - (uint32_t)past) : a->k_w;
+        if (kx_hi < kx_lo) kx_hi = kx_lo;
+    }
     uint8_t *start = col;
-    for (uint32_t ky = 0; ky < a->k_h; ky++) {
+    for (uint32_t ky = 0; ky < a->k_h; ky++, col += row) {
         int32_t r = (int32_t)(oy * a->s_h + ky * a->d_h) - (int32_t)a->pad_t;
-        int inside_h = r >= 0 && r < (int32_t)a->in_h;
-        /* Inside the tile and undilated, a kernel row is one contiguous run of the input. */
-        if (inside_w && inside_h) {
-            copy_run(col, x + ((uint32_t)r * a->in_w + (uint32_t)c0) * a->in_c, row);
-            col += row;
+        if (r < 0 || r >= (int32_t)a->in_h) {
+            zero_run(col, row);
             continue;
         }
-        for (uint32_t kx = 0; kx < a->k_w; kx++, col += a->in_c) {
-            int32_t c = (int32_t)(ox * a->s_w + kx * a->d_w) - (int32_t)a->pad_l;
-            if (!inside_h || c < 0 || c >= (int32_t)a->in_w)
-                zero_run(col, a->in_c);
+        const uint8_t *src = x + (uint32_t)r * a->in_w * a->in_c;
+        if (a->d_w == 1) {
+            zero_run(col, kx_lo * a->in_c);
+            copy_run(col + kx_lo * a->in_c, src + (uint32_t)(c0 + (int32_t)kx_lo) * a->in_c, (kx_hi - kx_lo) * a->in_c);
+            zero_run(col + kx_hi * a->in_c, (a->k_w - kx_hi) * a->in_c);
+            continue;
+        }
+        for (uint32_t kx = 0; kx < a->k_w; kx++) {
+            int32_t c = c0 + (int32_t)(kx * a->d_w);
+            if (c < 0 || c >= (int32_t)a->in_w)
+                zero_run(col + kx * a->in_c, a->in_c);
             else
-                copy_run(col, x + ((uint32_t)r * a->in_w + (uint32_t)c) * a->in_c, a->in_c);
+                copy_run(col + kx * a->in_c, src + (uint32_t)c * a->in_c, a->in_c);
         }
     }
     zero_run(col, n4 - (uint32_t)(col - start));
@@ -264,31 +305,40 @@ FN_INLINE void dot_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint
      * per 128 MACs, no address arithmetic. */
     /* The six loaded words in fixed temporaries (t0-t2, t4-t6): the accumulators and
      * pointers alone use up GCC's 30 asm operands. */
-#define FN_WORD_4X2                                                                                  \
+#define FN_WORD_4X2_LOADS                                                                            \
     "p.lw t0, 4(%[p]!)\n\tp.lw t1, 4(%[q]!)\n\tp.lw t2, 4(%[w0]!)\n\tp.lw t4, 4(%[w1]!)\n\t"          \
-    "p.lw t5, 4(%[w2]!)\n\tp.lw t6, 4(%[w3]!)\n\t"                                                      \
+    "p.lw t5, 4(%[w2]!)\n\tp.lw t6, 4(%[w3]!)\n\t"
+#define FN_WORD_4X2_DOTS                                                                             \
     "pv.sdotusp.b %[s0], t0, t2\n\tpv.sdotusp.b %[s1], t0, t4\n\t"                                      \
     "pv.sdotusp.b %[s2], t0, t5\n\tpv.sdotusp.b %[s3], t0, t6\n\t"                                      \
     "pv.sdotusp.b %[t0], t1, t2\n\tpv.sdotusp.b %[t1], t1, t4\n\t"                                      \
-    "pv.sdotusp.b %[t2], t1, t5\n\tpv.sdotusp.b %[t3], t1, t6\n\t"
-    if (p + 16 <= end) {
-        const uint8_t *end16 = p + ((uint32_t)(end - p) & ~15u);
-        __asm__ volatile("1:\n\t" FN_WORD_4X2 FN_WORD_4X2 FN_WORD_4X2 FN_WORD_4X2 "bltu %[p], %[e], 1b\n\t"
+    "pv.sdotusp.b %[t2], t1, t5\n\t"
+#define FN_WORD_4X2 FN_WORD_4X2_LOADS FN_WORD_4X2_DOTS "pv.sdotusp.b %[t3], t1, t6\n\t"
+/* The loop's last word: its last instruction ends the hardware loop (label 1). */
+#define FN_LAST_WORD_4X2 FN_WORD_4X2_LOADS FN_WORD_4X2_DOTS "1: pv.sdotusp.b %[t3], t1, t6\n\t"
+    /* Four words a pass in a hardware loop (lp.setup: no branch, no counter), then the last
+     * one to three words a word a pass. */
+    uint32_t quads = n4 / 16, rest = (n4 / 4) & 3u;
+    if (quads) {
+        __asm__ volatile("lp.setup x0, %[n], 1f\n\t" FN_WORD_4X2 FN_WORD_4X2 FN_WORD_4X2 FN_LAST_WORD_4X2
                          : [p] "+r"(p), [q] "+r"(q), [w0] "+r"(w0), [w1] "+r"(w1), [w2] "+r"(w2), [w3] "+r"(w3),
                            [s0] "+r"(s0), [s1] "+r"(s1), [s2] "+r"(s2), [s3] "+r"(s3), [t0] "+r"(t0),
                            [t1] "+r"(t1), [t2] "+r"(t2), [t3] "+r"(t3)
-                         : [e] "r"(end16)
+                         : [n] "r"(quads)
                          : "t0", "t1", "t2", "t4", "t5", "t6", "memory");
     }
-    /* The last one to three words, a word a pass. */
-    if (p < end) {
-        __asm__ volatile("1:\n\t" FN_WORD_4X2 "bltu %[p], %[e], 1b\n\t"
+    if (rest) {
+        __asm__ volatile("lp.setup x0, %[n], 1f\n\t" FN_LAST_WORD_4X2
                          : [p] "+r"(p), [q] "+r"(q), [w0] "+r"(w0), [w1] "+r"(w1), [w2] "+r"(w2), [w3] "+r"(w3),
                            [s0] "+r"(s0), [s1] "+r"(s1), [s2] "+r"(s2), [s3] "+r"(s3), [t0] "+r"(t0),
                            [t1] "+r"(t1), [t2] "+r"(t2), [t3] "+r"(t3)
-                         : [e] "r"(end)
+                         : [n] "r"(rest)
                          : "t0", "t1", "t2", "t4", "t5", "t6", "memory");
     }
+    (void)end;
+#undef FN_LAST_WORD_4X2
+#undef FN_WORD_4X2_DOTS
+#undef FN_WORD_4X2_LOADS
 #undef FN_WORD_4X2
 #elif defined(FN_XPULPV2)
     for (; p + 8 <= end; p += 8, q += 8, w0 += 8, w1 += 8, w2 += 8, w3 += 8) {
@@ -337,6 +387,54 @@ FN_INLINE void dot_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint
 #endif
     acc[0] = s0, acc[1] = s1, acc[2] = s2, acc[3] = s3, acc[4] = t0, acc[5] = t1, acc[6] = t2, acc[7] = t3;
 }
+
+#ifdef FN_XPULPV2
+/* Four columns (c, c + n4, c + 2 n4, c + 3 n4) against four weight rows (w .. w + 3 n4):
+ * acc[4 * ch + px], channel ch of pixel px. On the chip one pass loads a word of each column
+ * and each row with the rows' and columns' common stride in registers (p.lw rd, rs(base)),
+ * then 16 dot products: 8 loads per 64 MACs where the 4x2 kernel needs 12, in a hardware
+ * loop. The accumulators start at zero inside the asm (an input-output operand counts twice
+ * against GCC's 30). */
+FN_INLINE void dot_4x4(const uint8_t *c, const int8_t *w, uint32_t n4, int32_t acc[16]) {
+#ifdef __riscv
+    uint32_t o1 = n4, o2 = 2 * n4, o3 = 3 * n4, words = n4 / 4;
+    int32_t a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23, a30, a31, a32, a33;
+    __asm__ volatile(
+        "li %[a00], 0\n\tli %[a01], 0\n\tli %[a02], 0\n\tli %[a03], 0\n\t"
+        "li %[a10], 0\n\tli %[a11], 0\n\tli %[a12], 0\n\tli %[a13], 0\n\t"
+        "li %[a20], 0\n\tli %[a21], 0\n\tli %[a22], 0\n\tli %[a23], 0\n\t"
+        "li %[a30], 0\n\tli %[a31], 0\n\tli %[a32], 0\n\tli %[a33], 0\n\t"
+        "lp.setup x0, %[n], 1f\n\t"
+        "p.lw t1, %[o1](%[c])\n\tp.lw t2, %[o2](%[c])\n\tp.lw t3, %[o3](%[c])\n\tp.lw t0, 4(%[c]!)\n\t"
+        "p.lw t4, %[o1](%[w])\n\tp.lw t5, %[o2](%[w])\n\t"
+        "pv.sdotusp.b %[a10], t0, t4\n\tpv.sdotusp.b %[a11], t1, t4\n\t"
+        "pv.sdotusp.b %[a12], t2, t4\n\tpv.sdotusp.b %[a13], t3, t4\n\t"
+        "p.lw t4, %[o3](%[w])\n\t"
+        "pv.sdotusp.b %[a20], t0, t5\n\tpv.sdotusp.b %[a21], t1, t5\n\t"
+        "pv.sdotusp.b %[a22], t2, t5\n\tpv.sdotusp.b %[a23], t3, t5\n\t"
+        "p.lw t5, 4(%[w]!)\n\t"
+        "pv.sdotusp.b %[a30], t0, t4\n\tpv.sdotusp.b %[a31], t1, t4\n\t"
+        "pv.sdotusp.b %[a32], t2, t4\n\tpv.sdotusp.b %[a33], t3, t4\n\t"
+        "pv.sdotusp.b %[a00], t0, t5\n\tpv.sdotusp.b %[a01], t1, t5\n\t"
+        "pv.sdotusp.b %[a02], t2, t5\n\t1: pv.sdotusp.b %[a03], t3, t5\n\t"
+        : [c] "+r"(c), [w] "+r"(w), [a00] "=&r"(a00), [a01] "=&r"(a01), [a02] "=&r"(a02), [a03] "=&r"(a03),
+          [a10] "=&r"(a10), [a11] "=&r"(a11), [a12] "=&r"(a12), [a13] "=&r"(a13), [a20] "=&r"(a20),
+          [a21] "=&r"(a21), [a22] "=&r"(a22), [a23] "=&r"(a23), [a30] "=&r"(a30), [a31] "=&r"(a31),
+          [a32] "=&r"(a32), [a33] "=&r"(a33)
+        : [o1] "r"(o1), [o2] "r"(o2), [o3] "r"(o3), [n] "r"(words)
+        : "t0", "t1", "t2", "t3", "t4", "t5", "memory");
+    acc[0] = a00, acc[1] = a01, acc[2] = a02, acc[3] = a03, acc[4] = a10, acc[5] = a11, acc[6] = a12, acc[7] = a13;
+    acc[8] = a20, acc[9] = a21, acc[10] = a22, acc[11] = a23, acc[12] = a30, acc[13] = a31, acc[14] = a32;
+    acc[15] = a33;
+#else
+    int32_t top[8], bottom[8];
+    dot_4x2(c, c + n4, w, n4, n4, top);
+    dot_4x2(c + 2 * n4, c + 3 * n4, w, n4, n4, bottom);
+    for (uint32_t ch = 0; ch < 4; ch++)
+        acc[4 * ch] = top[ch], acc[4 * ch + 1] = top[4 + ch], acc[4 * ch + 2] = bottom[ch], acc[4 * ch + 3] = bottom[4 + ch];
+#endif
+}
+#endif
 
 #ifndef FN_XPULPV2
 /* A pair's lone last pixel (an odd pixel count) on cores without SIMD: one column against four
@@ -461,7 +559,7 @@ FN_INLINE conv_rq conv_rq_of(const fn_conv_args *a, uint8_t *l1, uint32_t table,
  * from acc[j], and (second != 0) the next pixel's at out[second + j] from acc[4 + j]. One loop
  * per mode, the mode tested once per group. */
 static void store_group(const conv_rq *q, uint8_t *out, uint32_t second, uint32_t co, uint32_t group,
-                        const int32_t acc[8]) {
+                        const int32_t *acc) {
     const fn_sword *k32 = (const fn_sword *)(const void *)q->kappa + co, *l32 = (const fn_sword *)(const void *)q->lambda + co;
     fn_rq32 r = q->r32;
     switch (q->mode) {
@@ -495,6 +593,161 @@ static void store_group(const conv_rq *q, uint8_t *out, uint32_t second, uint32_
         }
     }
 }
+
+/* Whether channel c's requantization decreases with its accumulator (kappa < 0). */
+FN_INLINE int falls(const conv_rq *q, uint32_t c) {
+    return read_int(q->kappa + c * q->param_bytes, q->param_bytes) < 0;
+}
+
+/* The pooled accumulator of channel c over `n` candidates. */
+FN_INLINE int32_t pool_acc(const conv_rq *q, uint32_t c, const int32_t *v, uint32_t n) {
+    int32_t m = v[0];
+    if (falls(q, c)) {
+        for (uint32_t i = 1; i < n; i++) m = v[i] < m ? v[i] : m;
+    } else {
+        for (uint32_t i = 1; i < n; i++) m = v[i] > m ? v[i] : m;
+    }
+    return m;
+}
+
+/* Whether the call's 2x2/2 pool is fused on the accumulators (abi::pool_fused_on_accumulators). */
+static int fused_pool_fits(const fn_conv_args *a) {
+    return a->pool && a->pool_k_h == 2 && a->pool_k_w == 2 && a->pool_s_h == 2 && a->pool_s_w == 2 &&
+           conv_taps(a) <= FN_FUSED_POOL_MAX_TAPS;
+}
+
+/* Conv pixel (oy, ox)'s column: copied as row runs when its window lies inside the tile. */
+FN_INLINE void column_of(const fn_conv_args *a, const window_geometry *g, const uint8_t *x, uint32_t oy, uint32_t ox,
+                         uint8_t *col, uint32_t n4) {
+    if (inside(g, oy, ox))
+        column_inside(col, x + (oy * a->s_h - a->pad_t) * g->in_row + (ox * a->s_w - a->pad_l) * a->in_c, a->k_h, g->row,
+                      g->stride, n4);
+    else
+        im2col(a, x, oy, ox, col, n4);
+}
+
+#ifdef FN_XPULPV2
+/* clamp(v, lo, hi) in two instructions (p.max, p.min). */
+FN_INLINE int32_t clamp32(int32_t v, int32_t lo, int32_t hi) {
+#ifdef __riscv
+    __asm__("p.max %0, %0, %1" : "+r"(v) : "r"(lo));
+    __asm__("p.min %0, %0, %1" : "+r"(v) : "r"(hi));
+    return v;
+#else
+    v = v < lo ? lo : v;
+    return v > hi ? hi : v;
+#endif
+}
+
+FN_INLINE int32_t max32(int32_t a, int32_t b) {
+#ifdef __riscv
+    __asm__("p.max %0, %0, %1" : "+r"(a) : "r"(b));
+    return a;
+#else
+    return a > b ? a : b;
+#endif
+}
+
+/* clamp((k * acc + l) >> shift, lo, hi) for shifts of 1 to 31 from the 64-bit value's 32-bit
+ * halves: the shifted value's low word, saturated when the high word says it left int32. */
+FN_INLINE int32_t split_out(int32_t k, int32_t acc, int32_t l, uint32_t shift, int32_t lo, int32_t hi) {
+    uint32_t p_lo = (uint32_t)k * (uint32_t)acc, v_lo = p_lo + (uint32_t)l;
+    int32_t v_hi = (int32_t)(((int64_t)k * acc) >> 32) + (l >> 31) + (v_lo < p_lo);
+    int32_t top = v_hi >> shift;
+    int32_t low = (int32_t)((v_lo >> shift) | ((uint32_t)v_hi << (32u - shift)));
+    if (top != (low >> 31)) low = top < 0 ? INT32_MIN : INT32_MAX;
+    return clamp32(low, lo, hi);
+}
+
+/* Four accumulators of channels co .. co + 3 as outputs o[0..3], per mode: a fixed sequence of
+ * a few instructions each, the channels' constants loaded once. */
+FN_INLINE void store4(const conv_rq *rq, uint32_t co, const int32_t acc[4], uint8_t *o) {
+    fn_rq32 r = rq->r32;
+    int32_t lo = r.lo, hi = (int32_t)((uint32_t)r.lo + r.range);
+    uint32_t shift = r.shift;
+    const fn_sword *k32 = (const fn_sword *)(const void *)rq->kappa + co;
+    const fn_sword *l32 = (const fn_sword *)(const void *)rq->lambda + co;
+    switch (rq->mode) {
+    case FN_RQ_NARROW:
+        for (uint32_t j = 0; j < 4; j++)
+            o[j] = (uint8_t)clamp32((int32_t)((uint32_t)k32[j] * (uint32_t)acc[j] + (uint32_t)l32[j]) >> shift, lo, hi);
+        break;
+    case FN_RQ_WINDOW:
+        for (uint32_t j = 0; j < 4; j++) {
+            fn_window win = rq->windows[co + j];
+            uint32_t l = (uint32_t)l32[j] - rq->lo_shifted;
+            o[j] = (uint8_t)((uint32_t)lo + (((uint32_t)k32[j] * (uint32_t)clamp32(acc[j], win.lo_acc, win.hi_acc) + l) >> shift));
+        }
+        break;
+    case FN_RQ_SPLIT:
+        for (uint32_t j = 0; j < 4; j++) o[j] = (uint8_t)split_out(k32[j], acc[j], l32[j], shift, lo, hi);
+        break;
+    default:
+        store_group(rq, o, 0, co, 4, acc);
+    }
+}
+
+/* Four channels of a pixel pair on the chip: the 4x2 dot products and their eight outputs in
+ * one function of their own (not inlined into the conv loop), so that the accumulators, the
+ * channels' constants and the bounds stay in registers; inlined into the loop, the compiler
+ * spilled them and branched per output. o1 and o2 are the two pixels' outputs at channel co
+ * (o2 a spare word for a lone pixel). */
+static __attribute__((noinline)) void group_4x2(const uint8_t *p, const uint8_t *q, const int8_t *w, uint32_t n4,
+                                                const conv_rq *rq, uint32_t co, uint8_t *o1, uint8_t *o2) {
+    int32_t acc[8];
+    dot_4x2(p, q, w, n4, n4, acc);
+    store4(rq, co, acc, o1);
+    store4(rq, co, acc + 4, o2);
+}
+
+/* Channels 0 .. 4 * blocks - 1 of a 2x2-pooled output on the chip, four at a time: the 4x4
+ * kernel over the window's four columns (c, c + n4, c + 2 n4, c + 3 n4), each
+ * channel's largest accumulator (smallest where kappa < 0: the requantization then falls)
+ * requantized once into o. One call per pooled output, not per block: a first layer's blocks
+ * are short (25 taps), so a call's set-up would cost as much as its dot products. */
+static __attribute__((noinline)) void pooled_blocks_4x4(const uint8_t *c, const int8_t *w, uint32_t n4,
+                                                        const conv_rq *rq, uint32_t blocks, uint8_t *o) {
+    for (uint32_t co = 0; co < 4 * blocks; co += 4, w += 4 * n4) {
+        int32_t acc[16], m[4];
+        dot_4x4(c, w, n4, acc);
+        if (!falls(rq, co) && !falls(rq, co + 1) && !falls(rq, co + 2) && !falls(rq, co + 3)) {
+            for (uint32_t j = 0; j < 4; j++)
+                m[j] = max32(max32(acc[4 * j], acc[4 * j + 1]), max32(acc[4 * j + 2], acc[4 * j + 3]));
+        } else {
+            for (uint32_t j = 0; j < 4; j++) m[j] = pool_acc(rq, co + j, acc + 4 * j, 4);
+        }
+        store4(rq, co, m, o + co);
+    }
+}
+
+/* A conv with its 2x2/2 max-pool fused, on the chip: each core gathers a pooled output's four
+ * columns once, then runs pooled_blocks_4x4 on them. */
+static void conv_pool_body(void *arg) {
+    const fn_conv_args a = *(const fn_conv_args *)arg;
+    uint8_t *l1 = fn_memory(FN_L1);
+    const uint8_t *x = l1 + a.in;
+    uint32_t n = conv_taps(&a), n4 = round4(n), oc = a.out_c, oc4 = oc & ~3u, lo, hi;
+    const int8_t *w = (const int8_t *)(l1 + (n == n4 ? a.weights : packed_weights(&a)));
+    uint8_t *c = l1 + a.im2col + fn_core_id() * a.im2col_core_bytes;
+    conv_rq rq = conv_rq_of(&a, l1, window_table(&a), (int)a.requant_mode);
+    window_geometry g = geometry_of(&a);
+    share(a.out_h * a.out_w, &lo, &hi);
+    uint32_t py = lo / a.out_w, px = lo % a.out_w;
+    for (uint32_t i = lo; i < hi; i++) {
+        uint32_t oy = 2 * py, ox = 2 * px;
+        uint8_t *out = l1 + a.out + i * oc;
+        if (++px == a.out_w) px = 0, py++;
+        for (uint32_t j = 0; j < 4; j++) column_of(&a, &g, x, oy + j / 2, ox + j % 2, c + j * n4, n4);
+        pooled_blocks_4x4(c, w, n4, &rq, oc4 / 4, out);
+        for (uint32_t co = oc4; co < oc; co++) {
+            int32_t v[4], m[8];
+            for (uint32_t j = 0; j < 4; j++) v[j] = dot(c + j * n4, w + co * n4, n4);
+            m[0] = pool_acc(&rq, co, v, 4);
+            store_group(&rq, out + co, 0, co, 1, m);
+        }
+    }
+}
+#endif
 
 FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
     const fn_conv_args a = *args; /* one read of the L2 arguments */
@@ -538,7 +791,15 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
         {
             const uint8_t *second = two ? q : p;
             uint8_t *out = dst + i * oc;
+#ifdef FN_XPULPV2
+            uint8_t spare[4];
+            uint32_t co4 = c_lo + ((c_hi - c_lo) & ~3u);
+            for (uint32_t co = c_lo; co < co4; co += 4)
+                group_4x2(p, second, w + co * n4, n4, &rq, co, out + co, two ? out + oc + co : spare);
+            for (uint32_t co = co4; co < c_hi; co += 4) {
+#else
             for (uint32_t co = c_lo; co < c_hi; co += 4) {
+#endif
                 int32_t acc[8];
                 uint32_t group = c_hi - co < 4 ? c_hi - co : 4;
                 if (group == 4) {
@@ -636,29 +897,6 @@ static void quad_patch(const fn_conv_args *a, const uint8_t *x, uint32_t oy, uin
             int in = y >= 0 && y < (int32_t)a->in_h && z >= 0 && z < (int32_t)a->in_w;
             patch[r * 7 + c] = in ? x[(uint32_t)y * a->in_w + (uint32_t)z] : 0;
         }
-}
-
-/* Whether channel c's requantization decreases with its accumulator (kappa < 0). */
-FN_INLINE int falls(const conv_rq *q, uint32_t c) {
-    return read_int(q->kappa + c * q->param_bytes, q->param_bytes) < 0;
-}
-
-/* The pooled accumulator of channel c over `n` candidates. */
-FN_INLINE int32_t pool_acc(const conv_rq *q, uint32_t c, const int32_t *v, uint32_t n) {
-    int32_t m = v[0];
-    if (falls(q, c)) {
-        for (uint32_t i = 1; i < n; i++) m = v[i] < m ? v[i] : m;
-    } else {
-        for (uint32_t i = 1; i < n; i++) m = v[i] > m ? v[i] : m;
-    }
-    return m;
-}
-
-/* Whether the portable fused path applies: a 2x2/2 pool over a dense conv with short columns
- * (rebuilt per 4-channel group at the tile's borders). */
-static int fused_pool_fits(const fn_conv_args *a) {
-    return a->pool && a->pool_k_h == 2 && a->pool_k_w == 2 && a->pool_s_h == 2 && a->pool_s_w == 2 &&
-           conv_taps(a) <= FN_FUSED_POOL_MAX_TAPS;
 }
 
 static void conv_pool_body(void *arg) {
@@ -837,14 +1075,12 @@ void fn_pool(const fn_pool_args *a) {
  * It reads conv rows other cores wrote, so it runs as a second fork after the first has joined;
  * so does the im2col kernel after the cores have prepared its weights and windows. */
 void fn_conv(const fn_conv_args *a) {
-#ifndef FN_XPULPV2
     if (a->uses_im2col && fused_pool_fits(a)) {
         uint32_t n = conv_taps(a);
         if (n != round4(n) || (int)a->requant_mode == FN_RQ_WINDOW) fork_team(conv_prepare, a);
         fork_team(conv_pool_body, a);
         return;
     }
-#endif
     if (a->uses_im2col) {
         uint32_t n = conv_taps(a);
         if (n != round4(n) || (int)a->requant_mode == FN_RQ_WINDOW) fork_team(conv_prepare, a);

@@ -26,16 +26,38 @@ void fn_pmsis_use_l1(void *base, uint32_t bytes) {
  * most fn_max_command_bytes (DMA) or fn_ram_max_command_bytes (HyperRAM), the plan's. */
 enum engine { ENGINE_DMA, ENGINE_RAM_READ, ENGINE_RAM_WRITE };
 
+/* A command's engine and where its SDK request lives. */
 typedef struct {
     int engine;
-    pi_cl_dma_cmd_t dma;
-    pi_cl_ram_req_t ram;
+    pi_cl_dma_cmd_t *dma;
+    pi_cl_ram_req_t *ram;
 } request;
 
-static struct {
+/* The slots the master core reads and writes at every transfer live in L1: a cluster core's
+ * L2 access waits behind the DMA's own L2 traffic, hundreds of cycles while a transfer runs.
+ * The HyperRAM requests (larger, and L3 is slow anyway) stay in L2. */
+static PI_L1 struct {
     uint32_t id, busy;
-    request req;
+    int engine;
+    pi_cl_dma_cmd_t dma;
 } slots[FN_MAX_IN_FLIGHT];
+static pi_cl_ram_req_t slot_ram[FN_MAX_IN_FLIGHT];
+
+/* Storage for a request waited for at once (on the master's stack, in L1). */
+typedef struct {
+    pi_cl_dma_cmd_t dma;
+    pi_cl_ram_req_t ram;
+} request_storage;
+
+static request local_request(int engine, request_storage *storage) {
+    request r = {engine, &storage->dma, &storage->ram};
+    return r;
+}
+
+static request slot_request(uint32_t at) {
+    request r = {slots[at].engine, &slots[at].dma, &slot_ram[at]};
+    return r;
+}
 
 static struct pi_device *ram;
 static uint32_t ram_base;
@@ -69,39 +91,39 @@ static void issue(request *r, uintptr_t far, uint32_t far_stride, uintptr_t near
     void *p = (void *)(uintptr_t)near;
     if (r->engine == ENGINE_DMA) {
         if (flat)
-            pi_cl_dma_cmd(far, near, len * rows, dir, &r->dma);
+            pi_cl_dma_cmd(far, near, len * rows, dir, r->dma);
         else
-            pi_cl_dma_cmd_2d(far, near, len * rows, far_stride, len, dir, &r->dma);
+            pi_cl_dma_cmd_2d(far, near, len * rows, far_stride, len, dir, r->dma);
     } else if (r->engine == ENGINE_RAM_READ) {
         if (flat)
-            pi_cl_ram_read(ram, (uint32_t)far, p, len * rows, &r->ram);
+            pi_cl_ram_read(ram, (uint32_t)far, p, len * rows, r->ram);
         else
-            pi_cl_ram_read_2d(ram, (uint32_t)far, p, len * rows, far_stride, len, &r->ram);
+            pi_cl_ram_read_2d(ram, (uint32_t)far, p, len * rows, far_stride, len, r->ram);
     } else {
         if (flat)
-            pi_cl_ram_write(ram, (uint32_t)far, p, len * rows, &r->ram);
+            pi_cl_ram_write(ram, (uint32_t)far, p, len * rows, r->ram);
         else
-            pi_cl_ram_write_2d(ram, (uint32_t)far, p, len * rows, far_stride, len, &r->ram);
+            pi_cl_ram_write_2d(ram, (uint32_t)far, p, len * rows, far_stride, len, r->ram);
     }
 }
 
 static void finish(request *r) {
     if (r->engine == ENGINE_DMA)
-        pi_cl_dma_cmd_wait(&r->dma);
+        pi_cl_dma_cmd_wait(r->dma);
     else if (r->engine == ENGINE_RAM_READ)
-        pi_cl_ram_read_wait(&r->ram);
+        pi_cl_ram_read_wait(r->ram);
     else
-        pi_cl_ram_write_wait(&r->ram);
+        pi_cl_ram_write_wait(r->ram);
 }
 
-static request *free_slot(uint32_t id, int engine) {
+static request free_slot(uint32_t id, int engine) {
     uint32_t at = 0;
     while (at < FN_MAX_IN_FLIGHT && slots[at].busy) at++;
     if (at == FN_MAX_IN_FLIGHT) fail("more transfers in flight than the plan has");
     slots[at].busy = 1;
     slots[at].id = id;
-    slots[at].req.engine = engine;
-    return &slots[at].req;
+    slots[at].engine = engine;
+    return slot_request(at);
 }
 
 /* Copies the cores make themselves (L2 to L2, L1 to L1): the plans have none today. */
@@ -137,15 +159,16 @@ void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint3
     uint32_t rows = (near1 == c->len && c->len * c->n1 <= most) ? c->n1 : 1;
     /* A row longer than one command moves goes as pieces (rows is then 1). */
     uint32_t piece = c->len < most ? c->len : most;
-    request now;
-    now.engine = engine;
+    request_storage storage;
+    request now = local_request(engine, &storage);
     for (uint32_t j = 0; j < c->n2; j++)
         for (uint32_t i = 0; i < c->n1; i += rows)
             for (uint32_t p = 0; p < c->len; p += piece) {
                 uintptr_t f = far + j * far2 + i * far1 + p, n = near + j * near2 + i * near1 + p;
                 uint32_t len = c->len - p < piece ? c->len - p : piece;
                 if (j + 1 == c->n2 && i + rows >= c->n1 && p + piece >= c->len) {
-                    issue(free_slot(id, engine), f, far1, n, len, rows, dir);
+                    request slot = free_slot(id, engine);
+                    issue(&slot, f, far1, n, len, rows, dir);
                 } else {
                     issue(&now, f, far1, n, len, rows, dir);
                     finish(&now);
@@ -156,7 +179,8 @@ void fn_dma_start(uint32_t id, int src_level, uint32_t src, int dst_level, uint3
 void fn_dma_wait(uint32_t id) {
     for (uint32_t i = 0; i < FN_MAX_IN_FLIGHT; i++)
         if (slots[i].busy && slots[i].id == id) {
-            finish(&slots[i].req);
+            request r = slot_request(i);
+            finish(&r);
             slots[i].busy = 0;
         }
 }
@@ -164,8 +188,8 @@ void fn_dma_wait(uint32_t id) {
 /* A blocking copy between HyperRAM and a buffer, through the same requests as transfers. */
 static void ram_copy(int engine, uint32_t offset, uint8_t *buf, uint32_t bytes) {
     if (!ram) fail("the plan uses L3 but no HyperRAM was given (fn_pmsis_use_ram)");
-    request r;
-    r.engine = engine;
+    request_storage storage;
+    request r = local_request(engine, &storage);
     for (uint32_t at = 0; at < bytes; at += fn_ram_max_command_bytes) {
         uint32_t len = bytes - at < fn_ram_max_command_bytes ? bytes - at : fn_ram_max_command_bytes;
         issue(&r, ram_base + offset + at, len, address(buf + at), len, 1, PI_CL_DMA_DIR_EXT2LOC);
@@ -182,8 +206,8 @@ static void l2_copy(uint8_t *dst, const uint8_t *src, uint32_t bytes) {
         memcpy(dst, src, bytes);
         return;
     }
-    request r;
-    r.engine = ENGINE_DMA;
+    request_storage storage;
+    request r = local_request(ENGINE_DMA, &storage);
     for (uint32_t at = 0; at < bytes; at += room) {
         uint32_t len = bytes - at < room ? bytes - at : room;
         issue(&r, address(src + at), len, address(l1_area), len, 1, PI_CL_DMA_DIR_EXT2LOC);

@@ -10,10 +10,13 @@
 pub const COUT_BLOCK: u32 = 4;
 /// Output pixels one pass computes (its 2): each core gathers this many im2col columns.
 pub const PIXEL_BLOCK: u32 = 2;
+/// Conv pixels of a fused 2x2 pool window: a fused call's cores gather this many columns each
+/// (the window's two pixel pairs), so that every channel block reuses them.
+pub const FUSED_POOL_PIXEL_BLOCK: u32 = 4;
 /// L1 bytes of one output channel's requantization window (two int32) in the im2col buffer.
 pub const WINDOW_BYTES_PER_CHANNEL: u32 = 8;
-/// Taps per output up to which the portable build takes a fused 2x2/2 max-pool on the
-/// accumulators (its four accumulators per channel stay in registers).
+/// Taps per output up to which a 2x2/2 max-pool is fused on the accumulators (the portable
+/// build's direct kernel keeps its four accumulators per channel in registers).
 pub const FUSED_POOL_MAX_TAPS: u32 = 64;
 /// 8-bit products summed in 32 bits stay exact up to this many terms (255 · 128 · n < 2³¹):
 /// the im2col path and the linear kernel's 32-bit dot products need no more.
@@ -27,7 +30,7 @@ pub const fn round4(n: u32) -> u32 {
 }
 
 /// Where the parts of a conv call's im2col buffer lie, as offsets from its start: each core's
-/// `PIXEL_BLOCK` word-padded columns, then (when a weight row is not whole words) the call's
+/// `columns` word-padded columns ([`im2col_columns`]), then (when a weight row is not whole words) the call's
 /// weight rows padded to words, then (window mode) the channels' requantization windows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Im2colLayout {
@@ -40,11 +43,12 @@ pub struct Im2colLayout {
 }
 
 /// The im2col buffer of a conv call with `taps` taps per output (`k_h·k_w·cin`), computed on
-/// `cores` cores for `out_c` output channels, with the window table when `windows`. Saturating:
-/// a plan file's figures may be anything, and a saturated size never fits.
-pub const fn im2col_layout(taps: u32, cores: u32, out_c: u32, windows: bool) -> Im2colLayout {
+/// `cores` cores for `out_c` output channels, `columns` columns per core, with the window table
+/// when `windows`. Saturating: a plan file's figures may be anything, and a saturated size
+/// never fits.
+pub const fn im2col_layout(taps: u32, cores: u32, out_c: u32, windows: bool, columns: u32) -> Im2colLayout {
     let padded = round4(if taps > u32::MAX - 3 { u32::MAX - 3 } else { taps });
-    let per_core = PIXEL_BLOCK.saturating_mul(padded);
+    let per_core = columns.saturating_mul(padded);
     let packed_weights = cores.saturating_mul(per_core);
     let weight_copy = if padded == taps { 0 } else { out_c.saturating_mul(padded) };
     let window_start = packed_weights.saturating_add(weight_copy);
@@ -58,10 +62,19 @@ pub const fn im2col_applies(groups: u32, taps: u32) -> bool {
     groups == 1 && taps <= MAX_EXACT_TERMS
 }
 
-/// Whether a build fuses a conv's max-pool on the accumulators instead of pooling the conv's
-/// tile afterwards (the same values either way; the XpulpV2 build keeps the SIMD tile kernel).
-pub const fn pool_fused_on_accumulators(pool: [u32; 4], taps: u32, xpulpv2: bool) -> bool {
-    !xpulpv2 && pool[0] == 2 && pool[1] == 2 && pool[2] == 2 && pool[3] == 2 && taps <= FUSED_POOL_MAX_TAPS
+/// Whether a conv's max-pool (kernel and stride, `[k_h, k_w, s_h, s_w]`) is fused on the
+/// accumulators — each window's largest accumulator requantized once — instead of pooling
+/// the conv's tile afterwards (the same values either way: the requantization is monotonic).
+pub const fn pool_fused_on_accumulators(pool: [u32; 4], taps: u32) -> bool {
+    pool[0] == 2 && pool[1] == 2 && pool[2] == 2 && pool[3] == 2 && taps <= FUSED_POOL_MAX_TAPS
+}
+
+/// The im2col columns each core of a conv call gathers: a fused pool's window, else a pair.
+pub const fn im2col_columns(pool: Option<[u32; 4]>, taps: u32) -> u32 {
+    match pool {
+        Some(p) if pool_fused_on_accumulators(p, taps) => FUSED_POOL_PIXEL_BLOCK,
+        _ => PIXEL_BLOCK,
+    }
 }
 
 /// The extremes of `Σ w·x` over inputs in `[x_lo, x_hi]` for one output's weights, each tap
@@ -119,10 +132,11 @@ fn floor_div(n: i128, d: i128) -> i128 {
 }
 
 /// The lines of `fn_abi.h`: the constants above as the C kernels read them.
-pub fn c_header_lines() -> [(&'static str, u32, &'static str); 6] {
+pub fn c_header_lines() -> [(&'static str, u32, &'static str); 7] {
     [
         ("FN_COUT_BLOCK", COUT_BLOCK, "output channels per pass of the 4x2 kernel"),
         ("FN_PIXEL_BLOCK", PIXEL_BLOCK, "output pixels per pass: im2col columns per core"),
+        ("FN_FUSED_POOL_PIXEL_BLOCK", FUSED_POOL_PIXEL_BLOCK, "im2col columns per core of a fused 2x2 pool"),
         ("FN_WINDOW_BYTES", WINDOW_BYTES_PER_CHANNEL, "L1 bytes of one channel's requantization window"),
         ("FN_FUSED_POOL_MAX_TAPS", FUSED_POOL_MAX_TAPS, "taps up to which a 2x2/2 pool is fused on the accumulators"),
         ("FN_MAX_EXACT_TERMS", MAX_EXACT_TERMS, "8-bit products a 32-bit sum holds exactly"),
@@ -177,10 +191,14 @@ mod tests {
     #[test]
     fn the_im2col_buffer_holds_columns_padded_weights_and_windows() {
         // 27 taps pad to 28: 2 columns of 28 B on each of 8 cores, 16 rows of 28 B, 16 windows.
-        let l = im2col_layout(27, 8, 16, true);
+        let l = im2col_layout(27, 8, 16, true, PIXEL_BLOCK);
         assert_eq!((l.per_core, l.packed_weights, l.windows, l.bytes), (56, 448, 448 + 448, 448 + 448 + 128));
         // Whole words: no weight copy; no windows.
-        assert_eq!(im2col_layout(32, 2, 16, false).bytes, 128);
-        assert_eq!(im2col_layout(u32::MAX, u32::MAX, u32::MAX, true).bytes, u32::MAX);
+        assert_eq!(im2col_layout(32, 2, 16, false, PIXEL_BLOCK).bytes, 128);
+        assert_eq!(im2col_layout(u32::MAX, u32::MAX, u32::MAX, true, PIXEL_BLOCK).bytes, u32::MAX);
+        // A fused pool's cores gather the window's four columns.
+        assert_eq!(im2col_layout(25, 8, 32, false, im2col_columns(Some([2, 2, 2, 2]), 25)).per_core, 112);
+        assert_eq!(im2col_columns(Some([3, 3, 2, 2]), 25), PIXEL_BLOCK);
+        assert_eq!(im2col_columns(Some([2, 2, 2, 2]), FUSED_POOL_MAX_TAPS + 1), PIXEL_BLOCK);
     }
 }

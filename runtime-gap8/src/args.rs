@@ -82,6 +82,27 @@ pub struct PoolWindow {
     pub s_w: u32,
 }
 
+impl PoolWindow {
+    /// `[k_h, k_w, s_h, s_w]`, as the kernel ABI's pool rules take it.
+    pub const fn shape(&self) -> [u32; 4] {
+        [self.k_h, self.k_w, self.s_h, self.s_w]
+    }
+}
+
+impl ConvArgs {
+    /// The im2col columns each core gathers (`abi::im2col_columns`).
+    pub const fn im2col_columns(&self) -> u32 {
+        let taps = self.k_h.saturating_mul(self.k_w).saturating_mul(self.in_c);
+        crate::abi::im2col_columns(
+            match self.pool {
+                Some(p) => Some(p.shape()),
+                None => None,
+            },
+            taps,
+        )
+    }
+}
+
 /// One tile of a convolution, optionally followed by a fused max-pool. Offsets are into L1.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ConvArgs {

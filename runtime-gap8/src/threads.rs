@@ -124,7 +124,7 @@ mod tests {
             Step::Start(Transfer { id, src, dst, copy })
         }
 
-        const LAYOUT: abi::Im2colLayout = abi::im2col_layout(36, 2, 8, false);
+        const LAYOUT: abi::Im2colLayout = abi::im2col_layout(36, 2, 8, false, abi::PIXEL_BLOCK);
 
         const CONV: ConvArgs = ConvArgs {
             input: 0,

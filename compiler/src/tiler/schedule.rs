@@ -123,7 +123,9 @@ pub(super) fn l1_sizes(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: 
         scratch_bytes: fused_conv_extent(spec, t).map(|[r, c]| r * c * t.c),
         // The kernel ABI's buffer for the tile's channels (calls of fewer channels use less).
         im2col_bytes: match &spec.kernel {
-            Kernel::Conv(c) if c.im2col => Some(abi::im2col_layout(c.weights_per_channel, cores, t.c, windows).bytes),
+            Kernel::Conv(c) if c.im2col => {
+                Some(abi::im2col_layout(c.weights_per_channel, cores, t.c, windows, c.im2col_columns()).bytes)
+            }
             _ => None,
         },
         cores,

@@ -1,9 +1,9 @@
 //! Convolution tiles on L1, split over the layer's cores. As PULP-NN does (and the C kernels):
 //! each core gathers two output pixels' receptive fields into its im2col columns, then a 4x2
 //! kernel dots them with four output channels' weight rows at a time. Depthwise and grouped
-//! convs take direct loops. Without the XpulpV2 SIMD path, a fused 2x2/2 max-pool is taken on
-//! the accumulators (one requantization per pooled output), with a direct 4-pixel × 4-channel
-//! kernel for one-channel 5x5/2 windows; every path gives the same bits.
+//! convs take direct loops. A fused 2x2/2 max-pool is taken on the accumulators (one
+//! requantization per pooled output; its cores gather the window's four columns), with a direct
+//! 4-pixel × 4-channel kernel for one-channel 5x5/2 windows; every path gives the same bits.
 
 use super::arith::{Rq32, Window, read_i32, read_int, requantize, requantize_split, requantize32, share};
 use super::dot::{dot, dot_4x1, dot_4x2};
@@ -43,9 +43,8 @@ pub fn path(a: &ConvArgs) -> ConvPath {
     }
     let n = taps(a);
     let prepare = n != round4(n) || a.requant_mode == RequantMode::Window;
-    let pool = a.pool.map(|p| [p.k_h, p.k_w, p.s_h, p.s_w]);
-    match pool {
-        Some(p) if abi::pool_fused_on_accumulators(p, n, cfg!(feature = "xpulpv2")) => ConvPath::FusedPool { prepare },
+    match a.pool {
+        Some(p) if abi::pool_fused_on_accumulators(p.shape(), n) => ConvPath::FusedPool { prepare },
         _ => ConvPath::Im2col { prepare },
     }
 }
