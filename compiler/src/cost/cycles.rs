@@ -4,13 +4,14 @@
 //! times per-term coefficients fitted to GVSoC measurements (see docs/cost-model.md).
 
 use frontnet_ir::plan::{Copy3d, Engine, Kernel, KernelCall, LayerPlan, RequantMode, Step, WorkSplit};
+use frontnet_runtime_gap8::abi;
 
 use crate::error::Result;
 use crate::target::Target;
 
 /// The kernel model's coefficients, in cluster cycles, each the target-file key of one
 /// [`KernelFeatures`] term (fitted to GVSoC measurements by `frontnet-compile fit-cycles`).
-pub const KERNEL_TERMS: [&str; 13] = [
+pub const KERNEL_TERMS: [&str; TERMS] = [
     "conv_cycles_per_mac_word",
     "conv_cycles_per_group",
     "conv_cycles_per_split_group",
@@ -24,7 +25,13 @@ pub const KERNEL_TERMS: [&str; 13] = [
     "linear_cycles_per_word",
     "elementwise_cycles_per_byte",
     "kernel_call_cycles",
+    "conv_cycles_per_quad_word",
+    "conv_cycles_per_quad_group",
+    "conv_cycles_per_quad",
 ];
+
+/// How many terms the kernel model has.
+pub const TERMS: usize = 16;
 
 /// Target parameters the estimate uses.
 #[derive(Clone, Debug)]
@@ -43,7 +50,7 @@ pub struct CostParams {
     pub dma_start_sw_cycles: f64,
     pub dma_wait_sw_cycles: f64,
     /// The kernel model, in [`KERNEL_TERMS`] order.
-    pub kernel: [f64; 13],
+    pub kernel: [f64; TERMS],
     /// `network_run` besides its layers: a fixed part and one per byte of frame and result
     /// (they cross L2 through L1 by DMA).
     pub frame_cycles: f64,
@@ -52,7 +59,7 @@ pub struct CostParams {
 
 impl CostParams {
     pub fn from_target(t: &Target) -> Result<Self> {
-        let mut kernel = [0.0; 13];
+        let mut kernel = [0.0; TERMS];
         for (k, name) in kernel.iter_mut().zip(KERNEL_TERMS) {
             *k = t.get(name)?;
         }
@@ -113,7 +120,8 @@ pub struct KernelShape {
     pub stride: [u32; 2],
     pub dilation: [u32; 2],
     pub cin_per_group: u32,
-    pub pool_kernel: Option<[u32; 2]>,
+    /// A fused pool's `[k_h, k_w, s_h, s_w]`.
+    pub pool: Option<[u32; 4]>,
     /// How a conv requantizes (the plan's choice).
     pub requant: RequantMode,
 }
@@ -145,7 +153,7 @@ pub fn shape_of_kernel(kernel: &Kernel, in_shape: [u32; 3], cores: u32, requant:
             stride: c.stride,
             dilation: c.dilation,
             cin_per_group: c.cin_per_group,
-            pool_kernel: c.pool.map(|p| p.kernel),
+            pool: c.pool.map(|p| p.shape()),
             ..base
         },
         Kernel::MaxPool(w) => KernelShape { kind: KernelClass::Pool, kernel: w.kernel, ..base },
@@ -160,10 +168,10 @@ pub fn shape_of_kernel(kernel: &Kernel, in_shape: [u32; 3], cores: u32, requant:
 /// The work of one kernel call on its busiest core, term by term ([`KERNEL_TERMS`] order): the
 /// counts the kernels' loops run (fn_kernels.c), so that cycles are their dot product with the
 /// fitted coefficients.
-pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; 13] {
+pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; TERMS] {
     let cores = k.cores.max(1) as u64;
     let out = &call.out;
-    let mut f = [0.0; 13];
+    let mut f = [0.0; TERMS];
     f[12] = 1.0;
     // The busiest core's share of n items split into contiguous chunks.
     let share = |n: u64| n.div_ceil(cores) as f64;
@@ -178,6 +186,23 @@ pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; 13] {
             let ho = extent(call.input.h, call.pads[0] + call.pads[2], k.kernel[0], k.stride[0], k.dilation[0]);
             let wo = extent(call.input.w, call.pads[1] + call.pads[3], k.kernel[1], k.stride[1], k.dilation[1]);
             let taps = (k.kernel[0] * k.kernel[1] * k.cin_per_group) as u64;
+            let fused = k.pool.is_some_and(|p| abi::pool_fused_on_accumulators(p, taps as u32));
+            if k.kind == KernelClass::Conv && fused {
+                // A pool fused on the accumulators: each core's pooled outputs ("quads": the
+                // window's four columns, then the 4x4 kernel and one requantization per block).
+                let words = taps.div_ceil(4) as f64;
+                let quads = share(out.h as u64 * out.w as u64);
+                let groups = (out.c as u64).div_ceil(4) as f64;
+                f[13] = quads * groups * words;
+                f[14] = quads * groups;
+                f[15] = quads;
+                f[5] = quads * 4.0 * k.kernel[0] as f64;
+                f[6] = quads * 4.0 * words;
+                if !taps.is_multiple_of(4) || k.requant == RequantMode::Window {
+                    f[8] = share(out.c as u64);
+                }
+                return f;
+            }
             if k.kind == KernelClass::Conv {
                 let words = taps.div_ceil(4) as f64;
                 let pairs = (ho as u64 * wo as u64).div_ceil(2);
@@ -202,7 +227,7 @@ pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; 13] {
             } else {
                 f[7] = share(ho as u64) * (wo as u64 * out.c as u64 * taps) as f64;
             }
-            if let Some(pk) = k.pool_kernel {
+            if let Some(pk) = k.pool {
                 f[9] = pool((pk[0] * pk[1]) as u64);
                 f[12] += 1.0;
             }

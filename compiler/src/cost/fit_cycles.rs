@@ -16,7 +16,7 @@ use serde::Deserialize;
 use crate::cost::estimate::estimate;
 use crate::cost::fit::Residual;
 use crate::cost::operating_point::operating_point;
-use crate::cost::{CostParams, KERNEL_TERMS, Simulator, kernel_features, kernel_shape};
+use crate::cost::{CostParams, KERNEL_TERMS, Simulator, TERMS, kernel_features, kernel_shape};
 use crate::error::{CompileError, Result};
 use crate::front::{ImportOptions, load_model};
 use crate::target::Target;
@@ -25,15 +25,21 @@ use crate::tiler::{PlanOptions, Policy};
 /// The built-in GVSoC measurements of the GAP8 target.
 pub const GAP8_GVSOC_CYCLES: &str = include_str!("../../targets/gap8-gvsoc-cycles.json");
 
+/// How many parameters the fit sets: the kernel terms, then the DMA calls' core time.
+const N_FITTED: usize = TERMS + 2;
+/// Where the DMA starts' and waits' counts sit among a layer's features.
+const DMA_START: usize = TERMS;
+const DMA_WAIT: usize = TERMS + 1;
+
 /// The fitted parameters: the kernel terms, then the DMA calls' core time.
-pub const FITTED: [&str; 15] = {
-    let mut all = ["cluster_dma_start_sw_cycles"; 15];
+pub const FITTED: [&str; N_FITTED] = {
+    let mut all = ["cluster_dma_start_sw_cycles"; N_FITTED];
     let mut i = 0;
     while i < KERNEL_TERMS.len() {
         all[i] = KERNEL_TERMS[i];
         i += 1;
     }
-    all[14] = "cluster_dma_wait_sw_cycles";
+    all[DMA_WAIT] = "cluster_dma_wait_sw_cycles";
     all
 };
 
@@ -142,11 +148,11 @@ pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> 
     let op = operating_point(target, fc_mhz, cl_mhz)?;
     let base = CostParams::from_target(target)?.at(&op);
     // Per layer: the feature counts (kernel terms, DMA starts, DMA waits) and the measurement.
-    let mut rows: Vec<([f64; 15], f64, usize, usize)> = Vec::new();
+    let mut rows: Vec<([f64; N_FITTED], f64, usize, usize)> = Vec::new();
     for (r, p) in planned.iter().enumerate() {
         for (l, (lp, m)) in p.plan.layers.iter().zip(&p.run.layers).enumerate() {
             let shape = kernel_shape(lp);
-            let mut x = [0.0; 15];
+            let mut x = [0.0; N_FITTED];
             for step in &lp.steps {
                 match step {
                     Step::Kernel(call) => {
@@ -154,8 +160,8 @@ pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> 
                             *a += b;
                         }
                     }
-                    Step::Start(t) if t.engine == Engine::ClusterDma => x[13] += 1.0,
-                    Step::Wait(_) => x[14] += 1.0,
+                    Step::Start(t) if t.engine == Engine::ClusterDma => x[DMA_START] += 1.0,
+                    Step::Wait(_) => x[DMA_WAIT] += 1.0,
                     _ => {}
                 }
             }
@@ -163,7 +169,7 @@ pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> 
         }
     }
     // Terms no measured layer exercises keep the target's values.
-    let used: Vec<usize> = (0..15).filter(|&j| rows.iter().any(|(x, ..)| x[j] > 0.0)).collect();
+    let used: Vec<usize> = (0..N_FITTED).filter(|&j| rows.iter().any(|(x, ..)| x[j] > 0.0)).collect();
     let prior: Vec<f64> = FITTED.iter().map(|k| target.get(k)).collect::<Result<_>>()?;
     // A HyperRAM request's fixed cost (FC cycles: the FC serves the cluster's request) enters
     // only through the simulated waits, so it is chosen from a grid by the residuals.
@@ -233,9 +239,9 @@ fn residuals_with(
 
 fn with_theta(base: &CostParams, theta: &[f64]) -> CostParams {
     let mut p = base.clone();
-    p.kernel.copy_from_slice(&theta[..13]);
-    p.dma_start_sw_cycles = theta[13];
-    p.dma_wait_sw_cycles = theta[14];
+    p.kernel.copy_from_slice(&theta[..TERMS]);
+    p.dma_start_sw_cycles = theta[DMA_START];
+    p.dma_wait_sw_cycles = theta[DMA_WAIT];
     p
 }
 
@@ -268,7 +274,7 @@ fn layer_cycles(planned: &[Planned], params: &CostParams) -> Vec<f64> {
 /// Least squares on relative residuals over the `used` terms, dropping any term that comes out
 /// negative and solving again (a cost is never negative). Unused terms keep `prior`.
 fn solve_nonnegative(
-    rows: &[([f64; 15], f64, usize, usize)],
+    rows: &[([f64; N_FITTED], f64, usize, usize)],
     waits: &[f64],
     used: &[usize],
     prior: &[f64],

@@ -42,7 +42,7 @@ fn more_macs_never_take_fewer_cycles() {
         kernel: [3, 3],
         stride: [1, 1],
         cin_per_group: 32,
-        pool_kernel: None,
+        pool: None,
         ..Default::default()
     };
     let mut last = 0.0;
