@@ -3,8 +3,11 @@
 //! - v2, 24 bytes: `90 19 08 32`, u32 timestamp (µs), f32 x, y, z (m), φ (rad);
 //! - v1, 20 bytes: `90 19 08 31`, f32 x, y, z, φ.
 //!
-//! All little endian. Bytes before a header (garbage, a message cut short by a reset) are skipped
-//! and counted; a message running past the end of the stream is counted as truncated.
+//! All little endian. Bytes before a header (garbage) are skipped and counted. A header found
+//! inside a message's body means that message was cut short (a reset, a lost byte): it is counted
+//! as cut and decoding resumes at the new header, so no pose is made of two messages' bytes. A
+//! message running past the end of the stream is counted as truncated. (A real body that happens
+//! to hold the four header bytes is read as cut: 1 in 2^31 per body offset for random floats.)
 
 use serde::Serialize;
 
@@ -35,6 +38,16 @@ pub struct Decoded {
     pub skipped_bytes: usize,
     /// Messages whose header was found but whose body the stream does not hold.
     pub truncated: usize,
+    /// Messages cut short by the next message's header.
+    pub cut: usize,
+}
+
+/// The version byte of a complete header at the start of `b`.
+fn header_at(b: &[u8]) -> Option<u8> {
+    match b {
+        [0x90, 0x19, 0x08, v, ..] if *v == V1 || *v == V2 => Some(*v),
+        _ => None,
+    }
 }
 
 fn f32_at(b: &[u8], at: usize) -> f32 {
@@ -47,8 +60,8 @@ pub fn decode(bytes: &[u8]) -> Decoded {
     let mut at = 0;
     while at < bytes.len() {
         let rest = &bytes[at..];
-        let version = match rest {
-            [0x90, 0x19, 0x08, v, ..] if *v == V1 || *v == V2 => *v,
+        let version = match header_at(rest) {
+            Some(v) => v,
             // A header cut by the end of the stream.
             _ if rest.len() < 4 && HEADER.starts_with(rest) => {
                 out.truncated += 1;
@@ -61,6 +74,12 @@ pub fn decode(bytes: &[u8]) -> Decoded {
             }
         };
         let len = if version == V2 { 24 } else { 20 };
+        // The next header inside this message's span: this one was cut short there.
+        if let Some(next) = (HEADER.len() + 1..len.min(rest.len())).find(|&k| header_at(&rest[k..]).is_some()) {
+            out.cut += 1;
+            at += next;
+            continue;
+        }
         if rest.len() < len {
             out.truncated += 1;
             break;
@@ -96,8 +115,9 @@ mod tests {
     fn resynchronises_after_garbage_and_counts_a_truncated_tail() {
         let mut s = b"boot log\n".to_vec();
         s.extend(v2(100, [1.0, -2.0, 0.5, 3.25]));
-        s.extend([0x90, 0x19]); // a message cut by a reset
+        s.extend([0x90, 0x19]); // garbage that looks like the start of a header
         s.extend(v2(200, [0.0, 0.0, 0.0, -1.0]));
+        s.extend(&v2(250, [9.0; 4])[..13]); // a message cut by a reset: its 13 bytes are dropped
         let mut v1 = vec![0x90, 0x19, 0x08, 0x31];
         [4.0f32, 5.0, 6.0, 7.0].iter().for_each(|v| v1.extend_from_slice(&v.to_le_bytes()));
         s.extend(&v1);
@@ -108,7 +128,15 @@ mod tests {
         assert_eq!((d.poses[1].timestamp_us, d.poses[1].phi), (Some(200), -1.0));
         assert_eq!((d.poses[2].version, d.poses[2].timestamp_us, d.poses[2].z), (1, None, 6.0));
         assert_eq!(d.skipped_bytes, 9 + 2);
-        assert_eq!(d.truncated, 1);
+        assert_eq!((d.truncated, d.cut), (1, 1));
+    }
+
+    #[test]
+    fn bare_headers_are_cut_messages_not_poses() {
+        let headers: Vec<u8> = [0x90, 0x19, 0x08, 0x32].repeat(1000);
+        let d = decode(&headers);
+        assert!(d.poses.is_empty(), "{} poses from bare headers", d.poses.len());
+        assert_eq!((d.cut, d.truncated), (999, 1));
     }
 
     #[test]

@@ -953,7 +953,11 @@ fn uart_decode_reads_a_captured_stream() {
     assert_eq!(lines.len(), 2);
     assert_eq!((lines[0]["timestamp_us"].as_u64(), lines[0]["x"].as_f64()), (Some(1000), Some(1.5)));
     assert_eq!((lines[1]["timestamp_us"].as_u64(), lines[1]["x"].as_f64()), (Some(2000), Some(-0.25)));
-    assert!(stderr(&o).contains("2 messages, 5 bytes skipped, 1 truncated"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("2 messages, 5 bytes skipped, 0 cut short by the next header, 1 truncated"),
+        "{}",
+        stderr(&o)
+    );
     let model = root().join("examples/frontnet-80x32/model.json");
     expect_failure(&[model.to_str().unwrap(), "--app", "aideck"], &["--output"]);
 }

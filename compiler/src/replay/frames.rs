@@ -32,6 +32,8 @@ pub enum FitError {
     PresetWidth(u32),
     #[error("is {width}x{height}, too small for the crop {},{},{},{}", crop[0], crop[1], crop[2], crop[3])]
     CropOutside { width: u32, height: u32, crop: [u32; 4] },
+    #[error("is {width}x{height}, the preset's camera frame is {}x{}", frame[0], frame[1])]
+    PresetFrame { width: u32, height: u32, frame: [u32; 2] },
 }
 
 /// Runs `read` over the mcap crate's reader so that a panic inside the crate becomes an error
@@ -148,10 +150,15 @@ fn pgm(bytes: &[u8]) -> std::result::Result<Image, String> {
 /// the top rows.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Fit {
+    /// The camera frame's size a preset is made for (width, height): any other is refused.
+    pub frame: Option<[u32; 2]>,
     pub crop: Option<[u32; 4]>,
     pub scale: u32,
     pub top_rows: Option<u32>,
 }
+
+/// The HM01B0's half-mode frame (width, height) the AI-deck application reads.
+const AIDECK_FRAME: [u32; 2] = [162, 162];
 
 impl Fit {
     /// The AI-deck's own preprocessing for an input `width` wide and `height` high: the
@@ -161,10 +168,13 @@ impl Fit {
         if width == 0 || 160 % width != 0 {
             return Err(FitError::PresetWidth(width));
         }
-        Ok(Fit { crop: Some([1, 1, 160, 160]), scale: 160 / width, top_rows: Some(height) })
+        Ok(Fit { frame: Some(AIDECK_FRAME), crop: Some([1, 1, 160, 160]), scale: 160 / width, top_rows: Some(height) })
     }
 
     pub fn apply(&self, img: &Image) -> std::result::Result<Image, FitError> {
+        if let Some(frame) = self.frame.filter(|&f| f != [img.width, img.height]) {
+            return Err(FitError::PresetFrame { width: img.width, height: img.height, frame });
+        }
         let mut img = img.clone();
         if let Some([x, y, w, h]) = self.crop {
             if u64::from(x) + u64::from(w) > u64::from(img.width) || u64::from(y) + u64::from(h) > u64::from(img.height)
@@ -224,6 +234,8 @@ mod tests {
         let full = Fit::aideck(160, 96).unwrap().apply(&frame).unwrap();
         assert_eq!((full.width, full.height, full.pixels[0]), (160, 96, 1));
         assert!(Fit::aideck(70, 48).is_err());
+        let wrong = Image { width: 160, height: 160, pixels: vec![0; 160 * 160] };
+        assert!(Fit::aideck(160, 96).unwrap().apply(&wrong).unwrap_err().to_string().contains("162x162"));
     }
 
     #[test]

@@ -82,17 +82,15 @@ impl ReplaySummary {
         if self.seconds > 0.0 { self.frames as f64 / self.seconds } else { 0.0 }
     }
 
-    /// `{"frames", "skipped", "fps", "truth": {"matched", "mae": [4], "r2": [4]}}` (`truth` null
-    /// without a truth topic; an R² over constant truth is null).
+    /// `{"frames", "skipped", "fps", "truth": {"matched", "mae": [4], "r2": [4], "note"}}` (`truth`
+    /// null without a truth topic; a figure that means nothing is null, and the note says why).
     pub fn to_json(&self) -> serde_json::Value {
-        let finite =
-            |v: &[f64; 4]| v.iter().map(|x| if x.is_finite() { json!(x) } else { json!(null) }).collect::<Vec<_>>();
-        let truth =
-            self.truth.as_ref().map(|t| json!({"matched": t.matched, "mae": finite(&t.mae), "r2": finite(&t.r2)}));
+        let truth = |t: &truth::Summary| json!({"matched": t.matched, "mae": t.mae, "r2": t.r2, "note": t.note});
         let float = self.float.as_ref().map(|f| {
             json!({"frames": f.frames, "mean_abs_difference": f.mean_abs_difference,
-                "truth": f.truth.as_ref().map(|t| json!({"matched": t.matched, "mae": finite(&t.mae), "r2": finite(&t.r2)}))})
+                "truth": f.truth.as_ref().map(truth)})
         });
+        let truth = self.truth.as_ref().map(truth);
         json!({"frames": self.frames, "skipped": self.skipped, "fps": self.fps(), "truth": truth, "float": float})
     }
 }
@@ -184,10 +182,16 @@ pub fn replay(
             format!("replay feeds grey frames; the network's input has {c} channels"),
         ));
     }
+    if opts.aideck && (opts.crop.is_some() || opts.scale.is_some()) {
+        return Err(CompileError::file(
+            "--preset aideck",
+            "sets the crop and the scale itself: give no --crop or --scale",
+        ));
+    }
     let fit = if opts.aideck {
         Some(Fit::aideck(w as u32, h as u32).map_err(|e| CompileError::file("--preset aideck", e.to_string()))?)
     } else if opts.crop.is_some() || opts.scale.is_some() {
-        Some(Fit { crop: opts.crop, scale: opts.scale.unwrap_or(1), top_rows: None })
+        Some(Fit { frame: None, crop: opts.crop, scale: opts.scale.unwrap_or(1), top_rows: None })
     } else {
         None
     };
@@ -282,6 +286,7 @@ fn write_replay(
         .and_then(|p| p["layers"].as_array())
         .map(|layers| layers.iter().filter_map(|l| l["name"].as_str()).collect());
     let (mut done, mut skipped) = (0, 0);
+    let mut first_skip: Option<String> = None;
     let (mut pairs, mut float_pairs) = (Vec::new(), Vec::new());
     let mut float_abs: Vec<f64> = Vec::new();
     for (f, r) in frames.iter().zip(results) {
@@ -290,6 +295,8 @@ fn write_replay(
             Err(FrameError::Fit(why)) => {
                 if opts.skip_bad {
                     skipped += 1;
+                    first_skip
+                        .get_or_insert_with(|| format!("topic {} sequence {}: the frame {why}", f.topic, f.sequence));
                     continue;
                 }
                 return Err(CompileError::file(
@@ -350,6 +357,15 @@ fn write_replay(
         }
         done += 1;
     }
+    if done == 0 {
+        return Err(CompileError::file(
+            recording.display(),
+            format!(
+                "no frame replayed: all {skipped} were skipped ({}, the first)",
+                first_skip.as_deref().unwrap_or("no frame on the topic")
+            ),
+        ));
+    }
     let seconds = started.elapsed().as_secs_f64();
     let summary = truth.map(|_| truth::summarize(&pairs));
     let float = opts.float.as_ref().map(|_| FloatSummary {
@@ -363,18 +379,12 @@ fn write_replay(
             metadata.insert(format!("float_mean_abs_difference_{k}"), format!("{d}"));
         }
         if let Some(t) = &f.truth {
-            for (k, axis) in ["x", "y", "z", "phi"].iter().enumerate() {
-                metadata.insert(format!("float_mae_{axis}"), format!("{}", t.mae[k]));
-                metadata.insert(format!("float_r2_{axis}"), format!("{}", t.r2[k]));
-            }
+            truth_metadata(&mut metadata, "float_", t);
         }
     }
     if let Some(s) = &summary {
         metadata.insert("truth_matched".to_string(), s.matched.to_string());
-        for (k, axis) in ["x", "y", "z", "phi"].iter().enumerate() {
-            metadata.insert(format!("mae_{axis}"), format!("{}", s.mae[k]));
-            metadata.insert(format!("r2_{axis}"), format!("{}", s.r2[k]));
-        }
+        truth_metadata(&mut metadata, "", s);
     }
     metadata.insert("frames".to_string(), done.to_string());
     metadata.insert("skipped".to_string(), skipped.to_string());
@@ -389,6 +399,21 @@ fn write_replay(
         threads: opts.threads.max(1),
         float,
     })
+}
+
+/// `{prefix}mae_x` … `{prefix}r2_phi` (a figure that means nothing is left out) and the note.
+fn truth_metadata(metadata: &mut BTreeMap<String, String>, prefix: &str, t: &truth::Summary) {
+    for (k, axis) in ["x", "y", "z", "phi"].iter().enumerate() {
+        if let Some(mae) = t.mae[k] {
+            metadata.insert(format!("{prefix}mae_{axis}"), format!("{mae}"));
+        }
+        if let Some(r2) = t.r2[k] {
+            metadata.insert(format!("{prefix}r2_{axis}"), format!("{r2}"));
+        }
+    }
+    if let Some(note) = &t.note {
+        metadata.insert(format!("{prefix}truth_note"), note.clone());
+    }
 }
 
 /// Why a frame produced no output.

@@ -66,11 +66,14 @@ fn doubles(buf: &[u8], what: &'static str, n: usize) -> std::result::Result<Vec<
 }
 
 /// foxglove.PoseInFrame: pose 3 → Pose: position 1 (x 1, y 2, z 3), orientation 2 (x, y, z, w).
+/// Protobuf leaves out fields at their defaults (a zero coordinate), but not the pose itself.
 fn pose_in_frame_protobuf(data: &[u8]) -> std::result::Result<Pose, String> {
     let (mut xyz, mut q) = ([0.0; 3], [0.0, 0.0, 0.0, 1.0]);
+    let mut has_pose = false;
     let mut r = Reader::new(data, "foxglove.PoseInFrame");
     while let Some((k, f)) = r.next().map_err(|e| e.0)? {
         let (3, Field::Bytes(pose)) = (k, f) else { continue };
+        has_pose = true;
         let mut p = Reader::new(pose, "foxglove.Pose");
         while let Some((k, f)) = p.next().map_err(|e| e.0)? {
             match (k, f) {
@@ -80,15 +83,22 @@ fn pose_in_frame_protobuf(data: &[u8]) -> std::result::Result<Pose, String> {
             }
         }
     }
+    if !has_pose {
+        return Err("the message has no pose (field 3)".into());
+    }
     Ok(Pose { xyz, yaw: yaw_of(q) })
 }
 
+/// Foxglove's JSON encoding writes every field: a missing coordinate is an error, not 0.
 fn pose_in_frame_json(data: &[u8]) -> std::result::Result<Pose, String> {
     let v: serde_json::Value = serde_json::from_slice(data).map_err(|e| format!("not JSON: {e}"))?;
-    let num = |o: &serde_json::Value, k: &str, d: f64| o.get(k).and_then(serde_json::Value::as_f64).unwrap_or(d);
+    let num = |o: &serde_json::Value, path: &str, k: &str| {
+        o.get(k).and_then(serde_json::Value::as_f64).ok_or_else(|| format!("no number at {path}.{k}"))
+    };
     let (p, q) = (&v["pose"]["position"], &v["pose"]["orientation"]);
-    let q = [num(q, "x", 0.0), num(q, "y", 0.0), num(q, "z", 0.0), num(q, "w", 1.0)];
-    Ok(Pose { xyz: [num(p, "x", 0.0), num(p, "y", 0.0), num(p, "z", 0.0)], yaw: yaw_of(q) })
+    let (pp, qp) = ("pose.position", "pose.orientation");
+    let q = [num(q, qp, "x")?, num(q, qp, "y")?, num(q, qp, "z")?, num(q, qp, "w")?];
+    Ok(Pose { xyz: [num(p, pp, "x")?, num(p, pp, "y")?, num(p, pp, "z")?], yaw: yaw_of(q) })
 }
 
 /// geometry_msgs/msg/PoseStamped: header, pose (position x, y, z; orientation x, y, z, w: float64).
@@ -119,30 +129,48 @@ pub fn error(predicted: Pose, truth: Pose) -> [f64; 4] {
     [predicted.xyz[0] - truth.xyz[0], predicted.xyz[1] - truth.xyz[1], predicted.xyz[2] - truth.xyz[2], wrapped]
 }
 
-/// MAE and R² (1 − Σ error² / Σ (truth − mean)²) of x, y, z, φ over the matched frames.
+/// MAE and R² (1 − Σ error² / Σ (truth − mean)²) of x, y, z, φ over the matched frames; an
+/// axis's figure is absent where it means nothing: both with no frame matched, R² where the
+/// truth is constant on that axis (its variance is zero, or only rounding).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Summary {
     pub matched: usize,
-    pub mae: [f64; 4],
-    pub r2: [f64; 4],
+    pub mae: [Option<f64>; 4],
+    pub r2: [Option<f64>; 4],
+    /// Why figures are absent, in words.
+    pub note: Option<String>,
 }
+
+/// The spread below which a truth axis counts as constant: its standard deviation relative to
+/// its magnitude (an f64 mean of equal values is off by a few ulps).
+const CONSTANT_TRUTH_RELATIVE_SPREAD: f64 = 1e-9;
 
 pub fn summarize(pairs: &[(Pose, Pose)]) -> Summary {
     let n = pairs.len();
     if n == 0 {
-        return Summary::default();
+        return Summary {
+            note: Some("no frame matched a truth message within the tolerance".into()),
+            ..Default::default()
+        };
     }
     let value = |p: &Pose, k: usize| if k < 3 { p.xyz[k] } else { p.yaw };
-    let (mut mae, mut r2) = ([0.0; 4], [0.0; 4]);
+    let (mut mae, mut r2) = ([None; 4], [None; 4]);
+    let mut constant = Vec::new();
     for k in 0..4 {
         let errors: Vec<f64> = pairs.iter().map(|(p, t)| error(*p, *t)[k]).collect();
-        mae[k] = errors.iter().map(|e| e.abs()).sum::<f64>() / n as f64;
+        mae[k] = Some(errors.iter().map(|e| e.abs()).sum::<f64>() / n as f64);
         let mean = pairs.iter().map(|(_, t)| value(t, k)).sum::<f64>() / n as f64;
         let total: f64 = pairs.iter().map(|(_, t)| (value(t, k) - mean).powi(2)).sum();
         let residual: f64 = errors.iter().map(|e| e * e).sum();
-        r2[k] = if total > 0.0 { 1.0 - residual / total } else { f64::NAN };
+        let spread = (total / n as f64).sqrt();
+        if spread > CONSTANT_TRUTH_RELATIVE_SPREAD * mean.abs().max(1.0) {
+            r2[k] = Some(1.0 - residual / total);
+        } else {
+            constant.push(["x", "y", "z", "phi"][k]);
+        }
     }
-    Summary { matched: n, mae, r2 }
+    let note = (!constant.is_empty()).then(|| format!("no R² where the truth is constant: {}", constant.join(", ")));
+    Summary { matched: n, mae, r2, note }
 }
 
 #[cfg(test)]
@@ -158,8 +186,18 @@ mod tests {
         assert!((error(a, b)[3] - (6.2 - 2.0 * std::f64::consts::PI)).abs() < 1e-12);
         let t = |x: f64| Pose { xyz: [x, 0.0, 0.0], yaw: 0.0 };
         let s = summarize(&[(t(1.5), t(1.0)), (t(2.5), t(3.0))]);
-        assert_eq!(s.mae[0], 0.5);
-        assert!((s.r2[0] - (1.0 - 0.5 / 2.0)).abs() < 1e-12);
+        assert_eq!(s.mae[0], Some(0.5));
+        assert!((s.r2[0].unwrap() - (1.0 - 0.5 / 2.0)).abs() < 1e-12);
+        // y, z and phi are constant: no R² there, and a note says so.
+        assert_eq!(&s.r2[1..], &[None; 3]);
+        assert!(s.note.as_deref().unwrap().contains("y, z, phi"));
+        // Near-constant truth (rounding only) is constant too, not R² = -1e29.
+        let c = |x: f64| Pose { xyz: [x, 0.0, 0.0], yaw: 0.0 };
+        let near = summarize(&[(c(1.0), c(0.1 + 0.2)), (c(1.0), c(0.3)), (c(2.0), c(0.30000000000000004))]);
+        assert_eq!(near.r2[0], None);
+        let none = summarize(&[]);
+        assert_eq!((none.matched, none.mae, none.r2), (0, [None; 4], [None; 4]));
+        assert!(none.note.unwrap().contains("no frame matched"));
         let truth = [(10, t(1.0)), (20, t(2.0))];
         assert_eq!(nearest(&truth, 16, 5), Some(t(2.0)));
         assert_eq!(nearest(&truth, 40, 5), None);

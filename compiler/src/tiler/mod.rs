@@ -77,6 +77,28 @@ pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
         ));
     }
     let l2 = o.l2_budget.unwrap_or(l2_base.saturating_sub(code));
+    // A budget beyond the chip's memories plans what cannot run: refused with the physical figure.
+    if let Some(b) = o.l1_budget.filter(|&b| b > l1) {
+        return Err(CompileError::file(
+            "--l1-budget",
+            format!(
+                "{b} B is more than the {} holds for data: its L1 of {} B less the {} policy's cluster stacks \
+                 ({} B + {} x {} B) leaves {l1} B",
+                t.name,
+                t.int("l1_base_bytes")?,
+                o.policy.name(),
+                stacks[0],
+                cores - 1,
+                stacks[1]
+            ),
+        ));
+    }
+    if let Some(b) = o.l2_budget.filter(|&b| b > l2_base) {
+        return Err(CompileError::file(
+            "--l2-budget",
+            format!("{b} B is more than the L2 the {} policy plans in on the {}: {l2_base} B", o.policy.name(), t.name),
+        ));
+    }
     Ok(Budgets {
         l1: o.l1_budget.unwrap_or(l1),
         l2,

@@ -27,9 +27,10 @@ fn plans_execute_bit_exactly_at_every_budget_and_policy() {
                 frontnet_runtime_host::input::load_input(&path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
             for policy in [Policy::Default, Policy::Dory] {
                 // DORY's policy runs every kernel on all 8 cores: 20,000 B is too small for their
-                // im2col buffers, as it is for DORY itself (checked below).
+                // im2col buffers, as it is for DORY itself (checked below); its stacks leave
+                // 36,700 B of the L1, the most it may plan in.
                 let budgets: &[u32] =
-                    if policy == Policy::Dory { &[36_700, 52_736] } else { &[36_700, 52_736, 20_000] };
+                    if policy == Policy::Dory { &[36_700, 30_000] } else { &[36_700, 52_736, 20_000] };
                 for &l1 in budgets {
                     let opts = PlanOptions { policy, l1_budget: Some(l1), ..Default::default() };
                     let plan =

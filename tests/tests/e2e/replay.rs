@@ -308,6 +308,7 @@ fn ground_truth_in_every_pose_format_gives_the_papers_summary() {
         let t = s.truth.expect("a truth summary");
         assert_eq!(t.matched, 3, "{name}");
         for (k, (ours, here)) in t.mae.iter().zip(&mae).enumerate() {
+            let ours = ours.expect("an MAE");
             assert!((ours - here).abs() < 1e-9, "{name} axis {k}: MAE {ours} vs {here}");
         }
         assert_eq!(messages(&out, "/frontnet/error").len(), 3, "{name}");

@@ -12,6 +12,7 @@ mod run;
 mod sweep;
 mod uart_decode;
 
+use std::io::Write;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -89,8 +90,9 @@ enum Command {
     Run(run::Run),
     /// Decode a UART byte stream captured from the AI-deck application (--app aideck) into
     /// poses: one line per message (x, y, z in m, phi in rad, and the v2 timestamp in µs).
-    /// Garbage between messages is skipped and counted; a message cut short at the end is
-    /// counted as truncated (on stderr).
+    /// Garbage between messages is skipped and counted; a message cut short by the next
+    /// message's header (a reset) is counted as cut and dropped; one cut by the end of the
+    /// stream is counted as truncated (counts on stderr).
     ///
     ///   frontnet-compile uart-decode uart.bin --format json
     UartDecode(uart_decode::UartDecode),
@@ -125,8 +127,9 @@ fn main_inner(cli: Cli) -> Result<(), CompileError> {
 }
 
 /// A reader that stops early (`frontnet-compile ... | head`) closes our standard output; the
-/// print macros then panic. End quietly instead, as other command-line tools do.
-fn quiet_on_closed_stdout() {
+/// print macros then panic. End quietly (status 0) instead, as other command-line tools do. Any
+/// other failure to print (`> /dev/full`: no space left) is an error: status 1 and a message.
+fn exit_cleanly_when_printing_fails() {
     let default = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         let message = info
@@ -135,20 +138,51 @@ fn quiet_on_closed_stdout() {
             .map(String::as_str)
             .or_else(|| info.payload().downcast_ref::<&str>().copied())
             .unwrap_or("");
-        if message.contains("failed printing to stdout") && message.contains("Broken pipe") {
-            std::process::exit(0);
+        if message.contains("failed printing to std") {
+            if message.contains("Broken pipe") {
+                std::process::exit(0);
+            }
+            // stderr may be what failed: then the status alone says it.
+            let _ = writeln!(std::io::stderr(), "error: {message}");
+            std::process::exit(1);
         }
         default(info);
     }));
 }
 
-fn main() -> ExitCode {
-    quiet_on_closed_stdout();
-    let cli = Cli::parse();
-    match main_inner(cli) {
+/// Flushes what standard output still buffers: a failure there is the command's failure too.
+fn flush_stdout() -> ExitCode {
+    match std::io::stdout().flush() {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            let _ = writeln!(std::io::stderr(), "error: cannot write the standard output: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    exit_cleanly_when_printing_fails();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // --help, --version or a usage error: clap's own text, and a failure to print it is one.
+        Err(e) => {
+            return match e.print() {
+                Ok(()) if e.use_stderr() => ExitCode::from(2),
+                Ok(()) => flush_stdout(),
+                Err(p) if p.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+                Err(p) => {
+                    let _ = writeln!(std::io::stderr(), "error: cannot write the standard output: {p}");
+                    ExitCode::FAILURE
+                }
+            };
+        }
+    };
+    match main_inner(cli) {
+        Ok(()) => flush_stdout(),
+        Err(e) => {
+            let _ = writeln!(std::io::stderr(), "error: {e}");
             ExitCode::FAILURE
         }
     }

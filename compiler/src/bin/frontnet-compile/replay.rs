@@ -39,8 +39,9 @@ pub struct Replay {
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
     scale: Option<u32>,
     /// aideck: the AI-deck's own preprocessing (HM01B0 162×162 half-mode frame cropped to
-    /// 160×160 at (1, 1), scaled to the input width, the network reading the top rows).
-    #[arg(long, value_enum)]
+    /// 160×160 at (1, 1), scaled to the input width, the network reading the top rows; a
+    /// frame of another size does not fit).
+    #[arg(long, value_enum, conflicts_with_all = ["crop", "scale"])]
     preset: Option<Preset>,
     /// Skip frames that cannot be decoded or do not fit, and count them.
     #[arg(long)]
@@ -139,25 +140,31 @@ impl Replay {
                     if s.threads == 1 { "" } else { "s" },
                     output.display()
                 );
-                let axes = ["x (m)", "y (m)", "z (m)", "phi (rad)"];
                 if let Some(t) = &s.truth {
                     println!("against the truth ({} frames matched):", t.matched);
-                    for (k, axis) in axes.iter().enumerate() {
-                        println!("  {axis:<10} MAE {:.4}  R2 {:.4}", t.mae[k], t.r2[k]);
-                    }
+                    print_truth(t);
                 }
                 if let Some(f) = &s.float {
                     let d: Vec<String> = f.mean_abs_difference.iter().map(|d| format!("{d:.4}")).collect();
                     println!("deployed minus float, mean |difference| per output: {}", d.join(", "));
                     if let Some(t) = &f.truth {
                         println!("the float model against the truth:");
-                        for (k, axis) in axes.iter().enumerate() {
-                            println!("  {axis:<10} MAE {:.4}  R2 {:.4}", t.mae[k], t.r2[k]);
-                        }
+                        print_truth(t);
                     }
                 }
             }
         }
         Ok(())
+    }
+}
+
+/// MAE and R² per axis ("-" where a figure means nothing), then the note saying why.
+fn print_truth(t: &frontnet_compiler::replay::truth::Summary) {
+    let figure = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4}"));
+    for (k, axis) in ["x (m)", "y (m)", "z (m)", "phi (rad)"].iter().enumerate() {
+        println!("  {axis:<10} MAE {:>8}  R2 {:>8}", figure(t.mae[k]), figure(t.r2[k]));
+    }
+    if let Some(note) = &t.note {
+        println!("  ({note})");
     }
 }

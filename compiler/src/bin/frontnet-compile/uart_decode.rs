@@ -41,10 +41,11 @@ impl UartDecode {
             }
         }
         eprintln!(
-            "{}: {} messages, {} bytes skipped, {} truncated",
+            "{}: {} messages, {} bytes skipped, {} cut short by the next header, {} truncated",
             file.display(),
             d.poses.len(),
             d.skipped_bytes,
+            d.cut,
             d.truncated
         );
         Ok(())
