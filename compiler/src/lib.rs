@@ -7,6 +7,7 @@ pub mod cost;
 pub mod emit;
 pub mod error;
 pub mod front;
+pub mod output;
 pub mod passes;
 pub mod plot;
 pub mod quantize;

@@ -10,7 +10,8 @@ use crate::error::{Result, RuntimeError};
 /// Reads `path` as a value for the graph input `tensor` (its shape and dtype decide how).
 pub fn load_input(path: &Path, tensor: &Tensor) -> Result<Activation> {
     let shown = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| RuntimeError::input(&shown, format!("cannot read: {e}")))?;
+    let bytes =
+        crate::files::read_regular(path, crate::files::INPUT_FILE_LIMIT).map_err(|e| RuntimeError::input(&shown, e))?;
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
     parse_input(&bytes, ext, &shown, tensor)
 }

@@ -15,6 +15,7 @@ mod kernels_common;
 mod kernels_float;
 pub use kernels_float::round_half_even;
 pub mod fast;
+pub mod files;
 mod kernels_int;
 
 pub use activation::{Activation, Values};

@@ -52,8 +52,9 @@ impl Ctx<'_> {
     fn blob(&self, layer: &Value, at: &str, expected_len: usize) -> Result<Vec<u8>> {
         let rel = self.str(layer, at, "weights")?;
         let file = self.path.parent().unwrap_or(Path::new(".")).join(rel);
-        let bytes = std::fs::read(&file)
-            .map_err(|e| self.err(format!("{at}: cannot read weights '{}': {e}", file.display())))?;
+        // No more than the layer needs (and a byte to tell a longer file), from a regular file.
+        let bytes = frontnet_runtime_host::files::read_regular(&file, expected_len as u64 + 1)
+            .map_err(|e| self.err(format!("{at}: weights '{}': {e}", file.display())))?;
         if bytes.len() != expected_len {
             return Err(self.err(format!(
                 "{at}: weights '{rel}' have {} bytes, the layer's shape needs {expected_len}",

@@ -26,7 +26,8 @@ pub struct ImportOptions {
 }
 
 fn read(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|e| CompileError::file(path.display(), format!("cannot read: {e}")))
+    use frontnet_runtime_host::files::{MODEL_FILE_LIMIT, read_regular};
+    read_regular(path, MODEL_FILE_LIMIT).map_err(|e| CompileError::file(path.display(), e))
 }
 
 /// The model's name: the file name without its extensions.

@@ -79,6 +79,19 @@ pub(crate) fn raw_to_grey(width: u32, height: u32, encoding: &str, step: u32, da
     Ok(Image { width, height, pixels })
 }
 
+/// The most pixels a compressed frame may declare: its header is checked before anything is
+/// decoded (a 791-byte JPEG can claim 65500×65500).
+pub const IMAGE_PIXEL_LIMIT: u64 = 64 << 20;
+
+fn check_pixels(what: &str, width: u64, height: u64) -> Result<(), String> {
+    if width * height > IMAGE_PIXEL_LIMIT {
+        return Err(format!(
+            "the {what} declares {width}x{height} pixels, more than the {IMAGE_PIXEL_LIMIT} a frame may have"
+        ));
+    }
+    Ok(())
+}
+
 /// A PNG or JPEG as grey (colour converted as [`raw_to_grey`] does).
 pub(crate) fn compressed_to_grey(format: &str, data: &[u8]) -> Result<Image, String> {
     let f = format.to_ascii_lowercase();
@@ -92,9 +105,13 @@ pub(crate) fn compressed_to_grey(format: &str, data: &[u8]) -> Result<Image, Str
 }
 
 fn png_to_grey(data: &[u8]) -> Result<Image, String> {
-    let mut decoder = png::Decoder::new(std::io::Cursor::new(data));
+    // Four bytes a pixel at most after expansion: the decoder refuses more than that itself.
+    let limits = png::Limits { bytes: (4 * IMAGE_PIXEL_LIMIT) as usize };
+    let mut decoder = png::Decoder::new_with_limits(std::io::Cursor::new(data), limits);
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = decoder.read_info().map_err(|e| format!("not a readable PNG: {e}"))?;
+    let header = reader.info();
+    check_pixels("PNG", u64::from(header.width), u64::from(header.height))?;
     let mut buf = vec![0; reader.output_buffer_size().ok_or("the PNG is too large")?];
     let info = reader.next_frame(&mut buf).map_err(|e| format!("not a readable PNG: {e}"))?;
     let encoding = match info.color_type {
@@ -112,6 +129,9 @@ fn png_to_grey(data: &[u8]) -> Result<Image, String> {
 
 fn jpeg_to_grey(data: &[u8]) -> Result<Image, String> {
     let mut decoder = jpeg_decoder::Decoder::new(std::io::Cursor::new(data));
+    decoder.read_info().map_err(|e| format!("not a readable JPEG: {e}"))?;
+    let header = decoder.info().ok_or("a JPEG without a frame header")?;
+    check_pixels("JPEG", u64::from(header.width), u64::from(header.height))?;
     let pixels = decoder.decode().map_err(|e| format!("not a readable JPEG: {e}"))?;
     let info = decoder.info().ok_or("a JPEG without a frame header")?;
     let (w, h) = (u32::from(info.width), u32::from(info.height));

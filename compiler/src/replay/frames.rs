@@ -1,12 +1,11 @@
-//! Camera frames from a recording: an MCAP file (the image topic's messages, in log-time
-//! order) or a folder of PGM/PNG images (file-name order, 30 frames a second from time 0), and
+//! Camera frames from a recording (read by [`super::source`]: an MCAP file's image topic in file
+//! order, or a folder of PGM/PNG images in file-name order, 30 frames a second from time 0), and
 //! the crop and area-average scaling that fit them to the network's input.
 
 use std::path::Path;
 
 pub use super::decode::Image;
-use super::decode::{compressed_to_grey, decode, is_image_schema};
-use crate::error::{CompileError, Result};
+use crate::error::Result;
 
 /// One camera frame and where it came from.
 #[derive(Clone, Debug)]
@@ -36,112 +35,18 @@ pub enum FitError {
     PresetFrame { width: u32, height: u32, frame: [u32; 2] },
 }
 
-/// Runs `read` over the mcap crate's reader so that a panic inside the crate becomes an error
-/// naming the file: mcap 0.26 overflows on some corrupt record lengths inside a chunk (found by
-/// fuzzing). The panic hook is silenced meanwhile, so nothing but the error is printed.
-pub(super) fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T>) -> Result<T> {
-    let hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(read));
-    std::panic::set_hook(hook);
-    result.unwrap_or_else(|_| {
-        Err(CompileError::file(
-            path.display(),
-            "corrupt MCAP: a record's length runs past its data (the mcap reader failed)",
-        ))
-    })
-}
-
-/// Frames of an MCAP recording on `topic` (default: its only image topic).
+/// The frames of an MCAP recording held in memory, on `topic` (default: its only image topic),
+/// in file order: [`super::source`]'s stream, collected (the fuzz targets read this way).
 pub fn mcap_frames(path: &Path, bytes: &[u8], topic: Option<&str>) -> Result<Vec<Frame>> {
-    guarded(path, || read_frames(path, bytes, topic))
-}
-
-fn read_frames(path: &Path, bytes: &[u8], topic: Option<&str>) -> Result<Vec<Frame>> {
-    let bad = |m: String| CompileError::file(path.display(), m);
-    let stream = || mcap::MessageStream::new(bytes).map_err(|e| bad(format!("not a readable MCAP file: {e}")));
-    // The image topics, in the order their channels appear.
-    let mut topics: Vec<(String, String)> = Vec::new();
-    for m in stream()? {
-        let m = m.map_err(|e| bad(format!("MCAP read error: {e}")))?;
-        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-        if is_image_schema(schema) && !topics.iter().any(|(t, _)| *t == m.channel.topic) {
-            topics.push((m.channel.topic.clone(), schema.to_string()));
-        }
-    }
-    let listed = || topics.iter().map(|(t, s)| format!("{t} ({s})")).collect::<Vec<_>>().join(", ");
-    let chosen = match topic {
-        Some(t) if topics.iter().any(|(x, _)| x == t) => t.to_string(),
-        Some(t) => return Err(bad(format!("no image topic '{t}' (image topics: {})", listed()))),
-        None => match topics.as_slice() {
-            [(t, _)] => t.clone(),
-            [] => {
-                return Err(bad(
-                    "no image topic (foxglove.RawImage, foxglove.CompressedImage, sensor_msgs/msg/Image, \
-                     sensor_msgs/msg/CompressedImage)"
-                        .into(),
-                ));
-            }
-            _ => return Err(bad(format!("several image topics, choose one with --topic: {}", listed()))),
-        },
-    };
-    let mut frames = Vec::new();
-    for m in stream()? {
-        let m = m.map_err(|e| bad(format!("MCAP read error: {e}")))?;
-        if m.channel.topic != chosen {
-            continue;
-        }
-        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-        frames.push(Frame {
-            topic: chosen.clone(),
-            sequence: m.sequence,
-            log_time: m.log_time,
-            publish_time: m.publish_time,
-            image: decode(schema, &m.channel.message_encoding, &m.data).map_err(ImageError),
-        });
-    }
-    // Log-time order (chunks may overlap); ties keep file order.
-    frames.sort_by_key(|f| f.log_time);
-    Ok(frames)
-}
-
-/// Nanoseconds between a folder's frames.
-const FOLDER_FRAME_NS: u64 = 33_333_333;
-
-/// The PGM and PNG images of a folder, in file-name order.
-pub fn folder_frames(dir: &Path) -> Result<Vec<Frame>> {
-    let entries = std::fs::read_dir(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot read: {e}")))?;
-    // An entry the folder cannot list is an error, not a frame silently left out.
-    let paths = entries
-        .map(|e| e.map(|e| e.path()))
-        .collect::<std::io::Result<Vec<std::path::PathBuf>>>()
-        .map_err(|e| CompileError::file(dir.display(), format!("cannot read: {e}")))?;
-    let mut files: Vec<std::path::PathBuf> = paths
-        .into_iter()
-        .filter(|p| {
-            p.extension()
-                .and_then(|e| e.to_str())
-                .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "pgm" | "png"))
-        })
-        .collect();
-    files.sort();
-    if files.is_empty() {
-        return Err(CompileError::file(dir.display(), "no .pgm or .png images"));
-    }
-    let mut frames = Vec::new();
-    for (k, file) in files.iter().enumerate() {
-        let bytes = std::fs::read(file).map_err(|e| CompileError::file(file.display(), format!("cannot read: {e}")))?;
-        let is_png = file.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
-        let image = if is_png { compressed_to_grey("png", &bytes) } else { pgm(&bytes) }.map_err(ImageError);
-        let t = k as u64 * FOLDER_FRAME_NS;
-        let name = file.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();
-        frames.push(Frame { topic: name, sequence: k as u32, log_time: t, publish_time: t, image });
-    }
-    Ok(frames)
+    use super::source::{McapChecks, Messages, choose_topic, survey};
+    let messages = || Messages::new(path, std::io::Cursor::new(bytes), McapChecks::default());
+    let found = survey(messages(), None)?;
+    let chosen = choose_topic(path, &found.image_topics, topic)?;
+    super::source::mcap_frames(messages(), chosen).collect()
 }
 
 /// A binary PGM (P5, 8-bit) through the `run` input reader.
-fn pgm(bytes: &[u8]) -> std::result::Result<Image, String> {
+pub(super) fn pgm(bytes: &[u8]) -> std::result::Result<Image, String> {
     let (w, h, pixels) = frontnet_runtime_host::input::parse_pgm(bytes).map_err(|e| e.to_string())?;
     Ok(Image { width: w as u32, height: h as u32, pixels })
 }

@@ -6,6 +6,7 @@
 pub mod decode;
 pub mod engine;
 pub mod frames;
+pub mod source;
 pub mod truth;
 pub mod write;
 
@@ -52,6 +53,8 @@ pub struct ReplayOptions {
     pub progress: bool,
     /// The float model to run beside the deployed network (its input as the network's).
     pub float: Option<frontnet_ir::Graph>,
+    /// How an MCAP recording is checked as it is read (CRCs).
+    pub mcap: source::McapChecks,
 }
 
 /// What a replay did.
@@ -141,20 +144,27 @@ fn plan_for(loaded: Loaded, target: &Target) -> Result<(Reference, Option<Deploy
 /// True poses by log time (ns).
 type TruthPoses = Vec<(u64, truth::Pose)>;
 
-/// The recording's frames, and its true poses when `--truth` names a topic.
-fn read_recording(recording: &Path, opts: &ReplayOptions) -> Result<(Vec<Frame>, Option<TruthPoses>)> {
-    Ok(if recording.is_dir() {
+/// What is known of a recording before its frames are read: the image files of a folder, or an
+/// MCAP file's chosen topic, message count and true poses (one pass over the file, CRCs checked).
+enum Surveyed {
+    Folder(Vec<std::path::PathBuf>),
+    Mcap { topic: String, truth: Option<TruthPoses> },
+}
+
+fn survey_recording(recording: &Path, opts: &ReplayOptions) -> Result<Surveyed> {
+    if recording.is_dir() {
         if opts.truth.is_some() {
             return Err(CompileError::file(recording.display(), "--truth needs an MCAP recording, not a folder"));
         }
-        (frames::folder_frames(recording)?, None)
-    } else {
-        let bytes = std::fs::read(recording)
-            .map_err(|e| CompileError::file(recording.display(), format!("cannot read: {e}")))?;
-        let truth = opts.truth.as_deref().map(|t| truth::read(recording, &bytes, t)).transpose()?;
-        (frames::mcap_frames(recording, &bytes, opts.topic.as_deref())?, truth)
-    })
+        return Ok(Surveyed::Folder(source::folder_images(recording)?));
+    }
+    let found = source::survey(source::open_mcap(recording, opts.mcap)?, opts.truth.as_deref())?;
+    let topic = source::choose_topic(recording, &found.image_topics, opts.topic.as_deref())?;
+    Ok(Surveyed::Mcap { topic, truth: found.truth })
 }
+
+/// The recording's frames as a stream, read one at a time.
+type FrameStream<'a> = Box<dyn Iterator<Item = Result<Frame>> + 'a>;
 
 /// Replays `recording` through the model into `out` (written whole or not at all).
 pub fn replay(
@@ -164,14 +174,19 @@ pub fn replay(
     opts: &ReplayOptions,
     target: &Target,
 ) -> Result<ReplaySummary> {
-    // The plan is made (the tiler's search) while the recording is read and decoded.
+    // The plan is made (the tiler's search) while the recording is surveyed.
     let (planned, read) = std::thread::scope(|s| {
-        let reading = s.spawn(|| read_recording(recording, opts));
+        let reading = s.spawn(|| survey_recording(recording, opts));
         (plan_for(loaded, target), reading.join())
     });
     let (reference, plan, target) = planned?;
-    let (frames, truth) =
-        read.map_err(|_| CompileError::file(recording.display(), "reading the recording failed"))??;
+    let surveyed = read.map_err(|_| CompileError::file(recording.display(), "reading the recording failed"))??;
+    let (frames, truth): (FrameStream, Option<TruthPoses>) = match surveyed {
+        Surveyed::Folder(files) => (Box::new(source::folder_frames(files)), None),
+        Surveyed::Mcap { topic, truth } => {
+            (Box::new(source::mcap_frames(source::open_mcap(recording, opts.mcap)?, topic)), truth)
+        }
+    };
     let (_, shape, _) = network_input(&reference)?;
     let [h, w, c] = <[usize; 3]>::try_from(shape.clone()).map_err(|_| {
         CompileError::file(recording.display(), format!("replay feeds camera frames; the network's input is {shape:?}"))
@@ -197,12 +212,9 @@ pub fn replay(
     };
     let profile = plan.as_ref().map(|p| profile_message(p, &target)).transpose()?;
 
-    // The output's folder is made if missing, as `-o` makes an emitted folder.
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CompileError::file(out.display(), format!("cannot create its folder: {e}")))?;
-    }
-    let tmp = out.with_extension(format!("mcap.partial-{}", std::process::id()));
+    // The output is staged beside its destination (its folder made if missing, as `-o` makes
+    // an emitted folder) and renamed over it only once whole; the recording is never replaced.
+    let (staged, file) = crate::output::Staged::create(out, &[recording])?;
     if let Some(g) = &opts.float {
         let input = g.inputs.first().and_then(|i| g.tensors.get(i));
         if input.is_none_or(|t| t.shape != shape || !t.dtype.is_float()) {
@@ -216,35 +228,34 @@ pub fn replay(
         }
     }
     let engine = Engine::new(reference, plan.as_ref(), opts.engine)?;
-    let result =
-        write_replay(engine, &frames, truth.as_deref(), fit.as_ref(), (w, h), profile.as_ref(), opts, &tmp, recording);
-    match result {
-        Ok(summary) => {
-            std::fs::rename(&tmp, out).map_err(|e| CompileError::file(out.display(), format!("cannot write: {e}")))?;
-            Ok(summary)
-        }
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
+    let summary = write_replay(
+        engine,
+        frames,
+        truth.as_deref(),
+        fit.as_ref(),
+        (w, h),
+        profile.as_ref(),
+        opts,
+        (file, staged.path()),
+        recording,
+    )?;
+    staged.commit()?;
+    Ok(summary)
 }
 
 #[allow(clippy::too_many_arguments)]
 fn write_replay(
     mut engine: Engine,
-    frames: &[Frame],
+    mut frames: FrameStream,
     truth: Option<&[(u64, truth::Pose)]>,
     fit: Option<&Fit>,
     (w, h): (usize, usize),
     profile: Option<&serde_json::Value>,
     opts: &ReplayOptions,
-    tmp: &Path,
+    (file, tmp): (std::fs::File, &Path),
     recording: &Path,
 ) -> Result<ReplaySummary> {
     let (input_name, shape, float_input) = network_input(engine.reference())?;
-    let file =
-        std::fs::File::create(tmp).map_err(|e| CompileError::file(tmp.display(), format!("cannot create: {e}")))?;
     let werr = |m: String| CompileError::file(tmp.display(), m);
     let mut rec = Recording::new(file, opts.float.is_some()).map_err(werr)?;
     let started = std::time::Instant::now();
@@ -275,88 +286,99 @@ fn write_replay(
         };
         Ok((img, value))
     };
-    if let Some(first) = frames.iter().find_map(|f| prepare(f).ok()) {
-        engine.verify(&first.1)?;
-    }
-    let progress = progress_bar(frames.len(), opts.progress);
-    let results = run_frames(&engine, opts.float.as_ref(), frames, opts.threads.max(1), &prepare, &progress);
-    progress.finish_and_clear();
-
+    let progress = progress_bar(opts.progress);
     let deployed: Option<Vec<&str>> = profile
         .and_then(|p| p["layers"].as_array())
         .map(|layers| layers.iter().filter_map(|l| l["name"].as_str()).collect());
     let (mut done, mut skipped) = (0, 0);
     let mut first_skip: Option<String> = None;
-    let (mut pairs, mut float_pairs) = (Vec::new(), Vec::new());
+    let (mut matched, mut float_matched) = (truth::Accumulator::default(), truth::Accumulator::default());
     let mut float_abs: Vec<f64> = Vec::new();
-    for (f, r) in frames.iter().zip(results) {
-        let (img, result, float_out) = match r {
-            Ok(v) => v,
-            Err(FrameError::Fit(why)) => {
-                if opts.skip_bad {
-                    skipped += 1;
-                    first_skip
-                        .get_or_insert_with(|| format!("topic {} sequence {}: the frame {why}", f.topic, f.sequence));
-                    continue;
-                }
-                return Err(CompileError::file(
-                    recording.display(),
-                    format!(
-                        "topic {} sequence {} (log time {} ns): the frame {why}; --skip-bad goes on",
-                        f.topic, f.sequence, f.log_time
-                    ),
-                ));
-            }
-            Err(FrameError::Run(e)) => return Err(e),
-        };
-        let t = f.log_time;
-        rec.write_bytes(write::INPUT_TOPIC, t, &write::raw_image(t, "camera", &img)).map_err(werr)?;
-        if let Some(fo) = &float_out {
-            let difference: Vec<f64> = result.output.iter().zip(fo).map(|(a, b)| a - b).collect();
-            float_abs.resize(difference.len().max(float_abs.len()), 0.0);
-            for (acc, d) in float_abs.iter_mut().zip(&difference) {
-                *acc += d.abs();
-            }
-            let model = opts.float.as_ref().map_or("", |g| g.name.as_str());
-            let msg = json!({"timestamp": write::timestamp(t), "model": model, "output": fo,
-                "difference": difference, "abs_difference": difference.iter().map(|d| d.abs()).collect::<Vec<_>>()});
-            rec.write(write::FLOAT_TOPIC, t, &msg).map_err(werr)?;
-            if let [x, y, z, phi] = fo[..] {
-                rec.write(write::FLOAT_POSE_TOPIC, t, &write::pose_in_frame(t, &opts.frame_id, [x, y, z, phi]))
-                    .map_err(werr)?;
-                if let Some(real) = truth.and_then(|tr| truth::nearest(tr, t, opts.truth_tolerance_ns)) {
-                    float_pairs.push((truth::Pose { xyz: [x, y, z], yaw: phi }, real));
-                }
-            }
+    let threads = opts.threads.max(1);
+    let mut verified = false;
+    // A window of frames at a time: read, run (on the threads), written; then the next.
+    loop {
+        let window: Vec<Frame> = frames.by_ref().take(WINDOW_FRAMES_PER_THREAD * threads).collect::<Result<_>>()?;
+        if window.is_empty() {
+            break;
         }
-        if let [x, y, z, phi] = result.output[..] {
-            rec.write(write::POSE_TOPIC, t, &write::pose_in_frame(t, &opts.frame_id, [x, y, z, phi])).map_err(werr)?;
-            let tf = json!({"timestamp": write::timestamp(t), "parent_frame_id": opts.frame_id,
+        if !verified && let Some(first) = window.iter().find_map(|f| prepare(f).ok()) {
+            engine.verify(&first.1)?;
+            verified = true;
+        }
+        let results = run_frames(&engine, opts.float.as_ref(), &window, threads, &prepare, &progress);
+        for (f, r) in window.iter().zip(results) {
+            let (img, result, float_out) = match r {
+                Ok(v) => v,
+                Err(FrameError::Fit(why)) => {
+                    if opts.skip_bad {
+                        skipped += 1;
+                        first_skip.get_or_insert_with(|| {
+                            format!("topic {} sequence {}: the frame {why}", f.topic, f.sequence)
+                        });
+                        continue;
+                    }
+                    return Err(CompileError::file(
+                        recording.display(),
+                        format!(
+                            "topic {} sequence {} (log time {} ns): the frame {why}; --skip-bad goes on",
+                            f.topic, f.sequence, f.log_time
+                        ),
+                    ));
+                }
+                Err(FrameError::Run(e)) => return Err(e),
+            };
+            let t = f.log_time;
+            rec.write_bytes(write::INPUT_TOPIC, t, &write::raw_image(t, "camera", &img)).map_err(werr)?;
+            if let Some(fo) = &float_out {
+                let difference: Vec<f64> = result.output.iter().zip(fo).map(|(a, b)| a - b).collect();
+                float_abs.resize(difference.len().max(float_abs.len()), 0.0);
+                for (acc, d) in float_abs.iter_mut().zip(&difference) {
+                    *acc += d.abs();
+                }
+                let model = opts.float.as_ref().map_or("", |g| g.name.as_str());
+                let msg = json!({"timestamp": write::timestamp(t), "model": model, "output": fo,
+                "difference": difference, "abs_difference": difference.iter().map(|d| d.abs()).collect::<Vec<_>>()});
+                rec.write(write::FLOAT_TOPIC, t, &msg).map_err(werr)?;
+                if let [x, y, z, phi] = fo[..] {
+                    rec.write(write::FLOAT_POSE_TOPIC, t, &write::pose_in_frame(t, &opts.frame_id, [x, y, z, phi]))
+                        .map_err(werr)?;
+                    if let Some(real) = truth.and_then(|tr| truth::nearest(tr, t, opts.truth_tolerance_ns)) {
+                        float_matched.add(truth::Pose { xyz: [x, y, z], yaw: phi }, real);
+                    }
+                }
+            }
+            if let [x, y, z, phi] = result.output[..] {
+                rec.write(write::POSE_TOPIC, t, &write::pose_in_frame(t, &opts.frame_id, [x, y, z, phi]))
+                    .map_err(werr)?;
+                let tf = json!({"timestamp": write::timestamp(t), "parent_frame_id": opts.frame_id,
                 "child_frame_id": "frontnet_subject", "translation": {"x": x, "y": y, "z": z},
                 "rotation": write::yaw_quaternion(phi)});
-            rec.write(write::TF_TOPIC, t, &tf).map_err(werr)?;
-            let predicted = truth::Pose { xyz: [x, y, z], yaw: phi };
-            if let Some(real) = truth.and_then(|tr| truth::nearest(tr, t, opts.truth_tolerance_ns)) {
-                let e = truth::error(predicted, real);
-                let msg = json!({"timestamp": write::timestamp(t), "error": e,
+                rec.write(write::TF_TOPIC, t, &tf).map_err(werr)?;
+                let predicted = truth::Pose { xyz: [x, y, z], yaw: phi };
+                if let Some(real) = truth.and_then(|tr| truth::nearest(tr, t, opts.truth_tolerance_ns)) {
+                    let e = truth::error(predicted, real);
+                    let msg = json!({"timestamp": write::timestamp(t), "error": e,
                     "abs_error": e.iter().map(|v| v.abs()).collect::<Vec<_>>(),
                     "truth": [real.xyz[0], real.xyz[1], real.xyz[2], real.yaw]});
-                rec.write(write::ERROR_TOPIC, t, &msg).map_err(werr)?;
-                pairs.push((predicted, real));
+                    rec.write(write::ERROR_TOPIC, t, &msg).map_err(werr)?;
+                    matched.add(predicted, real);
+                }
             }
+            // A deployed network's layers are the plan's, named and counted as the profile's.
+            let mut result = result;
+            if let Some(names) = &deployed {
+                result.layers.retain(|l| names.contains(&l.name.as_str()));
+            }
+            let output = serde_json::to_vec(&result).map_err(|e| werr(e.to_string()))?;
+            rec.write_bytes(write::OUTPUT_TOPIC, t, &output).map_err(werr)?;
+            if let Some(profile) = profile {
+                rec.write(write::PROFILE_TOPIC, t, profile).map_err(werr)?;
+            }
+            done += 1;
         }
-        // A deployed network's layers are the plan's, named and counted as the profile's.
-        let mut result = result;
-        if let Some(names) = &deployed {
-            result.layers.retain(|l| names.contains(&l.name.as_str()));
-        }
-        let output = serde_json::to_vec(&result).map_err(|e| werr(e.to_string()))?;
-        rec.write_bytes(write::OUTPUT_TOPIC, t, &output).map_err(werr)?;
-        if let Some(profile) = profile {
-            rec.write(write::PROFILE_TOPIC, t, profile).map_err(werr)?;
-        }
-        done += 1;
     }
+    progress.finish_and_clear();
     if done == 0 {
         return Err(CompileError::file(
             recording.display(),
@@ -367,11 +389,11 @@ fn write_replay(
         ));
     }
     let seconds = started.elapsed().as_secs_f64();
-    let summary = truth.map(|_| truth::summarize(&pairs));
+    let summary = truth.map(|_| matched.summary());
     let float = opts.float.as_ref().map(|_| FloatSummary {
         frames: done,
         mean_abs_difference: float_abs.iter().map(|s| s / done.max(1) as f64).collect(),
-        truth: truth.map(|_| truth::summarize(&float_pairs)),
+        truth: truth.map(|_| float_matched.summary()),
     });
     let mut metadata = BTreeMap::new();
     if let Some(f) = &float {
@@ -488,14 +510,19 @@ fn run_frames(
         .collect()
 }
 
-/// A progress bar on stderr when it is a terminal (and `--progress` allows it).
-fn progress_bar(frames: usize, show: bool) -> indicatif::ProgressBar {
+/// Frames read, run and written at a time, per thread: what a replay holds in memory (besides the
+/// output's message index, 16 B a message, and the truth poses, 40 B each).
+pub const WINDOW_FRAMES_PER_THREAD: usize = 32;
+
+/// A frame counter on stderr when it is a terminal (and `--progress` allows it); the recording
+/// is streamed, so there is no total to show.
+fn progress_bar(show: bool) -> indicatif::ProgressBar {
     use std::io::IsTerminal;
     if !show || !std::io::stderr().is_terminal() {
         return indicatif::ProgressBar::hidden();
     }
-    let bar = indicatif::ProgressBar::new(frames as u64);
-    if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames, {per_sec}, eta {eta}") {
+    let bar = indicatif::ProgressBar::new_spinner();
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} {pos} frames, {per_sec}") {
         bar.set_style(style);
     }
     bar

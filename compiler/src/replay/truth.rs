@@ -2,10 +2,7 @@
 //! protobuf or JSON, ROS 2 `geometry_msgs/msg/PoseStamped` in CDR), matched to frames by log
 //! time, and the paper's summary of the network against them: MAE and R² of x, y, z and φ.
 
-use std::path::Path;
-
 use super::decode::Cdr;
-use crate::error::{CompileError, Result};
 use crate::front::onnx::proto::{Field, Reader};
 
 /// A pose: position and yaw (rad).
@@ -20,38 +17,17 @@ pub fn yaw_of([x, y, z, w]: [f64; 4]) -> f64 {
     (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
 }
 
-/// `(log time, pose)` of every message on `topic`, in log-time order.
-pub fn read(path: &Path, bytes: &[u8], topic: &str) -> Result<Vec<(u64, Pose)>> {
-    super::frames::guarded(path, || read_poses(path, bytes, topic))
-}
-
-fn read_poses(path: &Path, bytes: &[u8], topic: &str) -> Result<Vec<(u64, Pose)>> {
-    let bad = |m: String| CompileError::file(path.display(), m);
-    let stream = mcap::MessageStream::new(bytes).map_err(|e| bad(format!("not a readable MCAP file: {e}")))?;
-    let mut poses = Vec::new();
-    for m in stream {
-        let m = m.map_err(|e| bad(format!("MCAP read error: {e}")))?;
-        if m.channel.topic != topic {
-            continue;
-        }
-        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-        let pose = match (schema, m.channel.message_encoding.as_str()) {
-            ("foxglove.PoseInFrame", "protobuf") => pose_in_frame_protobuf(&m.data),
-            ("foxglove.PoseInFrame", "json") => pose_in_frame_json(&m.data),
-            ("geometry_msgs/msg/PoseStamped", "cdr") => pose_stamped_cdr(&m.data),
-            (s, e) => Err(format!(
-                "{s} in {e} encoding is not a pose this reads (foxglove.PoseInFrame in protobuf or json, \
-                 geometry_msgs/msg/PoseStamped in cdr)"
-            )),
-        }
-        .map_err(|e| bad(format!("truth topic {topic} sequence {}: {e}", m.sequence)))?;
-        poses.push((m.log_time, pose));
+/// The pose in one truth message of schema `schema` and message encoding `encoding`.
+pub fn decode_pose(schema: &str, encoding: &str, data: &[u8]) -> std::result::Result<Pose, String> {
+    match (schema, encoding) {
+        ("foxglove.PoseInFrame", "protobuf") => pose_in_frame_protobuf(data),
+        ("foxglove.PoseInFrame", "json") => pose_in_frame_json(data),
+        ("geometry_msgs/msg/PoseStamped", "cdr") => pose_stamped_cdr(data),
+        (s, e) => Err(format!(
+            "{s} in {e} encoding is not a pose this reads (foxglove.PoseInFrame in protobuf or json, \
+             geometry_msgs/msg/PoseStamped in cdr)"
+        )),
     }
-    if poses.is_empty() {
-        return Err(bad(format!("no message on the truth topic '{topic}'")));
-    }
-    poses.sort_by_key(|p| p.0);
-    Ok(poses)
 }
 
 fn doubles(buf: &[u8], what: &'static str, n: usize) -> std::result::Result<Vec<f64>, String> {
@@ -145,32 +121,64 @@ pub struct Summary {
 /// its magnitude (an f64 mean of equal values is off by a few ulps).
 const CONSTANT_TRUTH_RELATIVE_SPREAD: f64 = 1e-9;
 
-pub fn summarize(pairs: &[(Pose, Pose)]) -> Summary {
-    let n = pairs.len();
-    if n == 0 {
-        return Summary {
-            note: Some("no frame matched a truth message within the tolerance".into()),
-            ..Default::default()
-        };
-    }
-    let value = |p: &Pose, k: usize| if k < 3 { p.xyz[k] } else { p.yaw };
-    let (mut mae, mut r2) = ([None; 4], [None; 4]);
-    let mut constant = Vec::new();
-    for k in 0..4 {
-        let errors: Vec<f64> = pairs.iter().map(|(p, t)| error(*p, *t)[k]).collect();
-        mae[k] = Some(errors.iter().map(|e| e.abs()).sum::<f64>() / n as f64);
-        let mean = pairs.iter().map(|(_, t)| value(t, k)).sum::<f64>() / n as f64;
-        let total: f64 = pairs.iter().map(|(_, t)| (value(t, k) - mean).powi(2)).sum();
-        let residual: f64 = errors.iter().map(|e| e * e).sum();
-        let spread = (total / n as f64).sqrt();
-        if spread > CONSTANT_TRUTH_RELATIVE_SPREAD * mean.abs().max(1.0) {
-            r2[k] = Some(1.0 - residual / total);
-        } else {
-            constant.push(["x", "y", "z", "phi"][k]);
+/// The running sums behind a [`Summary`], one matched frame at a time (memory flat in the
+/// recording's length): |error|, error², and the truth's mean and squared spread (Welford's
+/// update, exact for equal values).
+#[derive(Clone, Debug, Default)]
+pub struct Accumulator {
+    n: usize,
+    abs: [f64; 4],
+    squared: [f64; 4],
+    mean: [f64; 4],
+    spread: [f64; 4],
+}
+
+impl Accumulator {
+    pub fn add(&mut self, predicted: Pose, truth: Pose) {
+        self.n += 1;
+        let e = error(predicted, truth);
+        let t = [truth.xyz[0], truth.xyz[1], truth.xyz[2], truth.yaw];
+        for k in 0..4 {
+            self.abs[k] += e[k].abs();
+            self.squared[k] += e[k] * e[k];
+            let delta = t[k] - self.mean[k];
+            self.mean[k] += delta / self.n as f64;
+            self.spread[k] += delta * (t[k] - self.mean[k]);
         }
     }
-    let note = (!constant.is_empty()).then(|| format!("no R² where the truth is constant: {}", constant.join(", ")));
-    Summary { matched: n, mae, r2, note }
+
+    pub fn summary(&self) -> Summary {
+        let n = self.n;
+        if n == 0 {
+            return Summary {
+                note: Some("no frame matched a truth message within the tolerance".into()),
+                ..Default::default()
+            };
+        }
+        let (mut mae, mut r2) = ([None; 4], [None; 4]);
+        let mut constant = Vec::new();
+        for k in 0..4 {
+            mae[k] = Some(self.abs[k] / n as f64);
+            let deviation = (self.spread[k].max(0.0) / n as f64).sqrt();
+            if deviation > CONSTANT_TRUTH_RELATIVE_SPREAD * self.mean[k].abs().max(1.0) {
+                r2[k] = Some(1.0 - self.squared[k] / self.spread[k]);
+            } else {
+                constant.push(["x", "y", "z", "phi"][k]);
+            }
+        }
+        let note =
+            (!constant.is_empty()).then(|| format!("no R² where the truth is constant: {}", constant.join(", ")));
+        Summary { matched: n, mae, r2, note }
+    }
+}
+
+/// The summary of (predicted, truth) pairs.
+pub fn summarize(pairs: &[(Pose, Pose)]) -> Summary {
+    let mut acc = Accumulator::default();
+    for &(p, t) in pairs {
+        acc.add(p, t);
+    }
+    acc.summary()
 }
 
 #[cfg(test)]

@@ -241,11 +241,12 @@ fn bad_recordings_are_named_errors_and_leave_nothing_behind() {
     let cut = scratch("replay", "truncated").join("cut.mcap");
     std::fs::write(&cut, &whole[..whole.len() / 2]).unwrap();
     check(&cut, &defaults(), "MCAP");
-    // A record length that overflows inside a chunk (libFuzzer): the mcap crate panics on it.
+    // A record length that overflows inside a chunk (libFuzzer; mcap's in-memory reader
+    // panicked on it): past the record limit, before anything is allocated.
     check(
         &project_root().join("fuzz/corpus/mcap/regression-record-length-past-chunk.mcap"),
         &defaults(),
-        "corrupt MCAP",
+        "length exceeds limit",
     );
     let rec = fixture("replay/ros2_image.mcap");
     check(&rec, &ReplayOptions { topic: Some("/status".into()), ..defaults() }, "no image topic '/status'");
@@ -253,9 +254,8 @@ fn bad_recordings_are_named_errors_and_leave_nothing_behind() {
     let crop = ReplayOptions { crop: Some([0, 0, 80, 48]), ..defaults() };
     check(&rec, &crop, "topic /camera/image_raw sequence 0");
     check(&rec, &crop, "80x48, the network's input 'image' is 160x96");
-    // --skip-bad goes on and counts them.
-    let s = replay(&rec, &out, &ReplayOptions { skip_bad: true, ..crop }).unwrap();
-    assert_eq!((s.frames, s.skipped), (0, 3));
+    // --skip-bad goes on and counts them; with every frame skipped there is nothing to write.
+    check(&rec, &ReplayOptions { skip_bad: true, ..crop }, "no frame replayed: all 3 were skipped");
 }
 
 /// Ground truth in the three pose formats (foxglove.PoseInFrame in protobuf from the Foxglove SDK

@@ -201,11 +201,10 @@ pub fn to_json<T: serde::Serialize>(v: &T) -> Result<String, CompileError> {
     serde_json::to_string_pretty(v).map_err(|e| CompileError::Onnx(format!("cannot serialise output: {e}")))
 }
 
-/// Writes to a temporary sibling first and renames it: a failure never leaves a half-written file.
-pub fn write_atomically(path: &std::path::Path, text: &str) -> Result<(), CompileError> {
-    let tmp = path.with_extension("json.partial");
-    std::fs::write(&tmp, text).map_err(|e| CompileError::file(tmp.display(), format!("cannot write: {e}")))?;
-    std::fs::rename(&tmp, path).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))
+/// Writes to a temporary sibling first and renames it: a failure never leaves a half-written
+/// file, and an output that is one of `inputs` (or not a regular file) is refused.
+pub fn write_atomically(path: &std::path::Path, text: &str, inputs: &[&std::path::Path]) -> Result<(), CompileError> {
+    frontnet_compiler::output::write_file(path, text.as_bytes(), inputs)
 }
 
 /// The text of `file`, or the built-in `default` when none is given.

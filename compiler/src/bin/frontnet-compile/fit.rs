@@ -60,7 +60,8 @@ impl FitPower {
             println!("{:<70} {:>10.3} {:>10.3} {:>7.1}%", x.what, x.measured, x.predicted, 100.0 * x.relative());
         }
         if let Some(out) = write {
-            write_atomically(&out, &fit::with_coefficients(&target_text, &r)?)?;
+            // The target file it read is the one it rewrites: that is the point.
+            write_atomically(&out, &fit::with_coefficients(&target_text, &r)?, &[])?;
             eprintln!("wrote {}", out.display());
         }
         Ok(())
@@ -107,7 +108,7 @@ impl FitCycles {
         }
         print!("{}", fit_cycles::render_residuals(&r.layers, &r.frames));
         if let Some(out) = write {
-            write_atomically(&out, &fit_cycles::with_values(&target_text, &r)?)?;
+            write_atomically(&out, &fit_cycles::with_values(&target_text, &r)?, &[])?;
             eprintln!("wrote {}", out.display());
         }
         Ok(())

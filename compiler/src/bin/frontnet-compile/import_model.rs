@@ -28,6 +28,7 @@ impl Import {
     /// Writes the model.json (after comparing a QDQ lowering with onnxruntime).
     pub fn run(self) -> Result<(), CompileError> {
         let Self { input, output, compare_input, import } = self;
+        frontnet_compiler::output::check_file_output(&output, &[&input])?;
         let graph = load_model(&input, &import.options())?;
         if let Some(reference) = frontnet_compiler::front::load_qdq_reference(&input)? {
             use frontnet_compiler::front::qdq_compare;
@@ -43,7 +44,7 @@ impl Import {
         } else if compare_input.is_some() {
             return Err(CompileError::file(input.display(), "--compare-input is for QDQ models only"));
         }
-        write_atomically(&output, &frontnet_ir::json::to_json(&graph)?)?;
+        write_atomically(&output, &frontnet_ir::json::to_json(&graph)?, &[&input])?;
         eprintln!("wrote {} ({} nodes, {} tensors)", output.display(), graph.nodes.len(), graph.tensors.len());
         Ok(())
     }

@@ -51,6 +51,9 @@ impl Quantize {
     pub fn run(self) -> Result<(), CompileError> {
         let Self { model, qat, calibrate, method, percentile, weight_bits, formula_bn, eval, output } = self;
         use frontnet_compiler::quantize::{self, calibrate as cal, error_table};
+        let inputs: Vec<&std::path::Path> =
+            [Some(&model), qat.as_ref()].into_iter().flatten().map(|p| p.as_path()).collect();
+        frontnet_compiler::output::check_file_output(&output, &inputs)?;
         let float = load_model(&model, &ImportOptions::default())?;
         let params = match (&qat, &calibrate) {
             (Some(file), _) => quantize::params::from_qat_file(file)?,
@@ -81,7 +84,7 @@ impl Quantize {
         } else {
             eprintln!("no --eval images: quantization error table skipped");
         }
-        write_atomically(&output, &frontnet_ir::json::to_json(&q.graph)?)?;
+        write_atomically(&output, &frontnet_ir::json::to_json(&q.graph)?, &inputs)?;
         eprintln!("wrote {} ({} nodes)", output.display(), q.graph.nodes.len());
         Ok(())
     }

@@ -75,6 +75,10 @@ pub struct Replay {
     /// No progress bar (it is drawn only when stderr is a terminal).
     #[arg(long)]
     no_progress: bool,
+    /// Read an MCAP recording whose chunk or data-section CRCs do not match (a damaged file:
+    /// by default that is an error, as the mcap libraries make it).
+    #[arg(long)]
+    no_crc_check: bool,
     /// text: a sentence; json: {"frames", "skipped", "fps", "truth"}.
     #[arg(long, value_enum, default_value_t = Format::Text)]
     format: Format,
@@ -101,10 +105,14 @@ impl Replay {
             threads,
             float,
             no_progress,
+            no_crc_check,
             format,
             import,
         } = self;
         use frontnet_compiler::replay::{ReplayOptions, replay};
+        let inputs: Vec<&std::path::Path> =
+            [Some(&model), Some(&recording), float.as_ref()].into_iter().flatten().map(|p| p.as_path()).collect();
+        frontnet_compiler::output::check_file_output(&output, &inputs)?;
         let loaded = frontnet_compiler::front::load_model_or_plan(&model, &import.options())?;
         if !(truth_tolerance_ms.is_finite() && truth_tolerance_ms >= 0.0) {
             return Err(CompileError::file("--truth-tolerance-ms", format!("{truth_tolerance_ms} is not a duration")));
@@ -123,6 +131,7 @@ impl Replay {
             threads: threads as usize,
             progress: !no_progress,
             float: float.map(|f| load_model(&f, &import.options())).transpose()?,
+            mcap: frontnet_compiler::replay::source::McapChecks { crcs: !no_crc_check },
         };
         let target = frontnet_compiler::target::Target::builtin("gap8")?;
         let s = replay(loaded, &recording, &output, &opts, &target)?;

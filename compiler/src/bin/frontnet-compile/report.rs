@@ -148,6 +148,9 @@ impl ReportArgs {
                     check_output_folder(dir)?;
                 }
                 let (plan, target, backend) = planned_for(loaded, &args.deploy, &args.target, |t| c_backend(&args, t))?;
+                // Every option is checked (the report made) before the folder is written.
+                let op = args.deploy.operating_point(&target)?;
+                let r = report::from_plan(&plan, &target, &op)?;
                 if let Some(dir) = &args.output {
                     let rust = frontnet_backends::rust::RustBackend;
                     let writer: &dyn frontnet_backends::Backend = match args.backend {
@@ -162,12 +165,10 @@ impl ReportArgs {
                         // build), so both backends run one plan.
                         BackendArg::Rust => &rust,
                     };
-                    let n = frontnet_compiler::emit::write_folder(writer, &plan, dir)?;
+                    let n = frontnet_compiler::emit::write_folder_from(writer, &plan, dir, &[&model])?;
                     eprintln!("wrote {n} files to {}", dir.display());
                 }
                 warn_reserve(&plan);
-                let op = args.deploy.operating_point(&target)?;
-                let r = report::from_plan(&plan, &target, &op)?;
                 if let Some(dir) = &args.plot {
                     let files = frontnet_compiler::plot::deployment(&plan, &r, &target, &op, dir)?;
                     eprintln!("wrote {} figures to {}", files.len(), dir.display());

@@ -20,8 +20,8 @@ impl UartDecode {
     /// Prints the poses of a UART capture.
     pub fn run(self) -> Result<(), CompileError> {
         let Self { file, format } = self;
-        let bytes =
-            std::fs::read(&file).map_err(|e| CompileError::file(file.display(), format!("cannot read: {e}")))?;
+        use frontnet_runtime_host::files::{IMAGE_FILE_LIMIT, read_regular};
+        let bytes = read_regular(&file, IMAGE_FILE_LIMIT).map_err(|e| CompileError::file(file.display(), e))?;
         let d = frontnet_compiler::uart::decode(&bytes);
         for p in &d.poses {
             match format {
