@@ -772,7 +772,9 @@ pub enum PlanFileError {
 /// see the validator).
 pub fn from_plan_json(text: &str) -> Result<DeployPlan, PlanFileError> {
     let v: serde_json::Value = serde_json::from_str(text).map_err(PlanFileError::NotJson)?;
-    let obj = v.as_object().ok_or(PlanFileError::NotAnObject)?;
+    // Taken apart, not copied: the parsed tree is the largest thing a plan file makes.
+    let serde_json::Value::Object(mut rest) = v else { return Err(PlanFileError::NotAnObject) };
+    let obj = &rest;
     match obj.get("format").and_then(|f| f.as_str()) {
         Some(PLAN_FORMAT) => {}
         Some(other) => return Err(PlanFileError::OtherFormat(other.to_string())),
@@ -783,7 +785,6 @@ pub fn from_plan_json(text: &str) -> Result<DeployPlan, PlanFileError> {
         Some(v) => return Err(PlanFileError::OtherVersion(v)),
         None => return Err(PlanFileError::NoVersion),
     }
-    let mut rest = obj.clone();
     rest.remove("format");
     rest.remove("version");
     serde_json::from_value(serde_json::Value::Object(rest)).map_err(PlanFileError::Invalid)

@@ -86,7 +86,7 @@ pub const IMAGE_PIXEL_LIMIT: u64 = 64 << 20;
 fn check_pixels(what: &str, width: u64, height: u64) -> Result<(), String> {
     if width * height > IMAGE_PIXEL_LIMIT {
         return Err(format!(
-            "the {what} declares {width}x{height} pixels, more than the {IMAGE_PIXEL_LIMIT} a frame may have"
+            "is a {what} declaring {width}x{height} pixels, more than the {IMAGE_PIXEL_LIMIT} a frame may have"
         ));
     }
     Ok(())

@@ -79,6 +79,8 @@ fn mcap_error(path: &Path, e: &mcap::McapError) -> CompileError {
         mcap::McapError::BadChunkCrc { .. } | mcap::McapError::BadDataCrc { .. } => {
             " (the recording is damaged; --no-crc-check reads it anyway)"
         }
+        mcap::McapError::DecompressionError(_) => " (a chunk's data does not decompress: the recording is damaged)",
+        mcap::McapError::ChunkTooLarge(_) => " (a chunk larger than the 256 MiB a replay reads, or a damaged length)",
         _ => "",
     };
     CompileError::file(path.display(), format!("MCAP read error: {e}{hint}"))
