@@ -10,7 +10,10 @@ nothing but the standard library, so the bytes are exactly what the comment says
   65500x65500 pixels (the file is under 1 kB);
 - mcap-truth-empty.mcap: a 160x96 mono8 foxglove.RawImage frame and a /truth PoseInFrame
   message that is `{}` (no pose at all);
-- uart-bare-headers.bin: 1000 v2 message headers and nothing else.
+- uart-bare-headers.bin: 1000 v2 message headers and nothing else;
+and the seeds of the image and UART fuzz targets (fuzz/corpus/image, fuzz/corpus/uart): an 8x8
+grey baseline JPEG (the same two one-code Huffman tables: an all-zero scan is one flat block),
+a 5x3 RGB PNG, and a UART stream of boot text, two v2 messages, a v1 one and a cut one.
 Run: python3 scripts/make_hostile_fixtures.py (the outputs are committed; tests need no Python).
 """
 import base64
@@ -74,6 +77,19 @@ def jpeg_claiming(width, height):
     return b"\xff\xd8" + dqt + sof + dht + sos + bytes(16) + b"\xff\xd9"
 
 
+def png(width, height, rgb_rows):
+    """A PNG of 8-bit RGB rows (filter 0), its chunks' CRCs computed."""
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    raw = b"".join(b"\x00" + row for row in rgb_rows)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b"")
+
+
+def uart_v2(t, pose):
+    return bytes([0x90, 0x19, 0x08, 0x32]) + struct.pack("<I4f", t, *pose)
+
+
 def one_topic(schema_name, topic, payloads):
     data = MAGIC + header() + schema(1, schema_name, b"{}") + channel(1, 1, topic)
     for k, p in enumerate(payloads):
@@ -99,10 +115,24 @@ def main():
     data += schema(2, "foxglove.PoseInFrame", b"{}") + channel(2, 2, "/truth")
     data += message(1, 0, 1_000_000_000, json.dumps(frame).encode()) + message(2, 0, 1_000_000_000, b"{}")
     files["mcap-truth-empty.mcap"] = ending(data)
-    for name, b in sorted(files.items()):
-        with open(os.path.join(OUT, name), "wb") as f:
-            f.write(b)
-        print(f"{name}: {len(b)} B")
+    corpus = os.path.join(os.path.dirname(__file__), "..", "fuzz", "corpus")
+    v1 = bytes([0x90, 0x19, 0x08, 0x31]) + struct.pack("<4f", 4.0, 5.0, 6.0, 7.0)
+    stream = b"boot\n" + uart_v2(100, (1.0, -2.0, 0.5, 3.25)) + uart_v2(200, (0.0, 0.0, 0.0, -1.0)) + v1
+    stream += uart_v2(300, (9.0,) * 4)[:13] + uart_v2(400, (0.5,) * 4)
+    rows = [b"".join(bytes((17 * (x + y), 40 * y, 255 - 9 * x)) for x in range(5)) for y in range(3)]
+    seeds = {
+        os.path.join("image", "seed-8x8.jpg"): jpeg_claiming(8, 8),
+        os.path.join("image", "seed-5x3.png"): png(5, 3, rows),
+        os.path.join("uart", "seed-stream.bin"): stream,
+        os.path.join("uart", "seed-bare-headers.bin"): files["uart-bare-headers.bin"][:400],
+    }
+    for folder, named in [(OUT, files), (corpus, seeds)]:
+        for name, b in sorted(named.items()):
+            path = os.path.join(folder, name)
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            with open(path, "wb") as f:
+                f.write(b)
+            print(f"{os.path.relpath(path)}: {len(b)} B")
 
 
 if __name__ == "__main__":

@@ -29,10 +29,15 @@ pub enum Format {
     Input,
     /// A recording for `replay`: MCAP with image messages.
     Mcap,
+    /// A compressed camera frame: PNG (by its signature) or JPEG.
+    Image,
+    /// A UART capture of the AI-deck application for `uart-decode`.
+    Uart,
 }
 
 impl Format {
-    pub const ALL: [Format; 5] = [Format::Onnx, Format::ModelJson, Format::PlanJson, Format::Input, Format::Mcap];
+    pub const ALL: [Format; 7] =
+        [Format::Onnx, Format::ModelJson, Format::PlanJson, Format::Input, Format::Mcap, Format::Image, Format::Uart];
 
     /// The folder name of its corpus and the name of its fuzz target.
     pub fn name(self) -> &'static str {
@@ -42,6 +47,8 @@ impl Format {
             Format::PlanJson => "plan_json",
             Format::Input => "input",
             Format::Mcap => "mcap",
+            Format::Image => "image",
+            Format::Uart => "uart",
         }
     }
 }
@@ -75,7 +82,44 @@ pub fn exercise(format: Format, bytes: &[u8]) -> Result<(), String> {
         },
         Format::Input => exercise_input(bytes),
         Format::Mcap => exercise_recording(bytes),
+        Format::Image => exercise_image(bytes),
+        Format::Uart => exercise_uart(bytes),
     }
+}
+
+/// A frame that decodes holds width × height pixels, no more than a frame may have.
+fn exercise_image(bytes: &[u8]) -> Result<(), String> {
+    use frontnet_compiler::replay::decode::{IMAGE_PIXEL_LIMIT, compressed_to_grey};
+    let format = if bytes.starts_with(b"\x89PNG") { "png" } else { "jpeg" };
+    let Ok(img) = compressed_to_grey(format, bytes) else { return Ok(()) };
+    let pixels = u64::from(img.width) * u64::from(img.height);
+    if img.pixels.len() as u64 != pixels || pixels > IMAGE_PIXEL_LIMIT {
+        return Err(format!("a {}x{} {format} decoded to {} pixels", img.width, img.height, img.pixels.len()));
+    }
+    Ok(())
+}
+
+/// Every decoded pose is a whole message where the stream has one: its header at its offset, no
+/// header inside its body, inside the stream, after the one before it.
+fn exercise_uart(bytes: &[u8]) -> Result<(), String> {
+    let d = frontnet_compiler::uart::decode(bytes);
+    let mut end = 0;
+    for p in &d.poses {
+        let len = if p.version == 2 { 24 } else { 20 };
+        let span = bytes.get(p.offset..p.offset + len).ok_or(format!("a pose at {} runs past the stream", p.offset))?;
+        if p.offset < end || span[..3] != [0x90, 0x19, 0x08] {
+            return Err(format!("a pose at {} is not a message of its own", p.offset));
+        }
+        if (4..len).any(|k| span[k..].starts_with(&[0x90, 0x19, 0x08]) && matches!(span.get(k + 3), Some(0x31 | 0x32)))
+        {
+            return Err(format!("the pose at {} is glued from two messages", p.offset));
+        }
+        end = p.offset + len;
+    }
+    if d.skipped_bytes > bytes.len() {
+        return Err("more bytes skipped than the stream holds".into());
+    }
+    Ok(())
 }
 
 /// A recording that reads: every decoded frame holds width × height pixels, and fitting it to

@@ -93,7 +93,7 @@ fn check_pixels(what: &str, width: u64, height: u64) -> Result<(), String> {
 }
 
 /// A PNG or JPEG as grey (colour converted as [`raw_to_grey`] does).
-pub(crate) fn compressed_to_grey(format: &str, data: &[u8]) -> Result<Image, String> {
+pub fn compressed_to_grey(format: &str, data: &[u8]) -> Result<Image, String> {
     let f = format.to_ascii_lowercase();
     if f.contains("png") {
         png_to_grey(data)

@@ -115,6 +115,8 @@ test_per_case! { mutants_keep_every_promise;
     plan_json_mutants_keep_every_promise: Format::PlanJson,
     input_file_mutants_keep_every_promise: Format::Input,
     mcap_mutants_keep_every_promise: Format::Mcap,
+    image_mutants_keep_every_promise: Format::Image,
+    uart_mutants_keep_every_promise: Format::Uart,
 }
 
 /// Every format has its mutant test above.
