@@ -769,23 +769,38 @@ pub enum PlanFileError {
 }
 
 /// Reads a plan file: its format and version first, then the plan (no consistency checks:
-/// see the validator).
+/// see the validator). The top level is split into its fields' raw text and the plan parsed
+/// from that straight into its types: no JSON tree of the whole file (which costs 10-85 times
+/// the file's size for arrays of small numbers) is ever built.
 pub fn from_plan_json(text: &str) -> Result<DeployPlan, PlanFileError> {
-    let v: serde_json::Value = serde_json::from_str(text).map_err(PlanFileError::NotJson)?;
-    // Taken apart, not copied: the parsed tree is the largest thing a plan file makes.
-    let serde_json::Value::Object(mut rest) = v else { return Err(PlanFileError::NotAnObject) };
-    let obj = &rest;
-    match obj.get("format").and_then(|f| f.as_str()) {
+    use serde_json::value::RawValue;
+    let whole: &RawValue = serde_json::from_str(text).map_err(PlanFileError::NotJson)?;
+    if !whole.get().starts_with('{') {
+        return Err(PlanFileError::NotAnObject);
+    }
+    let fields: std::collections::BTreeMap<String, &RawValue> =
+        serde_json::from_str(whole.get()).map_err(PlanFileError::NotJson)?;
+    let field = |name: &str| fields.get(name).and_then(|v| serde_json::from_str::<serde_json::Value>(v.get()).ok());
+    match field("format").as_ref().and_then(|f| f.as_str()) {
         Some(PLAN_FORMAT) => {}
         Some(other) => return Err(PlanFileError::OtherFormat(other.to_string())),
         None => return Err(PlanFileError::NoFormat),
     }
-    match obj.get("version").and_then(|f| f.as_u64()) {
+    match field("version").and_then(|f| f.as_u64()) {
         Some(v) if v == u64::from(PLAN_VERSION) => {}
         Some(v) => return Err(PlanFileError::OtherVersion(v)),
         None => return Err(PlanFileError::NoVersion),
     }
-    rest.remove("format");
-    rest.remove("version");
-    serde_json::from_value(serde_json::Value::Object(rest)).map_err(PlanFileError::Invalid)
+    let mut plan = String::with_capacity(text.len());
+    plan.push('{');
+    for (name, value) in fields.iter().filter(|(n, _)| !matches!(n.as_str(), "format" | "version")) {
+        if plan.len() > 1 {
+            plan.push(',');
+        }
+        plan.push_str(&serde_json::Value::from(name.as_str()).to_string());
+        plan.push(':');
+        plan.push_str(value.get());
+    }
+    plan.push('}');
+    serde_json::from_str(&plan).map_err(PlanFileError::Invalid)
 }
