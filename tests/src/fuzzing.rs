@@ -33,11 +33,22 @@ pub enum Format {
     Image,
     /// A UART capture of the AI-deck application for `uart-decode`.
     Uart,
+    /// A recording replayed end to end (16×12 frames through a small deployed network), its
+    /// output read back with the mcap crate.
+    Replay,
 }
 
 impl Format {
-    pub const ALL: [Format; 7] =
-        [Format::Onnx, Format::ModelJson, Format::PlanJson, Format::Input, Format::Mcap, Format::Image, Format::Uart];
+    pub const ALL: [Format; 8] = [
+        Format::Onnx,
+        Format::ModelJson,
+        Format::PlanJson,
+        Format::Input,
+        Format::Mcap,
+        Format::Image,
+        Format::Uart,
+        Format::Replay,
+    ];
 
     /// The folder name of its corpus and the name of its fuzz target.
     pub fn name(self) -> &'static str {
@@ -49,6 +60,7 @@ impl Format {
             Format::Mcap => "mcap",
             Format::Image => "image",
             Format::Uart => "uart",
+            Format::Replay => "replay",
         }
     }
 }
@@ -84,7 +96,81 @@ pub fn exercise(format: Format, bytes: &[u8]) -> Result<(), String> {
         Format::Mcap => exercise_recording(bytes),
         Format::Image => exercise_image(bytes),
         Format::Uart => exercise_uart(bytes),
+        Format::Replay => exercise_replay(bytes),
     }
+}
+
+/// The plan every replayed recording runs: a 16×12 grey frame through a requantized linear
+/// layer of 4 outputs (a pose's worth), planned once.
+fn replay_plan() -> Result<&'static DeployPlan, String> {
+    use crate::random_graphs::{Spec, Step};
+    static PLAN: std::sync::OnceLock<Result<DeployPlan, String>> = std::sync::OnceLock::new();
+    PLAN.get_or_init(|| {
+        let spec = Spec { input: [12, 16, 1], steps: vec![Step::Linear { outs: 4, requant: true }], seed: 16 };
+        let graph = spec.graph().ok_or("the replay network is not valid")?;
+        let target = Target::builtin("gap8").map_err(|e| e.to_string())?;
+        build_plan(&graph, &target, &PlanOptions::default()).map_err(|e| e.to_string())
+    })
+    .as_ref()
+    .map_err(Clone::clone)
+}
+
+/// A recording that replays gives an output the mcap crate reads, with one input frame, pose
+/// and result per replayed frame and the counts in its metadata; one that does not leaves no
+/// output behind.
+fn exercise_replay(bytes: &[u8]) -> Result<(), String> {
+    use frontnet_compiler::front::Loaded;
+    use frontnet_compiler::replay::{ReplayOptions, replay};
+    static CASE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let plan = replay_plan()?;
+    let k = CASE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("frontnet-fuzz-replay-{}-{k}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let (recording, out) = (dir.join("in.mcap"), dir.join("out.mcap"));
+    std::fs::write(&recording, bytes).map_err(|e| e.to_string())?;
+    let opts = ReplayOptions { skip_bad: true, frame_id: "drone".into(), threads: 1, ..Default::default() };
+    let target = Target::builtin("gap8").map_err(|e| e.to_string())?;
+    let result = replay(Loaded::Plan(Box::new(plan.clone())), &recording, &out, &opts, &target);
+    let checked = match result {
+        Err(_) if out.exists() => Err("a failed replay left an output".to_string()),
+        Err(_) => Ok(()),
+        Ok(summary) => read_back(&out, summary.frames, summary.skipped),
+    };
+    let _ = std::fs::remove_dir_all(&dir);
+    checked
+}
+
+/// The replay's output as the mcap crate reads it: `frames` messages on each per-frame topic,
+/// every result JSON, and the counts in the metadata.
+fn read_back(out: &std::path::Path, frames: usize, skipped: usize) -> Result<(), String> {
+    let bytes = std::fs::read(out).map_err(|e| format!("the output cannot be read: {e}"))?;
+    let stream = mcap::MessageStream::new(&bytes).map_err(|e| format!("the output is not MCAP: {e}"))?;
+    let mut counts = std::collections::BTreeMap::<String, usize>::new();
+    for m in stream {
+        let m = m.map_err(|e| format!("the output does not read back: {e}"))?;
+        if m.channel.topic == "/frontnet/output" {
+            serde_json::from_slice::<serde_json::Value>(&m.data).map_err(|e| format!("a result is not JSON: {e}"))?;
+        }
+        *counts.entry(m.channel.topic.clone()).or_default() += 1;
+    }
+    for topic in ["/frontnet/input", "/frontnet/pose", "/frontnet/output"] {
+        if counts.get(topic).copied().unwrap_or(0) != frames {
+            return Err(format!("{frames} frames replayed, {topic} holds {:?}", counts.get(topic)));
+        }
+    }
+    let metadata = mcap::read::LinearReader::new(&bytes)
+        .map_err(|e| e.to_string())?
+        .filter_map(|r| match r {
+            Ok(mcap::records::Record::Metadata(m)) => Some(m),
+            _ => None,
+        })
+        .find(|m| m.name == "frontnet")
+        .ok_or("no frontnet metadata")?;
+    let said = |key: &str| metadata.metadata.get(key).cloned();
+    if said("frames") != Some(frames.to_string()) || said("skipped") != Some(skipped.to_string()) {
+        return Err(format!("the metadata says {:?} frames, {:?} skipped", said("frames"), said("skipped")));
+    }
+    Ok(())
 }
 
 /// A frame that decodes holds width × height pixels, no more than a frame may have.

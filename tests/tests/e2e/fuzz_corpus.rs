@@ -117,6 +117,7 @@ test_per_case! { mutants_keep_every_promise;
     mcap_mutants_keep_every_promise: Format::Mcap,
     image_mutants_keep_every_promise: Format::Image,
     uart_mutants_keep_every_promise: Format::Uart,
+    replay_mutants_keep_every_promise: Format::Replay,
 }
 
 /// Every format has its mutant test above.
@@ -180,4 +181,34 @@ fn write_the_seed_corpus() {
     npy.extend_from_slice(padded.as_bytes());
     npy.extend_from_slice(&pixels);
     put(Format::Input, "frame.npy", &npy);
+}
+
+/// The replay target's seeds replay (so its mutants start from recordings that reach the
+/// network and the writer, not from errors): every seed's output reads back.
+#[test]
+fn the_replay_seeds_replay_and_read_back() {
+    for (path, bytes) in corpus(Format::Replay) {
+        let name = path.display().to_string();
+        assert_eq!(exercise(Format::Replay, &bytes), Ok(()), "{name}");
+        let out = std::env::temp_dir().join(format!("frontnet-replay-seed-{}.mcap", std::process::id()));
+        let target = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+        let graph = frontnet_tests::random_graphs::Spec {
+            input: [12, 16, 1],
+            steps: vec![frontnet_tests::random_graphs::Step::Linear { outs: 4, requant: true }],
+            seed: 16,
+        }
+        .graph()
+        .unwrap();
+        let opts = frontnet_compiler::replay::ReplayOptions { frame_id: "drone".into(), ..Default::default() };
+        let s = frontnet_compiler::replay::replay(
+            frontnet_compiler::front::Loaded::Model(graph),
+            &path,
+            &out,
+            &opts,
+            &target,
+        )
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(s.frames > 0, "{name}: no frame replayed");
+        let _ = std::fs::remove_file(&out);
+    }
 }
