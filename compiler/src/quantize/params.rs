@@ -89,7 +89,9 @@ fn ints(v: &Value) -> Option<Vec<i64>> {
 /// activations, and `nemo_integer.kappa/lamda` for batch-norms.
 pub fn from_qat_file(path: &std::path::Path) -> Result<QuantParams> {
     let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| CompileError::file(&shown, format!("cannot read: {e}")))?;
+    let bytes = frontnet_runtime_host::files::read_regular(path, frontnet_runtime_host::files::MODEL_FILE_LIMIT)
+        .map_err(|e| CompileError::file(&shown, e))?;
+    let text = String::from_utf8(bytes).map_err(|_| CompileError::file(&shown, "is not UTF-8 text"))?;
     let v: Value = serde_json::from_str(&text).map_err(|e| CompileError::file(&shown, format!("invalid JSON: {e}")))?;
     let layers =
         v.get("layers").and_then(Value::as_array).ok_or_else(|| CompileError::file(&shown, "no 'layers' array"))?;

@@ -90,8 +90,7 @@ impl DeployArgs {
         use frontnet_compiler::target::Target;
         match &self.target_file {
             Some(f) => {
-                let text = std::fs::read_to_string(f)
-                    .map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}")))?;
+                let text = read_text(f)?;
                 Target::parse(&text, &f.display().to_string())
             }
             None => Target::builtin(name),
@@ -210,7 +209,15 @@ pub fn write_atomically(path: &std::path::Path, text: &str, inputs: &[&std::path
 /// The text of `file`, or the built-in `default` when none is given.
 pub fn file_or(file: &Option<PathBuf>, default: &str) -> Result<String, CompileError> {
     match file {
-        Some(f) => std::fs::read_to_string(f).map_err(|e| CompileError::file(f.display(), format!("cannot read: {e}"))),
+        Some(f) => read_text(f),
         None => Ok(default.to_string()),
     }
+}
+
+/// A text file the user names (a target file, measurements): a regular file, of at most a
+/// model file's size, in UTF-8.
+pub fn read_text(path: &std::path::Path) -> Result<String, CompileError> {
+    use frontnet_runtime_host::files::{MODEL_FILE_LIMIT, read_regular};
+    let bytes = read_regular(path, MODEL_FILE_LIMIT).map_err(|e| CompileError::file(path.display(), e))?;
+    String::from_utf8(bytes).map_err(|_| CompileError::file(path.display(), "is not UTF-8 text"))
 }
