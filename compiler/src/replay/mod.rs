@@ -163,8 +163,39 @@ fn survey_recording(recording: &Path, opts: &ReplayOptions) -> Result<Surveyed> 
     Ok(Surveyed::Mcap { topic, truth: found.truth })
 }
 
-/// The recording's frames as a stream, read one at a time.
-type FrameStream<'a> = Box<dyn Iterator<Item = Result<Frame>> + 'a>;
+/// Windows of frames, in order; an empty window ends the recording.
+type Windows = std::sync::mpsc::Receiver<Result<Vec<Frame>>>;
+
+/// Reads the surveyed recording on a thread of `scope`, `window` frames at a time, into a queue
+/// one window deep: frames are decoded while the window before runs, and no more than three
+/// windows (queued, being read, running) are ever held.
+fn read_windows<'s>(
+    scope: &'s std::thread::Scope<'s, '_>,
+    recording: &'s Path,
+    surveyed: Surveyed,
+    checks: source::McapChecks,
+    window: usize,
+) -> Windows {
+    let (queue, windows) = std::sync::mpsc::sync_channel(1);
+    scope.spawn(move || {
+        let mut frames: Box<dyn Iterator<Item = Result<Frame>>> = match surveyed {
+            Surveyed::Folder(files) => Box::new(source::folder_frames(files)),
+            Surveyed::Mcap { topic, .. } => match source::open_mcap(recording, checks) {
+                Ok(messages) => Box::new(source::mcap_frames(messages, topic)),
+                Err(e) => Box::new(std::iter::once(Err(e))),
+            },
+        };
+        loop {
+            let next: Result<Vec<Frame>> = frames.by_ref().take(window).collect();
+            let last = next.as_ref().map_or(true, Vec::is_empty);
+            // A closed queue: the replay stopped (an error); so does the reading.
+            if queue.send(next).is_err() || last {
+                break;
+            }
+        }
+    });
+    windows
+}
 
 /// Replays `recording` through the model into `out` (written whole or not at all).
 pub fn replay(
@@ -180,12 +211,10 @@ pub fn replay(
         (plan_for(loaded, target), reading.join())
     });
     let (reference, plan, target) = planned?;
-    let surveyed = read.map_err(|_| CompileError::file(recording.display(), "reading the recording failed"))??;
-    let (frames, truth): (FrameStream, Option<TruthPoses>) = match surveyed {
-        Surveyed::Folder(files) => (Box::new(source::folder_frames(files)), None),
-        Surveyed::Mcap { topic, truth } => {
-            (Box::new(source::mcap_frames(source::open_mcap(recording, opts.mcap)?, topic)), truth)
-        }
+    let mut surveyed = read.map_err(|_| CompileError::file(recording.display(), "reading the recording failed"))??;
+    let truth = match &mut surveyed {
+        Surveyed::Folder(_) => None,
+        Surveyed::Mcap { truth, .. } => truth.take(),
     };
     let (_, shape, _) = network_input(&reference)?;
     let [h, w, c] = <[usize; 3]>::try_from(shape.clone()).map_err(|_| {
@@ -228,17 +257,21 @@ pub fn replay(
         }
     }
     let engine = Engine::new(reference, plan.as_ref(), opts.engine)?;
-    let summary = write_replay(
-        engine,
-        frames,
-        truth.as_deref(),
-        fit.as_ref(),
-        (w, h),
-        profile.as_ref(),
-        opts,
-        (file, staged.path()),
-        recording,
-    )?;
+    let window = WINDOW_FRAMES_PER_THREAD * opts.threads.max(1);
+    let summary = std::thread::scope(|s| {
+        let windows = read_windows(s, recording, surveyed, opts.mcap, window);
+        write_replay(
+            engine,
+            windows,
+            truth.as_deref(),
+            fit.as_ref(),
+            (w, h),
+            profile.as_ref(),
+            opts,
+            (file, staged.path()),
+            recording,
+        )
+    })?;
     staged.commit()?;
     Ok(summary)
 }
@@ -246,7 +279,7 @@ pub fn replay(
 #[allow(clippy::too_many_arguments)]
 fn write_replay(
     mut engine: Engine,
-    mut frames: FrameStream,
+    windows: Windows,
     truth: Option<&[(u64, truth::Pose)]>,
     fit: Option<&Fit>,
     (w, h): (usize, usize),
@@ -296,9 +329,9 @@ fn write_replay(
     let mut float_abs: Vec<f64> = Vec::new();
     let threads = opts.threads.max(1);
     let mut verified = false;
-    // A window of frames at a time: read, run (on the threads), written; then the next.
-    loop {
-        let window: Vec<Frame> = frames.by_ref().take(WINDOW_FRAMES_PER_THREAD * threads).collect::<Result<_>>()?;
+    // A window of frames at a time: run (on the threads) and written while the next is read.
+    for window in windows.iter() {
+        let window = window?;
         if window.is_empty() {
             break;
         }
