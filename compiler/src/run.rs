@@ -114,6 +114,7 @@ pub fn dump(
     trace: &Trace,
     input_value: Option<&frontnet_runtime_host::Activation>,
     dir: &Path,
+    inputs: &[&Path],
 ) -> Result<Vec<String>> {
     let mut files = Vec::new();
     if let Some(v) = input_value {
@@ -122,16 +123,19 @@ pub fn dump(
     for (i, (name, v)) in numbered_layers(graph, trace).iter().enumerate() {
         files.push((format!("out_layer{i}.txt"), dory_txt(name, v)));
     }
-    write_files(dir, files)
+    write_files(dir, files, inputs)
 }
 
-/// Writes `(file name, text)` pairs into `dir` (created if needed); the names written.
-fn write_files(dir: &Path, files: Vec<(String, String)>) -> Result<Vec<String>> {
+/// Writes `(file name, text)` pairs into `dir` (created if needed); the names written. No file
+/// is written over one of `inputs` (`--dump-dir .` beside an `input.txt`) or a non-regular file.
+fn write_files(dir: &Path, files: Vec<(String, String)>, inputs: &[&Path]) -> Result<Vec<String>> {
+    for (file, _) in &files {
+        crate::output::check_file_output(&dir.join(file), inputs)?;
+    }
     std::fs::create_dir_all(dir).map_err(|e| CompileError::file(dir.display(), format!("cannot create: {e}")))?;
     let mut written = Vec::new();
     for (file, text) in files {
-        let path = dir.join(&file);
-        std::fs::write(&path, text).map_err(|e| CompileError::file(path.display(), format!("cannot write: {e}")))?;
+        crate::output::write_file(&dir.join(&file), text.as_bytes(), inputs)?;
         written.push(file);
     }
     Ok(written)
@@ -320,6 +324,7 @@ pub fn dump_planned(
     p: &PlannedRun,
     input: &frontnet_runtime_host::Activation,
     dir: &Path,
+    inputs: &[&Path],
 ) -> Result<Vec<String>> {
     let golden = run(graph, std::slice::from_ref(input))?;
     let order: Vec<String> = numbered_layers(graph, &golden).into_iter().map(|(n, _)| n).collect();
@@ -329,5 +334,5 @@ pub fn dump_planned(
             files.push((format!("out_layer{i}.txt"), dory_txt(name, v)));
         }
     }
-    write_files(dir, files)
+    write_files(dir, files, inputs)
 }

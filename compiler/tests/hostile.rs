@@ -197,6 +197,19 @@ fn outputs_never_replace_an_input_or_a_device() {
     named_error(&["replay", m, rec, "-o", alias.to_str().unwrap(), "--topic", "/camera/image"], &["is the input"]);
     named_error(&["plan", m, "-o", "/dev/null"], &["character device", "not replaced"]);
     assert_eq!((std::fs::read(m).unwrap(), std::fs::read(rec).unwrap()), before, "an input changed");
+    // `run --dump-dir` beside its own input: the DORY dump's input.txt would replace it.
+    let first = dir.join("first");
+    let sample = root().join("examples/frontnet-160x32/sample-87.pgm");
+    let o = limited(&["run", m, "--input", sample.to_str().unwrap(), "--dump-dir", first.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let frame = dir.join("input.txt");
+    std::fs::rename(first.join("input.txt"), &frame).unwrap();
+    let text = std::fs::read(&frame).unwrap();
+    named_error(
+        &["run", m, "--input", frame.to_str().unwrap(), "--dump-dir", dir.to_str().unwrap()],
+        &["is the input"],
+    );
+    assert_eq!(std::fs::read(&frame).unwrap(), text);
     // An option checked late used to fail after the whole folder was written.
     let folder = dir.join("out");
     named_error(&[m, "-o", folder.to_str().unwrap(), "--fc-mhz", "0"], &["FC 0 MHz"]);

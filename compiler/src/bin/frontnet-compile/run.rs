@@ -36,7 +36,7 @@ impl Run {
         let Self { model, input, dump_dir, format, plan: on_plan, import, deploy } = self;
         let loaded = load_model_or_plan(&model, &import.options())?;
         if let (false, Loaded::Model(graph)) = (on_plan, &loaded) {
-            return run_golden(graph, &input, dump_dir.as_deref(), format);
+            return run_golden(graph, &model, &input, dump_dir.as_deref(), format);
         }
         let graph = match &loaded {
             Loaded::Model(g) => Some(g.clone()),
@@ -53,7 +53,7 @@ impl Run {
         let summary = run::summarize_planned(&planned);
         if let (Some(dir), Some(graph)) = (dump_dir, &graph) {
             let input_value = frontnet_runtime_host::input::load_input(&input, graph.tensor(&graph.inputs[0])?)?;
-            let files = run::dump_planned(graph, &planned, &input_value, &dir)?;
+            let files = run::dump_planned(graph, &planned, &input_value, &dir, &[&model, &input])?;
             eprintln!("wrote {} files to {}", files.len(), dir.display());
         }
         eprintln!(
@@ -73,6 +73,7 @@ impl Run {
 /// `run` on the golden interpreter.
 fn run_golden(
     graph: &frontnet_ir::Graph,
+    model: &std::path::Path,
     input: &std::path::Path,
     dump_dir: Option<&std::path::Path>,
     format: Format,
@@ -84,7 +85,7 @@ fn run_golden(
     let summary = run::summarize(graph, &trace);
     if let Some(dir) = dump_dir {
         let input_value = frontnet_runtime_host::input::load_input(input, graph.tensor(&graph.inputs[0])?)?;
-        let files = run::dump(graph, &trace, Some(&input_value), dir)?;
+        let files = run::dump(graph, &trace, Some(&input_value), dir, &[model, input])?;
         eprintln!("wrote {} files to {}", files.len(), dir.display());
     }
     match format {
