@@ -239,7 +239,7 @@ pub fn replay(
     } else {
         None
     };
-    let profile = plan.as_ref().map(|p| profile_message(p, &target)).transpose()?;
+    let deployment = plan.as_ref().map(|p| deployment(p, &target)).transpose()?;
 
     // The output is staged beside its destination (its folder made if missing, as `-o` makes
     // an emitted folder) and renamed over it only once whole; the recording is never replaced.
@@ -266,7 +266,7 @@ pub fn replay(
             truth.as_deref(),
             fit.as_ref(),
             (w, h),
-            profile.as_ref(),
+            deployment.as_ref(),
             opts,
             (file, staged.path()),
             recording,
@@ -283,14 +283,15 @@ fn write_replay(
     truth: Option<&[(u64, truth::Pose)]>,
     fit: Option<&Fit>,
     (w, h): (usize, usize),
-    profile: Option<&serde_json::Value>,
+    deployment: Option<&Deployment>,
     opts: &ReplayOptions,
     (file, tmp): (std::fs::File, &Path),
     recording: &Path,
 ) -> Result<ReplaySummary> {
     let (input_name, shape, float_input) = network_input(engine.reference())?;
     let werr = |m: String| CompileError::file(tmp.display(), m);
-    let mut rec = Recording::new(file, opts.float.is_some()).map_err(werr)?;
+    let mut rec = Recording::new(file).map_err(werr)?;
+    let profile = deployment.map(|d| &d.profile);
     let started = std::time::Instant::now();
 
     // Each frame fitted to the input, or why it does not fit.
@@ -390,6 +391,14 @@ fn write_replay(
                 rec.write(write::TF_TOPIC, t, &tf).map_err(werr)?;
                 let predicted = truth::Pose { xyz: [x, y, z], yaw: phi };
                 if let Some(real) = truth.and_then(|tr| truth::nearest(tr, t, opts.truth_tolerance_ns)) {
+                    // The truth beside the prediction, for the 3-D panel to overlay them.
+                    let [tx, ty, tz] = real.xyz;
+                    let pose = write::pose_in_frame(t, &opts.frame_id, [tx, ty, tz, real.yaw]);
+                    rec.write(write::TRUTH_POSE_TOPIC, t, &pose).map_err(werr)?;
+                    let tf = json!({"timestamp": write::timestamp(t), "parent_frame_id": opts.frame_id,
+                        "child_frame_id": "frontnet_truth", "translation": {"x": tx, "y": ty, "z": tz},
+                        "rotation": write::yaw_quaternion(real.yaw)});
+                    rec.write(write::TF_TOPIC, t, &tf).map_err(werr)?;
                     let e = truth::error(predicted, real);
                     let msg = json!({"timestamp": write::timestamp(t), "error": e,
                     "abs_error": e.iter().map(|v| v.abs()).collect::<Vec<_>>(),
@@ -444,6 +453,13 @@ fn write_replay(
     metadata.insert("frames".to_string(), done.to_string());
     metadata.insert("skipped".to_string(), skipped.to_string());
     metadata.insert("source".to_string(), recording.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string());
+    // Not the engine: the file is the same whichever ran the frames (they agree bit for bit).
+    if let Some(d) = deployment {
+        metadata.extend(d.metadata.clone());
+        for (name, data) in &d.attachments {
+            rec.attach(name, "application/json", 0, data).map_err(werr)?;
+        }
+    }
     rec.finish(metadata).map_err(werr)?;
     Ok(ReplaySummary {
         frames: done,
@@ -561,8 +577,18 @@ fn progress_bar(show: bool) -> indicatif::ProgressBar {
     bar
 }
 
-/// The target's per-layer estimate (the report's cycles, latency and energy).
-fn profile_message(plan: &DeployPlan, target: &Target) -> Result<serde_json::Value> {
+/// What the output says of the deployment besides the frames: the profile message, the plan
+/// and the report attached whole, and the metadata naming the model, policy, target and
+/// operating point.
+struct Deployment {
+    profile: serde_json::Value,
+    attachments: Vec<(&'static str, Vec<u8>)>,
+    metadata: BTreeMap<String, String>,
+}
+
+/// The target's per-layer estimate (the report's cycles, latency and energy per layer, its
+/// totals as the report's own) and the rest of [`Deployment`].
+fn deployment(plan: &DeployPlan, target: &Target) -> Result<Deployment> {
     let op = crate::cost::operating_point::default_point(target)?;
     let report = crate::report::from_plan(plan, target, &op)?;
     let layers: Vec<serde_json::Value> = report
@@ -573,8 +599,19 @@ fn profile_message(plan: &DeployPlan, target: &Target) -> Result<serde_json::Val
             Some(json!({"name": l.name, "cycles": d.cycles, "latency_ms": d.latency_ms, "energy_uj": d.energy_uj}))
         })
         .collect();
-    let sum = |f: &dyn Fn(&serde_json::Value) -> f64| layers.iter().map(f).sum::<f64>();
-    Ok(json!({"target": target.name, "cycles": sum(&|l| l["cycles"].as_f64().unwrap_or(0.0)),
-        "latency_ms": sum(&|l| l["latency_ms"].as_f64().unwrap_or(0.0)),
-        "energy_uj": sum(&|l| l["energy_uj"].as_f64().unwrap_or(0.0)), "layers": layers}))
+    let totals = report.totals.deploy.as_ref();
+    let profile = json!({"target": target.name, "cycles": totals.map_or(0, |t| t.cycles),
+        "latency_ms": totals.map_or(0.0, |t| t.latency_ms),
+        "energy_uj": totals.map_or(0.0, |t| t.energy_mj * 1000.0), "layers": layers});
+    let report_json = serde_json::to_vec_pretty(&report).map_err(|e| CompileError::file("replay", e.to_string()))?;
+    let plan_json = frontnet_ir::plan::to_plan_json(plan).into_bytes();
+    let metadata = BTreeMap::from([
+        ("model".to_string(), plan.model.clone()),
+        ("policy".to_string(), plan.policy.name().to_string()),
+        ("target".to_string(), target.name.clone()),
+        ("fc_mhz".to_string(), format!("{}", op.fc_mhz)),
+        ("cl_mhz".to_string(), format!("{}", op.cl_mhz)),
+        ("vdd_mv".to_string(), op.vdd_mv.to_string()),
+    ]);
+    Ok(Deployment { profile, attachments: vec![("plan.json", plan_json), ("report.json", report_json)], metadata })
 }

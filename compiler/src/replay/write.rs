@@ -18,6 +18,7 @@ pub const TF_TOPIC: &str = "/tf";
 pub const ERROR_TOPIC: &str = "/frontnet/error";
 pub const FLOAT_POSE_TOPIC: &str = "/frontnet/float/pose";
 pub const FLOAT_TOPIC: &str = "/frontnet/float";
+pub const TRUTH_POSE_TOPIC: &str = "/frontnet/truth/pose";
 
 fn time_schema() -> Value {
     json!({"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}}})
@@ -46,6 +47,7 @@ fn channels() -> Vec<(&'static str, &'static str, Value)> {
                 "data": {"type": "string", "contentEncoding": "base64"}}}),
         ),
         (POSE_TOPIC, "foxglove.PoseInFrame", pose_schema.clone()),
+        (TRUTH_POSE_TOPIC, "foxglove.PoseInFrame", pose_schema.clone()),
         (FLOAT_POSE_TOPIC, "foxglove.PoseInFrame", pose_schema),
         (
             FLOAT_TOPIC,
@@ -124,18 +126,20 @@ pub fn yaw_quaternion(phi: f64) -> Value {
     json!({"x": 0.0, "y": 0.0, "z": (phi / 2.0).sin(), "w": (phi / 2.0).cos()})
 }
 
-/// Messages to write, channel by channel, and the file's metadata.
+/// Messages to write, channel by channel, and the file's metadata. A channel is declared by
+/// its first message, so none is empty (no `/frontnet/error` without a truth, no pose topics for
+/// a network of another output).
 pub struct Recording<W: Write + Seek> {
     writer: mcap::Writer<BufWriter<W>>,
     ids: BTreeMap<&'static str, u16>,
+    schemas: BTreeMap<&'static str, u16>,
     sequence: u32,
 }
 
 impl<W: Write + Seek> Recording<W> {
-    /// `float`: with the float model's channels.
-    pub(crate) fn new(out: W, float: bool) -> Result<Self, String> {
+    pub(crate) fn new(out: W) -> Result<Self, String> {
         let mcap_err = |e: mcap::McapError| format!("writing MCAP: {e}");
-        let mut writer = mcap::WriteOptions::new()
+        let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             // zstd level 1: a replay compresses as fast as it infers (level 3 took a third of it).
             .compression_level(1)
@@ -143,23 +147,40 @@ impl<W: Write + Seek> Recording<W> {
             .library(format!("frontnet-compile {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(out))
             .map_err(mcap_err)?;
-        let mut ids = BTreeMap::new();
-        let mut schemas: BTreeMap<&str, u16> = BTreeMap::new();
-        for (topic, name, schema) in channels() {
-            if !float && matches!(topic, FLOAT_POSE_TOPIC | FLOAT_TOPIC) {
-                continue;
-            }
-            if let Some(&schema_id) = schemas.get(name) {
-                let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
-                ids.insert(topic, id);
-                continue;
-            }
-            let schema_id = writer.add_schema(name, "jsonschema", schema.to_string().as_bytes()).map_err(mcap_err)?;
-            schemas.insert(name, schema_id);
-            let id = writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
-            ids.insert(topic, id);
+        Ok(Recording { writer, ids: BTreeMap::new(), schemas: BTreeMap::new(), sequence: 0 })
+    }
+
+    /// The channel of `topic`, declared (with its schema, once per schema) on first use.
+    fn channel(&mut self, topic: &'static str) -> Result<u16, String> {
+        if let Some(&id) = self.ids.get(topic) {
+            return Ok(id);
         }
-        Ok(Recording { writer, ids, sequence: 0 })
+        let mcap_err = |e: mcap::McapError| format!("writing MCAP: {e}");
+        let (_, name, schema) =
+            channels().into_iter().find(|(t, _, _)| *t == topic).ok_or_else(|| format!("no channel {topic}"))?;
+        let schema_id = match self.schemas.get(name) {
+            Some(&id) => id,
+            None => {
+                let id = self.writer.add_schema(name, "jsonschema", schema.to_string().as_bytes()).map_err(mcap_err)?;
+                self.schemas.insert(name, id);
+                id
+            }
+        };
+        let id = self.writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
+        self.ids.insert(topic, id);
+        Ok(id)
+    }
+
+    /// A file attached whole (the plan, the report), at `log_time`.
+    pub(crate) fn attach(&mut self, name: &str, media_type: &str, log_time: u64, data: &[u8]) -> Result<(), String> {
+        let attachment = mcap::Attachment {
+            log_time,
+            create_time: log_time,
+            name: name.into(),
+            media_type: media_type.into(),
+            data: std::borrow::Cow::Borrowed(data),
+        };
+        self.writer.attach(&attachment).map_err(|e| format!("writing MCAP: {e}"))
     }
 
     pub(crate) fn write(&mut self, topic: &'static str, log_time: u64, message: &Value) -> Result<(), String> {
@@ -168,7 +189,7 @@ impl<W: Write + Seek> Recording<W> {
 
     /// A message already encoded (JSON text).
     pub(crate) fn write_bytes(&mut self, topic: &'static str, log_time: u64, message: &[u8]) -> Result<(), String> {
-        let channel_id = *self.ids.get(topic).ok_or_else(|| format!("no channel {topic}"))?;
+        let channel_id = self.channel(topic)?;
         let header =
             mcap::records::MessageHeader { channel_id, sequence: self.sequence, log_time, publish_time: log_time };
         self.sequence = self.sequence.wrapping_add(1);

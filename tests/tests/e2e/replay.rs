@@ -342,3 +342,62 @@ fn a_float_model_replays_without_a_profile() {
     assert_eq!(messages(&out, "/frontnet/pose").len(), 3);
     assert!(messages(&out, "/frontnet/profile").is_empty());
 }
+
+/// What Foxglove shows: with --truth, the truth beside the prediction as PoseInFrame on its own
+/// topic (and in /tf); the plan and the report attached; the model, policy and operating point
+/// in the metadata; the profile's totals the report's; no channel declared that holds nothing.
+#[test]
+fn the_output_carries_the_truth_the_plan_and_no_empty_channel() {
+    let out = out_file("foxglove");
+    let rec = fixture("replay/foxglove_raw_protobuf.mcap");
+    let opts = ReplayOptions {
+        topic: Some("/camera/image".into()),
+        truth: Some("/truth".into()),
+        truth_tolerance_ns: 10_000_000,
+        ..defaults()
+    };
+    replay(&rec, &out, &opts).unwrap();
+    let (predicted, truth) = (messages(&out, "/frontnet/pose"), messages(&out, "/frontnet/truth/pose"));
+    assert_eq!((predicted.len(), truth.len()), (3, 3));
+    let (_, frames) = expected_frames();
+    for ((t, p), (u, q)) in predicted.iter().zip(&truth) {
+        assert_eq!(t, u, "truth and prediction at the frame's log time");
+        assert!(frames.contains(t));
+        assert!(p["pose"]["position"]["x"].is_f64() && q["pose"]["position"]["x"].is_f64());
+    }
+    let children: Vec<String> =
+        messages(&out, "/tf").iter().map(|(_, m)| m["child_frame_id"].as_str().unwrap().to_string()).collect();
+    assert!(children.contains(&"frontnet_truth".to_string()) && children.contains(&"frontnet_subject".to_string()));
+    let bytes = std::fs::read(&out).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("an indexed summary");
+    let names: Vec<&str> = summary.attachment_indexes.iter().map(|a| a.name.as_str()).collect();
+    assert_eq!(names, ["plan.json", "report.json"]);
+    let plan = summary.attachment_indexes.iter().find(|a| a.name == "plan.json").unwrap();
+    let attached = mcap::read::attachment(&bytes, plan).unwrap();
+    let plan = frontnet_ir::plan::from_plan_json(std::str::from_utf8(&attached.data).unwrap()).unwrap();
+    assert_eq!(plan.model, "frontnet-160x32");
+    let report = summary.attachment_indexes.iter().find(|a| a.name == "report.json").unwrap();
+    let report: serde_json::Value =
+        serde_json::from_slice(&mcap::read::attachment(&bytes, report).unwrap().data).unwrap();
+    let (_, profile) = &messages(&out, "/frontnet/profile")[0];
+    assert_eq!(profile["cycles"], report["totals"]["cycles"], "the profile's total is the report's");
+    let metadata = mcap::read::LinearReader::new(&bytes)
+        .unwrap()
+        .filter_map(|r| match r {
+            Ok(mcap::records::Record::Metadata(m)) => Some(m),
+            _ => None,
+        })
+        .find(|m| m.name == "frontnet")
+        .unwrap();
+    for key in ["model", "policy", "target", "fc_mhz", "cl_mhz", "vdd_mv"] {
+        assert!(metadata.metadata.contains_key(key), "no {key} in the metadata");
+    }
+    // Without --truth (or --float) no error, truth or float channel is declared.
+    replay(&rec, &out, &ReplayOptions { topic: Some("/camera/image".into()), ..defaults() }).unwrap();
+    let bytes = std::fs::read(&out).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let topics: Vec<&str> = summary.channels.values().map(|c| c.topic.as_str()).collect();
+    for absent in ["/frontnet/error", "/frontnet/truth/pose", "/frontnet/float", "/frontnet/float/pose"] {
+        assert!(!topics.contains(&absent), "{absent} declared: {topics:?}");
+    }
+}
