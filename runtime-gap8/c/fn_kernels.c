@@ -436,6 +436,109 @@ FN_INLINE void dot_4x4(const uint8_t *c, const int8_t *w, uint32_t n4, int32_t a
 }
 #endif
 
+#ifdef FN_XPULPV2
+/* dot_4x4 with the 2x2 max-pool taken in the same asm block: each channel's largest accumulator
+ * over the four columns, m[0..3]. Only four values leave the block, so the compiler keeps no
+ * sixteen accumulators alive (it spilled them, a third of a first layer's time). */
+FN_INLINE void dot_4x4_max(const uint8_t *c, const int8_t *w, uint32_t n4, int32_t m[4]) {
+#ifdef __riscv
+    uint32_t o1 = n4, o2 = 2 * n4, o3 = 3 * n4, words = n4 / 4;
+    int32_t a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23, a30, a31, a32, a33;
+    __asm__ volatile(
+        "li %[a00], 0\n\tli %[a01], 0\n\tli %[a02], 0\n\tli %[a03], 0\n\t"
+        "li %[a10], 0\n\tli %[a11], 0\n\tli %[a12], 0\n\tli %[a13], 0\n\t"
+        "li %[a20], 0\n\tli %[a21], 0\n\tli %[a22], 0\n\tli %[a23], 0\n\t"
+        "li %[a30], 0\n\tli %[a31], 0\n\tli %[a32], 0\n\tli %[a33], 0\n\t"
+        "lp.setup x0, %[n], 1f\n\t"
+        "p.lw t1, %[o1](%[c])\n\tp.lw t2, %[o2](%[c])\n\tp.lw t3, %[o3](%[c])\n\tp.lw t0, 4(%[c]!)\n\t"
+        "p.lw t4, %[o1](%[w])\n\tp.lw t5, %[o2](%[w])\n\t"
+        "pv.sdotusp.b %[a10], t0, t4\n\tpv.sdotusp.b %[a11], t1, t4\n\t"
+        "pv.sdotusp.b %[a12], t2, t4\n\tpv.sdotusp.b %[a13], t3, t4\n\t"
+        "p.lw t4, %[o3](%[w])\n\t"
+        "pv.sdotusp.b %[a20], t0, t5\n\tpv.sdotusp.b %[a21], t1, t5\n\t"
+        "pv.sdotusp.b %[a22], t2, t5\n\tpv.sdotusp.b %[a23], t3, t5\n\t"
+        "p.lw t5, 4(%[w]!)\n\t"
+        "pv.sdotusp.b %[a30], t0, t4\n\tpv.sdotusp.b %[a31], t1, t4\n\t"
+        "pv.sdotusp.b %[a32], t2, t4\n\tpv.sdotusp.b %[a33], t3, t4\n\t"
+        "pv.sdotusp.b %[a00], t0, t5\n\tpv.sdotusp.b %[a01], t1, t5\n\t"
+        "pv.sdotusp.b %[a02], t2, t5\n\t1: pv.sdotusp.b %[a03], t3, t5\n\t"
+        "p.max %[a00], %[a00], %[a01]\n\tp.max %[a02], %[a02], %[a03]\n\tp.max %[a00], %[a00], %[a02]\n\t"
+        "p.max %[a10], %[a10], %[a11]\n\tp.max %[a12], %[a12], %[a13]\n\tp.max %[a10], %[a10], %[a12]\n\t"
+        "p.max %[a20], %[a20], %[a21]\n\tp.max %[a22], %[a22], %[a23]\n\tp.max %[a20], %[a20], %[a22]\n\t"
+        "p.max %[a30], %[a30], %[a31]\n\tp.max %[a32], %[a32], %[a33]\n\tp.max %[a30], %[a30], %[a32]\n\t"
+        : [c] "+r"(c), [w] "+r"(w), [a00] "=&r"(a00), [a01] "=&r"(a01), [a02] "=&r"(a02), [a03] "=&r"(a03),
+          [a10] "=&r"(a10), [a11] "=&r"(a11), [a12] "=&r"(a12), [a13] "=&r"(a13), [a20] "=&r"(a20),
+          [a21] "=&r"(a21), [a22] "=&r"(a22), [a23] "=&r"(a23), [a30] "=&r"(a30), [a31] "=&r"(a31),
+          [a32] "=&r"(a32), [a33] "=&r"(a33)
+        : [o1] "r"(o1), [o2] "r"(o2), [o3] "r"(o3), [n] "r"(words)
+        : "t0", "t1", "t2", "t3", "t4", "t5", "memory");
+    m[0] = a00, m[1] = a10, m[2] = a20, m[3] = a30;
+#else
+    int32_t acc[16];
+    dot_4x4(c, w, n4, acc);
+    for (uint32_t j = 0; j < 4; j++) {
+        int32_t a = acc[4 * j] > acc[4 * j + 1] ? acc[4 * j] : acc[4 * j + 1];
+        int32_t b = acc[4 * j + 2] > acc[4 * j + 3] ? acc[4 * j + 2] : acc[4 * j + 3];
+        m[j] = a > b ? a : b;
+    }
+#endif
+}
+
+/* dot_4x4_max with each channel's smallest accumulator too, l[0..3] (for the blocks where a
+ * channel's kappa is negative: its requantization falls, so the pool takes the smallest). */
+FN_INLINE void dot_4x4_maxmin(const uint8_t *c, const int8_t *w, uint32_t n4, int32_t m[4], int32_t l[4]) {
+#ifdef __riscv
+    uint32_t o1 = n4, o2 = 2 * n4, o3 = 3 * n4, words = n4 / 4;
+    int32_t a00, a01, a02, a03, a10, a11, a12, a13, a20, a21, a22, a23, a30, a31, a32, a33;
+    __asm__ volatile(
+        "li %[a00], 0\n\tli %[a01], 0\n\tli %[a02], 0\n\tli %[a03], 0\n\t"
+        "li %[a10], 0\n\tli %[a11], 0\n\tli %[a12], 0\n\tli %[a13], 0\n\t"
+        "li %[a20], 0\n\tli %[a21], 0\n\tli %[a22], 0\n\tli %[a23], 0\n\t"
+        "li %[a30], 0\n\tli %[a31], 0\n\tli %[a32], 0\n\tli %[a33], 0\n\t"
+        "lp.setup x0, %[n], 1f\n\t"
+        "p.lw t1, %[o1](%[c])\n\tp.lw t2, %[o2](%[c])\n\tp.lw t3, %[o3](%[c])\n\tp.lw t0, 4(%[c]!)\n\t"
+        "p.lw t4, %[o1](%[w])\n\tp.lw t5, %[o2](%[w])\n\t"
+        "pv.sdotusp.b %[a10], t0, t4\n\tpv.sdotusp.b %[a11], t1, t4\n\t"
+        "pv.sdotusp.b %[a12], t2, t4\n\tpv.sdotusp.b %[a13], t3, t4\n\t"
+        "p.lw t4, %[o3](%[w])\n\t"
+        "pv.sdotusp.b %[a20], t0, t5\n\tpv.sdotusp.b %[a21], t1, t5\n\t"
+        "pv.sdotusp.b %[a22], t2, t5\n\tpv.sdotusp.b %[a23], t3, t5\n\t"
+        "p.lw t5, 4(%[w]!)\n\t"
+        "pv.sdotusp.b %[a30], t0, t4\n\tpv.sdotusp.b %[a31], t1, t4\n\t"
+        "pv.sdotusp.b %[a32], t2, t4\n\tpv.sdotusp.b %[a33], t3, t4\n\t"
+        "pv.sdotusp.b %[a00], t0, t5\n\tpv.sdotusp.b %[a01], t1, t5\n\t"
+        "pv.sdotusp.b %[a02], t2, t5\n\t1: pv.sdotusp.b %[a03], t3, t5\n\t"
+        "p.min t0, %[a00], %[a01]\n\tp.min t1, %[a02], %[a03]\n\tp.max %[a00], %[a00], %[a01]\n\t"
+        "p.max %[a02], %[a02], %[a03]\n\tp.min %[a01], t0, t1\n\tp.max %[a00], %[a00], %[a02]\n\t"
+        "p.min t0, %[a10], %[a11]\n\tp.min t1, %[a12], %[a13]\n\tp.max %[a10], %[a10], %[a11]\n\t"
+        "p.max %[a12], %[a12], %[a13]\n\tp.min %[a11], t0, t1\n\tp.max %[a10], %[a10], %[a12]\n\t"
+        "p.min t0, %[a20], %[a21]\n\tp.min t1, %[a22], %[a23]\n\tp.max %[a20], %[a20], %[a21]\n\t"
+        "p.max %[a22], %[a22], %[a23]\n\tp.min %[a21], t0, t1\n\tp.max %[a20], %[a20], %[a22]\n\t"
+        "p.min t0, %[a30], %[a31]\n\tp.min t1, %[a32], %[a33]\n\tp.max %[a30], %[a30], %[a31]\n\t"
+        "p.max %[a32], %[a32], %[a33]\n\tp.min %[a31], t0, t1\n\tp.max %[a30], %[a30], %[a32]\n\t"
+        : [c] "+r"(c), [w] "+r"(w), [a00] "=&r"(a00), [a01] "=&r"(a01), [a02] "=&r"(a02), [a03] "=&r"(a03),
+          [a10] "=&r"(a10), [a11] "=&r"(a11), [a12] "=&r"(a12), [a13] "=&r"(a13), [a20] "=&r"(a20),
+          [a21] "=&r"(a21), [a22] "=&r"(a22), [a23] "=&r"(a23), [a30] "=&r"(a30), [a31] "=&r"(a31),
+          [a32] "=&r"(a32), [a33] "=&r"(a33)
+        : [o1] "r"(o1), [o2] "r"(o2), [o3] "r"(o3), [n] "r"(words)
+        : "t0", "t1", "t2", "t3", "t4", "t5", "memory");
+    m[0] = a00, m[1] = a10, m[2] = a20, m[3] = a30;
+    l[0] = a01, l[1] = a11, l[2] = a21, l[3] = a31;
+#else
+    int32_t acc[16];
+    dot_4x4(c, w, n4, acc);
+    for (uint32_t j = 0; j < 4; j++) {
+        int32_t a = acc[4 * j] > acc[4 * j + 1] ? acc[4 * j] : acc[4 * j + 1];
+        int32_t b = acc[4 * j + 2] > acc[4 * j + 3] ? acc[4 * j + 2] : acc[4 * j + 3];
+        m[j] = a > b ? a : b;
+        int32_t d = acc[4 * j] < acc[4 * j + 1] ? acc[4 * j] : acc[4 * j + 1];
+        int32_t e = acc[4 * j + 2] < acc[4 * j + 3] ? acc[4 * j + 2] : acc[4 * j + 3];
+        l[j] = d < e ? d : e;
+    }
+#endif
+}
+#endif
+
 #ifndef FN_XPULPV2
 /* A pair's lone last pixel (an odd pixel count) on cores without SIMD: one column against four
  * weight rows, instead of the 4x2 kernel computing it twice. acc[0..3]. */
@@ -596,7 +699,8 @@ static void store_group(const conv_rq *q, uint8_t *out, uint32_t second, uint32_
 
 /* Whether channel c's requantization decreases with its accumulator (kappa < 0). */
 FN_INLINE int falls(const conv_rq *q, uint32_t c) {
-    return read_int(q->kappa + c * q->param_bytes, q->param_bytes) < 0;
+    /* The sign of channel c's kappa: its little-endian two's-complement top byte. */
+    return ((const int8_t *)q->kappa)[(c + 1) * q->param_bytes - 1] < 0;
 }
 
 /* The pooled accumulator of channel c over `n` candidates. */
@@ -705,18 +809,44 @@ static __attribute__((noinline)) void group_4x2(const uint8_t *p, const uint8_t 
  * channel's largest accumulator (smallest where kappa < 0: the requantization then falls)
  * requantized once into o. One call per pooled output, not per block: a first layer's blocks
  * are short (25 taps), so a call's set-up would cost as much as its dot products. */
-static __attribute__((noinline)) void pooled_blocks_4x4(const uint8_t *c, const int8_t *w, uint32_t n4,
-                                                        const conv_rq *rq, uint32_t blocks, uint8_t *o) {
-    for (uint32_t co = 0; co < 4 * blocks; co += 4, w += 4 * n4) {
-        int32_t acc[16], m[4];
-        dot_4x4(c, w, n4, acc);
-        if (!falls(rq, co) && !falls(rq, co + 1) && !falls(rq, co + 2) && !falls(rq, co + 3)) {
-            for (uint32_t j = 0; j < 4; j++)
-                m[j] = max32(max32(acc[4 * j], acc[4 * j + 1]), max32(acc[4 * j + 2], acc[4 * j + 3]));
-        } else {
-            for (uint32_t j = 0; j < 4; j++) m[j] = pool_acc(rq, co + j, acc + 4 * j, 4);
+/* pooled_blocks_4x4 for one requantization mode (a constant where it is inlined, so store4's
+ * switch folds away): per block, each channel's largest accumulator, or (`falling`: some
+ * channel of the call has a negative kappa, its requantization falls) its smallest where its
+ * kappa is negative. The check is per call: per block it cost as much as the pooling. */
+FN_INLINE void pooled_blocks_mode(const uint8_t *c, const int8_t *w, uint32_t n4, const conv_rq *rq,
+                                  uint32_t blocks, int falling, uint8_t *o, int mode) {
+    conv_rq q = *rq;
+    q.mode = mode;
+    if (!falling) {
+        for (uint32_t co = 0; co < 4 * blocks; co += 4, w += 4 * n4) {
+            int32_t m[4];
+            dot_4x4_max(c, w, n4, m);
+            store4(&q, co, m, o + co);
         }
-        store4(rq, co, m, o + co);
+        return;
+    }
+    for (uint32_t co = 0; co < 4 * blocks; co += 4, w += 4 * n4) {
+        int32_t m[4], l[4];
+        uint32_t fall = falls(&q, co) | falls(&q, co + 1) << 1 | falls(&q, co + 2) << 2 | falls(&q, co + 3) << 3;
+        if (!fall) {
+            dot_4x4_max(c, w, n4, m);
+        } else {
+            dot_4x4_maxmin(c, w, n4, m, l);
+            for (uint32_t j = 0; j < 4; j++)
+                if (fall >> j & 1) m[j] = l[j];
+        }
+        store4(&q, co, m, o + co);
+    }
+}
+
+static __attribute__((noinline)) void pooled_blocks_4x4(const uint8_t *c, const int8_t *w, uint32_t n4,
+                                                        const conv_rq *rq, uint32_t blocks, int falling,
+                                                        uint8_t *o) {
+    switch (rq->mode) {
+    case FN_RQ_NARROW: pooled_blocks_mode(c, w, n4, rq, blocks, falling, o, FN_RQ_NARROW); break;
+    case FN_RQ_WINDOW: pooled_blocks_mode(c, w, n4, rq, blocks, falling, o, FN_RQ_WINDOW); break;
+    case FN_RQ_SPLIT: pooled_blocks_mode(c, w, n4, rq, blocks, falling, o, FN_RQ_SPLIT); break;
+    default: pooled_blocks_mode(c, w, n4, rq, blocks, falling, o, rq->mode); break;
     }
 }
 
@@ -733,12 +863,14 @@ static void conv_pool_body(void *arg) {
     window_geometry g = geometry_of(&a);
     share(a.out_h * a.out_w, &lo, &hi);
     uint32_t py = lo / a.out_w, px = lo % a.out_w;
+    int falling = 0;
+    for (uint32_t co = 0; co < oc4; co++) falling |= falls(&rq, co);
     for (uint32_t i = lo; i < hi; i++) {
         uint32_t oy = 2 * py, ox = 2 * px;
         uint8_t *out = l1 + a.out + i * oc;
         if (++px == a.out_w) px = 0, py++;
         for (uint32_t j = 0; j < 4; j++) column_of(&a, &g, x, oy + j / 2, ox + j % 2, c + j * n4, n4);
-        pooled_blocks_4x4(c, w, n4, &rq, oc4 / 4, out);
+        pooled_blocks_4x4(c, w, n4, &rq, oc4 / 4, falling, out);
         for (uint32_t co = oc4; co < oc; co++) {
             int32_t v[4], m[8];
             for (uint32_t j = 0; j < 4; j++) v[j] = dot(c + j * n4, w + co * n4, n4);

@@ -281,6 +281,28 @@ fn the_cores_run_as_threads_and_the_simd_path_is_bit_exact_on_a_nemo_fixture() {
     check_on(&graph, &input, &PlanOptions::default(), "simd integer_ops", Build::HostWith(SIMD));
 }
 
+/// A first conv whose 2x2 max-pool is fused on the accumulators, with channels whose kappa is
+/// negative (their requantization falls, so the pool takes the smallest accumulator), whole
+/// 4-channel blocks of them and blocks of both: the SIMD path (its max/min kernel) and the plain
+/// C path are bit-exact. (On GVSoC the same graph's every layer CRC matched the host.)
+#[test]
+fn a_fused_pool_over_falling_channels_is_bit_exact_in_the_simd_path() {
+    use frontnet_ir::tensor::TensorData;
+    let mut graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
+    let edit = |graph: &mut frontnet_ir::Graph, name: &str, f: &dyn Fn(usize, i64) -> i64| {
+        let t = graph.tensors.get_mut(name).unwrap();
+        let Some(TensorData::Int(v)) = &t.data else { panic!("{name} is not an integer constant") };
+        let edited: Vec<i64> = v.iter().enumerate().map(|(c, &x)| f(c, x)).collect();
+        t.data = Some(TensorData::Int(edited.into()));
+    };
+    let falling = |c: usize| [1, 6, 12, 13, 14, 15, 21, 30].contains(&c);
+    edit(&mut graph, "conv.kappa", &|c, k| if falling(c) { -k } else { k });
+    edit(&mut graph, "conv.lambda", &|c, l| if falling(c) { 100 << 24 } else { l });
+    let img = image("80x32", "sample-87");
+    check_on(&graph, &img, &PlanOptions::default(), "falling channels simd", Build::HostWith(SIMD));
+    check_on(&graph, &img, &PlanOptions::default(), "falling channels", Build::Host);
+}
+
 /// The emitted app reads its frame as `run` does: a PGM of the network's size or the raw frame
 /// byte for byte; a PGM of another size, a text file (DORY's input.txt) or a file of another length
 /// is an error naming what was expected, never a confident result.
