@@ -103,6 +103,12 @@ fn crafted_recordings_are_named_errors_in_bounded_memory() {
         // A chunk declaring 2^40 and 16 GiB once decompressed (224 B files).
         run(&hostile("mcap-chunk-2e40.mcap"), &["mcap-chunk-2e40.mcap", "MCAP read error"]);
         run(&hostile("mcap-chunk-16gib.mcap"), &["mcap-chunk-16gib.mcap", "MCAP read error"]);
+        // Records whose strings declare gigabytes (libFuzzer): checked before mcap's parser
+        // reserves them.
+        for found in ["regression-schema-name-length-4gib.mcap", "regression-header-string-length.mcap"] {
+            let p = root().join("fuzz/corpus/mcap").join(found);
+            run(p.to_str().unwrap(), &[found, "MCAP"]);
+        }
         // A JPEG whose header claims 65500x65500: refused from its header, before decoding.
         run(&hostile("mcap-jpeg-65500.mcap"), &["sequence 0", "65500x65500"]);
     }

@@ -46,10 +46,17 @@ fn guarded<T>(path: &Path, read: impl FnOnce() -> Result<T>) -> Result<T> {
     })
 }
 
-/// An MCAP file's messages in file order, read from `source` as they are needed.
+/// An MCAP file's messages in file order, read from `source` as they are needed: the records
+/// (those inside chunks too) from mcap's streaming reader, and of them only schemas, channels and
+/// messages parsed, each after its length fields are checked against the record (mcap's parser
+/// reserves a string's declared length before reading it: a 100-byte record could ask for 4 GiB,
+/// which aborts a process under an address-space limit; found by fuzzing).
 pub struct Messages<R: Read> {
     path: PathBuf,
-    reader: mcap::io::MessageReader<R>,
+    source: R,
+    reader: mcap::sans_io::LinearReader,
+    channels: mcap::read::ChannelAccumulator<'static>,
+    done: bool,
 }
 
 impl<R: Read> Messages<R> {
@@ -58,23 +65,128 @@ impl<R: Read> Messages<R> {
             .with_record_length_limit(MCAP_RECORD_LIMIT)
             .with_prevalidate_chunk_crcs(checks.crcs)
             .with_validate_data_section_crc(checks.crcs);
-        Messages { path: path.to_path_buf(), reader: mcap::io::MessageReader::new_with_options(source, options) }
+        Messages {
+            path: path.to_path_buf(),
+            source,
+            reader: mcap::sans_io::LinearReader::new_with_options(options),
+            channels: mcap::read::ChannelAccumulator::default(),
+            done: false,
+        }
     }
+
+    /// The next message, or why there is none (after which nothing more is read).
+    fn next_message(&mut self) -> Option<std::result::Result<mcap::Message<'static>, String>> {
+        use mcap::records::{Record, op};
+        use mcap::sans_io::LinearReadEvent;
+        loop {
+            let (opcode, data) = match self.reader.next_event()? {
+                Err(e) => return Some(Err(mcap_words(&e))),
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let read = loop {
+                        match self.source.read(self.reader.insert(need)) {
+                            Ok(n) => break n,
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                            Err(e) => return Some(Err(format!("cannot read: {e}"))),
+                        }
+                    };
+                    self.reader.notify_read(read);
+                    continue;
+                }
+                Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
+            };
+            // The data section ends here (its CRC checked by the reader); the summary repeats it.
+            if opcode == op::DATA_END {
+                return None;
+            }
+            if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+                continue;
+            }
+            if let Err(e) = lengths_fit(opcode, data) {
+                return Some(Err(e));
+            }
+            let linked = match mcap::parse_record(opcode, data) {
+                Err(e) => Err(e),
+                Ok(Record::Schema { header, data }) => {
+                    self.channels.add_schema(header, std::borrow::Cow::Owned(data.into_owned())).map(|()| None)
+                }
+                Ok(Record::Channel(channel)) => self.channels.add_channel(channel).map(|()| None),
+                Ok(Record::Message { header, data }) => match self.channels.get(header.channel_id) {
+                    Some(channel) => Ok(Some(mcap::Message {
+                        channel,
+                        sequence: header.sequence,
+                        log_time: header.log_time,
+                        publish_time: header.publish_time,
+                        data: std::borrow::Cow::Owned(data.into_owned()),
+                    })),
+                    None => Err(mcap::McapError::UnknownChannel(header.sequence, header.channel_id)),
+                },
+                Ok(_) => Ok(None),
+            };
+            match linked {
+                Ok(Some(message)) => return Some(Ok(message)),
+                Ok(None) => {}
+                Err(e) => return Some(Err(mcap_words(&e))),
+            }
+        }
+    }
+}
+
+/// The u32-length fields of a schema or channel record (its strings, the schema's data, the
+/// channel's metadata map and the strings inside it) fit in the record, as the MCAP
+/// specification lays them out.
+fn lengths_fit(opcode: u8, body: &[u8]) -> std::result::Result<(), String> {
+    let past =
+        || format!("corrupt MCAP: a record (opcode {opcode:#04x}) declares a field past its {} bytes", body.len());
+    // The u32 length at `at` and where the field it prefixes ends (inside `end`).
+    let field = |at: usize, end: usize| -> std::result::Result<usize, String> {
+        let n = body.get(at..at + 4).ok_or_else(past)?;
+        let n = u32::from_le_bytes([n[0], n[1], n[2], n[3]]) as usize;
+        (at + 4).checked_add(n).filter(|&e| e <= end).ok_or_else(past)
+    };
+    let end = body.len();
+    match opcode {
+        mcap::records::op::SCHEMA => {
+            // id, name, encoding, data
+            let mut at = 2;
+            for _ in 0..3 {
+                at = field(at, end)?;
+            }
+        }
+        mcap::records::op::CHANNEL => {
+            // id, schema id, topic, message encoding, metadata (its strings inside it)
+            let mut at = field(field(4, end)?, end)?;
+            let map_end = field(at, end)?;
+            at += 4;
+            while at < map_end {
+                at = field(at, map_end)?;
+            }
+        }
+        _ => {}
+    }
+    Ok(())
 }
 
 impl<R: Read> Iterator for Messages<R> {
     type Item = Result<mcap::Message<'static>>;
 
     fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
         let path = self.path.clone();
-        let reader = &mut self.reader;
-        guarded(&path, || Ok(reader.next()))
-            .map_or_else(|e| Some(Err(e)), |m| m.map(|m| m.map_err(|e| mcap_error(&path, &e))))
+        let item = match guarded(&path, || Ok(self.next_message())) {
+            Err(e) => Some(Err(e)),
+            Ok(None) => None,
+            Ok(Some(Ok(m))) => Some(Ok(m)),
+            Ok(Some(Err(words))) => Some(Err(CompileError::file(path.display(), words))),
+        };
+        self.done = !matches!(item, Some(Ok(_)));
+        item
     }
 }
 
 /// An mcap crate error in words, with what to do when it is a CRC.
-fn mcap_error(path: &Path, e: &mcap::McapError) -> CompileError {
+fn mcap_words(e: &mcap::McapError) -> String {
     let hint = match e {
         mcap::McapError::BadChunkCrc { .. } | mcap::McapError::BadDataCrc { .. } => {
             " (the recording is damaged; --no-crc-check reads it anyway)"
@@ -83,7 +195,7 @@ fn mcap_error(path: &Path, e: &mcap::McapError) -> CompileError {
         mcap::McapError::ChunkTooLarge(_) => " (a chunk larger than the 256 MiB a replay reads, or a damaged length)",
         _ => "",
     };
-    CompileError::file(path.display(), format!("MCAP read error: {e}{hint}"))
+    format!("MCAP read error: {e}{hint}")
 }
 
 /// Opens the MCAP file `path` (a regular file only) as a message stream.

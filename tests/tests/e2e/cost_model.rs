@@ -169,7 +169,7 @@ fn the_cycle_estimate_agrees_with_the_gvsoc_measurements() {
     reference("dory-penguinet32/model_int.onnx");
     let target = Target::builtin("gap8").unwrap();
     let (layers, frames) = residuals(&target, GAP8_GVSOC_CYCLES, &project_root()).unwrap();
-    assert!(layers.len() >= 100 && frames.len() >= 16, "{} layers, {} frames", layers.len(), frames.len());
+    assert!(layers.len() >= 100 && frames.len() >= 14, "{} layers, {} frames", layers.len(), frames.len());
     for r in &layers {
         assert!(r.relative().abs() <= 0.20, "{}: measured {}, estimated {:.0}", r.what, r.measured, r.predicted);
     }

@@ -29,11 +29,13 @@ enum Emitted {
     Qemu,
 }
 
-/// The planning options of case `seed`: either policy, the default L1 or a random smaller one.
+/// The planning options of case `seed`: either policy, the default L1 or a random smaller one
+/// (up to what the policy's stacks leave of the L1: a larger budget is refused).
 fn options(seed: u64) -> PlanOptions {
     let mut r = Lcg(seed ^ 0xB0D6E7);
     let policy = if r.int(0, 1) == 0 { Policy::Default } else { Policy::Dory };
-    let l1_budget = (r.int(0, 2) > 0).then(|| r.int(1_500, 40_000) as u32);
+    let most = if policy == Policy::Dory { 36_700 } else { 40_000 };
+    let l1_budget = (r.int(0, 2) > 0).then(|| r.int(1_500, most) as u32);
     PlanOptions { policy, l1_budget, ..Default::default() }
 }
 

@@ -183,11 +183,14 @@ fn write_the_seed_corpus() {
     put(Format::Input, "frame.npy", &npy);
 }
 
-/// The replay target's seeds replay (so its mutants start from recordings that reach the
-/// network and the writer, not from errors): every seed's output reads back.
+/// The replay target's seeds (not its regression inputs) replay, so its mutants start from
+/// recordings that reach the network and the writer, not from errors: every seed's output reads back.
 #[test]
 fn the_replay_seeds_replay_and_read_back() {
-    for (path, bytes) in corpus(Format::Replay) {
+    let seeds = corpus(Format::Replay)
+        .into_iter()
+        .filter(|(p, _)| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("seed-")));
+    for (path, bytes) in seeds {
         let name = path.display().to_string();
         assert_eq!(exercise(Format::Replay, &bytes), Ok(()), "{name}");
         let out = std::env::temp_dir().join(format!("frontnet-replay-seed-{}.mcap", std::process::id()));
