@@ -15,6 +15,29 @@ pub struct Image {
     pub pixels: Vec<u8>,
 }
 
+/// What a camera message says of itself besides its pixels: when the camera took it and in
+/// which frame of reference (both absent from a folder's images and from a header left empty).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SourceHeader {
+    /// The message's own timestamp, ns since the epoch (a negative one is left out).
+    pub stamp_ns: Option<u64>,
+    /// The message's `frame_id`; empty when it has none.
+    pub frame_id: String,
+}
+
+impl SourceHeader {
+    fn from_parts(sec: i64, nsec: i64, frame_id: String) -> Self {
+        let stamp_ns = u64::try_from(sec)
+            .ok()
+            .zip(u64::try_from(nsec).ok())
+            .and_then(|(s, n)| s.checked_mul(1_000_000_000).and_then(|s| s.checked_add(n)));
+        SourceHeader { stamp_ns, frame_id }
+    }
+}
+
+/// A decoded camera message.
+pub type Decoded = (Image, SourceHeader);
+
 /// The image schemas this reader knows, by MCAP schema name.
 pub fn is_image_schema(name: &str) -> bool {
     matches!(
@@ -23,8 +46,8 @@ pub fn is_image_schema(name: &str) -> bool {
     )
 }
 
-/// The image in one message of schema `schema` and message encoding `encoding`.
-pub(crate) fn decode(schema: &str, encoding: &str, data: &[u8]) -> Result<Image, String> {
+/// The image, timestamp and frame of one message of schema `schema` and message encoding `encoding`.
+pub fn decode(schema: &str, encoding: &str, data: &[u8]) -> Result<Decoded, String> {
     match (schema, encoding) {
         ("foxglove.RawImage", "protobuf") => raw_protobuf(data),
         ("foxglove.CompressedImage", "protobuf") => compressed_protobuf(data),
@@ -163,11 +186,14 @@ fn text(f: &Field, what: &str) -> Result<String, String> {
 }
 
 /// foxglove.RawImage: timestamp 1, width 2, height 3, encoding 4, step 5, data 6, frame_id 7.
-fn raw_protobuf(data: &[u8]) -> Result<Image, String> {
+fn raw_protobuf(data: &[u8]) -> Result<Decoded, String> {
     let mut r = Reader::new(data, "foxglove.RawImage");
     let (mut w, mut h, mut step, mut encoding, mut pixels) = (0, 0, 0, String::new(), &[][..]);
+    let (mut stamp, mut frame_id) = ((0, 0), String::new());
     while let Some((n, f)) = r.next().map_err(|e| e.0)? {
         match n {
+            1 => stamp = protobuf_timestamp(&f)?,
+            7 => frame_id = text(&f, "frame_id")?,
             2 => w = unsigned(&f, "width")?,
             3 => h = unsigned(&f, "height")?,
             4 => encoding = text(&f, "encoding")?,
@@ -176,21 +202,40 @@ fn raw_protobuf(data: &[u8]) -> Result<Image, String> {
             _ => {}
         }
     }
-    raw_to_grey(w, h, &encoding, step, pixels)
+    Ok((raw_to_grey(w, h, &encoding, step, pixels)?, SourceHeader::from_parts(stamp.0, stamp.1, frame_id)))
 }
 
-/// foxglove.CompressedImage: timestamp 1, data 2, format 3, frame_id 4.
-fn compressed_protobuf(data: &[u8]) -> Result<Image, String> {
-    let mut r = Reader::new(data, "foxglove.CompressedImage");
-    let (mut format, mut bytes) = (String::new(), &[][..]);
+/// A google.protobuf.Timestamp: seconds 1 (int64), nanos 2 (int32), as (sec, nsec).
+fn protobuf_timestamp(f: &Field) -> Result<(i64, i64), String> {
+    let mut r = Reader::new(bytes_of(f, "timestamp")?, "google.protobuf.Timestamp");
+    let (mut sec, mut nsec) = (0, 0);
     while let Some((n, f)) = r.next().map_err(|e| e.0)? {
-        match n {
-            2 => bytes = bytes_of(&f, "data")?,
-            3 => format = text(&f, "format")?,
+        // int64 and int32 varints carry negative numbers in two's complement.
+        match (n, f) {
+            (1, Field::Varint(v)) => sec = v as i64,
+            (2, Field::Varint(v)) => nsec = i64::from(v as i32),
+            (1 | 2, _) => return Err("timestamp: expected varint seconds and nanos".into()),
             _ => {}
         }
     }
-    compressed_to_grey(&format, bytes)
+    Ok((sec, nsec))
+}
+
+/// foxglove.CompressedImage: timestamp 1, data 2, format 3, frame_id 4.
+fn compressed_protobuf(data: &[u8]) -> Result<Decoded, String> {
+    let mut r = Reader::new(data, "foxglove.CompressedImage");
+    let (mut format, mut bytes) = (String::new(), &[][..]);
+    let (mut stamp, mut frame_id) = ((0, 0), String::new());
+    while let Some((n, f)) = r.next().map_err(|e| e.0)? {
+        match n {
+            1 => stamp = protobuf_timestamp(&f)?,
+            2 => bytes = bytes_of(&f, "data")?,
+            3 => format = text(&f, "format")?,
+            4 => frame_id = text(&f, "frame_id")?,
+            _ => {}
+        }
+    }
+    Ok((compressed_to_grey(&format, bytes)?, SourceHeader::from_parts(stamp.0, stamp.1, frame_id)))
 }
 
 fn json_of(data: &[u8]) -> Result<serde_json::Value, String> {
@@ -218,18 +263,32 @@ fn json_u32(v: &serde_json::Value, key: &str) -> Result<u32, String> {
         .ok_or(format!("no '{key}' number"))
 }
 
-fn raw_json(data: &[u8]) -> Result<Image, String> {
+/// Foxglove's JSON header fields: `timestamp` as `{sec, nsec}`, `frame_id` a string (both optional).
+fn json_header(v: &serde_json::Value) -> Result<SourceHeader, String> {
+    let frame_id = match v.get("frame_id") {
+        None => String::new(),
+        Some(f) => f.as_str().ok_or("'frame_id' is not a string")?.to_string(),
+    };
+    let Some(t) = v.get("timestamp") else { return Ok(SourceHeader { stamp_ns: None, frame_id }) };
+    let part =
+        |k: &str| t.get(k).and_then(serde_json::Value::as_i64).ok_or(format!("'timestamp' has no '{k}' integer"));
+    Ok(SourceHeader::from_parts(part("sec")?, part("nsec")?, frame_id))
+}
+
+fn raw_json(data: &[u8]) -> Result<Decoded, String> {
     let v = json_of(data)?;
     let encoding = v.get("encoding").and_then(|e| e.as_str()).ok_or("no 'encoding' string")?;
     let pixels = json_bytes(v.get("data").unwrap_or(&serde_json::Value::Null), "data")?;
     let step = v.get("step").and_then(serde_json::Value::as_u64).unwrap_or(0) as u32;
-    raw_to_grey(json_u32(&v, "width")?, json_u32(&v, "height")?, encoding, step, &pixels)
+    let image = raw_to_grey(json_u32(&v, "width")?, json_u32(&v, "height")?, encoding, step, &pixels)?;
+    Ok((image, json_header(&v)?))
 }
 
-fn compressed_json(data: &[u8]) -> Result<Image, String> {
+fn compressed_json(data: &[u8]) -> Result<Decoded, String> {
     let v = json_of(data)?;
     let format = v.get("format").and_then(|e| e.as_str()).ok_or("no 'format' string")?;
-    compressed_to_grey(format, &json_bytes(v.get("data").unwrap_or(&serde_json::Value::Null), "data")?)
+    let image = compressed_to_grey(format, &json_bytes(v.get("data").unwrap_or(&serde_json::Value::Null), "data")?)?;
+    Ok((image, json_header(&v)?))
 }
 
 /// A CDR (XCDR1) stream: the 4-byte encapsulation header, then fields aligned to their size
@@ -291,37 +350,92 @@ impl<'a> Cdr<'a> {
         self.take(n)
     }
 
-    /// std_msgs/Header: stamp (sec, nanosec), frame_id.
-    pub(super) fn header(&mut self) -> Result<(), String> {
-        self.u32()?;
-        self.u32()?;
-        self.string()?;
-        Ok(())
+    /// std_msgs/Header: stamp (builtin_interfaces/Time: int32 sec, uint32 nanosec), frame_id.
+    pub(super) fn header(&mut self) -> Result<SourceHeader, String> {
+        let sec = self.u32()? as i32;
+        let nanosec = self.u32()?;
+        let frame_id = self.string()?;
+        Ok(SourceHeader::from_parts(i64::from(sec), i64::from(nanosec), frame_id))
     }
 }
 
 /// sensor_msgs/msg/Image: header, height, width, encoding, is_bigendian, step, data.
-fn raw_cdr(data: &[u8]) -> Result<Image, String> {
+fn raw_cdr(data: &[u8]) -> Result<Decoded, String> {
     let mut c = Cdr::new(data)?;
-    c.header()?;
+    let header = c.header()?;
     let (height, width) = (c.u32()?, c.u32()?);
     let encoding = c.string()?;
     c.u8()?;
     let step = c.u32()?;
-    raw_to_grey(width, height, &encoding, step, c.bytes()?)
+    Ok((raw_to_grey(width, height, &encoding, step, c.bytes()?)?, header))
 }
 
 /// sensor_msgs/msg/CompressedImage: header, format, data.
-fn compressed_cdr(data: &[u8]) -> Result<Image, String> {
+fn compressed_cdr(data: &[u8]) -> Result<Decoded, String> {
     let mut c = Cdr::new(data)?;
-    c.header()?;
+    let header = c.header()?;
     let format = c.string()?;
-    compressed_to_grey(&format, c.bytes()?)
+    Ok((compressed_to_grey(&format, c.bytes()?)?, header))
 }
 
 #[cfg(test)]
 mod tests {
-    use super::raw_to_grey;
+    use super::{SourceHeader, decode, raw_to_grey};
+
+    /// A protobuf length-delimited field.
+    fn bytes_field(n: u8, b: &[u8]) -> Vec<u8> {
+        let mut v = vec![n << 3 | 2, b.len() as u8];
+        v.extend_from_slice(b);
+        v
+    }
+
+    #[test]
+    fn the_source_header_is_read_in_every_encoding() {
+        let want = SourceHeader { stamp_ns: Some(1_700_000_000_000_000_007), frame_id: "himax".into() };
+        // google.protobuf.Timestamp { seconds: 1700000000, nanos: 7 }
+        let mut stamp = vec![1 << 3];
+        let mut s = 1_700_000_000u64;
+        while s >= 0x80 {
+            stamp.push((s as u8) | 0x80);
+            s >>= 7;
+        }
+        stamp.extend([s as u8, 2 << 3, 7]);
+        let mut raw = bytes_field(1, &stamp);
+        raw.extend([2 << 3, 1, 3 << 3, 1]);
+        raw.extend(bytes_field(4, b"mono8"));
+        raw.extend(bytes_field(6, &[42]));
+        raw.extend(bytes_field(7, b"himax"));
+        let (img, header) = decode("foxglove.RawImage", "protobuf", &raw).unwrap();
+        assert_eq!((img.pixels, header), (vec![42], want.clone()));
+        // sensor_msgs/msg/Image in little-endian CDR: stamp, frame_id, 1x1 mono8.
+        let mut cdr = vec![0, 1, 0, 0];
+        cdr.extend(1_700_000_000u32.to_le_bytes());
+        cdr.extend(7u32.to_le_bytes());
+        cdr.extend(6u32.to_le_bytes());
+        cdr.extend(b"himax\0\0\0"); // 6 bytes and 2 of padding
+        cdr.extend(1u32.to_le_bytes());
+        cdr.extend(1u32.to_le_bytes());
+        cdr.extend(6u32.to_le_bytes());
+        cdr.extend(b"mono8\0");
+        cdr.extend([0, 0]); // is_bigendian, then padding to the step's 4-byte alignment
+        cdr.extend(1u32.to_le_bytes());
+        cdr.extend(1u32.to_le_bytes());
+        cdr.push(42);
+        let (img, header) = decode("sensor_msgs/msg/Image", "cdr", &cdr).unwrap();
+        assert_eq!((img.pixels, header), (vec![42], want.clone()));
+        let json = br#"{"timestamp": {"sec": 1700000000, "nsec": 7}, "frame_id": "himax", "width": 1, "height": 1,
+            "encoding": "mono8", "step": 1, "data": "Kg=="}"#;
+        let (img, header) = decode("foxglove.RawImage", "json", json).unwrap();
+        assert_eq!((img.pixels, header), (vec![42], want));
+        // No header, or a time before the epoch: no stamp (the log time stands in).
+        let bare = br#"{"width": 1, "height": 1, "encoding": "mono8", "data": "Kg=="}"#;
+        assert_eq!(decode("foxglove.RawImage", "json", bare).unwrap().1, SourceHeader::default());
+        let early =
+            br#"{"timestamp": {"sec": -1, "nsec": 0}, "width": 1, "height": 1, "encoding": "mono8", "data": "Kg=="}"#;
+        assert_eq!(decode("foxglove.RawImage", "json", early).unwrap().1.stamp_ns, None);
+        let wrong = br#"{"timestamp": {"sec": 1}, "width": 1, "height": 1, "encoding": "mono8", "data": "Kg=="}"#;
+        assert!(decode("foxglove.RawImage", "json", wrong).unwrap_err().contains("'nsec'"));
+    }
 
     #[test]
     fn colour_converts_with_bt601_weights_and_padded_rows_are_skipped() {

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-pub use super::decode::Image;
+pub use super::decode::{Image, SourceHeader};
 use crate::error::Result;
 
 /// One camera frame and where it came from.
@@ -14,6 +14,8 @@ pub struct Frame {
     pub sequence: u32,
     pub log_time: u64,
     pub publish_time: u64,
+    /// The camera message's own timestamp and frame (empty where it has none or did not decode).
+    pub header: SourceHeader,
     /// The decoded image, or why it could not be decoded.
     pub image: std::result::Result<Image, ImageError>,
 }

@@ -5,6 +5,7 @@
 
 pub mod decode;
 pub mod engine;
+mod foxglove_proto;
 pub mod frames;
 pub mod source;
 pub mod truth;
@@ -55,6 +56,8 @@ pub struct ReplayOptions {
     pub float: Option<frontnet_ir::Graph>,
     /// How an MCAP recording is checked as it is read (CRCs).
     pub mcap: source::McapChecks,
+    /// How the output's Foxglove-typed channels are encoded.
+    pub encoding: write::Encoding,
 }
 
 /// What a replay did.
@@ -148,7 +151,17 @@ type TruthPoses = Vec<(u64, truth::Pose)>;
 /// MCAP file's chosen topic, message count and true poses (one pass over the file, CRCs checked).
 enum Surveyed {
     Folder(Vec<std::path::PathBuf>),
-    Mcap { topic: String, truth: Option<TruthPoses> },
+    Mcap { topic: String, frames: u64, truth: Option<TruthPoses> },
+}
+
+impl Surveyed {
+    /// The frames the replay will read.
+    fn frames(&self) -> u64 {
+        match self {
+            Surveyed::Folder(files) => files.len() as u64,
+            Surveyed::Mcap { frames, .. } => *frames,
+        }
+    }
 }
 
 fn survey_recording(recording: &Path, opts: &ReplayOptions) -> Result<Surveyed> {
@@ -160,7 +173,8 @@ fn survey_recording(recording: &Path, opts: &ReplayOptions) -> Result<Surveyed> 
     }
     let found = source::survey(source::open_mcap(recording, opts.mcap)?, opts.truth.as_deref())?;
     let topic = source::choose_topic(recording, &found.image_topics, opts.topic.as_deref())?;
-    Ok(Surveyed::Mcap { topic, truth: found.truth })
+    let frames = found.messages.get(&topic).copied().unwrap_or(0);
+    Ok(Surveyed::Mcap { topic, frames, truth: found.truth })
 }
 
 /// Windows of frames, in order; an empty window ends the recording.
@@ -259,10 +273,11 @@ pub fn replay(
     let engine = Engine::new(reference, plan.as_ref(), opts.engine)?;
     let window = WINDOW_FRAMES_PER_THREAD * opts.threads.max(1);
     let summary = std::thread::scope(|s| {
+        let total_frames = surveyed.frames();
         let windows = read_windows(s, recording, surveyed, opts.mcap, window);
         write_replay(
             engine,
-            windows,
+            (windows, total_frames),
             truth.as_deref(),
             fit.as_ref(),
             (w, h),
@@ -279,7 +294,7 @@ pub fn replay(
 #[allow(clippy::too_many_arguments)]
 fn write_replay(
     mut engine: Engine,
-    windows: Windows,
+    (windows, total_frames): (Windows, u64),
     truth: Option<&[(u64, truth::Pose)]>,
     fit: Option<&Fit>,
     (w, h): (usize, usize),
@@ -290,7 +305,7 @@ fn write_replay(
 ) -> Result<ReplaySummary> {
     let (input_name, shape, float_input) = network_input(engine.reference())?;
     let werr = |m: String| CompileError::file(tmp.display(), m);
-    let mut rec = Recording::new(file).map_err(werr)?;
+    let mut rec = Recording::new(file, opts.encoding).map_err(werr)?;
     let profile = deployment.map(|d| &d.profile);
     let started = std::time::Instant::now();
 
@@ -320,7 +335,7 @@ fn write_replay(
         };
         Ok((img, value))
     };
-    let progress = progress_bar(opts.progress);
+    let progress = progress_bar(opts.progress, total_frames);
     let deployed: Option<Vec<&str>> = profile
         .and_then(|p| p["layers"].as_array())
         .map(|layers| layers.iter().filter_map(|l| l["name"].as_str()).collect());
@@ -362,8 +377,12 @@ fn write_replay(
                 }
                 Err(FrameError::Run(e)) => return Err(e),
             };
+            // Logged at the source's log time; each message's own timestamp is the camera's
+            // (the source header's where it has one), and the input keeps the camera's frame.
             let t = f.log_time;
-            rec.write_bytes(write::INPUT_TOPIC, t, &write::raw_image(t, "camera", &img)).map_err(werr)?;
+            let stamp = f.header.stamp_ns.unwrap_or(t);
+            let camera = if f.header.frame_id.is_empty() { "camera" } else { f.header.frame_id.as_str() };
+            rec.image(t, stamp, camera, &img).map_err(werr)?;
             if let Some(fo) = &float_out {
                 let difference: Vec<f64> = result.output.iter().zip(fo).map(|(a, b)| a - b).collect();
                 float_abs.resize(difference.len().max(float_abs.len()), 0.0);
@@ -371,36 +390,29 @@ fn write_replay(
                     *acc += d.abs();
                 }
                 let model = opts.float.as_ref().map_or("", |g| g.name.as_str());
-                let msg = json!({"timestamp": write::timestamp(t), "model": model, "output": fo,
+                let msg = json!({"timestamp": write::timestamp(stamp), "model": model, "output": fo,
                 "difference": difference, "abs_difference": difference.iter().map(|d| d.abs()).collect::<Vec<_>>()});
                 rec.write(write::FLOAT_TOPIC, t, &msg).map_err(werr)?;
                 if let [x, y, z, phi] = fo[..] {
-                    rec.write(write::FLOAT_POSE_TOPIC, t, &write::pose_in_frame(t, &opts.frame_id, [x, y, z, phi]))
-                        .map_err(werr)?;
+                    let pose = write::Pose { stamp, frame_id: &opts.frame_id, xyz: [x, y, z], yaw: phi };
+                    rec.pose(write::FLOAT_POSE_TOPIC, t, &pose).map_err(werr)?;
                     if let Some(real) = truth.and_then(|tr| truth::nearest(tr, t, opts.truth_tolerance_ns)) {
                         float_matched.add(truth::Pose { xyz: [x, y, z], yaw: phi }, real);
                     }
                 }
             }
             if let [x, y, z, phi] = result.output[..] {
-                rec.write(write::POSE_TOPIC, t, &write::pose_in_frame(t, &opts.frame_id, [x, y, z, phi]))
-                    .map_err(werr)?;
-                let tf = json!({"timestamp": write::timestamp(t), "parent_frame_id": opts.frame_id,
-                "child_frame_id": "frontnet_subject", "translation": {"x": x, "y": y, "z": z},
-                "rotation": write::yaw_quaternion(phi)});
-                rec.write(write::TF_TOPIC, t, &tf).map_err(werr)?;
+                let pose = write::Pose { stamp, frame_id: &opts.frame_id, xyz: [x, y, z], yaw: phi };
+                rec.pose(write::POSE_TOPIC, t, &pose).map_err(werr)?;
+                rec.transform(t, &pose, "frontnet_subject").map_err(werr)?;
                 let predicted = truth::Pose { xyz: [x, y, z], yaw: phi };
                 if let Some(real) = truth.and_then(|tr| truth::nearest(tr, t, opts.truth_tolerance_ns)) {
                     // The truth beside the prediction, for the 3-D panel to overlay them.
-                    let [tx, ty, tz] = real.xyz;
-                    let pose = write::pose_in_frame(t, &opts.frame_id, [tx, ty, tz, real.yaw]);
-                    rec.write(write::TRUTH_POSE_TOPIC, t, &pose).map_err(werr)?;
-                    let tf = json!({"timestamp": write::timestamp(t), "parent_frame_id": opts.frame_id,
-                        "child_frame_id": "frontnet_truth", "translation": {"x": tx, "y": ty, "z": tz},
-                        "rotation": write::yaw_quaternion(real.yaw)});
-                    rec.write(write::TF_TOPIC, t, &tf).map_err(werr)?;
+                    let pose = write::Pose { stamp, frame_id: &opts.frame_id, xyz: real.xyz, yaw: real.yaw };
+                    rec.pose(write::TRUTH_POSE_TOPIC, t, &pose).map_err(werr)?;
+                    rec.transform(t, &pose, "frontnet_truth").map_err(werr)?;
                     let e = truth::error(predicted, real);
-                    let msg = json!({"timestamp": write::timestamp(t), "error": e,
+                    let msg = json!({"timestamp": write::timestamp(stamp), "error": e,
                     "abs_error": e.iter().map(|v| v.abs()).collect::<Vec<_>>(),
                     "truth": [real.xyz[0], real.xyz[1], real.xyz[2], real.yaw]});
                     rec.write(write::ERROR_TOPIC, t, &msg).map_err(werr)?;
@@ -511,6 +523,8 @@ fn run_frames(
     progress: &indicatif::ProgressBar,
 ) -> Vec<FrameResult> {
     let one = |state: &mut frontnet_runtime_host::fast::State, f: &Frame| -> FrameResult {
+        // Every frame counts towards the progress, the ones that do not fit too.
+        progress.inc(1);
         let (img, value) = prepare(f).map_err(FrameError::Fit)?;
         let result = engine.run(state, &value).map_err(FrameError::Run)?;
         let float_out = float
@@ -522,7 +536,6 @@ fn run_frames(
             })
             .transpose()
             .map_err(|e: frontnet_runtime_host::RuntimeError| FrameError::Run(e.into()))?;
-        progress.inc(1);
         Ok((img, result, float_out))
     };
     if threads == 1 {
@@ -563,16 +576,22 @@ fn run_frames(
 /// output's message index, 16 B a message, and the truth poses, 40 B each).
 pub const WINDOW_FRAMES_PER_THREAD: usize = 32;
 
-/// A frame counter on stderr when it is a terminal (and `--progress` allows it); the recording
-/// is streamed, so there is no total to show.
-fn progress_bar(show: bool) -> indicatif::ProgressBar {
+/// A progress bar on stderr when it is a terminal (and `--progress` allows it): the share of
+/// the `total` frames done (counted by the survey), the frame rate in whole frames a second and
+/// the time left.
+fn progress_bar(show: bool, total: u64) -> indicatif::ProgressBar {
     use std::io::IsTerminal;
     if !show || !std::io::stderr().is_terminal() {
         return indicatif::ProgressBar::hidden();
     }
-    let bar = indicatif::ProgressBar::new_spinner();
-    if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} {pos} frames, {per_sec}") {
-        bar.set_style(style);
+    let bar = indicatif::ProgressBar::new(total);
+    let rate = |state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+        let _ = write!(w, "{:.0} frames/s", state.per_sec());
+    };
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{bar:30} {percent:>3}% {pos}/{len} frames, {rate}, {eta} left")
+    {
+        bar.set_style(style.with_key("rate", rate));
     }
     bar
 }

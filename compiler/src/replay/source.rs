@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::sans_io::LinearReaderOptions;
 
-use super::decode::{compressed_to_grey, decode, is_image_schema};
+use super::decode::{SourceHeader, compressed_to_grey, decode, is_image_schema};
 use super::frames::{Frame, ImageError};
 use super::truth;
 use crate::error::{CompileError, Result};
@@ -208,6 +208,8 @@ pub fn open_mcap(path: &Path, checks: McapChecks) -> Result<Messages<std::io::Bu
 /// schema) in the order their channels appear, and the true poses on `truth`.
 pub struct Survey {
     pub image_topics: Vec<(String, String)>,
+    /// Messages on each image topic.
+    pub messages: std::collections::BTreeMap<String, u64>,
     pub truth: Option<Vec<(u64, truth::Pose)>>,
 }
 
@@ -215,12 +217,16 @@ pub struct Survey {
 pub fn survey<R: Read>(messages: Messages<R>, truth_topic: Option<&str>) -> Result<Survey> {
     let path = messages.path.clone();
     let mut image_topics: Vec<(String, String)> = Vec::new();
+    let mut messages_on = std::collections::BTreeMap::new();
     let mut poses = truth_topic.map(|_| Vec::new());
     for m in messages {
         let m = m?;
         let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
-        if is_image_schema(schema) && !image_topics.iter().any(|(t, _)| *t == m.channel.topic) {
-            image_topics.push((m.channel.topic.clone(), schema.to_string()));
+        if is_image_schema(schema) {
+            if !image_topics.iter().any(|(t, _)| *t == m.channel.topic) {
+                image_topics.push((m.channel.topic.clone(), schema.to_string()));
+            }
+            *messages_on.entry(m.channel.topic.clone()).or_insert(0) += 1;
         }
         if let (Some(topic), Some(poses)) = (truth_topic, poses.as_mut())
             && m.channel.topic == topic
@@ -237,7 +243,7 @@ pub fn survey<R: Read>(messages: Messages<R>, truth_topic: Option<&str>) -> Resu
         }
         poses.sort_by_key(|p| p.0);
     }
-    Ok(Survey { image_topics, truth: poses })
+    Ok(Survey { image_topics, messages: messages_on, truth: poses })
 }
 
 /// The image topic to replay: `topic` if the recording has it, else its only one.
@@ -268,12 +274,17 @@ pub fn mcap_frames<R: Read>(messages: Messages<R>, topic: String) -> impl Iterat
             return None;
         }
         let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+        let (image, header) = match decode(schema, &m.channel.message_encoding, &m.data) {
+            Ok((image, header)) => (Ok(image), header),
+            Err(why) => (Err(ImageError(why)), SourceHeader::default()),
+        };
         Some(Ok(Frame {
             topic: topic.clone(),
             sequence: m.sequence,
             log_time: m.log_time,
             publish_time: m.publish_time,
-            image: decode(schema, &m.channel.message_encoding, &m.data).map_err(ImageError),
+            header,
+            image,
         }))
     })
 }
@@ -315,6 +326,13 @@ pub fn folder_frames(files: Vec<PathBuf>) -> impl Iterator<Item = Result<Frame>>
             .map_err(ImageError);
         let t = k as u64 * FOLDER_FRAME_NS;
         let name = file.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();
-        Ok(Frame { topic: name, sequence: k as u32, log_time: t, publish_time: t, image })
+        Ok(Frame {
+            topic: name,
+            sequence: k as u32,
+            log_time: t,
+            publish_time: t,
+            header: SourceHeader::default(),
+            image,
+        })
     })
 }

@@ -1,6 +1,7 @@
-//! The replay's output recording: JSON-encoded messages with JSON Schemas named after the
-//! Foxglove types Foxglove's panels read (`foxglove.RawImage`, `foxglove.PoseInFrame`,
-//! `foxglove.FrameTransform`), chunked and zstd-compressed by the `mcap` crate.
+//! The replay's output recording: messages of the Foxglove types Foxglove's panels read
+//! (`foxglove.RawImage`, `foxglove.PoseInFrame`, `foxglove.FrameTransform`) in JSON with JSON
+//! Schemas or in protobuf with Foxglove's own `.proto` schemas, and frontnet's own in JSON;
+//! chunked and zstd-compressed by the `mcap` crate.
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
@@ -9,6 +10,25 @@ use base64::Engine;
 use serde_json::{Value, json};
 
 use super::decode::Image;
+use super::foxglove_proto;
+
+/// How the Foxglove-typed channels are encoded (frontnet's own are JSON either way).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Encoding {
+    /// JSON with JSON Schemas: readable as text, images in base64.
+    #[default]
+    Json,
+    /// Protobuf with Foxglove's schemas as `FileDescriptorSet`s: images as raw bytes.
+    Protobuf,
+}
+
+/// A pose in a frame of reference: x, y, z (m) and the yaw φ (rad) about z.
+pub struct Pose<'a> {
+    pub stamp: u64,
+    pub frame_id: &'a str,
+    pub xyz: [f64; 3],
+    pub yaw: f64,
+}
 
 pub const INPUT_TOPIC: &str = "/frontnet/input";
 pub const POSE_TOPIC: &str = "/frontnet/pose";
@@ -104,7 +124,7 @@ pub fn timestamp(ns: u64) -> Value {
 
 /// The frame as the network saw it, as JSON bytes. Written directly: the base64 text needs no
 /// escaping, and a frame is most of the recording.
-pub fn raw_image(ns: u64, frame_id: &str, img: &Image) -> Vec<u8> {
+fn raw_image(ns: u64, frame_id: &str, img: &Image) -> Vec<u8> {
     let head = json!({"timestamp": timestamp(ns), "frame_id": frame_id, "width": img.width, "height": img.height,
         "encoding": "mono8", "step": img.width});
     let mut text = head.to_string();
@@ -115,15 +135,17 @@ pub fn raw_image(ns: u64, frame_id: &str, img: &Image) -> Vec<u8> {
     text.into_bytes()
 }
 
-/// A `foxglove.PoseInFrame` of x, y, z and yaw `phi`.
-pub fn pose_in_frame(ns: u64, frame_id: &str, [x, y, z, phi]: [f64; 4]) -> Value {
-    json!({"timestamp": timestamp(ns), "frame_id": frame_id,
-        "pose": {"position": {"x": x, "y": y, "z": z}, "orientation": yaw_quaternion(phi)}})
+/// A yaw `phi` about z as a unit quaternion (x, y, z, w).
+fn yaw_quaternion(phi: f64) -> [f64; 4] {
+    [0.0, 0.0, (phi / 2.0).sin(), (phi / 2.0).cos()]
 }
 
-/// A yaw `phi` about z as a unit quaternion.
-pub fn yaw_quaternion(phi: f64) -> Value {
-    json!({"x": 0.0, "y": 0.0, "z": (phi / 2.0).sin(), "w": (phi / 2.0).cos()})
+fn vector_json([x, y, z]: [f64; 3]) -> Value {
+    json!({"x": x, "y": y, "z": z})
+}
+
+fn quaternion_json([x, y, z, w]: [f64; 4]) -> Value {
+    json!({"x": x, "y": y, "z": z, "w": w})
 }
 
 /// Messages to write, channel by channel, and the file's metadata. A channel is declared by
@@ -131,13 +153,14 @@ pub fn yaw_quaternion(phi: f64) -> Value {
 /// a network of another output).
 pub struct Recording<W: Write + Seek> {
     writer: mcap::Writer<BufWriter<W>>,
+    encoding: Encoding,
     ids: BTreeMap<&'static str, u16>,
     schemas: BTreeMap<&'static str, u16>,
     sequence: u32,
 }
 
 impl<W: Write + Seek> Recording<W> {
-    pub(crate) fn new(out: W) -> Result<Self, String> {
+    pub(crate) fn new(out: W, encoding: Encoding) -> Result<Self, String> {
         let mcap_err = |e: mcap::McapError| format!("writing MCAP: {e}");
         let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -147,7 +170,7 @@ impl<W: Write + Seek> Recording<W> {
             .library(format!("frontnet-compile {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(out))
             .map_err(mcap_err)?;
-        Ok(Recording { writer, ids: BTreeMap::new(), schemas: BTreeMap::new(), sequence: 0 })
+        Ok(Recording { writer, encoding, ids: BTreeMap::new(), schemas: BTreeMap::new(), sequence: 0 })
     }
 
     /// The channel of `topic`, declared (with its schema, once per schema) on first use.
@@ -158,17 +181,66 @@ impl<W: Write + Seek> Recording<W> {
         let mcap_err = |e: mcap::McapError| format!("writing MCAP: {e}");
         let (_, name, schema) =
             channels().into_iter().find(|(t, _, _)| *t == topic).ok_or_else(|| format!("no channel {topic}"))?;
+        let protobuf = self.protobuf(name);
         let schema_id = match self.schemas.get(name) {
             Some(&id) => id,
             None => {
-                let id = self.writer.add_schema(name, "jsonschema", schema.to_string().as_bytes()).map_err(mcap_err)?;
+                let id = match &protobuf {
+                    Some(set) => self.writer.add_schema(name, "protobuf", set),
+                    None => self.writer.add_schema(name, "jsonschema", schema.to_string().as_bytes()),
+                }
+                .map_err(mcap_err)?;
                 self.schemas.insert(name, id);
                 id
             }
         };
-        let id = self.writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(mcap_err)?;
+        let encoding = if protobuf.is_some() { "protobuf" } else { "json" };
+        let id = self.writer.add_channel(schema_id, topic, encoding, &BTreeMap::new()).map_err(mcap_err)?;
         self.ids.insert(topic, id);
         Ok(id)
+    }
+
+    /// The protobuf schema of `name` when this recording writes it in protobuf.
+    fn protobuf(&self, name: &str) -> Option<Vec<u8>> {
+        match self.encoding {
+            Encoding::Json => None,
+            Encoding::Protobuf => foxglove_proto::descriptor_set(name),
+        }
+    }
+
+    /// The frame as the network saw it (mono8), taken at `stamp` in `frame_id`.
+    pub(crate) fn image(&mut self, log_time: u64, stamp: u64, frame_id: &str, img: &Image) -> Result<(), String> {
+        let message = match self.encoding {
+            Encoding::Json => raw_image(stamp, frame_id, img),
+            Encoding::Protobuf => foxglove_proto::raw_image(stamp, frame_id, img),
+        };
+        self.write_bytes(INPUT_TOPIC, log_time, &message)
+    }
+
+    /// A `foxglove.PoseInFrame` on `topic`.
+    pub(crate) fn pose(&mut self, topic: &'static str, log_time: u64, p: &Pose) -> Result<(), String> {
+        let q = yaw_quaternion(p.yaw);
+        let message = match self.encoding {
+            Encoding::Json => json!({"timestamp": timestamp(p.stamp), "frame_id": p.frame_id,
+                "pose": {"position": vector_json(p.xyz), "orientation": quaternion_json(q)}})
+            .to_string()
+            .into_bytes(),
+            Encoding::Protobuf => foxglove_proto::pose_in_frame(p.stamp, p.frame_id, p.xyz, q),
+        };
+        self.write_bytes(topic, log_time, &message)
+    }
+
+    /// A `foxglove.FrameTransform` on /tf: the pose `p` as the frame `child` in `p.frame_id`.
+    pub(crate) fn transform(&mut self, log_time: u64, p: &Pose, child: &str) -> Result<(), String> {
+        let q = yaw_quaternion(p.yaw);
+        let message = match self.encoding {
+            Encoding::Json => json!({"timestamp": timestamp(p.stamp), "parent_frame_id": p.frame_id,
+                "child_frame_id": child, "translation": vector_json(p.xyz), "rotation": quaternion_json(q)})
+            .to_string()
+            .into_bytes(),
+            Encoding::Protobuf => foxglove_proto::frame_transform(p.stamp, p.frame_id, child, p.xyz, q),
+        };
+        self.write_bytes(TF_TOPIC, log_time, &message)
     }
 
     /// A file attached whole (the plan, the report), at `log_time`.
@@ -187,7 +259,7 @@ impl<W: Write + Seek> Recording<W> {
         self.write_bytes(topic, log_time, message.to_string().as_bytes())
     }
 
-    /// A message already encoded (JSON text).
+    /// A message already encoded in its channel's encoding.
     pub(crate) fn write_bytes(&mut self, topic: &'static str, log_time: u64, message: &[u8]) -> Result<(), String> {
         let channel_id = self.channel(topic)?;
         let header =

@@ -401,3 +401,120 @@ fn the_output_carries_the_truth_the_plan_and_no_empty_channel() {
         assert!(!topics.contains(&absent), "{absent} declared: {topics:?}");
     }
 }
+
+/// The camera's own header goes through: each message's timestamp is the source message's
+/// (not its log time) and the republished input keeps the source's frame_id; the MCAP log
+/// time, by which truth is matched, stays the source's log time.
+#[test]
+fn source_header_timestamps_and_frame_ids_are_kept() {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("replay/frames.json")).unwrap()).unwrap();
+    let (frames, _) = expected_frames();
+    let (w, h) = (v["width"].as_u64().unwrap(), v["height"].as_u64().unwrap());
+    let rec = scratch("replay", "stamped-recording").join("stamped.mcap");
+    let mut writer =
+        mcap::WriteOptions::new().create(std::io::BufWriter::new(std::fs::File::create(&rec).unwrap())).unwrap();
+    let schema = writer.add_schema("foxglove.RawImage", "jsonschema", b"{}").unwrap();
+    let channel = writer.add_channel(schema, "/himax", "json", &Default::default()).unwrap();
+    // Exposure stamps 40 ms before the log times, on the epoch scale; one message without a header.
+    let stamps = [Some((1_700_000_000u64, 5u64)), Some((1_700_000_000, 33_333_338)), None];
+    for (k, (pixels, stamp)) in frames.iter().zip(stamps).enumerate() {
+        let mut msg = serde_json::json!({"width": w, "height": h, "encoding": "mono8", "step": w,
+            "data": base64::engine::general_purpose::STANDARD.encode(pixels)});
+        if let Some((sec, nsec)) = stamp {
+            msg["timestamp"] = serde_json::json!({"sec": sec, "nsec": nsec});
+            msg["frame_id"] = "himax_optical".into();
+        }
+        let log_time = 5_000_000_000 + k as u64 * 33_333_333;
+        let header =
+            mcap::records::MessageHeader { channel_id: channel, sequence: k as u32, log_time, publish_time: log_time };
+        writer.write_to_known_channel(&header, msg.to_string().as_bytes()).unwrap();
+    }
+    writer.finish().unwrap();
+    drop(writer);
+    let out = out_file("stamped");
+    replay(&rec, &out, &defaults()).unwrap();
+    let input = messages(&out, "/frontnet/input");
+    let pose = messages(&out, "/frontnet/pose");
+    assert_eq!((input.len(), pose.len()), (3, 3));
+    for (k, ((log_in, img), (log_pose, p))) in input.iter().zip(&pose).enumerate() {
+        let log_time = 5_000_000_000 + k as u64 * 33_333_333;
+        assert_eq!((*log_in, *log_pose), (log_time, log_time), "frame {k}: the source's log time");
+        let (stamp, frame) = match stamps[k] {
+            Some((sec, nsec)) => (serde_json::json!({"sec": sec, "nsec": nsec}), "himax_optical"),
+            None => (serde_json::json!({"sec": log_time / 1_000_000_000, "nsec": log_time % 1_000_000_000}), "camera"),
+        };
+        assert_eq!(img["timestamp"], stamp, "frame {k}: the input's timestamp");
+        assert_eq!(p["timestamp"], stamp, "frame {k}: the pose's timestamp");
+        assert_eq!(img["frame_id"], frame, "frame {k}: the input's frame_id");
+        assert_eq!(p["frame_id"], "drone", "frame {k}: the pose stays in --frame-id");
+    }
+}
+
+/// `--encoding protobuf`: the Foxglove-typed topics in protobuf with Foxglove's schemas (a
+/// FileDescriptorSet each), frontnet's own in JSON; the same images and poses as the JSON file,
+/// in a smaller file.
+#[test]
+fn protobuf_output_carries_the_same_frames_and_poses_in_less_space() {
+    use frontnet_compiler::replay::write::Encoding;
+    let rec = fixture("replay/foxglove_raw_protobuf.mcap");
+    let base = ReplayOptions {
+        topic: Some("/camera/image".into()),
+        truth: Some("/truth".into()),
+        truth_tolerance_ns: 10_000_000,
+        ..defaults()
+    };
+    let (json_out, proto_out) = (out_file("encoding-json"), out_file("encoding-protobuf"));
+    replay(&rec, &json_out, &base).unwrap();
+    replay(&rec, &proto_out, &ReplayOptions { encoding: Encoding::Protobuf, ..base }).unwrap();
+    let bytes = std::fs::read(&proto_out).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("an indexed summary");
+    for channel in summary.channels.values() {
+        let schema = channel.schema.as_ref().unwrap();
+        let protobuf = schema.name.starts_with("foxglove.");
+        let (want_channel, want_schema) = if protobuf { ("protobuf", "protobuf") } else { ("json", "jsonschema") };
+        assert_eq!(
+            (channel.message_encoding.as_str(), schema.encoding.as_str()),
+            (want_channel, want_schema),
+            "{}",
+            channel.topic
+        );
+    }
+    let (_, frames) = expected_frames();
+    let by_topic = |topic: &str| -> Vec<(u64, String, Vec<u8>)> {
+        mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.channel.topic == topic)
+            .map(|m| (m.log_time, m.channel.schema.as_ref().unwrap().name.clone(), m.data.to_vec()))
+            .collect()
+    };
+    let images = by_topic("/frontnet/input");
+    let json_images = messages(&json_out, "/frontnet/input");
+    assert_eq!(images.len(), 3);
+    for ((t, schema, data), (u, j)) in images.iter().zip(&json_images) {
+        assert_eq!(t, u);
+        assert!(frames.contains(t));
+        let (img, header) = frontnet_compiler::replay::decode::decode(schema, "protobuf", data).unwrap();
+        let pixels = base64::engine::general_purpose::STANDARD.decode(j["data"].as_str().unwrap()).unwrap();
+        assert_eq!(img.pixels, pixels, "the same frame at {t}");
+        assert_eq!(header.frame_id, j["frame_id"].as_str().unwrap());
+        let stamp = j["timestamp"]["sec"].as_u64().unwrap() * 1_000_000_000 + j["timestamp"]["nsec"].as_u64().unwrap();
+        assert_eq!(header.stamp_ns, Some(stamp));
+    }
+    for topic in ["/frontnet/pose", "/frontnet/truth/pose"] {
+        let poses = by_topic(topic);
+        let json_poses = messages(&json_out, topic);
+        assert_eq!(poses.len(), 3, "{topic}");
+        for ((_, schema, data), (_, j)) in poses.iter().zip(&json_poses) {
+            let p = frontnet_compiler::replay::truth::decode_pose(schema, "protobuf", data).unwrap();
+            let q = frontnet_compiler::replay::truth::decode_pose(schema, "json", j.to_string().as_bytes()).unwrap();
+            assert_eq!(p, q, "{topic}: the same pose in both encodings");
+        }
+    }
+    assert_eq!(by_topic("/tf").len(), 6, "a transform for the prediction and one for the truth per frame");
+    let output = messages(&proto_out, "/frontnet/output");
+    assert_eq!(output, messages(&json_out, "/frontnet/output"), "frontnet's own topics stay JSON");
+    let (json_len, proto_len) = (std::fs::metadata(&json_out).unwrap().len(), bytes.len() as u64);
+    assert!(proto_len < json_len, "protobuf {proto_len} B, JSON {json_len} B");
+}

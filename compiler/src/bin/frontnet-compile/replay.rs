@@ -72,6 +72,12 @@ pub struct Replay {
     /// --truth, its own MAE and R²) in the summary.
     #[arg(long, value_name = "FLOAT_MODEL")]
     float: Option<PathBuf>,
+    /// How the Foxglove-typed topics (/frontnet/input, the poses, /tf) are encoded: json
+    /// (JSON Schemas; images in base64) or protobuf (Foxglove's own .proto schemas as
+    /// FileDescriptorSets; images as raw bytes: smaller, quicker to decode). frontnet's own
+    /// topics are JSON either way.
+    #[arg(long, value_enum, default_value_t = MessageEncoding::Json)]
+    encoding: MessageEncoding,
     /// No progress bar (it is drawn only when stderr is a terminal).
     #[arg(long)]
     no_progress: bool,
@@ -104,6 +110,7 @@ impl Replay {
             engine,
             threads,
             float,
+            encoding,
             no_progress,
             no_crc_check,
             format,
@@ -132,6 +139,10 @@ impl Replay {
             progress: !no_progress,
             float: float.map(|f| load_model(&f, &import.options())).transpose()?,
             mcap: frontnet_compiler::replay::source::McapChecks { crcs: !no_crc_check },
+            encoding: match encoding {
+                MessageEncoding::Json => frontnet_compiler::replay::write::Encoding::Json,
+                MessageEncoding::Protobuf => frontnet_compiler::replay::write::Encoding::Protobuf,
+            },
         };
         let target = frontnet_compiler::target::Target::builtin("gap8")?;
         let s = replay(loaded, &recording, &output, &opts, &target)?;
@@ -176,4 +187,11 @@ fn print_truth(t: &frontnet_compiler::replay::truth::Summary) {
     if let Some(note) = &t.note {
         println!("  ({note})");
     }
+}
+
+/// `--encoding`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum MessageEncoding {
+    Json,
+    Protobuf,
 }
