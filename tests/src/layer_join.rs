@@ -55,6 +55,7 @@ pub fn join(model: &Path, frame: &Path, work: &Path, with_rust: bool) -> Result<
         let input = work.join("input.bin");
         std::fs::write(&input, &bytes).map_err(|x| e(&x))?;
         let out = Command::new("cargo")
+            .env_remove("RUSTC_WORKSPACE_WRAPPER")
             .args(["run", "-q", "--release", "--example", "host", "--"])
             .arg(&input)
             .current_dir(&rust_dir)

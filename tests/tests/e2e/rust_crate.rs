@@ -25,9 +25,10 @@ fn cargo(dir: &Path, args: &[&str], env: &[(&str, &Path)]) -> std::process::Outp
     let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
     // --offline after the subcommand, before any `--`: the package has no dependencies to fetch.
     c.arg(args[0]).arg("--offline").args(&args[1..]).current_dir(dir).env("RUSTFLAGS", "-D warnings");
-    // The test's own cargo settings are not the package's.
+    // The test's own cargo settings are not the package's (nor CI's clippy-driver wrapper:
+    // the package is linted by the clippy test itself).
     for (k, _) in std::env::vars() {
-        if k.starts_with("CARGO_") && k != "CARGO_HOME" {
+        if (k.starts_with("CARGO_") && k != "CARGO_HOME") || k == "RUSTC_WORKSPACE_WRAPPER" || k == "CLIPPY_ARGS" {
             c.env_remove(k);
         }
     }
