@@ -115,9 +115,10 @@ fn replay_plan() -> Result<&'static DeployPlan, String> {
     .map_err(Clone::clone)
 }
 
-/// A recording that replays gives an output the mcap crate reads, with one input frame, pose
-/// and result per replayed frame and the counts in its metadata; one that does not leaves no
-/// output behind.
+/// A recording that replays gives an output the mcap crate reads, with one input frame (that
+/// decodes), pose and result per replayed frame and the counts in its metadata; one that does
+/// not leaves no output behind. Recordings of odd length are written in protobuf, the others in
+/// JSON.
 fn exercise_replay(bytes: &[u8]) -> Result<(), String> {
     use frontnet_compiler::front::Loaded;
     use frontnet_compiler::replay::{ReplayOptions, replay};
@@ -128,7 +129,9 @@ fn exercise_replay(bytes: &[u8]) -> Result<(), String> {
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
     let (recording, out) = (dir.join("in.mcap"), dir.join("out.mcap"));
     std::fs::write(&recording, bytes).map_err(|e| e.to_string())?;
-    let opts = ReplayOptions { skip_bad: true, frame_id: "drone".into(), threads: 1, ..Default::default() };
+    use frontnet_compiler::replay::write::Encoding;
+    let encoding = if bytes.len() % 2 == 1 { Encoding::Protobuf } else { Encoding::Json };
+    let opts = ReplayOptions { skip_bad: true, frame_id: "drone".into(), threads: 1, encoding, ..Default::default() };
     let target = Target::builtin("gap8").map_err(|e| e.to_string())?;
     let result = replay(Loaded::Plan(Box::new(plan.clone())), &recording, &out, &opts, &target);
     let checked = match result {
@@ -150,6 +153,11 @@ fn read_back(out: &std::path::Path, frames: usize, skipped: usize) -> Result<(),
         let m = m.map_err(|e| format!("the output does not read back: {e}"))?;
         if m.channel.topic == "/frontnet/output" {
             serde_json::from_slice::<serde_json::Value>(&m.data).map_err(|e| format!("a result is not JSON: {e}"))?;
+        }
+        if m.channel.topic == "/frontnet/input" {
+            let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+            frontnet_compiler::replay::decode::decode(schema, &m.channel.message_encoding, &m.data)
+                .map_err(|e| format!("an input frame does not decode: {e}"))?;
         }
         *counts.entry(m.channel.topic.clone()).or_default() += 1;
     }

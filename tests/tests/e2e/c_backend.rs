@@ -267,9 +267,10 @@ fn threads_sanitizers_and_simd(v: &str) {
 }
 
 test_per_case! { threads_sanitizers_and_simd;
-    #[ignore = "full tier (scripts/test-full.sh); CI runs the other models"]
+    #[ignore = "full tier (scripts/test-full.sh); CI runs 160x16"]
     threads_sanitizers_and_simd_160x32: "160x32",
     threads_sanitizers_and_simd_160x16: "160x16",
+    #[ignore = "full tier (scripts/test-full.sh); CI runs 160x16"]
     threads_sanitizers_and_simd_80x32: "80x32",
 }
 

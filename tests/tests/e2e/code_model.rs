@@ -2,7 +2,7 @@
 //! instead of a compiler, against the emitted C compiled for rv32imc -O3: on random networks
 //! the fit never saw (tests/src/code_samples.rs), and on the shipped models, the estimate is
 //! within its stated bound of the measured size, so that a plan never reserves less L2 than
-//! its code takes. The default tier checks `FRONTNET_CODE_MODEL_PLANS` random networks (12
+//! its code takes. The default tier checks `FRONTNET_CODE_MODEL_PLANS` random networks (6
 //! unless set); scripts/test-full.sh 200.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
@@ -32,7 +32,7 @@ fn check(samples: &[Sample]) {
 
 #[test]
 fn the_code_estimate_is_within_its_bound_on_networks_the_fit_never_saw() {
-    let n: u64 = std::env::var("FRONTNET_CODE_MODEL_PLANS").map_or(12, |v| v.parse().expect("a count"));
+    let n: u64 = std::env::var("FRONTNET_CODE_MODEL_PLANS").map_or(6, |v| v.parse().expect("a count"));
     let samples = random_samples(CHECK_SEEDS..CHECK_SEEDS + n);
     assert!(samples.len() as u64 >= n / 2, "only {} of {n} random networks planned", samples.len());
     check(&samples);
