@@ -792,7 +792,8 @@ fn text_report_shows_latency_throughput_bound_and_energy() {
     }
 }
 
-/// `--format csv`: a header row of the JSON key names, one row per layer with the JSON's values.
+/// `--format csv`: a header row of the JSON key names, one row per layer with the JSON's values,
+/// then a `total` row with the whole model's figures, which no layer row repeats.
 #[test]
 fn csv_report_has_the_json_keys_and_values() {
     let model = root().join("examples/frontnet-80x32/model.json");
@@ -802,11 +803,12 @@ fn csv_report_has_the_json_keys_and_values() {
     let lines: Vec<&str> = csv.split("\r\n").filter(|l| !l.is_empty()).collect();
     let header: Vec<&str> = lines[0].split(',').collect();
     let layers = json["layers"].as_array().unwrap();
-    assert_eq!(lines.len(), layers.len() + 1);
-    for (line, layer) in lines[1..].iter().zip(layers) {
+    assert_eq!(lines.len(), layers.len() + 2);
+    for (line, layer) in lines[1..=layers.len()].iter().zip(layers) {
         let cells: Vec<&str> = line.split(',').collect();
         assert_eq!(cells.len(), header.len(), "{line}");
         let cell = |key: &str| cells[header.iter().position(|h| *h == key).unwrap()];
+        assert_eq!(cell("l2_bytes.code"), "", "the code reserve is the model's, in the total row only");
         assert_eq!(cell("name"), layer["name"].as_str().unwrap());
         assert_eq!(cell("cycles"), layer["cycles"].to_string());
         assert_eq!(cell("energy_uj"), layer["energy_uj"].to_string());
@@ -814,6 +816,20 @@ fn csv_report_has_the_json_keys_and_values() {
         let shape: Vec<String> = layer["output_shape"].as_array().unwrap().iter().map(|v| v.to_string()).collect();
         assert_eq!(cell("output_shape"), shape.join("x"));
     }
+    let total: Vec<&str> = lines[layers.len() + 1].split(',').collect();
+    assert_eq!(total.len(), header.len());
+    let cell = |key: &str| total[header.iter().position(|h| *h == key).unwrap()];
+    let t = &json["totals"];
+    assert_eq!(cell("name"), "total");
+    assert_eq!(cell("cycles"), t["cycles"].to_string());
+    assert_eq!(cell("macs"), t["macs"].to_string());
+    assert_eq!(cell("l2_bytes.code"), t["code_reserve_bytes"].to_string());
+    assert_eq!(cell("l2_bytes.total"), t["peak_l2_bytes"].to_string());
+    assert_eq!(cell("frame_percent"), "100");
+    let energy: f64 = cell("energy_uj").parse().unwrap();
+    assert!((energy - 1000.0 * t["energy_mj"].as_f64().unwrap()).abs() < 1e-6);
+    let compute: u64 = layers.iter().map(|l| l["compute_cycles"].as_u64().unwrap()).sum();
+    assert_eq!(cell("compute_cycles"), compute.to_string());
 }
 
 /// A plan file stands in for its model everywhere after the tiler: with the model gone, the

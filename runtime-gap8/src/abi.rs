@@ -21,6 +21,9 @@ pub const FUSED_POOL_MAX_TAPS: u32 = 64;
 /// 8-bit products summed in 32 bits stay exact up to this many terms (255 · 128 · n < 2³¹):
 /// the im2col path and the linear kernel's 32-bit dot products need no more.
 pub const MAX_EXACT_TERMS: u32 = 65_793;
+/// 8-bit MACs one core's SIMD dot product (XpulpV2 `pv.sdotsp.b`, one a cycle) does: the inner
+/// kernels' peak is the cores times this (the report's reference for a layer's MAC/cycle).
+pub const SIMD_MACS_PER_CORE_CYCLE: u32 = 4;
 /// Transfers the platform layers (C and Rust) track in flight at once.
 pub const MAX_IN_FLIGHT: u32 = 8;
 

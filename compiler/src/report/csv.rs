@@ -65,19 +65,81 @@ impl<'de> Visitor<'de> for ValueVisitor {
     }
 }
 
+/// One row's cells: (column, text).
+type Cells = Vec<(String, String)>;
+
 /// `rows` as CSV text, the columns in the order the first row that has them names them.
 pub fn to_csv<T: Serialize>(rows: &[T]) -> Result<String> {
-    let mut flat = Vec::with_capacity(rows.len());
-    for row in rows {
-        let err = |e: serde_json::Error| CompileError::Onnx(format!("cannot serialise a row: {e}"));
-        let text = serde_json::to_string(row).map_err(err)?;
-        let v: Value = serde_json::from_str(&text).map_err(err)?;
-        let mut cells = Vec::new();
-        flatten("", &v, &mut cells);
-        flat.push(cells);
+    let flat = rows.iter().map(cells_of).collect::<Result<Vec<Cells>>>()?;
+    Ok(write_table(&flat))
+}
+
+/// The report's layers as CSV, then a `total` row with the whole model's figures — the only
+/// row that has them (the L2 code reserve, the peak L2, the frame's cycles, time and energy).
+pub fn report_csv(r: &super::Report) -> Result<String> {
+    let mut flat = r.layers.iter().map(cells_of).collect::<Result<Vec<Cells>>>()?;
+    // The code reserve is the model's, not a layer's: it is shown once, in the total row.
+    for cells in &mut flat {
+        for (k, v) in cells.iter_mut() {
+            if k == "l2_bytes.code" {
+                v.clear();
+            }
+        }
     }
+    flat.push(total_row(r));
+    Ok(write_table(&flat))
+}
+
+fn total_row(r: &super::Report) -> Cells {
+    let sum = |f: &dyn Fn(&super::LayerRow) -> u64| r.layers.iter().map(f).sum::<u64>().to_string();
+    let deployed = |f: &dyn Fn(&super::DeployRow) -> u64| {
+        r.layers.iter().filter_map(|l| l.deploy.as_ref()).map(f).sum::<u64>().to_string()
+    };
+    let number = |x: f64| serde_json::Number::from_f64(x).map_or(String::new(), |n| n.to_string());
+    let t = &r.totals.model;
+    let mut cells: Cells = vec![
+        ("name".into(), "total".into()),
+        ("macs".into(), t.macs.to_string()),
+        ("params".into(), t.params.to_string()),
+        ("activation_bytes".into(), sum(&|l| l.activation_bytes)),
+        ("requant_bytes".into(), sum(&|l| l.requant_bytes)),
+    ];
+    if let Some(d) = &r.totals.deploy {
+        cells.extend([
+            ("tiles".into(), d.l1_tiles.to_string()),
+            ("l1_bytes".into(), d.l1.used.to_string()),
+            ("l2_bytes.code".into(), d.code_reserve_bytes.to_string()),
+            ("l2_bytes.total".into(), d.peak_l2_bytes.to_string()),
+            ("l3_bytes".into(), d.l3.used.to_string()),
+            ("dma_in_bytes".into(), deployed(&|l| l.dma_in_bytes)),
+            ("dma_out_bytes".into(), deployed(&|l| l.dma_out_bytes)),
+            ("udma_bytes".into(), d.l3_traffic_bytes.to_string()),
+            ("cycles".into(), d.cycles.to_string()),
+            ("latency_ms".into(), number(d.latency_ms)),
+            ("mac_per_cycle".into(), number(if d.cycles > 0 { t.macs as f64 / d.cycles as f64 } else { 0.0 })),
+            ("frame_percent".into(), "100".into()),
+            ("compute_cycles".into(), deployed(&|l| l.compute_cycles)),
+            ("dma_wait_cycles".into(), deployed(&|l| l.dma_wait_cycles)),
+            ("udma_wait_cycles".into(), deployed(&|l| l.udma_wait_cycles)),
+            ("energy_uj".into(), number(d.energy_mj * 1000.0)),
+        ]);
+    }
+    cells
+}
+
+fn cells_of<T: Serialize>(row: &T) -> Result<Cells> {
+    let err = |e: serde_json::Error| CompileError::Onnx(format!("cannot serialise a row: {e}"));
+    let text = serde_json::to_string(row).map_err(err)?;
+    let v: Value = serde_json::from_str(&text).map_err(err)?;
+    let mut cells = Vec::new();
+    flatten("", &v, &mut cells);
+    Ok(cells)
+}
+
+/// Rows of cells as CSV, the columns in the order the first row that has them names them.
+fn write_table(flat: &[Cells]) -> String {
     let mut columns: Vec<String> = Vec::new();
-    for cells in &flat {
+    for cells in flat {
         for (k, _) in cells {
             if !columns.contains(k) {
                 columns.push(k.clone());
@@ -86,14 +148,14 @@ pub fn to_csv<T: Serialize>(rows: &[T]) -> Result<String> {
     }
     let mut out = String::new();
     line(&columns, &mut out);
-    for cells in &flat {
+    for cells in flat {
         let row: Vec<String> = columns
             .iter()
             .map(|c| cells.iter().find(|(k, _)| k == c).map_or(String::new(), |(_, v)| v.clone()))
             .collect();
         line(&row, &mut out);
     }
-    Ok(out)
+    out
 }
 
 fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {

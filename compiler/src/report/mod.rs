@@ -55,6 +55,9 @@ pub struct DeployRow {
     pub index: usize,
     pub inputs_from: Vec<String>,
     pub output_dtype: String,
+    /// Bytes of every activation live while the layer runs: its inputs, its output and the
+    /// ones kept for later layers (a residual branch's), wherever they are placed.
+    pub live_activation_bytes: u64,
     pub tiles: u32,
     /// Output tile `[h, w, c]`.
     pub tile: [u32; 3],
@@ -97,6 +100,8 @@ pub use frontnet_ir::plan::{CodeBytes, CodeEstimate, ReserveSource};
 pub struct DeployTotals {
     pub policy: String,
     pub peak_l2_bytes: u64,
+    /// The largest of the layers' `live_activation_bytes`.
+    pub peak_live_activation_bytes: u64,
     pub l3_traffic_bytes: u64,
     /// The L3-bound constants, which the C backend writes as a flash file (network_l3.bin).
     pub flash_bytes: u64,
@@ -168,6 +173,9 @@ pub struct Report {
     /// Why the report has no deployment (a float model), and what to run instead.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+    /// What a user should know of the deployment: that the cycles are estimates, layers whose
+    /// weights stream from L3, layers far below the SIMD peak.
+    pub notes: Vec<String>,
     pub totals: Totals,
     pub layers: Vec<LayerRow>,
 }
@@ -244,6 +252,7 @@ fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
         model: graph.name.clone(),
         target: target.to_string(),
         note: Some(FLOAT_NOTE.to_string()),
+        notes: Vec::new(),
         totals: Totals { model: model_totals(graph)?, deploy: None },
         layers,
     })
@@ -263,6 +272,7 @@ pub fn from_plan(
         model: plan.model.clone(),
         target: target.name.clone(),
         note: None,
+        notes: Vec::new(),
         totals: Totals { model: plan.totals, deploy: None },
         layers: Vec::new(),
     };
@@ -270,6 +280,7 @@ pub fn from_plan(
     let code = plan.budgets.code_reserve as u64;
     let buffer_bytes =
         |tensor: &str| -> u64 { plan.buffers.iter().find(|b| b.name == tensor).map_or(0, |b| b.bytes as u64) };
+    let live = live_activation_bytes(plan, &buffer_bytes);
     let mut rows = Vec::new();
     let (mut l1_tiles, mut l3_traffic) = (0u64, 0u64);
     for (i, lp) in plan.layers.iter().enumerate() {
@@ -323,6 +334,7 @@ pub fn from_plan(
             index: i,
             inputs_from,
             output_dtype: lp.output.dtype.to_string(),
+            live_activation_bytes: live[i],
             tiles: lp.tiles,
             tile: [lp.tile.h, lp.tile.w, lp.tile.c],
             cores: lp.cores,
@@ -345,6 +357,7 @@ pub fn from_plan(
         });
         rows.push(row);
     }
+    r.notes = deployment_notes(&rows, target)?;
     r.layers = rows;
     let b = plan.budgets;
     let l2 = crate::tiler::l2_plan_in(target, plan.policy)?;
@@ -352,6 +365,7 @@ pub fn from_plan(
     r.totals.deploy = Some(DeployTotals {
         policy: plan.policy.name().to_string(),
         peak_l2_bytes: code + plan.used[1] as u64,
+        peak_live_activation_bytes: live.iter().copied().max().unwrap_or(0),
         l3_traffic_bytes: l3_traffic,
         flash_bytes: plan.l3_constant_bytes(),
         l1_tiles,
@@ -444,6 +458,13 @@ pub fn render_text(r: &Report) -> String {
     if r.layers.iter().any(|l| l.deploy.is_some()) {
         render_deployment(r, &mut out);
     }
+    if !r.notes.is_empty() {
+        let _ = writeln!(out);
+        let _ = writeln!(out, "notes:");
+        for n in &r.notes {
+            let _ = writeln!(out, "  - {n}");
+        }
+    }
     let t = &r.totals.model;
     let _ = writeln!(out);
     let _ = writeln!(out, "operations   {:>12} MAC  ({:.1} MMAC)", thousands(t.macs), t.macs as f64 / 1e6);
@@ -471,6 +492,7 @@ fn render_deployment(r: &Report, out: &mut String) {
         "cores",
         "L1 B",
         "L2 W/in/out B",
+        "live act B",
         "L3 B",
         "DMA in/out B",
         "home",
@@ -481,7 +503,7 @@ fn render_deployment(r: &Report, out: &mut String) {
         "limit: compute/DMA/L3 %",
         "energy µJ",
     ];
-    let rows: Vec<[String; 15]> = r
+    let rows: Vec<[String; 16]> = r
         .layers
         .iter()
         .filter_map(|l| {
@@ -498,6 +520,7 @@ fn render_deployment(r: &Report, out: &mut String) {
                     thousands(d.l2_bytes.input),
                     thousands(d.l2_bytes.output)
                 ),
+                thousands(d.live_activation_bytes),
                 thousands(d.l3_bytes),
                 format!("{}/{}", thousands(d.dma_in_bytes), thousands(d.dma_out_bytes)),
                 d.weights_home.unwrap_or("-").to_string(),
@@ -555,7 +578,66 @@ fn render_deployment(r: &Report, out: &mut String) {
             thousands(d.l3_traffic_bytes),
             thousands(d.flash_bytes)
         );
+        let _ = writeln!(
+            out,
+            "activations  {} B live at the peak (a layer's inputs, output and those kept for later layers)",
+            thousands(d.peak_live_activation_bytes)
+        );
     }
+}
+
+/// Per layer, the bytes of the activations live while it runs: each from the layer that
+/// writes it (the network's input from the start) to the last that reads it (the output to the end).
+fn live_activation_bytes(plan: &DeployPlan, bytes: &dyn Fn(&str) -> u64) -> Vec<u64> {
+    let n = plan.layers.len();
+    let mut spans: Vec<(&str, usize, usize)> = vec![(plan.io.input_name.as_str(), 0, 0)];
+    for (i, lp) in plan.layers.iter().enumerate() {
+        spans.push((lp.l2.output_tensor.as_str(), i, i));
+        for t in &lp.l2.input_tensors {
+            if let Some(span) = spans.iter_mut().find(|(name, ..)| name == t) {
+                span.2 = span.2.max(i);
+            }
+        }
+    }
+    (0..n)
+        .map(|i| spans.iter().filter(|(_, from, to)| (*from..=*to).contains(&i)).map(|(t, ..)| bytes(t)).sum())
+        .collect()
+}
+
+/// A layer below this share of the SIMD peak gets a note.
+const LOW_THROUGHPUT_SHARE: f64 = 0.25;
+
+/// The notes of a deployment's layers, in plan order after the one on estimates.
+fn deployment_notes(rows: &[LayerRow], target: &Target) -> Result<Vec<String>> {
+    let cores = target.int("cores")?;
+    let peak = f64::from(cores * frontnet_runtime_gap8::abi::SIMD_MACS_PER_CORE_CYCLE);
+    let mut notes = vec![
+        "cycles, times and energies are the cost model's estimates at the operating point, not measurements \
+         (docs/cost-model.md gives its error against GVSoC)"
+            .to_string(),
+    ];
+    for l in rows {
+        let Some(d) = &l.deploy else { continue };
+        if d.weights_home == Some("L3") {
+            let share = if d.cycles > 0 { 100.0 * d.udma_wait_cycles as f64 / d.cycles as f64 } else { 0.0 };
+            notes.push(format!(
+                "{}: weights streamed from L3 every frame ({} B); the cores wait {} cycles ({share:.0} %) for the µDMA",
+                l.name,
+                thousands(d.l3_bytes),
+                thousands(d.udma_wait_cycles)
+            ));
+        }
+        if l.macs > 0 && d.mac_per_cycle < LOW_THROUGHPUT_SHARE * peak {
+            notes.push(format!(
+                "{}: {:.2} MAC/cycle, {:.0} % of the {peak:.0} MAC/cycle SIMD peak ({cores} cores × {})",
+                l.name,
+                d.mac_per_cycle,
+                100.0 * d.mac_per_cycle / peak,
+                frontnet_runtime_gap8::abi::SIMD_MACS_PER_CORE_CYCLE
+            ));
+        }
+    }
+    Ok(notes)
 }
 
 /// The largest of a layer's computing, cluster-DMA waits and µDMA waits.

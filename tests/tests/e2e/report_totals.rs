@@ -64,3 +64,36 @@ fn report_is_deterministic() {
     let b = report::render_text(&report::build(&load(&path, &ImportOptions::default()), "gap8").unwrap());
     assert_eq!(a, b);
 }
+
+/// A layer's live activations: its inputs and output (a residual's skip tensor is the input of
+/// its branch's conv and of the add, so in this network every layer holds exactly those), the
+/// total's peak the largest. Notes say the cycles are estimates and name the layers whose
+/// weights stream from L3 under DORY's policy.
+#[test]
+fn live_activations_are_each_layers_inputs_and_output_and_notes_name_l3_weights() {
+    let graph = load(&fixture("synthetic/integer_residual_in_range.onnx"), &ImportOptions::default());
+    let r = report::build(&graph, "gap8").unwrap();
+    let d = r.totals.deploy.as_ref().unwrap();
+    let mut peak = 0;
+    for l in &r.layers {
+        let row = l.deploy.as_ref().unwrap();
+        let own = row.l2_bytes.input + row.l2_bytes.output;
+        assert_eq!(row.live_activation_bytes, own, "{}: live bytes against inputs + output", l.name);
+        peak = peak.max(row.live_activation_bytes);
+    }
+    let add = r.layers.iter().find(|l| l.op == "QAdd").expect("the residual's add");
+    assert_eq!(add.deploy.as_ref().unwrap().inputs_from.len(), 2, "the add reads the skip tensor and the branch");
+    assert_eq!(d.peak_live_activation_bytes, peak);
+    assert!(r.notes[0].contains("estimates"), "{:?}", r.notes);
+    let target = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+    let op = frontnet_compiler::cost::operating_point::default_point(&target).unwrap();
+    let path = project_root().join("examples/frontnet-160x32/model.json");
+    let dory = frontnet_compiler::tiler::PlanOptions { policy: frontnet_ir::plan::Policy::Dory, ..Default::default() };
+    let r = report::build_with(&load(&path, &ImportOptions::default()), &target, &dory, &op).unwrap();
+    assert!(r.layers.iter().any(|l| l.deploy.as_ref().unwrap().weights_home == Some("L3")));
+    for l in &r.layers {
+        let streamed = l.deploy.as_ref().unwrap().weights_home == Some("L3");
+        let named = r.notes.iter().any(|n| n.starts_with(&format!("{}: weights streamed from L3", l.name)));
+        assert_eq!(streamed, named, "{}: streamed {streamed}, in the notes {named}: {:?}", l.name, r.notes);
+    }
+}

@@ -178,7 +178,7 @@ impl ReportArgs {
         };
         match args.format {
             TableFormat::Json => println!("{}", to_json(&r)?),
-            TableFormat::Csv => print!("{}", frontnet_compiler::report::csv::to_csv(&r.layers)?),
+            TableFormat::Csv => print!("{}", frontnet_compiler::report::csv::report_csv(&r)?),
             TableFormat::Text => print!("{}", report::render_text(&r)),
         }
         Ok(())
