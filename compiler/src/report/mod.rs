@@ -54,7 +54,12 @@ pub struct DeployRow {
     /// ("input": the network's input) and its output's element type.
     pub index: usize,
     pub inputs_from: Vec<String>,
+    /// The element type of the layer's (first) input.
+    pub input_dtype: String,
     pub output_dtype: String,
+    /// How the layer turns its integer sums into its output, as the model has it (NEMO's
+    /// integer form: `y = clamp((κ·acc + λ) >> d, min, max)` and its add and pool variants).
+    pub quantization: Quantization,
     /// Bytes of every activation live while the layer runs: its inputs, its output and the
     /// ones kept for later layers (a residual branch's), wherever they are placed.
     pub live_activation_bytes: u64,
@@ -86,6 +91,92 @@ pub struct DeployRow {
     /// Cluster cycles the cores waited for the µDMA (L3).
     pub udma_wait_cycles: u64,
     pub energy_uj: f64,
+}
+
+/// A layer's integer requantization: `form` names the pre-activation (`kappa_lambda`: κ and λ
+/// per output channel; `add`: `mul_a·a + mul_b·b`; `affine`: `mul·x + add`; `int32`: the
+/// accumulator itself, not requantized; `none`: a max-pool, which keeps its input's values),
+/// then the arithmetic shift `shift` (d) and the clip to `[min, max]`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Quantization {
+    pub form: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shift: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min: Option<i64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max: Option<i64>,
+    /// `add`'s multipliers of its two inputs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mul_a: Option<i64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mul_b: Option<i64>,
+    /// `affine`'s multiplier and offset (the same for every channel).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mul: Option<i64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub add: Option<i64>,
+    /// A second requantization of the result (NEMO's residual add: two floors).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub then: Option<Box<Quantization>>,
+}
+
+impl Quantization {
+    fn of(kernel: &frontnet_ir::plan::Kernel) -> Self {
+        use frontnet_ir::plan::Kernel;
+        let none = |form| Quantization {
+            form,
+            shift: None,
+            min: None,
+            max: None,
+            mul_a: None,
+            mul_b: None,
+            mul: None,
+            add: None,
+            then: None,
+        };
+        let with = |form, r: &frontnet_ir::op::Requant| Quantization {
+            shift: Some(r.shift),
+            min: Some(r.min),
+            max: Some(r.max),
+            ..none(form)
+        };
+        let affine = |a: &frontnet_ir::plan::Affine| Quantization {
+            mul: Some(a.mul),
+            add: Some(a.add),
+            ..with("affine", &a.requant)
+        };
+        match kernel {
+            Kernel::Conv(c) => with("kappa_lambda", &c.requant),
+            Kernel::AvgPool(a) => Quantization { mul: Some(a.mul), add: Some(a.add), ..with("affine", &a.requant) },
+            Kernel::Add(a) => Quantization {
+                mul_a: Some(a.mul_a),
+                mul_b: Some(a.mul_b),
+                then: a.then.as_ref().map(|t| Box::new(affine(t))),
+                ..with("add", &a.requant)
+            },
+            Kernel::Requant(a) => affine(a),
+            Kernel::Linear(l) => l.fused.as_ref().map_or_else(|| none("int32"), affine),
+            Kernel::MaxPool(_) => none("none"),
+        }
+    }
+
+    /// As the text table shows it: `>>d [min,max]`, the form first when it is not κ, λ.
+    fn short(&self) -> String {
+        let clip = match (self.shift, self.min, self.max) {
+            (Some(d), Some(lo), Some(hi)) => format!(">>{d} [{lo},{hi}]"),
+            _ => String::new(),
+        };
+        let own = match self.form {
+            "kappa_lambda" => format!("κ,λ {clip}"),
+            "int32" | "none" => self.form.to_string(),
+            form => format!("{form} {clip}"),
+        };
+        match &self.then {
+            Some(t) => format!("{own}, {}", t.short()),
+            None => own,
+        }
+    }
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -330,10 +421,18 @@ pub fn from_plan(
                 None => t.clone(),
             })
             .collect();
+        let first_input = lp.l2.input_tensors.first();
+        let input_dtype =
+            match first_input.and_then(|t| plan.layers[..i].iter().rev().find(|p| &p.l2.output_tensor == t)) {
+                Some(p) => p.output.dtype.to_string(),
+                None => plan.io.input_dtype.to_string(),
+            };
         row.deploy = Some(DeployRow {
             index: i,
             inputs_from,
+            input_dtype,
             output_dtype: lp.output.dtype.to_string(),
+            quantization: Quantization::of(&lp.kernel),
             live_activation_bytes: live[i],
             tiles: lp.tiles,
             tile: [lp.tile.h, lp.tile.w, lp.tile.c],
@@ -490,6 +589,8 @@ fn render_deployment(r: &Report, out: &mut String) {
         "tile HxWxC",
         "tiles",
         "cores",
+        "in/out",
+        "requant",
         "L1 B",
         "L2 W/in/out B",
         "live act B",
@@ -503,7 +604,7 @@ fn render_deployment(r: &Report, out: &mut String) {
         "limit: compute/DMA/L3 %",
         "energy µJ",
     ];
-    let rows: Vec<[String; 16]> = r
+    let rows: Vec<[String; 18]> = r
         .layers
         .iter()
         .filter_map(|l| {
@@ -513,6 +614,8 @@ fn render_deployment(r: &Report, out: &mut String) {
                 format!("{}x{}x{}", d.tile[0], d.tile[1], d.tile[2]),
                 d.tiles.to_string(),
                 d.cores.to_string(),
+                format!("{}/{}", d.input_dtype, d.output_dtype),
+                d.quantization.short(),
                 thousands(d.l1_bytes),
                 format!(
                     "{}/{}/{}",
@@ -627,6 +730,9 @@ fn deployment_notes(rows: &[LayerRow], target: &Target) -> Result<Vec<String>> {
                 thousands(d.udma_wait_cycles)
             ));
         }
+        if let Some(note) = saturating_add(l, d, rows) {
+            notes.push(note);
+        }
         if l.macs > 0 && d.mac_per_cycle < LOW_THROUGHPUT_SHARE * peak {
             notes.push(format!(
                 "{}: {:.2} MAC/cycle, {:.0} % of the {peak:.0} MAC/cycle SIMD peak ({cores} cores × {})",
@@ -638,6 +744,25 @@ fn deployment_notes(rows: &[LayerRow], target: &Target) -> Result<Vec<String>> {
         }
     }
     Ok(notes)
+}
+
+/// An add whose sum can pass its clip (each input at the largest its producer writes, 255 for
+/// the network's input): the note that it saturates, with the largest sum.
+fn saturating_add(l: &LayerRow, d: &DeployRow, rows: &[LayerRow]) -> Option<String> {
+    let q = &d.quantization;
+    let (Some(mul_a), Some(mul_b), Some(shift), Some(max)) = (q.mul_a, q.mul_b, q.shift, q.max) else { return None };
+    let largest = |from: &String| -> i128 {
+        let producer = rows.iter().find(|r| &r.name == from).and_then(|r| r.deploy.as_ref());
+        i128::from(producer.and_then(|p| p.quantization.max).unwrap_or(255).max(0))
+    };
+    let [a, b] = [d.inputs_from.first()?, d.inputs_from.get(1)?].map(largest);
+    let sum = (i128::from(mul_a) * a + i128::from(mul_b) * b) >> shift;
+    (sum > i128::from(max)).then(|| {
+        format!(
+            "{}: the add saturates: ({mul_a}·a + {mul_b}·b) >> {shift} reaches {sum} for inputs at their largest ({a}, {b}), clipped to {max}",
+            l.name
+        )
+    })
 }
 
 /// The largest of a layer's computing, cluster-DMA waits and µDMA waits.

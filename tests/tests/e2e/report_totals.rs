@@ -67,8 +67,9 @@ fn report_is_deterministic() {
 
 /// A layer's live activations: its inputs and output (a residual's skip tensor is the input of
 /// its branch's conv and of the add, so in this network every layer holds exactly those), the
-/// total's peak the largest. Notes say the cycles are estimates and name the layers whose
-/// weights stream from L3 under DORY's policy.
+/// total's peak the largest. Notes say the cycles are estimates, that an add saturates when its
+/// inputs can sum past its clip, and name the layers whose weights stream from L3 under DORY's
+/// policy.
 #[test]
 fn live_activations_are_each_layers_inputs_and_output_and_notes_name_l3_weights() {
     let graph = load(&fixture("synthetic/integer_residual_in_range.onnx"), &ImportOptions::default());
@@ -85,6 +86,11 @@ fn live_activations_are_each_layers_inputs_and_output_and_notes_name_l3_weights(
     assert_eq!(add.deploy.as_ref().unwrap().inputs_from.len(), 2, "the add reads the skip tensor and the branch");
     assert_eq!(d.peak_live_activation_bytes, peak);
     assert!(r.notes[0].contains("estimates"), "{:?}", r.notes);
+    // Its add's inputs stay within 127 each: no saturation; the saturating twin's reach 510.
+    assert!(!r.notes.iter().any(|n| n.contains("saturates")), "{:?}", r.notes);
+    let twin = load(&fixture("synthetic/integer_residual_saturating.onnx"), &ImportOptions::default());
+    let notes = report::build(&twin, "gap8").unwrap().notes;
+    assert!(notes.iter().any(|n| n.contains("the add saturates") && n.contains("reaches 510")), "{notes:?}");
     let target = frontnet_compiler::target::Target::builtin("gap8").unwrap();
     let op = frontnet_compiler::cost::operating_point::default_point(&target).unwrap();
     let path = project_root().join("examples/frontnet-160x32/model.json");
