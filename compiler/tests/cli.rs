@@ -1152,3 +1152,52 @@ fn a_float_models_report_says_to_quantize_it_first() {
     let v: serde_json::Value = serde_json::from_slice(&integer.stdout).unwrap();
     assert!(v.get("note").is_none());
 }
+
+/// `--measured FILE`: a GVSoC result joined by layer name (the committed measurement of the
+/// 160x32 under the default policy), each layer's measured cycles and the estimate's error
+/// beside the estimate; a result of another network, or not one at all, is a named error.
+#[test]
+fn measured_cycles_join_the_report_by_layer_name() {
+    let dir = scratch("measured");
+    let runs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root().join("compiler/targets/gap8-gvsoc-cycles.json")).unwrap())
+            .unwrap();
+    let run = runs["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["model"] == "examples/frontnet-160x32/model.json" && r["policy"] == "default")
+        .unwrap();
+    let result = serde_json::json!({"layers": run["layers"], "network_cycles": run["network_cycles"]});
+    let file = write(&dir, "result.json", result.to_string().as_bytes());
+    let model = root().join("examples/frontnet-160x32/model.json");
+    let m = model.to_str().unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&stdout_of(&[m, "--format", "json", "--measured", &file])).unwrap();
+    let measured = &json["measured"];
+    for (row, layer) in measured["layers"].as_array().unwrap().iter().zip(json["layers"].as_array().unwrap()) {
+        let name = layer["name"].as_str().unwrap();
+        let want =
+            run["layers"].as_array().unwrap().iter().find(|l| l["name"] == name).unwrap()["cycles"].as_u64().unwrap();
+        assert_eq!((row["name"].as_str().unwrap(), row["measured_cycles"].as_u64().unwrap()), (name, want));
+        assert_eq!(row["estimated_cycles"], layer["cycles"]);
+        let est = layer["cycles"].as_f64().unwrap();
+        let err = row["error_percent"].as_f64().unwrap();
+        assert!((err - 100.0 * (est - want as f64) / want as f64).abs() < 1e-9, "{name}: {err}");
+    }
+    assert_eq!(measured["cycles"], run["network_cycles"]);
+    let text = stdout_of(&[m, "--measured", &file]);
+    assert!(text.contains("measured (") && text.contains("error %"), "{text}");
+    // Another network's result, a file that is not a result, a layer without cycles.
+    let other = serde_json::json!({"layers": [{"name": "layer9.conv7", "cycles": 5}]});
+    expect_failure(
+        &[m, "--measured", &write(&dir, "other.json", other.to_string().as_bytes())],
+        &["layer9.conv7", "not a layer of this deployment"],
+    );
+    expect_failure(&[m, "--measured", &write(&dir, "garbage.json", b"{\"layers\": 3")], &["not JSON"]);
+    let uncounted = serde_json::json!({"layers": [{"name": "fc"}]});
+    expect_failure(
+        &[m, "--measured", &write(&dir, "fc.json", uncounted.to_string().as_bytes())],
+        &["'fc'", "\"cycles\""],
+    );
+}

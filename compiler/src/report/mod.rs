@@ -7,6 +7,7 @@
 //! runs on the host, so neither is counted.
 
 pub mod csv;
+pub mod measured;
 pub mod plan_summary;
 
 use std::fmt::Write;
@@ -269,6 +270,9 @@ pub struct Report {
     pub notes: Vec<String>,
     pub totals: Totals,
     pub layers: Vec<LayerRow>,
+    /// Measured cycles joined by layer name (`--measured FILE`), beside the estimate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured: Option<measured::Measured>,
 }
 
 const TOOL: &str = concat!("frontnet-compile ", env!("CARGO_PKG_VERSION"));
@@ -346,6 +350,7 @@ fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
         notes: Vec::new(),
         totals: Totals { model: model_totals(graph)?, deploy: None },
         layers,
+        measured: None,
     })
 }
 
@@ -366,6 +371,7 @@ pub fn from_plan(
         notes: Vec::new(),
         totals: Totals { model: plan.totals, deploy: None },
         layers: Vec::new(),
+        measured: None,
     };
     let est = crate::cost::estimate::estimate(plan, target, op)?;
     let code = plan.budgets.code_reserve as u64;
@@ -556,6 +562,9 @@ pub fn render_text(r: &Report) -> String {
     table(&headers, &rows, 4, &mut out);
     if r.layers.iter().any(|l| l.deploy.is_some()) {
         render_deployment(r, &mut out);
+    }
+    if let Some(m) = &r.measured {
+        render_measured(m, &mut out);
     }
     if !r.notes.is_empty() {
         let _ = writeln!(out);
@@ -763,6 +772,27 @@ fn saturating_add(l: &LayerRow, d: &DeployRow, rows: &[LayerRow]) -> Option<Stri
             l.name
         )
     })
+}
+
+/// The measured cycles beside the estimate, per layer and for the frame.
+fn render_measured(m: &measured::Measured, out: &mut String) {
+    let pct = |e: Option<f64>| e.map_or("-".to_string(), |e| format!("{e:+.1}"));
+    let mut rows: Vec<[String; 4]> = m
+        .layers
+        .iter()
+        .map(|l| {
+            [
+                l.name.clone(),
+                thousands(l.estimated_cycles),
+                l.measured_cycles.map_or("-".to_string(), thousands),
+                pct(l.error_percent),
+            ]
+        })
+        .collect();
+    rows.push(["network".to_string(), thousands(m.estimated_cycles), thousands(m.cycles), pct(m.error_percent)]);
+    let _ = writeln!(out);
+    let _ = writeln!(out, "measured ({}):", m.source);
+    table(&["layer", "estimated", "measured", "error %"], &rows, 1, out);
 }
 
 /// The largest of a layer's computing, cluster-DMA waits and µDMA waits.

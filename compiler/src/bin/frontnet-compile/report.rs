@@ -41,6 +41,12 @@ pub struct ReportArgs {
     /// Gantt chart) and layers.svg (MACs, cycles and MAC/cycle per layer).
     #[arg(long, value_name = "DIR")]
     plot: Option<PathBuf>,
+    /// Join measured cycles to the report by layer name: the JSON the emitted GAP8 main prints
+    /// on GVSoC or the board ({"layers": [{"name", "cycles", ...}], "network_cycles"}; e.g.
+    /// the result.json of ../shared/tools/gvsoc/10-run-emitted.sh). Each layer's measured
+    /// cycles and the estimate's error are shown beside the estimate.
+    #[arg(long, value_name = "FILE")]
+    measured: Option<PathBuf>,
     /// With -o: add an application to the folder. aideck: the AI-deck demonstrator loop (HM01B0
     /// camera in half mode, the frame cropped to the input, the network on the cluster while the
     /// next frame is captured, the pose to the STM32 over the UART), with the clocks and voltage
@@ -176,6 +182,13 @@ impl ReportArgs {
                 r
             }
         };
+        let mut r = r;
+        if let Some(file) = &args.measured {
+            use frontnet_runtime_host::files::{INPUT_FILE_LIMIT, read_regular};
+            let bytes = read_regular(file, INPUT_FILE_LIMIT).map_err(|e| CompileError::file(file.display(), e))?;
+            let text = String::from_utf8(bytes).map_err(|_| CompileError::file(file.display(), "not UTF-8 text"))?;
+            report::measured::join(&mut r, &file.display().to_string(), &text)?;
+        }
         match args.format {
             TableFormat::Json => println!("{}", to_json(&r)?),
             TableFormat::Csv => print!("{}", frontnet_compiler::report::csv::report_csv(&r)?),
