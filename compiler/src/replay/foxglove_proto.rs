@@ -69,9 +69,10 @@ impl Wire {
 
 /// google.protobuf.Timestamp { int64 seconds = 1; int32 nanos = 2; }
 fn timestamp(ns: u64) -> Wire {
+    let (sec, nsec) = super::write::sec_nsec(ns);
     let mut w = Wire::default();
-    w.uint(1, ns / 1_000_000_000);
-    w.uint(2, ns % 1_000_000_000);
+    w.uint(1, sec);
+    w.uint(2, nsec);
     w
 }
 

@@ -118,8 +118,14 @@ fn channels() -> Vec<(&'static str, &'static str, Value)> {
     ]
 }
 
+/// Nanoseconds as (seconds, nanoseconds), the split of Foxglove's time in both encodings.
+pub(crate) fn sec_nsec(ns: u64) -> (u64, u64) {
+    (ns / 1_000_000_000, ns % 1_000_000_000)
+}
+
 pub fn timestamp(ns: u64) -> Value {
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+    let (sec, nsec) = sec_nsec(ns);
+    json!({"sec": sec, "nsec": nsec})
 }
 
 /// The frame as the network saw it, as JSON bytes. Written directly: the base64 text needs no

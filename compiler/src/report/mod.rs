@@ -417,22 +417,22 @@ pub fn from_plan(
         };
         l1_tiles += lp.tiles as u64;
         l3_traffic += udma;
+        // The layer before this one that writes `tensor` (none: the network's input).
+        let producer = |tensor: &String| plan.layers[..i].iter().rev().find(|p| &p.l2.output_tensor == tensor);
         let inputs_from = lp
             .l2
             .input_tensors
             .iter()
-            .map(|t| match plan.layers[..i].iter().rev().find(|p| &p.l2.output_tensor == t) {
+            .map(|t| match producer(t) {
                 Some(p) => p.name.clone(),
                 None if *t == plan.io.input_name => "input".to_string(),
                 None => t.clone(),
             })
             .collect();
-        let first_input = lp.l2.input_tensors.first();
-        let input_dtype =
-            match first_input.and_then(|t| plan.layers[..i].iter().rev().find(|p| &p.l2.output_tensor == t)) {
-                Some(p) => p.output.dtype.to_string(),
-                None => plan.io.input_dtype.to_string(),
-            };
+        let input_dtype = match lp.l2.input_tensors.first().and_then(producer) {
+            Some(p) => p.output.dtype.to_string(),
+            None => plan.io.input_dtype.to_string(),
+        };
         row.deploy = Some(DeployRow {
             index: i,
             inputs_from,
