@@ -71,6 +71,7 @@ const FIXED_FILES: &[(&str, &str)] = &[
     ("runtime/src/platform.rs", include_str!("../../runtime-gap8/src/platform.rs")),
     ("runtime/src/pmsis.rs", include_str!("../../runtime-gap8/src/pmsis.rs")),
     ("runtime/src/qemu_virt.rs", include_str!("../../runtime-gap8/src/qemu_virt.rs")),
+    ("runtime/src/shared.rs", include_str!("../../runtime-gap8/src/shared.rs")),
     ("runtime/src/threads.rs", include_str!("../../runtime-gap8/src/threads.rs")),
     ("runtime/src/kernels/mod.rs", include_str!("../../runtime-gap8/src/kernels/mod.rs")),
     ("runtime/src/kernels/arith.rs", include_str!("../../runtime-gap8/src/kernels/arith.rs")),

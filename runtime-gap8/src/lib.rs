@@ -32,6 +32,7 @@ pub mod platform;
 pub mod pmsis;
 #[cfg(all(target_arch = "riscv32", target_os = "none"))]
 pub mod qemu_virt;
+pub mod shared;
 #[cfg(feature = "std")]
 pub mod threads;
 

@@ -8,9 +8,10 @@ use core::cell::UnsafeCell;
 use core::sync::atomic::{AtomicBool, Ordering};
 
 use crate::args::{Addr, Copy3d, Level, Transfer};
+use crate::shared::SharedL1;
 
-/// A kernel's share on one core: `body(core, l1)`.
-pub type Body<'a> = &'a (dyn Fn(u32, &mut [u8]) + Sync);
+/// A kernel's share on one core: `body(core, l1)`, L1 the view all the call's cores share.
+pub type Body<'a> = &'a (dyn Fn(u32, &SharedL1<'_>) + Sync);
 
 pub trait Platform {
     /// The cluster's L1 as the cores address it (at least the plan's bytes).
@@ -120,8 +121,9 @@ impl Platform for InTurn<'_> {
     }
 
     fn fork(&mut self, cores: u32, body: Body<'_>) {
+        let l1 = SharedL1::new(self.l1);
         for core in 0..cores.max(1) {
-            body(core, self.l1);
+            body(core, &l1);
         }
     }
 

@@ -8,6 +8,7 @@ use core::ffi::c_void;
 
 use crate::args::{Addr, Copy3d, Transfer};
 use crate::platform::{Body, Platform};
+use crate::shared::SharedL1;
 
 // SAFETY: the declarations match c/fn_runtime.h and c/fn_pmsis.c (fn_copy3d is `Copy3d`,
 // repr(C)); `abort` is the C library's.
@@ -43,23 +44,20 @@ impl Pmsis {
     }
 }
 
-/// What a forked core needs: the body and L1.
+/// What a forked core needs: the body and the view of L1 every core of the call shares.
 struct Fork<'a> {
     body: Body<'a>,
-    l1: *mut u8,
-    len: usize,
+    l1: SharedL1<'a>,
 }
 
 extern "C" fn on_core(arg: *mut c_void) {
-    // SAFETY: `arg` is the `Fork` `fork` passes, alive until fn_parallel returns; every core gets
-    // a view of the whole L1, as the cluster's cores share it. The plan's kernels write disjoint
-    // bytes per core and read only bytes no core writes during the fork.
+    // SAFETY: `arg` is the `Fork` `fork` passes, alive until fn_parallel returns, and only read.
     #[allow(unsafe_code)]
-    unsafe {
-        let f = &*(arg as *const Fork<'_>);
-        let l1 = core::slice::from_raw_parts_mut(f.l1, f.len);
-        (f.body)(fn_core_id(), l1);
-    }
+    let f = unsafe { &*(arg as *const Fork<'_>) };
+    // SAFETY: reads the core's id.
+    #[allow(unsafe_code)]
+    let core = unsafe { fn_core_id() };
+    (f.body)(core, &f.l1);
 }
 
 #[allow(unsafe_code)]
@@ -70,7 +68,10 @@ impl Platform for Pmsis {
     }
 
     fn fork(&mut self, cores: u32, body: Body<'_>) {
-        let f = Fork { body, l1: self.l1, len: self.l1_bytes };
+        // SAFETY: the L1 area of `l1_bytes`, reached only through this view until the fork ends
+        // (`&mut self`); the cores share it as `shared` argues.
+        let l1 = unsafe { SharedL1::from_raw(self.l1, self.l1_bytes) };
+        let f = Fork { body, l1 };
         // SAFETY: fn_parallel runs on_core on each core with `f` and returns when all are done.
         unsafe { fn_parallel(cores.max(1), on_core, &f as *const Fork<'_> as *mut c_void) }
     }

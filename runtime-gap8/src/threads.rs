@@ -1,12 +1,17 @@
-//! The host platform with each core a thread (feature `std`): the memories of an [`InTurn`],
-//! a kernel's shares run at once, as on the cluster, each on its own copy of L1 merged back
-//! afterwards, so a share that touched another core's bytes is caught by name. Miri runs it:
-//! `cargo +nightly miri test -p frontnet-runtime-gap8 --features std threads` (see the README).
+//! Host platforms with each core a thread (feature `std`), on the memories of an [`InTurn`]:
+//! - [`Threads`]: a kernel's shares run at once, as on the cluster, each on its own copy of L1
+//!   merged back afterwards, so a share that touched another core's bytes is caught by name;
+//! - [`Shared`]: the shares run at once on one [`SharedL1`] view of L1, as the chip's cores do
+//!   (`pmsis`), so Miri checks that pattern for data races and aliasing.
+//!
+//! Miri runs both: `cargo +nightly miri test -p frontnet-runtime-gap8 --features std threads`
+//! (see the README).
 
 use std::vec::Vec;
 
 use crate::args::{Addr, Transfer};
 use crate::platform::{Body, InTurn, Platform};
+use crate::shared::SharedL1;
 
 pub struct Threads<'m>(pub InTurn<'m>);
 
@@ -28,7 +33,7 @@ impl Platform for Threads<'_> {
                 .map(|core| {
                     s.spawn(move || {
                         let mut mine = before.to_vec();
-                        body(core, &mut mine);
+                        body(core, &SharedL1::new(&mut mine));
                         mine
                     })
                 })
@@ -78,6 +83,50 @@ impl Platform for Threads<'_> {
     }
 }
 
+/// The cores as threads on one view of L1, as on the chip: what `SharedL1` argues sound.
+pub struct Shared<'m>(pub InTurn<'m>);
+
+impl Platform for Shared<'_> {
+    fn l1(&mut self) -> &mut [u8] {
+        self.0.l1()
+    }
+
+    fn fork(&mut self, cores: u32, body: Body<'_>) {
+        let l1 = SharedL1::new(self.0.l1());
+        let l1 = &l1;
+        std::thread::scope(|s| {
+            let handles: Vec<_> = (0..cores.max(1)).map(|core| s.spawn(move || body(core, l1))).collect();
+            for h in handles {
+                h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+            }
+        });
+    }
+
+    fn start(&mut self, t: &Transfer) {
+        self.0.start(t)
+    }
+
+    fn wait(&mut self, id: u32) {
+        self.0.wait(id)
+    }
+
+    fn store(&mut self, at: Addr, bytes: &[u8]) {
+        self.0.store(at, bytes)
+    }
+
+    fn load(&mut self, at: Addr, bytes: &mut [u8]) {
+        self.0.load(at, bytes)
+    }
+
+    fn cycles(&self) -> u32 {
+        self.0.cycles()
+    }
+
+    fn sizes(&self) -> [usize; 3] {
+        self.0.sizes()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -93,17 +142,22 @@ mod tests {
     /// turn give.
     #[test]
     fn disjoint_shares_merge_into_the_in_turn_result() {
-        let body = |core: u32, l1: &mut [u8]| {
-            let sum: u32 = l1[..8].iter().map(|&b| u32::from(b)).sum();
-            l1[8 + core as usize] = (sum as u8).wrapping_add(core as u8);
+        let body = |core: u32, l1: &SharedL1<'_>| {
+            let sum: u32 = l1.read(0, 8).iter().map(|&b| u32::from(b)).sum();
+            l1.set(8 + core as usize, (sum as u8).wrapping_add(core as u8));
         };
         let mut threaded = [1u8; 16];
         with_threads(&mut threaded, |t| t.fork(4, &body));
+        let mut shared = [1u8; 16];
+        let (mut l2, mut l3) = ([0u8; 4], [0u8; 4]);
+        Shared(InTurn { l1: &mut shared, l2: &mut l2, l3: &mut l3, counter: no_counter }).fork(4, &body);
         let mut in_turn = [1u8; 16];
+        let view = SharedL1::new(&mut in_turn);
         for core in 0..4 {
-            body(core, &mut in_turn);
+            body(core, &view);
         }
         assert_eq!(threaded, in_turn);
+        assert_eq!(shared, in_turn);
         assert_eq!(threaded[8..12], [8, 9, 10, 11]);
     }
 
@@ -200,8 +254,9 @@ mod tests {
     }
 
     /// A 3x3 conv of 4 → 8 channels on the im2col path (the 4x2 kernel, 32-bit sums, split
-    /// requantization), its pixel pairs on two cores: the threaded run equals the one in turn.
-    /// Small enough for Miri, which checks the whole kernel path for undefined behaviour.
+    /// requantization), its pixel pairs on two cores: the threaded runs (copies merged, and one
+    /// shared view as on the chip) equal the one in turn. Small enough for Miri, which checks
+    /// the whole kernel path for undefined behaviour and the shared view for data races.
     #[test]
     fn a_conv_runs_the_same_on_threads_and_in_turn() {
         use crate::network::Network;
@@ -216,19 +271,20 @@ mod tests {
             constants[384 + 4 * c..388 + 4 * c].copy_from_slice(&(-(c as i32) * 50).to_le_bytes());
         }
         let frame: std::vec::Vec<u8> = (0..64u32).map(|i| (i * 29 % 256) as u8).collect();
-        let run = |threaded: bool| {
+        let run = |platform: u8| {
             let (mut l1, mut l2, mut l3) = (std::vec![0u8; 1024], constants.to_vec(), std::vec![0u8; 4]);
             let mem = InTurn { l1: &mut l1, l2: &mut l2, l3: &mut l3, counter: no_counter };
             let mut out = [0u8; 32];
-            if threaded {
-                Network::<_, 1>::new(desc, Threads(mem)).unwrap().run(&frame, &mut out).unwrap();
-            } else {
-                Network::<_, 1>::new(desc, mem).unwrap().run(&frame, &mut out).unwrap();
+            match platform {
+                0 => Network::<_, 1>::new(desc, mem).unwrap().run(&frame, &mut out).unwrap(),
+                1 => Network::<_, 1>::new(desc, Threads(mem)).unwrap().run(&frame, &mut out).unwrap(),
+                _ => Network::<_, 1>::new(desc, Shared(mem)).unwrap().run(&frame, &mut out).unwrap(),
             }
             out
         };
-        let (threaded, in_turn) = (run(true), run(false));
+        let (in_turn, threaded, shared) = (run(0), run(1), run(2));
         assert_eq!(threaded, in_turn);
+        assert_eq!(shared, in_turn);
         assert!(threaded.iter().any(|&b| b != 0 && b != 255), "a test with outputs inside the clamp: {threaded:?}");
     }
 
@@ -236,6 +292,6 @@ mod tests {
     #[should_panic(expected = "both wrote L1[3]")]
     fn two_cores_writing_one_byte_are_caught() {
         let mut l1 = [0u8; 8];
-        with_threads(&mut l1, |t| t.fork(2, &|core, l1: &mut [u8]| l1[3] = core as u8 + 1));
+        with_threads(&mut l1, |t| t.fork(2, &|core, l1: &SharedL1<'_>| l1.set(3, core as u8 + 1)));
     }
 }

@@ -5,10 +5,12 @@
 //! requantization per pooled output; its cores gather the window's four columns), with a direct
 //! 4-pixel × 4-channel kernel for one-channel 5x5/2 windows; every path gives the same bits.
 
-use super::arith::{Rq32, Window, read_i32, read_int, requantize, requantize_split, requantize32, share};
+use super::arith::{Rq32, Window, read_i32, requantize, requantize_split, requantize32, share};
 use super::dot::{dot, dot_4x1, dot_4x2};
+use super::{i32_at, int_at};
 use crate::abi::{self, round4};
 use crate::args::{ConvArgs, PoolArgs, Requant, RequantMode};
+use crate::shared::SharedL1;
 
 /// How `fn conv` runs a call: its forks, in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -67,7 +69,7 @@ fn columns(a: &ConvArgs, core: u32) -> usize {
 
 /// What a call does before its im2col kernel, split by output channel: the weight rows padded
 /// to whole words when they are not, the requantization windows.
-pub fn prepare(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
+pub fn prepare(a: &ConvArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (nu, n4u) = (n as usize, n4 as usize);
     let (src, dst) = (a.weights as usize, packed_weights(a));
@@ -76,14 +78,14 @@ pub fn prepare(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
     let (lo, hi) = share(a.out_c, core, team);
     for co in lo as usize..hi as usize {
         if n != n4 {
-            l1.copy_within(src + co * nu..src + co * nu + nu, dst + co * n4u);
-            l1[dst + co * n4u + nu..dst + (co + 1) * n4u].fill(0);
+            l1.copy(src + co * nu, dst + co * n4u, nu);
+            l1.write(dst + co * n4u + nu, n4u - nu).fill(0);
         }
         if windows {
-            let k = read_i32(l1, a.kappa as usize + 4 * co);
-            let l = read_i32(l1, a.lambda as usize + 4 * co);
+            let k = i32_at(l1, a.kappa as usize + 4 * co);
+            let l = i32_at(l1, a.lambda as usize + 4 * co);
             let w = Window::of(i64::from(k), i64::from(l), &a.rq);
-            l1[table + 8 * co..table + 8 * co + 8].copy_from_slice(&w.to_bytes());
+            l1.write(table + 8 * co, 8).copy_from_slice(&w.to_bytes());
         }
     }
 }
@@ -119,24 +121,24 @@ impl ConvRq {
     /// Whether the requantization of channels `co .. co + group` decreases with the accumulator
     /// (κ < 0); four word loads when κ is 32-bit.
     #[inline(always)]
-    fn falls4(&self, l1: &[u8], co: usize, group: usize) -> [bool; 4] {
+    fn falls4(&self, l1: &SharedL1<'_>, co: usize, group: usize) -> [bool; 4] {
         if self.param_bytes == 4 {
             return words::<4>(l1, self.kappa + 4 * co, group).map(|k| k < 0);
         }
         let pb = self.param_bytes as usize;
-        core::array::from_fn(|j| j < group && read_int(l1, self.kappa + (co + j) * pb, self.param_bytes) < 0)
+        core::array::from_fn(|j| j < group && int_at(l1, self.kappa + (co + j) * pb, self.param_bytes) < 0)
     }
 
     /// The outputs of channels `co .. co + group` from their accumulators: one pixel's at
     /// `out + j` from `acc[j]`, and (`second` set) the next pixel's at `out + second + j` from
     /// `acc[4 + j]`. The mode is tested once per group, the parameters read as four words.
     #[inline(always)]
-    fn store(&self, l1: &mut [u8], out: usize, second: Option<usize>, co: usize, group: usize, acc: &[i32; 8]) {
+    fn store(&self, l1: &SharedL1<'_>, out: usize, second: Option<usize>, co: usize, group: usize, acc: &[i32; 8]) {
         let r = self.r32;
         // One pixel's outputs, then the second's, from `y(channel, acc)`.
         #[inline(always)]
         fn pixels(
-            l1: &mut [u8],
+            l1: &SharedL1<'_>,
             (out, second, group): (usize, Option<usize>, usize),
             acc: &[i32; 8],
             y: impl Fn(usize, i32) -> u8,
@@ -170,7 +172,7 @@ impl ConvRq {
                 let pb = self.param_bytes;
                 let kl: [(i64, i64); 4] = core::array::from_fn(|j| {
                     let c = (co + j.min(group - 1)) * pb as usize;
-                    (read_int(l1, self.kappa + c, pb), read_int(l1, self.lambda + c, pb))
+                    (int_at(l1, self.kappa + c, pb), int_at(l1, self.lambda + c, pb))
                 });
                 pixels(l1, at, acc, |j, a| requantize(kl[j].0 * i64::from(a) + kl[j].1, &self.wide) as u8);
             }
@@ -178,23 +180,19 @@ impl ConvRq {
     }
 }
 
-/// `count` (up to N) little-endian int32 values from `at` (the rest 0): N word loads and one
+/// `count` (up to N) little-endian int32 values from `at` (the rest 0): word loads and one
 /// bounds check for a whole group.
 #[inline(always)]
-fn words<const N: usize>(l1: &[u8], at: usize, count: usize) -> [i32; N] {
-    match l1.get(at..at + 4 * N) {
-        Some(b) if count == N => core::array::from_fn(|j| read_i32(b, 4 * j)),
-        _ => core::array::from_fn(|j| if j < count { read_i32(l1, at + 4 * j) } else { 0 }),
-    }
+fn words<const N: usize>(l1: &SharedL1<'_>, at: usize, count: usize) -> [i32; N] {
+    let b = l1.read(at, 4 * count.min(N));
+    core::array::from_fn(|j| if j < count { read_i32(b, 4 * j) } else { 0 })
 }
 
 /// Output bytes `out .. out + group` from `y(j)`, with one bounds check.
 #[inline(always)]
-fn write_group(l1: &mut [u8], out: usize, group: usize, y: impl Fn(usize) -> u8) {
-    if let Some(o) = l1.get_mut(out..out + group) {
-        for (j, b) in o.iter_mut().enumerate() {
-            *b = y(j);
-        }
+fn write_group(l1: &SharedL1<'_>, out: usize, group: usize, y: impl Fn(usize) -> u8) {
+    for (j, b) in l1.write(out, group).iter_mut().enumerate() {
+        *b = y(j);
     }
 }
 
@@ -241,14 +239,14 @@ impl Geometry {
 
 /// Output pixel (oy, ox)'s receptive field as the column at `col` of `n4` bytes, HWC order like
 /// a weight row; taps in the padding and the tail past the taps are zeros.
-fn column(a: &ConvArgs, g: &Geometry, l1: &mut [u8], oy: u32, ox: u32, col: usize, n4: u32) {
+fn column(a: &ConvArgs, g: &Geometry, l1: &SharedL1<'_>, oy: u32, ox: u32, col: usize, n4: u32) {
     let x = a.input as usize;
     if g.inside(oy, ox) {
         // Wholly inside: `k_h` runs of a kernel row, `stride` apart.
         let (row, stride) = (g.row as usize, g.stride as usize);
         let mut src = x + ((oy * a.s_h - a.pads[0]) * g.in_row + (ox * a.s_w - a.pads[1]) * a.in_c) as usize;
         let end = col + n4 as usize;
-        l1[end - 4..end].fill(0);
+        l1.write(end - 4, 4).fill(0);
         let mut at = col;
         for _ in 0..a.k_h {
             copy_run(l1, src, at, row);
@@ -273,30 +271,32 @@ fn column(a: &ConvArgs, g: &Geometry, l1: &mut [u8], oy: u32, ox: u32, col: usiz
         for kx in 0..a.k_w {
             let cx = (ox * a.s_w + kx * a.d_w) as i32 - a.pads[1] as i32;
             if !inside_h || cx < 0 || cx >= a.in_w as i32 {
-                l1[at..at + c].fill(0);
+                l1.write(at, c).fill(0);
             } else {
                 copy_run(l1, x + ((r as u32 * a.in_w + cx as u32) * a.in_c) as usize, at, c);
             }
             at += c;
         }
     }
-    l1[at..col + n4 as usize].fill(0);
+    l1.write(at, col + n4 as usize - at).fill(0);
 }
 
 /// `n` bytes from `src` to `dst` within L1 (the regions never overlap).
 #[inline(always)]
-fn copy_run(l1: &mut [u8], src: usize, dst: usize, n: usize) {
+fn copy_run(l1: &SharedL1<'_>, src: usize, dst: usize, n: usize) {
+    let (from, to) = (l1.read(src, n), l1.write(dst, n));
     if n <= 8 {
-        for i in 0..n {
-            l1[dst + i] = l1[src + i];
+        // Bytes one by one: a short run is cheaper than the call to memcpy.
+        for (d, s) in to.iter_mut().zip(from) {
+            *d = *s;
         }
     } else {
-        l1.copy_within(src..src + n, dst);
+        to.copy_from_slice(from);
     }
 }
 
 /// A dense conv by im2col + 4x2 kernel: core `core`'s pixel pairs (or 4-channel blocks).
-pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
+pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (ho, wo, oc) = (out_h(a), out_w(a), a.out_c);
     let w = if n == n4 { a.weights as usize } else { packed_weights(a) };
@@ -344,9 +344,9 @@ pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
             let wrow = w + co as usize * n4u;
             let acc = if group == 4 {
                 if !two && !cfg!(feature = "xpulpv2") {
-                    dot_4x1(&l1[p..], &l1[wrow..], n4u)
+                    dot_4x1(l1.read(p, n4u), l1.read(wrow, 4 * n4u), n4u)
                 } else {
-                    dot_4x2(&l1[p..], &l1[second..], &l1[wrow..], n4u)
+                    dot_4x2(l1.read(p, n4u), l1.read(second, n4u), l1.read(wrow, 4 * n4u), n4u)
                 }
             } else {
                 short_group(l1, p, second, wrow, n4u, group)
@@ -360,30 +360,27 @@ pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
 
 /// Columns `p` and `q` against the `group` (under 4) weight rows from `wrow`: the 4x2 kernel's
 /// accumulators for a tile's last, short channel group.
-fn short_group(l1: &[u8], p: usize, q: usize, wrow: usize, n4: usize, group: usize) -> [i32; 8] {
+fn short_group(l1: &SharedL1<'_>, p: usize, q: usize, wrow: usize, n4: usize, group: usize) -> [i32; 8] {
     let mut acc = [0i32; 8];
+    let (x, y) = (l1.read(p, n4), l1.read(q, n4));
     for j in 0..group.min(4) {
-        let row = &l1[wrow + j * n4..wrow + (j + 1) * n4];
-        acc[j] = dot(&l1[p..p + n4], row);
-        acc[4 + j] = dot(&l1[q..q + n4], row);
+        let row = l1.read(wrow + j * n4, n4);
+        acc[j] = dot(x, row);
+        acc[4 + j] = dot(y, row);
     }
     acc
 }
 
 /// The quad's 7x7 input patch for a one-channel 5x5/2 conv (rows `oy·2 - pad_t ..`, columns
 /// `ox·2 - pad_l ..`), zeros where it leaves the tile, at `patch`.
-fn quad_patch(a: &ConvArgs, l1: &mut [u8], oy: u32, ox: u32, inside: bool, patch: usize) {
+fn quad_patch(a: &ConvArgs, l1: &SharedL1<'_>, oy: u32, ox: u32, inside: bool, patch: usize) {
     let x = a.input as usize;
     let (r0, c0) = ((oy * 2) as i32 - a.pads[0] as i32, (ox * 2) as i32 - a.pads[1] as i32);
     if inside {
         let src = x + (r0 as u32 * a.in_w + c0 as u32) as usize;
         for r in 0..7 {
-            // A row as one 7-byte value: two bounds checks, not two a byte.
-            let at = src + r * a.in_w as usize;
-            let Some(&row) = l1.get(at..at + 7).and_then(|s| s.first_chunk::<7>()) else { return };
-            if let Some(d) = l1.get_mut(patch + 7 * r..patch + 7 * r + 7) {
-                d.copy_from_slice(&row);
-            }
+            // A row as one 7-byte copy: two bounds checks, not two a byte.
+            l1.copy(src + r * a.in_w as usize, patch + 7 * r, 7);
         }
         return;
     }
@@ -391,7 +388,10 @@ fn quad_patch(a: &ConvArgs, l1: &mut [u8], oy: u32, ox: u32, inside: bool, patch
         for c in 0..7i32 {
             let (y, z) = (r0 + r, c0 + c);
             let inside = y >= 0 && y < a.in_h as i32 && z >= 0 && z < a.in_w as i32;
-            l1[patch + (r * 7 + c) as usize] = if inside { l1[x + (y as u32 * a.in_w + z as u32) as usize] } else { 0 };
+            l1.set(
+                patch + (r * 7 + c) as usize,
+                if inside { l1.get(x + (y as u32 * a.in_w + z as u32) as usize) } else { 0 },
+            );
         }
     }
 }
@@ -426,7 +426,7 @@ fn quad_5x5s2(x: &[u8], w: &[u8]) -> [i32; 16] {
 /// together and only the pooled accumulator is requantized. The requantization is monotonic in
 /// the accumulator (non-decreasing for κ ≥ 0, else non-increasing), so requantizing the
 /// window's largest (smallest) accumulator gives the largest output, bit for bit.
-pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
+pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (nu, n4u, oc) = (n as usize, n4 as usize, a.out_c);
     let w_raw = a.weights as usize;
@@ -451,7 +451,7 @@ pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
             let group = (oc - co).min(4) as usize;
             let cu = co as usize;
             let acc = if direct && group == 4 {
-                quad_5x5s2(&l1[p..], &l1[w_raw + cu * nu..])
+                quad_5x5s2(l1.read(p, 49), l1.read(w_raw + cu * nu, 100))
             } else {
                 // The four pixels through the columns, two at a time (pixel j in row j / 2).
                 let mut acc = [0i32; 16];
@@ -461,7 +461,7 @@ pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
                     column(a, &g, l1, y, ox + 1, q, n4);
                     let wrow = w + cu * n4u;
                     let pair = if group == 4 {
-                        dot_4x2(&l1[p..], &l1[q..], &l1[wrow..], n4u)
+                        dot_4x2(l1.read(p, n4u), l1.read(q, n4u), l1.read(wrow, 4 * n4u), n4u)
                     } else {
                         short_group(l1, p, q, wrow, n4u, group)
                     };
@@ -488,7 +488,7 @@ pub fn fused_pool(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
 }
 
 /// Direct loops for what im2col does not cover (depthwise, grouped), split by output rows.
-pub fn rows(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
+pub fn rows(a: &ConvArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
     let (x, w) = (a.input as usize, a.weights as usize);
     let (ho, wo, pb) = (out_h(a), out_w(a), a.param_bytes);
     let dst = if a.pool.is_some() { a.scratch } else { a.out } as usize;
@@ -510,14 +510,15 @@ pub fn rows(a: &ConvArgs, team: u32, core: u32, l1: &mut [u8]) {
                         }
                         let px = x + ((r as u32 * a.in_w + c as u32) * a.in_c + ci_base) as usize;
                         let pw = w + (((co * a.k_h + ky) * a.k_w + kx) * a.cin_g) as usize;
-                        for ci in 0..a.cin_g as usize {
-                            acc += i64::from(l1[px + ci]) * i64::from(l1[pw + ci] as i8);
+                        let n = a.cin_g as usize;
+                        for (&x, &w) in l1.read(px, n).iter().zip(l1.read(pw, n)) {
+                            acc += i64::from(x) * i64::from(w as i8);
                         }
                     }
                 }
                 let at = (co * pb) as usize;
-                let v = read_int(l1, a.kappa as usize + at, pb) * acc + read_int(l1, a.lambda as usize + at, pb);
-                l1[dst + ((oy * wo + ox) * a.out_c + co) as usize] = requantize(v, &a.rq) as u8;
+                let v = int_at(l1, a.kappa as usize + at, pb) * acc + int_at(l1, a.lambda as usize + at, pb);
+                l1.set(dst + ((oy * wo + ox) * a.out_c + co) as usize, requantize(v, &a.rq) as u8);
             }
         }
     }

@@ -2,8 +2,9 @@
 
 use super::arith::{floor_div_pos, requantize, share};
 use crate::args::PoolArgs;
+use crate::shared::SharedL1;
 
-pub fn pool(a: &PoolArgs, team: u32, core: u32, l1: &mut [u8]) {
+pub fn pool(a: &PoolArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
     let (x, out) = (a.input as usize, a.out as usize);
     let (lo, hi) = share(a.out_h, core, team);
     let c = a.in_c as usize;
@@ -18,10 +19,10 @@ pub fn pool(a: &PoolArgs, team: u32, core: u32, l1: &mut [u8]) {
                     let mut m = 0u8;
                     for ky in 0..a.k_h as usize {
                         for kx in 0..a.k_w as usize {
-                            m = m.max(l1[win + ky * row + kx * c + ch]);
+                            m = m.max(l1.get(win + ky * row + kx * c + ch));
                         }
                     }
-                    l1[o + ch] = m;
+                    l1.set(o + ch, m);
                 }
             }
         }
@@ -42,7 +43,7 @@ pub fn pool(a: &PoolArgs, team: u32, core: u32, l1: &mut [u8]) {
                         if cx < 0 || cx >= a.in_w as i32 {
                             continue;
                         }
-                        let v = u32::from(l1[x + ((r as u32 * a.in_w + cx as u32) * a.in_c + ch) as usize]);
+                        let v = u32::from(l1.get(x + ((r as u32 * a.in_w + cx as u32) * a.in_c + ch) as usize));
                         best = best.max(v);
                         sum = sum.wrapping_add(v);
                         taps += 1;
@@ -53,7 +54,7 @@ pub fn pool(a: &PoolArgs, team: u32, core: u32, l1: &mut [u8]) {
                     let n = if a.count_include_pad { i64::from(a.k_h * a.k_w) } else { i64::from(taps) }.max(1);
                     y = requantize(floor_div_pos(i64::from(sum) * a.mul, n) + a.add, &a.rq);
                 }
-                l1[out + ((oy * a.out_w + ox) * a.in_c + ch) as usize] = y as u8;
+                l1.set(out + ((oy * a.out_w + ox) * a.in_c + ch) as usize, y as u8);
             }
         }
     }
