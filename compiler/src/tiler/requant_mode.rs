@@ -29,9 +29,6 @@ pub(super) fn requant_mode(
     };
     let Some(input) = spec.inputs.first() else { return Ok(RequantMode::Wide) };
     let requant = &c.requant;
-    if param_bytes != 4 {
-        return Ok(RequantMode::Wide);
-    }
     let (weights, kappa, lambda) =
         (graph.tensor(w)?.int_data()?, graph.tensor(k)?.int_data()?, graph.tensor(l)?.int_data()?);
     let cout = kappa.len();
@@ -40,13 +37,29 @@ pub(super) fn requant_mode(
     }
     if let Some((x_lo, x_hi)) = graph.tensor(input)?.dtype.int_range() {
         let per_channel = weights.len() / cout;
-        let fits = weights
-            .chunks(per_channel)
-            .zip(kappa.iter().zip(lambda))
-            .all(|(row, (&k, &l))| abi::affine_fits_i32(k, l, abi::accumulator_range(row.iter().copied(), x_lo, x_hi)));
-        if fits {
+        let ranges: Vec<(i128, i128)> =
+            weights.chunks(per_channel).map(|row| abi::accumulator_range(row.iter().copied(), x_lo, x_hi)).collect();
+        // Every mode computes in at most 64 bits: constants beyond that no kernel computes exactly.
+        for (co, ((&k, &l), &acc)) in kappa.iter().zip(lambda).zip(&ranges).enumerate() {
+            if !abi::affine_fits_i64(k, l, acc) {
+                return Err(super::err(
+                    &spec.name,
+                    format!(
+                        "output channel {co}: κ {k}·acc + λ {l} leaves 64 bits for accumulators {}..={}: no requantization the kernels have computes it",
+                        acc.0, acc.1
+                    ),
+                ));
+            }
+        }
+        if param_bytes != 4 {
+            return Ok(RequantMode::Wide);
+        }
+        if kappa.iter().zip(lambda).zip(&ranges).all(|((&k, &l), &acc)| abi::affine_fits_i32(k, l, acc)) {
             return Ok(RequantMode::Narrow);
         }
+    }
+    if param_bytes != 4 {
+        return Ok(RequantMode::Wide);
     }
     let d = requant.shift;
     if !abi::shift_in_halves(d) {

@@ -506,11 +506,13 @@ impl Rewriter<'_> {
             ));
         }
         let inner = w.values.len() / outs.max(1);
+        // Saturating: a weight tensor that is not int8 is refused later, by name, not overflowed here.
         let channel_sum = |c: usize| -> i64 {
+            let add = |a: i64, v: &i64| a.saturating_add(*v);
             if out_axis == 0 {
-                w.values[c * inner..(c + 1) * inner].iter().sum()
+                w.values[c * inner..(c + 1) * inner].iter().fold(0, add)
             } else {
-                w.values.iter().skip(c).step_by(outs.max(1)).sum()
+                w.values.iter().skip(c).step_by(outs.max(1)).fold(0, add)
             }
         };
         let w_scale = |c: usize| w.scales[if w.scales.len() == 1 { 0 } else { c }];
@@ -545,7 +547,7 @@ impl Rewriter<'_> {
         };
         let m: Vec<f64> = (0..outs).map(|c| real_of_acc(c) / y.scale).collect();
         let o: Vec<f64> =
-            (0..outs).map(|c| (bias[c] - real_of_acc(c) * (x.zero * channel_sum(c)) as f64) / y.scale).collect();
+            (0..outs).map(|c| (bias[c] - real_of_acc(c) * (x.zero as f64 * channel_sum(c) as f64)) / y.scale).collect();
         let out = self.model.graph.nodes[q_node].outputs[0].clone();
         self.requant_chain(acc, &m, &o, y.zero, clamp, if conv { 4 } else { 2 }, &out);
         self.qparams.insert(out, y);
@@ -576,7 +578,7 @@ impl Rewriter<'_> {
         self.notes.push(format!("'{out}' is the int32 accumulator, dequantized per output"));
         let scale: Vec<f32> = (0..outs).map(|c| real_of_acc(c) as f32).collect();
         let offset: Vec<f32> =
-            (0..outs).map(|c| (bias[c] - real_of_acc(c) * (x.zero * channel_sum(c)) as f64) as f32).collect();
+            (0..outs).map(|c| (bias[c] - real_of_acc(c) * (x.zero as f64 * channel_sum(c) as f64)) as f32).collect();
         self.set_dequant(node, Dequant { scale, offset }, &out)
     }
 
