@@ -228,10 +228,8 @@ pub fn lower(valid: Valid<'_>) -> Result<Lowered> {
     let mut layers = Vec::new();
     for lp in &plan.layers {
         let b = plan
-            .buffers
-            .iter()
-            .find(|b| b.name == lp.l2.output_tensor)
-            .ok_or_else(|| BackendError::Plan(format!("no buffer for '{}'", lp.l2.output_tensor)))?;
+            .buffer(lp.l2.output_buffer)
+            .ok_or_else(|| BackendError::Plan(format!("layer '{}': no buffer {}", lp.name, lp.l2.output_buffer)))?;
         layers.push(LoweredLayer {
             name: lp.name.clone(),
             shape: lp.output.shape.clone(),

@@ -63,7 +63,7 @@ pub fn compile(
         let code = backend.measure_code(valid).map_err(|e| CompileError::file("code size", e.to_string()))?;
         Ok(code.map(Sized::Measured))
     };
-    let app = u64::from(target.int("app_runtime_bytes")?);
+    let app = u64::from(target.figures.app_runtime_bytes);
     let needed = |code: &Sized, plan: &DeployPlan| -> Result<u32> {
         let bytes = match code {
             Sized::Measured(c) => backend.code_besides_arrays(c, plan),

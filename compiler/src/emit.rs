@@ -210,14 +210,13 @@ impl Drop for Swap<'_> {
 mod tests {
     use super::*;
     use crate::front::{ImportOptions, load_model};
-    use crate::target::Target;
     use crate::tiler::{PlanOptions, Policy, build_plan};
 
     #[test]
     fn emitting_again_rewrites_only_what_changed() {
         let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/frontnet-80x32/model.json");
         let graph = load_model(&model, &ImportOptions::default()).unwrap();
-        let target = Target::builtin("gap8").unwrap();
+        let target = crate::target::builtin("gap8").unwrap();
         let plan = |policy| build_plan(&graph, &target, &PlanOptions { policy, ..Default::default() }).unwrap();
         let backend = frontnet_backends::c::CBackend::default();
         let dir = std::env::temp_dir().join(format!("frontnet-emit-again-{}", std::process::id()));
@@ -254,7 +253,7 @@ mod tests {
     fn a_failed_emission_leaves_the_folder_as_it_was_and_another_backend_cleans_up() {
         let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/frontnet-80x32/model.json");
         let graph = load_model(&model, &ImportOptions::default()).unwrap();
-        let target = Target::builtin("gap8").unwrap();
+        let target = crate::target::builtin("gap8").unwrap();
         let plan = |policy| build_plan(&graph, &target, &PlanOptions { policy, ..Default::default() }).unwrap();
         let c = frontnet_backends::c::CBackend::default();
         let dir = std::env::temp_dir().join(format!("frontnet-emit-all-or-nothing-{}", std::process::id()));

@@ -39,6 +39,12 @@ pub enum CompileError {
     Runtime(#[from] frontnet_runtime_host::RuntimeError),
 }
 
+impl From<frontnet_ir::target::TargetError> for CompileError {
+    fn from(e: frontnet_ir::target::TargetError) -> Self {
+        CompileError::File { path: e.origin, message: e.message }
+    }
+}
+
 impl CompileError {
     pub fn file(path: impl std::fmt::Display, message: impl Into<String>) -> Self {
         CompileError::File { path: path.to_string(), message: message.into() }

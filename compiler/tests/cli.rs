@@ -562,15 +562,15 @@ fn measure_code_reports_the_measured_rv32_code_size_and_the_estimate_is_within_i
     assert!(!out.join(".code-size").exists(), "the measurement left its objects behind");
     // The plan reserves the measured code (less the plan's own L2 array; L1 is allocated at run
     // time) plus the rest of a PMSIS application, instead of the target's guess.
-    let t = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+    let t = frontnet_compiler::target::builtin("gap8").unwrap();
     let n = |v: &serde_json::Value| v.as_u64().unwrap();
     let own = n(&code["text"]) + n(&code["data"]) + n(&code["bss"]) - n(&code["data"]);
     let d = &j["totals"];
     assert_eq!(d["code_reserve_from"], "measured", "{d}");
-    assert_eq!(n(&d["code_reserve_bytes"]), own + u64::from(t.int("app_runtime_bytes").unwrap()), "{d}");
-    assert_ne!(n(&d["code_reserve_bytes"]), u64::from(t.int("code_reserve_bytes").unwrap()));
+    assert_eq!(n(&d["code_reserve_bytes"]), own + u64::from(t.figures.app_runtime_bytes), "{d}");
+    assert_ne!(n(&d["code_reserve_bytes"]), u64::from(t.figures.code_reserve_bytes));
     // The boot ROM's top of L2 stays free too: the report's L2 story adds up.
-    let l2_base = u64::from(t.int("l2_bytes").unwrap() - t.int("l2_boot_rom_bytes").unwrap());
+    let l2_base = u64::from(t.figures.l2_bytes - t.figures.l2_boot_rom_bytes);
     assert_eq!(n(&d["l2"]["given"]), l2_base - n(&d["code_reserve_bytes"]));
     assert_eq!(n(&d["l2_plan_in_bytes"]), l2_base);
     assert_eq!(n(&d["l2_physical_bytes"]) - n(&d["l2_boot_rom_bytes"]), l2_base);
@@ -581,7 +581,7 @@ fn measure_code_reports_the_measured_rv32_code_size_and_the_estimate_is_within_i
     let (est, err) = (n(&e["totals"]["code_estimate"]["bytes"]), n(&e["totals"]["code_estimate"]["error_bytes"]));
     assert_eq!(e["totals"]["code_reserve_from"], "estimated", "{e}");
     assert!(est.abs_diff(own) <= err, "estimated {est} B, measured {own} B, bound {err} B");
-    assert_eq!(n(&e["totals"]["code_reserve_bytes"]), est + err + u64::from(t.int("app_runtime_bytes").unwrap()));
+    assert_eq!(n(&e["totals"]["code_reserve_bytes"]), est + err + u64::from(t.figures.app_runtime_bytes));
     // A reservation given on the command line, or DORY's under its policy, is kept.
     for (args, from, bytes) in
         [(vec!["--code-reserve", "90000"], "given", 90_000), (vec!["--policy", "dory"], "target", 132_000)]
@@ -867,7 +867,7 @@ fn a_plan_file_replaces_its_model() {
     // A plan file is planned already; a model-only command says what it takes.
     expect_failure(&[p, "--policy", "dory"], &["already planned", "--policy"]);
     expect_failure(&["import", p, "-o", dir.join("x.json").to_str().unwrap()], &["plan file", "takes a model"]);
-    let text = std::fs::read_to_string(&plan).unwrap().replacen("\"version\": 2", "\"version\": 7", 1);
+    let text = std::fs::read_to_string(&plan).unwrap().replacen("\"version\": 3", "\"version\": 7", 1);
     let bad = write(&dir, "bad.plan.json", text.as_bytes());
     expect_failure(&[&bad], &["bad.plan.json", "version"]);
 }

@@ -18,6 +18,7 @@ pub mod plan;
 pub mod plan_valid;
 pub mod ranges;
 pub mod shape;
+pub mod target;
 pub mod tensor;
 pub mod validate;
 

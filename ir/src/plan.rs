@@ -373,12 +373,10 @@ pub struct TileShape {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LayerL2 {
-    /// Tensors read (two for an add) and written.
-    pub input_tensors: Vec<String>,
-    pub output_tensor: String,
-    /// Input activations (two for an add).
-    pub inputs: Vec<u32>,
-    pub output: u32,
+    /// The activations read (two for an add) and written, as indices into the plan's
+    /// `buffers` (whose names are the tensors').
+    pub input_buffers: Vec<u32>,
+    pub output_buffer: u32,
     /// Where the kernel's weights / κ / λ are read from in L2 during this layer.
     pub weights: Option<u32>,
     pub kappa: Option<u32>,
@@ -659,12 +657,24 @@ pub struct DeployPlan {
     /// 4-byte multiples); a platform layer splits longer rows.
     pub max_command_bytes: u32,
     pub ram_max_command_bytes: u32,
-    /// The target description the plan was made for (the target file as JSON: parameters with
-    /// units and sources), so that its consumers need nothing else.
-    pub target_file: serde_json::Value,
+    /// The target description the plan was made for (written as the target file: parameters
+    /// with units and sources, read back with the same checks), so that its consumers need
+    /// nothing else.
+    pub target_file: crate::target::Target,
 }
 
 impl DeployPlan {
+    /// The buffer at `index` of `buffers` (a layer's `input_buffers`/`output_buffer`; in range
+    /// in a validated plan).
+    pub fn buffer(&self, index: u32) -> Option<&BufferInfo> {
+        self.buffers.get(index as usize)
+    }
+
+    /// The tensor a layer's buffer index names ("" out of range).
+    pub fn buffer_name(&self, index: u32) -> &str {
+        self.buffer(index).map_or("", |b| b.name.as_str())
+    }
+
     /// The most transfers started and not yet waited for at any point of a frame.
     pub fn max_in_flight(&self) -> usize {
         let mut in_flight = std::collections::BTreeSet::new();
@@ -718,7 +728,7 @@ impl DeployPlan {
 /// The `format` of a plan file.
 pub const PLAN_FORMAT: &str = "frontnet-plan";
 /// The plan file version this build reads and writes.
-pub const PLAN_VERSION: u32 = 2;
+pub const PLAN_VERSION: u32 = 3;
 
 #[derive(Serialize)]
 struct PlanFileOut<'a> {

@@ -171,13 +171,11 @@ impl Image {
     }
 }
 
-/// The cluster cores of the plan's target (its embedded target file's `cores`).
+/// The cluster cores of the plan's target (its embedded target's `cores`, a whole number by type).
 fn target_cores(plan: &DeployPlan) -> Result<u32, String> {
-    let value = plan.target_file.pointer("/parameters/cores/value").and_then(|v| v.as_f64());
-    match value {
-        Some(v) if v >= 1.0 && v.fract() == 0.0 && v <= f64::from(u32::MAX) => Ok(v as u32),
-        Some(v) => Err(format!("target_file: 'cores' is {v}, not a positive whole number")),
-        None => Err("target_file: the plan's target has no 'cores' parameter".into()),
+    match plan.target_file.figures.cores {
+        0 => Err("target_file: 'cores' is 0; a target has at least one core".into()),
+        n => Ok(n),
     }
 }
 
@@ -399,25 +397,42 @@ impl<'p> Checker<'p> {
         let n = plan.layers.len();
         // Live layers of an activation: from the layer writing it (the input: before the first)
         // to the last reading it (the output: to the end). Weight blocks: always.
-        let mut live: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
-        for (i, lp) in plan.layers.iter().enumerate() {
-            for t in &lp.l2.input_tensors {
-                live.entry(t).and_modify(|r| r.1 = r.1.max(i + 1)).or_insert((0, i + 1));
+        for lp in &plan.layers {
+            for (what, &b) in lp
+                .l2
+                .input_buffers
+                .iter()
+                .map(|b| ("input_buffers", b))
+                .chain([("output_buffer", &lp.l2.output_buffer)])
+            {
+                if plan.buffer(b).is_none() {
+                    return Err(format!(
+                        "layer '{}': {what} names buffer {b}; the plan has {} buffers",
+                        lp.name,
+                        plan.buffers.len()
+                    ));
+                }
             }
-            live.entry(&lp.l2.output_tensor).and_modify(|r| r.1 = r.1.max(i + 1)).or_insert((i + 1, i + 1));
+        }
+        let mut live: BTreeMap<u32, (usize, usize)> = BTreeMap::new();
+        for (i, lp) in plan.layers.iter().enumerate() {
+            for &b in &lp.l2.input_buffers {
+                live.entry(b).and_modify(|r| r.1 = r.1.max(i + 1)).or_insert((0, i + 1));
+            }
+            live.entry(lp.l2.output_buffer).and_modify(|r| r.1 = r.1.max(i + 1)).or_insert((i + 1, i + 1));
         }
         if let Some(last) = plan.layers.last() {
-            live.entry(&last.l2.output_tensor).and_modify(|r| r.1 = n + 1);
+            live.entry(last.l2.output_buffer).and_modify(|r| r.1 = n + 1);
         }
         let mut names = BTreeSet::new();
         let mut spans = Vec::new();
-        for b in &plan.buffers {
+        for (index, b) in plan.buffers.iter().enumerate() {
             if !names.insert(b.name.as_str()) {
                 return Err(format!("buffer '{}' is listed twice", b.name));
             }
             let r = self.span(b.addr, u64::from(b.bytes));
             self.inside(&r, &format!("buffer '{}' at {}", b.name, at(b.addr)))?;
-            spans.push((b, r, live.get(b.name.as_str()).copied().unwrap_or((0, n + 1))));
+            spans.push((b, r, live.get(&(index as u32)).copied().unwrap_or((0, n + 1))));
         }
         for (i, (a, ra, la)) in spans.iter().enumerate() {
             for (b, rb, lb) in &spans[i + 1..] {
@@ -434,20 +449,12 @@ impl<'p> Checker<'p> {
                 }
             }
         }
-        for lp in &plan.layers {
-            for t in lp.l2.input_tensors.iter().chain(std::iter::once(&lp.l2.output_tensor)) {
-                if !names.contains(t.as_str()) {
-                    return Err(format!("layer '{}' uses tensor '{t}', which has no buffer", lp.name));
-                }
-            }
-        }
         // Each layer's output buffer holds exactly its output (the checksums are taken over it),
         // and the network's output is the last layer's buffer, as every reader takes it.
-        let buffer = |t: &str| plan.buffers.iter().find(|b| b.name == t);
         for lp in &plan.layers {
             let count = lp.output.shape.iter().fold(1u64, |n, &d| n.saturating_mul(u64::from(d)));
             let bytes = count.saturating_mul(lp.output.dtype.size_bytes() as u64);
-            if let Some(b) = buffer(&lp.l2.output_tensor)
+            if let Some(b) = plan.buffer(lp.l2.output_buffer)
                 && u64::from(b.bytes) != bytes
             {
                 return Err(format!(
@@ -457,7 +464,7 @@ impl<'p> Checker<'p> {
             }
         }
         if let Some(last) = plan.layers.last()
-            && let Some(b) = buffer(&last.l2.output_tensor)
+            && let Some(b) = plan.buffer(last.l2.output_buffer)
             && (b.addr != plan.output || b.bytes != plan.output_bytes)
         {
             return Err(format!(
@@ -469,7 +476,20 @@ impl<'p> Checker<'p> {
                 b.bytes
             ));
         }
-        if let Some(b) = buffer(&plan.io.input_name)
+        let input = plan.buffers.iter().position(|b| b.name == plan.io.input_name).map(|i| i as u32);
+        // Each layer reads the network's input or what an earlier layer wrote.
+        for (i, lp) in plan.layers.iter().enumerate() {
+            for &b in &lp.l2.input_buffers {
+                if Some(b) != input && !plan.layers[..i].iter().any(|p| p.l2.output_buffer == b) {
+                    return Err(format!(
+                        "layer '{}' reads buffer {b} ('{}'), which is neither the input nor an earlier layer's output",
+                        lp.name,
+                        plan.buffer_name(b)
+                    ));
+                }
+            }
+        }
+        if let Some(b) = input.and_then(|i| plan.buffer(i))
             && (b.addr != plan.input || b.bytes != plan.io.input_bytes)
         {
             return Err(format!(
@@ -842,8 +862,8 @@ fn layer(lp: &LayerPlan, target_cores: u32) -> Result<(), String> {
         ));
     }
     let inputs = if matches!(lp.kernel, Kernel::Add(_)) { 2 } else { 1 };
-    if lp.l2.input_tensors.len() != inputs || lp.l2.inputs.len() != inputs {
-        return Err(format!("{} input tensors for a kernel of {inputs}", lp.l2.input_tensors.len()));
+    if lp.l2.input_buffers.len() != inputs {
+        return Err(format!("{} input buffers for a kernel of {inputs}", lp.l2.input_buffers.len()));
     }
     let requants: Vec<&crate::Requant> = match &lp.kernel {
         Kernel::Conv(c) => {

@@ -7,7 +7,6 @@
 use std::time::{Duration, Instant};
 
 use frontnet_compiler::front::{ImportOptions, load_model};
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, build_plan};
 use frontnet_runtime_host::fast::{DotImpl, FastNet};
 use frontnet_runtime_host::input::load_input;
@@ -34,7 +33,7 @@ fn main() {
     let (runs, batch) = if timed { (9, 200) } else { (1, 1) };
     let (slow_runs, slow_batch) = if timed { (5, 4) } else { (1, 1) };
     let root = frontnet_tests::project_root();
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     println!("{:<16} {:>10} {:>14} fast runtime per dot product", "frames/s", "golden", "plan executor");
     for v in frontnet_tests::VARIANTS {
         let dir = root.join(format!("examples/frontnet-{v}"));

@@ -7,7 +7,6 @@
 use std::time::{Duration, Instant};
 
 use frontnet_compiler::front::{ImportOptions, load_model};
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, build_plan};
 
 /// Median milliseconds of `f` over `runs` runs.
@@ -28,7 +27,7 @@ fn main() {
     // `cargo test --all-targets` runs this too (without `--bench`): then once, as a smoke test.
     let runs = if std::env::args().any(|a| a == "--bench") { 15 } else { 1 };
     let root = frontnet_tests::project_root();
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let op = frontnet_compiler::cost::operating_point::default_point(&target).unwrap();
     println!("{:<16} {:>10} {:>10} {:>10}", "ms", "tiler", "validator", "report");
     for v in frontnet_tests::VARIANTS {
@@ -39,7 +38,7 @@ fn main() {
         let validator = median_ms(runs, || {
             std::hint::black_box(frontnet_ir::plan_valid::validate(&plan).unwrap());
         });
-        let report = median_ms(runs, || drop(frontnet_compiler::report::from_plan(&plan, &target, &op).unwrap()));
+        let report = median_ms(runs, || drop(frontnet_compiler::report::from_plan(&plan, &op).unwrap()));
         println!("{:<16} {tiler:>10.1} {validator:>10.1} {report:>10.1}", format!("frontnet-{v}"));
     }
 }

@@ -7,7 +7,6 @@
 use frontnet_backends::Backend;
 use frontnet_backends::c::CBackend;
 use frontnet_compiler::front::ImportOptions;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_ir::plan::DeployPlan;
 
@@ -25,7 +24,7 @@ pub struct Sample {
 
 /// The deployed models under every deployment configuration and the integer fixtures.
 pub fn model_samples() -> Vec<Sample> {
-    let target = Target::builtin("gap8").unwrap_or_else(|e| panic!("{e}"));
+    let target = frontnet_compiler::target::builtin("gap8").unwrap_or_else(|e| panic!("{e}"));
     let mut graphs: Vec<(String, frontnet_ir::Graph)> =
         crate::deployed::deployed_models().into_iter().map(|(n, g, _)| (n, g)).collect();
     for f in [
@@ -52,7 +51,7 @@ pub fn model_samples() -> Vec<Sample> {
 /// Random networks of seeds `seeds`, each under a policy and L1 budget of its seed; seeds
 /// whose network does not plan are skipped.
 pub fn random_samples(seeds: std::ops::Range<u64>) -> Vec<Sample> {
-    let target = Target::builtin("gap8").unwrap_or_else(|e| panic!("{e}"));
+    let target = frontnet_compiler::target::builtin("gap8").unwrap_or_else(|e| panic!("{e}"));
     seeds
         .filter_map(|seed| {
             let graph = Spec::random(seed, 6, 20).graph()?;

@@ -51,7 +51,7 @@ pub fn assert_matches_golden(
     }
     let layers = c["layers"].as_array().unwrap();
     let ints = golden.output_int.as_ref().expect("an integer output");
-    let last = graph.tensor(&plan.layers.last().unwrap().l2.output_tensor).unwrap();
+    let last = graph.tensor(plan.buffer_name(plan.layers.last().unwrap().l2.output_buffer)).unwrap();
     let out_bytes: Vec<u8> = if last.dtype.size_bytes() == 4 {
         ints.iter().flat_map(|&v| (v as i32).to_le_bytes()).collect()
     } else {

@@ -9,7 +9,6 @@
 //! report it).
 
 use frontnet_compiler::front::onnx::{OnnxOptions, import_onnx};
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, build_plan};
 use frontnet_ir::plan::{DeployPlan, from_plan_json, to_plan_json};
 use frontnet_ir::{DType, Graph, Tensor};
@@ -108,7 +107,7 @@ fn replay_plan() -> Result<&'static DeployPlan, String> {
     PLAN.get_or_init(|| {
         let spec = Spec { input: [12, 16, 1], steps: vec![Step::Linear { outs: 4, requant: true }], seed: 16 };
         let graph = spec.graph().ok_or("the replay network is not valid")?;
-        let target = Target::builtin("gap8").map_err(|e| e.to_string())?;
+        let target = frontnet_compiler::target::builtin("gap8").map_err(|e| e.to_string())?;
         build_plan(&graph, &target, &PlanOptions::default()).map_err(|e| e.to_string())
     })
     .as_ref()
@@ -132,7 +131,7 @@ fn exercise_replay(bytes: &[u8]) -> Result<(), String> {
     use frontnet_compiler::replay::write::Encoding;
     let encoding = if bytes.len() % 2 == 1 { Encoding::Protobuf } else { Encoding::Json };
     let opts = ReplayOptions { skip_bad: true, frame_id: "drone".into(), threads: 1, encoding, ..Default::default() };
-    let target = Target::builtin("gap8").map_err(|e| e.to_string())?;
+    let target = frontnet_compiler::target::builtin("gap8").map_err(|e| e.to_string())?;
     let result = replay(Loaded::Plan(Box::new(plan.clone())), &recording, &out, &opts, &target);
     let checked = match result {
         Err(_) if out.exists() => Err("a failed replay left an output".to_string()),
@@ -255,7 +254,7 @@ fn exercise_graph(graph: &Graph) -> Result<(), String> {
     if !graph.is_integer() {
         return Ok(());
     }
-    let target = Target::builtin("gap8").map_err(|e| e.to_string())?;
+    let target = frontnet_compiler::target::builtin("gap8").map_err(|e| e.to_string())?;
     for l1_budget in [None, Some(8_000)] {
         let Ok(plan) = build_plan(graph, &target, &PlanOptions { l1_budget, ..Default::default() }) else { continue };
         frontnet_ir::plan_valid::validate(&plan).map_err(|e| format!("the tiler's plan fails validation: {e}"))?;

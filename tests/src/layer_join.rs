@@ -11,7 +11,6 @@ use std::process::Command;
 use frontnet_backends::c::CBackend;
 use frontnet_backends::rust::RustBackend;
 use frontnet_compiler::front::{ImportOptions, Loaded, load_model};
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::PlanOptions;
 
 /// One source's layers: (name, a figure: cycles or a byte sum, when the source has one).
@@ -26,13 +25,13 @@ pub struct Source {
 pub fn join(model: &Path, frame: &Path, work: &Path, with_rust: bool) -> Result<Vec<Source>, String> {
     let e = |e: &dyn std::fmt::Display| e.to_string();
     let graph = load_model(model, &ImportOptions::default()).map_err(|x| e(&x))?;
-    let target = Target::builtin("gap8").map_err(|x| e(&x))?;
+    let target = frontnet_compiler::target::builtin("gap8").map_err(|x| e(&x))?;
     let c = CBackend::default();
     let plan =
         frontnet_compiler::compile::compile(&graph, &target, &PlanOptions::default(), Some(&c), Default::default())
             .map_err(|x| e(&x))?;
     let op = frontnet_compiler::cost::operating_point::default_point(&target).map_err(|x| e(&x))?;
-    let report = frontnet_compiler::report::from_plan(&plan, &target, &op).map_err(|x| e(&x))?;
+    let report = frontnet_compiler::report::from_plan(&plan, &op).map_err(|x| e(&x))?;
     let mut sources = vec![Source {
         what: "report (estimate)",
         figure: "cycles",

@@ -61,23 +61,23 @@ impl CostParams {
     pub fn from_target(t: &Target) -> Result<Self> {
         let mut kernel = [0.0; TERMS];
         for (k, name) in kernel.iter_mut().zip(KERNEL_TERMS) {
-            *k = t.get(name)?;
+            *k = crate::target::value(t, name)?;
         }
         Ok(CostParams {
-            cores: t.int("cores")?.max(1),
-            dma_bytes_per_cycle: t.get("cluster_dma_bytes_per_cycle")?.max(1e-9),
-            dma_fixed_cycles: t.get("cluster_dma_fixed_cycles")?,
-            dma_cycles_per_run: t.get("cluster_dma_cycles_per_run")?,
-            dma_max_command_bytes: t.int("cluster_dma_max_command_bytes")?,
-            udma_bytes_per_fc_cycle: t.get("udma_bytes_per_fc_cycle")?.max(1e-9),
-            udma_setup_fc_cycles: t.get("udma_setup_fc_cycles")?,
-            fc_mhz: t.get("fc_mhz")?.max(1e-9),
-            cluster_mhz: t.get("cluster_mhz")?.max(1e-9),
-            dma_start_sw_cycles: t.get("cluster_dma_start_sw_cycles")?,
-            dma_wait_sw_cycles: t.get("cluster_dma_wait_sw_cycles")?,
+            cores: t.figures.cores.max(1),
+            dma_bytes_per_cycle: t.figures.cluster_dma_bytes_per_cycle.max(1e-9),
+            dma_fixed_cycles: t.figures.cluster_dma_fixed_cycles,
+            dma_cycles_per_run: t.figures.cluster_dma_cycles_per_run,
+            dma_max_command_bytes: t.figures.cluster_dma_max_command_bytes,
+            udma_bytes_per_fc_cycle: t.figures.udma_bytes_per_fc_cycle.max(1e-9),
+            udma_setup_fc_cycles: t.figures.udma_setup_fc_cycles,
+            fc_mhz: t.figures.fc_mhz.max(1e-9),
+            cluster_mhz: t.figures.cluster_mhz.max(1e-9),
+            dma_start_sw_cycles: t.figures.cluster_dma_start_sw_cycles,
+            dma_wait_sw_cycles: t.figures.cluster_dma_wait_sw_cycles,
             kernel,
-            frame_cycles: t.get("frame_cycles")?,
-            frame_cycles_per_io_byte: t.get("frame_cycles_per_io_byte")?,
+            frame_cycles: t.figures.frame_cycles,
+            frame_cycles_per_io_byte: t.figures.frame_cycles_per_io_byte,
         })
     }
 

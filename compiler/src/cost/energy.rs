@@ -39,12 +39,12 @@ impl Energy {
 impl PowerModel {
     pub fn from_target(t: &Target) -> Result<Self> {
         Ok(PowerModel {
-            fc_dynamic: t.get("fc_dynamic_mw_per_mhz_v2")?,
-            cl_dynamic: t.get("cl_dynamic_mw_per_mhz_v2")?,
-            fc_leakage: t.get("fc_leakage_mw_at_1v")?,
-            cl_leakage: t.get("cl_leakage_mw_at_1v")?,
-            gamma: t.get("leakage_voltage_exponent")?,
-            cl_idle_fraction: t.get("cl_idle_dynamic_fraction")?,
+            fc_dynamic: t.figures.fc_dynamic_mw_per_mhz_v2,
+            cl_dynamic: t.figures.cl_dynamic_mw_per_mhz_v2,
+            fc_leakage: t.figures.fc_leakage_mw_at_1v,
+            cl_leakage: t.figures.cl_leakage_mw_at_1v,
+            gamma: t.figures.leakage_voltage_exponent,
+            cl_idle_fraction: t.figures.cl_idle_dynamic_fraction,
         })
     }
 

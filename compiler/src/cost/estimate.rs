@@ -34,7 +34,14 @@ pub fn frame_io_bytes(plan: &DeployPlan) -> u64 {
     u64::from(plan.io.input_bytes) + u64::from(plan.output_bytes)
 }
 
-pub fn estimate(plan: &DeployPlan, target: &Target, op: &OperatingPoint) -> Result<PlanEstimate> {
+/// The plan's cycles and energy at `op`, by the cost model of the target the plan embeds.
+pub fn estimate(plan: &DeployPlan, op: &OperatingPoint) -> Result<PlanEstimate> {
+    estimate_under(plan, &plan.target_file, op)
+}
+
+/// The plan's steps costed by another target's model: what fitting the model asks of plans
+/// made earlier. Everything else reads a plan's own target ([`estimate`]).
+pub fn estimate_under(plan: &DeployPlan, target: &Target, op: &OperatingPoint) -> Result<PlanEstimate> {
     let cost = CostParams::from_target(target)?.at(op);
     let power = PowerModel::from_target(target)?;
     let mut sim = Simulator::default();

@@ -66,8 +66,8 @@ pub struct FitResult {
 pub fn fit_power(target: &Target, calibration: &str, examples: &Path) -> Result<FitResult> {
     let cal: Calibration = serde_json::from_str(calibration)
         .map_err(|e| CompileError::file("calibration", format!("invalid JSON: {e}")))?;
-    let gamma = target.get("leakage_voltage_exponent")?;
-    let rho = target.get("cl_idle_dynamic_fraction")?;
+    let gamma = target.figures.leakage_voltage_exponent;
+    let rho = target.figures.cl_idle_dynamic_fraction;
     let mut rows: Vec<([f64; 4], f64, String)> = Vec::new();
     let mut timing = Vec::new();
     let mut contexts = Vec::new();
@@ -83,7 +83,7 @@ pub fn fit_power(target: &Target, calibration: &str, examples: &Path) -> Result<
             Default::default(),
         )?;
         let op = operating_point(target, p.fc_mhz, p.cl_mhz)?;
-        let est = estimate(&plan, target, &op)?;
+        let est = estimate(&plan, &op)?;
         let busy: f64 = est.layers.iter().map(|l| l.timeline.compute_cycles).sum::<f64>() / est.cycles.max(1.0);
         let busy = busy.min(1.0);
         let v = op.vdd_mv as f64 / 1000.0;

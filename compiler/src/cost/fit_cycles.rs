@@ -13,7 +13,6 @@ use std::path::Path;
 use frontnet_ir::plan::{Engine, Step};
 use serde::Deserialize;
 
-use crate::cost::estimate::estimate;
 use crate::cost::fit::Residual;
 use crate::cost::operating_point::operating_point;
 use crate::cost::{CostParams, KERNEL_TERMS, Simulator, TERMS, kernel_features, kernel_shape};
@@ -170,7 +169,7 @@ pub fn fit_cycles(target: &Target, text: &str, root: &Path) -> Result<CycleFit> 
     }
     // Terms no measured layer exercises keep the target's values.
     let used: Vec<usize> = (0..N_FITTED).filter(|&j| rows.iter().any(|(x, ..)| x[j] > 0.0)).collect();
-    let prior: Vec<f64> = FITTED.iter().map(|k| target.get(k)).collect::<Result<_>>()?;
+    let prior: Vec<f64> = FITTED.iter().map(|k| crate::target::value(target, k)).collect::<Result<_>>()?;
     // A HyperRAM request's fixed cost (FC cycles: the FC serves the cluster's request) enters
     // only through the simulated waits, so it is chosen from a grid by the residuals.
     let mut best: Option<(f64, f64, Vec<f64>)> = None;
@@ -224,7 +223,7 @@ fn residuals_with(
 ) -> Result<(Vec<Residual>, Vec<Residual>)> {
     let (mut layers, mut frames) = (Vec::new(), Vec::new());
     for p in planned {
-        let est = estimate(&p.plan, target, op)?;
+        let est = crate::cost::estimate::estimate_under(&p.plan, target, op)?;
         for (e, m) in est.layers.iter().zip(&p.run.layers) {
             layers.push(Residual {
                 what: format!("{} {}", p.run.label(), m.name),

@@ -14,10 +14,10 @@ pub struct OperatingPoint {
 
 /// The highest FC and cluster frequencies at `mv` (SDK `pmu_driver.c`).
 pub fn max_mhz(t: &Target, mv: u32) -> Result<(f64, f64)> {
-    let dv = mv as f64 - t.get("vdd_min_mv")?;
+    let dv = mv as f64 - f64::from(t.figures.vdd_min_mv);
     Ok((
-        t.get("fc_max_mhz_at_vdd_min")? + t.get("fc_max_mhz_per_mv")? * dv,
-        t.get("cl_max_mhz_at_vdd_min")? + t.get("cl_max_mhz_per_mv")? * dv,
+        t.figures.fc_max_mhz_at_vdd_min + t.figures.fc_max_mhz_per_mv * dv,
+        t.figures.cl_max_mhz_at_vdd_min + t.figures.cl_max_mhz_per_mv * dv,
     ))
 }
 
@@ -28,7 +28,7 @@ fn short(v: f64) -> String {
 }
 
 pub fn operating_point(t: &Target, fc_mhz: f64, cl_mhz: f64) -> Result<OperatingPoint> {
-    let min = t.get("clock_min_mhz")?;
+    let min = t.figures.clock_min_mhz;
     if !(fc_mhz >= min && cl_mhz >= min && fc_mhz.is_finite() && cl_mhz.is_finite()) {
         return Err(CompileError::file(
             &t.name,
@@ -39,7 +39,7 @@ pub fn operating_point(t: &Target, fc_mhz: f64, cl_mhz: f64) -> Result<Operating
             ),
         ));
     }
-    let (lo, hi, step) = (t.int("vdd_min_mv")?, t.int("vdd_max_mv")?, t.int("vdd_step_mv")?.max(1));
+    let (lo, hi, step) = (t.figures.vdd_min_mv, t.figures.vdd_max_mv, t.figures.vdd_step_mv.max(1));
     let mut mv = lo;
     while mv <= hi {
         let (fc_max, cl_max) = max_mhz(t, mv)?;
@@ -61,7 +61,7 @@ pub fn operating_point(t: &Target, fc_mhz: f64, cl_mhz: f64) -> Result<Operating
 
 /// The target's default (peak-throughput) operating point.
 pub fn default_point(t: &Target) -> Result<OperatingPoint> {
-    operating_point(t, t.get("fc_mhz")?, t.get("cluster_mhz")?)
+    operating_point(t, t.figures.fc_mhz, t.figures.cluster_mhz)
 }
 
 #[cfg(test)]
@@ -70,7 +70,7 @@ mod tests {
 
     #[test]
     fn vdd_is_the_lowest_50_mv_step_that_allows_both_clocks() {
-        let t = Target::builtin("gap8").unwrap();
+        let t = crate::target::builtin("gap8").unwrap();
         assert_eq!(operating_point(&t, 250.0, 175.0).unwrap().vdd_mv, 1200);
         assert_eq!(operating_point(&t, 50.0, 75.0).unwrap().vdd_mv, 1000);
         assert_eq!(operating_point(&t, 150.0, 87.0).unwrap().vdd_mv, 1000);

@@ -9,7 +9,6 @@ use serde::Serialize;
 use crate::cost::estimate::estimate;
 use crate::cost::operating_point::{max_mhz, operating_point};
 use crate::error::{CompileError, Result};
-use crate::target::Target;
 
 #[derive(Clone, Copy, Debug, Serialize, PartialEq)]
 pub struct SweepPoint {
@@ -33,8 +32,9 @@ pub struct Sweep {
 const MAX_POINTS: f64 = 10_000.0;
 
 /// Every pair of `step`-MHz clocks from `step` up to the maxima at the highest VDD.
-pub fn sweep(plan: &DeployPlan, target: &Target, step: f64) -> Result<Sweep> {
-    let (fc_max, cl_max) = max_mhz(target, target.int("vdd_max_mv")?)?;
+pub fn sweep(plan: &DeployPlan, step: f64) -> Result<Sweep> {
+    let target = &plan.target_file;
+    let (fc_max, cl_max) = max_mhz(target, target.figures.vdd_max_mv)?;
     let count = |s: f64| (fc_max / s + 1e-9).floor() * (cl_max / s + 1e-9).floor();
     if !step.is_finite() || step <= 0.0 || step > fc_max.min(cl_max) + 1e-9 || count(step) > MAX_POINTS {
         let smallest = ((fc_max * cl_max / MAX_POINTS).sqrt() * 10.0).ceil() / 10.0;
@@ -52,7 +52,7 @@ pub fn sweep(plan: &DeployPlan, target: &Target, step: f64) -> Result<Sweep> {
         let mut cl = step;
         while cl <= cl_max + 1e-9 {
             let op = operating_point(target, fc, cl)?;
-            let e = estimate(plan, target, &op)?;
+            let e = estimate(plan, &op)?;
             points.push(SweepPoint {
                 fc_mhz: fc,
                 cl_mhz: cl,

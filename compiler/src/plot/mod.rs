@@ -15,7 +15,6 @@ use plotters::prelude::*;
 use crate::cost::operating_point::OperatingPoint;
 use crate::error::{CompileError, Result};
 use crate::report::Report;
-use crate::target::Target;
 
 /// Figure size in pixels.
 const SIZE: (u32, u32) = (960, 540);
@@ -62,17 +61,11 @@ fn write(dir: &Path, name: &str, svg: &str) -> Result<PathBuf> {
 }
 
 /// memory.svg, timeline.svg and layers.svg of a deployment.
-pub fn deployment(
-    plan: &DeployPlan,
-    report: &Report,
-    target: &Target,
-    op: &OperatingPoint,
-    dir: &Path,
-) -> Result<Vec<PathBuf>> {
-    let est = crate::cost::estimate::estimate(plan, target, op)?;
+pub fn deployment(plan: &DeployPlan, report: &Report, op: &OperatingPoint, dir: &Path) -> Result<Vec<PathBuf>> {
+    let est = crate::cost::estimate::estimate(plan, op)?;
     Ok(vec![
         write(dir, "memory.svg", &memory::figure(report)?)?,
-        write(dir, "timeline.svg", &timeline::figure(plan, &est, target, op)?)?,
+        write(dir, "timeline.svg", &timeline::figure(plan, &est, op)?)?,
         write(dir, "layers.svg", &layers::figure(report)?)?,
     ])
 }

@@ -11,10 +11,9 @@ use crate::cost::cycles::CostParams;
 use crate::cost::estimate::PlanEstimate;
 use crate::cost::operating_point::OperatingPoint;
 use crate::error::Result;
-use crate::target::Target;
 
-pub fn figure(plan: &DeployPlan, est: &PlanEstimate, target: &Target, op: &OperatingPoint) -> Result<String> {
-    let cost = CostParams::from_target(target)?.at(op);
+pub fn figure(plan: &DeployPlan, est: &PlanEstimate, op: &OperatingPoint) -> Result<String> {
+    let cost = CostParams::from_target(&plan.target_file)?.at(op);
     let ms = |cycles: f64| cycles / op.cl_mhz / 1000.0;
     // (name, start, compute, DMA wait, µDMA wait, DMA busy, µDMA busy), all ms.
     let mut rows = Vec::new();

@@ -117,8 +117,9 @@ fn network_input(reference: &Reference) -> Result<(String, Vec<usize>, bool)> {
     })
 }
 
-/// The reference to replay against, the deployed plan if there is one, and its target.
-fn plan_for(loaded: Loaded, target: &Target) -> Result<(Reference, Option<DeployPlan>, Target)> {
+/// The reference to replay against, and the deployed plan if there is one (it carries its
+/// target).
+fn plan_for(loaded: Loaded, target: &Target) -> Result<(Reference, Option<DeployPlan>)> {
     Ok(match loaded {
         // A float model still replays, without a profile; an integer one that does not deploy
         // is an error (naming why), not a float model.
@@ -134,13 +135,9 @@ fn plan_for(loaded: Loaded, target: &Target) -> Result<(Reference, Option<Deploy
             } else {
                 None
             };
-            (Reference::Golden(g), plan, target.clone())
+            (Reference::Golden(g), plan)
         }
-        Loaded::Plan(p) => {
-            let text = serde_json::to_string(&p.target_file).unwrap_or_default();
-            let t = Target::parse(&text, "the plan's target_file")?;
-            ((Reference::Executor(p.clone())), Some(*p), t)
-        }
+        Loaded::Plan(p) => ((Reference::Executor(p.clone())), Some(*p)),
     })
 }
 
@@ -224,7 +221,7 @@ pub fn replay(
         let reading = s.spawn(|| survey_recording(recording, opts));
         (plan_for(loaded, target), reading.join())
     });
-    let (reference, plan, target) = planned?;
+    let (reference, plan) = planned?;
     let mut surveyed = read.map_err(|_| CompileError::file(recording.display(), "reading the recording failed"))??;
     let truth = match &mut surveyed {
         Surveyed::Folder(_) => None,
@@ -253,7 +250,7 @@ pub fn replay(
     } else {
         None
     };
-    let deployment = plan.as_ref().map(|p| deployment(p, &target)).transpose()?;
+    let deployment = plan.as_ref().map(deployment).transpose()?;
 
     // The output is staged beside its destination (its folder made if missing, as `-o` makes
     // an emitted folder) and renamed over it only once whole; the recording is never replaced.
@@ -607,9 +604,10 @@ struct Deployment {
 
 /// The target's per-layer estimate (the report's cycles, latency and energy per layer, its
 /// totals as the report's own) and the rest of [`Deployment`].
-fn deployment(plan: &DeployPlan, target: &Target) -> Result<Deployment> {
+fn deployment(plan: &DeployPlan) -> Result<Deployment> {
+    let target = &plan.target_file;
     let op = crate::cost::operating_point::default_point(target)?;
-    let report = crate::report::from_plan(plan, target, &op)?;
+    let report = crate::report::from_plan(plan, &op)?;
     let layers: Vec<serde_json::Value> = report
         .layers
         .iter()

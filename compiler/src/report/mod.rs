@@ -286,7 +286,7 @@ const FLOAT_NOTE: &str = "a float model: nothing is deployed for the GAP8 until 
 /// from `Dequantize` on.
 /// The report with the built-in target of that name and the default plan options.
 pub fn build(graph: &Graph, target: &str) -> Result<Report> {
-    let t = Target::builtin(target)?;
+    let t = crate::target::builtin(target)?;
     let op = crate::cost::operating_point::default_point(&t)?;
     build_with(graph, &t, &PlanOptions::default(), &op)
 }
@@ -312,7 +312,7 @@ pub fn build_with(
             Some(&frontnet_backends::c::CBackend::default()),
             Default::default(),
         )?;
-        return from_plan(&plan, target, op);
+        return from_plan(&plan, op);
     }
     graph_report(graph, &target.name)
 }
@@ -356,11 +356,8 @@ fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
 
 /// The report of a plan: one row per planned layer with its deployment, the model's totals and
 /// the plan's.
-pub fn from_plan(
-    plan: &DeployPlan,
-    target: &Target,
-    op: &crate::cost::operating_point::OperatingPoint,
-) -> Result<Report> {
+pub fn from_plan(plan: &DeployPlan, op: &crate::cost::operating_point::OperatingPoint) -> Result<Report> {
+    let target = &plan.target_file;
     let mut r = Report {
         format: REPORT_FORMAT,
         version: REPORT_VERSION,
@@ -373,11 +370,10 @@ pub fn from_plan(
         layers: Vec::new(),
         measured: None,
     };
-    let est = crate::cost::estimate::estimate(plan, target, op)?;
+    let est = crate::cost::estimate::estimate(plan, op)?;
     let code = plan.budgets.code_reserve as u64;
-    let buffer_bytes =
-        |tensor: &str| -> u64 { plan.buffers.iter().find(|b| b.name == tensor).map_or(0, |b| b.bytes as u64) };
-    let live = live_activation_bytes(plan, &buffer_bytes);
+    let buffer_bytes = |index: u32| -> u64 { plan.buffer(index).map_or(0, |b| b.bytes as u64) };
+    let live = live_activation_bytes(plan);
     let mut rows = Vec::new();
     let (mut l1_tiles, mut l3_traffic) = (0u64, 0u64);
     for (i, lp) in plan.layers.iter().enumerate() {
@@ -392,7 +388,7 @@ pub fn from_plan(
             requant_bytes: lp.requant_bytes,
             deploy: None,
         };
-        row.activation_bytes = buffer_bytes(&lp.l2.output_tensor);
+        row.activation_bytes = buffer_bytes(lp.l2.output_buffer);
         let (mut din, mut dout, mut udma) = (0u64, 0u64, 0u64);
         for s in &lp.steps {
             if let Step::Start(t) = s {
@@ -406,7 +402,7 @@ pub fn from_plan(
         let timeline = &est.layers[i].timeline;
         // The next layers' weights this layer's steps bring into L2 (the plan's decision).
         let next_weights = plan.prefetched_during(i);
-        let inputs: u64 = lp.l2.input_tensors.iter().map(|t| buffer_bytes(t)).sum();
+        let inputs: u64 = lp.l2.input_buffers.iter().map(|&b| buffer_bytes(b)).sum();
         let l2 = L2Split {
             code,
             weights: lp.weight_bytes as u64,
@@ -417,19 +413,18 @@ pub fn from_plan(
         };
         l1_tiles += lp.tiles as u64;
         l3_traffic += udma;
-        // The layer before this one that writes `tensor` (none: the network's input).
-        let producer = |tensor: &String| plan.layers[..i].iter().rev().find(|p| &p.l2.output_tensor == tensor);
+        // The layer before this one that writes buffer `b` (none: the network's input).
+        let producer = |b: &u32| plan.layers[..i].iter().rev().find(|p| p.l2.output_buffer == *b);
         let inputs_from = lp
             .l2
-            .input_tensors
+            .input_buffers
             .iter()
-            .map(|t| match producer(t) {
+            .map(|b| match producer(b) {
                 Some(p) => p.name.clone(),
-                None if *t == plan.io.input_name => "input".to_string(),
-                None => t.clone(),
+                None => "input".to_string(),
             })
             .collect();
-        let input_dtype = match lp.l2.input_tensors.first().and_then(producer) {
+        let input_dtype = match lp.l2.input_buffers.first().and_then(producer) {
             Some(p) => p.output.dtype.to_string(),
             None => plan.io.input_dtype.to_string(),
         };
@@ -477,7 +472,7 @@ pub fn from_plan(
         l1: Level { given: b.l1 as u64, used: plan.used[0] as u64 },
         l2: Level { given: b.l2 as u64, used: plan.used[1] as u64 },
         l3: Level { given: b.l3 as u64, used: plan.used[2] as u64 },
-        l2_physical_bytes: u64::from(target.int("l2_bytes")?),
+        l2_physical_bytes: u64::from(target.figures.l2_bytes),
         l2_boot_rom_bytes: l2_boot,
         l2_plan_in_bytes: l2_plan_in,
         l2_budget_given: u64::from(b.l2) + code != l2_plan_in,
@@ -700,19 +695,22 @@ fn render_deployment(r: &Report, out: &mut String) {
 
 /// Per layer, the bytes of the activations live while it runs: each from the layer that
 /// writes it (the network's input from the start) to the last that reads it (the output to the end).
-fn live_activation_bytes(plan: &DeployPlan, bytes: &dyn Fn(&str) -> u64) -> Vec<u64> {
+fn live_activation_bytes(plan: &DeployPlan) -> Vec<u64> {
     let n = plan.layers.len();
-    let mut spans: Vec<(&str, usize, usize)> = vec![(plan.io.input_name.as_str(), 0, 0)];
+    // (buffer, first layer, last layer); the input's buffer is the first layer's first read.
+    let mut spans: Vec<(u32, usize, usize)> = Vec::new();
     for (i, lp) in plan.layers.iter().enumerate() {
-        spans.push((lp.l2.output_tensor.as_str(), i, i));
-        for t in &lp.l2.input_tensors {
-            if let Some(span) = spans.iter_mut().find(|(name, ..)| name == t) {
-                span.2 = span.2.max(i);
+        for &b in &lp.l2.input_buffers {
+            match spans.iter_mut().find(|(buf, ..)| *buf == b) {
+                Some(span) => span.2 = span.2.max(i),
+                None => spans.push((b, 0, i)),
             }
         }
+        spans.push((lp.l2.output_buffer, i, i));
     }
+    let bytes = |b: u32| plan.buffer(b).map_or(0, |b| u64::from(b.bytes));
     (0..n)
-        .map(|i| spans.iter().filter(|(_, from, to)| (*from..=*to).contains(&i)).map(|(t, ..)| bytes(t)).sum())
+        .map(|i| spans.iter().filter(|(_, from, to)| (*from..=*to).contains(&i)).map(|&(b, ..)| bytes(b)).sum())
         .collect()
 }
 
@@ -721,7 +719,7 @@ const LOW_THROUGHPUT_SHARE: f64 = 0.25;
 
 /// The notes of a deployment's layers, in plan order after the one on estimates.
 fn deployment_notes(rows: &[LayerRow], target: &Target) -> Result<Vec<String>> {
-    let cores = target.int("cores")?;
+    let cores = target.figures.cores;
     let peak = f64::from(cores * frontnet_runtime_gap8::abi::SIMD_MACS_PER_CORE_CYCLE);
     let mut notes = vec![
         "cycles, times and energies are the cost model's estimates at the operating point, not measurements \

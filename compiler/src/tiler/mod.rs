@@ -15,7 +15,7 @@ mod schedule;
 mod tiles;
 mod weights;
 
-use frontnet_ir::plan::{Addr, Budgets, DeployPlan, LayerL2, LayerPlan, Level, ReserveSource, WeightsHome};
+use frontnet_ir::plan::{Addr, Budgets, BufferInfo, DeployPlan, LayerL2, LayerPlan, Level, ReserveSource, WeightsHome};
 use frontnet_ir::{Graph, Op};
 
 use crate::cost::CostParams;
@@ -49,24 +49,24 @@ pub struct L2PlanIn {
 pub fn l2_plan_in(t: &Target, policy: Policy) -> Result<L2PlanIn> {
     Ok(match policy {
         Policy::Default => {
-            let boot_rom = t.int("l2_boot_rom_bytes")?;
-            L2PlanIn { boot_rom, plan_in: t.int("l2_bytes")?.saturating_sub(boot_rom) }
+            let boot_rom = t.figures.l2_boot_rom_bytes;
+            L2PlanIn { boot_rom, plan_in: t.figures.l2_bytes.saturating_sub(boot_rom) }
         }
-        Policy::Dory => L2PlanIn { boot_rom: 0, plan_in: t.int("dory_l2_base_bytes")? },
+        Policy::Dory => L2PlanIn { boot_rom: 0, plan_in: t.figures.dory_l2_base_bytes },
     })
 }
 
 /// The memory budgets for a policy, with the user's overrides.
 pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
-    let cores = t.int("cores")?;
+    let cores = t.figures.cores;
     let stacks = match o.policy {
-        Policy::Default => [t.int("master_stack_bytes")?, t.int("slave_stack_bytes")?],
-        Policy::Dory => [t.int("dory_master_stack_bytes")?, t.int("dory_slave_stack_bytes")?],
+        Policy::Default => [t.figures.master_stack_bytes, t.figures.slave_stack_bytes],
+        Policy::Dory => [t.figures.dory_master_stack_bytes, t.figures.dory_slave_stack_bytes],
     };
-    let l1 = t.int("l1_base_bytes")?.saturating_sub(stacks[0] + (cores - 1) * stacks[1]);
+    let l1 = t.figures.l1_base_bytes.saturating_sub(stacks[0] + (cores - 1) * stacks[1]);
     let code = match o.policy {
-        Policy::Default => t.int("code_reserve_bytes")?,
-        Policy::Dory => t.int("dory_code_reserve_bytes")?,
+        Policy::Default => t.figures.code_reserve_bytes,
+        Policy::Dory => t.figures.dory_code_reserve_bytes,
     };
     let l2_base = l2_plan_in(t, o.policy)?.plan_in;
     let code = o.code_reserve.unwrap_or(code);
@@ -85,7 +85,7 @@ pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
                 "{b} B is more than the {} holds for data: its L1 of {} B less the {} policy's cluster stacks \
                  ({} B + {} x {} B) leaves {l1} B",
                 t.name,
-                t.int("l1_base_bytes")?,
+                t.figures.l1_base_bytes,
                 o.policy.name(),
                 stacks[0],
                 cores - 1,
@@ -102,7 +102,7 @@ pub fn budgets(t: &Target, o: &PlanOptions) -> Result<Budgets> {
     Ok(Budgets {
         l1: o.l1_budget.unwrap_or(l1),
         l2,
-        l3: t.int("l3_bytes")?,
+        l3: t.figures.l3_bytes,
         code_reserve: code,
         master_stack: stacks[0],
         slave_stack: stacks[1],
@@ -226,7 +226,7 @@ fn choose_tiles(
             Ok(elem_bytes(graph, &s.kappa)?.max(elem_bytes(graph, &s.lambda)?).max(elem_bytes(graph, &s.bias)?).max(4))
         })
         .collect::<Result<Vec<u32>>>()?;
-    let window_max_taps = target.int("requant_window_max_taps")?;
+    let window_max_taps = target.figures.requant_window_max_taps;
     let modes = specs
         .iter()
         .zip(&param_bytes)
@@ -295,6 +295,14 @@ fn in_parallel<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
     });
     done.sort_by_key(|(i, _)| *i);
     done.into_iter().map(|(_, t)| t).collect()
+}
+
+/// The index of tensor `name`'s buffer.
+fn buffer_index(buffers: &[BufferInfo], name: &str) -> Result<u32> {
+    match buffers.iter().position(|b| b.name == name) {
+        Some(i) => Ok(i as u32),
+        None => Err(model_err(name, "an activation without a buffer (a tiler bug)")),
+    }
 }
 
 /// The weights' and activations' places in L2 and L3 for the chosen tiles, then the steps.
@@ -367,10 +375,8 @@ fn place_and_schedule(tiling: &Tiling<'_>, opts: &PlanOptions, b: Budgets) -> Re
             param_bytes: pb,
             requant: modes[i],
             l2: LayerL2 {
-                input_tensors: spec.inputs.clone(),
-                output_tensor: spec.output.clone(),
-                inputs: side.inputs.clone(),
-                output: side.output,
+                input_buffers: spec.inputs.iter().map(|t| buffer_index(&buffers, t)).collect::<Result<_>>()?,
+                output_buffer: buffer_index(&buffers, &spec.output)?,
                 weights: side.weights,
                 kappa: side.kappa,
                 lambda: side.lambda,
@@ -407,8 +413,8 @@ fn place_and_schedule(tiling: &Tiling<'_>, opts: &PlanOptions, b: Budgets) -> Re
         buffers,
         layers,
         prologue,
-        max_command_bytes: target.int("cluster_dma_max_command_bytes")?,
-        ram_max_command_bytes: target.int("ram_max_command_bytes")?,
-        target_file: target.to_json(),
+        max_command_bytes: target.figures.cluster_dma_max_command_bytes,
+        ram_max_command_bytes: target.figures.ram_max_command_bytes,
+        target_file: target.clone(),
     })
 }

@@ -143,7 +143,7 @@ pub(super) fn choose_tile(
     cost: &CostParams,
 ) -> Result<std::result::Result<Chosen, L1Miss>> {
     let slots = if double { 2 } else { 1 };
-    let all_cores = target.int("cores")?;
+    let all_cores = target.figures.cores;
     let cout_block = frontnet_runtime_gap8::abi::COUT_BLOCK;
     let mut best: Option<(f64, u32, TileShape, u32, L1Layout)> = None;
     let mut smallest: Option<L1Sizes> = None;

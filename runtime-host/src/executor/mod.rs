@@ -7,8 +7,6 @@
 mod kernels;
 mod memory;
 
-use std::collections::BTreeMap;
-
 use frontnet_ir::DType;
 use frontnet_ir::plan::{Addr, DeployPlan, Level, Step};
 
@@ -169,13 +167,12 @@ pub fn execute(plan: &DeployPlan, input: &Activation) -> Result<PlanTrace> {
 
     ex.steps(None, &plan.prologue)?;
     let mut layers = Vec::new();
-    let buffers: BTreeMap<&str, &frontnet_ir::plan::BufferInfo> =
-        plan.buffers.iter().map(|b| (b.name.as_str(), b)).collect();
     for (i, lp) in plan.layers.iter().enumerate() {
         ex.steps(Some(i), &lp.steps)?;
-        let tensor = lp.l2.output_tensor.as_str();
-        let buf =
-            buffers.get(tensor).ok_or_else(|| RuntimeError::node(&lp.name, format!("no L2 buffer for '{tensor}'")))?;
+        let buf = plan
+            .buffer(lp.l2.output_buffer)
+            .ok_or_else(|| RuntimeError::node(&lp.name, format!("no buffer {}", lp.l2.output_buffer)))?;
+        let tensor = buf.name.as_str();
         let m = ex.mem.level(buf.addr.level);
         let bytes =
             m.get(buf.addr.offset as usize..(buf.addr.offset as usize + buf.bytes as usize)).ok_or_else(|| {

@@ -159,17 +159,23 @@ impl FastNet {
         // The plan executor's contract: a plan is validated before anything runs it.
         frontnet_ir::plan_valid::validate(plan)?;
         let images = Images::new(plan)?;
-        let mut slots: BTreeMap<String, usize> = BTreeMap::new();
-        slots.insert(plan.io.input_name.clone(), 0);
+        // Each activation's slot, by its buffer's index in the plan.
+        let mut slots: BTreeMap<u32, usize> = BTreeMap::new();
+        if let Some(input) = plan.buffers.iter().position(|b| b.name == plan.io.input_name) {
+            slots.insert(input as u32, 0);
+        }
         let mut slot_bytes = vec![plan.io.input_bytes as usize];
         let (mut steps, mut checked, mut layer_output) = (Vec::new(), Vec::new(), Vec::new());
         for lp in &plan.layers {
             let fail = |m: String| RuntimeError::node(&lp.name, m);
             let inputs = lp
                 .l2
-                .input_tensors
+                .input_buffers
                 .iter()
-                .map(|t| slots.get(t).copied().ok_or_else(|| fail(format!("reads '{t}' before any layer writes it"))))
+                .map(|b| {
+                    let t = plan.buffer_name(*b);
+                    slots.get(b).copied().ok_or_else(|| fail(format!("reads '{t}' before any layer writes it")))
+                })
                 .collect::<Result<Vec<_>>>()?;
             let (in_hwc, out_hwc) = (lp.in_shape.map(|v| v as usize), lp.out_shape.map(|v| v as usize));
             let out_elems: usize = lp.output.shape.iter().map(|&d| d as usize).product();
@@ -254,7 +260,7 @@ impl FastNet {
             }
             let output = slot_bytes.len();
             slot_bytes.push(out_bytes);
-            slots.insert(lp.l2.output_tensor.clone(), output);
+            slots.insert(lp.l2.output_buffer, output);
             layer_output.push(checked.len());
             checked.push(Checked {
                 node: lp.output.node.clone(),

@@ -12,7 +12,6 @@ use std::process::Command;
 use frontnet_backends::c::CBackend;
 use frontnet_backends::c::aideck::AideckApp;
 use frontnet_compiler::front::ImportOptions;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::PlanOptions;
 use frontnet_tests::*;
 
@@ -32,19 +31,18 @@ fn reference_pixels(name: &str) -> Vec<u8> {
 
 /// The camera's side, pixels (the target file's `aideck_camera_px`).
 fn camera_side() -> usize {
-    Target::builtin("gap8").unwrap().int("aideck_camera_px").unwrap() as usize
+    frontnet_compiler::target::builtin("gap8").unwrap().figures.aideck_camera_px as usize
 }
 
 /// The application as `--app aideck` configures it from the target file, with these clocks,
 /// voltage and UART.
 fn app(fc_hz: u32, cl_hz: u32, vdd_mv: u32, uart_baud: u32, uart_v2: bool) -> AideckApp {
-    let t = Target::builtin("gap8").unwrap();
-    let int = |k: &str| t.int(k).unwrap();
+    let t = frontnet_compiler::target::builtin("gap8").unwrap();
     AideckApp {
-        camera_px: int("aideck_camera_px"),
-        field_origin_px: int("aideck_field_origin_px"),
-        field_side_px: int("aideck_field_side_px"),
-        replaces_bytes: int("app_example_main_bytes"),
+        camera_px: t.figures.aideck_camera_px,
+        field_origin_px: t.figures.aideck_field_origin_px,
+        field_side_px: t.figures.aideck_field_side_px,
+        replaces_bytes: t.figures.app_example_main_bytes,
         fc_hz,
         cl_hz,
         vdd_mv,
@@ -57,7 +55,7 @@ fn app(fc_hz: u32, cl_hz: u32, vdd_mv: u32, uart_baud: u32, uart_v2: bool) -> Ai
 /// (so its L2 reservation holds the app's buffers), then emitted.
 fn emit_app(graph: &frontnet_ir::Graph, app: AideckApp, dir: &Path) -> Result<(), String> {
     let backend = CBackend::with_app(app);
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let plan = frontnet_compiler::compile::compile(
         graph,
         &target,

@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use frontnet_compiler::front::ImportOptions;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_ir::plan::Level;
 use frontnet_tests::cbuild;
@@ -94,7 +93,7 @@ enum Build {
 }
 
 fn check_on(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str, build: Build) {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let plan = build_plan(graph, &target, opts).unwrap();
     let dir = scratch(&what.replace([' ', '/'], "-"));
     emit(&plan, &dir);
@@ -135,7 +134,7 @@ test_per_case! { |m| check_model_under(Build::Qemu, "qemu", m);
 fn spilled_activations_go_through_the_hyperram_requests() {
     let graph = load(&project_root().join("examples/frontnet-160x32/model.json"), &ImportOptions::default());
     let opts = PlanOptions { l2_budget: Some(185_000), ..Default::default() };
-    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+    let plan = build_plan(&graph, &frontnet_compiler::target::builtin("gap8").unwrap(), &opts).unwrap();
     assert!(plan.buffers.iter().any(|b| b.addr.level == Level::L3 && !b.name.ends_with(".weights")), "no spill");
     check_on(&graph, &image("160x32", "sample-87"), &opts, "host 160x32 l2 185000", Build::Host);
     // The Makefile's own qemu target, as a user runs it.
@@ -145,7 +144,8 @@ fn spilled_activations_go_through_the_hyperram_requests() {
 #[test]
 fn emitting_twice_gives_identical_files() {
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
-    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
+    let plan =
+        build_plan(&graph, &frontnet_compiler::target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
     let files = frontnet_backends::c::emit(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap();
     assert_eq!(files, frontnet_backends::c::emit(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap());
     for (name, bytes) in &files {
@@ -158,7 +158,7 @@ fn emitting_twice_gives_identical_files() {
 fn l3_constants_are_a_flash_file_and_a_missing_or_short_file_is_named() {
     let graph = load(&project_root().join("examples/frontnet-160x16/model.json"), &ImportOptions::default());
     let opts = PlanOptions { policy: Policy::Dory, ..Default::default() };
-    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+    let plan = build_plan(&graph, &frontnet_compiler::target::builtin("gap8").unwrap(), &opts).unwrap();
     let dir = scratch("l3-file");
     emit(&plan, &dir);
     // The file is L3 from offset 0 to the last constant's end; nothing of it is in network.c.
@@ -218,7 +218,7 @@ fn kernels_edge_cases_run_bit_exactly_from_the_emitted_c() {
         (Layer::Linear { outs: 7, requant: false }, [3, 5, 3]),
         (Layer::Linear { outs: 6, requant: true }, [2, 3, 5]),
     ];
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     for (i, (layer, shape)) in cases.into_iter().enumerate() {
         let seed = 1000 + i as u64;
         let graph = graph_of(&layer, shape, seed).unwrap_or_else(|| panic!("case {i}: {layer:?} {shape:?} is invalid"));
@@ -310,7 +310,8 @@ fn a_fused_pool_over_falling_channels_is_bit_exact_in_the_simd_path() {
 #[test]
 fn the_emitted_app_takes_a_right_sized_frame_and_names_anything_else() {
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
-    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
+    let plan =
+        build_plan(&graph, &frontnet_compiler::target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
     let dir = scratch("frame-inputs");
     emit(&plan, &dir);
     let pgm = std::fs::read(image("80x32", "sample-87")).unwrap();
@@ -388,7 +389,8 @@ fn names_that_look_like_code_stay_data_in_the_c() {
     let twisted = with_names_like_code(&plain);
     let img = image("80x32", "sample-87");
     let run = |graph: &frontnet_ir::Graph, what: &str| {
-        let plan = build_plan(graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
+        let plan =
+            build_plan(graph, &frontnet_compiler::target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
         let dir = scratch(what);
         emit(&plan, &dir);
         let input = frontnet_runtime_host::input::load_input(&img, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();

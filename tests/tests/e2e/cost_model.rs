@@ -9,7 +9,6 @@ use frontnet_compiler::cost::operating_point::operating_point;
 use frontnet_compiler::cost::sweep::sweep;
 use frontnet_compiler::cost::{CostParams, KernelClass, KernelShape, kernel_cycles, simulate};
 use frontnet_compiler::front::ImportOptions;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_ir::plan::{Addr, Copy3d, Engine, KernelCall, Level, Region, Step, Transfer};
 use frontnet_tests::*;
@@ -35,7 +34,7 @@ fn call(h: u32, w: u32, c: u32, cin: u32) -> KernelCall {
 
 #[test]
 fn more_macs_never_take_fewer_cycles() {
-    let p = CostParams::from_target(&Target::builtin("gap8").unwrap()).unwrap();
+    let p = CostParams::from_target(&frontnet_compiler::target::builtin("gap8").unwrap()).unwrap();
     let conv = KernelShape {
         kind: KernelClass::Conv,
         cores: 8,
@@ -76,7 +75,7 @@ fn transfer(id: u32, bytes: u32) -> Step {
 
 #[test]
 fn overlapped_transfers_cost_the_max_blocking_ones_add() {
-    let p = CostParams::from_target(&Target::builtin("gap8").unwrap()).unwrap();
+    let p = CostParams::from_target(&frontnet_compiler::target::builtin("gap8").unwrap()).unwrap();
     let k = |_: &KernelCall| 10_000.0;
     let dma = p.transfer_cycles(Engine::ClusterDma, &Copy3d::linear(40_000));
     let c = call(1, 1, 1, 1);
@@ -106,13 +105,13 @@ fn overlapped_transfers_cost_the_max_blocking_ones_add() {
 
 #[test]
 fn halving_the_cluster_clock_never_speeds_up_a_compute_bound_layer() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     for v in VARIANTS {
         let graph = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
         for policy in [Policy::Default, Policy::Dory] {
             let plan = build_plan(&graph, &target, &PlanOptions { policy, ..Default::default() }).unwrap();
-            let full = estimate(&plan, &target, &operating_point(&target, 250.0, 175.0).unwrap()).unwrap();
-            let half = estimate(&plan, &target, &operating_point(&target, 250.0, 87.5).unwrap()).unwrap();
+            let full = estimate(&plan, &operating_point(&target, 250.0, 175.0).unwrap()).unwrap();
+            let half = estimate(&plan, &operating_point(&target, 250.0, 87.5).unwrap()).unwrap();
             for (a, b) in full.layers.iter().zip(&half.layers) {
                 if a.timeline.compute_cycles >= a.timeline.wait_cycles {
                     assert!(b.timeline.cycles / 87.5 >= a.timeline.cycles / 175.0 - 1e-9);
@@ -126,10 +125,10 @@ fn halving_the_cluster_clock_never_speeds_up_a_compute_bound_layer() {
 
 #[test]
 fn the_sweep_covers_the_grid_and_marks_its_points() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
     let plan = build_plan(&graph, &target, &PlanOptions { policy: Policy::Dory, ..Default::default() }).unwrap();
-    let s = sweep(&plan, &target, 25.0).unwrap();
+    let s = sweep(&plan, 25.0).unwrap();
     assert_eq!(s.points.len(), 10 * 7, "FC 25..=250, cluster 25..=175");
     assert!(s.points.iter().all(|p| p.vdd_mv >= 1000 && p.vdd_mv <= 1200 && p.vdd_mv % 50 == 0));
     assert_eq!((s.peak_throughput.fc_mhz, s.peak_throughput.cl_mhz), (250.0, 175.0));
@@ -142,7 +141,7 @@ fn the_sweep_covers_the_grid_and_marks_its_points() {
 
 #[test]
 fn refitting_reproduces_the_stored_power_coefficients() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let fit = fit_power(&target, GAP8_CALIBRATION, &project_root().join("examples")).unwrap();
     for (key, value) in [
         ("fc_dynamic_mw_per_mhz_v2", fit.fc_dynamic),
@@ -150,7 +149,7 @@ fn refitting_reproduces_the_stored_power_coefficients() {
         ("cl_dynamic_mw_per_mhz_v2", fit.cl_dynamic),
         ("cl_leakage_mw_at_1v", fit.cl_leakage),
     ] {
-        let stored = target.get(key).unwrap();
+        let stored = target.figures.value(key).unwrap();
         assert!((stored - value).abs() <= 1e-6 + 1e-6 * value.abs(), "{key}: stored {stored}, refit {value}");
         assert!(value >= 0.0, "{key} is negative");
     }
@@ -167,7 +166,7 @@ fn refitting_reproduces_the_stored_power_coefficients() {
 fn the_cycle_estimate_agrees_with_the_gvsoc_measurements() {
     // The measurements name PenguiNet_32 and the nanocockpit bundle in ../shared/reference.
     reference("dory-penguinet32/model_int.onnx");
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let (layers, frames) = residuals(&target, GAP8_GVSOC_CYCLES, &project_root()).unwrap();
     assert!(layers.len() >= 100 && frames.len() >= 14, "{} layers, {} frames", layers.len(), frames.len());
     for r in &layers {
@@ -182,10 +181,10 @@ fn the_cycle_estimate_agrees_with_the_gvsoc_measurements() {
 #[test]
 fn the_cycle_fit_reproduces_the_stored_coefficients() {
     reference("dory-penguinet32/model_int.onnx");
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let fit = fit_cycles(&target, GAP8_GVSOC_CYCLES, &project_root()).unwrap();
     for (key, value) in &fit.values {
-        let stored = target.get(key).unwrap();
+        let stored = target.figures.value(key).unwrap();
         assert!((stored - value).abs() <= 1e-3 + 1e-4 * value.abs(), "{key}: stored {stored}, refit {value}");
     }
 }

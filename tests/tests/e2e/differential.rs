@@ -11,7 +11,6 @@ use std::process::Command;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_ir::DType;
 use frontnet_ir::plan::DeployPlan;
@@ -46,7 +45,7 @@ fn scratch(name: &str) -> PathBuf {
 /// Plans `spec` under `opts` (raised to the smallest L1 budget that fits when the tiler names one).
 fn plan(spec: &Spec, opts: &PlanOptions) -> Result<DeployPlan, String> {
     let graph = spec.graph().ok_or("the spec gives no valid graph")?;
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     match build_plan(&graph, &target, opts) {
         Ok(p) => Ok(p),
         Err(e) => {

@@ -8,7 +8,6 @@
 use std::path::PathBuf;
 
 use frontnet_compiler::front::ImportOptions;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_runtime_host::fast::{DotImpl, FastNet};
 use frontnet_tests::*;
@@ -29,7 +28,7 @@ fn bytes_of(a: &frontnet_runtime_host::Activation) -> Vec<u8> {
 /// Runs `graph` on `inputs` under `opts` through the executor and the fast runtime, both dot
 /// products, and compares everything; the fused convs' own outputs against the golden run.
 fn check(graph: &frontnet_ir::Graph, inputs: &[PathBuf], opts: &PlanOptions, what: &str) {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let plan = build_plan(graph, &target, opts).unwrap_or_else(|e| panic!("{what}: {e}"));
     let nets = [FastNet::new(&plan).unwrap(), FastNet::with_dot(&plan, DotImpl::Portable).unwrap()];
     for path in inputs {
@@ -107,7 +106,7 @@ fn the_fast_runtime_equals_the_executor_on_the_nemo_family_and_qdq_fixtures() {
 #[test]
 fn corrupted_plans_are_refused_or_run_without_panicking() {
     let graph = load(&project_root().join("examples/frontnet-160x16/model.json"), &ImportOptions::default());
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let plan = build_plan(&graph, &target, &PlanOptions::default()).unwrap();
     let value = serde_json::to_value(&plan).unwrap();
     // Every number of the layers but their (long) step lists: the fast runtime reads the rest.
@@ -165,7 +164,7 @@ fn corrupted_plans_are_refused_or_run_without_panicking() {
 /// A state made for one network, handed to another, is remade rather than misread.
 #[test]
 fn a_state_from_another_network_is_remade() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let plan = |v: &str| {
         let g = load(&project_root().join(format!("examples/frontnet-{v}/model.json")), &ImportOptions::default());
         build_plan(&g, &target, &PlanOptions::default()).unwrap()

@@ -10,7 +10,6 @@ use frontnet_compiler::compile::compile;
 use frontnet_compiler::cost::operating_point::default_point;
 use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::report::{self, plan_summary::render_plan_summary};
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy};
 use frontnet_tests::*;
 
@@ -54,7 +53,7 @@ fn first_difference(expected: &str, actual: &str) -> String {
 fn filetests() {
     let dir = project_root().join("tests/filetests");
     let bless = std::env::var_os("FRONTNET_BLESS").is_some();
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let op = default_point(&target).unwrap();
     let mut tests: Vec<_> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| panic!("missing {}: {e}", dir.display()))
@@ -70,11 +69,8 @@ fn filetests() {
         let plan =
             compile(&graph, &target, &opts, Some(&frontnet_backends::c::CBackend::default()), Default::default())
                 .unwrap_or_else(|e| panic!("{}: {e}", test.display()));
-        let actual = format!(
-            "{}\n{}",
-            render_plan_summary(&plan),
-            report::render_text(&report::from_plan(&plan, &target, &op).unwrap())
-        );
+        let actual =
+            format!("{}\n{}", render_plan_summary(&plan), report::render_text(&report::from_plan(&plan, &op).unwrap()));
         let expected_path = test.with_extension("expected");
         if bless {
             std::fs::write(&expected_path, &actual).unwrap();

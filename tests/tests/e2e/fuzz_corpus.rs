@@ -134,7 +134,6 @@ fn every_format_has_its_mutant_test() {
 #[test]
 #[ignore]
 fn write_the_seed_corpus() {
-    use frontnet_compiler::target::Target;
     use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
     use frontnet_tests::random_graphs::Spec;
     let root = project_root().join("fuzz/corpus");
@@ -149,7 +148,7 @@ fn write_the_seed_corpus() {
             put(Format::Onnx, &path.file_name().unwrap().to_string_lossy(), &std::fs::read(&path).unwrap());
         }
     }
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     // Small networks with many kinds of layer between them.
     let mut written = 0;
     for seed in 0..200 {
@@ -194,7 +193,7 @@ fn the_replay_seeds_replay_and_read_back() {
         let name = path.display().to_string();
         assert_eq!(exercise(Format::Replay, &bytes), Ok(()), "{name}");
         let out = std::env::temp_dir().join(format!("frontnet-replay-seed-{}.mcap", std::process::id()));
-        let target = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+        let target = frontnet_compiler::target::builtin("gap8").unwrap();
         let graph = frontnet_tests::random_graphs::Spec {
             input: [12, 16, 1],
             steps: vec![frontnet_tests::random_graphs::Step::Linear { outs: 4, requant: true }],

@@ -10,9 +10,8 @@ use frontnet_compiler::compile::compile;
 use frontnet_compiler::cost::operating_point::default_point;
 use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::report;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy};
-use frontnet_ir::plan::{DeployPlan, from_plan_json, to_plan_json};
+use frontnet_ir::plan::{DeployPlan, PLAN_VERSION, from_plan_json, to_plan_json};
 use frontnet_ir::plan_valid::validate;
 use frontnet_tests::*;
 use serde_json::{Value, json};
@@ -66,7 +65,7 @@ fn every_model_has_its_plan_file_test() {
 /// Model `model` of [`models`], under both policies: the plan read back from its file is the
 /// plan, and its report, emitted files and run on the plan executor are the model's.
 fn plan_file_is_the_plan(model: &str) {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let op = default_point(&target).unwrap();
     let backend = CBackend::default();
     for (name, path, input) in models().into_iter().filter(|m| m.0 == model) {
@@ -84,9 +83,8 @@ fn plan_file_is_the_plan(model: &str) {
             .unwrap_or_else(|e| panic!("{what}: {e}"));
             let back = reread(&plan);
             assert_eq!(back, plan, "{what}: the plan read back");
-            let from_file = Target::parse(&serde_json::to_string(&back.target_file).unwrap(), "plan").unwrap();
-            let a = serde_json::to_string(&report::from_plan(&plan, &target, &op).unwrap()).unwrap();
-            let b = serde_json::to_string(&report::from_plan(&back, &from_file, &op).unwrap()).unwrap();
+            let a = serde_json::to_string(&report::from_plan(&plan, &op).unwrap()).unwrap();
+            let b = serde_json::to_string(&report::from_plan(&back, &op).unwrap()).unwrap();
             assert_eq!(a, b, "{what}: report");
             let (a, b) = (validate(&plan).unwrap(), validate(&back).unwrap());
             assert_eq!(backend.emit(a).unwrap(), backend.emit(b).unwrap(), "{what}: emitted files");
@@ -102,7 +100,7 @@ fn plan_file_is_the_plan(model: &str) {
 
 /// The 80×32 plan as JSON, for mutation.
 fn plan_value() -> Value {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
     let plan = compile(&graph, &target, &PlanOptions::default(), None, Default::default()).unwrap();
     serde_json::from_str(&to_plan_json(&plan)).unwrap()
@@ -133,7 +131,7 @@ fn corrupted_plan_files_are_rejected_by_name() {
     let im2col_at = format!("L1[{}]", base["layers"][0]["steps"][first_kernel]["Kernel"]["im2col_addr"]);
     let cases: Vec<(&str, Mutation, Vec<&str>)> = vec![
         ("wrong format", Box::new(|v| v["format"] = json!("frontnet-model")), vec!["format", "frontnet-plan"]),
-        ("newer version", Box::new(|v| v["version"] = json!(3)), vec!["version", "3"]),
+        ("newer version", Box::new(|v| v["version"] = json!(PLAN_VERSION + 1)), vec!["version", "4"]),
         ("missing field", Box::new(|v| drop(v.as_object_mut().unwrap().remove("io"))), vec!["missing field", "io"]),
         ("unknown field", Box::new(|v| v["layers"][0]["tilez"] = json!(3)), vec!["unknown field", "tilez"]),
         ("bad constant bytes", Box::new(|v| v["preloads"][0]["bytes"] = json!("0g")), vec!["hex digit"]),
@@ -169,8 +167,7 @@ fn corrupted_plan_files_are_rejected_by_name() {
                     // The input and the first layer's output are both live during layer 0 (the
                     // smaller input moved into the output, so that both stay inside L2).
                     let input = buffers.iter().position(|b| b["name"] == v["io"]["input_name"]).unwrap();
-                    let out = v["layers"][0]["l2"]["output_tensor"].clone();
-                    let o = buffers.iter().position(|b| b["name"] == out).unwrap();
+                    let o = v["layers"][0]["l2"]["output_buffer"].as_u64().unwrap() as usize;
                     v["buffers"][input]["addr"] = buffers[o]["addr"].clone();
                 }
             }),

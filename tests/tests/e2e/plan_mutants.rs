@@ -9,7 +9,6 @@
 
 use std::process::Command;
 
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_ir::DType;
 use frontnet_ir::plan::{DeployPlan, from_plan_json, to_plan_json};
@@ -125,7 +124,7 @@ fn c_output(plan: &DeployPlan, frame: &[u8], name: &str) -> Result<Value, String
 
 /// Mutants of one shipped model's plan under `policy`; panics with the broken promises.
 fn mutants_of(model: &str, policy: Policy) {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let graph = load(&project_root().join(format!("examples/frontnet-{model}/model.json")), &Default::default());
     let plan = build_plan(&graph, &target, &PlanOptions { policy, ..Default::default() }).unwrap();
     let base: Value = serde_json::from_str(&to_plan_json(&plan)).unwrap();

@@ -3,7 +3,6 @@
 //! interpreter; a refused budget names a smallest budget that does fit.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_ir::DType;
 use frontnet_runtime_host::executor::execute;
@@ -23,7 +22,7 @@ fn check(
     // Geometry that does not fit the input is rejected (proptest fails if that happens too often).
     prop_assume!(graph.is_some());
     let graph = graph.unwrap();
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let x = Activation {
         dtype: DType::U8,
         shape: shape.to_vec(),

@@ -5,7 +5,6 @@
 
 use frontnet_compiler::front::ImportOptions;
 use frontnet_compiler::report;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_ir::plan::WeightsHome;
 use frontnet_runtime_host::executor::execute;
@@ -17,7 +16,7 @@ fn shipped(v: &str) -> frontnet_ir::Graph {
 
 #[test]
 fn plans_execute_bit_exactly_at_every_budget_and_policy() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     for v in VARIANTS {
         let graph = shipped(v);
         for img in ["sample-87", "himax-test0"] {
@@ -59,7 +58,7 @@ fn plans_execute_bit_exactly_at_every_budget_and_policy() {
 
 #[test]
 fn frontnet_160x32_keeps_all_weights_in_l2_with_fewer_tiles_than_dory() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let graph = shipped("160x32");
     let plan = build_plan(&graph, &target, &PlanOptions::default()).unwrap();
     assert_eq!(plan.budgets.code_reserve, 80_000);
@@ -83,7 +82,7 @@ fn frontnet_160x32_keeps_all_weights_in_l2_with_fewer_tiles_than_dory() {
 
 #[test]
 fn dory_policy_streams_weights_from_l3_without_fusion() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let plan =
         build_plan(&shipped("160x32"), &target, &PlanOptions { policy: Policy::Dory, ..Default::default() }).unwrap();
     assert_eq!((plan.budgets.l1, plan.budgets.l2, plan.budgets.code_reserve), (36_700, 380_000, 132_000));
@@ -97,7 +96,7 @@ fn dory_policy_streams_weights_from_l3_without_fusion() {
 
 #[test]
 fn dory_policy_cannot_fit_20000_bytes_of_l1_and_says_why() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let opts = PlanOptions { policy: Policy::Dory, l1_budget: Some(20_000), ..Default::default() };
     let e = build_plan(&shipped("160x32"), &target, &opts).unwrap_err().to_string();
     assert!(e.contains("im2col buffers") && e.contains("smallest L1 budget that fits"), "{e}");
@@ -105,7 +104,7 @@ fn dory_policy_cannot_fit_20000_bytes_of_l1_and_says_why() {
 
 #[test]
 fn too_small_a_budget_names_the_binding_buffer_and_the_smallest_budget() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let graph = shipped("160x32");
     let e = build_plan(&graph, &target, &PlanOptions { l1_budget: Some(6_000), ..Default::default() })
         .unwrap_err()
@@ -124,7 +123,7 @@ fn too_small_a_budget_names_the_binding_buffer_and_the_smallest_budget() {
 
 #[test]
 fn same_input_gives_byte_identical_plans_and_reports() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     for v in VARIANTS {
         let graph = shipped(v);
         for policy in [Policy::Default, Policy::Dory] {
@@ -142,7 +141,7 @@ fn same_input_gives_byte_identical_plans_and_reports() {
 
 #[test]
 fn activations_spill_to_l3_when_l2_is_short_and_stay_bit_exact() {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let graph = shipped("160x32");
     let path = image("160x32", "sample-87");
     let golden = run(&graph, &path);
@@ -171,7 +170,7 @@ fn activations_spill_to_l3_when_l2_is_short_and_stay_bit_exact() {
 #[test]
 fn engine_commands_stay_off_the_sdk_slow_paths() {
     use frontnet_ir::plan::{Engine, Level, Step};
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     for v in VARIANTS {
         let graph = shipped(v);
         for policy in [Policy::Default, Policy::Dory] {
@@ -226,7 +225,7 @@ fn command_sizes_follow_the_platform_rule() {
 #[test]
 fn the_reports_next_layer_weights_are_the_plans_prefetches() {
     use frontnet_ir::plan::{Engine, Step};
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let op = frontnet_compiler::cost::operating_point::default_point(&target).unwrap();
     let g = shipped("160x32");
     let mut any_prefetch = false;
@@ -238,7 +237,7 @@ fn the_reports_next_layer_weights_are_the_plans_prefetches() {
     ] {
         let o = PlanOptions { policy, l2_budget, ..Default::default() };
         let plan = build_plan(&g, &target, &o).unwrap();
-        let r = report::from_plan(&plan, &target, &op).unwrap();
+        let r = report::from_plan(&plan, &op).unwrap();
         for (i, (lp, row)) in plan.layers.iter().zip(&r.layers).enumerate() {
             let waited_later: std::collections::BTreeSet<u32> = plan.layers[i + 1..]
                 .iter()

@@ -6,7 +6,6 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a panic is a failed test
 
 use frontnet_compiler::front::ImportOptions;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
 use frontnet_tests::*;
 
@@ -73,7 +72,7 @@ fn qdq_plans_equal_the_interpreter() {
         for policy in [Policy::Default, Policy::Dory] {
             for l1 in [None, Some(36_700), Some(20_000)] {
                 let opts = PlanOptions { policy, l1_budget: l1, ..Default::default() };
-                let plan = build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+                let plan = build_plan(&g, &frontnet_compiler::target::builtin("gap8").unwrap(), &opts).unwrap();
                 frontnet_ir::plan_valid::validate(&plan).unwrap();
                 let out = frontnet_runtime_host::executor::execute(&plan, &x).unwrap().output;
                 assert_eq!(out.values, golden.values, "{name} {policy:?} L1 {l1:?}");

@@ -54,7 +54,7 @@ fn out_file(name: &str) -> PathBuf {
 /// `replay MODEL RECORDING -o OUT` with `opts`, as the CLI calls it.
 fn replay(recording: &Path, out: &Path, opts: &ReplayOptions) -> Result<ReplaySummary, String> {
     let loaded = frontnet_compiler::front::load_model_or_plan(&model(), &ImportOptions::default()).unwrap();
-    let target = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     frontnet_compiler::replay::replay(loaded, recording, out, opts, &target).map_err(|e| e.to_string())
 }
 
@@ -334,7 +334,7 @@ fn a_float_model_replays_without_a_profile() {
         &ImportOptions::default(),
     )
     .unwrap();
-    let target = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let out = out_file("float");
     let s = frontnet_compiler::replay::replay(loaded, &fixture("replay/ros2_image.mcap"), &out, &defaults(), &target)
         .unwrap();

@@ -91,7 +91,7 @@ fn live_activations_are_each_layers_inputs_and_output_and_notes_name_l3_weights(
     let twin = load(&fixture("synthetic/integer_residual_saturating.onnx"), &ImportOptions::default());
     let notes = report::build(&twin, "gap8").unwrap().notes;
     assert!(notes.iter().any(|n| n.contains("the add saturates") && n.contains("reaches 510")), "{notes:?}");
-    let target = frontnet_compiler::target::Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let op = frontnet_compiler::cost::operating_point::default_point(&target).unwrap();
     let path = project_root().join("examples/frontnet-160x32/model.json");
     let dory = frontnet_compiler::tiler::PlanOptions { policy: frontnet_ir::plan::Policy::Dory, ..Default::default() };

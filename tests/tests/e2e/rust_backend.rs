@@ -7,7 +7,6 @@
 use std::path::Path;
 
 use frontnet_compiler::front::ImportOptions;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, build_plan};
 use frontnet_ir::plan::Level;
 use frontnet_runtime_gap8::network::Network;
@@ -53,7 +52,7 @@ fn run_in_process(plan: &frontnet_ir::plan::DeployPlan, bytes: &[u8], threads: b
 }
 
 fn check(graph: &frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: &str, threads: bool) {
-    let target = Target::builtin("gap8").unwrap();
+    let target = frontnet_compiler::target::builtin("gap8").unwrap();
     let plan = build_plan(graph, &target, opts).unwrap();
     let input = frontnet_runtime_host::input::load_input(input_path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
     let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
@@ -81,7 +80,7 @@ fn the_cores_as_threads_give_the_same_bits() {
 fn spilled_activations_and_the_nemo_family_fixtures_run_bit_exactly() {
     let graph = load(&project_root().join("examples/frontnet-160x32/model.json"), &ImportOptions::default());
     let opts = PlanOptions { l2_budget: Some(185_000), ..Default::default() };
-    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+    let plan = build_plan(&graph, &frontnet_compiler::target::builtin("gap8").unwrap(), &opts).unwrap();
     assert!(plan.buffers.iter().any(|b| b.addr.level == Level::L3 && !b.name.ends_with(".weights")), "no spill");
     check(&graph, &image("160x32", "sample-87"), &opts, "rust 160x32 l2 185000", false);
     let synthetic = SYNTHETIC_INTEGER.iter().map(|n| format!("synthetic/{n}"));
@@ -101,7 +100,8 @@ fn spilled_activations_and_the_nemo_family_fixtures_run_bit_exactly() {
 fn mutated_tables_are_refused_or_run_without_a_panic() {
     use frontnet_runtime_gap8::args::{NetworkDesc, Step};
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
-    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
+    let plan =
+        build_plan(&graph, &frontnet_compiler::target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
     let lowered = frontnet_backends::lower::lower(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap();
     let (l1_len, l2, mut l3) = (lowered.l1_bytes as usize, lowered.l2_image.clone(), lowered.l3_image.clone());
     l3.resize(lowered.l3_bytes as usize, 0);

@@ -10,7 +10,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use frontnet_compiler::front::ImportOptions;
-use frontnet_compiler::target::Target;
 use frontnet_compiler::tiler::{PlanOptions, build_plan};
 use frontnet_ir::plan::DeployPlan;
 use frontnet_tests::deployed::*;
@@ -117,7 +116,7 @@ fn case(graph: frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, what: 
 /// The case's package written into `dir`, over whatever package is there (the files that did
 /// not change keep their timestamps, as `-o` leaves them, so cargo rebuilds only the tables).
 fn case_in(graph: frontnet_ir::Graph, input_path: &Path, opts: &PlanOptions, dir: PathBuf) -> Case {
-    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), opts).unwrap();
+    let plan = build_plan(&graph, &frontnet_compiler::target::builtin("gap8").unwrap(), opts).unwrap();
     frontnet_compiler::emit::write_folder(&frontnet_backends::rust::RustBackend, &plan, &dir).unwrap();
     let input = frontnet_runtime_host::input::load_input(input_path, graph.tensor(&graph.inputs[0]).unwrap()).unwrap();
     let bytes: Vec<u8> = input.as_int().unwrap().iter().map(|&v| v as u8).collect();
@@ -256,7 +255,8 @@ fn the_crate_s_variants_staticlib_and_lints() {
 #[test]
 fn emitting_the_crate_twice_gives_identical_files() {
     let graph = load(&project_root().join("examples/frontnet-80x32/model.json"), &ImportOptions::default());
-    let plan = build_plan(&graph, &Target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
+    let plan =
+        build_plan(&graph, &frontnet_compiler::target::builtin("gap8").unwrap(), &PlanOptions::default()).unwrap();
     let a = frontnet_backends::rust::emit(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap();
     let b = frontnet_backends::rust::emit(frontnet_ir::plan_valid::validate(&plan).unwrap()).unwrap();
     assert_eq!(a, b);

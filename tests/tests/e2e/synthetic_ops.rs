@@ -106,7 +106,6 @@ fn a_clip_without_an_upper_bound_round_trips_through_model_json() {
 /// agrees with the interpreter's saturation, which is reported naming the layer.
 #[test]
 fn an_integer_add_without_a_clip_saturates_as_dorys_add_kernel() {
-    use frontnet_compiler::target::Target;
     use frontnet_compiler::tiler::{PlanOptions, build_plan};
     let g = check("integer_residual_in_range", 0.0);
     let add = g.nodes.iter().find(|n| matches!(n.op, Op::QAdd { .. })).unwrap();
@@ -122,7 +121,7 @@ fn an_integer_add_without_a_clip_saturates_as_dorys_add_kernel() {
     let x = frontnet_runtime_host::input::load_input(&input, g.tensor(&g.inputs[0]).unwrap()).unwrap();
     for l1 in [None, Some(4_000)] {
         let opts = PlanOptions { l1_budget: l1, ..Default::default() };
-        let plan = build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+        let plan = build_plan(&g, &frontnet_compiler::target::builtin("gap8").unwrap(), &opts).unwrap();
         let planned = frontnet_runtime_host::executor::execute(&plan, &x).unwrap();
         assert_eq!(Some(&planned.output.values), trace.output_int.as_ref().map(|o| &o.values), "L1 {l1:?}");
     }
@@ -133,7 +132,6 @@ fn an_integer_add_without_a_clip_saturates_as_dorys_add_kernel() {
 /// interpreter under both policies and a small L1 budget.
 #[test]
 fn a_one_dimensional_temporal_network_runs_as_one_row() {
-    use frontnet_compiler::target::Target;
     use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
     let g = check("integer_temporal", 0.0);
     assert_eq!(g.tensor(&g.inputs[0]).unwrap().shape, vec![1, 32, 3]);
@@ -147,7 +145,7 @@ fn a_one_dimensional_temporal_network_runs_as_one_row() {
     let x = frontnet_runtime_host::input::load_input(&input, g.tensor(&g.inputs[0]).unwrap()).unwrap();
     for (policy, l1) in [(Policy::Default, None), (Policy::Dory, Some(2_500)), (Policy::Default, Some(2_000))] {
         let opts = PlanOptions { policy, l1_budget: l1, ..Default::default() };
-        let plan = build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+        let plan = build_plan(&g, &frontnet_compiler::target::builtin("gap8").unwrap(), &opts).unwrap();
         let out = frontnet_runtime_host::executor::execute(&plan, &x).unwrap().output;
         assert_eq!(out.values, golden.values, "{policy:?} L1 {l1:?}");
     }
@@ -160,7 +158,6 @@ fn a_one_dimensional_temporal_network_runs_as_one_row() {
 /// folded into λ). Equal to onnxruntime, and every plan equal to the interpreter.
 #[test]
 fn requantizations_after_any_integer_op_deploy_bit_exactly() {
-    use frontnet_compiler::target::Target;
     use frontnet_compiler::tiler::{PlanOptions, Policy, build_plan};
     use frontnet_ir::plan::Kernel;
     let g = check("integer_requant_anywhere", 0.0);
@@ -177,7 +174,7 @@ fn requantizations_after_any_integer_op_deploy_bit_exactly() {
     for policy in [Policy::Default, Policy::Dory] {
         for l1 in [None, Some(36_700), Some(20_000), Some(2_500)] {
             let opts = PlanOptions { policy, l1_budget: l1, ..Default::default() };
-            let plan = build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+            let plan = build_plan(&g, &frontnet_compiler::target::builtin("gap8").unwrap(), &opts).unwrap();
             frontnet_ir::plan_valid::validate(&plan).unwrap();
             let kinds: Vec<&str> = plan.layers.iter().map(|l| l.op.as_str()).collect();
             assert!(kinds.contains(&"QAdd+QRequant") && kinds.contains(&"QLinear+QRequant"), "{kinds:?}");
@@ -193,7 +190,6 @@ fn requantizations_after_any_integer_op_deploy_bit_exactly() {
 /// `run`'s JSON and equal to onnxruntime's, on the interpreter and on every plan.
 #[test]
 fn output_heads_are_named_and_equal_onnxruntime_on_every_path() {
-    use frontnet_compiler::target::Target;
     use frontnet_compiler::tiler::{PlanOptions, Policy};
     for name in ["integer_two_heads", "integer_heads_slice_split"] {
         let g = check(name, 1e-6);
@@ -210,7 +206,12 @@ fn output_heads_are_named_and_equal_onnxruntime_on_every_path() {
         for policy in [Policy::Default, Policy::Dory] {
             for l1 in [None, Some(36_700), Some(20_000)] {
                 let opts = PlanOptions { policy, l1_budget: l1, ..Default::default() };
-                let plan = frontnet_compiler::tiler::build_plan(&g, &Target::builtin("gap8").unwrap(), &opts).unwrap();
+                let plan = frontnet_compiler::tiler::build_plan(
+                    &g,
+                    &frontnet_compiler::target::builtin("gap8").unwrap(),
+                    &opts,
+                )
+                .unwrap();
                 let planned = frontnet_compiler::run::run_plan(plan, &input).unwrap();
                 frontnet_ir::plan_valid::validate(&planned.plan).unwrap();
                 assert_eq!(planned.plan.io.heads.len(), expected.len(), "{name}");

@@ -87,13 +87,12 @@ pub enum PolicyArg {
 
 impl DeployArgs {
     pub fn target(&self, name: &str) -> Result<frontnet_compiler::target::Target, CompileError> {
-        use frontnet_compiler::target::Target;
         match &self.target_file {
             Some(f) => {
                 let text = read_text(f)?;
-                Target::parse(&text, &f.display().to_string())
+                frontnet_compiler::target::parse(&text, &f.display().to_string())
             }
-            None => Target::builtin(name),
+            None => frontnet_compiler::target::builtin(name),
         }
     }
 
@@ -104,11 +103,11 @@ impl DeployArgs {
     ) -> Result<frontnet_compiler::cost::operating_point::OperatingPoint, CompileError> {
         let fc = match self.fc_mhz {
             Some(f) => f,
-            None => t.get("fc_mhz")?,
+            None => t.figures.fc_mhz,
         };
         let cl = match self.cl_mhz {
             Some(f) => f,
-            None => t.get("cluster_mhz")?,
+            None => t.figures.cluster_mhz,
         };
         frontnet_compiler::cost::operating_point::operating_point(t, fc, cl)
     }
@@ -135,12 +134,8 @@ impl DeployArgs {
 
 /// The plan of a model through the compile driver, `backend` measuring the code it emits (so that
 /// the L2 reservation is that folder's), or a plan file as it is; with the target it was made for.
-pub fn planned(
-    loaded: Loaded,
-    deploy: &DeployArgs,
-    target_name: &str,
-) -> Result<(DeployPlan, frontnet_compiler::target::Target), CompileError> {
-    planned_for(loaded, deploy, target_name, |_| Ok(frontnet_backends::c::CBackend::default())).map(|(p, t, _)| (p, t))
+pub fn planned(loaded: Loaded, deploy: &DeployArgs, target_name: &str) -> Result<DeployPlan, CompileError> {
+    planned_for(loaded, deploy, target_name, |_| Ok(frontnet_backends::c::CBackend::default())).map(|(p, _)| p)
 }
 
 pub fn planned_for(
@@ -148,7 +143,7 @@ pub fn planned_for(
     deploy: &DeployArgs,
     target_name: &str,
     backend: impl Fn(&frontnet_compiler::target::Target) -> Result<frontnet_backends::c::CBackend, CompileError>,
-) -> Result<(DeployPlan, frontnet_compiler::target::Target, frontnet_backends::c::CBackend), CompileError> {
+) -> Result<(DeployPlan, frontnet_backends::c::CBackend), CompileError> {
     match loaded {
         Loaded::Model(graph) => {
             let target = deploy.target(target_name)?;
@@ -160,7 +155,7 @@ pub fn planned_for(
                 Some(&backend),
                 deploy.sizing(),
             )?;
-            Ok((plan, target, backend))
+            Ok((plan, backend))
         }
         Loaded::Plan(plan) => {
             let planning = deploy.target_file.is_some()
@@ -175,10 +170,9 @@ pub fn planned_for(
                     "is already planned: --target-file, --policy, --l1-budget, --l2-budget, --code-reserve and --measure-code apply to models",
                 ));
             }
-            let text = serde_json::to_string(&plan.target_file).unwrap_or_default();
-            let target = frontnet_compiler::target::Target::parse(&text, "the plan's target_file")?;
-            let backend = backend(&target)?;
-            Ok((*plan, target, backend))
+            // The plan carries its target (read with the target file's checks).
+            let backend = backend(&plan.target_file)?;
+            Ok((*plan, backend))
         }
     }
 }

@@ -40,7 +40,7 @@ impl FitPower {
     /// Refits the power model.
     pub fn run(self) -> Result<(), CompileError> {
         let Self { examples, calibration, target_file, write } = self;
-        use frontnet_compiler::{cost::fit, target::Target};
+        use frontnet_compiler::cost::fit;
         let examples = match examples {
             Some(dir) => dir,
             None => {
@@ -49,7 +49,7 @@ impl FitPower {
             }
         };
         let target_text = file_or(&target_file, frontnet_compiler::target::GAP8_JSON)?;
-        let target = Target::parse(&target_text, "target")?;
+        let target = frontnet_compiler::target::parse(&target_text, "target")?;
         let cal = file_or(&calibration, fit::GAP8_CALIBRATION)?;
         let r = fit::fit_power(&target, &cal, &examples)?;
         println!("power model P = k*f*V^2 + L*V^gamma per domain, least squares on relative residuals:");
@@ -90,9 +90,9 @@ impl FitCycles {
     /// Refits the cycle model.
     pub fn run(self) -> Result<(), CompileError> {
         let Self { measurements, root, target_file, write } = self;
-        use frontnet_compiler::{cost::fit_cycles, target::Target};
+        use frontnet_compiler::cost::fit_cycles;
         let target_text = file_or(&target_file, frontnet_compiler::target::GAP8_JSON)?;
-        let target = Target::parse(&target_text, "target")?;
+        let target = frontnet_compiler::target::parse(&target_text, "target")?;
         let text = file_or(&measurements, fit_cycles::GAP8_GVSOC_CYCLES)?;
         let root = match root {
             Some(dir) => dir,

@@ -27,7 +27,7 @@ impl Plan {
         let Self { model, output, import, deploy } = self;
         frontnet_compiler::output::check_file_output(&output, &[&model])?;
         let loaded = load_model_or_plan(&model, &import.options())?;
-        let (plan, _) = planned(loaded, &deploy, "gap8")?;
+        let plan = planned(loaded, &deploy, "gap8")?;
         warn_reserve(&plan);
         write_atomically(&output, &frontnet_ir::plan::to_plan_json(&plan), &[&model])?;
         eprintln!("wrote {} ({} layers, policy {})", output.display(), plan.layers.len(), plan.policy.name());

@@ -144,7 +144,7 @@ impl Replay {
                 MessageEncoding::Protobuf => frontnet_compiler::replay::write::Encoding::Protobuf,
             },
         };
-        let target = frontnet_compiler::target::Target::builtin("gap8")?;
+        let target = frontnet_compiler::target::builtin("gap8")?;
         let s = replay(loaded, &recording, &output, &opts, &target)?;
         match format {
             Format::Json => println!("{}", s.to_json()),

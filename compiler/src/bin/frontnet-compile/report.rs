@@ -93,10 +93,10 @@ fn c_backend(
     let point = args.deploy.operating_point(target)?;
     let hz = |mhz: f64| (mhz * 1e6).round() as u32;
     Ok(frontnet_backends::c::CBackend::with_app(frontnet_backends::c::aideck::AideckApp {
-        camera_px: target.int("aideck_camera_px")?,
-        field_origin_px: target.int("aideck_field_origin_px")?,
-        field_side_px: target.int("aideck_field_side_px")?,
-        replaces_bytes: target.int("app_example_main_bytes")?,
+        camera_px: target.figures.aideck_camera_px,
+        field_origin_px: target.figures.aideck_field_origin_px,
+        field_side_px: target.figures.aideck_field_side_px,
+        replaces_bytes: target.figures.app_example_main_bytes,
         fc_hz: hz(point.fc_mhz),
         cl_hz: hz(point.cl_mhz),
         vdd_mv: point.vdd_mv,
@@ -153,10 +153,10 @@ impl ReportArgs {
                 if let Some(dir) = &args.output {
                     check_output_folder(dir)?;
                 }
-                let (plan, target, backend) = planned_for(loaded, &args.deploy, &args.target, |t| c_backend(&args, t))?;
+                let (plan, backend) = planned_for(loaded, &args.deploy, &args.target, |t| c_backend(&args, t))?;
                 // Every option is checked (the report made) before the folder is written.
-                let op = args.deploy.operating_point(&target)?;
-                let r = report::from_plan(&plan, &target, &op)?;
+                let op = args.deploy.operating_point(&plan.target_file)?;
+                let r = report::from_plan(&plan, &op)?;
                 if let Some(dir) = &args.output {
                     let rust = frontnet_backends::rust::RustBackend;
                     let writer: &dyn frontnet_backends::Backend = match args.backend {
@@ -176,7 +176,7 @@ impl ReportArgs {
                 }
                 warn_reserve(&plan);
                 if let Some(dir) = &args.plot {
-                    let files = frontnet_compiler::plot::deployment(&plan, &r, &target, &op, dir)?;
+                    let files = frontnet_compiler::plot::deployment(&plan, &r, &op, dir)?;
                     eprintln!("wrote {} figures to {}", files.len(), dir.display());
                 }
                 r

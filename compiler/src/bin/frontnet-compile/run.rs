@@ -48,7 +48,7 @@ impl Run {
             }
             Loaded::Plan(_) => None,
         };
-        let (plan, _) = planned(loaded, &deploy, "gap8")?;
+        let plan = planned(loaded, &deploy, "gap8")?;
         let planned = run::run_plan(plan, &input)?;
         let summary = run::summarize_planned(&planned);
         if let (Some(dir), Some(graph)) = (dump_dir, &graph) {

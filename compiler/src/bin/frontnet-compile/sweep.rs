@@ -37,8 +37,8 @@ impl Sweep {
             return Err(CompileError::file("--step", format!("{step} must be a positive number of MHz")));
         }
         let loaded = load_model_or_plan(&model, &import.options())?;
-        let (plan, target) = planned(loaded, &deploy, "gap8")?;
-        let s = frontnet_compiler::cost::sweep::sweep(&plan, &target, step)?;
+        let plan = planned(loaded, &deploy, "gap8")?;
+        let s = frontnet_compiler::cost::sweep::sweep(&plan, step)?;
         if let Some(dir) = &plot {
             let files = frontnet_compiler::plot::operating_points(&s, &plan.model, dir)?;
             eprintln!("wrote {} figures to {}", files.len(), dir.display());
