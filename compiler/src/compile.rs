@@ -1,5 +1,6 @@
 //! The compile driver, the one caller of the tiler: from an integer graph, a target and the
-//! options to the final DeployPlan. With a backend it sizes the emitted code — estimated from
+//! options to the final DeployPlan. It runs the graph passes that bring the graph into the
+//! kernels' form (`passes::kernel_form`), then the tiler on it. With a backend it sizes the emitted code — estimated from
 //! the plan by the backend's model (no compiler runs), or measured with the chip's toolchain
 //! when asked — and, when the user gave no reservation and the policy is ours (`--policy
 //! dory` keeps DORY's configured figure), plans again with that size reserved for code in L2
@@ -42,7 +43,9 @@ pub fn compile(
     backend: Option<&dyn Backend>,
     sizing: CodeSizing,
 ) -> Result<DeployPlan> {
-    let tiling = Tiling::new(graph, target, opts)?;
+    // The graph passes, then the tiler on the kernels' form.
+    let form = crate::passes::kernel_form(graph)?;
+    let tiling = Tiling::new(&form, target, opts)?;
     let mut plan = tiling.plan(opts)?;
     let Some(backend) = backend else { return Ok(plan) };
     if sizing == CodeSizing::Measured

@@ -26,6 +26,33 @@ pub const BEFORE_TILING: &[Pass] = &[
     Pass { name: "requant_shift", run: requant_shift::run },
 ];
 
+/// A graph in the kernels' form (after [`BEFORE_TILING`]) beside the graph as given, whose
+/// counts and labels the plan reports. Only [`kernel_form`] makes one, so the tiler, which
+/// takes it, never plans a graph the passes have not run on.
+pub struct KernelForm<'g> {
+    given: &'g Graph,
+    graph: Graph,
+}
+
+impl<'g> KernelForm<'g> {
+    /// The graph as the user gave it.
+    pub fn given(&self) -> &'g Graph {
+        self.given
+    }
+
+    /// The graph the kernels run.
+    pub fn graph(&self) -> &Graph {
+        &self.graph
+    }
+}
+
+/// `graph` in the kernels' form: the compile driver's step before the tiler.
+pub fn kernel_form(graph: &Graph) -> Result<KernelForm<'_>> {
+    let mut reduced = graph.clone();
+    run(&mut reduced, BEFORE_TILING)?;
+    Ok(KernelForm { given: graph, graph: reduced })
+}
+
 /// Runs `passes` in order, then drops the tensors nothing uses and validates the result.
 pub fn run(graph: &mut Graph, passes: &[Pass]) -> Result<()> {
     for p in passes {

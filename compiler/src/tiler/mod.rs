@@ -20,6 +20,7 @@ use frontnet_ir::{Graph, Op};
 
 use crate::cost::CostParams;
 use crate::error::{CompileError, Result};
+use crate::passes::KernelForm;
 use crate::target::Target;
 use layers::{LayerSpec, layers_of};
 use schedule::{Ids, L2Side, layer_steps};
@@ -153,7 +154,8 @@ fn deployable_layers(graph: &Graph, opts: &PlanOptions, b: &Budgets) -> Result<V
 /// the product's one caller; tests call it directly): layers, their tiles, the weights' and the
 /// activations' places, then the steps.
 pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<DeployPlan> {
-    Tiling::new(graph, target, opts)?.plan(opts)
+    let form = crate::passes::kernel_form(graph)?;
+    Tiling::new(&form, target, opts)?.plan(opts)
 }
 
 /// A graph's layers and their tiles for a policy and L1 budget: the search, done once. Tiles do
@@ -162,7 +164,7 @@ pub fn build_plan(graph: &Graph, target: &Target, opts: &PlanOptions) -> Result<
 pub struct Tiling<'a> {
     given: &'a Graph,
     /// The graph in the kernels' form (exact; see the passes).
-    reduced: Graph,
+    reduced: &'a Graph,
     target: &'a Target,
     policy: Policy,
     l1_budget: Option<u32>,
@@ -173,18 +175,16 @@ pub struct Tiling<'a> {
 }
 
 impl<'a> Tiling<'a> {
-    /// The layers of `graph` and their tiles under `opts` (its policy and L1 budget; its L2
-    /// budget and code reservation only for the checks that name them first).
-    pub fn new(graph: &'a Graph, target: &'a Target, opts: &PlanOptions) -> Result<Self> {
-        // The plan runs the graph in the kernels' form (exact; see the passes); counts and
-        // labels describe the graph as given.
-        let mut reduced = graph.clone();
-        crate::passes::run(&mut reduced, crate::passes::BEFORE_TILING)?;
+    /// The layers of `form` and their tiles under `opts` (its policy and L1 budget; its L2
+    /// budget and code reservation only for the checks that name them first). The plan runs
+    /// the graph in the kernels' form; counts and labels describe the graph as given.
+    pub fn new(form: &'a KernelForm<'a>, target: &'a Target, opts: &PlanOptions) -> Result<Self> {
+        let reduced = form.graph();
         let b = budgets(target, opts)?;
-        let specs = deployable_layers(&reduced, opts, &b)?;
-        let (param_bytes, modes, chosen) = choose_tiles(&reduced, &specs, target, opts.policy, &b)?;
+        let specs = deployable_layers(reduced, opts, &b)?;
+        let (param_bytes, modes, chosen) = choose_tiles(reduced, &specs, target, opts.policy, &b)?;
         Ok(Tiling {
-            given: graph,
+            given: form.given(),
             reduced,
             target,
             policy: opts.policy,
@@ -204,7 +204,7 @@ impl<'a> Tiling<'a> {
             "a tiling plans for its own policy and L1"
         );
         let b = budgets(self.target, opts)?;
-        deployable_layers(&self.reduced, opts, &b)?;
+        deployable_layers(self.reduced, opts, &b)?;
         place_and_schedule(self, opts, b)
     }
 }
