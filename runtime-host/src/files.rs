@@ -35,42 +35,57 @@ pub fn kind_of(meta: &std::fs::Metadata) -> &'static str {
     if meta.is_dir() { "a folder" } else { "not a regular file" }
 }
 
-/// The bytes of the regular file `path`, at most `limit` of them; the error says why not (the
-/// caller names the file).
-pub fn read_regular(path: &Path, limit: u64) -> Result<Vec<u8>, String> {
-    let regular = |meta: &std::fs::Metadata| {
-        if !meta.is_file() {
-            return Err(format!("is {}, not a regular file: it is not read", kind_of(meta)));
-        }
+/// Why a file was not read (the caller names the file).
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    #[error("is {kind}, not a regular file: it is not read")]
+    NotRegular { kind: &'static str },
+    #[error("is {bytes} B, more than the {limit} B this reads")]
+    TooLarge { bytes: u64, limit: u64 },
+    #[error("grew past the {limit} B this reads while being read")]
+    Grew { limit: u64 },
+    #[error("cannot read: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+impl From<FileError> for String {
+    fn from(e: FileError) -> String {
+        e.to_string()
+    }
+}
+
+/// `meta` is a regular file's.
+fn regular(meta: &std::fs::Metadata) -> Result<(), FileError> {
+    if meta.is_file() { Ok(()) } else { Err(FileError::NotRegular { kind: kind_of(meta) }) }
+}
+
+/// The bytes of the regular file `path`, at most `limit` of them.
+pub fn read_regular(path: &Path, limit: u64) -> Result<Vec<u8>, FileError> {
+    let bounded = |meta: &std::fs::Metadata| {
+        regular(meta)?;
         if meta.len() > limit {
-            return Err(format!("is {} B, more than the {limit} B this reads", meta.len()));
+            return Err(FileError::TooLarge { bytes: meta.len(), limit });
         }
         Ok(())
     };
-    regular(&std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?)?;
-    let file = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
+    bounded(&std::fs::metadata(path)?)?;
+    let file = std::fs::File::open(path)?;
     // The path may have been replaced between the two looks: the open file is what counts.
-    let meta = file.metadata().map_err(|e| format!("cannot read: {e}"))?;
-    regular(&meta)?;
+    let meta = file.metadata()?;
+    bounded(&meta)?;
     let mut bytes = Vec::with_capacity(meta.len() as usize);
-    file.take(limit + 1).read_to_end(&mut bytes).map_err(|e| format!("cannot read: {e}"))?;
+    file.take(limit + 1).read_to_end(&mut bytes)?;
     if bytes.len() as u64 > limit {
-        return Err(format!("grew past the {limit} B this reads while being read"));
+        return Err(FileError::Grew { limit });
     }
     Ok(bytes)
 }
 
 /// Opens the regular file `path` for streaming (see [`read_regular`]).
-pub fn open_regular(path: &Path) -> Result<std::fs::File, String> {
-    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
-    if !meta.is_file() {
-        return Err(format!("is {}, not a regular file: it is not read", kind_of(&meta)));
-    }
-    let file = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
-    let meta = file.metadata().map_err(|e| format!("cannot read: {e}"))?;
-    if !meta.is_file() {
-        return Err(format!("is {}, not a regular file: it is not read", kind_of(&meta)));
-    }
+pub fn open_regular(path: &Path) -> Result<std::fs::File, FileError> {
+    regular(&std::fs::metadata(path)?)?;
+    let file = std::fs::File::open(path)?;
+    regular(&file.metadata()?)?;
     Ok(file)
 }
 
@@ -81,11 +96,11 @@ mod tests {
     #[test]
     fn devices_folders_and_long_files_are_refused() {
         #[cfg(unix)]
-        assert!(read_regular(Path::new("/dev/zero"), 10).unwrap_err().contains("character device"));
-        assert!(read_regular(&std::env::temp_dir(), 10).unwrap_err().contains("a folder"));
+        assert!(read_regular(Path::new("/dev/zero"), 10).unwrap_err().to_string().contains("character device"));
+        assert!(read_regular(&std::env::temp_dir(), 10).unwrap_err().to_string().contains("a folder"));
         let f = std::env::temp_dir().join(format!("frontnet-files-{}", std::process::id()));
         std::fs::write(&f, [7u8; 20]).unwrap();
-        assert!(read_regular(&f, 19).unwrap_err().contains("20 B, more than the 19 B"));
+        assert!(read_regular(&f, 19).unwrap_err().to_string().contains("20 B, more than the 19 B"));
         assert_eq!(read_regular(&f, 20).unwrap(), vec![7u8; 20]);
         let _ = std::fs::remove_file(&f);
     }

@@ -38,6 +38,24 @@ impl SourceHeader {
 /// A decoded camera message.
 pub type Decoded = (Image, SourceHeader);
 
+/// A message that does not decode as its schema says: what is wrong with it (the caller names the
+/// message).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct MessageError(pub String);
+
+impl From<String> for MessageError {
+    fn from(s: String) -> Self {
+        MessageError(s)
+    }
+}
+
+impl From<MessageError> for String {
+    fn from(e: MessageError) -> String {
+        e.0
+    }
+}
+
 /// The image schemas this reader knows, by MCAP schema name.
 pub fn is_image_schema(name: &str) -> bool {
     matches!(
@@ -47,8 +65,8 @@ pub fn is_image_schema(name: &str) -> bool {
 }
 
 /// The image, timestamp and frame of one message of schema `schema` and message encoding `encoding`.
-pub fn decode(schema: &str, encoding: &str, data: &[u8]) -> Result<Decoded, String> {
-    match (schema, encoding) {
+pub fn decode(schema: &str, encoding: &str, data: &[u8]) -> Result<Decoded, MessageError> {
+    let decoded = match (schema, encoding) {
         ("foxglove.RawImage", "protobuf") => raw_protobuf(data),
         ("foxglove.CompressedImage", "protobuf") => compressed_protobuf(data),
         ("foxglove.RawImage", "json") => raw_json(data),
@@ -58,7 +76,8 @@ pub fn decode(schema: &str, encoding: &str, data: &[u8]) -> Result<Decoded, Stri
         _ => {
             Err(format!("{schema} in {encoding} encoding is not read (protobuf and json for foxglove, cdr for ROS 2)"))
         }
-    }
+    };
+    Ok(decoded?)
 }
 
 /// Pixels of a raw image in `encoding` with rows of `step` bytes, as grey. Colour is converted
@@ -116,7 +135,11 @@ fn check_pixels(what: &str, width: u64, height: u64) -> Result<(), String> {
 }
 
 /// A PNG or JPEG as grey (colour converted as [`raw_to_grey`] does).
-pub fn compressed_to_grey(format: &str, data: &[u8]) -> Result<Image, String> {
+pub fn compressed_to_grey(format: &str, data: &[u8]) -> Result<Image, MessageError> {
+    Ok(compressed_grey(format, data)?)
+}
+
+fn compressed_grey(format: &str, data: &[u8]) -> Result<Image, String> {
     let f = format.to_ascii_lowercase();
     if f.contains("png") {
         png_to_grey(data)
@@ -434,7 +457,7 @@ mod tests {
             br#"{"timestamp": {"sec": -1, "nsec": 0}, "width": 1, "height": 1, "encoding": "mono8", "data": "Kg=="}"#;
         assert_eq!(decode("foxglove.RawImage", "json", early).unwrap().1.stamp_ns, None);
         let wrong = br#"{"timestamp": {"sec": 1}, "width": 1, "height": 1, "encoding": "mono8", "data": "Kg=="}"#;
-        assert!(decode("foxglove.RawImage", "json", wrong).unwrap_err().contains("'nsec'"));
+        assert!(decode("foxglove.RawImage", "json", wrong).unwrap_err().0.contains("'nsec'"));
     }
 
     #[test]

@@ -276,7 +276,7 @@ pub fn mcap_frames<R: Read>(messages: Messages<R>, topic: String) -> impl Iterat
         let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
         let (image, header) = match decode(schema, &m.channel.message_encoding, &m.data) {
             Ok((image, header)) => (Ok(image), header),
-            Err(why) => (Err(ImageError(why)), SourceHeader::default()),
+            Err(why) => (Err(ImageError(why.into())), SourceHeader::default()),
         };
         Some(Ok(Frame {
             topic: topic.clone(),
@@ -322,7 +322,14 @@ pub fn folder_frames(files: Vec<PathBuf>) -> impl Iterator<Item = Result<Frame>>
         use frontnet_runtime_host::files::{IMAGE_FILE_LIMIT, read_regular};
         let is_png = file.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("png"));
         let image = read_regular(&file, IMAGE_FILE_LIMIT)
-            .and_then(|bytes| if is_png { compressed_to_grey("png", &bytes) } else { super::frames::pgm(&bytes) })
+            .map_err(String::from)
+            .and_then(|bytes| {
+                if is_png {
+                    compressed_to_grey("png", &bytes).map_err(String::from)
+                } else {
+                    super::frames::pgm(&bytes)
+                }
+            })
             .map_err(ImageError);
         let t = k as u64 * FOLDER_FRAME_NS;
         let name = file.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();

@@ -18,8 +18,12 @@ pub fn yaw_of([x, y, z, w]: [f64; 4]) -> f64 {
 }
 
 /// The pose in one truth message of schema `schema` and message encoding `encoding`.
-pub fn decode_pose(schema: &str, encoding: &str, data: &[u8]) -> std::result::Result<Pose, String> {
-    match (schema, encoding) {
+pub fn decode_pose(
+    schema: &str,
+    encoding: &str,
+    data: &[u8],
+) -> std::result::Result<Pose, super::decode::MessageError> {
+    let pose = match (schema, encoding) {
         ("foxglove.PoseInFrame", "protobuf") => pose_in_frame_protobuf(data),
         ("foxglove.PoseInFrame", "json") => pose_in_frame_json(data),
         ("geometry_msgs/msg/PoseStamped", "cdr") => pose_stamped_cdr(data),
@@ -27,7 +31,8 @@ pub fn decode_pose(schema: &str, encoding: &str, data: &[u8]) -> std::result::Re
             "{s} in {e} encoding is not a pose this reads (foxglove.PoseInFrame in protobuf or json, \
              geometry_msgs/msg/PoseStamped in cdr)"
         )),
-    }
+    };
+    Ok(pose?)
 }
 
 fn doubles(buf: &[u8], what: &'static str, n: usize) -> std::result::Result<Vec<f64>, String> {
