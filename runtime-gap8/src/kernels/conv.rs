@@ -184,7 +184,12 @@ impl ConvRq {
 /// bounds check for a whole group.
 #[inline(always)]
 fn words<const N: usize>(l1: &SharedL1<'_>, at: usize, count: usize) -> [i32; N] {
-    let b = l1.read(at, 4 * count.min(N));
+    if count >= N {
+        // The whole group: one slice of a length known here, so the word loads need no checks.
+        let b = l1.read(at, 4 * N);
+        return core::array::from_fn(|j| read_i32(b, 4 * j));
+    }
+    let b = l1.read(at, 4 * count);
     core::array::from_fn(|j| if j < count { read_i32(b, 4 * j) } else { 0 })
 }
 
@@ -379,19 +384,19 @@ fn quad_patch(a: &ConvArgs, l1: &SharedL1<'_>, oy: u32, ox: u32, inside: bool, p
     if inside {
         let src = x + (r0 as u32 * a.in_w + c0 as u32) as usize;
         for r in 0..7 {
-            // A row as one 7-byte copy: two bounds checks, not two a byte.
-            l1.copy(src + r * a.in_w as usize, patch + 7 * r, 7);
+            // A row as one 7-byte value: two bounds checks, not two a byte, and no memcpy call.
+            let Some(&row) = l1.read(src + r * a.in_w as usize, 7).first_chunk::<7>() else { return };
+            l1.write(patch + 7 * r, 7).copy_from_slice(&row);
         }
         return;
     }
     for r in 0..7i32 {
-        for c in 0..7i32 {
-            let (y, z) = (r0 + r, c0 + c);
+        let y = r0 + r;
+        let row = l1.write(patch + 7 * r as usize, 7);
+        for (c, out) in (0..7i32).zip(row.iter_mut()) {
+            let z = c0 + c;
             let inside = y >= 0 && y < a.in_h as i32 && z >= 0 && z < a.in_w as i32;
-            l1.set(
-                patch + (r * 7 + c) as usize,
-                if inside { l1.get(x + (y as u32 * a.in_w + z as u32) as usize) } else { 0 },
-            );
+            *out = if inside { l1.get(x + (y as u32 * a.in_w + z as u32) as usize) } else { 0 };
         }
     }
 }
