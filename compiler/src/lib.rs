@@ -14,6 +14,7 @@ pub mod quantize;
 pub mod replay;
 pub mod report;
 pub mod run;
+pub mod sha256;
 pub mod target;
 pub mod tiler;
 pub mod uart;

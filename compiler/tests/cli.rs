@@ -1201,3 +1201,20 @@ fn measured_cycles_join_the_report_by_layer_name() {
         &["'fc'", "\"cycles\""],
     );
 }
+
+/// The report names the exact file it describes (path, size, SHA-256) and the tool's version,
+/// in JSON and in the text.
+#[test]
+fn the_report_names_its_model_file_by_hash_and_the_tool_by_version() {
+    let model = root().join("examples/frontnet-80x32/model.json");
+    let bytes = std::fs::read(&model).unwrap();
+    let m = model.to_str().unwrap();
+    let v: serde_json::Value = serde_json::from_str(&stdout_of(&[m, "--format", "json"])).unwrap();
+    assert_eq!(v["model_file"]["bytes"], bytes.len() as u64);
+    assert_eq!(v["model_file"]["sha256"], frontnet_compiler::sha256::sha256_hex(&bytes));
+    assert_eq!(v["model_file"]["path"], m);
+    assert_eq!(v["tool"], concat!("frontnet-compile ", env!("CARGO_PKG_VERSION")));
+    let text = stdout_of(&[m]);
+    assert!(text.contains(&format!("sha256 {}", frontnet_compiler::sha256::sha256_hex(&bytes))), "{text}");
+    assert!(text.lines().next().unwrap().contains(env!("CARGO_PKG_VERSION")), "{text}");
+}

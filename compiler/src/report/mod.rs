@@ -273,6 +273,24 @@ pub struct Report {
     /// Measured cycles joined by layer name (`--measured FILE`), beside the estimate.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub measured: Option<measured::Measured>,
+    /// The file the report was made from, as the command read it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_file: Option<ModelFile>,
+}
+
+/// A model (or plan) file by its path as given, size and SHA-256: which exact file a report,
+/// a plan or an emitted folder came from.
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelFile {
+    pub path: String,
+    pub bytes: u64,
+    pub sha256: String,
+}
+
+impl ModelFile {
+    pub fn of(path: &str, bytes: &[u8]) -> ModelFile {
+        ModelFile { path: path.to_string(), bytes: bytes.len() as u64, sha256: crate::sha256::sha256_hex(bytes) }
+    }
 }
 
 const TOOL: &str = concat!("frontnet-compile ", env!("CARGO_PKG_VERSION"));
@@ -351,6 +369,7 @@ fn graph_report(graph: &Graph, target: &str) -> Result<Report> {
         totals: Totals { model: model_totals(graph)?, deploy: None },
         layers,
         measured: None,
+        model_file: None,
     })
 }
 
@@ -369,6 +388,7 @@ pub fn from_plan(plan: &DeployPlan, op: &crate::cost::operating_point::Operating
         totals: Totals { model: plan.totals, deploy: None },
         layers: Vec::new(),
         measured: None,
+        model_file: None,
     };
     let est = crate::cost::estimate::estimate(plan, op)?;
     let code = plan.budgets.code_reserve as u64;
@@ -550,7 +570,10 @@ pub fn render_text(r: &Report) -> String {
         })
         .collect();
     let mut out = String::new();
-    let _ = writeln!(out, "model {}  target {}", r.model, r.target);
+    let _ = writeln!(out, "model {}  target {}  ({})", r.model, r.target, r.tool);
+    if let Some(f) = &r.model_file {
+        let _ = writeln!(out, "file {}  {} B  sha256 {}", f.path, thousands(f.bytes), f.sha256);
+    }
     if let Some(note) = &r.note {
         let _ = writeln!(out, "note: {note}");
     }

@@ -183,6 +183,12 @@ impl ReportArgs {
             }
         };
         let mut r = r;
+        {
+            // The exact file the report describes (read again: hashing is a millisecond).
+            use frontnet_runtime_host::files::{MODEL_FILE_LIMIT, read_regular};
+            let bytes = read_regular(&model, MODEL_FILE_LIMIT).map_err(|e| CompileError::file(model.display(), e))?;
+            r.model_file = Some(report::ModelFile::of(&model.display().to_string(), &bytes));
+        }
         if let Some(file) = &args.measured {
             use frontnet_runtime_host::files::{INPUT_FILE_LIMIT, read_regular};
             let bytes = read_regular(file, INPUT_FILE_LIMIT).map_err(|e| CompileError::file(file.display(), e))?;
