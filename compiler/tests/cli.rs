@@ -1042,9 +1042,13 @@ fn plots_are_written_deterministically_and_show_the_reports_numbers() {
             assert!(svg(f).contains(&name), "{f}.svg lacks {name}");
         }
     }
-    // The dashed line is the report's L2 to plan in (the chip's less the boot ROM's share).
-    let plan_in = report["totals"]["l2_plan_in_bytes"].as_u64().unwrap() as f64 / 1000.0;
-    assert!(svg("memory").contains(&format!("L2 to plan in ({plan_in:.0} kB)")), "{plan_in}");
+    // The dashed line is the L2 budget the plan was made for (code reserve + the arrays' budget,
+    // here the chip's L2 less the boot ROM's share), the solid one the chip's L2.
+    let t = &report["totals"];
+    let budget = (t["code_reserve_bytes"].as_u64().unwrap() + t["l2"]["given"].as_u64().unwrap()) as f64 / 1000.0;
+    assert_eq!(budget, t["l2_plan_in_bytes"].as_u64().unwrap() as f64 / 1000.0);
+    assert!(svg("memory").contains(&format!("L2 budget ({budget:.1} kB)")), "{budget}");
+    assert!(svg("memory").contains("physical L2 (524.3 kB)"));
     let latency = report["totals"]["latency_ms"].as_f64().unwrap();
     assert!(svg("timeline").contains(&format!("{latency:.2} ms per frame")), "{latency}");
     let sweep: serde_json::Value =
@@ -1217,4 +1221,28 @@ fn the_report_names_its_model_file_by_hash_and_the_tool_by_version() {
     let text = stdout_of(&[m]);
     assert!(text.contains(&format!("sha256 {}", frontnet_compiler::sha256::sha256_hex(&bytes))), "{text}");
     assert!(text.lines().next().unwrap().contains(env!("CARGO_PKG_VERSION")), "{text}");
+}
+
+/// memory.svg stacks each layer's `l2_resident` (every buffer in L2 while it runs, up to the
+/// highest byte in use): the parts add up, and the tallest bar is the report's peak L2 — with
+/// every weight resident (default) and with weights streamed from L3 (`--policy dory`).
+#[test]
+fn the_memory_figures_tallest_bar_is_the_reports_peak_l2() {
+    let model = root().join("examples/frontnet-160x32/model.json");
+    for policy in ["default", "dory"] {
+        let report: serde_json::Value =
+            serde_json::from_str(&stdout_of(&[model.to_str().unwrap(), "--policy", policy, "--format", "json"]))
+                .unwrap();
+        let mut tallest = 0;
+        for layer in report["layers"].as_array().unwrap() {
+            let r = &layer["l2_resident"];
+            let parts: u64 = ["code", "weights", "weights_other", "weights_next", "activations", "other"]
+                .iter()
+                .map(|k| r[k].as_u64().unwrap())
+                .sum();
+            assert_eq!(parts, r["total"].as_u64().unwrap(), "{policy} {}", layer["name"]);
+            tallest = tallest.max(parts);
+        }
+        assert_eq!(tallest, report["totals"]["peak_l2_bytes"].as_u64().unwrap(), "{policy}");
+    }
 }

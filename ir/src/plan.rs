@@ -51,6 +51,16 @@ impl Copy3d {
         self.len as u64 * self.n1 as u64 * self.n2 as u64
     }
 
+    /// Bytes from the destination offset to the end of the last run written.
+    pub fn dst_span(&self) -> u64 {
+        if self.bytes() == 0 {
+            return 0;
+        }
+        u64::from(self.n2 - 1) * u64::from(self.dst_stride2)
+            + u64::from(self.n1 - 1) * u64::from(self.dst_stride1)
+            + u64::from(self.len)
+    }
+
     /// Number of contiguous runs (the DMA's per-row cost).
     pub fn runs(&self) -> u64 {
         self.n1 as u64 * self.n2 as u64

@@ -49,6 +49,26 @@ pub struct L2Split {
     pub total: u64,
 }
 
+/// Everything that occupies L2 while a layer runs, up to the highest byte in use then: what
+/// memory.svg stacks. `total` is that highest byte (the code included); the largest over the
+/// layers is the report's peak L2.
+#[derive(Clone, Debug, Serialize)]
+pub struct L2Resident {
+    pub code: u64,
+    /// This layer's weights (+ κ, λ, bias): resident, or copied in from L3 for it.
+    pub weights: u64,
+    /// The other layers' weights that stay in L2 for the whole run.
+    pub weights_other: u64,
+    /// The next layers' weights this layer's steps bring in from L3.
+    pub weights_next: u64,
+    /// Activations live during the layer (its inputs, its output and those kept for later).
+    pub activations: u64,
+    /// Bytes below the highest one in use that none of the above holds (between buffers; the
+    /// staging of spilled activations).
+    pub other: u64,
+    pub total: u64,
+}
+
 #[derive(Clone, Debug, Serialize)]
 pub struct DeployRow {
     /// The layer's place in the plan (0 runs first), the layers whose outputs it reads
@@ -70,6 +90,7 @@ pub struct DeployRow {
     pub cores: u32,
     pub l1_bytes: u64,
     pub l2_bytes: L2Split,
+    pub l2_resident: L2Resident,
     pub l3_bytes: u64,
     pub dma_in_bytes: u64,
     pub dma_out_bytes: u64,
@@ -393,7 +414,8 @@ pub fn from_plan(plan: &DeployPlan, op: &crate::cost::operating_point::Operating
     let est = crate::cost::estimate::estimate(plan, op)?;
     let code = plan.budgets.code_reserve as u64;
     let buffer_bytes = |index: u32| -> u64 { plan.buffer(index).map_or(0, |b| b.bytes as u64) };
-    let live = live_activation_bytes(plan);
+    let spans = live_spans(plan);
+    let live = live_activation_bytes(plan, &spans);
     let mut rows = Vec::new();
     let (mut l1_tiles, mut l3_traffic) = (0u64, 0u64);
     for (i, lp) in plan.layers.iter().enumerate() {
@@ -460,6 +482,7 @@ pub fn from_plan(plan: &DeployPlan, op: &crate::cost::operating_point::Operating
             cores: lp.cores,
             l1_bytes: lp.l1_bytes as u64,
             l2_bytes: l2,
+            l2_resident: l2_resident(plan, i, &spans, live[i]),
             l3_bytes: if lp.weights_home == Some(WeightsHome::L3) { lp.weight_bytes as u64 } else { 0 },
             dma_in_bytes: din,
             dma_out_bytes: dout,
@@ -718,9 +741,17 @@ fn render_deployment(r: &Report, out: &mut String) {
 
 /// Per layer, the bytes of the activations live while it runs: each from the layer that
 /// writes it (the network's input from the start) to the last that reads it (the output to the end).
-fn live_activation_bytes(plan: &DeployPlan) -> Vec<u64> {
+fn live_activation_bytes(plan: &DeployPlan, spans: &[(u32, usize, usize)]) -> Vec<u64> {
     let n = plan.layers.len();
-    // (buffer, first layer, last layer); the input's buffer is the first layer's first read.
+    let bytes = |b: u32| plan.buffer(b).map_or(0, |b| u64::from(b.bytes));
+    (0..n)
+        .map(|i| spans.iter().filter(|(_, from, to)| (*from..=*to).contains(&i)).map(|&(b, ..)| bytes(b)).sum())
+        .collect()
+}
+
+/// Each activation buffer's span: (buffer, the layer writing it or 0 for the input, the last
+/// layer reading it).
+fn live_spans(plan: &DeployPlan) -> Vec<(u32, usize, usize)> {
     let mut spans: Vec<(u32, usize, usize)> = Vec::new();
     for (i, lp) in plan.layers.iter().enumerate() {
         for &b in &lp.l2.input_buffers {
@@ -731,10 +762,52 @@ fn live_activation_bytes(plan: &DeployPlan) -> Vec<u64> {
         }
         spans.push((lp.l2.output_buffer, i, i));
     }
-    let bytes = |b: u32| plan.buffer(b).map_or(0, |b| u64::from(b.bytes));
-    (0..n)
-        .map(|i| spans.iter().filter(|(_, from, to)| (*from..=*to).contains(&i)).map(|&(b, ..)| bytes(b)).sum())
-        .collect()
+    spans
+}
+
+/// What occupies L2 during layer `i` (see [`L2Resident`]): the code, the weight blocks that
+/// stay in L2 (every buffer that is not an activation), the activations live then, and the L2
+/// destinations of the layer's own transfers (weights copied in from L3, spilled activations'
+/// staging), up to the highest byte any of them reaches.
+fn l2_resident(plan: &DeployPlan, i: usize, spans: &[(u32, usize, usize)], live: u64) -> L2Resident {
+    use frontnet_ir::plan::Level;
+    let lp = &plan.layers[i];
+    let code = u64::from(plan.budgets.code_reserve);
+    let activation = |b: usize| spans.iter().any(|s| s.0 as usize == b);
+    let resident: Vec<(u64, u64)> = plan
+        .buffers
+        .iter()
+        .enumerate()
+        .filter(|(b, buf)| buf.addr.level == Level::L2 && !activation(*b))
+        .map(|(_, buf)| (u64::from(buf.addr.offset), u64::from(buf.bytes)))
+        .collect();
+    let live_ends = spans.iter().filter(|s| (s.1..=s.2).contains(&i)).filter_map(|s| {
+        let b = plan.buffer(s.0)?;
+        (b.addr.level == Level::L2).then(|| u64::from(b.addr.offset) + u64::from(b.bytes))
+    });
+    let transfer_ends = lp.steps.iter().filter_map(|s| match s {
+        Step::Start(t) if t.dst.level == Level::L2 => Some(u64::from(t.dst.offset) + t.copy.dst_span()),
+        _ => None,
+    });
+    let high = resident.iter().map(|(a, n)| a + n).chain(live_ends).chain(transfer_ends).max().unwrap_or(0);
+    let weights = u64::from(lp.weight_bytes);
+    let resident_bytes: u64 = resident.iter().map(|r| r.1).sum();
+    let weights_other = if lp.weights_home == Some(frontnet_ir::plan::WeightsHome::L2) {
+        resident_bytes.saturating_sub(weights)
+    } else {
+        resident_bytes
+    };
+    let weights_next = plan.prefetched_during(i);
+    let held = weights + weights_other + weights_next + live;
+    L2Resident {
+        code,
+        weights,
+        weights_other,
+        weights_next,
+        activations: live,
+        other: high.saturating_sub(held),
+        total: code + high.max(held),
+    }
 }
 
 /// A layer below this share of the SIMD peak gets a note.
