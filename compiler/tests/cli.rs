@@ -1038,9 +1038,13 @@ fn plots_are_written_deterministically_and_show_the_reports_numbers() {
         serde_json::from_slice(&bin().arg(&model).arg("--format").arg("json").output().unwrap().stdout).unwrap();
     for layer in report["layers"].as_array().unwrap() {
         let name = format!(">\n{}\n</text>", layer["name"].as_str().unwrap());
-        for f in ["memory", "timeline", "layers"] {
+        for f in ["memory", "layers"] {
             assert!(svg(f).contains(&name), "{f}.svg lacks {name}");
         }
+        // The timeline's rows say each layer's time and wait share.
+        let ms = layer["latency_ms"].as_f64().unwrap();
+        let row = format!(">\n{}  {ms:.2} ms, ", layer["name"].as_str().unwrap());
+        assert!(svg("timeline").contains(&row), "timeline.svg lacks {row}");
     }
     // The dashed line is the L2 budget the plan was made for (code reserve + the arrays' budget,
     // here the chip's L2 less the boot ROM's share), the solid one the chip's L2.

@@ -59,10 +59,18 @@ pub fn figure(plan: &DeployPlan, est: &PlanEstimate, op: &OperatingPoint) -> Res
             .caption(title, ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(40)
-            .y_label_area_size(110)
+            .y_label_area_size(230)
             .build_cartesian_2d(0f64..end * 1.02, (n as f64)..0f64)
             .map_err(&err)?;
-        let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+        // Each row says its time and how much of it the cores wait.
+        let names: Vec<String> = rows
+            .iter()
+            .map(|r| {
+                let total = r.2 + r.3 + r.4;
+                let waiting = if total > 0.0 { 100.0 * (r.3 + r.4) / total } else { 0.0 };
+                format!("{}  {:.2} ms, {waiting:.0} % wait", r.0, total)
+            })
+            .collect();
         chart
             .configure_mesh()
             .disable_y_mesh()
@@ -72,7 +80,9 @@ pub fn figure(plan: &DeployPlan, est: &PlanEstimate, op: &OperatingPoint) -> Res
             .draw()
             .map_err(&err)?;
         let parts = ["compute", "waiting for the cluster DMA", "waiting for the µDMA (L3)"];
-        for (k, part) in parts.iter().enumerate() {
+        // A part no layer has (no L3 traffic, no DMA wait) is left out of the legend.
+        let has = |k: usize| rows.iter().any(|r| [r.2, r.3, r.4, r.5, r.6][k] > 0.0);
+        for (k, part) in parts.iter().enumerate().filter(|(k, _)| has(*k)) {
             let bars = rows.iter().enumerate().map(|(i, r)| {
                 let segs = [r.2, r.3, r.4];
                 let x0 = r.1 + segs[..k].iter().sum::<f64>();
@@ -85,7 +95,9 @@ pub fn figure(plan: &DeployPlan, est: &PlanEstimate, op: &OperatingPoint) -> Res
                 .label(*part)
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], colour(k).filled()));
         }
-        for (k, (part, c)) in [("cluster DMA busy", 4), ("µDMA busy", 5)].into_iter().enumerate() {
+        for (k, (part, c)) in
+            [("cluster DMA busy", 4), ("µDMA busy", 5)].into_iter().enumerate().filter(|(k, _)| has(3 + k))
+        {
             let bars = rows.iter().enumerate().map(|(i, r)| {
                 let (y, len) = (i as f64 + 0.68 + 0.12 * k as f64, if k == 0 { r.5 } else { r.6 });
                 Rectangle::new([(r.1, y), (r.1 + len, y + 0.1)], colour(c).filled())
