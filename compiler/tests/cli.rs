@@ -1041,6 +1041,9 @@ fn plots_are_written_deterministically_and_show_the_reports_numbers() {
         for f in ["memory", "layers"] {
             assert!(svg(f).contains(&name), "{f}.svg lacks {name}");
         }
+        // layers.svg labels each bar with the layer's share of the frame.
+        let share = format!("{:.1} %", layer["frame_percent"].as_f64().unwrap());
+        assert!(svg("layers").contains(&share), "layers.svg lacks {share}");
         // The timeline's rows say each layer's time and wait share.
         let ms = layer["latency_ms"].as_f64().unwrap();
         let row = format!(">\n{}  {ms:.2} ms, ", layer["name"].as_str().unwrap());
@@ -1053,6 +1056,7 @@ fn plots_are_written_deterministically_and_show_the_reports_numbers() {
     assert_eq!(budget, t["l2_plan_in_bytes"].as_u64().unwrap() as f64 / 1000.0);
     assert!(svg("memory").contains(&format!("L2 budget ({budget:.1} kB)")), "{budget}");
     assert!(svg("memory").contains("physical L2 (524.3 kB)"));
+    assert!(svg("layers").contains("SIMD peak: 8 cores × 4 = 32"));
     let latency = report["totals"]["latency_ms"].as_f64().unwrap();
     assert!(svg("timeline").contains(&format!("{latency:.2} ms per frame")), "{latency}");
     let sweep: serde_json::Value =
