@@ -1071,6 +1071,11 @@ fn plots_are_written_deterministically_and_show_the_reports_numbers() {
     );
     assert!(svg("energy").contains(&title), "{title}");
     assert!(svg("throughput").contains("least energy per frame"));
+    // The energy map marks all three named points and writes each cell's value.
+    let fps = format!("peak throughput: {:.1} frame/s", sweep["peak_throughput"]["fps"].as_f64().unwrap());
+    let mw = format!("least power: {:.1} mW", sweep["min_power"]["power_mw"].as_f64().unwrap());
+    assert!(svg("energy").contains(&fps) && svg("energy").contains(&mw), "{fps} / {mw}");
+    assert!(svg("energy").contains(&format!(">\n{:.2}\n</text>", best["energy_mj"].as_f64().unwrap())));
     // A float model has no deployment to draw.
     let float = bin()
         .arg(root().join("examples/frontnet-160x32/model.float.json"))

@@ -46,7 +46,9 @@ pub fn energy(s: &Sweep, model: &str) -> Result<String> {
     let max_cl = s.points.iter().map(|p| p.cl_mhz).fold(0.0, f64::max) + dcl;
     let lo = s.points.iter().map(|p| p.energy_mj).fold(f64::INFINITY, f64::min);
     let hi = s.points.iter().map(|p| p.energy_mj).fold(0.0, f64::max);
-    let t = |e: f64| if hi > lo { (e - lo) / (hi - lo) } else { 0.0 };
+    // A log scale from the best point: the useful region near it spreads over the colours
+    // instead of sharing the darkest one with every point within a few percent.
+    let t = |e: f64| if hi > lo && lo > 0.0 { (e / lo).ln() / (hi / lo).ln() } else { 0.0 };
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
@@ -61,33 +63,73 @@ pub fn energy(s: &Sweep, model: &str) -> Result<String> {
             b.cl_mhz,
             b.vdd_mv
         );
+        // Cell coordinates: clock / step, so that the axis ticks fall on the grid's clocks (a
+        // 25 MHz step is not one of the 1-2-5 steps an axis picks by itself).
+        let (cx, cy) = (|mhz: f64| mhz / dfc, |mhz: f64| mhz / dcl);
+        let (cols, rows) = (cx(max_fc) - 1.0, cy(max_cl) - 1.0);
         let mut chart = ChartBuilder::on(&main)
             .caption(title, ("sans-serif", 17))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d(0f64..max_fc, 0f64..max_cl)
+            // Two rows of headroom above the grid for the legend.
+            .build_cartesian_2d(0.5f64..cols + 0.5, 0.5f64..rows + 2.5)
             .map_err(&err)?;
-        chart.configure_mesh().x_desc("FC clock (MHz)").y_desc("cluster clock (MHz)").draw().map_err(&err)?;
+        let tick = |v: f64, step: f64| {
+            if (v - v.round()).abs() < 1e-6 && v > 0.0 { format!("{:.0}", v * step) } else { String::new() }
+        };
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_labels(cols as usize + 1)
+            .y_labels(rows as usize + 3)
+            .x_label_formatter(&|v| tick(*v, dfc))
+            .y_label_formatter(&|v| if *v <= rows + 0.5 { tick(*v, dcl) } else { String::new() })
+            .x_desc("FC clock (MHz)")
+            .y_desc("cluster clock (MHz)")
+            .draw()
+            .map_err(&err)?;
         chart
             .draw_series(s.points.iter().map(|p| {
-                let (x, y) = (p.fc_mhz - dfc / 2.0, p.cl_mhz - dcl / 2.0);
-                Rectangle::new([(x, y), (x + dfc, y + dcl)], heat(t(p.energy_mj)).filled())
+                let (x, y) = (cx(p.fc_mhz), cy(p.cl_mhz));
+                Rectangle::new([(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)], heat(t(p.energy_mj)).filled())
             }))
             .map_err(&err)?;
+        // Each cell's value, dark on the light end of the scale and light on the dark end, where
+        // the cells are large enough to hold it.
+        if cols <= 16.0 && rows <= 12.0 {
+            let values = s.points.iter().map(|p| {
+                let ink = if t(p.energy_mj) > 0.6 { BLACK } else { WHITE };
+                let style = ("sans-serif", 11).into_font().color(&ink).pos(Pos::new(HPos::Center, VPos::Center));
+                Text::new(format!("{:.2}", p.energy_mj), (cx(p.fc_mhz), cy(p.cl_mhz) - 0.25), style)
+            });
+            chart.draw_series(values).map_err(&err)?;
+        }
+        // The three points the sweep names.
+        let (f, p) = (&s.peak_throughput, &s.min_power);
         chart
-            .draw_series([
-                Circle::new((b.fc_mhz, b.cl_mhz), 7, RED.stroke_width(3)),
-                Circle::new((b.fc_mhz, b.cl_mhz), 2, RED.filled()),
-            ])
-            .map_err(&err)?;
+            .draw_series([Circle::new((cx(b.fc_mhz), cy(b.cl_mhz)), 9, RED.stroke_width(3))])
+            .map_err(&err)?
+            .label(format!("least energy: {:.3} mJ", b.energy_mj))
+            .legend(|(x, y)| Circle::new((x + 5, y), 5, RED.stroke_width(2)));
+        chart
+            .draw_series([TriangleMarker::new((cx(f.fc_mhz), cy(f.cl_mhz)), 9, colour(5).stroke_width(3))])
+            .map_err(&err)?
+            .label(format!("peak throughput: {:.1} frame/s", f.fps))
+            .legend(|(x, y)| TriangleMarker::new((x + 5, y), 5, colour(5).stroke_width(2)));
+        chart
+            .draw_series([Cross::new((cx(p.fc_mhz), cy(p.cl_mhz)), 7, WHITE.stroke_width(3))])
+            .map_err(&err)?
+            .label(format!("least power: {:.1} mW", p.power_mw))
+            .legend(|(x, y)| Cross::new((x + 5, y), 4, BLACK.stroke_width(2)));
+        legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(&err)?;
         // The colour bar.
         let mut scale = ChartBuilder::on(&bar)
             .margin_top(40)
             .margin_bottom(52)
             .margin_right(10)
             .y_label_area_size(70)
-            .build_cartesian_2d(0f64..1.0, lo..hi.max(lo + 1e-9))
+            .build_cartesian_2d(0f64..1.0, (lo..hi.max(lo * 1.001 + 1e-9)).log_scale())
             .map_err(&err)?;
         scale
             .configure_mesh()
@@ -96,14 +138,15 @@ pub fn energy(s: &Sweep, model: &str) -> Result<String> {
             .y_desc("mJ")
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 14))
-            .y_label_formatter(&|v| format!("{v:.3}"))
+            .y_labels(10)
+            .y_label_formatter(&|v| format!("{v:.2}"))
             .draw()
             .map_err(&err)?;
         let levels = 64;
         scale
             .draw_series((0..levels).map(|i| {
                 let (a, b) = (i as f64 / levels as f64, (i + 1) as f64 / levels as f64);
-                let e = |f: f64| lo + (hi - lo) * f;
+                let e = |f: f64| lo * (hi / lo).powf(f);
                 Rectangle::new([(0.0, e(a)), (1.0, e(b))], heat((a + b) / 2.0).filled())
             }))
             .map_err(&err)?;
