@@ -848,7 +848,13 @@ fn a_plan_file_replaces_its_model() {
     let out_model = dir.join("from-model");
     stdout_of(&[m, "-o", out_model.to_str().unwrap()]);
     std::fs::remove_file(&model).unwrap();
-    assert_eq!(stdout_of(&[p, "--format", "json"]), report, "report");
+    // The same report but for the file it names (the plan's path, size and hash).
+    let without_file = |text: &str| {
+        let mut v: serde_json::Value = serde_json::from_str(text).unwrap();
+        v.as_object_mut().unwrap().remove("model_file").expect("the report names its file");
+        v
+    };
+    assert_eq!(without_file(&stdout_of(&[p, "--format", "json"])), without_file(&report), "report");
     let out_plan = dir.join("from-plan");
     stdout_of(&[p, "-o", out_plan.to_str().unwrap()]);
     for entry in std::fs::read_dir(&out_model).unwrap() {
@@ -1158,7 +1164,8 @@ fn a_float_models_report_says_to_quantize_it_first() {
     let text = bin().arg(&float).output().unwrap();
     assert!(text.status.success(), "{}", stderr(&text));
     let out = String::from_utf8_lossy(&text.stdout);
-    let note = out.lines().nth(1).unwrap_or_default();
+    // Below the model line and the file's line.
+    let note = out.lines().nth(2).unwrap_or_default();
     assert!(note.starts_with("note: a float model") && note.contains("frontnet-compile quantize"), "{out}");
     assert!(out.contains("as the quantized network holds them"), "{out}");
     let json = bin().arg(&float).args(["--format", "json"]).output().unwrap();
