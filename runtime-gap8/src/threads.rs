@@ -13,6 +13,36 @@ use crate::args::{Addr, Transfer};
 use crate::platform::{Body, InTurn, Platform};
 use crate::shared::SharedL1;
 
+/// Both platforms keep the memories, transfers and counter of their `InTurn`; only the fork
+/// differs.
+macro_rules! in_turn_memories {
+    () => {
+        fn start(&mut self, t: &Transfer) {
+            self.0.start(t)
+        }
+
+        fn wait(&mut self, id: u32) {
+            self.0.wait(id)
+        }
+
+        fn store(&mut self, at: Addr, bytes: &[u8]) {
+            self.0.store(at, bytes)
+        }
+
+        fn load(&mut self, at: Addr, bytes: &mut [u8]) {
+            self.0.load(at, bytes)
+        }
+
+        fn cycles(&self) -> u32 {
+            self.0.cycles()
+        }
+
+        fn sizes(&self) -> [usize; 3] {
+            self.0.sizes()
+        }
+    };
+}
+
 pub struct Threads<'m>(pub InTurn<'m>);
 
 impl Platform for Threads<'_> {
@@ -58,29 +88,7 @@ impl Platform for Threads<'_> {
         l1.copy_from_slice(&merged);
     }
 
-    fn start(&mut self, t: &Transfer) {
-        self.0.start(t)
-    }
-
-    fn wait(&mut self, id: u32) {
-        self.0.wait(id)
-    }
-
-    fn store(&mut self, at: Addr, bytes: &[u8]) {
-        self.0.store(at, bytes)
-    }
-
-    fn load(&mut self, at: Addr, bytes: &mut [u8]) {
-        self.0.load(at, bytes)
-    }
-
-    fn cycles(&self) -> u32 {
-        self.0.cycles()
-    }
-
-    fn sizes(&self) -> [usize; 3] {
-        self.0.sizes()
-    }
+    in_turn_memories!();
 }
 
 /// The cores as threads on one view of L1, as on the chip: what `SharedL1` argues sound.
@@ -102,29 +110,7 @@ impl Platform for Shared<'_> {
         });
     }
 
-    fn start(&mut self, t: &Transfer) {
-        self.0.start(t)
-    }
-
-    fn wait(&mut self, id: u32) {
-        self.0.wait(id)
-    }
-
-    fn store(&mut self, at: Addr, bytes: &[u8]) {
-        self.0.store(at, bytes)
-    }
-
-    fn load(&mut self, at: Addr, bytes: &mut [u8]) {
-        self.0.load(at, bytes)
-    }
-
-    fn cycles(&self) -> u32 {
-        self.0.cycles()
-    }
-
-    fn sizes(&self) -> [usize; 3] {
-        self.0.sizes()
-    }
+    in_turn_memories!();
 }
 
 #[cfg(test)]
