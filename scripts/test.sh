@@ -12,8 +12,10 @@ command -v make >/dev/null || need+=(make)
 command -v riscv64-unknown-elf-gcc >/dev/null || need+=(gcc-riscv64-unknown-elf)
 [ -e /usr/lib/picolibc/riscv64-unknown-elf/picolibc.specs ] || dpkg -s picolibc-riscv64-unknown-elf >/dev/null 2>&1 || need+=(picolibc-riscv64-unknown-elf)
 command -v qemu-system-riscv32 >/dev/null || need+=(qemu-system-misc)
+# The HTML report is checked in a real headless browser.
+[ -n "${FRONTNET_CHROMIUM:-}" ] || command -v chromium >/dev/null || command -v chromium-browser >/dev/null || need+=(chromium)
 if [ ${#need[@]} -gt 0 ]; then
-  echo "installing ${need[*]} (the C backend tests build and run the emitted code)" >&2
+  echo "installing ${need[*]} (the C backend tests build and run the emitted code; the HTML report opens in chromium)" >&2
   sudo_cmd=""
   [ "$(id -u)" = 0 ] || sudo_cmd="sudo"
   $sudo_cmd apt-get update -qq

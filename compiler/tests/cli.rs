@@ -1266,3 +1266,81 @@ fn the_memory_figures_tallest_bar_is_the_reports_peak_l2() {
         assert_eq!(tallest, report["totals"]["peak_l2_bytes"].as_u64().unwrap(), "{policy}");
     }
 }
+
+/// Headless Chromium (Debian's `chromium`, which scripts/test.sh installs), found on PATH or
+/// named by FRONTNET_CHROMIUM; missing, the test fails and says so.
+fn chromium() -> PathBuf {
+    if let Some(p) = std::env::var_os("FRONTNET_CHROMIUM") {
+        return PathBuf::from(p);
+    }
+    for name in ["chromium", "chromium-browser", "google-chrome"] {
+        if let Some(dir) =
+            std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default()).find(|d| d.join(name).is_file())
+        {
+            return dir.join(name);
+        }
+    }
+    panic!("no headless browser: install Debian's chromium (scripts/test.sh does) or set FRONTNET_CHROMIUM");
+}
+
+/// The browser's DOM of `url` after its scripts ran, and its console lines (any is a failure:
+/// the page logs nothing).
+fn browse(url: &str) -> (String, Vec<String>) {
+    let o = Command::new(chromium())
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr", "--v=0", "--dump-dom", url])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "chromium: {}", String::from_utf8_lossy(&o.stderr));
+    let console =
+        String::from_utf8_lossy(&o.stderr).lines().filter(|l| l.contains(":CONSOLE")).map(String::from).collect();
+    (String::from_utf8(o.stdout).unwrap(), console)
+}
+
+/// `--html` writes one self-contained page that a real browser (headless Chromium) loads without
+/// a console message, with every layer's row, the three figures rendered and the table sorting
+/// by a column.
+#[test]
+fn the_html_report_loads_in_headless_chromium() {
+    let dir = scratch("html-report");
+    let page = dir.join("report.html");
+    let model = root().join("examples/frontnet-160x32/model.json");
+    let r = bin().arg(&model).arg("--html").arg(&page).output().unwrap();
+    assert!(r.status.success(), "{}", stderr(&r));
+    let html = std::fs::read_to_string(&page).unwrap();
+    // Self-contained: nothing fetched (the SVG namespace URI is a name, not a request).
+    for needle in ["src=", "href=", "@import", "url("] {
+        assert!(!html.contains(needle), "the page refers to another file: {needle}");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&stdout_of(&[model.to_str().unwrap(), "--format", "json"])).unwrap();
+    let layers = report["layers"].as_array().unwrap();
+    let url = format!("file://{}", page.display());
+    let (dom, console) = browse(&url);
+    assert!(console.is_empty(), "console: {console:?}");
+    assert!(dom.contains(&format!("data-ready=\"{}\"", layers.len())), "the script did not run to its end");
+    for l in layers {
+        assert!(dom.contains(&format!("<tr data-layer=\"{}\">", l["name"].as_str().unwrap())), "{}", l["name"]);
+    }
+    assert_eq!(dom.matches("<svg").count(), 3, "three figures");
+    // Sorted by cycles (column 12) on load: the rows in ascending cycles.
+    let (sorted, console) = browse(&format!("{url}#sort=12"));
+    assert!(console.is_empty(), "console: {console:?}");
+    let order: Vec<&str> = sorted.split("<tr data-layer=\"").skip(1).map(|s| s.split('"').next().unwrap()).collect();
+    let mut by_cycles: Vec<(u64, &str)> =
+        layers.iter().map(|l| (l["cycles"].as_u64().unwrap(), l["name"].as_str().unwrap())).collect();
+    by_cycles.sort();
+    assert_eq!(order, by_cycles.iter().map(|c| c.1).collect::<Vec<_>>());
+    // A laptop-screen screenshot that is not blank.
+    let shot = dir.join("shot.png");
+    let o = Command::new(chromium())
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--window-size=1366,900"])
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(&url)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "chromium: {}", String::from_utf8_lossy(&o.stderr));
+    let img = frontnet_compiler::replay::decode::compressed_to_grey("png", &std::fs::read(&shot).unwrap()).unwrap();
+    assert_eq!((img.width, img.height), (1366, 900));
+    let inked = img.pixels.iter().filter(|&&p| p < 200).count();
+    assert!(inked * 50 > img.pixels.len(), "{inked} dark pixels of {}", img.pixels.len());
+}

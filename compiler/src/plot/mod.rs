@@ -60,14 +60,19 @@ fn write(dir: &Path, name: &str, svg: &str) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// memory.svg, timeline.svg and layers.svg of a deployment.
-pub fn deployment(plan: &DeployPlan, report: &Report, op: &OperatingPoint, dir: &Path) -> Result<Vec<PathBuf>> {
+/// memory.svg, timeline.svg and layers.svg of a deployment, by file name.
+pub fn deployment_svgs(plan: &DeployPlan, report: &Report, op: &OperatingPoint) -> Result<Vec<(&'static str, String)>> {
     let est = crate::cost::estimate::estimate(plan, op)?;
     Ok(vec![
-        write(dir, "memory.svg", &memory::figure(report)?)?,
-        write(dir, "timeline.svg", &timeline::figure(plan, &est, op)?)?,
-        write(dir, "layers.svg", &layers::figure(report)?)?,
+        ("memory.svg", memory::figure(report)?),
+        ("timeline.svg", timeline::figure(plan, &est, op)?),
+        ("layers.svg", layers::figure(report)?),
     ])
+}
+
+/// Writes [`deployment_svgs`] into `dir`.
+pub fn deployment(plan: &DeployPlan, report: &Report, op: &OperatingPoint, dir: &Path) -> Result<Vec<PathBuf>> {
+    deployment_svgs(plan, report, op)?.iter().map(|(name, svg)| write(dir, name, svg)).collect()
 }
 
 /// energy.svg and throughput.svg of an operating-point sweep.

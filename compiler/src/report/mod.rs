@@ -7,6 +7,7 @@
 //! runs on the host, so neither is counted.
 
 pub mod csv;
+pub mod html;
 pub mod measured;
 pub mod plan_summary;
 

@@ -35,12 +35,17 @@ pub struct ReportArgs {
     /// with the same network.h for gap_sdk firmware; see its README.md). Both run the same plan.
     #[arg(long, value_enum, default_value_t = BackendArg::C, requires = "output")]
     backend: BackendArg,
-    /// Write the paper's figures of the deployment as SVG into this folder: memory.svg (L2 per
-    /// layer stacked as code, weights, next layer's weights, input, output; the L2 the plan may
-    /// fill dashed; the L3 total beside), timeline.svg (per layer compute, DMA waits and DMA activity as a
-    /// Gantt chart) and layers.svg (MACs, cycles and MAC/cycle per layer).
+    /// Write the paper's figures of the deployment as SVG into this folder: memory.svg
+    /// (everything in L2 while each layer runs, up to the peak; the budget and the physical L2
+    /// as lines), timeline.svg (per layer compute, DMA waits and DMA activity as a Gantt chart,
+    /// each row with its time and wait share) and layers.svg (each layer's share of the frame,
+    /// MAC/cycle against the SIMD peak).
     #[arg(long, value_name = "DIR")]
     plot: Option<PathBuf>,
+    /// Write the report as one self-contained HTML page (no network, no other file): the layer
+    /// table (click a header to sort), the notes, the figures inline and the whole text report.
+    #[arg(long, value_name = "FILE")]
+    html: Option<PathBuf>,
     /// Join measured cycles to the report by layer name: the JSON the emitted GAP8 main prints
     /// on GVSoC or the board ({"layers": [{"name", "cycles", ...}], "network_cycles"}; e.g.
     /// the result.json of ../shared/tools/gvsoc/10-run-emitted.sh). Each layer's measured
@@ -136,6 +141,8 @@ impl ReportArgs {
         let args = self;
         let model = args.model.clone().ok_or_else(|| CompileError::Onnx("no model given".into()))?;
         let loaded = load_model_or_plan(&model, &args.import.options())?;
+        // The figures the HTML page shows (a deployment's; none for a float model).
+        let mut figures = Vec::new();
         let r = match loaded {
             Loaded::Model(graph) if !report::deployable(&graph) => {
                 if let Some(dir) = args.output.as_ref().or(args.plot.as_ref()) {
@@ -179,6 +186,9 @@ impl ReportArgs {
                     let files = frontnet_compiler::plot::deployment(&plan, &r, &op, dir)?;
                     eprintln!("wrote {} figures to {}", files.len(), dir.display());
                 }
+                if args.html.is_some() {
+                    figures = frontnet_compiler::plot::deployment_svgs(&plan, &r, &op)?;
+                }
                 r
             }
         };
@@ -194,6 +204,11 @@ impl ReportArgs {
             let bytes = read_regular(file, INPUT_FILE_LIMIT).map_err(|e| CompileError::file(file.display(), e))?;
             let text = String::from_utf8(bytes).map_err(|_| CompileError::file(file.display(), "not UTF-8 text"))?;
             report::measured::join(&mut r, &file.display().to_string(), &text)?;
+        }
+        if let Some(file) = &args.html {
+            let page = report::html::render(&r, &report::render_text(&r), &figures);
+            std::fs::write(file, page).map_err(|e| CompileError::file(file.display(), format!("cannot write: {e}")))?;
+            eprintln!("wrote {}", file.display());
         }
         match args.format {
             TableFormat::Json => println!("{}", to_json(&r)?),
