@@ -22,7 +22,7 @@ import foxglove
 from foxglove import messages as fm
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from make_replay_fixtures import read_pgm  # noqa: E402 (the fixtures' PGM reader)
+from pgm import read_pgm  # noqa: E402 (scripts/pgm.py, the fixtures' PGM reader)
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 REF = os.path.join(ROOT, "..", "shared", "reference", "pulp-frontnet")

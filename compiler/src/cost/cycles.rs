@@ -268,6 +268,30 @@ pub struct Simulator {
     engine_free: [f64; 2],
     /// Completion time and engine of every started transfer.
     done: std::collections::HashMap<u32, (f64, usize), std::hash::BuildHasherDefault<IdHasher>>,
+    /// What happened when, if asked for (the timeline figure; the tiler's search keeps none).
+    trace: Option<Vec<Span>>,
+}
+
+/// Who is busy in a [`Span`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Lane {
+    /// The cores, running kernels or programming transfers.
+    Compute,
+    /// The cores, waiting for a cluster-DMA transfer.
+    DmaWait,
+    /// The cores, waiting for a µDMA (L3) transfer.
+    UdmaWait,
+    /// An engine moving a transfer.
+    ClusterDma,
+    MicroDma,
+}
+
+/// An interval of the simulated frame, in cluster cycles.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Span {
+    pub lane: Lane,
+    pub begin: f64,
+    pub end: f64,
 }
 
 /// Transfer ids are small distinct integers: they hash to themselves (the tiler simulates
@@ -291,6 +315,24 @@ impl std::hash::Hasher for IdHasher {
 }
 
 impl Simulator {
+    /// A simulator that records every interval (`take_trace`).
+    pub fn traced() -> Simulator {
+        Simulator { trace: Some(Vec::new()), ..Simulator::default() }
+    }
+
+    /// The intervals recorded since the last call (none unless [`Simulator::traced`]).
+    pub fn take_trace(&mut self) -> Vec<Span> {
+        self.trace.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    fn record(&mut self, lane: Lane, begin: f64, end: f64) {
+        if let Some(t) = &mut self.trace
+            && end > begin
+        {
+            t.push(Span { lane, begin, end });
+        }
+    }
+
     /// Runs `steps`; the timeline covers the cores' time from the first step to the last.
     pub fn run(&mut self, p: &CostParams, steps: &[Step], kernel: impl Fn(&KernelCall) -> f64) -> Timeline {
         let start = self.now;
@@ -303,6 +345,7 @@ impl Simulator {
                         Engine::ClusterDma => {
                             t.dma_bytes += tr.copy.bytes();
                             // The cores program the transfer before it can start.
+                            self.record(Lane::Compute, self.now, self.now + p.dma_start_sw_cycles);
                             self.now += p.dma_start_sw_cycles;
                             t.compute_cycles += p.dma_start_sw_cycles;
                             0
@@ -315,10 +358,13 @@ impl Simulator {
                     let begin = self.now.max(self.engine_free[e]);
                     self.engine_free[e] = begin + p.transfer_cycles(tr.engine, &tr.copy);
                     self.done.insert(tr.id, (self.engine_free[e], e));
+                    let lane = if e == 0 { Lane::ClusterDma } else { Lane::MicroDma };
+                    self.record(lane, begin, self.engine_free[e]);
                 }
                 Step::Wait(id) => {
                     let (until, engine) = self.done.get(id).copied().unwrap_or((self.now, 0));
                     if engine == 0 {
+                        self.record(Lane::Compute, self.now, self.now + p.dma_wait_sw_cycles);
                         self.now += p.dma_wait_sw_cycles;
                         t.compute_cycles += p.dma_wait_sw_cycles;
                     }
@@ -327,12 +373,14 @@ impl Simulator {
                         if engine == 1 {
                             t.udma_wait_cycles += until - self.now;
                         }
+                        self.record(if engine == 1 { Lane::UdmaWait } else { Lane::DmaWait }, self.now, until);
                         self.now = until;
                     }
                 }
                 Step::Kernel(call) => {
                     let c = kernel(call);
                     t.compute_cycles += c;
+                    self.record(Lane::Compute, self.now, self.now + c);
                     self.now += c;
                 }
             }

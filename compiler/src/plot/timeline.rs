@@ -1,13 +1,14 @@
-//! timeline.svg: the frame as a Gantt chart, one row per layer on the cluster's time axis. Each
-//! layer's span is split into the time its cores compute and the time they wait — for the
-//! cluster DMA (L2↔L1) and for the µDMA (L3) — and a thin bar below shows how long each DMA
-//! engine is busy with the layer's transfers (they overlap the compute when double-buffered).
+//! timeline.svg: the frame as a Gantt chart, one row per layer on the cluster's time axis, time
+//! true: the plan's steps simulated as the estimate does, each interval drawn where it falls —
+//! the cores computing or waiting (for the cluster DMA, L2↔L1, or the µDMA, L3), and below,
+//! each DMA engine moving the layer's transfers (overlapping the compute when double-buffered).
+//! Each row names the layer's time and the share its cores wait.
 
-use frontnet_ir::plan::{DeployPlan, Engine, Step};
+use frontnet_ir::plan::DeployPlan;
 use plotters::prelude::*;
 
 use super::{SIZE, centred, colour, draw_err, label, legend};
-use crate::cost::cycles::CostParams;
+use crate::cost::cycles::{CostParams, Lane, Simulator, Span, kernel_cycles, kernel_shape};
 use crate::cost::estimate::PlanEstimate;
 use crate::cost::operating_point::OperatingPoint;
 use crate::error::Result;
@@ -15,34 +16,36 @@ use crate::error::Result;
 pub fn figure(plan: &DeployPlan, est: &PlanEstimate, op: &OperatingPoint) -> Result<String> {
     let cost = CostParams::from_target(&plan.target_file)?.at(op);
     let ms = |cycles: f64| cycles / op.cl_mhz / 1000.0;
-    // (name, start, compute, DMA wait, µDMA wait, DMA busy, µDMA busy), all ms.
-    let mut rows = Vec::new();
-    let mut at = ms(est.cycles - est.layers.iter().map(|l| l.timeline.cycles).sum::<f64>());
-    for (lp, le) in plan.layers.iter().zip(&est.layers) {
-        let t = &le.timeline;
-        let busy = |engine: Engine| -> f64 {
-            lp.steps
-                .iter()
-                .filter_map(|s| match s {
-                    Step::Start(tr) if tr.engine == engine => Some(cost.transfer_cycles(engine, &tr.copy)),
-                    _ => None,
-                })
-                .sum()
-        };
-        let (udma_wait, dma_wait) = (t.udma_wait_cycles, t.wait_cycles - t.udma_wait_cycles);
-        rows.push((
-            label(&lp.name),
-            at,
-            ms(t.cycles - t.wait_cycles),
-            ms(dma_wait),
-            ms(udma_wait),
-            ms(busy(Engine::ClusterDma)),
-            ms(busy(Engine::MicroDma)),
-        ));
-        at += ms(t.cycles);
+    // The frame's own cycles (network_run besides its layers) come first.
+    let base = est.cycles - est.layers.iter().map(|l| l.timeline.cycles).sum::<f64>();
+    // The plan's steps again, recording when each engine and the cores do what (the estimate's
+    // own simulation: the same times).
+    let mut sim = Simulator::traced();
+    sim.run(&cost, &plan.prologue, |_| 0.0);
+    let mut spans = vec![merged(sim.take_trace())];
+    for lp in &plan.layers {
+        let shape = kernel_shape(lp);
+        sim.run(&cost, &lp.steps, |call| kernel_cycles(&cost, &shape, call));
+        spans.push(merged(sim.take_trace()));
     }
-    let end = rows.iter().map(|r| r.1 + (r.2 + r.3 + r.4).max(r.5).max(r.6)).fold(at, f64::max).max(1e-6);
-    let n = rows.len();
+    // The prologue's transfers (weights from L3 before the first layer) drawn on its row.
+    let prologue = spans.remove(0);
+    if let Some(first) = spans.first_mut() {
+        first.splice(0..0, prologue);
+    }
+    let names: Vec<String> = plan
+        .layers
+        .iter()
+        .zip(&est.layers)
+        .map(|(lp, le)| {
+            let t = &le.timeline;
+            let waiting = if t.cycles > 0.0 { 100.0 * t.wait_cycles / t.cycles } else { 0.0 };
+            format!("{}  {:.2} ms, {waiting:.0} % wait", label(&lp.name), ms(t.cycles))
+        })
+        .collect();
+    let end = spans.iter().flatten().map(|s| s.end).fold(0.0, f64::max);
+    let end = ms(base + end).max(1e-6);
+    let n = names.len();
     let mut svg = String::new();
     let err = draw_err("timeline.svg");
     {
@@ -62,15 +65,6 @@ pub fn figure(plan: &DeployPlan, est: &PlanEstimate, op: &OperatingPoint) -> Res
             .y_label_area_size(230)
             .build_cartesian_2d(0f64..end * 1.02, (n as f64)..0f64)
             .map_err(&err)?;
-        // Each row says its time and how much of it the cores wait.
-        let names: Vec<String> = rows
-            .iter()
-            .map(|r| {
-                let total = r.2 + r.3 + r.4;
-                let waiting = if total > 0.0 { 100.0 * (r.3 + r.4) / total } else { 0.0 };
-                format!("{}  {:.2} ms, {waiting:.0} % wait", r.0, total)
-            })
-            .collect();
         chart
             .configure_mesh()
             .disable_y_mesh()
@@ -79,38 +73,47 @@ pub fn figure(plan: &DeployPlan, est: &PlanEstimate, op: &OperatingPoint) -> Res
             .x_desc("ms")
             .draw()
             .map_err(&err)?;
-        let parts = ["compute", "waiting for the cluster DMA", "waiting for the µDMA (L3)"];
-        // A part no layer has (no L3 traffic, no DMA wait) is left out of the legend.
-        let has = |k: usize| rows.iter().any(|r| [r.2, r.3, r.4, r.5, r.6][k] > 0.0);
-        for (k, part) in parts.iter().enumerate().filter(|(k, _)| has(*k)) {
-            let bars = rows.iter().enumerate().map(|(i, r)| {
-                let segs = [r.2, r.3, r.4];
-                let x0 = r.1 + segs[..k].iter().sum::<f64>();
-                let y = i as f64;
-                Rectangle::new([(x0, y + 0.12), (x0 + segs[k], y + 0.62)], colour(k).filled())
+        // Each lane: its legend, colour and place in a row (top, bottom as a share of the row).
+        let lanes = [
+            (Lane::Compute, "compute", 0, 0.12, 0.62),
+            (Lane::DmaWait, "waiting for the cluster DMA", 1, 0.12, 0.62),
+            (Lane::UdmaWait, "waiting for the µDMA (L3)", 2, 0.12, 0.62),
+            (Lane::ClusterDma, "cluster DMA moving data", 4, 0.67, 0.77),
+            (Lane::MicroDma, "µDMA moving data (L3)", 5, 0.80, 0.90),
+        ];
+        for (lane, name, c, top, bottom) in lanes {
+            if !spans.iter().flatten().any(|s| s.lane == lane) {
+                continue;
+            }
+            let bars = spans.iter().enumerate().flat_map(|(i, row)| {
+                row.iter().filter(move |s| s.lane == lane).map(move |s| {
+                    let y = i as f64;
+                    Rectangle::new([(ms(base + s.begin), y + top), (ms(base + s.end), y + bottom)], colour(c).filled())
+                })
             });
             chart
                 .draw_series(bars)
                 .map_err(&err)?
-                .label(*part)
-                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], colour(k).filled()));
-        }
-        for (k, (part, c)) in
-            [("cluster DMA busy", 4), ("µDMA busy", 5)].into_iter().enumerate().filter(|(k, _)| has(3 + k))
-        {
-            let bars = rows.iter().enumerate().map(|(i, r)| {
-                let (y, len) = (i as f64 + 0.68 + 0.12 * k as f64, if k == 0 { r.5 } else { r.6 });
-                Rectangle::new([(r.1, y), (r.1 + len, y + 0.1)], colour(c).filled())
-            });
-            chart
-                .draw_series(bars)
-                .map_err(&err)?
-                .label(part)
-                .legend(move |(x, y)| Rectangle::new([(x, y - 2), (x + 10, y + 2)], colour(c).filled()));
+                .label(name)
+                .legend(move |(x, y)| Rectangle::new([(x, y - 4), (x + 10, y + 4)], colour(c).filled()));
         }
         // The layers run from the upper left to the lower right.
         legend(&mut chart, SeriesLabelPosition::LowerLeft).map_err(&err)?;
         root.present().map_err(&err)?;
     }
     Ok(svg)
+}
+
+/// `spans` with each lane's touching intervals joined (a layer's kernel calls, one after
+/// another, are one compute bar).
+fn merged(mut spans: Vec<Span>) -> Vec<Span> {
+    spans.sort_by(|a, b| (a.lane as u8).cmp(&(b.lane as u8)).then(a.begin.total_cmp(&b.begin)));
+    let mut out: Vec<Span> = Vec::with_capacity(spans.len());
+    for s in spans {
+        match out.last_mut() {
+            Some(last) if last.lane == s.lane && s.begin <= last.end + 1e-6 => last.end = last.end.max(s.end),
+            _ => out.push(s),
+        }
+    }
+    out
 }

@@ -188,3 +188,23 @@ fn the_cycle_fit_reproduces_the_stored_coefficients() {
         assert!((stored - value).abs() <= 1e-3 + 1e-4 * value.abs(), "{key}: stored {stored}, refit {value}");
     }
 }
+
+/// The traced simulation (timeline.svg's) records the same times as the estimate's: its compute
+/// and wait intervals add up to the timeline's, the transfer lies where the engine moved it.
+#[test]
+fn the_traced_simulation_is_the_estimates() {
+    use frontnet_compiler::cost::cycles::{Lane, Simulator};
+    let p = CostParams::from_target(&frontnet_compiler::target::builtin("gap8").unwrap()).unwrap();
+    let k = |_: &KernelCall| 10_000.0;
+    let steps = [transfer(1, 40_000), Step::Wait(1), Step::Kernel(call(1, 1, 1, 1))];
+    let mut sim = Simulator::traced();
+    let t = sim.run(&p, &steps, k);
+    let spans = sim.take_trace();
+    let sum = |lane: Lane| spans.iter().filter(|s| s.lane == lane).map(|s| s.end - s.begin).sum::<f64>();
+    assert!((sum(Lane::Compute) - t.compute_cycles).abs() < 1e-6, "{spans:?} vs {t:?}");
+    assert!((sum(Lane::DmaWait) - t.wait_cycles).abs() < 1e-6, "{spans:?} vs {t:?}");
+    let dma = p.transfer_cycles(Engine::ClusterDma, &Copy3d::linear(40_000));
+    assert!((sum(Lane::ClusterDma) - dma).abs() < 1e-6);
+    assert_eq!(simulate(&p, &steps, k), t, "tracing changes nothing");
+    assert!(Simulator::default().take_trace().is_empty());
+}
