@@ -369,8 +369,8 @@ pub(crate) fn network_h(plan: &DeployPlan, l3_file_bytes: usize) -> Result<Strin
     let _ = writeln!(s, "#define NETWORK_LAYERS {}u", plan.layers.len());
     let _ = writeln!(s, "/* Transfers in flight at once, at most; the bytes one engine command may move. */");
     let _ = writeln!(s, "#define NETWORK_MAX_IN_FLIGHT {}u", plan.max_in_flight().max(1));
-    let _ = writeln!(s, "#define NETWORK_MAX_COMMAND_BYTES {}u", plan.max_command_bytes);
-    let _ = writeln!(s, "#define NETWORK_RAM_MAX_COMMAND_BYTES {}u", plan.ram_max_command_bytes);
+    let _ = writeln!(s, "#define NETWORK_MAX_COMMAND_BYTES {}u", plan.max_command_bytes());
+    let _ = writeln!(s, "#define NETWORK_RAM_MAX_COMMAND_BYTES {}u", plan.ram_max_command_bytes());
     let _ = writeln!(s, "/* The cluster stacks the plan's L1 budget leaves room for: master core, each worker. */");
     let _ = writeln!(s, "#define NETWORK_MASTER_STACK_BYTES {}u", plan.budgets.master_stack);
     let _ = writeln!(s, "#define NETWORK_SLAVE_STACK_BYTES {}u\n", plan.budgets.slave_stack);

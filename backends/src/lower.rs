@@ -263,8 +263,8 @@ pub fn lower(valid: Valid<'_>) -> Result<Lowered> {
         offset,
         post: posts(&io.post, row),
         heads: io.heads.iter().map(|h| (h.name.clone(), h.start, h.count, posts(&h.post, h.count))).collect(),
-        max_command_bytes: plan.max_command_bytes,
-        ram_max_command_bytes: plan.ram_max_command_bytes,
+        max_command_bytes: plan.max_command_bytes(),
+        ram_max_command_bytes: plan.ram_max_command_bytes(),
     })
 }
 

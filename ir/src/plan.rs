@@ -646,7 +646,6 @@ pub struct Budgets {
 #[serde(deny_unknown_fields)]
 pub struct DeployPlan {
     pub model: String,
-    pub target: String,
     pub policy: Policy,
     pub budgets: Budgets,
     pub code: CodeInfo,
@@ -663,10 +662,6 @@ pub struct DeployPlan {
     pub layers: Vec<LayerPlan>,
     /// Transfers before the first layer (e.g. the first layer's weights from L3).
     pub prologue: Vec<Step>,
-    /// The most bytes one cluster-DMA command may move, and one HyperRAM request (the target's,
-    /// 4-byte multiples); a platform layer splits longer rows.
-    pub max_command_bytes: u32,
-    pub ram_max_command_bytes: u32,
     /// The target description the plan was made for (written as the target file: parameters
     /// with units and sources, read back with the same checks), so that its consumers need
     /// nothing else.
@@ -674,6 +669,17 @@ pub struct DeployPlan {
 }
 
 impl DeployPlan {
+    /// The most bytes one cluster-DMA command may move, and one HyperRAM request (the plan's
+    /// target's figures; the validator requires 4-byte multiples); a platform layer splits
+    /// longer rows.
+    pub fn max_command_bytes(&self) -> u32 {
+        self.target_file.figures.cluster_dma_max_command_bytes
+    }
+
+    pub fn ram_max_command_bytes(&self) -> u32 {
+        self.target_file.figures.ram_max_command_bytes
+    }
+
     /// The buffer at `index` of `buffers` (a layer's `input_buffers`/`output_buffer`; in range
     /// in a validated plan).
     pub fn buffer(&self, index: u32) -> Option<&BufferInfo> {

@@ -205,11 +205,12 @@ impl<'p> Checker<'p> {
         if plan.layers.is_empty() {
             return Err("the plan has no layers".into());
         }
-        for (name, v) in
-            [("max_command_bytes", plan.max_command_bytes), ("ram_max_command_bytes", plan.ram_max_command_bytes)]
-        {
+        for (name, v) in [
+            ("cluster_dma_max_command_bytes", plan.max_command_bytes()),
+            ("ram_max_command_bytes", plan.ram_max_command_bytes()),
+        ] {
             if v == 0 || v % 4 != 0 {
-                return Err(format!("{name} {v} is not a positive multiple of 4"));
+                return Err(format!("target_file: {name} {v} is not a positive multiple of 4"));
             }
         }
         // The emitted code allocates `used` bytes of each level: everything must lie inside.

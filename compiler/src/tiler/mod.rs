@@ -388,7 +388,6 @@ fn place_and_schedule(tiling: &Tiling<'_>, opts: &PlanOptions, b: Budgets) -> Re
     let last = &specs[specs.len() - 1];
     Ok(DeployPlan {
         model: graph.name.clone(),
-        target: target.name.clone(),
         policy: opts.policy,
         budgets: b,
         code: frontnet_ir::plan::CodeInfo {
@@ -413,8 +412,6 @@ fn place_and_schedule(tiling: &Tiling<'_>, opts: &PlanOptions, b: Budgets) -> Re
         buffers,
         layers,
         prologue,
-        max_command_bytes: target.figures.cluster_dma_max_command_bytes,
-        ram_max_command_bytes: target.figures.ram_max_command_bytes,
         target_file: target.clone(),
     })
 }

@@ -182,8 +182,11 @@ fn engine_commands_stay_off_the_sdk_slow_paths() {
                 let near_is_dst =
                     matches!((t.engine, t.dst.level), (Engine::ClusterDma, Level::L1) | (Engine::MicroDma, Level::L2));
                 let near1 = if near_is_dst { t.copy.dst_stride1 } else { t.copy.src_stride1 };
-                let max =
-                    if t.engine == Engine::ClusterDma { plan.max_command_bytes } else { plan.ram_max_command_bytes };
+                let max = if t.engine == Engine::ClusterDma {
+                    plan.max_command_bytes()
+                } else {
+                    plan.ram_max_command_bytes()
+                };
                 for size in t.copy.command_sizes(max, near1) {
                     match t.engine {
                         Engine::ClusterDma => {
