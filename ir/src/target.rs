@@ -246,8 +246,9 @@ impl Target {
 impl TryFrom<TargetFile> for Target {
     type Error = String;
 
+    /// Deserialized as a plan's `target_file` (a target file's own text goes through `parse`).
     fn try_from(file: TargetFile) -> Result<Target, String> {
-        Target::from_file(file)
+        Target::from_file(file).map_err(|e| format!("target_file: {e}"))
     }
 }
 
