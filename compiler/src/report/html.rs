@@ -49,31 +49,39 @@ return up?n:-n;});rows.forEach(function(r){b.appendChild(r);});});})(i);}\
 var m=/^#sort=(\\d+)$/.exec(location.hash);if(m&&hs[+m[1]]){hs[+m[1]].click();}\
 document.body.dataset.ready=String(b.rows.length);})();";
 
-fn cells(l: &LayerRow) -> Vec<Cell> {
+/// A layer's row as (column header, cell): the headers come from the same list as the cells.
+fn cells(l: &LayerRow) -> Vec<(&'static str, Cell)> {
     let num = |v: f64, shown: String| Cell::Number(v, shown);
     let int = |v: u64| Cell::Number(v as f64, thousands(v));
-    let mut c = vec![Cell::Text(l.name.clone()), Cell::Text(l.op.clone()), int(l.macs), int(l.params)];
+    let mut c = vec![
+        ("layer", Cell::Text(l.name.clone())),
+        ("op", Cell::Text(l.op.clone())),
+        ("MACs", int(l.macs)),
+        ("params", int(l.params)),
+    ];
     match &l.deploy {
         Some(d) => {
-            c.push(num(d.index as f64, d.index.to_string()));
-            c.push(Cell::Text(format!("{}x{}x{}", d.tile[0], d.tile[1], d.tile[2])));
-            c.push(int(u64::from(d.tiles)));
-            c.push(int(u64::from(d.cores)));
-            c.push(Cell::Text(format!("{}/{}", d.input_dtype, d.output_dtype)));
-            c.push(int(d.l1_bytes));
-            c.push(int(d.l2_resident.total));
-            c.push(int(d.live_activation_bytes));
-            c.push(int(d.cycles));
-            c.push(num(d.frame_percent, format!("{:.1}", d.frame_percent)));
-            c.push(num(d.latency_ms, format!("{:.3}", d.latency_ms)));
-            c.push(num(d.mac_per_cycle, format!("{:.2}", d.mac_per_cycle)));
             let wait = d.dma_wait_cycles + d.udma_wait_cycles;
             let share = if d.cycles > 0 { 100.0 * wait as f64 / d.cycles as f64 } else { 0.0 };
-            c.push(Cell::Text(d.bound.to_string()));
-            c.push(num(share, format!("{share:.0}")));
-            c.push(num(d.energy_uj, format!("{:.1}", d.energy_uj)));
+            c.extend([
+                ("#", num(d.index as f64, d.index.to_string())),
+                ("tile HxWxC", Cell::Text(format!("{}x{}x{}", d.tile[0], d.tile[1], d.tile[2]))),
+                ("tiles", int(u64::from(d.tiles))),
+                ("cores", int(u64::from(d.cores))),
+                ("in/out", Cell::Text(format!("{}/{}", d.input_dtype, d.output_dtype))),
+                ("L1 B", int(d.l1_bytes)),
+                ("L2 in use B", int(d.l2_resident.total)),
+                ("live act B", int(d.live_activation_bytes)),
+                ("cycles", int(d.cycles)),
+                ("% frame", num(d.frame_percent, format!("{:.1}", d.frame_percent))),
+                ("ms", num(d.latency_ms, format!("{:.3}", d.latency_ms))),
+                ("MAC/cycle", num(d.mac_per_cycle, format!("{:.2}", d.mac_per_cycle))),
+                ("limit", Cell::Text(d.bound.to_string())),
+                ("% waiting", num(share, format!("{share:.0}"))),
+                ("energy µJ", num(d.energy_uj, format!("{:.1}", d.energy_uj))),
+            ]);
         }
-        None => c.push(int(l.activation_bytes)),
+        None => c.push(("act bytes", int(l.activation_bytes))),
     }
     c
 }
@@ -81,32 +89,9 @@ fn cells(l: &LayerRow) -> Vec<Cell> {
 /// The page: `text` is the text report (its plan summary is shown whole), `figures` the SVGs by
 /// name.
 pub fn render(r: &Report, text: &str, figures: &[(&str, String)]) -> String {
-    let deployed = r.layers.iter().any(|l| l.deploy.is_some());
-    let headers: &[&str] = if deployed {
-        &[
-            "layer",
-            "op",
-            "MACs",
-            "params",
-            "#",
-            "tile HxWxC",
-            "tiles",
-            "cores",
-            "in/out",
-            "L1 B",
-            "L2 in use B",
-            "live act B",
-            "cycles",
-            "% frame",
-            "ms",
-            "MAC/cycle",
-            "limit",
-            "% waiting",
-            "energy µJ",
-        ]
-    } else {
-        &["layer", "op", "MACs", "params", "act bytes"]
-    };
+    let rows: Vec<(&str, Vec<(&str, Cell)>)> = r.layers.iter().map(|l| (l.name.as_str(), cells(l))).collect();
+    // Every row has the first one's columns (all deployed, or a float model's all not).
+    let headers: Vec<&str> = rows.first().map(|(_, c)| c.iter().map(|(h, _)| *h).collect()).unwrap_or_default();
     let mut out = String::new();
     let title = escape(&format!("{} on {}", r.model, r.target));
     let _ = write!(
@@ -124,14 +109,15 @@ pub fn render(r: &Report, text: &str, figures: &[(&str, String)]) -> String {
         let _ = writeln!(out, "<p><strong>{}</strong></p>", escape(note));
     }
     out.push_str("<table id=\"layers\"><thead><tr>");
+    let text_column = |i: usize| rows.first().is_some_and(|(_, c)| matches!(c[i].1, Cell::Text(_)));
     for (i, h) in headers.iter().enumerate() {
-        let class = if i < 2 || *h == "tile HxWxC" || *h == "in/out" || *h == "limit" { " class=\"t\"" } else { "" };
+        let class = if text_column(i) { " class=\"t\"" } else { "" };
         let _ = write!(out, "<th{class}>{}</th>", escape(h));
     }
     out.push_str("</tr></thead>\n<tbody>\n");
-    for l in &r.layers {
-        let _ = write!(out, "<tr data-layer=\"{}\">", escape(&l.name));
-        for c in cells(l) {
+    for (name, row) in rows {
+        let _ = write!(out, "<tr data-layer=\"{}\">", escape(name));
+        for (_, c) in row {
             match c {
                 Cell::Text(s) => {
                     let _ = write!(out, "<td class=\"t\">{}</td>", escape(&s));
