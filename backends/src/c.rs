@@ -413,6 +413,14 @@ fn requant_mode_c(m: rt::RequantMode) -> &'static str {
     }
 }
 
+fn split_c(s: rt::CoreSplit) -> &'static str {
+    match s {
+        rt::CoreSplit::Pixels => "FN_SPLIT_PIXELS",
+        rt::CoreSplit::Channels => "FN_SPLIT_CHANNELS",
+        rt::CoreSplit::Grid => "FN_SPLIT_GRID",
+    }
+}
+
 fn requant_c(r: &rt::Requant) -> String {
     format!("{{.shift = {}u, .lo = {}LL, .hi = {}LL}}", r.shift, r.lo, r.hi)
 }
@@ -470,7 +478,7 @@ fn kernel_fields(step: &rt::Step) -> Option<CCall> {
             param_bytes,
             ref rq,
             requant_mode,
-            split_channels,
+            split,
             uses_im2col,
             pool,
             out_h,
@@ -510,7 +518,7 @@ fn kernel_fields(step: &rt::Step) -> Option<CCall> {
                 ("param_bytes", u(param_bytes)),
                 ("rq", requant_c(rq)),
                 ("requant_mode", requant_mode_c(requant_mode).into()),
-                ("split_channels", flag(split_channels)),
+                ("split", split_c(split).into()),
                 ("uses_im2col", flag(uses_im2col)),
                 ("pool", flag(pool.is_some())),
                 ("pool_k_h", u(p.k_h)),
@@ -945,7 +953,7 @@ mod tests {
             param_bytes: 4,
             rq,
             requant_mode: rt::RequantMode::Wide,
-            split_channels: false,
+            split: rt::CoreSplit::Pixels,
             uses_im2col: false,
             pool: Some(rt::PoolWindow { k_h: 2, k_w: 2, s_h: 2, s_w: 2 }),
             out_h: 1,

@@ -3,9 +3,10 @@
 //! Rust crate as `static` tables, the C folder as designated initializers of fn_runtime.h's
 //! structs — so the two cannot lower a field differently.
 
-use frontnet_ir::plan::{Affine, Kernel, KernelCall, LayerPlan, PostOp, RequantMode, Step, WorkSplit};
+use frontnet_ir::plan::{Affine, Kernel, KernelCall, LayerPlan, PostOp, RequantMode, Step};
 use frontnet_ir::plan_valid::Valid;
 use frontnet_runtime_gap8::args as rt;
+use frontnet_runtime_gap8::kernels::conv;
 
 use crate::{BackendError, Result};
 
@@ -99,15 +100,7 @@ fn kernel(lp: &LayerPlan, k: &KernelCall) -> Result<rt::Step> {
     };
     Ok(match &lp.kernel {
         Kernel::Conv(a) => {
-            let windows = lp.requant == RequantMode::Window;
-            let im2col = frontnet_runtime_gap8::abi::im2col_layout(
-                a.weights_per_channel,
-                lp.cores,
-                o.c,
-                windows,
-                a.im2col_columns(),
-            );
-            rt::Step::Conv(rt::ConvArgs {
+            let mut args = rt::ConvArgs {
                 input,
                 out: k.out_addr,
                 weights: k.weights_addr.unwrap_or(0),
@@ -116,9 +109,10 @@ fn kernel(lp: &LayerPlan, k: &KernelCall) -> Result<rt::Step> {
                 scratch: k.scratch_addr.unwrap_or(0),
                 im2col: k.im2col_addr.unwrap_or(0),
                 im2col_bytes: k.im2col_bytes,
-                im2col_core_bytes: im2col.per_core,
-                im2col_weights: k.im2col_addr.map_or(0, |at| at + im2col.packed_weights),
-                im2col_windows: k.im2col_addr.map_or(0, |at| at + im2col.windows),
+                // Placed below, where the kernel ABI lays the call's buffer out.
+                im2col_core_bytes: 0,
+                im2col_weights: 0,
+                im2col_windows: 0,
                 in_h: i.h,
                 in_w: i.w,
                 in_c: i.c,
@@ -142,7 +136,7 @@ fn kernel(lp: &LayerPlan, k: &KernelCall) -> Result<rt::Step> {
                     RequantMode::Split => rt::RequantMode::Split,
                     RequantMode::Wide => rt::RequantMode::Wide,
                 },
-                split_channels: k.split == WorkSplit::Channels,
+                split: k.split.core_split(),
                 uses_im2col: a.im2col,
                 pool: a.pool.map(|p| rt::PoolWindow {
                     k_h: p.kernel[0],
@@ -152,7 +146,13 @@ fn kernel(lp: &LayerPlan, k: &KernelCall) -> Result<rt::Step> {
                 }),
                 out_h: o.h,
                 out_w: o.w,
-            })
+            };
+            let pixels = conv::out_h(&args).saturating_mul(conv::out_w(&args));
+            let im2col = args.im2col_layout(lp.cores, pixels);
+            args.im2col_core_bytes = im2col.per_core;
+            args.im2col_weights = k.im2col_addr.map_or(0, |at| at + im2col.packed_weights);
+            args.im2col_windows = k.im2col_addr.map_or(0, |at| at + im2col.windows);
+            rt::Step::Conv(args)
         }
         Kernel::MaxPool(p) => pool(p.kernel, p.stride, false, false, 1, 0, rt::Requant { shift: 0, lo: 0, hi: 255 }),
         Kernel::AvgPool(a) => {

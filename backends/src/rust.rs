@@ -174,6 +174,8 @@ fn tables_rs(plan: &DeployPlan, low: &Lowered) -> String {
          #[allow(unused_imports)]\n\
          use frontnet_runtime_gap8::args::RequantMode::{Narrow, Split, Wide, Window};\n\
          #[allow(unused_imports)]\n\
+         use frontnet_runtime_gap8::args::CoreSplit::{Channels, Grid, Pixels};\n\
+         #[allow(unused_imports)]\n\
          use frontnet_runtime_gap8::args::{\n    \
          Addr, Affine, AddArgs, ConvArgs, Copy3d, Head, Layer, LinearArgs, NetworkDesc, OutputDesc, PoolArgs,\n    \
          PoolWindow, Region, Requant, RequantArgs, Step, Transfer,\n};\n\n",

@@ -193,9 +193,24 @@ pub enum WorkSplit {
     /// Each core a contiguous run of output-channel blocks of every pixel: for tiles with
     /// fewer pixel pairs than cores; every core then builds every pixel's im2col column.
     Channels,
+    /// The tile's im2col columns built once, every pixel's into one buffer all cores read (each
+    /// core builds a share), then each core a contiguous run of the (pixel pair, channel block)
+    /// grid: for tiles of few pixels and few channels, where neither run alone keeps the cores
+    /// busy. The buffer holds a column per conv pixel, not two per core.
+    Grid,
 }
 
 impl WorkSplit {
+    /// The kernels' number for the split (the lowering writes it into the call's arguments).
+    pub const fn core_split(self) -> frontnet_runtime_gap8::abi::CoreSplit {
+        use frontnet_runtime_gap8::abi::CoreSplit;
+        match self {
+            WorkSplit::Pixels => CoreSplit::Pixels,
+            WorkSplit::Channels => CoreSplit::Channels,
+            WorkSplit::Grid => CoreSplit::Grid,
+        }
+    }
+
     /// The split for `pixels` output pixels of `channels` channels, `block` channels at a time
     /// on `cores`: channel blocks only when they at least halve the busiest core's share of
     /// inner-kernel passes (the repeated im2col and per-pixel work eat the rest; measured on

@@ -16,7 +16,7 @@ use frontnet_runtime_gap8::abi;
 
 use crate::DType;
 use crate::plan::{
-    Addr, DeployPlan, Engine, Kernel, KernelCall, LayerPlan, Level, Region, RequantMode, Step, Transfer,
+    Addr, DeployPlan, Engine, Kernel, KernelCall, LayerPlan, Level, Region, RequantMode, Step, Transfer, WorkSplit,
 };
 use crate::ranges::Ranges;
 
@@ -775,12 +775,27 @@ impl<'p> Checker<'p> {
                             c.groups
                         ));
                     }
-                    let need =
-                        abi::im2col_layout(taps, lp.cores, oc, mode == RequantMode::Window, c.im2col_columns()).bytes;
-                    if call.im2col_addr.is_none() || call.im2col_bytes < need {
+                    let each = c.im2col_columns();
+                    if call.split == WorkSplit::Grid && !abi::grid_applies(each) {
                         return Err(format!(
-                            "its im2col buffer holds {} B; the im2col path of {oc} channels on {} cores needs {need} B",
-                            call.im2col_bytes, lp.cores
+                            "a Grid split shares pixel pairs' columns; the fused pool's cores gather {each} columns each"
+                        ));
+                    }
+                    let (i, p) = (&call.input, call.pads);
+                    let pixels = lp
+                        .kernel
+                        .conv_extent(0, i.h, p[0].saturating_add(p[2]))
+                        .saturating_mul(lp.kernel.conv_extent(1, i.w, p[1].saturating_add(p[3])));
+                    let columns = abi::columns_of(call.split.core_split(), lp.cores, each, pixels);
+                    let need = abi::im2col_layout(taps, columns, oc, mode == RequantMode::Window).bytes;
+                    if call.im2col_addr.is_none() || call.im2col_bytes < need {
+                        let whose = match columns {
+                            abi::Columns::Shared { pixels } => format!("shared by {pixels} pixels"),
+                            abi::Columns::PerCore { cores, .. } => format!("on {cores} cores"),
+                        };
+                        return Err(format!(
+                            "its im2col buffer holds {} B; the im2col path of {oc} channels {whose} needs {need} B",
+                            call.im2col_bytes
                         ));
                     }
                 }

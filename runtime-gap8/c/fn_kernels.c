@@ -730,6 +730,20 @@ FN_INLINE void column_of(const fn_conv_args *a, const window_geometry *g, const 
         im2col(a, x, oy, ox, col, n4);
 }
 
+/* A conv call's preparation fork: conv_prepare's weights and windows when it has them, and for
+ * a grid split, split over the cores by pixel, every conv pixel's column (one buffer, read by
+ * every core of the next fork). */
+static void conv_prepare_all(void *arg) {
+    const fn_conv_args *a = arg;
+    uint32_t n = conv_taps(a), n4 = round4(n), wo = conv_out_w(a), lo, hi;
+    if (n != n4 || (int)a->requant_mode == FN_RQ_WINDOW) conv_prepare(arg);
+    if (a->split != FN_SPLIT_GRID) return;
+    uint8_t *l1 = fn_memory(FN_L1), *col = l1 + a->im2col;
+    window_geometry g = geometry_of(a);
+    share(conv_out_h(a) * wo, &lo, &hi);
+    for (uint32_t i = lo; i < hi; i++) column_of(a, &g, l1 + a->in, i / wo, i % wo, col + i * n4, n4);
+}
+
 #ifdef FN_XPULPV2
 /* clamp(v, lo, hi) in two instructions (p.max, p.min). */
 FN_INLINE int32_t clamp32(int32_t v, int32_t lo, int32_t hi) {
@@ -881,6 +895,39 @@ static void conv_pool_body(void *arg) {
 }
 #endif
 
+/* Channels c_lo .. c_hi - 1 of the pixel pair whose first column is p (the second follows it
+ * when `two`), four at a time; outputs from out (the first pixel's channel 0). */
+FN_INLINE void pair_blocks(const conv_rq *rq, const uint8_t *p, int two, const int8_t *w, uint32_t n4, uint8_t *out,
+                           uint32_t oc, uint32_t c_lo, uint32_t c_hi) {
+    const uint8_t *second = two ? p + n4 : p;
+#ifdef FN_XPULPV2
+    uint8_t spare[4];
+    uint32_t co4 = c_lo + ((c_hi - c_lo) & ~3u);
+    for (uint32_t co = c_lo; co < co4; co += 4)
+        group_4x2(p, second, w + co * n4, n4, rq, co, out + co, two ? out + oc + co : spare);
+    for (uint32_t co = co4; co < c_hi; co += 4) {
+#else
+    for (uint32_t co = c_lo; co < c_hi; co += 4) {
+#endif
+        int32_t acc[8];
+        uint32_t group = c_hi - co < 4 ? c_hi - co : 4;
+        if (group == 4) {
+#ifndef FN_XPULPV2
+            if (!two) {
+                dot_4x1(p, w + co * n4, n4, n4, acc);
+            } else
+#endif
+                dot_4x2(p, second, w + co * n4, n4, n4, acc);
+        } else {
+            for (uint32_t j = 0; j < group; j++) {
+                acc[j] = dot(p, w + (co + j) * n4, n4);
+                acc[4 + j] = dot(second, w + (co + j) * n4, n4);
+            }
+        }
+        store_group(rq, out + co, two ? oc : 0, co, group, acc);
+    }
+}
+
 FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
     const fn_conv_args a = *args; /* one read of the L2 arguments */
     uint8_t *l1 = fn_memory(FN_L1);
@@ -891,9 +938,21 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
     uint8_t *p = l1 + a.im2col + fn_core_id() * a.im2col_core_bytes, *q = p + n4;
     conv_rq rq = conv_rq_of(&a, l1, window_table(&a), mode);
     /* This core's pixels [first, last) (row-major) and channels [c_lo, c_hi): a run of pixel
-     * pairs, or (split_channels) a run of 4-channel blocks of every pixel. */
+     * pairs, or (FN_SPLIT_CHANNELS) a run of 4-channel blocks of every pixel. */
     uint32_t pixels = ho * wo, first = 0, last = pixels, c_lo = 0, c_hi = oc;
-    if (a.split_channels) {
+    if (a.split == FN_SPLIT_GRID) {
+        /* The columns conv_prepare_all built; pair-major items, so that a core's consecutive
+         * items mostly share their columns. */
+        uint32_t groups = (oc + FN_COUT_BLOCK - 1) / FN_COUT_BLOCK;
+        share((pixels + 1) / 2 * groups, &lo, &hi);
+        for (uint32_t item = lo; item < hi; item++) {
+            uint32_t i = 2 * (item / groups), co = item % groups * FN_COUT_BLOCK;
+            pair_blocks(&rq, l1 + a.im2col + i * n4, i + 1 < pixels, w, n4, dst + i * oc, oc, co,
+                        co + FN_COUT_BLOCK < oc ? co + FN_COUT_BLOCK : oc);
+        }
+        return;
+    }
+    if (a.split == FN_SPLIT_CHANNELS) {
         share((oc + FN_COUT_BLOCK - 1) / FN_COUT_BLOCK, &c_lo, &c_hi);
         c_lo *= FN_COUT_BLOCK, c_hi = c_hi * FN_COUT_BLOCK < oc ? c_hi * FN_COUT_BLOCK : oc;
         if (c_lo >= c_hi) last = 0;
@@ -920,36 +979,7 @@ FN_INLINE void conv_im2col(const fn_conv_args *args, int mode) {
             im2col(&a, x, oy2, ox2, q, n4);
         oy = oy2, ox = ox2 + 1;
         if (ox == wo) ox = 0, oy++;
-        {
-            const uint8_t *second = two ? q : p;
-            uint8_t *out = dst + i * oc;
-#ifdef FN_XPULPV2
-            uint8_t spare[4];
-            uint32_t co4 = c_lo + ((c_hi - c_lo) & ~3u);
-            for (uint32_t co = c_lo; co < co4; co += 4)
-                group_4x2(p, second, w + co * n4, n4, &rq, co, out + co, two ? out + oc + co : spare);
-            for (uint32_t co = co4; co < c_hi; co += 4) {
-#else
-            for (uint32_t co = c_lo; co < c_hi; co += 4) {
-#endif
-                int32_t acc[8];
-                uint32_t group = c_hi - co < 4 ? c_hi - co : 4;
-                if (group == 4) {
-#ifndef FN_XPULPV2
-                    if (!two) {
-                        dot_4x1(p, w + co * n4, n4, n4, acc);
-                    } else
-#endif
-                        dot_4x2(p, second, w + co * n4, n4, n4, acc);
-                } else {
-                    for (uint32_t j = 0; j < group; j++) {
-                        acc[j] = dot(p, w + (co + j) * n4, n4);
-                        acc[4 + j] = dot(second, w + (co + j) * n4, n4);
-                    }
-                }
-                store_group(&rq, out + co, two ? oc : 0, co, group, acc);
-            }
-        }
+        pair_blocks(&rq, p, two, w, n4, dst + i * oc, oc, c_lo, c_hi);
     }
 }
 
@@ -1215,7 +1245,8 @@ void fn_conv(const fn_conv_args *a) {
     }
     if (a->uses_im2col) {
         uint32_t n = conv_taps(a);
-        if (n != round4(n) || (int)a->requant_mode == FN_RQ_WINDOW) fork_team(conv_prepare, a);
+        if (n != round4(n) || (int)a->requant_mode == FN_RQ_WINDOW || a->split == FN_SPLIT_GRID)
+            fork_team(conv_prepare_all, a);
         fork_team(conv_im2col_body, a);
     } else {
         fork_team(conv_rows, a);

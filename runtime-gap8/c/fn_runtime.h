@@ -82,7 +82,7 @@ typedef struct {
     uint32_t param_bytes;
     fn_requant rq;
     uint32_t requant_mode;                             /* FN_RQ_*: how the plan has it requantize */
-    uint32_t split_channels;                           /* 1: cores share 4-channel blocks, not pixel pairs */
+    uint32_t split;                                    /* FN_SPLIT_*: how the cores share the im2col path */
     uint32_t uses_im2col;                              /* 1: the plan runs im2col, 0: direct loops */
     uint32_t pool, pool_k_h, pool_k_w, pool_s_h, pool_s_w, out_h, out_w;
 } fn_conv_args;

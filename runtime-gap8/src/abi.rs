@@ -32,12 +32,14 @@ pub const fn round4(n: u32) -> u32 {
     (n + 3) & !3
 }
 
-/// Where the parts of a conv call's im2col buffer lie, as offsets from its start: each core's
-/// `columns` word-padded columns ([`im2col_columns`]), then (when a weight row is not whole words) the call's
-/// weight rows padded to words, then (window mode) the channels' requantization windows.
+/// Where the parts of a conv call's im2col buffer lie, as offsets from its start: the columns
+/// ([`Columns`]: each core's own, or one per pixel shared by all), then (when a weight row is
+/// not whole words) the call's weight rows padded to words, then (window mode) the channels'
+/// requantization windows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Im2colLayout {
-    /// Bytes of one core's columns.
+    /// Bytes from one core's columns to the next's (shared columns: from one pixel's column to
+    /// the next's).
     pub per_core: u32,
     pub packed_weights: u32,
     pub windows: u32,
@@ -45,18 +47,61 @@ pub struct Im2colLayout {
     pub bytes: u32,
 }
 
-/// The im2col buffer of a conv call with `taps` taps per output (`k_h·k_w·cin`), computed on
-/// `cores` cores for `out_c` output channels, `columns` columns per core, with the window table
-/// when `windows`. Saturating: a plan file's figures may be anything, and a saturated size
-/// never fits.
-pub const fn im2col_layout(taps: u32, cores: u32, out_c: u32, windows: bool, columns: u32) -> Im2colLayout {
+/// The im2col columns a conv call's buffer holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Columns {
+    /// Each of `cores` cores `each` columns of its own ([`im2col_columns`]).
+    PerCore { cores: u32, each: u32 },
+    /// One column for each of the call's `pixels` conv pixels, built once and read by every
+    /// core (the grid split).
+    Shared { pixels: u32 },
+}
+
+/// How a call's cores share an im2col conv: the numbers `ConvArgs::split` and the C kernels'
+/// `split` field carry.
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CoreSplit {
+    /// Runs of pixel pairs, all channels; each core its own columns.
+    #[default]
+    Pixels = 0,
+    /// Runs of 4-channel blocks of every pixel; each core its own columns of every pixel.
+    Channels = 1,
+    /// Every pixel's column built once (a share by each core), then runs of the
+    /// (pixel pair, channel block) grid.
+    Grid = 2,
+}
+
+/// The im2col buffer of a conv call with `taps` taps per output (`k_h·k_w·cin`) for `out_c`
+/// output channels, holding `columns`, with the window table when `windows`. Saturating: a
+/// plan file's figures may be anything, and a saturated size never fits.
+pub const fn im2col_layout(taps: u32, columns: Columns, out_c: u32, windows: bool) -> Im2colLayout {
     let padded = round4(if taps > u32::MAX - 3 { u32::MAX - 3 } else { taps });
-    let per_core = columns.saturating_mul(padded);
-    let packed_weights = cores.saturating_mul(per_core);
+    let (per_core, packed_weights) = match columns {
+        Columns::PerCore { cores, each } => {
+            let per_core = each.saturating_mul(padded);
+            (per_core, cores.saturating_mul(per_core))
+        }
+        Columns::Shared { pixels } => (padded, pixels.saturating_mul(padded)),
+    };
     let weight_copy = if padded == taps { 0 } else { out_c.saturating_mul(padded) };
     let window_start = packed_weights.saturating_add(weight_copy);
     let table = if windows { out_c.saturating_mul(WINDOW_BYTES_PER_CHANNEL) } else { 0 };
     Im2colLayout { per_core, packed_weights, windows: window_start, bytes: window_start.saturating_add(table) }
+}
+
+/// The columns of a call split `split` on `cores` cores, `each` columns a core when they are
+/// its own ([`im2col_columns`]), `pixels` conv pixels in the call.
+pub const fn columns_of(split: CoreSplit, cores: u32, each: u32, pixels: u32) -> Columns {
+    match split {
+        CoreSplit::Grid => Columns::Shared { pixels },
+        CoreSplit::Pixels | CoreSplit::Channels => Columns::PerCore { cores, each },
+    }
+}
+
+/// Whether a call may take the grid split: its columns are a pair's (not a fused pool's four).
+pub const fn grid_applies(each: u32) -> bool {
+    each == PIXEL_BLOCK
 }
 
 /// Whether a conv can take the im2col path: one group (every output reads every input channel)
@@ -135,7 +180,7 @@ fn floor_div(n: i128, d: i128) -> i128 {
 }
 
 /// The lines of `fn_abi.h`: the constants above as the C kernels read them.
-pub fn c_header_lines() -> [(&'static str, u32, &'static str); 7] {
+pub fn c_header_lines() -> [(&'static str, u32, &'static str); 10] {
     [
         ("FN_COUT_BLOCK", COUT_BLOCK, "output channels per pass of the 4x2 kernel"),
         ("FN_PIXEL_BLOCK", PIXEL_BLOCK, "output pixels per pass: im2col columns per core"),
@@ -144,6 +189,9 @@ pub fn c_header_lines() -> [(&'static str, u32, &'static str); 7] {
         ("FN_FUSED_POOL_MAX_TAPS", FUSED_POOL_MAX_TAPS, "taps up to which a 2x2/2 pool is fused on the accumulators"),
         ("FN_MAX_EXACT_TERMS", MAX_EXACT_TERMS, "8-bit products a 32-bit sum holds exactly"),
         ("FN_MAX_IN_FLIGHT", MAX_IN_FLIGHT, "transfers the platform layer tracks at once"),
+        ("FN_SPLIT_PIXELS", CoreSplit::Pixels as u32, "split: runs of pixel pairs, each core its own columns"),
+        ("FN_SPLIT_CHANNELS", CoreSplit::Channels as u32, "split: runs of channel blocks of every pixel"),
+        ("FN_SPLIT_GRID", CoreSplit::Grid as u32, "split: shared columns, runs of the (pair, block) grid"),
     ]
 }
 
@@ -194,13 +242,18 @@ mod tests {
     #[test]
     fn the_im2col_buffer_holds_columns_padded_weights_and_windows() {
         // 27 taps pad to 28: 2 columns of 28 B on each of 8 cores, 16 rows of 28 B, 16 windows.
-        let l = im2col_layout(27, 8, 16, true, PIXEL_BLOCK);
+        let l = im2col_layout(27, Columns::PerCore { cores: 8, each: PIXEL_BLOCK }, 16, true);
         assert_eq!((l.per_core, l.packed_weights, l.windows, l.bytes), (56, 448, 448 + 448, 448 + 448 + 128));
         // Whole words: no weight copy; no windows.
-        assert_eq!(im2col_layout(32, 2, 16, false, PIXEL_BLOCK).bytes, 128);
-        assert_eq!(im2col_layout(u32::MAX, u32::MAX, u32::MAX, true, PIXEL_BLOCK).bytes, u32::MAX);
+        assert_eq!(im2col_layout(32, Columns::PerCore { cores: 2, each: PIXEL_BLOCK }, 16, false).bytes, 128);
+        let huge = Columns::PerCore { cores: u32::MAX, each: PIXEL_BLOCK };
+        assert_eq!(im2col_layout(u32::MAX, huge, u32::MAX, true).bytes, u32::MAX);
+        // Shared columns: one per pixel, one column's bytes apart, whatever the cores.
+        let shared = im2col_layout(27, Columns::Shared { pixels: 6 }, 16, false);
+        assert_eq!((shared.per_core, shared.packed_weights, shared.bytes), (28, 168, 168 + 16 * 28));
         // A fused pool's cores gather the window's four columns.
-        assert_eq!(im2col_layout(25, 8, 32, false, im2col_columns(Some([2, 2, 2, 2]), 25)).per_core, 112);
+        let fused = Columns::PerCore { cores: 8, each: im2col_columns(Some([2, 2, 2, 2]), 25) };
+        assert_eq!(im2col_layout(25, fused, 32, false).per_core, 112);
         assert_eq!(im2col_columns(Some([3, 3, 2, 2]), 25), PIXEL_BLOCK);
         assert_eq!(im2col_columns(Some([2, 2, 2, 2]), FUSED_POOL_MAX_TAPS + 1), PIXEL_BLOCK);
     }

@@ -2,6 +2,8 @@
 //! and the layers that group them. Plain data (`Copy`, no pointers), so an emitted crate holds
 //! them as `static` tables and the runtime checks them once, in `Network::new`.
 
+pub use crate::abi::CoreSplit;
+
 /// A memory level of the plan: L1 the cluster scratchpad, L2 the SoC memory, L3 the HyperRAM.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Level {
@@ -101,6 +103,14 @@ impl ConvArgs {
             taps,
         )
     }
+
+    /// The call's im2col buffer as the kernel ABI lays it out on `team` cores, for a conv tile
+    /// of `pixels` pixels (before a fused pool).
+    pub const fn im2col_layout(&self, team: u32, pixels: u32) -> crate::abi::Im2colLayout {
+        let taps = self.k_h.saturating_mul(self.k_w).saturating_mul(self.in_c);
+        let columns = crate::abi::columns_of(self.split, team, self.im2col_columns(), pixels);
+        crate::abi::im2col_layout(taps, columns, self.out_c, matches!(self.requant_mode, RequantMode::Window))
+    }
 }
 
 /// One tile of a convolution, optionally followed by a fused max-pool. Offsets are into L1.
@@ -141,8 +151,8 @@ pub struct ConvArgs {
     pub param_bytes: u32,
     pub rq: Requant,
     pub requant_mode: RequantMode,
-    /// The cores share 4-channel blocks of every pixel, not runs of pixel pairs.
-    pub split_channels: bool,
+    /// How the cores share the im2col path's work.
+    pub split: CoreSplit,
     /// The plan runs the im2col kernel (else the direct loops); `Network::new` checks that
     /// the call meets the path's preconditions (`abi::im2col_applies`, the buffer's bytes).
     pub uses_im2col: bool,

@@ -284,8 +284,11 @@ fn check_conv(a: &ConvArgs, team: u32, l1: usize) -> Result<(), &'static str> {
     if a.uses_im2col {
         let groups = if a.cin_g == a.in_c && !a.depthwise { 1 } else { 0 };
         ok(abi::im2col_applies(groups, taps32), "an im2col conv is grouped or has more taps than 32-bit sums hold")?;
-        let window = a.requant_mode == RequantMode::Window;
-        let layout = abi::im2col_layout(taps32, team, a.out_c, window, a.im2col_columns());
+        ok(
+            a.split != abi::CoreSplit::Grid || abi::grid_applies(a.im2col_columns()),
+            "a grid split on a conv whose cores gather a fused pool's columns",
+        )?;
+        let layout = a.im2col_layout(team, u32::try_from(ho * wo).unwrap_or(u32::MAX));
         ok(a.im2col_bytes >= layout.bytes, "a conv's im2col buffer is smaller than its path needs")?;
         let parts =
             (a.im2col_core_bytes, a.im2col_weights.wrapping_sub(a.im2col), a.im2col_windows.wrapping_sub(a.im2col));

@@ -164,7 +164,19 @@ mod tests {
             Step::Start(Transfer { id, src, dst, copy })
         }
 
-        const LAYOUT: abi::Im2colLayout = abi::im2col_layout(36, 2, 8, false, abi::PIXEL_BLOCK);
+        /// The conv on two cores, `split` as given: its im2col buffer as the ABI lays it out.
+        const fn conv(split: CoreSplit) -> ConvArgs {
+            let columns = abi::columns_of(split, 2, abi::PIXEL_BLOCK, 4);
+            let layout = abi::im2col_layout(36, columns, 8, false);
+            ConvArgs {
+                im2col_bytes: layout.bytes,
+                im2col_core_bytes: layout.per_core,
+                im2col_weights: 512 + layout.packed_weights,
+                im2col_windows: 512 + layout.windows,
+                split,
+                ..CONV
+            }
+        }
 
         const CONV: ConvArgs = ConvArgs {
             input: 0,
@@ -174,10 +186,10 @@ mod tests {
             lambda: 384,
             scratch: 0,
             im2col: 512,
-            im2col_bytes: LAYOUT.bytes,
-            im2col_core_bytes: LAYOUT.per_core,
-            im2col_weights: 512 + LAYOUT.packed_weights,
-            im2col_windows: 512 + LAYOUT.windows,
+            im2col_bytes: 0,
+            im2col_core_bytes: 0,
+            im2col_weights: 0,
+            im2col_windows: 0,
             in_h: 4,
             in_w: 4,
             in_c: 4,
@@ -196,57 +208,80 @@ mod tests {
             param_bytes: 4,
             rq: Requant { shift: 9, lo: 0, hi: 255 },
             requant_mode: RequantMode::Split,
-            split_channels: false,
+            split: CoreSplit::Pixels,
             uses_im2col: true,
             pool: None,
             out_h: 2,
             out_w: 2,
         };
 
-        static STEPS: [Step; 9] = [
-            copy(1, l2(0), l1(0), 64),
-            copy(2, l2(64), l1(64), 288),
-            copy(3, l2(352), l1(352), 64),
-            Step::Wait(1),
-            Step::Wait(2),
-            Step::Wait(3),
-            Step::Conv(CONV),
-            copy(4, l1(448), l2(416), 32),
-            Step::Wait(4),
-        ];
+        const fn steps(split: CoreSplit) -> [Step; 9] {
+            [
+                copy(1, l2(0), l1(0), 64),
+                copy(2, l2(64), l1(64), 288),
+                copy(3, l2(352), l1(352), 64),
+                Step::Wait(1),
+                Step::Wait(2),
+                Step::Wait(3),
+                Step::Conv(conv(split)),
+                copy(4, l1(448), l2(416), 32),
+                Step::Wait(4),
+            ]
+        }
 
-        static LAYERS: [Layer; 1] = [Layer {
-            name: "conv",
-            shape: &[2, 2, 8],
-            cores: 2,
-            steps: &STEPS,
-            output: Region { addr: l2(416), bytes: 32 },
-        }];
+        static PAIR_STEPS: [Step; 9] = steps(CoreSplit::Pixels);
+        static GRID_STEPS: [Step; 9] = steps(CoreSplit::Grid);
 
-        pub static DESC: NetworkDesc = NetworkDesc {
-            model: "conv",
-            l1_bytes: 1024,
-            l2_bytes: 448,
-            l3_bytes: 4,
-            l1_constants: &[],
-            input: Region { addr: l2(0), bytes: 64 },
-            output: Region { addr: l2(416), bytes: 32 },
-            prologue: &[],
-            layers: &LAYERS,
-            output_desc: OutputDesc { count: 32, int32: false, scale: &[1.0], offset: &[0.0], post: &[], heads: &[] },
-            max_command_bytes: 32764,
-            ram_max_command_bytes: 65532,
-        };
+        const fn layers(steps: &'static [Step]) -> [Layer; 1] {
+            [Layer { name: "conv", shape: &[2, 2, 8], cores: 2, steps, output: Region { addr: l2(416), bytes: 32 } }]
+        }
+
+        static PAIR_LAYERS: [Layer; 1] = layers(&PAIR_STEPS);
+        static GRID_LAYERS: [Layer; 1] = layers(&GRID_STEPS);
+
+        /// The network with the cores' pixel pairs, and with the columns shared (the grid).
+        pub static DESC: NetworkDesc = desc(&PAIR_LAYERS);
+        pub static GRID_DESC: NetworkDesc = desc(&GRID_LAYERS);
+
+        const fn desc(layers: &'static [Layer]) -> NetworkDesc {
+            NetworkDesc {
+                model: "conv",
+                l1_bytes: 1024,
+                l2_bytes: 448,
+                l3_bytes: 4,
+                l1_constants: &[],
+                input: Region { addr: l2(0), bytes: 64 },
+                output: Region { addr: l2(416), bytes: 32 },
+                prologue: &[],
+                layers,
+                output_desc: OutputDesc {
+                    count: 32,
+                    int32: false,
+                    scale: &[1.0],
+                    offset: &[0.0],
+                    post: &[],
+                    heads: &[],
+                },
+                max_command_bytes: 32764,
+                ram_max_command_bytes: 65532,
+            }
+        }
     }
 
     /// A 3x3 conv of 4 → 8 channels on the im2col path (the 4x2 kernel, 32-bit sums, split
-    /// requantization), its pixel pairs on two cores: the threaded runs (copies merged, and one
-    /// shared view as on the chip) equal the one in turn. Small enough for Miri, which checks
-    /// the whole kernel path for undefined behaviour and the shared view for data races.
+    /// requantization), its pixel pairs on two cores, and the same with the columns shared (the
+    /// grid: one core's columns read by the other): the threaded runs (copies merged, and one
+    /// shared view as on the chip) equal the one in turn, and the two splits agree. Small enough
+    /// for Miri, which checks the whole kernel path for undefined behaviour and the shared view
+    /// for data races.
     #[test]
     fn a_conv_runs_the_same_on_threads_and_in_turn() {
+        let pairs = conv_on_three_platforms(&conv_net::DESC);
+        assert_eq!(conv_on_three_platforms(&conv_net::GRID_DESC), pairs);
+    }
+
+    fn conv_on_three_platforms(desc: &'static crate::args::NetworkDesc) -> [u8; 32] {
         use crate::network::Network;
-        let desc = &conv_net::DESC;
         // Weights, then κ and λ (little-endian int32) after them; the frame.
         let mut constants = [0u8; 448];
         for (i, w) in constants[64..352].iter_mut().enumerate() {
@@ -272,6 +307,7 @@ mod tests {
         assert_eq!(threaded, in_turn);
         assert_eq!(shared, in_turn);
         assert!(threaded.iter().any(|&b| b != 0 && b != 255), "a test with outputs inside the clamp: {threaded:?}");
+        in_turn
     }
 
     #[test]

@@ -5,23 +5,23 @@
 
 /// Bytes per item, in `FEATURES` order.
 pub(super) const BYTES_PER_FEATURE: [f64; 17] = [
-    39839.86, // fixed
-    177.71,   // layers
-    60.34,    // cluster_transfers
-    67.99,    // micro_transfers
-    197.57,   // conv_calls
-    70.28,    // linear_calls
-    102.67,   // maxpool_calls
-    92.47,    // avgpool_calls
-    89.56,    // add_calls
-    51.65,    // requant_calls
-    2.13,     // long_offsets
-    2.27,     // long_ids
-    2857.81,  // l3_file
-    146.26,   // post_ops
-    150.92,   // heads
+    38560.09, // fixed
+    183.43,   // layers
+    58.96,    // cluster_transfers
+    67.1,     // micro_transfers
+    199.33,   // conv_calls
+    70.87,    // linear_calls
+    100.21,   // maxpool_calls
+    89.91,    // avgpool_calls
+    87.59,    // add_calls
+    49.06,    // requant_calls
+    2.03,     // long_offsets
+    2.79,     // long_ids
+    2859.74,  // l3_file
+    144.63,   // post_ops
+    151.57,   // heads
     28.57,    // unrolled_u8_values
-    58.27,    // unrolled_i32_values
+    58.38,    // unrolled_i32_values
 ];
 
 /// The largest error of the fit on its plans (-237 B, random network 31), rounded up to 64 B plus 64 B.

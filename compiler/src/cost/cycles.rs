@@ -205,24 +205,33 @@ pub fn kernel_features(k: &KernelShape, call: &KernelCall) -> [f64; TERMS] {
             }
             if k.kind == KernelClass::Conv {
                 let words = taps.div_ceil(4) as f64;
-                let pairs = (ho as u64 * wo as u64).div_ceil(2);
+                let pixels = ho as u64 * wo as u64;
+                let pairs = pixels.div_ceil(2);
                 let groups = (out.c as u64).div_ceil(4);
-                let (pairs_c, groups_c) = match call.split {
-                    WorkSplit::Pixels => (share(pairs), groups as f64),
-                    WorkSplit::Channels => (pairs as f64, share(groups)),
+                // The busiest core's 4x2 passes, pixel pairs it starts, and columns it builds.
+                let (passes, pairs_c, columns) = match call.split {
+                    WorkSplit::Pixels => (share(pairs) * groups as f64, share(pairs), share(pairs) * 2.0),
+                    WorkSplit::Channels => (pairs as f64 * share(groups), pairs as f64, pairs as f64 * 2.0),
+                    // Each item a pass of its own; the columns built once, a share by each core.
+                    WorkSplit::Grid => (share(pairs * groups), share(pairs * groups), share(pixels)),
                 };
-                f[0] = pairs_c * groups_c * words;
-                f[1] = pairs_c * groups_c;
+                f[0] = passes * words;
+                f[1] = passes;
                 match k.requant {
-                    RequantMode::Split => f[2] = pairs_c * groups_c,
-                    RequantMode::Wide => f[3] = pairs_c * groups_c,
+                    RequantMode::Split => f[2] = passes,
+                    RequantMode::Wide => f[3] = passes,
                     RequantMode::Narrow | RequantMode::Window => {}
                 }
                 f[4] = pairs_c;
-                f[5] = pairs_c * 2.0 * k.kernel[0] as f64;
-                f[6] = pairs_c * 2.0 * words;
-                if !taps.is_multiple_of(4) || k.requant == RequantMode::Window {
+                f[5] = columns * k.kernel[0] as f64;
+                f[6] = columns * words;
+                let prepare = !taps.is_multiple_of(4) || k.requant == RequantMode::Window;
+                if prepare {
                     f[8] = share(out.c as u64);
+                }
+                if call.split == WorkSplit::Grid && !prepare {
+                    // The columns' own fork.
+                    f[12] += 1.0;
                 }
             } else {
                 f[7] = share(ho as u64) * (wo as u64 * out.c as u64 * taps) as f64;

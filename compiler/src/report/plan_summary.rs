@@ -56,7 +56,7 @@ pub fn render_plan_summary(plan: &DeployPlan) -> String {
         plan.used[2]
     );
     for (i, lp) in plan.layers.iter().enumerate() {
-        let (mut dma, mut udma, mut kernels, mut channel_split) = (0u64, 0u64, 0, 0);
+        let (mut dma, mut udma, mut kernels, mut channel_split, mut grid_split) = (0u64, 0u64, 0, 0, 0);
         for s in &lp.steps {
             match s {
                 Step::Start(t) if t.engine == Engine::ClusterDma => dma += t.copy.bytes(),
@@ -64,13 +64,14 @@ pub fn render_plan_summary(plan: &DeployPlan) -> String {
                 Step::Kernel(k) => {
                     kernels += 1;
                     channel_split += usize::from(k.split == WorkSplit::Channels);
+                    grid_split += usize::from(k.split == WorkSplit::Grid);
                 }
                 Step::Wait(_) => {}
             }
         }
         let _ = writeln!(
             out,
-            "{i} {} [{}] {:?}x{:?}: {}; tile {}x{}x{} x{} on {} cores, {} slots, {:?}, L1 {} B; {} calls ({} by channels), DMA {} B, uDMA {} B, weights {} B in {}",
+            "{i} {} [{}] {:?}x{:?}: {}; tile {}x{}x{} x{} on {} cores, {} slots, {:?}, L1 {} B; {} calls ({} by channels, {} on a grid), DMA {} B, uDMA {} B, weights {} B in {}",
             lp.name,
             lp.op,
             lp.in_shape,
@@ -86,6 +87,7 @@ pub fn render_plan_summary(plan: &DeployPlan) -> String {
             lp.l1_bytes,
             kernels,
             channel_split,
+            grid_split,
             dma,
             udma,
             lp.weight_bytes,

@@ -49,6 +49,8 @@ pub(super) struct L1Layout {
     pub im2col_bytes: u32,
     /// Cores the layer's kernels run on.
     pub cores: u32,
+    /// The convs' cores share one set of im2col columns (`WorkSplit::Grid`).
+    pub grid: bool,
     pub total: u32,
 }
 
@@ -69,12 +71,13 @@ pub(super) fn has_weights(spec: &LayerSpec) -> bool {
     matches!(spec.op, LayerOp::Conv { .. } | LayerOp::Linear)
 }
 
-/// The cores a layer runs on, and whether its conv requantizes through windows (their table
-/// lives in the im2col buffer).
+/// The cores a layer runs on, whether its conv requantizes through windows (their table
+/// lives in the im2col buffer) and whether its cores share the im2col columns (the grid split).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct CoreUse {
     pub cores: u32,
     pub windows: bool,
+    pub grid: bool,
 }
 
 /// The sizes of a layer's L1 buffers for tile size `t`: what the search compares, made
@@ -94,13 +97,14 @@ pub(super) struct L1Sizes {
     pub scratch_bytes: Option<u32>,
     pub im2col_bytes: Option<u32>,
     pub cores: u32,
+    pub grid: bool,
     pub total: u32,
 }
 
 /// The L1 buffer sizes for tile size `t`, `slots` activation buffers each, one im2col buffer
 /// per core.
 pub(super) fn l1_sizes(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: u32, cu: CoreUse) -> L1Sizes {
-    let CoreUse { cores, windows } = cu;
+    let CoreUse { cores, windows, grid } = cu;
     let blocks = spec.out_shape[2].div_ceil(t.c);
     let weight_slots = if has_weights(spec) { if blocks > 1 { slots } else { 1 } } else { 0 };
     let [rows, cols] = max_input_extent(spec, t);
@@ -124,11 +128,15 @@ pub(super) fn l1_sizes(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes: 
         // The kernel ABI's buffer for the tile's channels (calls of fewer channels use less).
         im2col_bytes: match &spec.kernel {
             Kernel::Conv(c) if c.im2col => {
-                Some(abi::im2col_layout(c.weights_per_channel, cores, t.c, windows, c.im2col_columns()).bytes)
+                let [rows, cols] = fused_conv_extent(spec, t).unwrap_or([t.h, t.w]);
+                let split = if grid { abi::CoreSplit::Grid } else { abi::CoreSplit::Pixels };
+                let columns = abi::columns_of(split, cores, c.im2col_columns(), rows * cols);
+                Some(abi::im2col_layout(c.weights_per_channel, columns, t.c, windows).bytes)
             }
             _ => None,
         },
         cores,
+        grid,
         total: 0,
     };
     let params = (u32::from(z.kappa) + u32::from(z.lambda)) * weight_slots * align4(z.param_slot_bytes);
@@ -148,6 +156,7 @@ pub(super) fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes:
         slots,
         weight_slots: z.weight_slots,
         cores: z.cores,
+        grid: z.grid,
         in_bytes: z.in_bytes,
         out_bytes: z.out_bytes,
         weight_bytes: z.weight_bytes,
@@ -181,10 +190,11 @@ pub(super) fn l1_layout(spec: &LayerSpec, t: TileShape, slots: u32, param_bytes:
     l
 }
 
-/// How the cores share a conv tile: the im2col kernel's channel blocks or the conv's own
-/// pixels (before a fused pool).
-fn work_split(spec: &LayerSpec, out: &Region, cores: u32) -> WorkSplit {
+/// How the cores share a conv tile: the grid when the layout shares the columns, else the
+/// im2col kernel's channel blocks or the conv's own pixels (before a fused pool).
+fn work_split(spec: &LayerSpec, out: &Region, cores: u32, grid: bool) -> WorkSplit {
     match &spec.kernel {
+        Kernel::Conv(c) if c.im2col && grid => WorkSplit::Grid,
         Kernel::Conv(c) if c.im2col => {
             let [rows, cols] =
                 fused_conv_extent(spec, TileShape { h: out.h, w: out.w, c: out.c }).unwrap_or([out.h, out.w]);
@@ -205,7 +215,7 @@ pub(super) struct Slots {
 /// The work of a tile's kernel call on `cores` — its regions, pads and how the cores share it
 /// — on no buffers yet: what the cost model reads of a call, so the tile search can bound a
 /// tiling's cycles before laying out its L1.
-pub(super) fn tile_work(spec: &LayerSpec, tile: &Tile, cores: u32) -> KernelCall {
+pub(super) fn tile_work(spec: &LayerSpec, tile: &Tile, cores: u32, grid: bool) -> KernelCall {
     KernelCall {
         layer: 0,
         tile: 0,
@@ -220,7 +230,7 @@ pub(super) fn tile_work(spec: &LayerSpec, tile: &Tile, cores: u32) -> KernelCall
         scratch_addr: None,
         im2col_addr: None,
         im2col_bytes: 0,
-        split: work_split(spec, &tile.out, cores),
+        split: work_split(spec, &tile.out, cores, grid),
     }
 }
 
@@ -244,7 +254,7 @@ pub(super) fn kernel_call(
         scratch_addr: layout.scratch,
         im2col_addr: layout.im2col,
         im2col_bytes: layout.im2col_bytes,
-        ..tile_work(spec, tile, layout.cores)
+        ..tile_work(spec, tile, layout.cores, layout.grid)
     }
 }
 

@@ -108,14 +108,14 @@ const BOUND_SLACK: f64 = 1e-9;
 fn cycles_bound(
     spec: &LayerSpec,
     classes: &[(u64, geometry::Tile)],
-    cores: u32,
+    cu: CoreUse,
     cost: &CostParams,
     shape: &crate::cost::KernelShape,
 ) -> f64 {
     classes
         .iter()
         .map(|(n, tile)| {
-            let call = tile_work(spec, tile, cores);
+            let call = tile_work(spec, tile, cu.cores, cu.grid);
             *n as f64 * (kernel_cycles(cost, shape, &call) + cost.dma_start_sw_cycles)
         })
         .sum()
@@ -145,12 +145,26 @@ pub(super) fn choose_tile(
     let slots = if double { 2 } else { 1 };
     let all_cores = target.figures.cores;
     let cout_block = frontnet_runtime_gap8::abi::COUT_BLOCK;
-    let mut best: Option<(f64, u32, TileShape, u32, L1Layout)> = None;
+    type Key = (f64, u32, std::cmp::Reverse<(u32, u32, u32, u32)>, bool);
+    let mut best: Option<(Key, TileShape, L1Layout)> = None;
     let mut smallest: Option<L1Sizes> = None;
-    // Convolutions may run on fewer cores to need fewer im2col buffers (DORY's policy: all).
-    let core_options: Vec<u32> = match (&spec.op, double) {
-        (LayerOp::Conv { .. }, true) => std::iter::successors(Some(all_cores), |c| (*c > 1).then_some(c / 2)).collect(),
-        _ => vec![all_cores],
+    // Convolutions may run on fewer cores to need fewer im2col buffers, or on all cores sharing
+    // one set of columns (the grid split, when its cores gather pairs); DORY's policy: all
+    // cores, each its own columns.
+    let own = |cores| CoreUse { cores, windows, grid: false };
+    let core_options: Vec<CoreUse> = match (&spec.op, &spec.kernel, double) {
+        (LayerOp::Conv { .. }, kernel, true) => {
+            let mut options: Vec<CoreUse> =
+                std::iter::successors(Some(all_cores), |c| (*c > 1).then_some(c / 2)).map(own).collect();
+            if let Kernel::Conv(c) = kernel
+                && c.im2col
+                && frontnet_runtime_gap8::abi::grid_applies(c.im2col_columns())
+            {
+                options.push(CoreUse { cores: all_cores, windows, grid: true });
+            }
+            options
+        }
+        _ => vec![own(all_cores)],
     };
     // Every fitting candidate with a lower bound of its cycles (its kernels alone), then the
     // full simulation in the bound's order until no bound can beat the best: the choice is the
@@ -159,8 +173,7 @@ pub(super) fn choose_tile(
     for t in candidates(spec, cout_block) {
         // The tiles' work is the same on any number of cores: classified once per tile size.
         let mut classes = None;
-        for &cores in &core_options {
-            let cu = CoreUse { cores, windows };
+        for &cu in &core_options {
             let sizes = l1_sizes(spec, t, slots, param_bytes, cu);
             if smallest.as_ref().is_none_or(|s| sizes.total < s.total) {
                 smallest = Some(sizes);
@@ -169,13 +182,13 @@ pub(super) fn choose_tile(
                 continue;
             }
             let classes = classes.get_or_insert_with(|| geometry::tile_classes(spec, t));
-            let shape = kernel_shape_of(spec, cores);
-            fitting.push((cycles_bound(spec, classes, cores, cost, &shape), t, cu, shape));
+            let shape = kernel_shape_of(spec, cu.cores);
+            fitting.push((cycles_bound(spec, classes, cu, cost, &shape), t, cu, shape));
         }
     }
     fitting.sort_by(|a, b| a.0.total_cmp(&b.0));
     for (bound, t, cu, shape) in fitting {
-        if best.as_ref().is_some_and(|b| bound * (1.0 - BOUND_SLACK) > b.0) {
+        if best.as_ref().is_some_and(|b| bound * (1.0 - BOUND_SLACK) > b.0.0) {
             break;
         }
         let layout = l1_layout(spec, t, slots, param_bytes, cu);
@@ -184,18 +197,14 @@ pub(super) fn choose_tile(
         let cycles = simulate(cost, &steps, |call| kernel_cycles(cost, &shape, call)).cycles;
         debug_assert!(bound <= cycles * (1.0 + BOUND_SLACK), "{} bound {bound} above {cycles}", spec.name);
         let n = geometry::tile_count(spec, t) as u32;
-        let cores = cu.cores;
-        let key = (cycles, n, std::cmp::Reverse((cores, t.c, t.h, t.w)));
-        let better = match &best {
-            None => true,
-            Some((bc, bn, bt, bcores, _)) => key < (*bc, *bn, std::cmp::Reverse((*bcores, bt.c, bt.h, bt.w))),
-        };
-        if better {
-            best = Some((cycles, n, t, cores, layout));
+        // Ties: fewer tiles, more cores, larger tiles, own columns before shared.
+        let key = (cycles, n, std::cmp::Reverse((cu.cores, t.c, t.h, t.w)), cu.grid);
+        if best.as_ref().is_none_or(|(b, ..)| key < *b) {
+            best = Some((key, t, layout));
         }
     }
     match best {
-        Some((_, _, tile, cores, layout)) => Ok(Ok(Chosen { tile, cores, layout, double })),
+        Some((_, tile, layout)) => Ok(Ok(Chosen { tile, cores: layout.cores, layout, double })),
         None => {
             let s = smallest.unwrap_or_default();
             let parts = [

@@ -9,7 +9,7 @@ use super::arith::{Rq32, Window, read_i32, requantize, requantize_split, requant
 use super::dot::{dot, dot_4x1, dot_4x2};
 use super::{i32_at, int_at};
 use crate::abi::{self, round4};
-use crate::args::{ConvArgs, PoolArgs, Requant, RequantMode};
+use crate::args::{ConvArgs, CoreSplit, PoolArgs, Requant, RequantMode};
 use crate::shared::SharedL1;
 
 /// How `fn conv` runs a call: its forks, in order.
@@ -44,7 +44,7 @@ pub fn path(a: &ConvArgs) -> ConvPath {
         return ConvPath::Rows;
     }
     let n = taps(a);
-    let prepare = n != round4(n) || a.requant_mode == RequantMode::Window;
+    let prepare = n != round4(n) || a.requant_mode == RequantMode::Window || a.split == CoreSplit::Grid;
     match a.pool {
         Some(p) if abi::pool_fused_on_accumulators(p.shape(), n) => ConvPath::FusedPool { prepare },
         _ => ConvPath::Im2col { prepare },
@@ -68,8 +68,17 @@ fn columns(a: &ConvArgs, core: u32) -> usize {
 }
 
 /// What a call does before its im2col kernel, split by output channel: the weight rows padded
-/// to whole words when they are not, the requantization windows.
+/// to whole words when they are not, the requantization windows; and for a grid split, split by
+/// pixel, every pixel's column (the buffer the grid's cores all read).
 pub fn prepare(a: &ConvArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
+    if a.split == CoreSplit::Grid {
+        let (wo, n4) = (out_w(a), round4(taps(a)));
+        let g = Geometry::of(a);
+        let (lo, hi) = share(out_h(a) * wo, core, team);
+        for i in lo..hi {
+            column(a, &g, l1, i / wo, i % wo, a.im2col as usize + (i * n4) as usize, n4);
+        }
+    }
     let (n, n4) = (taps(a), round4(taps(a)));
     let (nu, n4u) = (n as usize, n4 as usize);
     let (src, dst) = (a.weights as usize, packed_weights(a));
@@ -300,18 +309,32 @@ fn copy_run(l1: &SharedL1<'_>, src: usize, dst: usize, n: usize) {
     }
 }
 
-/// A dense conv by im2col + 4x2 kernel: core `core`'s pixel pairs (or 4-channel blocks).
+/// A dense conv by im2col + 4x2 kernel: core `core`'s pixel pairs (or 4-channel blocks, or
+/// run of the grid's (pair, block) items on the columns `prepare` built).
 pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
     let (n, n4) = (taps(a), round4(taps(a)));
     let (ho, wo, oc) = (out_h(a), out_w(a), a.out_c);
     let w = if n == n4 { a.weights as usize } else { packed_weights(a) };
     let dst = if a.pool.is_some() { a.scratch } else { a.out } as usize;
+    let blocks = Blocks { l1, rq: ConvRq::of(a), w, n4: n4 as usize, oc };
+    let pixels = ho * wo;
+    if a.split == CoreSplit::Grid {
+        // Pair-major, so that a core's consecutive items mostly share their columns.
+        let groups = oc.div_ceil(abi::COUT_BLOCK);
+        let (lo, hi) = share(pixels.div_ceil(2) * groups, core, team);
+        for item in lo..hi {
+            let (pair, block) = (item / groups, item % groups);
+            let i = 2 * pair;
+            let p = a.im2col as usize + (i * n4) as usize;
+            let co = block * abi::COUT_BLOCK;
+            blocks.run(p, i + 1 < pixels, dst + (i * oc) as usize, co, (co + abi::COUT_BLOCK).min(oc));
+        }
+        return;
+    }
     let p = columns(a, core);
     let q = p + n4 as usize;
-    let rq = ConvRq::of(a);
-    let pixels = ho * wo;
     let (mut first, mut last, mut c_lo, mut c_hi) = (0, pixels, 0, oc);
-    if a.split_channels {
+    if a.split == CoreSplit::Channels {
         let block = abi::COUT_BLOCK;
         let (lo, hi) = share(oc.div_ceil(block), core, team);
         (c_lo, c_hi) = (lo * block, (hi * block).min(oc));
@@ -324,7 +347,6 @@ pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
     }
     let g = Geometry::of(a);
     let (mut oy, mut ox) = (first.checked_div(wo).unwrap_or(0), first.checked_rem(wo).unwrap_or(0));
-    let n4u = n4 as usize;
     let mut i = first;
     while i < last {
         // The pair's second pixel may start the next row.
@@ -341,12 +363,32 @@ pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
         if ox == wo {
             (oy, ox) = (oy + 1, 0);
         }
-        let second = if two { q } else { p };
-        let out = dst + (i * oc) as usize;
+        blocks.run(p, two, dst + (i * oc) as usize, c_lo, c_hi);
+        i += 2;
+    }
+}
+
+/// What the 4x2 kernel's passes over one pixel pair read: the weights (`n4` bytes a row), the
+/// requantization, the tile's channels.
+struct Blocks<'a, 'l> {
+    l1: &'a SharedL1<'l>,
+    rq: ConvRq,
+    w: usize,
+    n4: usize,
+    oc: u32,
+}
+
+impl Blocks<'_, '_> {
+    /// Channels `c_lo .. c_hi` of the pair whose first column is at `p` (the second follows it
+    /// when `two`), outputs from `out` (the first pixel's channel 0).
+    #[inline(always)]
+    fn run(&self, p: usize, two: bool, out: usize, c_lo: u32, c_hi: u32) {
+        let (l1, n4u, oc) = (self.l1, self.n4, self.oc);
+        let second = if two { p + n4u } else { p };
         let mut co = c_lo;
         while co < c_hi {
             let group = (c_hi - co).min(4) as usize;
-            let wrow = w + co as usize * n4u;
+            let wrow = self.w + co as usize * n4u;
             let acc = if group == 4 {
                 if !two && !cfg!(feature = "xpulpv2") {
                     dot_4x1(l1.read(p, n4u), l1.read(wrow, 4 * n4u), n4u)
@@ -356,10 +398,9 @@ pub fn im2col(a: &ConvArgs, team: u32, core: u32, l1: &SharedL1<'_>) {
             } else {
                 short_group(l1, p, second, wrow, n4u, group)
             };
-            rq.store(l1, out + co as usize, two.then_some(oc as usize), co as usize, group, &acc);
+            self.rq.store(l1, out + co as usize, two.then_some(oc as usize), co as usize, group, &acc);
             co += 4;
         }
-        i += 2;
     }
 }
 
