@@ -7,6 +7,8 @@
    (../shared/reference/pulp-frontnet/*.nemo-id.onnx) over the same frames.
 3. Times the whole `replay` command per model (80x32 reads the frames with --scale 2): the fast
    runtime on 1 and 2 threads, and the golden interpreter (--engine reference).
+Each timing of the fast runtime and onnxruntime is the best of REPEATS runs (a shared machine's
+neighbours slow single runs by up to 2x; the best is what each side can do).
 Needs `pip install foxglove-sdk onnxruntime numpy` and a release build
 (`cargo build --release`):  python3 scripts/bench_replay.py [N]
 """
@@ -29,6 +31,7 @@ REF = os.path.join(ROOT, "..", "shared", "reference", "pulp-frontnet")
 BIN = os.path.join(ROOT, "target", "release", "frontnet-compile")
 OUT = "/tmp/frontnet-bench"
 N = int(sys.argv[1]) if len(sys.argv) > 1 else 2000
+REPEATS = 3
 W, H = 160, 96
 
 
@@ -67,20 +70,27 @@ def ort_ms(model, grey, scale):
             g = g.reshape(H // 2, 2, W // 2, 2).astype(np.float32).mean(axis=(1, 3)).astype(np.uint8)
         xs.append(g.astype(np.float32)[None, None])
     s.run(None, {name: xs[0]})
-    t = time.perf_counter()
-    for x in xs:
-        s.run(None, {name: x})
-    return (time.perf_counter() - t) * 1e3 / len(xs)
+    best = float("inf")
+    for _ in range(REPEATS):
+        t = time.perf_counter()
+        for x in xs:
+            s.run(None, {name: x})
+        best = min(best, (time.perf_counter() - t) * 1e3 / len(xs))
+    return best
 
 
-def replay(model, rec, extra):
+def replay(model, rec, extra, repeats=REPEATS):
+    """The best whole-command frame rate of `repeats` runs, and that run's own frames/s."""
     out = os.path.join(OUT, "out.mcap")
-    t = time.perf_counter()
-    r = subprocess.run([BIN, "replay", model, rec, "-o", out, "--format", "json"] + extra,
-                       check=True, capture_output=True, text=True)
-    wall = time.perf_counter() - t
-    s = json.loads(r.stdout)
-    return s["frames"] / wall, s["fps"]
+    best = (0.0, 0.0)
+    for _ in range(repeats):
+        t = time.perf_counter()
+        r = subprocess.run([BIN, "replay", model, rec, "-o", out, "--format", "json"] + extra,
+                           check=True, capture_output=True, text=True)
+        wall = time.perf_counter() - t
+        s = json.loads(r.stdout)
+        best = max(best, (s["frames"] / wall, s["fps"]))
+    return best
 
 
 def main():
@@ -95,7 +105,7 @@ def main():
         fit = ["--scale", "2"] if scale == 2 else []
         one, one_frames = replay(model, rec, fit)
         two, two_frames = replay(model, rec, fit + ["--threads", "2"])
-        golden, _ = replay(model, rec, fit + ["--engine", "reference"])
+        golden, _ = replay(model, rec, fit + ["--engine", "reference"], repeats=1)
         print(f"frontnet-{v:<7} {ms:>8.3f} {1e3 / ms:>8.0f} {one:>8.0f} ({one_frames:>5.0f}) {two:>8.0f} ({two_frames:>5.0f}) {golden:>8.0f}")
 
 

@@ -1,12 +1,13 @@
-//! A whole conv layer on uint8 HWC bytes: im2col of 4 output pixels (int16, or uint8 for the
-//! VNNI tiles), the dot-product tiles against the packed weights of 16 channels at a time
-//! (grouped convs: one pixel and one row at a time), then `κ·acc + λ` and the layer's
-//! requantization, optionally followed by its fused max-pool.
+//! A whole conv layer on uint8 HWC bytes: the dot-product tiles of 4 output pixels against the
+//! packed weights of 16 channels at a time — int16 tiles reading each window's rows in place
+//! from a padded int16 copy of the input, uint8 (VNNI) tiles and width-dilated convs from an
+//! im2col copy (grouped convs: one pixel and one row at a time) — then `κ·acc + λ` and the
+//! layer's requantization, optionally followed by its fused max-pool.
 
 use frontnet_ir::op::Requant;
 use frontnet_ir::plan::{ConvKernel, Kernel, PoolWindow};
 
-use super::dot::{BLOCK, DotImpl, Job, LANES, PIXELS};
+use super::dot::{BLOCK, DotImpl, Job, LANES, PIXELS, Window};
 use super::ops::max_pool;
 
 /// How `κ·acc + λ` is computed: in 64 bits with κ in 32 (the common case, which vectorises),
@@ -43,9 +44,12 @@ pub struct Conv {
     /// `[cout][k_pad]`, the weights as int16 in (ky, kx, ci) order (grouped convs).
     weights: Vec<i16>,
     /// Ungrouped convs: the weights packed for `DotImpl::tile`, `k_even` per channel, channels
-    /// padded with zeros to whole blocks.
+    /// padded with zeros to whole blocks (with `rows`, each window row padded to `row_padded`).
     packed: Vec<i16>,
     k_even: usize,
+    /// Ungrouped int16 convs whose window rows are contiguous in the input (no width
+    /// dilation): the tiles read the patches in place from a padded copy of the input.
+    rows: Option<InPlace>,
     /// Ungrouped convs when the dot product has uint8 tiles: the weights packed in fours for
     /// `DotImpl::tile_u8`, `k_quad` per channel (then `packed` is empty).
     quads: Vec<i8>,
@@ -115,26 +119,41 @@ impl Conv {
                 *d = i16::from(s);
             }
         }
-        let k_even = k_len.div_ceil(2) * 2;
         let blocks = cout.div_ceil(BLOCK);
-        let (mut packed, mut quads) = (Vec::new(), Vec::new());
-        let k_quad = k_len.div_ceil(4) * 4;
+
+        // Weights of `per_channel` values a channel in groups of `group`, tap i (in (ky, kx, ci)
+        // order) where `rows` puts it, channels padded to whole blocks.
+        fn pack<T: Copy + Default>(
+            weights: &[i8],
+            k_len: usize,
+            blocks: usize,
+            (per_channel, group): (usize, usize),
+            rows: Option<InPlace>,
+            value: impl Fn(i8) -> T,
+        ) -> Vec<T> {
+            let mut out = vec![T::default(); blocks * per_channel * BLOCK];
+            for (co, src) in weights.chunks_exact(k_len).enumerate() {
+                let (b, lane) = (co / BLOCK, co % BLOCK);
+                for (i, &v) in src.iter().enumerate() {
+                    let i = rows.map_or(i, |r| i / r.row * r.row_padded + i % r.row);
+                    out[(b * per_channel / group + i / group) * group * BLOCK + group * lane + i % group] = value(v);
+                }
+            }
+            out
+        }
+        let per_channel =
+            |rows: Option<InPlace>, group: usize| rows.map_or(k_len.div_ceil(group) * group, |r| kh * r.row_padded);
+        let (mut packed, mut quads, mut rows) = (Vec::new(), Vec::new(), None);
+        let (mut k_even, mut k_quad) = (0, 0);
         if k.groups == 1 && dot.has_u8_tiles() {
-            quads = vec![0i8; blocks * k_quad * BLOCK];
-            for (co, src) in weights.chunks_exact(k_len).enumerate() {
-                let (b, lane) = (co / BLOCK, co % BLOCK);
-                for (i, &v) in src.iter().enumerate() {
-                    quads[(b * k_quad / 4 + i / 4) * 4 * BLOCK + 4 * lane + i % 4] = v;
-                }
-            }
+            k_quad = per_channel(None, 4);
+            quads = pack(weights, k_len, blocks, (k_quad, 4), None, |v| v);
         } else if k.groups == 1 {
-            packed = vec![0i16; blocks * k_even * BLOCK];
-            for (co, src) in weights.chunks_exact(k_len).enumerate() {
-                let (b, lane) = (co / BLOCK, co % BLOCK);
-                for (i, &v) in src.iter().enumerate() {
-                    packed[(b * k_even / 2 + i / 2) * 2 * BLOCK + 2 * lane + i % 2] = i16::from(v);
-                }
-            }
+            // Window rows that are runs of the input (no width dilation) are read in place,
+            // each padded to whole pairs.
+            rows = (k.dilation[1] == 1).then(|| InPlace::new(kw * cin_g, 2, in_hwc, pads));
+            k_even = per_channel(rows, 2);
+            packed = pack(weights, k_len, blocks, (k_even, 2), rows, i16::from);
         }
         let conv_hwc = [ho, wo, cout];
         let pool = k.pool;
@@ -158,6 +177,7 @@ impl Conv {
             weights: padded,
             packed,
             k_even,
+            rows,
             quads,
             k_quad,
             kappa,
@@ -275,7 +295,9 @@ impl Conv {
     /// Returns the byte sum of the conv's own output when a pool follows (else 0).
     pub fn run(&self, dot: DotImpl, x: &[u8], out: &mut [u8], scratch: &mut [u8], patches: &mut Patches) -> u32 {
         let dst: &mut [u8] = if self.pool.is_some() { scratch } else { out };
-        let kind = if !self.quads.is_empty() {
+        let kind = if let Some(r) = &self.rows {
+            Kind::InPlace(r)
+        } else if !self.quads.is_empty() {
             Kind::TilesU8
         } else if !self.packed.is_empty() {
             Kind::Tiles
@@ -314,6 +336,55 @@ impl Conv {
             for b in (0..blocks).step_by(2) {
                 let nb = 2.min(blocks - b);
                 T::tile(self, dot, patch, k, b, nb, &mut acc);
+                let (co0, width) = (b * BLOCK, (nb * BLOCK).min(cout - b * BLOCK));
+                for p in 0..n {
+                    let pixel = &mut dst[(q0 + p) * cout + co0..][..width];
+                    self.requantize_run(co0, &acc[p * nb * BLOCK..], pixel);
+                }
+            }
+        }
+    }
+
+    /// An ungrouped conv on int16 tiles that read each window's rows where they lie in a
+    /// padded int16 copy of the input (`padded`): no im2col.
+    #[inline(always)]
+    fn run_in_place_body(&self, dot: DotImpl, r: &InPlace, x: &[u8], dst: &mut [u8], padded: &mut Vec<i16>) {
+        let [h, w, c] = self.in_hwc;
+        let [_, wp, _] = r.padded_hwc;
+        padded.clear();
+        padded.resize(r.padded_hwc.iter().product(), 0);
+        for iy in 0..h {
+            let row = &mut padded[((iy + self.pads[0]) * wp + self.pads[1]) * c..][..w * c];
+            for (d, &s) in row.iter_mut().zip(&x[iy * w * c..][..w * c]) {
+                *d = i16::from(s);
+            }
+        }
+        let [_, wo, cout] = self.conv_hwc;
+        let pixels = self.conv_hwc[0] * wo;
+        let blocks = cout.div_ceil(BLOCK);
+        let mut acc = [0i32; PIXELS * 2 * BLOCK];
+        let (s0, s1) = (self.stride[0], self.stride[1]);
+        for q0 in (0..pixels).step_by(PIXELS) {
+            let n = PIXELS.min(pixels - q0);
+            // A short last tile repeats its last pixel (the extra sums are not stored).
+            let base = |p: usize| {
+                let q = q0 + p.min(n - 1);
+                ((q / wo * s0) * wp + q % wo * s1) * c
+            };
+            let window = Window {
+                bases: std::array::from_fn(base),
+                rows: self.kernel[0],
+                row_groups: r.row_padded / r.group,
+                row_stride: self.dilation[0] * wp * c,
+            };
+            for b in (0..blocks).step_by(2) {
+                let nb = 2.min(blocks - b);
+                let w = &self.packed[b * self.k_even * BLOCK..];
+                if nb == 2 {
+                    dot.tile_window::<2>(padded, &window, w, &mut acc);
+                } else {
+                    dot.tile_window::<1>(padded, &window, w, &mut acc);
+                }
                 let (co0, width) = (b * BLOCK, (nb * BLOCK).min(cout - b * BLOCK));
                 for p in 0..n {
                     let pixel = &mut dst[(q0 + p) * cout + co0..][..width];
@@ -381,16 +452,38 @@ impl PatchValue for u8 {
     }
 }
 
-/// im2col buffers one thread reuses.
+/// im2col buffers (and the padded input copy of the in-place tiles) one thread reuses.
 #[derive(Clone, Debug, Default)]
 pub struct Patches {
     pub wide: Vec<i16>,
     pub bytes: Vec<u8>,
 }
 
-enum Kind {
+/// The in-place tiles' geometry: a window row's `row` values (`kw·cin`), padded to
+/// `row_padded` (whole groups of `group`) in the packed weights; the padded input copy's shape
+/// (the conv's pads around the input, and spare columns for what a row's last group reads past
+/// its end).
+#[derive(Clone, Copy, Debug)]
+struct InPlace {
+    row: usize,
+    row_padded: usize,
+    group: usize,
+    padded_hwc: [usize; 3],
+}
+
+impl InPlace {
+    fn new(row: usize, group: usize, in_hwc: [usize; 3], pads: [usize; 4]) -> InPlace {
+        let row_padded = row.div_ceil(group) * group;
+        let spare = (row_padded - row).div_ceil(in_hwc[2].max(1));
+        let padded_hwc = [in_hwc[0] + pads[0] + pads[2], in_hwc[1] + pads[1] + pads[3] + spare, in_hwc[2]];
+        InPlace { row, row_padded, group, padded_hwc }
+    }
+}
+
+enum Kind<'a> {
     Tiles,
     TilesU8,
+    InPlace(&'a InPlace),
     Grouped,
 }
 
@@ -401,7 +494,7 @@ struct ConvJob<'a> {
     x: &'a [u8],
     dst: &'a mut [u8],
     patches: &'a mut Patches,
-    kind: Kind,
+    kind: Kind<'a>,
 }
 
 impl Job for ConvJob<'_> {
@@ -411,6 +504,7 @@ impl Job for ConvJob<'_> {
         match self.kind {
             Kind::Tiles => self.conv.run_tiles_body(self.dot, self.x, self.dst, &mut self.patches.wide),
             Kind::TilesU8 => self.conv.run_tiles_body(self.dot, self.x, self.dst, &mut self.patches.bytes),
+            Kind::InPlace(r) => self.conv.run_in_place_body(self.dot, r, self.x, self.dst, &mut self.patches.wide),
             Kind::Grouped => self.conv.run_grouped_body(self.dot, self.x, self.dst, &mut self.patches.wide),
         }
     }

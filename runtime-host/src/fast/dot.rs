@@ -118,25 +118,58 @@ impl DotImpl {
     /// `2j + i` of channel `lane` of block `b`); `acc[(p·NB + b)·BLOCK + lane]` gets the sums.
     #[inline]
     pub fn tile<const NB: usize>(self, patches: &[i16], k: usize, w: &[i16], acc: &mut [i32]) {
-        debug_assert!(k.is_multiple_of(2) && patches.len() >= PIXELS * k && w.len() >= NB * k * BLOCK);
-        debug_assert!(acc.len() >= PIXELS * NB * BLOCK);
+        let window = Window { bases: std::array::from_fn(|p| p * k), rows: 1, row_groups: k / 2, row_stride: 0 };
+        self.tile_window::<NB>(patches, &window, w, acc);
+    }
+
+    /// As `tile`, each pixel's patch read where it lies in `x` (a padded int16 copy of the
+    /// input, see [`Window`]) instead of from an im2col copy; `k` is `2 · rows · row_groups`.
+    #[inline]
+    pub fn tile_window<const NB: usize>(self, x: &[i16], window: &Window, w: &[i16], acc: &mut [i32]) {
         match self {
-            DotImpl::Portable => tile_portable::<NB, 2, _, _>(patches, k, w, acc),
+            DotImpl::Portable => tile_portable::<NB, 2, _, _>(x, window, w, acc),
             // SAFETY: `detect` saw AVX2 on this CPU before choosing `Avx2`.
             #[cfg(target_arch = "x86_64")]
-            DotImpl::Avx2 => unsafe { avx2::tile::<NB>(patches, k, w, acc) },
+            DotImpl::Avx2 => unsafe { avx2::tile::<NB>(x, window, w, acc) },
             // SAFETY: `detect` saw AVX2 (and AVX-VNNI) before choosing either. With AVX-VNNI
             // the convs take the uint8 tiles; this one serves what asks for int16.
             #[cfg(target_arch = "x86_64")]
-            DotImpl::AvxVnni => unsafe { avx2::tile::<NB>(patches, k, w, acc) },
+            DotImpl::AvxVnni => unsafe { avx2::tile::<NB>(x, window, w, acc) },
         }
+    }
+}
+
+/// Where a tile's `PIXELS` patches lie in the values it reads: pixel `p`'s patch is `rows`
+/// runs of `row_groups` groups (pairs for int16, fours for uint8), the first at `bases[p]`,
+/// each `row_stride` values after the one before; the weights hold the groups in that order.
+/// An im2col copy is one row per pixel; a padded input copy is the window's rows in place.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Window {
+    pub bases: [usize; PIXELS],
+    pub rows: usize,
+    pub row_groups: usize,
+    pub row_stride: usize,
+}
+
+impl Window {
+    /// Values per patch, for groups of `group`.
+    fn k(&self, group: usize) -> usize {
+        self.rows * self.row_groups * group
+    }
+
+    /// Whether every patch lies inside `len` values (what the vector loads rely on).
+    fn inside(&self, len: usize, group: usize) -> bool {
+        let last_row = self.rows.saturating_sub(1).saturating_mul(self.row_stride);
+        let span = last_row.saturating_add(self.row_groups * group);
+        self.rows > 0 && self.bases.iter().all(|&b| b.saturating_add(span) <= len)
     }
 }
 
 impl DotImpl {
     /// Whether conv tiles run on uint8 patches and int8 weights (`tile_u8`): AVX-VNNI's
     /// `vpdpbusd` sums four exact products per lane. AVX2 alone has no exact u8×i8 product
-    /// (`vpmaddubsw` saturates), so it keeps the int16 tiles.
+    /// (`vpmaddubsw` saturates; where no pair of weights can saturate it, it measured no faster
+    /// than the int16 tiles here), so it keeps the int16 tiles.
     pub fn has_u8_tiles(self) -> bool {
         match self {
             DotImpl::Portable => false,
@@ -151,12 +184,12 @@ impl DotImpl {
     /// (`w[(b·k/4 + j)·4·BLOCK + 4·lane + i]` is weight `4j + i` of channel `lane` of block `b`).
     #[inline]
     pub fn tile_u8<const NB: usize>(self, patches: &[u8], k: usize, w: &[i8], acc: &mut [i32]) {
-        debug_assert!(k.is_multiple_of(4) && patches.len() >= PIXELS * k && w.len() >= NB * k * BLOCK);
+        let window = Window { bases: std::array::from_fn(|p| p * k), rows: 1, row_groups: k / 4, row_stride: 0 };
         match self {
             // SAFETY: `detect` saw AVX2 and AVX-VNNI before choosing `AvxVnni`.
             #[cfg(target_arch = "x86_64")]
-            DotImpl::AvxVnni => unsafe { avx2::tile_u8::<NB>(patches, k, w, acc) },
-            _ => tile_portable::<NB, 4, _, _>(patches, k, w, acc),
+            DotImpl::AvxVnni => unsafe { avx2::tile_u8::<NB>(patches, &window, w, acc) },
+            _ => tile_portable::<NB, 4, _, _>(patches, &window, w, acc),
         }
     }
 }
@@ -164,21 +197,26 @@ impl DotImpl {
 /// A conv tile in plain arithmetic: `group` consecutive values of each patch against the
 /// `group` weights each lane holds for them (int16 in pairs, uint8 × int8 in fours).
 fn tile_portable<const NB: usize, const GROUP: usize, X: Copy + Into<i32>, W: Copy + Into<i32>>(
-    patches: &[X],
-    k: usize,
+    x: &[X],
+    window: &Window,
     w: &[W],
     acc: &mut [i32],
 ) {
+    let k = window.k(GROUP);
     for p in 0..PIXELS {
-        let x = &patches[p * k..(p + 1) * k];
         for b in 0..NB {
             let wb = &w[b * k * BLOCK..(b + 1) * k * BLOCK];
             let mut sums = [0i32; BLOCK];
-            for (j, group) in x.chunks_exact(GROUP).enumerate() {
-                let wj = &wb[j * GROUP * BLOCK..(j + 1) * GROUP * BLOCK];
-                for (lane, s) in sums.iter_mut().enumerate() {
-                    let t: i32 = (0..GROUP).map(|i| group[i].into() * wj[GROUP * lane + i].into()).sum();
-                    *s = s.wrapping_add(t);
+            for row in 0..window.rows {
+                let at = window.bases[p] + row * window.row_stride;
+                let values = &x[at..at + window.row_groups * GROUP];
+                for (j, group) in values.chunks_exact(GROUP).enumerate() {
+                    let jj = row * window.row_groups + j;
+                    let wj = &wb[jj * GROUP * BLOCK..(jj + 1) * GROUP * BLOCK];
+                    for (lane, s) in sums.iter_mut().enumerate() {
+                        let t: i32 = (0..GROUP).map(|i| group[i].into() * wj[GROUP * lane + i].into()).sum();
+                        *s = s.wrapping_add(t);
+                    }
                 }
             }
             acc[(p * NB + b) * BLOCK..][..BLOCK].copy_from_slice(&sums);
@@ -202,7 +240,7 @@ mod avx2 {
         _mm256_setzero_si256, _mm256_storeu_si256,
     };
 
-    use super::{BLOCK, LANES, PIXELS};
+    use super::{BLOCK, LANES, PIXELS, Window};
 
     /// SAFETY (callers): the CPU has AVX2.
     #[target_feature(enable = "avx2")]
@@ -210,31 +248,38 @@ mod avx2 {
         f.run()
     }
 
-    /// A conv tile (see `DotImpl::tile`): patches of `$x`, weights of `$w`, `$group` of them
-    /// to an int32 lane, `$madd(acc, x, w)` accumulating their products; one function per
-    /// instruction set. SAFETY (callers): the CPU has `$features`.
+    /// A conv tile (see `DotImpl::tile_window`): patches of `$x` where `window` puts them,
+    /// weights of `$w`, `$group` of them to an int32 lane, `$madd(acc, x, w)` accumulating their
+    /// products; one function per instruction set. Panics if a patch or the weights leave their
+    /// slices (checked once, before the unchecked loads). SAFETY (callers): the CPU has `$features`.
     macro_rules! tile_with {
         ($name:ident, $features:literal, $x:ty, $w:ty, $group:literal, $madd:expr) => {
             #[target_feature(enable = $features)]
-            pub fn $name<const NB: usize>(patches: &[$x], k: usize, w: &[$w], acc: &mut [i32]) {
-                let x = &patches[..PIXELS * k];
+            pub fn $name<const NB: usize>(x: &[$x], window: &Window, w: &[$w], acc: &mut [i32]) {
+                let k = window.k($group);
+                assert!(window.inside(x.len(), $group), "a tile's patches leave its input");
                 let w = &w[..NB * k * BLOCK];
                 let (xp, wp) = (x.as_ptr(), w.as_ptr());
                 let mut a = [[_mm256_setzero_si256(); NB]; PIXELS];
-                for j in 0..k / $group {
-                    let mut wv = [_mm256_setzero_si256(); NB];
-                    for (b, v) in wv.iter_mut().enumerate() {
-                        // SAFETY: (b·k/G + j)·G·8 + 32 bytes ≤ NB·k·8 elements = w.len(); the
-                        // load is unaligned.
-                        *v = unsafe { _mm256_loadu_si256(wp.add((b * k / $group + j) * $group * BLOCK).cast()) };
-                    }
-                    for (p, row) in a.iter_mut().enumerate() {
-                        // The group's values as one int32, in every lane (one broadcast load).
-                        // SAFETY: p·k + G·j + G ≤ PIXELS·k = x.len(), 4 bytes; unaligned read.
-                        let group = unsafe { std::ptr::read_unaligned(xp.add(p * k + $group * j).cast::<i32>()) };
-                        let xv = _mm256_set1_epi32(group);
-                        for (r, v) in row.iter_mut().zip(&wv) {
-                            *r = $madd(*r, xv, *v);
+                for row in 0..window.rows {
+                    let starts = window.bases.map(|b| b + row * window.row_stride);
+                    for j in 0..window.row_groups {
+                        let jj = row * window.row_groups + j;
+                        let mut wv = [_mm256_setzero_si256(); NB];
+                        for (b, v) in wv.iter_mut().enumerate() {
+                            // SAFETY: (b·k/G + jj)·G·8 + 32 bytes ≤ NB·k·8 elements = w.len();
+                            // the load is unaligned.
+                            *v = unsafe { _mm256_loadu_si256(wp.add((b * k / $group + jj) * $group * BLOCK).cast()) };
+                        }
+                        for (r, &start) in a.iter_mut().zip(&starts) {
+                            // The group's values as one int32, in every lane (one broadcast
+                            // load). SAFETY: start + G·j + G ≤ x.len() (`inside`, checked
+                            // above), 4 bytes; unaligned read.
+                            let group = unsafe { std::ptr::read_unaligned(xp.add(start + $group * j).cast::<i32>()) };
+                            let xv = _mm256_set1_epi32(group);
+                            for (r, v) in r.iter_mut().zip(&wv) {
+                                *r = $madd(*r, xv, *v);
+                            }
                         }
                     }
                 }
@@ -340,7 +385,8 @@ mod tests {
                 (0..2 * k * BLOCK).map(|i| if i % 7 == 0 { -128 } else { ((i * 13) % 256) as u8 as i8 }).collect();
             let (mut got, mut want) = ([0i32; PIXELS * 2 * BLOCK], [0i32; PIXELS * 2 * BLOCK]);
             imp.tile_u8::<2>(&patches, k, &packed, &mut got);
-            tile_portable::<2, 4, _, _>(&patches, k, &packed, &mut want);
+            let window = Window { bases: std::array::from_fn(|p| p * k), rows: 1, row_groups: k / 4, row_stride: 0 };
+            tile_portable::<2, 4, _, _>(&patches, &window, &packed, &mut want);
             assert_eq!(got, want, "{} u8", imp.name());
             // The same sums as the int16 tile on the same values, packed in pairs.
             let wide: Vec<i16> = patches.iter().map(|&v| i16::from(v)).collect();
@@ -358,6 +404,27 @@ mod tests {
         }
         let fast = DotImpl::detect();
         assert_eq!(fast.dot4(&x, w), DotImpl::Portable.dot4(&x, w));
+        // Patches read in place: 3 rows of 3 pairs, 20 values apart, at scattered bases —
+        // the same sums as the same values copied out as im2col patches.
+        let input: Vec<i16> = (0..200).map(|i| if i % 11 == 0 { 255 } else { (i * 41 % 256) as i16 }).collect();
+        let window = Window { bases: [0, 4, 30, 90], rows: 3, row_groups: 3, row_stride: 20 };
+        let k = 18;
+        let copied: Vec<i16> = window
+            .bases
+            .iter()
+            .flat_map(|&b| (0..3).flat_map(move |r| b + 20 * r..b + 20 * r + 6))
+            .map(|i| input[i])
+            .collect();
+        let packed: Vec<i16> =
+            (0..2 * k * BLOCK).map(|i| if i % 9 == 0 { -128 } else { (i * 7 % 256) as i16 - 128 }).collect();
+        let mut want = [0i32; PIXELS * 2 * BLOCK];
+        DotImpl::Portable.tile::<2>(&copied, k, &packed, &mut want);
+        for imp in DotImpl::available() {
+            let mut got = [0i32; PIXELS * 2 * BLOCK];
+            imp.tile_window::<2>(&input, &window, &packed, &mut got);
+            assert_eq!(got, want, "{} in place", imp.name());
+        }
+        assert!(!Window { bases: [0, 0, 0, 160], ..window }.inside(input.len(), 2), "a patch past the input");
         assert_eq!(fast.dot1(&x, w[2]), DotImpl::Portable.dot1(&x, w[2]));
         let expect: i64 = x.iter().zip(w[1]).map(|(&a, &b)| i64::from(a) * i64::from(b)).sum();
         assert_eq!(i64::from(fast.dot4(&x, w)[1]), expect);
