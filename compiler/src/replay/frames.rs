@@ -111,17 +111,31 @@ fn area_average(img: &Image, n: u32) -> Image {
     let (n, src) = (n as usize, img.width as usize);
     let (w, h) = (w as usize, h as usize);
     let count = (n * n) as u32;
+    // A power-of-two count (the common halving) divides by a shift: the per-pixel division
+    // was a tenth of a 2,000-frame replay.
+    let shift = count.is_power_of_two().then(|| count.trailing_zeros());
+    let mean = |sum: u32| match shift {
+        Some(s) => ((sum + count / 2) >> s) as u8,
+        None => ((sum + count / 2) / count) as u8,
+    };
     let mut pixels = Vec::with_capacity(w * h);
     // Row by row, each block's sum gathers in `sums` (one pass over the pixels, in order).
     let mut sums = vec![0u32; w];
     for by in 0..h {
         sums.fill(0);
         for row in img.pixels[by * n * src..].chunks(src).take(n) {
-            for (sum, block) in sums.iter_mut().zip(row[..w * n].chunks_exact(n)) {
-                *sum += block.iter().map(|&p| u32::from(p)).sum::<u32>();
+            if n == 2 {
+                // Pairs, in a loop the compiler vectorises.
+                for (sum, pair) in sums.iter_mut().zip(row[..w * 2].chunks_exact(2)) {
+                    *sum += u32::from(pair[0]) + u32::from(pair[1]);
+                }
+            } else {
+                for (sum, block) in sums.iter_mut().zip(row[..w * n].chunks_exact(n)) {
+                    *sum += block.iter().map(|&p| u32::from(p)).sum::<u32>();
+                }
             }
         }
-        pixels.extend(sums.iter().map(|&sum| ((sum + count / 2) / count) as u8));
+        pixels.extend(sums.iter().map(|&sum| mean(sum)));
     }
     Image { width: w as u32, height: h as u32, pixels }
 }
@@ -158,6 +172,27 @@ mod tests {
                 let sum =
                     at(2 * by, 2 * bx) + at(2 * by, 2 * bx + 1) + at(2 * by + 1, 2 * bx) + at(2 * by + 1, 2 * bx + 1);
                 assert_eq!(u32::from(out.pixels[by * 3 + bx]), (sum + 2) / 4, "block ({by}, {bx})");
+            }
+        }
+    }
+
+    /// Every block size (shifted or divided, pairs or general) against the definition, on
+    /// extreme and mixed values.
+    #[test]
+    fn area_average_is_the_rounded_block_mean_for_every_scale() {
+        let (w, h) = (25usize, 17usize);
+        let pixels: Vec<u8> = (0..w * h).map(|i| if i % 7 == 0 { 255 } else { (i * 53 % 256) as u8 }).collect();
+        let img = Image { width: w as u32, height: h as u32, pixels: pixels.clone() };
+        for n in 2..=5usize {
+            let out = area_average(&img, n as u32);
+            let (bw, bh) = (w / n, h / n);
+            assert_eq!((out.width as usize, out.height as usize), (bw, bh));
+            for by in 0..bh {
+                for bx in 0..bw {
+                    let sum: u32 = (0..n * n).map(|i| u32::from(pixels[(by * n + i / n) * w + bx * n + i % n])).sum();
+                    let count = (n * n) as u32;
+                    assert_eq!(u32::from(out.pixels[by * bw + bx]), (sum + count / 2) / count, "n {n} ({by}, {bx})");
+                }
             }
         }
     }
