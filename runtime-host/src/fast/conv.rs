@@ -21,6 +21,18 @@ enum Affine64 {
         min: i32,
         max: i32,
     },
+    /// The chip's window form (`abi::window_fits` for every channel): the accumulator clamped
+    /// to the channel's window, then `lo + ((κ·acc + λ − lo·2^d) mod 2³² >> d)` — exact, and in
+    /// 32-bit lanes where the 64-bit form needs emulated shifts.
+    Window {
+        lo_acc: Vec<i32>,
+        hi_acc: Vec<i32>,
+        kappa: Vec<u32>,
+        /// λ − lo·2^d, modulo 2³².
+        lambda: Vec<u32>,
+        lo: u32,
+        shift: u32,
+    },
     Kappa32(Vec<i32>),
     Yes,
     No,
@@ -105,6 +117,8 @@ impl Conv {
         let worst = |v: &[i64]| v.iter().map(|x| i128::from(*x).abs()).max().unwrap_or(0);
         let affine = if let Some(all32) = all_32_bits(weights, k_len, &kappa, &lambda, &k.requant) {
             all32
+        } else if let Some(window) = window_form(&kappa, &lambda, &k.requant) {
+            window
         } else if worst(&kappa) * acc_max + worst(&lambda) < i128::from(i64::MAX) {
             match kappa.iter().map(|&k| i32::try_from(k)).collect::<Result<Vec<i32>, _>>() {
                 Ok(k32) => Affine64::Kappa32(k32),
@@ -206,6 +220,10 @@ impl Conv {
                 let v = kappa[co].wrapping_mul(acc).wrapping_add(lambda[co]);
                 i64::from((v >> r.shift.min(31)).clamp(*min, *max))
             }
+            Affine64::Window { lo_acc, hi_acc, kappa, lambda, lo, shift } => {
+                let a = acc.max(lo_acc[co]).min(hi_acc[co]) as u32;
+                return lo.wrapping_add(kappa[co].wrapping_mul(a).wrapping_add(lambda[co]) >> shift) as u8;
+            }
             Affine64::Kappa32(k) => {
                 let v = i64::from(k[co]) * i64::from(acc) + self.lambda[co];
                 (v >> r.shift.min(63)).clamp(r.min, r.max)
@@ -234,6 +252,16 @@ impl Conv {
                     // the overflow checks the compiler cannot drop).
                     let v = k[i].wrapping_mul(acc[i]).wrapping_add(l[i]);
                     out[i] = (v >> shift).clamp(*min, *max) as u8;
+                }
+            }
+            Affine64::Window { lo_acc, hi_acc, kappa, lambda, lo, shift } => {
+                let r = co0..co0 + n;
+                let bounds = lo_acc[r.clone()].iter().zip(&hi_acc[r.clone()]);
+                let params = kappa[r.clone()].iter().zip(&lambda[r]);
+                // Zipped, so that no index is checked and the loop vectorises.
+                for ((o, &a), ((&a_lo, &a_hi), (&k, &l))) in out.iter_mut().zip(acc).zip(bounds.zip(params)) {
+                    let a = a.max(a_lo).min(a_hi) as u32;
+                    *o = lo.wrapping_add(k.wrapping_mul(a).wrapping_add(l) >> shift) as u8;
                 }
             }
             Affine64::Kappa32(k) => {
@@ -510,6 +538,25 @@ impl Job for ConvJob<'_> {
     }
 }
 
+/// The window form, if every channel's κ, λ and the clamp meet its exactness conditions.
+fn window_form(kappa: &[i64], lambda: &[i64], r: &Requant) -> Option<Affine64> {
+    use frontnet_runtime_gap8::{abi, args, kernels::arith};
+    if !kappa.iter().zip(lambda).all(|(&k, &l)| abi::window_fits(k, l, r.min, r.max, r.shift)) {
+        return None;
+    }
+    let rq = args::Requant { shift: r.shift, lo: r.min, hi: r.max };
+    let windows: Vec<arith::Window> = kappa.iter().zip(lambda).map(|(&k, &l)| arith::Window::of(k, l, &rq)).collect();
+    let lo_shifted = (r.min as u32).wrapping_shl(r.shift);
+    Some(Affine64::Window {
+        lo_acc: windows.iter().map(|w| w.lo_acc).collect(),
+        hi_acc: windows.iter().map(|w| w.hi_acc).collect(),
+        kappa: kappa.iter().map(|&k| k as u32).collect(),
+        lambda: lambda.iter().map(|&l| (l as u32).wrapping_sub(lo_shifted)).collect(),
+        lo: r.min as u32,
+        shift: r.shift,
+    })
+}
+
 /// The 32-bit requantization, if every channel's `κ·acc + λ` stays in int32 over the range its
 /// accumulator can reach with uint8 inputs (0..255 against its own weights) and the clamp
 /// bounds are int32 too.
@@ -529,4 +576,42 @@ fn all_32_bits(weights: &[i8], k_len: usize, kappa: &[i64], lambda: &[i64], r: &
         min: i32::try_from(r.min).ok()?,
         max: i32::try_from(r.max).ok()?,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Affine64, Requant, window_form};
+
+    /// The window form against the exact requantization, for κ of both signs, uint8 and int8
+    /// clamps, around both window ends and far outside them.
+    #[test]
+    fn the_window_form_is_the_exact_requantization() {
+        let cases = [
+            (
+                vec![1_234i64, -3_000, 1 << 20],
+                vec![-1_234_567i64, 3_000_000, 0],
+                Requant { shift: 20, min: 0, max: 255 },
+            ),
+            (vec![77i64, -5], vec![9i64, -40], Requant { shift: 8, min: -128, max: 127 }),
+        ];
+        for (kappa, lambda, r) in cases {
+            let Some(Affine64::Window { lo_acc, hi_acc, kappa: k32, lambda: l32, lo, shift }) =
+                window_form(&kappa, &lambda, &r)
+            else {
+                panic!("the window form applies to {kappa:?} {lambda:?}");
+            };
+            for c in 0..kappa.len() {
+                let around = |e: i32| (-300..300).map(move |d| e.saturating_add(d));
+                let accs = around(lo_acc[c]).chain(around(hi_acc[c])).chain([i32::MIN, i32::MAX, 0]);
+                for acc in accs {
+                    let exact = r.apply(i128::from(kappa[c]) * i128::from(acc) + i128::from(lambda[c])) as u8;
+                    let a = acc.max(lo_acc[c]).min(hi_acc[c]) as u32;
+                    let got = lo.wrapping_add(k32[c].wrapping_mul(a).wrapping_add(l32[c]) >> shift) as u8;
+                    assert_eq!(got, exact, "channel {c}, acc {acc}");
+                }
+            }
+        }
+        // A shift of 0 has no window form (the 64-bit path takes it).
+        assert!(window_form(&[3], &[0], &Requant { shift: 0, min: 0, max: 255 }).is_none());
+    }
 }
