@@ -730,13 +730,19 @@ FN_INLINE void column_of(const fn_conv_args *a, const window_geometry *g, const 
         im2col(a, x, oy, ox, col, n4);
 }
 
+/* Whether an im2col call pads its weight rows or finds windows (conv_prepare's work). */
+FN_INLINE int conv_pads_or_windows(const fn_conv_args *a) {
+    uint32_t n = conv_taps(a);
+    return n != round4(n) || (int)a->requant_mode == FN_RQ_WINDOW;
+}
+
 /* A conv call's preparation fork: conv_prepare's weights and windows when it has them, and for
  * a grid split, split over the cores by pixel, every conv pixel's column (one buffer, read by
  * every core of the next fork). */
 static void conv_prepare_all(void *arg) {
     const fn_conv_args *a = arg;
-    uint32_t n = conv_taps(a), n4 = round4(n), wo = conv_out_w(a), lo, hi;
-    if (n != n4 || (int)a->requant_mode == FN_RQ_WINDOW) conv_prepare(arg);
+    uint32_t n4 = round4(conv_taps(a)), wo = conv_out_w(a), lo, hi;
+    if (conv_pads_or_windows(a)) conv_prepare(arg);
     if (a->split != FN_SPLIT_GRID) return;
     uint8_t *l1 = fn_memory(FN_L1), *col = l1 + a->im2col;
     window_geometry g = geometry_of(a);
@@ -1238,15 +1244,12 @@ void fn_pool(const fn_pool_args *a) {
  * so does the im2col kernel after the cores have prepared its weights and windows. */
 void fn_conv(const fn_conv_args *a) {
     if (a->uses_im2col && fused_pool_fits(a)) {
-        uint32_t n = conv_taps(a);
-        if (n != round4(n) || (int)a->requant_mode == FN_RQ_WINDOW) fork_team(conv_prepare, a);
+        if (conv_pads_or_windows(a)) fork_team(conv_prepare, a);
         fork_team(conv_pool_body, a);
         return;
     }
     if (a->uses_im2col) {
-        uint32_t n = conv_taps(a);
-        if (n != round4(n) || (int)a->requant_mode == FN_RQ_WINDOW || a->split == FN_SPLIT_GRID)
-            fork_team(conv_prepare_all, a);
+        if (conv_pads_or_windows(a) || a->split == FN_SPLIT_GRID) fork_team(conv_prepare_all, a);
         fork_team(conv_im2col_body, a);
     } else {
         fork_team(conv_rows, a);

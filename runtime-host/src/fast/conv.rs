@@ -165,7 +165,7 @@ impl Conv {
         } else if k.groups == 1 {
             // Window rows that are runs of the input (no width dilation) are read in place,
             // each padded to whole pairs.
-            rows = (k.dilation[1] == 1).then(|| InPlace::new(kw * cin_g, 2, in_hwc, pads));
+            rows = (k.dilation[1] == 1).then(|| InPlace::new(kw * cin_g, in_hwc, pads));
             k_even = per_channel(rows, 2);
             packed = pack(weights, k_len, blocks, (k_even, 2), rows, i16::from);
         }
@@ -348,27 +348,35 @@ impl Conv {
     #[inline(always)]
     fn run_tiles_body<T: PatchValue>(&self, dot: DotImpl, x: &[u8], dst: &mut [u8], patch: &mut Vec<T>) {
         let u8_tiles = std::mem::size_of::<T>() == 1;
-        let [_, wo, cout] = self.conv_hwc;
+        let wo = self.conv_hwc[1];
         let pixels = self.conv_hwc[0] * wo;
         let k = if u8_tiles { self.k_quad } else { self.k_even };
         patch.clear();
         patch.resize(PIXELS * k, T::default());
-        let blocks = cout.div_ceil(BLOCK);
-        let mut acc = [0i32; PIXELS * 2 * BLOCK];
         for q0 in (0..pixels).step_by(PIXELS) {
             let n = PIXELS.min(pixels - q0);
             for p in 0..n {
                 let q = q0 + p;
                 self.im2col(x, q / wo, q % wo, 0, &mut patch[p * k..p * k + self.k_len]);
             }
-            for b in (0..blocks).step_by(2) {
-                let nb = 2.min(blocks - b);
-                T::tile(self, dot, patch, k, b, nb, &mut acc);
-                let (co0, width) = (b * BLOCK, (nb * BLOCK).min(cout - b * BLOCK));
-                for p in 0..n {
-                    let pixel = &mut dst[(q0 + p) * cout + co0..][..width];
-                    self.requantize_run(co0, &acc[p * nb * BLOCK..], pixel);
-                }
+            self.tile_blocks(q0, n, dst, |b, nb, acc| T::tile(self, dot, patch, k, b, nb, acc));
+        }
+    }
+
+    /// Output pixels `q0 .. q0 + n` of every channel: `tile(b, nb, acc)` fills the sums of
+    /// channel blocks `b .. b + nb` (two at a time), then they are requantized into `dst`.
+    #[inline(always)]
+    fn tile_blocks(&self, q0: usize, n: usize, dst: &mut [u8], mut tile: impl FnMut(usize, usize, &mut [i32])) {
+        let cout = self.conv_hwc[2];
+        let blocks = cout.div_ceil(BLOCK);
+        let mut acc = [0i32; PIXELS * 2 * BLOCK];
+        for b in (0..blocks).step_by(2) {
+            let nb = 2.min(blocks - b);
+            tile(b, nb, &mut acc);
+            let (co0, width) = (b * BLOCK, (nb * BLOCK).min(cout - b * BLOCK));
+            for p in 0..n {
+                let pixel = &mut dst[(q0 + p) * cout + co0..][..width];
+                self.requantize_run(co0, &acc[p * nb * BLOCK..], pixel);
             }
         }
     }
@@ -387,10 +395,8 @@ impl Conv {
                 *d = i16::from(s);
             }
         }
-        let [_, wo, cout] = self.conv_hwc;
+        let wo = self.conv_hwc[1];
         let pixels = self.conv_hwc[0] * wo;
-        let blocks = cout.div_ceil(BLOCK);
-        let mut acc = [0i32; PIXELS * 2 * BLOCK];
         let (s0, s1) = (self.stride[0], self.stride[1]);
         for q0 in (0..pixels).step_by(PIXELS) {
             let n = PIXELS.min(pixels - q0);
@@ -402,23 +408,17 @@ impl Conv {
             let window = Window {
                 bases: std::array::from_fn(base),
                 rows: self.kernel[0],
-                row_groups: r.row_padded / r.group,
+                row_groups: r.row_padded / 2,
                 row_stride: self.dilation[0] * wp * c,
             };
-            for b in (0..blocks).step_by(2) {
-                let nb = 2.min(blocks - b);
+            self.tile_blocks(q0, n, dst, |b, nb, acc| {
                 let w = &self.packed[b * self.k_even * BLOCK..];
                 if nb == 2 {
-                    dot.tile_window::<2>(padded, &window, w, &mut acc);
+                    dot.tile_window::<2>(padded, &window, w, acc)
                 } else {
-                    dot.tile_window::<1>(padded, &window, w, &mut acc);
+                    dot.tile_window::<1>(padded, &window, w, acc)
                 }
-                let (co0, width) = (b * BLOCK, (nb * BLOCK).min(cout - b * BLOCK));
-                for p in 0..n {
-                    let pixel = &mut dst[(q0 + p) * cout + co0..][..width];
-                    self.requantize_run(co0, &acc[p * nb * BLOCK..], pixel);
-                }
-            }
+            });
         }
     }
 
@@ -487,24 +487,22 @@ pub struct Patches {
     pub bytes: Vec<u8>,
 }
 
-/// The in-place tiles' geometry: a window row's `row` values (`kw·cin`), padded to
-/// `row_padded` (whole groups of `group`) in the packed weights; the padded input copy's shape
-/// (the conv's pads around the input, and spare columns for what a row's last group reads past
-/// its end).
+/// The in-place int16 tiles' geometry: a window row's `row` values (`kw·cin`), padded to
+/// `row_padded` (whole pairs) in the packed weights; the padded input copy's shape (the conv's
+/// pads around the input, and a spare column when an odd row's last pair reads past its end).
 #[derive(Clone, Copy, Debug)]
 struct InPlace {
     row: usize,
     row_padded: usize,
-    group: usize,
     padded_hwc: [usize; 3],
 }
 
 impl InPlace {
-    fn new(row: usize, group: usize, in_hwc: [usize; 3], pads: [usize; 4]) -> InPlace {
-        let row_padded = row.div_ceil(group) * group;
-        let spare = (row_padded - row).div_ceil(in_hwc[2].max(1));
+    fn new(row: usize, in_hwc: [usize; 3], pads: [usize; 4]) -> InPlace {
+        let row_padded = row.div_ceil(2) * 2;
+        let spare = usize::from(row_padded > row);
         let padded_hwc = [in_hwc[0] + pads[0] + pads[2], in_hwc[1] + pads[1] + pads[3] + spare, in_hwc[2]];
-        InPlace { row, row_padded, group, padded_hwc }
+        InPlace { row, row_padded, padded_hwc }
     }
 }
 
